@@ -1,0 +1,207 @@
+"""Denavit–Hartenberg kinematics: the conversion from joint axes to DH frames, and FK.
+
+Pure functions of arrays. Convention: standard (distal) DH,
+``T_{k-1,k} = Rz(theta_k) Tz(d_k) Tx(a_k) Rx(alpha_k)``; joint k turns (or slides)
+about the z axis of frame F_{k-1}. The DH variable of joint k is
+``theta_k = sign_k * q_k + theta0_k`` (revolute) or ``d_k = sign_k * q_k + d0_k``
+(prismatic), with q the URDF joint position.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import Enum
+
+import numpy as np
+
+# Two lines count as parallel when the sine of their angle is below this, and
+# as intersecting when their common normal is shorter than LENGTH_TOL metres.
+ANGLE_TOL = 1e-9
+LENGTH_TOL = 1e-9
+
+
+class JointKind(Enum):
+    REVOLUTE = "revolute"
+    CONTINUOUS = "continuous"
+    PRISMATIC = "prismatic"
+
+    @property
+    def is_revolute(self) -> bool:
+        return self is not JointKind.PRISMATIC
+
+
+@dataclass(frozen=True)
+class DHTable:
+    """Standard DH parameters of n joints, each an (n,) float array.
+
+    a, alpha, d, theta : the constant parts, m and rad. For a revolute joint
+        ``theta`` is the offset added to ``sign * q``; for a prismatic joint ``d`` is.
+    sign : (n,) float, +1 or -1 — DH z axis along (+1) or against (-1) the URDF axis
+    prismatic : (n,) bool
+    """
+
+    a: np.ndarray
+    alpha: np.ndarray
+    d: np.ndarray
+    theta: np.ndarray
+    sign: np.ndarray
+    prismatic: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return len(self.a)
+
+    def variables(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """DH ``(theta, d)``, each (..., n), for URDF joint values ``q`` (..., n)."""
+        q = np.asarray(q, dtype=float)
+        sq = self.sign * q
+        theta = np.where(self.prismatic, self.theta, self.theta + sq)
+        d = np.where(self.prismatic, self.d + sq, self.d)
+        return theta, d
+
+    def link_transforms(self, q: np.ndarray) -> np.ndarray:
+        """(..., n, 4, 4) — ``T_{k-1,k}(q_k)`` for every joint, for ``q`` of shape (..., n)."""
+        theta, d = self.variables(q)
+        return dh_matrix(self.a, self.alpha, d, theta)
+
+
+def dh_matrix(a, alpha, d, theta) -> np.ndarray:
+    """(..., 4, 4) — ``Rz(theta) Tz(d) Tx(a) Rx(alpha)``, broadcast over all inputs."""
+    a, alpha, d, theta = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (a, alpha, d, theta)))
+    ct, st, ca, sa = np.cos(theta), np.sin(theta), np.cos(alpha), np.sin(alpha)
+    t = np.zeros(a.shape + (4, 4))
+    t[..., 0, 0] = ct
+    t[..., 0, 1] = -st * ca
+    t[..., 0, 2] = st * sa
+    t[..., 0, 3] = a * ct
+    t[..., 1, 0] = st
+    t[..., 1, 1] = ct * ca
+    t[..., 1, 2] = -ct * sa
+    t[..., 1, 3] = a * st
+    t[..., 2, 1] = sa
+    t[..., 2, 2] = ca
+    t[..., 2, 3] = d
+    t[..., 3, 3] = 1.0
+    return t
+
+
+def forward(base: np.ndarray, table: DHTable, q: np.ndarray) -> np.ndarray:
+    """DH frames F_0 … F_n in the world: (..., n + 1, 4, 4) for ``q`` (..., n).
+
+    Vectorised over the leading axes; the only loop is over the n joints.
+    """
+    q = np.asarray(q, dtype=float)
+    links = table.link_transforms(q)
+    out = np.empty(q.shape[:-1] + (table.n + 1, 4, 4))
+    out[..., 0, :, :] = base
+    for k in range(table.n):
+        out[..., k + 1, :, :] = out[..., k, :, :] @ links[..., k, :, :]
+    return out
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v)
+
+
+def _perpendicular(z: np.ndarray, hint: np.ndarray) -> np.ndarray:
+    """A unit vector ⟂ z, as close to ``hint`` as possible (world x, then y, as fall-backs)."""
+    for h in (hint, np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])):
+        v = h - np.dot(h, z) * z
+        if np.linalg.norm(v) > 1e-6:
+            return _unit(v)
+    raise AssertionError("unreachable")
+
+
+def _signed_angle(u: np.ndarray, v: np.ndarray, axis: np.ndarray) -> float:
+    return float(np.arctan2(np.dot(np.cross(u, v), axis), np.dot(u, v)))
+
+
+def dh_from_axes(points: np.ndarray, dirs: np.ndarray, prismatic: np.ndarray, *, x0_hint=None):
+    """Standard DH frames for a chain of joint axes given at the zero configuration.
+
+    points : (n, 3) float — a point on each joint axis (the URDF joint origin), world, m
+    dirs : (n, 3) float — unit axis directions the DH z axes take (already sign-chosen)
+    prismatic : (n,) bool
+    x0_hint : (3,) float, optional — preferred direction of x_0 when it is free
+
+    Returns ``(base, table, frames)``: base (4, 4) world → F_0; the DHTable; and
+    frames (n + 1, 4, 4), F_0 … F_n in the world at q = 0.
+
+    Choices where DH leaves freedom: F_0 sits on axis 1 at the foot of its common
+    normal with axis 2, with x_0 = x_1 (so theta0_1 = 0). Between parallel axes the
+    common normal passes through the next joint's URDF origin, so d stays finite
+    and frames stay at the URDF origins. Between intersecting axes x_k = z_{k-1} × z_k.
+    F_n = F_{n-1} moved by joint n alone (a_n = alpha_n = 0).
+    """
+    points = np.asarray(points, dtype=float)
+    dirs = np.asarray(dirs, dtype=float)
+    n = len(points)
+    z = [_unit(dirs[k]) for k in range(n)]
+    origins = [None] * (n + 1)
+    xs = [None] * (n + 1)
+    feet = [None] * n  # foot of the common normal (k, k+1) on axis k
+    # common normals between consecutive axes: origin O_k on axis k+1 and x_k
+    for k in range(n - 1):
+        p, u, r, v = points[k], z[k], points[k + 1], z[k + 1]
+        cross = np.cross(u, v)
+        sin = np.linalg.norm(cross)
+        if sin > ANGLE_TOL:
+            # closest points: p + t u and r + s v
+            w = p - r
+            b = np.dot(u, v)
+            denom = 1.0 - b * b
+            t = (b * np.dot(v, w) - np.dot(u, w)) / denom
+            s = (np.dot(v, w) - b * np.dot(u, w)) / denom
+            foot, other = p + t * u, r + s * v
+            gap = other - foot
+            if np.linalg.norm(gap) > LENGTH_TOL:
+                x = _unit(gap)
+            else:
+                x = cross / sin
+                other = foot
+        else:
+            other = r
+            foot = p + np.dot(r - p, u) * u
+            gap = other - foot
+            x = _unit(gap) if np.linalg.norm(gap) > LENGTH_TOL else None
+        feet[k] = foot
+        origins[k + 1] = other
+        xs[k + 1] = x
+    # F_0 on axis 1: at the foot of the first common normal; x_0 = x_1
+    if n >= 2:
+        origins[0] = feet[0]
+    else:
+        origins[0] = points[0]
+    hint = np.asarray(x0_hint, dtype=float) if x0_hint is not None else np.array([1.0, 0.0, 0.0])
+    x_first = xs[1] if n >= 2 else None
+    xs[0] = x_first if x_first is not None else _perpendicular(z[0], hint)
+    # coincident axes leave x free: carry the previous one over (theta0 = 0)
+    for k in range(1, n):
+        if xs[k] is None:
+            xs[k] = _perpendicular(z[k], xs[k - 1])
+    # F_n: joint n alone, so x_n = x_{n-1}, origin O_{n-1}
+    origins[n] = origins[n - 1]
+    xs[n] = xs[n - 1]
+    zf = z + [z[n - 1]]
+
+    a = np.zeros(n)
+    alpha = np.zeros(n)
+    d = np.zeros(n)
+    theta = np.zeros(n)
+    for k in range(n):  # joint k + 1 (0-based k): F_k → F_{k+1}
+        zk, zk1 = zf[k], zf[k + 1]
+        xk, xk1 = xs[k], xs[k + 1]
+        foot = feet[k] if k < n - 1 else origins[k]
+        d[k] = np.dot(foot - origins[k], zk)
+        a[k] = np.dot(origins[k + 1] - foot, xk1)
+        alpha[k] = _signed_angle(zk, zk1, xk1)
+        theta[k] = _signed_angle(xk, xk1, zk)
+    frames = np.empty((n + 1, 4, 4))
+    for k in range(n + 1):
+        frames[k] = np.eye(4)
+        frames[k, :3, 0] = xs[k]
+        frames[k, :3, 2] = zf[k]
+        frames[k, :3, 1] = np.cross(zf[k], xs[k])
+        frames[k, :3, 3] = origins[k]
+    table = DHTable(a=a, alpha=alpha, d=d, theta=theta, sign=np.ones(n), prismatic=np.asarray(prismatic, bool))
+    return frames[0].copy(), table, frames

@@ -1,0 +1,466 @@
+"""The robot model: a URDF serial chain turned into Denavit–Hartenberg form.
+
+``load_robot`` reads a URDF through yourdfpy, picks the active joints, folds
+locked, fixed and mimic joints (and links hanging off the chain) into rigid
+bodies, and expresses every body's geometry in its DH frame. ``Chain`` is the
+value the rest of the pipeline works on: pure data plus forward kinematics.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from .errors import RobotModelError
+from .geometry import Shape, invert
+from .kinematics import DHTable, JointKind, dh_from_axes, forward
+from . import urdf_io
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True, eq=False)
+class Geometry:
+    """One collision element of a body.
+
+    link : str — the URDF link it belongs to
+    shape : Shape
+    pose : (4, 4) float — pose of the shape's frame in the body's DH frame
+    """
+
+    link: str
+    shape: Shape
+    pose: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class Visual:
+    """One visual element of a body (for the viewer).
+
+    link : str; shape : Shape or None (None for a mesh, which the viewer loads
+    from ``mesh_file`` scaled by ``scale``); pose : (4, 4) in the body's DH frame;
+    rgba : (4,) float in [0, 1] or None when the URDF gives no colour
+    """
+
+    link: str
+    shape: Shape | None
+    pose: np.ndarray
+    rgba: tuple[float, float, float, float] | None = None
+    mesh_file: Path | None = None
+    scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
+
+
+@dataclass(frozen=True, eq=False)
+class Body:
+    """A rigid body of the chain: body 0 is fixed to the world, body k moves with joint k.
+
+    links : names of the URDF links it carries (the first is the one the joint enters)
+    link_frames : {link name: (4, 4)} — each link's frame in the body's DH frame
+    """
+
+    index: int
+    links: tuple[str, ...]
+    link_frames: dict
+    collisions: tuple[Geometry, ...] = ()
+    visuals: tuple[Visual, ...] = ()
+
+    @property
+    def name(self) -> str:
+        return self.links[0]
+
+
+@dataclass(frozen=True, eq=False)
+class Chain:
+    """A serial chain in standard DH form.
+
+    joint_names : n str — the active joints, in chain order
+    kinds : n JointKind
+    lower, upper : (n,) float — URDF limits (continuous joints: [-pi, pi]), rad or m
+    dh : DHTable — a, alpha, d, theta offsets and signs of every joint
+    base : (4, 4) float — the pose of F_0 in the world (the URDF root link's frame)
+    bodies : n + 1 Body — body 0 fixed to the world, body k carried by joint k
+    axis_points : (n, 3) float — each joint's URDF origin in F_{k-1} (on its z axis), m
+    locked : {joint name: value} — every other movable joint, at its locked value
+    source : Path of the URDF; root_link, tip_link : str
+    """
+
+    joint_names: tuple[str, ...]
+    kinds: tuple[JointKind, ...]
+    lower: np.ndarray
+    upper: np.ndarray
+    dh: DHTable
+    base: np.ndarray
+    bodies: tuple[Body, ...]
+    axis_points: np.ndarray
+    locked: dict = field(default_factory=dict)
+    source: Path | None = None
+    root_link: str = ""
+    tip_link: str = ""
+    model_digest: str = ""
+
+    @property
+    def n(self) -> int:
+        return len(self.joint_names)
+
+    @property
+    def wrap(self) -> np.ndarray:
+        """(n,) bool — continuous joints (SO(2) topology)."""
+        return np.array([k is JointKind.CONTINUOUS for k in self.kinds], dtype=bool)
+
+    @property
+    def prismatic(self) -> np.ndarray:
+        return np.array([k is JointKind.PRISMATIC for k in self.kinds], dtype=bool)
+
+    # -- kinematics -------------------------------------------------------
+    def fk(self, q) -> np.ndarray:
+        """DH frames F_0 … F_n in the world frame.
+
+        q : (n,) or (m, n) float — URDF joint positions, rad or m
+        returns (n + 1, 4, 4) or (m, n + 1, 4, 4) float
+        """
+        q = np.asarray(q, dtype=float)
+        if q.shape[-1:] != (self.n,):
+            raise ValueError("q must have %d joint values, got shape %s" % (self.n, q.shape))
+        return forward(self.base, self.dh, q)
+
+    def body_of(self, link: str) -> int:
+        """Index of the body that carries URDF link ``link``."""
+        for body in self.bodies:
+            if link in body.link_frames:
+                return body.index
+        raise RobotModelError("%s: link '%s' is not part of the chain's bodies (%s)"
+                              % (self.source, link, ", ".join(b.name for b in self.bodies)))
+
+    def link_pose(self, q, link: str) -> np.ndarray:
+        """World pose of URDF link ``link`` through the DH model.
+
+        q : (n,) or (m, n) float; returns (4, 4) or (m, 4, 4) float
+        """
+        k = self.body_of(link)
+        frames = self.fk(q)
+        return frames[..., k, :, :] @ self.bodies[k].link_frames[link]
+
+    def sample(self, m: int, rng: np.random.Generator) -> np.ndarray:
+        """(m, n) float — configurations drawn uniformly within the limits."""
+        return rng.uniform(self.lower, self.upper, size=(m, self.n))
+
+    def digest(self) -> str:
+        """Content hash of the model: joints, limits, DH table, base, and every body's geometry."""
+        return self.model_digest
+
+    def describe(self) -> str:
+        """Multi-line text: active joints, DH table, locked joints, base transform."""
+        lines = ["robot %s (root %s, tip %s), %d active joints" % (
+            self.source.name if self.source else "<memory>", self.root_link, self.tip_link, self.n)]
+        lines.append("  %-3s %-24s %-11s %12s %12s" % ("#", "joint", "kind", "lower", "upper"))
+        for k, (name, kind) in enumerate(zip(self.joint_names, self.kinds)):
+            unit = "m" if kind is JointKind.PRISMATIC else "rad"
+            lines.append("  %-3d %-24s %-11s %12.6g %12.6g %s" % (
+                k + 1, name, kind.value, self.lower[k], self.upper[k], unit))
+        lines.append("DH table (standard, distal: T = Rz(theta) Tz(d) Tx(a) Rx(alpha);"
+                     " variable = sign * q + offset)")
+        lines.append("  %-3s %12s %12s %12s %12s %5s  %s" % ("#", "a [m]", "alpha [rad]", "d [m]",
+                                                          "theta [rad]", "sign", "variable"))
+        t = self.dh
+        for k in range(self.n):
+            var = "d" if t.prismatic[k] else "theta"
+            lines.append("  %-3d %12.6f %12.6f %12.6f %12.6f %+5d  %s" % (
+                k + 1, t.a[k], t.alpha[k], t.d[k], t.theta[k], int(t.sign[k]), var))
+        if self.locked:
+            lines.append("locked joints:")
+            for name, value in self.locked.items():
+                lines.append("  %-24s %12.6g" % (name, value))
+        else:
+            lines.append("locked joints: none")
+        lines.append("base transform (world -> F_0):")
+        for row in self.base:
+            lines.append("  [%s]" % " ".join("%10.6f" % v for v in row))
+        lines.append("bodies:")
+        for b in self.bodies:
+            lines.append("  %d %-20s links: %s; %d collision shapes" % (
+                b.index, b.name, ", ".join(b.links), len(b.collisions)))
+        return "\n".join(lines)
+
+
+# -- loading -------------------------------------------------------------------
+
+def load_robot(urdf, *, joints=None, fixed=None, tip_link=None, package_paths=()) -> Chain:
+    """Load a URDF as a serial DH chain.
+
+    urdf : str or Path — the URDF file
+    joints : sequence of str, optional — the active joints, in chain order (default:
+        every actuated joint on the path from the root link to ``tip_link``)
+    fixed : {joint name: value}, optional — joints to lock (rad or m); any other
+        non-active joint is locked at 0 clamped into its limits
+    tip_link : str, optional — end of the chain (default: the end of the single
+        longest serial path; an error lists the candidates when that is ambiguous)
+    package_paths : folders that hold package folders, for ``package://`` URIs
+
+    Raises RobotModelError naming the file and the joint or link.
+    """
+    model = urdf_io.read_urdf(urdf)
+    path = model.path
+    fixed = dict(fixed or {})
+    tip = _choose_tip(model, tip_link, joints)
+    chain_path = model.path_to(tip)  # joints from the root to the tip, in order
+    active = _choose_active(model, chain_path, joints, tip)
+    values = _locked_values(model, active, fixed)
+
+    # world poses of every link at the zero configuration (active joints at 0)
+    q0 = dict(values)
+    q0.update({name: 0.0 for name in active})
+    link_world = model.link_poses(q0)
+
+    # joint axes in the world at q = 0
+    points, dirs, signs = [], [], []
+    for name in active:
+        j = model.joints[name]
+        frame = link_world[j.parent] @ j.origin
+        axis = frame[:3, :3] @ j.axis
+        sign = _axis_sign(j.axis, dirs[-1] if dirs else None, axis)
+        points.append(frame[:3, 3])
+        dirs.append(sign * axis)
+        signs.append(sign)
+    if not active:
+        raise RobotModelError("%s: the chain from '%s' to '%s' has no actuated joint"
+                              % (path, model.root, tip))
+    prismatic = np.array([model.joints[nm].type == "prismatic" for nm in active])
+    base, table, frames0 = dh_from_axes(np.array(points), np.array(dirs), prismatic)
+    table = replace(table, sign=np.array(signs, dtype=float))
+
+    # bodies: which links ride on which active joint
+    body_of_link = _assign_bodies(model, active)
+    resolver = urdf_io.MeshResolver(path, package_paths)
+    bodies = []
+    for k in range(len(active) + 1):
+        frame_inv = invert(frames0[k])
+        links = [ln for ln in model.link_order if body_of_link[ln] == k]
+        link_frames = {ln: frame_inv @ link_world[ln] for ln in links}
+        collisions, visuals = [], []
+        for ln in links:
+            for elem in model.links[ln].collisions:
+                shape = urdf_io.load_shape(elem.geometry, resolver, path, ln, "collision")
+                origin = np.eye(4) if elem.origin is None else np.asarray(elem.origin, dtype=float)
+                collisions.append(Geometry(ln, shape, link_frames[ln] @ origin))
+            for elem in model.links[ln].visuals:
+                visuals.append(urdf_io.load_visual(elem, resolver, path, ln, link_frames[ln], model))
+        bodies.append(Body(index=k, links=tuple(links), link_frames=link_frames,
+                           collisions=tuple(collisions), visuals=tuple(v for v in visuals if v is not None)))
+
+    kinds, lower, upper = [], [], []
+    for name in active:
+        j = model.joints[name]
+        kind = JointKind(j.type)
+        lo, hi = model.limits(name)
+        kinds.append(kind)
+        lower.append(lo)
+        upper.append(hi)
+    axis_points = np.array([(invert(frames0[k]) @ np.append(points[k], 1.0))[:3] for k in range(len(active))])
+    chain = Chain(
+        joint_names=tuple(active), kinds=tuple(kinds), lower=np.array(lower), upper=np.array(upper),
+        dh=table, base=base, bodies=tuple(bodies), axis_points=axis_points,
+        locked={nm: values[nm] for nm in model.movable_order if nm not in active},
+        source=path, root_link=model.root, tip_link=tip)
+    return replace(chain, model_digest=_digest(chain))
+
+
+def _axis_sign(urdf_axis: np.ndarray, prev_dir, world_axis: np.ndarray) -> float:
+    """+1 or -1: keep the DH z axis along the URDF axis unless that axis is written
+    pointing "backwards" (dominant component negative), or it is antiparallel to the
+    previous joint's z axis (then flip so alpha = 0 rather than pi)."""
+    if prev_dir is not None:
+        c = float(np.dot(prev_dir, world_axis))
+        if abs(abs(c) - 1.0) < 1e-9:
+            return 1.0 if c > 0 else -1.0
+    i = int(np.argmax(np.abs(urdf_axis)))
+    return -1.0 if urdf_axis[i] < 0 else 1.0
+
+
+def _choose_tip(model: "urdf_io.UrdfModel", tip_link, joints) -> str:
+    path = model.path
+    if tip_link is not None:
+        if tip_link not in model.links:
+            raise RobotModelError("%s: tip link '%s' is not in the URDF (links: %s)"
+                                  % (path, tip_link, ", ".join(model.link_order)))
+        return tip_link
+    if joints:
+        for name in joints:
+            if name not in model.joints:
+                raise RobotModelError("%s: unknown joint '%s' in joints (joints: %s)"
+                                      % (path, name, ", ".join(model.joint_order)))
+        default = _default_tip(model, strict=False)
+        on_path = default is not None and set(joints) <= set(model.path_to(default))
+        return default if on_path else model.joints[joints[-1]].child
+    return _default_tip(model, strict=True)
+
+
+def _default_tip(model, *, strict: bool):
+    """End of the single longest serial path from the root.
+
+    The walk follows the tree down from the root. Where the tree branches, a
+    branch whose every path has at most one independent movable joint (a gripper's
+    fingers) hangs off the chain and the walk stops there; otherwise the walk goes
+    into the branch with the most movable joints, which must be unique.
+    """
+    depth = {}
+
+    def movable_depth(link):
+        if link not in depth:
+            best = 0
+            for j in model.children[link]:
+                jt = model.joints[j]
+                own = 1 if (jt.type in ("revolute", "continuous", "prismatic") and jt.mimic is None) else 0
+                best = max(best, own + movable_depth(jt.child))
+            depth[link] = best
+        return depth[link]
+
+    def subtree_moves(j):
+        jt = model.joints[j]
+        return jt.type != "fixed" or movable_depth(jt.child) > 0
+
+    link = model.root
+    while True:
+        moving = [j for j in model.children[link] if subtree_moves(j)]
+        if not moving:
+            break
+        if len(moving) == 1:
+            link = model.joints[moving[0]].child
+            continue
+        depths = []
+        for j in moving:
+            jt = model.joints[j]
+            own = 1 if (jt.type != "fixed" and jt.mimic is None) else 0
+            depths.append(own + movable_depth(jt.child))
+        if max(depths) <= 1:
+            break  # end-effector branches (fingers): they hang off this link
+        best = max(depths)
+        winners = [j for j, dep in zip(moving, depths) if dep == best]
+        if len(winners) > 1:
+            if not strict:
+                return None
+            leaves = sorted({leaf for j in winners for leaf in model.leaves_below(model.joints[j].child)})
+            raise RobotModelError("%s: the robot branches at link '%s' into equally long chains; "
+                                  "give tip_link (candidates: %s)" % (model.path, link, ", ".join(leaves)))
+        link = model.joints[winners[0]].child
+    # follow a unique run of fixed links to a leaf (a tool frame), for a readable tip
+    while len(model.children[link]) == 1 and model.joints[model.children[link][0]].type == "fixed":
+        link = model.joints[model.children[link][0]].child
+    return link
+
+
+def _choose_active(model, chain_path, joints, tip) -> list:
+    path = model.path
+    actuated = [j for j in chain_path if model.joints[j].type != "fixed" and model.joints[j].mimic is None]
+    for j in chain_path:
+        if model.joints[j].type in ("floating", "planar"):
+            raise RobotModelError("%s: joint '%s' on the chain is %s (line %s); only revolute, continuous "
+                                  "and prismatic joints are supported"
+                                  % (path, j, model.joints[j].type, model.line_of_joint(j)))
+    if joints is None:
+        return actuated
+    joints = list(joints)
+    for name in joints:
+        if name not in model.joints:
+            raise RobotModelError("%s: unknown joint '%s' in joints (joints: %s)"
+                                  % (path, name, ", ".join(model.joint_order)))
+        jt = model.joints[name]
+        if name not in chain_path:
+            raise RobotModelError("%s: joint '%s' is not on the chain from '%s' to '%s' (%s)"
+                                  % (path, name, model.root, tip, ", ".join(chain_path)))
+        if jt.type not in ("revolute", "continuous", "prismatic"):
+            raise RobotModelError("%s: joint '%s' is %s and cannot be active" % (path, name, jt.type))
+        if jt.mimic is not None:
+            raise RobotModelError("%s: joint '%s' mimics '%s' and cannot be active on its own"
+                                  % (path, name, jt.mimic.joint))
+    if len(set(joints)) != len(joints):
+        raise RobotModelError("%s: joints lists a joint twice: %s" % (path, ", ".join(joints)))
+    order = [j for j in chain_path if j in joints]
+    if order != joints:
+        raise RobotModelError("%s: joints must be listed in chain order: %s" % (path, ", ".join(order)))
+    return joints
+
+
+def _locked_values(model, active, fixed) -> dict:
+    """Value of every movable joint that is not active (locked, default or mimic)."""
+    path = model.path
+    for name, value in fixed.items():
+        if name not in model.joints:
+            raise RobotModelError("%s: unknown joint '%s' in fixed (joints: %s)"
+                                  % (path, name, ", ".join(model.joint_order)))
+        jt = model.joints[name]
+        if name in active:
+            raise RobotModelError("%s: joint '%s' is both active and fixed" % (path, name))
+        if jt.type == "fixed":
+            raise RobotModelError("%s: joint '%s' is a fixed joint and takes no value" % (path, name))
+        if jt.mimic is not None:
+            raise RobotModelError("%s: joint '%s' mimics '%s'; lock '%s' instead"
+                                  % (path, name, jt.mimic.joint, jt.mimic.joint))
+        if jt.type in ("floating", "planar"):
+            raise RobotModelError("%s: joint '%s' is %s and cannot be locked at a scalar value"
+                                  % (path, name, jt.type))
+        try:
+            value = float(value)
+        except (TypeError, ValueError):
+            raise RobotModelError("%s: locked value of joint '%s' is not a number: %r" % (path, name, value))
+        lo, hi = model.limits(name)
+        if jt.type != "continuous" and not (lo - 1e-12 <= value <= hi + 1e-12):
+            raise RobotModelError("%s: locked value %g of joint '%s' is outside its limits [%g, %g]"
+                                  % (path, value, name, lo, hi))
+        fixed[name] = value
+    values = {}
+    for name in model.movable_order:
+        if name in active:
+            continue
+        jt = model.joints[name]
+        if jt.mimic is None:
+            lo, hi = model.limits(name)
+            values[name] = fixed.get(name, float(np.clip(0.0, lo, hi)))
+
+    def mimic_value(name, seen=()):
+        jt = model.joints[name]
+        leader = jt.mimic.joint
+        if leader not in model.joints:
+            raise RobotModelError("%s: joint '%s' mimics unknown joint '%s'" % (path, name, leader))
+        if leader in active:
+            raise RobotModelError("%s: joint '%s' mimics active joint '%s'; coupled joints are not supported "
+                                  "(lock '%s' or choose other active joints)" % (path, name, leader, leader))
+        if leader in seen:
+            raise RobotModelError("%s: mimic joints form a cycle through '%s'" % (path, name))
+        lead = mimic_value(leader, seen + (name,)) if model.joints[leader].mimic is not None else values[leader]
+        return jt.mimic.multiplier * lead + jt.mimic.offset
+
+    for name in model.movable_order:
+        if name not in active and model.joints[name].mimic is not None:
+            values[name] = mimic_value(name)
+    return values
+
+
+def _assign_bodies(model, active) -> dict:
+    """{link: body index}: a link rides on the last active joint above it (0: the base)."""
+    index = {name: k + 1 for k, name in enumerate(active)}
+    body = {model.root: 0}
+    for link in model.link_order:  # parents before children
+        if link == model.root:
+            continue
+        j = model.parent_joint[link]
+        body[link] = index.get(j, body[model.joints[j].parent])
+    return body
+
+
+def _digest(chain: Chain) -> str:
+    h = hashlib.sha256(b"cspace-planner chain v1")
+    for arr in (chain.lower, chain.upper, chain.dh.a, chain.dh.alpha, chain.dh.d, chain.dh.theta,
+                chain.dh.sign, chain.base):
+        h.update(np.round(np.asarray(arr, dtype=float), 12).tobytes())
+    h.update(repr((chain.joint_names, [k.value for k in chain.kinds])).encode())
+    for b in chain.bodies:
+        h.update(repr(b.links).encode())
+        for g in b.collisions:
+            h.update(g.link.encode())
+            h.update(g.shape.digest().encode())
+            h.update(np.round(g.pose, 12).tobytes())
+    return h.hexdigest()
