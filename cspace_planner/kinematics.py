@@ -146,19 +146,22 @@ def dh_from_axes(points: np.ndarray, dirs: np.ndarray, prismatic: np.ndarray, *,
         cross = np.cross(u, v)
         sin = np.linalg.norm(cross)
         if sin > ANGLE_TOL:
-            # closest points: p + t u and r + s v
-            w = p - r
-            b = np.dot(u, v)
-            denom = 1.0 - b * b
-            t = (b * np.dot(v, w) - np.dot(u, w)) / denom
-            s = (np.dot(v, w) - b * np.dot(u, w)) / denom
+            # closest points p + t u and r + s v; the cross-product form stays
+            # accurate for nearly parallel axes (1 - (u.v)^2 would cancel)
+            w = r - p
+            c2 = sin * sin
+            t = np.dot(np.cross(w, v), cross) / c2
+            s = np.dot(np.cross(w, u), cross) / c2
             foot, other = p + t * u, r + s * v
-            gap = other - foot
-            if np.linalg.norm(gap) > LENGTH_TOL:
-                x = _unit(gap)
-            else:
-                x = cross / sin
+            # the common normal of non-parallel lines is along u x v; taking its
+            # direction from the cross product (not from the foot points, which
+            # are far away for nearly parallel axes) keeps the frames accurate
+            x = cross / sin
+            gap = np.dot(other - foot, x)
+            if abs(gap) <= LENGTH_TOL:
                 other = foot
+            elif gap < 0:
+                x = -x
         else:
             other = r
             foot = p + np.dot(r - p, u) * u
