@@ -11,10 +11,9 @@ import argparse
 import logging
 import re
 import sys
-from pathlib import Path
-
 import numpy as np
 
+from .data import resolve as bundled
 from .errors import CSpaceError
 
 log = logging.getLogger(__name__)
@@ -80,20 +79,6 @@ def add_robot_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--tip-link", help="end link of the chain (default: end of the longest serial path)")
     p.add_argument("--package-path", action="append", default=[], metavar="DIR",
                    help="folder holding ROS package folders, for package:// URIs; repeatable")
-
-
-def bundled(name: str, kind: str) -> Path:
-    """A file path given by the user, or the bundled robot/scene of that name."""
-    p = Path(name).expanduser()
-    if p.exists() or kind not in ("robots", "scenes"):
-        return p
-    from importlib import resources
-
-    folder = Path(str(resources.files("cspace_planner").joinpath(kind)))
-    for cand in (folder / name, folder / (name + (".urdf" if kind == "robots" else ".yaml"))):
-        if cand.is_file():
-            return cand
-    return p
 
 
 def load_chain(args):
