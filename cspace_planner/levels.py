@@ -194,7 +194,6 @@ def build_level(chain, k: int, grid_lower, grid_upper, resolution, *, self_masks
     rho_link = float(np.hypot(corners[:, 0], corners[:, 1]).max())
 
     if prismatic:
-        pitch0 = width
         inherent = bound_c + bound_d * reach + width / 2
     else:
         inherent = bound_c + bound_d * reach + rho_link * width / 2
@@ -268,30 +267,87 @@ def _prismatic_grid(level, lo, hi, t_max, size, width, options):
     level.n_link = n_link
 
 
+def _thresholds(level, s, K):
+    """Per cross-section bin: the dilation ``t`` and the sub-cell cover ``sigma``, (n_a, n_b) each."""
+    size, step = level.size, level.pitch / K
+    dc, dd = level.bound_c, level.bound_d
+    ia, ib = np.arange(level.n_a), np.arange(level.n_b)
+    half = size / (2 * K)
+    if level.prismatic:
+        xa = level.lo_a + np.stack([ia, ia + 1], 1) * size
+        yb = level.lo_b + np.stack([ib, ib + 1], 1) * size
+        rx = np.abs(xa - level.center[0]).max(1)
+        ry = np.abs(yb - level.center[1]).max(1)
+        # a bin's points span the whole z range of the point bins (conservative)
+        rz = max(abs(level.lo_z - level.center[2]), abs(level.lo_z + level.n_zb * level.pitch - level.center[2]))
+        rmax = np.sqrt(rx[:, None] ** 2 + ry[None, :] ** 2 + rz ** 2)
+        sigma = np.full(rmax.shape, np.sqrt(2 * half ** 2 + (step / 2) ** 2))
+    else:
+        rho_hi = (ia + 1) * size
+        zb = level.lo_b + np.stack([ib, ib + 1], 1) * size
+        rz = np.abs(zb - level.center[2]).max(1)
+        rmax = np.sqrt(rho_hi[:, None] ** 2 + rz[None, :] ** 2)
+        # sub-cell centre to any of its points: radial + arc (chord <= arc), then axial
+        sigma = np.sqrt((half + rho_hi[:, None] * step / 2) ** 2 + half ** 2) * np.ones((1, level.n_b))
+    t = np.full(rmax.shape, dc + s + dd * level.reach)
+    if dd < 1.0:
+        t = np.minimum(t, (dc + s + dd * rmax) / (1.0 - dd))
+    return t, sigma
+
+
+def _cross_section_bounds(level, shapes, poses):
+    """(n_a, n_b) float — a lower bound of the distance from each cross-section bin
+    (swept over the whole joint coordinate) to the link, from the elements' bounding boxes."""
+    size = level.size
+    ia, ib = np.arange(level.n_a), np.arange(level.n_b)
+    a_lo, a_hi = level.lo_a + ia * size, level.lo_a + (ia + 1) * size
+    b_lo, b_hi = level.lo_b + ib * size, level.lo_b + (ib + 1) * size
+    best = np.full((level.n_a, level.n_b), np.inf)
+    for shape, pose in zip(shapes, poses):
+        lo, hi = shape.aabb(pose)
+        if level.prismatic:  # bins in x, y; the joint coordinate z is free
+            ea, eb = (lo[0], hi[0]), (lo[1], hi[1])
+        else:  # bins in rho, z
+            cx = np.clip(0.0, lo[0], hi[0])
+            cy = np.clip(0.0, lo[1], hi[1])
+            corners = np.array(np.meshgrid(*zip(lo[:2], hi[:2]), indexing="ij")).reshape(2, -1).T
+            ea = (float(np.hypot(cx, cy)), float(np.hypot(corners[:, 0], corners[:, 1]).max()))
+            eb = (lo[2], hi[2])
+        da = np.maximum(0.0, np.maximum(ea[0] - a_hi, a_lo - ea[1]))
+        db = np.maximum(0.0, np.maximum(eb[0] - b_hi, b_lo - eb[1]))
+        best = np.minimum(best, np.hypot(da[:, None], db[None, :]))
+    return best
+
+
 def _occupancy(level, shapes, poses, extra, options, indices) -> np.ndarray:
-    """(n_a, n_b, n_fft) bool — bins within ``t`` of the link swept over ±sweep."""
+    """(n_a, n_b, n_fft) bool — bins within ``t`` of the link swept over ±sweep.
+
+    The distance to the link is evaluated at sub-cell centres (K per bin and axis),
+    for the cross-section bins whose box bound does not already rule them out.
+    """
     K = max(1, int(options.sub))
     size = level.size
-    dc, dd = level.bound_c, level.bound_d
-    s = level.cover + max(extra, 0.0)
-    # sub-cell centres in the cross-section
-    ua = level.lo_a + (np.arange(level.n_a * K) + 0.5) * size / K
-    ub = level.lo_b + (np.arange(level.n_b * K) + 0.5) * size / K
+    t, sigma = _thresholds(level, level.cover + max(extra, 0.0), K)
+    need = _cross_section_bounds(level, shapes, poses) <= t + sigma + size
     n_along = level.n_fft * K if not level.prismatic else level.n_link * K
     step = level.pitch / K
     along = (np.arange(n_along) + 0.5) * step
-    if not level.prismatic:
-        along = along  # phi from 0
-    else:
+    if level.prismatic:
         along = level.lo_z + along
-    # distance field on the fine grid, one slab of the first axis at a time
-    f = np.empty((level.n_a * K, level.n_b * K, n_along), dtype=np.float32)
-    for ia in range(level.n_a * K):
+    sub = (np.arange(K) + 0.5) * size / K
+    wmin = np.full((level.n_a, level.n_b, level.n_fft if not level.prismatic else level.n_link), np.inf,
+                   dtype=np.float32)
+    A = int(np.ceil(level.sweep / step - 1e-9))
+    win = K + 2 * A
+    for ia in np.flatnonzero(need.any(axis=1)):
+        cols = np.flatnonzero(need[ia])
+        ua = level.lo_a + ia * size + sub  # (K,)
+        ub = (level.lo_b + cols[:, None] * size + sub[None]).reshape(-1)  # (c * K,)
         if level.prismatic:
-            X, Y, Z = np.meshgrid([ua[ia]], ub, along, indexing="ij")
+            X, Y, Z = np.meshgrid(ua, ub, along, indexing="ij")
         else:
-            B, P = np.meshgrid(ub, along, indexing="ij")
-            X, Y, Z = ua[ia] * np.cos(P)[None], ua[ia] * np.sin(P)[None], B[None]
+            R, B, P = np.meshgrid(ua, ub, along, indexing="ij")
+            X, Y, Z = R * np.cos(P), R * np.sin(P), B
         pts = np.stack([X.ravel(), Y.ravel(), Z.ravel()], axis=1)
         dist = np.full(len(pts), np.inf)
         for shape, pose in zip(shapes, poses):
@@ -299,46 +355,18 @@ def _occupancy(level, shapes, poses, extra, options, indices) -> np.ndarray:
             if shape.kind.value == "mesh" and key not in indices:
                 indices[key] = rasterise.mesh_distance_index(shape, cover=size / (4 * K))
             dist = np.minimum(dist, rasterise.solid_distance(shape, pose, pts, mesh_index=indices.get(key)))
-        f[ia] = dist.reshape(level.n_b * K, n_along)
-    # min over the K x K sub-cells of each cross-section bin
-    f = f.reshape(level.n_a, K, level.n_b, K, n_along).min(axis=(1, 3))
-    # window along the joint coordinate: sub-cells covering [m p - sweep, (m + 1) p + sweep]
-    A = int(np.ceil(level.sweep / step - 1e-9))
-    win = K + 2 * A
-    if level.prismatic:
-        padded = np.concatenate([np.full(f.shape[:2] + (A,), np.inf, np.float32), f,
-                                 np.full(f.shape[:2] + (A + K,), np.inf, np.float32)], axis=2)
-        n_out = level.n_link
-    else:
-        padded = np.concatenate([f[..., n_along - A:], f, f[..., :A + K]], axis=2)
-        n_out = level.n_fft
-    view = np.lib.stride_tricks.sliding_window_view(padded, win, axis=2)[:, :, ::K][:, :, :n_out]
-    wmin = view.min(axis=-1)
-    # thresholds per cross-section bin
-    ia = np.arange(level.n_a)
-    ib = np.arange(level.n_b)
-    if level.prismatic:
-        xa = level.lo_a + np.stack([ia, ia + 1], 1) * size
-        yb = level.lo_b + np.stack([ib, ib + 1], 1) * size
-        rx = np.abs(xa - level.center[0]).max(1)
-        ry = np.abs(yb - level.center[1]).max(1)
-        # z extent of a bin's points relative to P_k: the whole profile range (conservative)
-        rz = max(abs(level.lo_z - level.center[2]),
-                 abs(level.lo_z + level.n_zb * level.pitch - level.center[2]))
-        rmax = np.sqrt(rx[:, None] ** 2 + ry[None, :] ** 2 + rz ** 2)
-        sigma = np.full((level.n_a, level.n_b), np.sqrt(3.0) * size / (2 * K))
-        sigma = np.sqrt(sigma ** 2 + (step / 2) ** 2 - (size / (2 * K)) ** 2)
-    else:
-        rho_hi = (ia + 1) * size
-        zb = level.lo_b + np.stack([ib, ib + 1], 1) * size
-        rz = np.abs(zb - level.center[2]).max(1)
-        rmax = np.sqrt(rho_hi[:, None] ** 2 + rz[None, :] ** 2)
-        half = size / (2 * K)
-        sigma = np.sqrt((half + rho_hi[:, None] * step / 2) ** 2 + half ** 2) * np.ones((1, level.n_b))
-    t1 = dc + s + dd * level.reach
-    t = np.full_like(rmax, t1)
-    if dd < 1.0:
-        t = np.minimum(t, (dc + s + dd * rmax) / (1.0 - dd))
+        f = dist.reshape(K, len(cols), K, n_along).min(axis=(0, 2)).astype(np.float32)  # (c, n_along)
+        # window along the joint coordinate: sub-cells covering [m p - sweep, (m + 1) p + sweep]
+        if level.prismatic:
+            pad_l = np.full((len(cols), A), np.inf, np.float32)
+            pad_r = np.full((len(cols), A + K), np.inf, np.float32)
+            n_out = level.n_link
+        else:
+            pad_l, pad_r = f[:, n_along - A:], f[:, :A + K]
+            n_out = level.n_fft
+        padded = np.concatenate([pad_l, f, pad_r], axis=1)
+        view = np.lib.stride_tricks.sliding_window_view(padded, win, axis=1)[:, ::K][:, :n_out]
+        wmin[ia, cols] = view.min(axis=-1)
     occ = wmin <= (t + sigma)[:, :, None]
     if level.prismatic:
         full = np.zeros(occ.shape[:2] + (level.n_fft,), dtype=bool)

@@ -1,0 +1,379 @@
+"""Row evaluation of one level: obstacle points → bins → FFT correlation with the link.
+
+A row is one prefix cell (q_1 … q_{k-1}); its result is the colliding set over
+every cell of q_k. Rows are grouped by their parent prefix (q_1 … q_{k-2}): the
+parent fixes frame F_{k-2}, where the obstacle points (world obstacles and the
+earlier non-adjacent bodies) are transformed once and culled to the region link
+k can reach for any value of joint k-1 (the disk of interest; with parallel axes
+a thin slab). Each row then only turns those points about, or slides them along,
+axis k-1 into F_{k-1}, bins them, and the batch is correlated with the link's
+spectra by FFT.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.fft
+
+from . import rasterise
+from .geometry import invert
+from .kinematics import DHTable, dh_matrix, forward
+from .levels import Level, shape_max_width, shape_min_diameter, shape_min_width
+
+TWO_PI = 2.0 * np.pi
+
+
+def sub_table(dh: DHTable, m: int) -> DHTable:
+    """The DH table of the first m joints."""
+    return DHTable(a=dh.a[:m], alpha=dh.alpha[:m], d=dh.d[:m], theta=dh.theta[:m], sign=dh.sign[:m],
+                   prismatic=dh.prismatic[:m])
+
+
+def _apply(t: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """(r, m, 3) — rigid transforms t (r, 4, 4) applied to points (m, 3), per component
+    (a batched 3 x 3 matmul is far slower in numpy)."""
+    x, y, z = pts[:, 0][None], pts[:, 1][None], pts[:, 2][None]
+    out = np.empty((len(t), len(pts), 3))
+    for i in range(3):
+        out[..., i] = t[:, i, 0, None] * x + t[:, i, 1, None] * y + t[:, i, 2, None] * z + t[:, i, 3, None]
+    return out
+
+
+class LevelRows:
+    """Evaluates every free row of one level.
+
+    chain : Chain; scene : Scene; level : Level (levels.build_level)
+    classes : obstacle point classes (engine._Class), in the order the level's profiles were built
+    samples : per class, ``(points (m, 3), owner (m,))`` — world points (owner -1) or points in
+        body ``owner``'s frame
+    """
+
+    def __init__(self, chain, scene, level: Level, classes, samples, options):
+        self.chain, self.level, self.options = chain, level, options
+        self.classes = classes
+        self.samples = samples
+        self.k = level.k
+        dh = chain.dh
+        # one table (class, bin) → global group index, -1 where the link never reaches
+        table = np.full((len(classes), max(1, level.n_bins)), -1, dtype=np.int64)
+        for ci, cls in enumerate(classes):
+            ps = level.profiles.get(cls.key)
+            if ps is not None:
+                g = ps.group_of_bin.astype(np.int64)
+                table[ci] = np.where(g >= 0, g + ps.offset, -1)
+        self.table = table.reshape(-1)
+        self.spectra32 = level.spectra.astype(np.complex64)
+        rows = np.concatenate([ps.rows for ps in level.profiles.values()]) if level.profiles else np.zeros((0, 1))
+        self.group_norms = np.sqrt(rows.sum(axis=1)).astype(np.float64)
+        self.cands = containment_candidates(chain, scene, level, classes)
+        if self.k >= 2:
+            jr = self.k - 2
+            self.row_prismatic = bool(dh.prismatic[jr])
+            # the part of T_{k-2,k-1} after the joint's own motion: Tz(d) Tx(a) Rx(alpha) for a
+            # revolute joint, Tx(a) Rx(alpha) for a prismatic one (its d is the motion)
+            t_const = dh_matrix(dh.a[jr], dh.alpha[jr], 0.0 if self.row_prismatic else dh.d[jr], 0.0)
+            self.inv_const = invert(t_const)
+            self.region = cull_region(chain, level)
+        else:
+            self.row_prismatic, self.inv_const, self.region = False, None, None
+
+    # -- the whole level --------------------------------------------------------
+    def evaluate(self, free_red, reps, lower, res, progress=None):
+        """(reduced prefix..., N_k) bool colliding, and statistics."""
+        chain, level, k = self.chain, self.level, self.k
+        dh = chain.dh
+        hit = np.zeros(free_red.shape + (level.n_cells,), dtype=bool)
+        stats = {"rows_evaluated": 0, "points": 0, "containment_pairs": len(self.cands)}
+        widths = (chain.upper - chain.lower) / res
+        batch = _Batch(self)
+
+        def centres(j, idx):
+            return lower[j] + (reps[j][idx] + 0.5) * widths[j]
+
+        if k == 1:
+            pts, cls = self._gather(chain.base[None], None)
+            x, y, z = pts[:, 0][None], pts[:, 1][None], pts[:, 2][None]
+            batch.add(x, y, z, cls, [()])
+            for index, row in batch.flush():
+                hit[index] |= row
+            hit |= self._contained(chain.base[None], None)[0]
+            stats["rows_evaluated"], stats["points"] = 1, int(len(pts))
+            return hit, stats
+
+        parents_shape = free_red.shape[:-1]
+        any_free = free_red.reshape(-1, free_red.shape[-1]).any(axis=1)
+        parent_ids = np.flatnonzero(any_free)
+        sub = sub_table(dh, k - 2)
+        jr = k - 2
+        total_rows = int(free_red.sum())
+        done = 0
+        budget = self.options.pair_budget
+        for start in range(0, len(parent_ids), 256):
+            ids = parent_ids[start:start + 256]
+            if parents_shape:
+                idx = np.array(np.unravel_index(ids, parents_shape)).reshape(len(parents_shape), -1).T
+            else:
+                idx = np.zeros((len(ids), 0), dtype=np.int64)
+            qp = np.column_stack([centres(j, idx[:, j]) for j in range(k - 2)]) if k > 2 else np.zeros((len(ids), 0))
+            frames = forward(chain.base, sub, qp)  # (b, k - 1, 4, 4): F_0 … F_{k-2}
+            for b in range(len(ids)):
+                pidx = tuple(int(i) for i in idx[b])
+                rows = np.flatnonzero(free_red[pidx])
+                fr = frames[b]
+                value = dh.sign[jr] * centres(jr, rows) + (dh.d[jr] if self.row_prismatic else dh.theta[jr])
+                if self.cands:
+                    hit[pidx][rows] |= self._contained(fr, value)
+                pts, cls = self._gather(fr, self.region)
+                stats["rows_evaluated"] += len(rows)
+                done += len(rows)
+                if len(pts) == 0:
+                    continue
+                step = max(1, budget // len(pts))
+                for r0 in range(0, len(rows), step):
+                    x, y, z = self._to_row_frames(pts, value[r0:r0 + step])
+                    batch.add(x, y, z, cls, [pidx + (int(r),) for r in rows[r0:r0 + step]])
+                    stats["points"] += x.size
+                    if batch.pairs >= budget:
+                        for index, row in batch.flush():
+                            hit[index] |= row
+            if progress is not None:
+                progress(k, done, total_rows)
+        for index, row in batch.flush():
+            hit[index] |= row
+        return hit, stats
+
+    # -- pieces -------------------------------------------------------------------
+    def _gather(self, frames, region):
+        """All obstacle points in the parent frame F_{k-2} (= frames[-1]), culled to ``region``;
+        at level 1 the points are returned in F_0. Returns (points (m, 3), class index (m,))."""
+        inv = invert(frames[-1])
+        out, cls_ids = [], []
+        for ci, (pts, owner) in enumerate(self.samples):
+            if len(pts) == 0:
+                continue
+            local = np.empty_like(pts)
+            for j in np.unique(owner):
+                sel = owner == j
+                t = inv if j < 0 else inv @ frames[j]
+                local[sel] = pts[sel] @ t[:3, :3].T + t[:3, 3]
+            if region is not None:
+                rho_lo, rho_hi, z_lo, z_hi = region
+                rho2 = local[:, 0] ** 2 + local[:, 1] ** 2
+                keep = (local[:, 2] >= z_lo) & (local[:, 2] <= z_hi) & (rho2 <= rho_hi ** 2) & (rho2 >= rho_lo ** 2)
+                local = local[keep]
+            out.append(local)
+            cls_ids.append(np.full(len(local), ci, dtype=np.int64))
+        if not out:
+            return np.zeros((0, 3)), np.zeros(0, np.int64)
+        return np.concatenate(out), np.concatenate(cls_ids)
+
+    def _to_row_frames(self, pts, value):
+        """x, y, z (r, m) — points (m, 3) of F_{k-2} in F_{k-1} for the row joint's DH values (r,)."""
+        x, y, z = pts[:, 0], pts[:, 1], pts[:, 2]
+        if self.row_prismatic:
+            th = self.chain.dh.theta[self.k - 2]
+            c, s = np.cos(th), np.sin(th)
+            x1 = np.broadcast_to(c * x + s * y, (len(value), len(x)))
+            y1 = np.broadcast_to(-s * x + c * y, (len(value), len(x)))
+            z1 = z[None, :] - value[:, None]
+        else:
+            c, s = np.cos(value)[:, None], np.sin(value)[:, None]
+            x1 = c * x[None] + s * y[None]
+            y1 = c * y[None] - s * x[None]
+            z1 = np.broadcast_to(z[None], x1.shape)
+        r, t = self.inv_const[:3, :3], self.inv_const[:3, 3]
+        xo = r[0, 0] * x1 + r[0, 1] * y1 + r[0, 2] * z1 + t[0]
+        yo = r[1, 0] * x1 + r[1, 1] * y1 + r[1, 2] * z1 + t[1]
+        zo = r[2, 0] * x1 + r[2, 1] * y1 + r[2, 2] * z1 + t[2]
+        return xo, yo, zo
+
+    def _contained(self, frames, row_values):
+        """(r, N_k) bool — cell centres of the rows where a reference point of an element of
+        body k is inside an obstacle (see containment_candidates)."""
+        level, dh, k = self.level, self.chain.dh, self.k
+        n_rows = 1 if row_values is None else len(row_values)
+        out = np.zeros((n_rows, level.n_cells), dtype=bool)
+        g_inv = invert(frames[-1])
+        jk = k - 1
+        for gi, refs, j, shape, pose, radius in self.cands:
+            t_obj = g_inv @ (pose if j is None else frames[j] @ pose)
+            if self.region is not None:
+                rho_lo, rho_hi, z_lo, z_hi = self.region
+                c = t_obj[:3, 3]
+                rc = float(np.hypot(c[0], c[1]))
+                if c[2] + radius < z_lo or c[2] - radius > z_hi or rc - radius > rho_hi or rc + radius < rho_lo:
+                    continue
+            if level.prismatic:
+                tk = dh_matrix(dh.a[jk], dh.alpha[jk], level.variable, dh.theta[jk])
+            else:
+                tk = dh_matrix(dh.a[jk], dh.alpha[jk], dh.d[jk], level.variable)
+            pk = (np.einsum("nij,rj->nri", tk[:, :3, :3], refs) + tk[:, None, :3, 3]).reshape(-1, 3)
+            if row_values is None:
+                to_obj = invert(t_obj)[None]
+            else:
+                if self.row_prismatic:
+                    ta = dh_matrix(dh.a[k - 2], dh.alpha[k - 2], row_values, dh.theta[k - 2])
+                else:
+                    ta = dh_matrix(dh.a[k - 2], dh.alpha[k - 2], dh.d[k - 2], row_values)
+                to_obj = invert(t_obj) @ ta
+            inside = rasterise.contains(shape, np.eye(4), _apply(to_obj, pk).reshape(-1, 3))
+            out |= inside.reshape(n_rows, level.n_cells, -1).any(axis=2)
+        return out
+
+
+class _Batch:
+    """Rows waiting for one FFT batch: their binned points as keys (group * P + phi bin)."""
+
+    def __init__(self, rows: LevelRows):
+        self.rows = rows
+        self.index, self.keys, self.counts = [], [], []
+        self.pairs = 0
+
+    def add(self, x, y, z, cls, indices) -> None:
+        """x, y, z (r, m) point coordinates in F_{k-1} for r rows; cls (m,) class per point."""
+        lv = self.rows.level
+        inv = 1.0 / lv.size
+        n_pts = x.shape[1]
+        if lv.prismatic:
+            ia = np.floor((x - lv.lo_a) * inv)
+            ib = np.floor((y - lv.lo_b) * inv)
+            mz = np.floor((z - lv.lo_z) / lv.pitch)
+            valid = (ia >= 0) & (ia < lv.n_a) & (ib >= 0) & (ib < lv.n_b) & (mz >= 0) & (mz < lv.n_zb)
+            flat = np.flatnonzero(valid)
+            ia, ib, m = ia.ravel()[flat], ib.ravel()[flat], mz.ravel()[flat].astype(np.int64)
+        else:
+            ib = np.floor((z - lv.lo_b) * inv)
+            rho2 = x * x + y * y
+            valid = (rho2 < (lv.n_a * lv.size) ** 2) & (ib >= 0) & (ib < lv.n_b)
+            flat = np.flatnonzero(valid)
+            xs, ys = x.ravel()[flat], y.ravel()[flat]
+            ia = np.floor(np.sqrt(rho2.ravel()[flat]) * inv)
+            ib = ib.ravel()[flat]
+            phi = np.arctan2(ys, xs)
+            phi[phi < 0] += TWO_PI
+            m = np.minimum((phi * (1.0 / lv.pitch)).astype(np.int64), lv.n_fft - 1)
+        row = flat // n_pts
+        pt = flat - row * n_pts
+        bins = np.minimum(ia.astype(np.int64), lv.n_a - 1) * lv.n_b + ib.astype(np.int64)
+        g = self.rows.table[cls[pt] * max(1, lv.n_bins) + bins]
+        ok = g >= 0
+        key = g[ok] * lv.n_fft + m[ok]
+        row = row[ok]
+        base = len(self.index)
+        self.index.extend(indices)
+        self.keys.append(key)
+        self.counts.append(row + base)
+        self.pairs += x.size
+
+    def flush(self):
+        """Yield ``(row index tuple, (N_k,) bool colliding)`` for the accumulated rows.
+
+        Only the (row, group) pairs that hold obstacle points are transformed: a group's
+        obstacle occupancy is binary, its spectrum is multiplied by the group's conjugate
+        link spectrum, the products are summed per row, and one inverse FFT per row gives
+        the correlation at every shift of q_k.
+        """
+        rows_obj = self.rows
+        lv = rows_obj.level
+        if not self.index:
+            return
+        n_rows = len(self.index)
+        G, P = lv.n_groups, lv.n_fft
+        colliding = np.zeros((n_rows, lv.n_cells), dtype=bool)
+        keys = np.concatenate(self.keys) if self.keys else np.zeros(0, np.int64)
+        if len(keys):
+            row_of = np.concatenate(self.counts)
+            rg = row_of * G + keys // P
+            present = np.zeros(n_rows * G, dtype=bool)
+            present[rg] = True
+            pair_ids = np.flatnonzero(present)
+            slot = np.cumsum(present) - 1
+            occ = np.zeros((len(pair_ids), P), dtype=np.float32)
+            occ[slot[rg], keys % P] = 1.0
+            groups = pair_ids % G
+            prow = pair_ids // G
+            starts = np.flatnonzero(np.r_[True, prow[1:] != prow[:-1]])
+            spec = scipy.fft.rfft(occ, axis=1)
+            spec *= rows_obj.spectra32[groups]
+            corr = scipy.fft.irfft(np.add.reduceat(spec, starts, axis=0), n=P, axis=1)
+            if _fft_error_bound(occ, rows_obj.group_norms[groups], starts, P) >= 0.25:
+                # float32 round-off could blur the threshold: redo in float64
+                spec = scipy.fft.rfft(occ.astype(np.float64), axis=1) * lv.spectra[groups]
+                corr = scipy.fft.irfft(np.add.reduceat(spec, starts, axis=0), n=P, axis=1)
+            colliding[prow[starts]] = corr[:, lv.shifts] > 0.5
+        index = self.index
+        self.index, self.keys, self.counts, self.pairs = [], [], [], 0
+        for i, ind in enumerate(index):
+            yield ind, colliding[i]
+
+
+def _fft_error_bound(occ, norms, starts, n_fft) -> float:
+    """An upper bound of the float32 FFT correlation's round-off for binary inputs:
+    c * eps * log2(P) * sum_g ||B_g|| ||L_g|| per row, with a generous constant."""
+    eps = float(np.finfo(np.float32).eps)
+    per_row = np.add.reduceat(np.sqrt(occ.sum(axis=1)) * norms, starts)
+    return float(8.0 * eps * np.log2(max(2, n_fft)) * per_row.max()) if len(per_row) else 0.0
+
+
+def cull_region(chain, level: Level):
+    """``(rho_lo, rho_hi, z_lo, z_hi)`` about axis k-1 (z of F_{k-2}): bounds of every point
+    that can fall in level k's bins for any value of joint k - 1 (a region of revolution)."""
+    k = level.k
+    j = k - 2
+    dh = chain.dh
+    if level.prismatic:
+        xs = level.lo_a + np.array([0.0, level.n_a * level.size])
+        ys = level.lo_b + np.array([0.0, level.n_b * level.size])
+        zs = level.lo_z + np.array([0.0, level.n_zb * level.pitch])
+        seg = np.array(np.meshgrid(xs, ys, zs, indexing="ij")).reshape(3, -1).T
+        radius = 0.0
+    else:
+        zs = level.lo_b + np.array([0.0, level.n_b * level.size])
+        seg = np.array([[0.0, 0.0, zs[0]], [0.0, 0.0, zs[1]]])
+        radius = level.n_a * level.size
+    if dh.prismatic[j]:
+        ds = dh.sign[j] * np.array([chain.lower[j], chain.upper[j]]) + dh.d[j]
+        t = dh_matrix(dh.a[j], dh.alpha[j], 0.0, dh.theta[j])
+    else:
+        ds = np.array([dh.d[j], dh.d[j]])
+        t = dh_matrix(dh.a[j], dh.alpha[j], 0.0, 0.0)
+    p = seg @ t[:3, :3].T + t[:3, 3]
+    axis = t[:3, 2]
+    spread = radius * np.sqrt(max(0.0, 1.0 - axis[2] ** 2))
+    z_lo = p[:, 2].min() - spread + ds.min()
+    z_hi = p[:, 2].max() + spread + ds.max()
+    rho_hi = float(np.hypot(p[:, 0], p[:, 1]).max()) + radius
+    if dh.prismatic[j] or level.prismatic:
+        return 0.0, rho_hi, z_lo, z_hi  # keep the whole disc: no revolution to exploit
+    a, b = p[0, :2], p[1, :2]
+    ab = b - a
+    denom = float(np.dot(ab, ab))
+    tt = 0.0 if denom == 0 else float(np.clip(-np.dot(a, ab) / denom, 0.0, 1.0))
+    rho_lo = max(0.0, float(np.linalg.norm(a + tt * ab)) - radius)
+    return rho_lo, rho_hi, z_lo, z_hi
+
+
+def containment_candidates(chain, scene, level: Level, classes) -> list:
+    """(element, obstacle) pairs where element gi of body k could sit wholly inside the obstacle.
+
+    The FFT rows see obstacle surfaces only. If link k meets no surface anywhere in a
+    cell, each (connected) element is inside an obstacle for the whole cell or for none
+    of it, so one reference point per element at the cell centre decides. Only pairs
+    whose sizes allow it are kept: the element's smallest width and its diameter must
+    not exceed the obstacle's.
+    """
+    body = chain.bodies[level.k]
+    out = []
+    for gi, g in enumerate(body.collisions):
+        w = shape_min_width(g.shape)
+        span = shape_min_diameter(g.shape)
+        refs = (g.pose[:3, :3] @ rasterise.reference_points(g.shape).T + g.pose[:3, 3:4]).T
+        targets = [(None, ob.shape, ob.pose) for ob in scene.obstacles]
+        for cls in classes:
+            if cls.key != "world" and cls.mask[gi]:
+                targets.extend(cls.sources)
+        for j, shape, pose in targets:
+            if (w <= shape_max_width(shape) + 1e-12 and span <= 2.0 * shape.bounding_radius() + 1e-12
+                    and rasterise.can_enclose(shape)):
+                out.append((gi, refs, j, shape, pose, shape.bounding_radius()))
+    return out
