@@ -124,7 +124,7 @@ def build_cspace(chain, scene, *, resolution=64, margin=0.0, self_collision=True
         free = np.zeros(tuple(res), dtype=bool)
         level_map = np.full(tuple(res), 255, dtype=np.uint8)
         return CSpaceMap(free, chain.joint_names, lower, upper, wrap=chain.wrap, level=level_map,
-                         meta={"stats": stats})
+                         meta=_meta(chain, scene, rules, stats))
 
     canon, reps = zip(*(_canonical(chain, j, int(res[j])) for j in range(n)))
     free_red = np.ones((), dtype=bool)  # free prefix cells on the reduced grid
@@ -168,7 +168,24 @@ def build_cspace(chain, scene, *, resolution=64, margin=0.0, self_collision=True
     stats["time_s"] = time.perf_counter() - t_start
     stats["free_fraction"] = float(free.mean())
     return CSpaceMap(free, chain.joint_names, lower, upper, wrap=chain.wrap, level=level_map,
-                     meta={"stats": stats})
+                     meta=_meta(chain, scene, rules, stats))
+
+
+def _meta(chain, scene, rules, stats) -> dict:
+    """What a map file records about how it was built (hashes checked when it is reused)."""
+    return {
+        "engine_version": ENGINE_VERSION,
+        "robot": str(chain.source) if chain.source else None,
+        "robot_digest": chain.digest(),
+        "scene": str(scene.source) if getattr(scene, "source", None) else None,
+        "scene_digest": scene.digest(),
+        "resolution": stats["resolution"],
+        "margin": stats["margin"],
+        "self_collision": stats["self_collision"],
+        "rules_digest": rules.digest() if rules is not None else None,
+        "locked": dict(chain.locked),
+        "stats": stats,
+    }
 
 
 def _base_collisions(chain, scene, margin) -> list:
