@@ -106,7 +106,8 @@ class CSpaceMap:
         if self.wrap.any():
             q = np.array(q, dtype=float, copy=True)
             w = self.wrap
-            q[..., w] = self.lower[w] + np.mod(q[..., w] - self.lower[w], TWO_PI)
+            with np.errstate(invalid="ignore"):
+                q[..., w] = self.lower[w] + np.mod(q[..., w] - self.lower[w], TWO_PI)
         return q
 
     def cell_of(self, q) -> tuple[int, ...] | None:
