@@ -14,9 +14,10 @@ Which robot pairs count is decided by :class:`~cspace_planner.selfcollision.Self
 Conventions and limits
 ----------------------
 * ``distance`` is the minimum over every checked pair (robot–obstacle, fixed base
-  included, and self pairs). Pairs of primitives use FCL's signed distance, so a
-  penetration gives minus its depth (as FCL's GJK/EPA estimates it). FCL has no
-  signed distance for meshes: a colliding pair with a mesh counts as 0.
+  included, and self pairs). Separated pairs get FCL's distance; penetrating pairs
+  of primitives get FCL's signed distance, minus the penetration depth (as FCL's
+  GJK/EPA estimates it). FCL has no signed distance for meshes: a colliding pair
+  with a mesh counts as 0.
 * Meshes are surfaces, as in FCL and MoveIt: a link wholly inside a closed mesh,
   without touching its triangles, is not a collision.
 * With ``padding`` p > 0 a configuration collides when some checked pair is
@@ -385,13 +386,21 @@ class ExactChecker:
         return False
 
     def _pair_distance(self, o1, o2) -> float:
-        """Distance between two placed fcl objects, m: signed for primitives, 0 for a touching mesh."""
+        """Distance between two placed fcl objects, m: signed for primitives, 0 for a touching mesh.
+
+        FCL's plain distance is the accurate one for separated pairs (its signed
+        variant runs a looser GJK, off by up to ~1e-4 m); it reports -1 for
+        intersecting primitives, which then get the signed (EPA) depth.
+        """
         fcl = self._fcl
         if o1.getObjectType() == _OT_BVH or o2.getObjectType() == _OT_BVH:
             if fcl.collide(o1, o2, self._creq):
                 return 0.0
             return float(fcl.distance(o1, o2, self._ureq))
-        return float(fcl.distance(o1, o2, self._dreq))
+        d = fcl.distance(o1, o2, self._ureq)
+        if d > 0.0:
+            return float(d)
+        return min(float(fcl.distance(o1, o2, self._dreq)), 0.0)
 
     def _touches(self, o1, o2) -> bool:
         """Whether two placed objects collide (padding 0) or are closer than the padding."""
