@@ -22,8 +22,8 @@ import numpy as np
 from . import rasterise
 from .cmap import CSpaceMap
 from .errors import BuildError
-from .levels import EngineOptions, build_level
-from .rows import LevelRows
+from .levels import EngineOptions, build_profiles, plan_level, profile_work, set_bins
+from .rows import LevelRows, estimate_row_points
 
 log = logging.getLogger(__name__)
 
@@ -133,16 +133,20 @@ def build_cspace(chain, scene, *, resolution=64, margin=0.0, self_collision=True
     for k in range(1, n + 1):
         t0 = time.perf_counter()
         classes = _point_classes(chain, k, rules, margin)
-        level = build_level(chain, k, lower, upper, res,
-                            self_masks=[(c.key, c.mask, c.extra) for c in classes], margin=margin,
-                            options=options)
+        rows_todo = int(free_red.sum())
+        level = plan_level(chain, k, lower, upper, res, options)
         rows_total = int(np.prod(res[:k - 1])) if k > 1 else 1
         free_full_count = int(free_red.astype(np.int64)[np.ix_(*canon[:k - 1])].sum()) if k > 1 else 1
-        if level.empty or level.n_groups == 0:
+        if level.empty:
             hit = np.zeros(free_red.shape + (int(res[k - 1]),), dtype=bool)
             lstats = {"rows_evaluated": 0, "points": 0}
         else:
-            rows = LevelRows(chain, scene, level, classes, _samples(classes, scene, level, sample_cache), options)
+            masks = [(c.key, c.mask, c.extra) for c in classes]
+            _choose_bins(chain, scene, level, classes, free_red, reps, lower, res, margin, options,
+                         sample_cache, rows_todo)
+            build_profiles(level, chain, masks, options)
+            samples = _samples(classes, scene, level, sample_cache)
+            rows = LevelRows(chain, scene, level, classes, samples, options)
             hit, lstats = rows.evaluate(free_red, reps, lower, res, progress)
         new_free = free_red[..., None] & ~hit
         collided.append(hit & free_red[..., None])
@@ -151,6 +155,7 @@ def build_cspace(chain, scene, *, resolution=64, margin=0.0, self_collision=True
             "rows_total": rows_total, "rows_pruned": rows_total - free_full_count,
             "rows_reused": free_full_count - lstats.get("rows_evaluated", 0),
             "fft_length": level.n_fft, "groups": level.n_groups, "bins": [level.n_a, level.n_b],
+            "work_budget": getattr(level, "budget", None),
             "bin_size_m": level.size, "cover_m": level.cover, "sweep": level.sweep,
             "prefix_bound": [level.bound_c, level.bound_d], "time_s": time.perf_counter() - t0,
         })
@@ -216,15 +221,21 @@ def _point_classes(chain, k, rules, margin) -> list:
 
 
 def _samples(classes, scene, level, cache) -> list:
-    """Per class: (points (m, 3), body index per point or -1 for the world)."""
+    """Per class: (points (m, 3), body index per point or -1 for the world).
+
+    World obstacles are sampled only inside the ball body k can reach at any
+    configuration (``level.window``), at the level's cover radius.
+    """
     out = []
+    window = getattr(level, "window", None)
+    wkey = None if window is None else (tuple(np.round(window[0], 9)), round(window[1], 9))
     for cls in classes:
         pts, owner = [], []
         if cls.key == "world":
             for ob in scene.obstacles:
-                key = (id(ob), level.cover)
+                key = (id(ob), level.cover, wkey)
                 if key not in cache:
-                    cache[key] = rasterise.surface_samples(ob.shape, ob.pose, level.cover)
+                    cache[key] = rasterise.surface_samples(ob.shape, ob.pose, level.cover, window)
                 pts.append(cache[key])
                 owner.append(np.full(len(cache[key]), -1))
         for j, shape, pose in cls.sources:
@@ -238,3 +249,46 @@ def _samples(classes, scene, level, cache) -> list:
         else:
             out.append((np.zeros((0, 3)), np.zeros(0, dtype=np.int64)))
     return out
+
+
+def _reach_window(chain, level) -> tuple:
+    """(centre (3,), radius): a world ball holding body k, and everything within its
+    dilation, at every configuration — through the URDF joint origins P_1 … P_k."""
+    frames = chain.fk(np.zeros(chain.n))
+    pts = [(frames[i] @ np.append(chain.axis_points[i], 1.0))[:3] for i in range(chain.n)]
+    travel = np.maximum(np.abs(chain.lower), np.abs(chain.upper))
+    radius = level.reach
+    for i in range(level.k - 1):
+        radius += float(np.linalg.norm(pts[i + 1] - pts[i])) + (travel[i] if chain.prismatic[i] else 0.0)
+    pad = level.bound_c + level.bound_d * level.reach + level.size + level.cover
+    return pts[0], radius + pad + 2.0 * level.size
+
+
+def _choose_bins(chain, scene, level, classes, free_red, reps, lower, res, margin, options, cache, rows_todo):
+    """Bin size and obstacle-sample cover for a level, as fine as its work budget allows.
+
+    The defaults are fractions of the level's inherent slack (prefix motion plus the
+    link's own cell sweep). The obstacle points one row sees are counted on a few
+    sample rows at the default cover; bins and cover then scale by
+    sqrt(rows * points / budget), within [finest, coarsest] of the defaults. Finer
+    bins and denser samples only tighten the map: certification holds at any size.
+    """
+    inherent = max(level.inherent, options.min_size)
+    cover_t = max(options.min_size, options.cover_scale * inherent)
+    size_t = max(options.min_size, options.bin_scale * inherent)
+    set_bins(level, size_t, cover_t, margin)
+    level.window = _reach_window(chain, level)
+    samples = _samples(classes, scene, level, cache)
+    per_row = estimate_row_points(chain, level, samples, free_red, reps, lower, res)
+    cells = float(np.prod(res.astype(float)))
+    budget = float(np.clip(options.pairs_per_cell * cells, options.pairs_min, options.pairs_max))
+    scale = np.sqrt(max(rows_todo, 1) * per_row / budget) if per_row > 0 else options.finest
+    scale = float(np.clip(scale, options.finest, options.coarsest))
+    cover = max(options.min_size, cover_t * scale)
+    size = max(options.min_size, size_t * scale)
+    set_bins(level, size, cover, margin)
+    while profile_work(level, options) > options.grid_max:
+        size *= 1.25
+        set_bins(level, size, cover, margin)
+    level.window = _reach_window(chain, level)
+    level.budget = {"pairs": budget, "points_per_row": per_row, "scale": scale}

@@ -38,6 +38,11 @@ class EngineOptions:
     cover_scale : obstacle sample cover radius as a fraction of that slack
     sub : sub-cells per bin and axis for the link occupancy test
     min_size : smallest bin / cover size, m
+    pairs_per_cell, pairs_min, pairs_max : the work budget of a level in obstacle-point ×
+        row pairs (per cell of the whole grid, clipped): bins and cover shrink down to
+        ``finest`` of the defaults while the budget allows, and grow up to ``coarsest``
+    grid_max : distance evaluations allowed for one link occupancy
+    dilation_levels : classes of obstacle points by the prefix motion they need covered
     pair_budget : obstacle-point × row pairs per batch (memory bound)
     """
 
@@ -46,7 +51,14 @@ class EngineOptions:
     cover_scale: float = 0.35
     sub: int = 2
     min_size: float = 2e-3
+    pairs_per_cell: float = 6.0
+    pairs_min: float = 4e6
+    pairs_max: float = 1.5e8
+    finest: float = 0.3
+    coarsest: float = 2.0
+    grid_max: float = 6e6
     pair_budget: int = 3_000_000
+    dilation_levels: int = 4
 
 
 @dataclass
@@ -92,6 +104,15 @@ class Level:
     bound_d: float = 0.0
     center: np.ndarray = field(default_factory=lambda: np.zeros(3))  # P_k in F_{k-1}
     reach: float = 0.0  # max distance of the link from P_k, m
+    inherent: float = 0.0  # prefix bound at the far end of the link + its own cell sweep, m
+    rho_link: float = 0.0  # largest distance of the link from the axis, m
+    link_lo: np.ndarray = field(default_factory=lambda: np.zeros(3))  # link bounding box in F_{k-1}
+    link_hi: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    poses: list = field(default_factory=list)  # body k's geometry poses in F_{k-1} at the reference
+    halves: np.ndarray = field(default_factory=lambda: np.zeros(0))  # prefix cell half-widths
+    prefix_revolute: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
+    motion_floor: float = 0.0  # prismatic prefix motion, m
+    motion_levels: np.ndarray = field(default_factory=lambda: np.zeros(1))  # caps of the point classes, m
     profiles: dict = field(default_factory=dict)  # key -> ProfileSet
     n_groups: int = 0
     spectra: np.ndarray | None = None  # (G_total, n_fft // 2 + 1) complex, all sets concatenated
@@ -102,20 +123,20 @@ class Level:
         return self.n_a * self.n_b
 
 
-def prefix_bound(chain, k: int, widths: np.ndarray) -> tuple[float, float]:
-    """``(C, D)`` with ``e(x) <= C + D |x - P_k|`` for every point x of body k (DESIGN §7a).
+def prefix_bound(chain, k: int, widths: np.ndarray) -> tuple[float, float, np.ndarray]:
+    """``(C, D, R)`` with ``e(x) <= C + D |x - P_k|`` for every point x of body k (DESIGN §7a).
 
     When the prefix joints move within their cells (half-widths ``widths / 2``), a
     point at distance r from revolute axis j moves at most (Δ_j / 2) r, and a
     prismatic joint moves it by Δ_j / 2. The distance of x to axis j is bounded
     through the URDF joint origins P_i (each fixed in the bodies on both sides of
     its revolute joint): dist(P_{j+1}, axis_j) + Σ_{i=j+1}^{k-1} |P_{i+1} - P_i| + |x - P_k|.
+    R : (k - 1,) float — that bound without the |x - P_k| term, per prefix joint.
     """
     if k == 1:
-        return 0.0, 0.0
+        return 0.0, 0.0, np.zeros(0)
     frames = chain.fk(np.zeros(chain.n))  # any configuration: the distances used are invariant
-    axis_pts = [frames[i] @ np.append(chain.axis_points[i], 1.0) for i in range(chain.n)]
-    axis_pts = [p[:3] for p in axis_pts]
+    axis_pts = [(frames[i] @ np.append(chain.axis_points[i], 1.0))[:3] for i in range(chain.n)]
     axis_dir = [frames[i][:3, 2] for i in range(chain.n)]
     prism = chain.prismatic
     travel = np.maximum(np.abs(chain.lower), np.abs(chain.upper))
@@ -125,20 +146,18 @@ def prefix_bound(chain, k: int, widths: np.ndarray) -> tuple[float, float]:
         return d + (travel[i] if prism[i] else 0.0)
 
     c = d = 0.0
+    bounds = np.zeros(k - 1)
     for j in range(k - 1):  # prefix joints, 0-based
         half = widths[j] / 2.0
+        v = axis_pts[j + 1] - axis_pts[j]
+        radial = float(np.linalg.norm(v - np.dot(v, axis_dir[j]) * axis_dir[j]))
+        bounds[j] = radial + sum(link_len(i) for i in range(j + 1, k - 1))
         if prism[j]:
             c += half
             continue
-        p_next = axis_pts[j + 1]
-        v = p_next - axis_pts[j]
-        radial = float(np.linalg.norm(v - np.dot(v, axis_dir[j]) * axis_dir[j]))
-        if prism[j + 1] if j + 1 < k - 1 else False:
-            radial += travel[j + 1]
-        chain_len = sum(link_len(i) for i in range(j + 1, k - 1))
-        c += half * (radial + chain_len)
+        c += half * bounds[j]
         d += half
-    return c, d
+    return c, d, bounds
 
 
 def _reference_and_shifts(variable: np.ndarray, pitch: float, circular: bool, n_fft: int):
@@ -152,13 +171,8 @@ def _reference_and_shifts(variable: np.ndarray, pitch: float, circular: bool, n_
     return ref, shifts, resid
 
 
-def build_level(chain, k: int, grid_lower, grid_upper, resolution, *, self_masks, margin: float,
-                options: EngineOptions) -> Level:
-    """Precompute level k (1-based): bins, bounds and link spectra.
-
-    self_masks : list of (key, mask) — classes of obstacle points and the subset of
-        body k's geometries each is checked against; the key "world" gets ``margin``.
-    """
+def plan_level(chain, k: int, grid_lower, grid_upper, resolution, options: EngineOptions) -> Level:
+    """Level k (1-based) without bins: cells, DH values, bounds and the link's extent."""
     j = k - 1
     body = chain.bodies[k]
     n_cells = int(resolution[j])
@@ -168,48 +182,95 @@ def build_level(chain, k: int, grid_lower, grid_upper, resolution, *, self_masks
     dh = chain.dh
     variable = dh.sign[j] * q + (dh.d[j] if prismatic else dh.theta[j])
     widths = (np.asarray(grid_upper) - np.asarray(grid_lower)) / np.asarray(resolution)
-    bound_c, bound_d = prefix_bound(chain, k, widths)
-    center = np.asarray(chain.axis_points[j], dtype=float)
-    geoms = body.collisions
-    if not geoms:
-        return Level(k=k, prismatic=prismatic, n_cells=n_cells, width=width, variable=variable, pitch=width,
-                     n_fft=1, shifts=np.zeros(n_cells, np.int64), sweep=width / 2, ref=0.0, empty=True)
-
-    # the link at the reference pose (DH variable = ref), in F_{k-1}
-    def link_poses(value):
-        theta = dh.theta[j] if prismatic else value
-        d = value if prismatic else dh.d[j]
-        t = dh_matrix(dh.a[j], dh.alpha[j], d, theta)
-        return [t @ g.pose for g in geoms]
-
-    # extent of the link about P_k (any pose: rotation about / shift along the axis keeps it)
-    poses0 = link_poses(float(variable[0]))
+    bound_c, bound_d, r_bounds = prefix_bound(chain, k, widths)
+    level = Level(k=k, prismatic=prismatic, n_cells=n_cells, width=width, variable=variable, pitch=width,
+                  n_fft=1, shifts=np.zeros(n_cells, np.int64), sweep=width / 2, ref=float(variable[0]),
+                  bound_c=bound_c, bound_d=bound_d, center=np.asarray(chain.axis_points[j], dtype=float))
+    if not body.collisions:
+        level.empty = True
+        return level
+    m = max(1, int(options.oversample))
+    if prismatic:
+        level.pitch = width / m
+        level.ref = float(variable.min())
+        raw = (variable - level.ref) / level.pitch
+        level.shifts = np.rint(raw).astype(np.int64)
+        level.sweep = width / 2 + float(np.abs(raw - level.shifts).max()) * level.pitch
+    else:
+        turns = TWO_PI / width
+        if abs(turns - round(turns)) < 1e-6 * turns:  # cells tile the turn: bins align with cells
+            level.n_fft = int(round(turns)) * m
+        else:
+            level.n_fft = scipy.fft.next_fast_len(int(np.ceil(turns * m)), real=True)
+        level.pitch = TWO_PI / level.n_fft
+        level.ref, level.shifts, resid = _reference_and_shifts(variable, level.pitch, True, level.n_fft)
+        level.sweep = width / 2 + resid
+    level.poses = link_poses(chain, k, level.ref)
     lo = np.full(3, np.inf)
     hi = np.full(3, -np.inf)
-    for g, pose in zip(geoms, poses0):
+    for g, pose in zip(body.collisions, level.poses):
         a, b = g.shape.aabb(pose)
         lo, hi = np.minimum(lo, a), np.maximum(hi, b)
     corners = np.array(np.meshgrid(*zip(lo, hi), indexing="ij")).reshape(3, -1).T
-    reach = float(np.linalg.norm(corners - center, axis=1).max())
-    rho_link = float(np.hypot(corners[:, 0], corners[:, 1]).max())
+    level.link_lo, level.link_hi = lo, hi
+    level.reach = float(np.linalg.norm(corners - level.center, axis=1).max())
+    level.rho_link = float(np.hypot(corners[:, 0], corners[:, 1]).max())
+    own = width / 2 if prismatic else level.rho_link * width / 2
+    level.inherent = bound_c + bound_d * level.reach + own
+    # per-point dilation (see motion_bound): prismatic motion, and the levels of the bound
+    halves = widths[:k - 1] / 2.0
+    rev = ~np.asarray(chain.prismatic[:k - 1], bool)
+    level.halves, level.prefix_revolute = halves, rev
+    level.motion_floor = float(halves[~rev].sum())
+    top = bound_c + bound_d * level.reach
+    n_lv = max(1, int(options.dilation_levels)) if k > 1 else 1
+    level.motion_levels = np.linspace(level.motion_floor, top, n_lv + 1)[1:] if n_lv > 1 else np.array([top])
+    return level
 
-    if prismatic:
-        inherent = bound_c + bound_d * reach + width / 2
+
+def link_poses(chain, k: int, value: float) -> list:
+    """(4, 4) poses in F_{k-1} of body k's collision geometry at DH variable ``value``."""
+    j = k - 1
+    dh = chain.dh
+    prismatic = bool(dh.prismatic[j])
+    theta = dh.theta[j] if prismatic else value
+    d = value if prismatic else dh.d[j]
+    t = dh_matrix(dh.a[j], dh.alpha[j], d, theta)
+    return [t @ g.pose for g in chain.bodies[k].collisions]
+
+
+def set_bins(level: Level, size: float, cover: float, margin: float) -> Level:
+    """Fix the cross-section bin size and the obstacle sample cover (m); lay out the bins."""
+    level.size, level.cover = float(size), float(cover)
+    t_max = level.bound_c + level.bound_d * level.reach + cover + max(margin, 0.0)
+    pad = t_max + size
+    lo, hi = level.link_lo, level.link_hi
+    if level.prismatic:
+        level.lo_a, level.lo_b = float(lo[0] - pad), float(lo[1] - pad)
+        level.n_a = int(np.ceil((hi[0] + pad - level.lo_a) / size))
+        level.n_b = int(np.ceil((hi[1] + pad - level.lo_b) / size))
+        # z bins: the link profile spans [lo_z, lo_z + n_link * pitch); points need n_link + max shift
+        level.lo_z = float(lo[2] - pad - level.sweep)
+        level.n_link = int(np.ceil((hi[2] + pad + level.sweep - level.lo_z) / level.pitch))
+        level.n_zb = level.n_link + int(level.shifts.max())
+        level.n_fft = scipy.fft.next_fast_len(level.n_zb, real=True)
     else:
-        inherent = bound_c + bound_d * reach + rho_link * width / 2
-    size = max(options.min_size, options.bin_scale * inherent)
-    cover = max(options.min_size, options.cover_scale * inherent)
-    t_max = bound_c + bound_d * reach + cover + max(margin, 0.0)
+        level.lo_a = 0.0
+        level.n_a = int(np.ceil((level.rho_link + pad) / size))
+        level.lo_b = float(lo[2] - pad)
+        level.n_b = int(np.ceil((hi[2] + pad - level.lo_b) / size))
+    return level
 
-    level = Level(k=k, prismatic=prismatic, n_cells=n_cells, width=width, variable=variable, pitch=width,
-                  n_fft=1, shifts=np.zeros(n_cells, np.int64), sweep=width / 2, ref=float(variable[0]),
-                  cover=cover, bound_c=bound_c, bound_d=bound_d, center=center, reach=reach, size=size)
-    if prismatic:
-        _prismatic_grid(level, lo, hi, t_max, size, width, options)
-    else:
-        _revolute_grid(level, lo, hi, rho_link, t_max, size, width, options)
 
-    poses = link_poses(level.ref)
+def build_profiles(level: Level, chain, self_masks, options: EngineOptions) -> Level:
+    """The link's occupancy and conjugate spectra for every class of obstacle points and
+    every level of prefix motion (see :func:`motion_bound`).
+
+    self_masks : list of (key, mask, extra) — classes of obstacle points, the subset of
+        body k's geometries each is checked against, and the margin added to it
+    Profiles are keyed ``(key, motion level index)``.
+    """
+    geoms = chain.bodies[level.k].collisions
     indices = {}
     offset = 0
     spectra = []
@@ -217,58 +278,50 @@ def build_level(chain, k: int, grid_lower, grid_upper, resolution, *, self_masks
         sel = [i for i in range(len(geoms)) if mask[i]]
         if not sel:
             continue
-        occ = _occupancy(level, [geoms[i].shape for i in sel], [poses[i] for i in sel], extra, options, indices)
-        ps = _group_rows(occ, level.n_fft, prismatic)
-        ps.offset = offset
-        offset += len(ps.rows)
-        level.profiles[key] = ps
-        spectra.append(ps.spectra)
+        for li, cap in enumerate(level.motion_levels):
+            last = li == len(level.motion_levels) - 1
+            occ = _occupancy(level, [geoms[i].shape for i in sel], [level.poses[i] for i in sel], extra, options,
+                             indices, motion_cap=None if last else float(cap))
+            ps = _group_rows(occ, level.n_fft, level.prismatic)
+            ps.offset = offset
+            offset += len(ps.rows)
+            level.profiles[(key, li)] = ps
+            spectra.append(ps.spectra)
     level.n_groups = offset
     level.spectra = np.concatenate(spectra) if spectra else np.zeros((0, level.n_fft // 2 + 1), complex)
     return level
 
 
-def _revolute_grid(level, lo, hi, rho_link, t_max, size, width, options):
-    m = max(1, int(options.oversample))
-    turns = TWO_PI / width
-    if abs(turns - round(turns)) < 1e-6 * turns:  # cells tile the turn: bins align with cells
-        n_fft = int(round(turns)) * m
-    else:
-        n_fft = scipy.fft.next_fast_len(int(np.ceil(turns * m)), real=True)
-    pitch = TWO_PI / n_fft
-    ref, shifts, resid = _reference_and_shifts(level.variable, pitch, True, n_fft)
-    level.pitch, level.n_fft, level.shifts, level.ref = pitch, n_fft, shifts, ref
-    level.sweep = width / 2 + resid
-    pad = t_max + size
-    level.n_a = int(np.ceil((rho_link + pad) / size))
-    level.lo_a = 0.0
-    level.lo_b = float(lo[2] - pad)
-    level.n_b = int(np.ceil((hi[2] + pad - level.lo_b) / size))
+def motion_bound(level: Level, dist_to_axes: np.ndarray) -> np.ndarray:
+    """(m,) float — prefix motion to cover near obstacle points, from their distances (m, k-1)
+    to the prefix joints' axes at the row's centre configuration.
+
+    Move the prefix joints from the row's centre c to any q in the cell one at a time, in
+    chain order: while joint j turns, the joints after it are still at c, so a link point x
+    turns at distance d_j(x; c) from axis j and moves at most (Δ_j / 2) d_j(x; c) (a prismatic
+    joint moves it Δ_j / 2). With d_j(x; c) <= d_j(p; c) + |x - p| the total is at most
+    motion_bound(p) + D |x - p|; the D |x - p| part is divided out by the dilation.
+    Earlier bodies move along with the joints before them, so the bound covers them too.
+    """
+    rev = level.prefix_revolute
+    if dist_to_axes.shape[1] == 0:
+        return np.full(len(dist_to_axes), level.motion_floor)
+    return dist_to_axes[:, rev] @ level.halves[rev] + level.motion_floor
 
 
-def _prismatic_grid(level, lo, hi, t_max, size, width, options):
-    m = max(1, int(options.oversample))
-    pitch = width / m
-    var = level.variable
-    ref = float(var.min())
-    shifts = np.rint((var - ref) / pitch).astype(np.int64)
-    resid = float(np.abs((var - ref) / pitch - shifts).max()) * pitch
-    pad = t_max + size
-    level.pitch, level.ref, level.shifts = pitch, ref, shifts
-    level.sweep = width / 2 + resid
-    level.lo_a, level.lo_b = float(lo[0] - pad), float(lo[1] - pad)
-    level.n_a = int(np.ceil((hi[0] + pad - level.lo_a) / size))
-    level.n_b = int(np.ceil((hi[1] + pad - level.lo_b) / size))
-    # z bins: the link profile spans [lo_z, lo_z + n_link * pitch); points need n_link + max shift
-    level.lo_z = float(lo[2] - pad - level.sweep)
-    n_link = int(np.ceil((hi[2] + pad + level.sweep - level.lo_z) / pitch))
-    level.n_zb = n_link + int(shifts.max())
-    level.n_fft = scipy.fft.next_fast_len(level.n_zb, real=True)
-    level.n_link = n_link
+def profile_work(level: Level, options: EngineOptions) -> float:
+    """Distance evaluations the occupancy of one class takes at the current bins (upper bound)."""
+    K = max(1, int(options.sub))
+    along = level.n_fft if not level.prismatic else level.n_link
+    return float(level.n_a * level.n_b) * K ** 3 * along * len(level.motion_levels)
 
 
-def _thresholds(level, s, K):
-    """Per cross-section bin: the dilation ``t`` and the sub-cell cover ``sigma``, (n_a, n_b) each."""
+def _thresholds(level, s, K, motion_cap=None):
+    """Per cross-section bin: the dilation ``t`` and the sub-cell cover ``sigma``, (n_a, n_b) each.
+
+    motion_cap : prefix motion the point class needs covered at most (see motion_bound); None:
+        the global bound C + D |x - P_k|
+    """
     size, step = level.size, level.pitch / K
     dc, dd = level.bound_c, level.bound_d
     ia, ib = np.arange(level.n_a), np.arange(level.n_b)
@@ -292,6 +345,8 @@ def _thresholds(level, s, K):
     t = np.full(rmax.shape, dc + s + dd * level.reach)
     if dd < 1.0:
         t = np.minimum(t, (dc + s + dd * rmax) / (1.0 - dd))
+        if motion_cap is not None:
+            t = np.minimum(t, (motion_cap + s) / (1.0 - dd))
     return t, sigma
 
 
@@ -319,7 +374,7 @@ def _cross_section_bounds(level, shapes, poses):
     return best
 
 
-def _occupancy(level, shapes, poses, extra, options, indices) -> np.ndarray:
+def _occupancy(level, shapes, poses, extra, options, indices, motion_cap=None) -> np.ndarray:
     """(n_a, n_b, n_fft) bool — bins within ``t`` of the link swept over ±sweep.
 
     The distance to the link is evaluated at sub-cell centres (K per bin and axis),
@@ -327,7 +382,7 @@ def _occupancy(level, shapes, poses, extra, options, indices) -> np.ndarray:
     """
     K = max(1, int(options.sub))
     size = level.size
-    t, sigma = _thresholds(level, level.cover + max(extra, 0.0), K)
+    t, sigma = _thresholds(level, level.cover + max(extra, 0.0), K, motion_cap)
     need = _cross_section_bounds(level, shapes, poses) <= t + sigma + size
     n_along = level.n_fft * K if not level.prismatic else level.n_link * K
     step = level.pitch / K
@@ -339,22 +394,31 @@ def _occupancy(level, shapes, poses, extra, options, indices) -> np.ndarray:
                    dtype=np.float32)
     A = int(np.ceil(level.sweep / step - 1e-9))
     win = K + 2 * A
+    reach_d = float((t + sigma).max())  # beyond this distance from an element nothing is marked
+    elems = []
+    for shape, pose in zip(shapes, poses):
+        key = id(shape)
+        if shape.kind.value == "mesh" and key not in indices:
+            indices[key] = rasterise.mesh_distance_index(shape, cover=size / (4 * K))
+        c = pose[:3, 3]
+        elems.append((shape, pose, indices.get(key), c, shape.bounding_radius() + reach_d))
     for ia in np.flatnonzero(need.any(axis=1)):
         cols = np.flatnonzero(need[ia])
         ua = level.lo_a + ia * size + sub  # (K,)
         ub = (level.lo_b + cols[:, None] * size + sub[None]).reshape(-1)  # (c * K,)
-        if level.prismatic:
-            X, Y, Z = np.meshgrid(ua, ub, along, indexing="ij")
-        else:
-            R, B, P = np.meshgrid(ua, ub, along, indexing="ij")
-            X, Y, Z = R * np.cos(P), R * np.sin(P), B
-        pts = np.stack([X.ravel(), Y.ravel(), Z.ravel()], axis=1)
-        dist = np.full(len(pts), np.inf)
-        for shape, pose in zip(shapes, poses):
-            key = id(shape)
-            if shape.kind.value == "mesh" and key not in indices:
-                indices[key] = rasterise.mesh_distance_index(shape, cover=size / (4 * K))
-            dist = np.minimum(dist, rasterise.solid_distance(shape, pose, pts, mesh_index=indices.get(key)))
+        dist = np.full((K, len(ub), n_along), np.inf)
+        for shape, pose, index, c, radius in elems:
+            sel = _along_window(level, ua, ub, along, c, radius)  # samples within reach of the element
+            if sel is None:
+                continue
+            if level.prismatic:
+                X, Y, Z = np.meshgrid(ua, ub, along[sel], indexing="ij")
+            else:
+                R, B, P = np.meshgrid(ua, ub, along[sel], indexing="ij")
+                X, Y, Z = R * np.cos(P), R * np.sin(P), B
+            pts = np.stack([X.ravel(), Y.ravel(), Z.ravel()], axis=1)
+            d = rasterise.solid_distance(shape, pose, pts, mesh_index=index).reshape(K, len(ub), -1)
+            dist[:, :, sel] = np.minimum(dist[:, :, sel], d)
         f = dist.reshape(K, len(cols), K, n_along).min(axis=(0, 2)).astype(np.float32)  # (c, n_along)
         # window along the joint coordinate: sub-cells covering [m p - sweep, (m + 1) p + sweep]
         if level.prismatic:
@@ -375,15 +439,47 @@ def _occupancy(level, shapes, poses, extra, options, indices) -> np.ndarray:
     return occ
 
 
+def _along_window(level, ua, ub, along, centre, radius):
+    """Indices of the samples along the joint coordinate that can lie within ``radius`` of
+    ``centre`` for some cross-section sample (ua, ub); None when none can."""
+    if level.prismatic:
+        dxy = np.hypot(np.clip(centre[0], ua.min(), ua.max()) - centre[0],
+                       np.clip(centre[1], ub.min(), ub.max()) - centre[1])
+        if dxy > radius:
+            return None
+        half = np.sqrt(radius ** 2 - dxy ** 2)
+        sel = np.flatnonzero(np.abs(along - centre[2]) <= half)
+        return sel if len(sel) else None
+    rho_e = float(np.hypot(centre[0], centre[1]))
+    dz = float(np.clip(centre[2], ub.min(), ub.max()) - centre[2])
+    rho = ua
+    # |p - c|^2 = rho^2 + rho_e^2 - 2 rho rho_e cos(dphi) + dz^2 <= radius^2 for some sub-ring
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cosmin = (rho ** 2 + rho_e ** 2 + dz ** 2 - radius ** 2) / (2 * rho * rho_e)
+    cosmin = float(np.nanmin(np.where(np.isfinite(cosmin), cosmin, -np.inf)))
+    if cosmin > 1.0:
+        return None
+    if cosmin <= -1.0 or rho_e == 0.0:
+        return np.arange(len(along))
+    half = float(np.arccos(cosmin))
+    phi_e = float(np.arctan2(centre[1], centre[0]))
+    gap = np.abs((along - phi_e + np.pi) % TWO_PI - np.pi)
+    sel = np.flatnonzero(gap <= half)
+    return sel if len(sel) else None
+
+
 def _group_rows(occ: np.ndarray, n_fft: int, prismatic: bool) -> ProfileSet:
+    """Distinct non-empty rows of the occupancy (one FFT spectrum each) and each bin's group."""
     rows = occ.reshape(-1, occ.shape[-1])
-    nonempty = rows.any(axis=1)
     group = np.full(len(rows), -1, dtype=np.int32)
-    if nonempty.any():
-        uniq, inverse = np.unique(rows[nonempty], axis=0, return_inverse=True)
-        group[nonempty] = inverse.reshape(-1)
-    else:
-        uniq = np.zeros((0, occ.shape[-1]), dtype=bool)
+    nonempty = np.flatnonzero(rows.any(axis=1))
+    packed = np.packbits(rows[nonempty], axis=1)
+    seen: dict = {}
+    for i, key in zip(nonempty, map(bytes, packed)):
+        group[i] = seen.setdefault(key, len(seen))
+    uniq = np.zeros((len(seen), occ.shape[-1]), dtype=bool)
+    for key, g in seen.items():
+        uniq[g] = np.unpackbits(np.frombuffer(key, dtype=np.uint8), count=occ.shape[-1]).astype(bool)
     spectra = np.conj(scipy.fft.rfft(uniq.astype(np.float64), n=n_fft, axis=1))
     return ProfileSet(group_of_bin=group, spectra=spectra, rows=uniq)
 

@@ -15,33 +15,50 @@ from .geometry import Shape, ShapeKind
 SQRT2 = np.sqrt(2.0)
 
 
-def _grid(lo: float, hi: float, step: float) -> np.ndarray:
-    """Centres of ceil((hi - lo) / step) equal cells tiling [lo, hi]."""
+def _grid(lo: float, hi: float, step: float, keep=None) -> np.ndarray:
+    """Centres of ceil((hi - lo) / step) equal cells tiling [lo, hi]; with ``keep = (a, b)``
+    only the cells that meet [a, b]."""
     n = max(1, int(np.ceil((hi - lo) / step - 1e-12)))
-    return lo + (np.arange(n) + 0.5) * (hi - lo) / n
+    w = (hi - lo) / n
+    if keep is None:
+        return lo + (np.arange(n) + 0.5) * w
+    first = max(0, int(np.floor((keep[0] - lo) / w)))
+    last = min(n - 1, int(np.floor((keep[1] - lo) / w)))
+    return lo + (np.arange(first, last + 1) + 0.5) * w
 
 
-def _face_grid(u_len: float, v_len: float, cover: float) -> np.ndarray:
+def _face_grid(u_len: float, v_len: float, cover: float, keep_u=None, keep_v=None) -> np.ndarray:
     """(m, 2) centres of a grid on a u_len × v_len rectangle centred at 0, half-diagonal ≤ cover."""
     step = cover * SQRT2
-    u = _grid(-u_len / 2, u_len / 2, step)
-    v = _grid(-v_len / 2, v_len / 2, step)
+    u = _grid(-u_len / 2, u_len / 2, step, keep_u)
+    v = _grid(-v_len / 2, v_len / 2, step, keep_v)
     return np.stack(np.meshgrid(u, v, indexing="ij"), axis=-1).reshape(-1, 2)
 
 
-def _box_surface(size, cover: float) -> np.ndarray:
-    sx, sy, sz = size
+def _box_surface(size, cover: float, window=None) -> np.ndarray:
+    """Box faces; with ``window = (centre (3,), radius)`` in the box frame, only the grid
+    cells that meet the window's bounding box."""
     out = []
-    for axis, (a, b) in ((0, (sy, sz)), (1, (sx, sz)), (2, (sx, sy))):
-        uv = _face_grid(a, b, cover)
+    for axis in range(3):
+        rest = [i for i in range(3) if i != axis]
         for sign in (-1.0, 1.0):
+            keep_u = keep_v = None
+            if window is not None:
+                c, r = window
+                if abs(c[axis] - sign * size[axis] / 2) > r:
+                    continue
+                keep_u = (c[rest[0]] - r, c[rest[0]] + r)
+                keep_v = (c[rest[1]] - r, c[rest[1]] + r)
+                if keep_u[1] < -size[rest[0]] / 2 or keep_u[0] > size[rest[0]] / 2 or \
+                        keep_v[1] < -size[rest[1]] / 2 or keep_v[0] > size[rest[1]] / 2:
+                    continue
+            uv = _face_grid(size[rest[0]], size[rest[1]], cover, keep_u, keep_v)
             p = np.empty((len(uv), 3))
-            rest = [i for i in range(3) if i != axis]
             p[:, rest[0]] = uv[:, 0]
             p[:, rest[1]] = uv[:, 1]
             p[:, axis] = sign * size[axis] / 2
             out.append(p)
-    return np.concatenate(out)
+    return np.concatenate(out) if out else np.zeros((0, 3))
 
 
 def _sphere_surface(radius: float, cover: float) -> np.ndarray:
@@ -113,13 +130,24 @@ def _mesh_surface(vertices: np.ndarray, faces: np.ndarray, cover: float) -> np.n
     return np.concatenate(out)
 
 
-def surface_samples(shape: Shape, pose: np.ndarray, cover: float) -> np.ndarray:
-    """(m, 3) float — points that cover the surface of ``shape`` at ``pose`` to within ``cover`` m."""
+def surface_samples(shape: Shape, pose: np.ndarray, cover: float, window=None) -> np.ndarray:
+    """(m, 3) float — points that cover the surface of ``shape`` at ``pose`` to within ``cover`` m.
+
+    window : ``(centre (3,), radius)`` in the same frame as ``pose``, optional — only the
+        part of the surface inside that ball needs covering (samples elsewhere are dropped).
+    """
     if not cover > 0:
         raise ValueError("cover must be positive")
     k = shape.kind
+    local_window = None
+    if window is not None:
+        centre, radius = np.asarray(window[0], dtype=float), float(window[1])
+        c_local = (centre - pose[:3, 3]) @ pose[:3, :3]
+        if np.linalg.norm(c_local) > radius + shape.bounding_radius():
+            return np.zeros((0, 3))
+        local_window = (c_local, radius)
     if k is ShapeKind.BOX:
-        local = _box_surface(shape.size, cover)
+        local = _box_surface(shape.size, cover, local_window)
     elif k is ShapeKind.SPHERE:
         local = _sphere_surface(shape.radius, cover)
     elif k is ShapeKind.CYLINDER:
@@ -128,6 +156,9 @@ def surface_samples(shape: Shape, pose: np.ndarray, cover: float) -> np.ndarray:
         local = _cone_surface(shape.radius, shape.length, cover)
     else:
         local = _mesh_surface(shape.vertices, shape.faces, cover)
+    if local_window is not None and k is not ShapeKind.BOX:
+        c_local, radius = local_window
+        local = local[np.linalg.norm(local - c_local, axis=1) <= radius + cover]
     return local @ pose[:3, :3].T + pose[:3, 3]
 
 

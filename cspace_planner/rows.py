@@ -18,7 +18,7 @@ import scipy.fft
 from . import rasterise
 from .geometry import invert
 from .kinematics import DHTable, dh_matrix, forward
-from .levels import Level, shape_max_width, shape_min_diameter, shape_min_width
+from .levels import Level, motion_bound, shape_max_width, shape_min_diameter, shape_min_width
 
 TWO_PI = 2.0 * np.pi
 
@@ -54,18 +54,21 @@ class LevelRows:
         self.samples = samples
         self.k = level.k
         dh = chain.dh
-        # one table (class, bin) → global group index, -1 where the link never reaches
-        table = np.full((len(classes), max(1, level.n_bins)), -1, dtype=np.int64)
+        # one table (class, motion level, bin) → global group index, -1 where the link never reaches
+        self.n_levels = len(level.motion_levels)
+        table = np.full((len(classes), self.n_levels, max(1, level.n_bins)), -1, dtype=np.int64)
         for ci, cls in enumerate(classes):
-            ps = level.profiles.get(cls.key)
-            if ps is not None:
-                g = ps.group_of_bin.astype(np.int64)
-                table[ci] = np.where(g >= 0, g + ps.offset, -1)
+            for li in range(self.n_levels):
+                ps = level.profiles.get((cls.key, li))
+                if ps is not None:
+                    g = ps.group_of_bin.astype(np.int64)
+                    table[ci, li] = np.where(g >= 0, g + ps.offset, -1)
         self.table = table.reshape(-1)
         self.spectra32 = level.spectra.astype(np.complex64)
         rows = np.concatenate([ps.rows for ps in level.profiles.values()]) if level.profiles else np.zeros((0, 1))
         self.group_norms = np.sqrt(rows.sum(axis=1)).astype(np.float64)
         self.cands = containment_candidates(chain, scene, level, classes)
+        self.cand_targets = _group_candidates(self.cands, chain, level)
         if self.k >= 2:
             jr = self.k - 2
             self.row_prismatic = bool(dh.prismatic[jr])
@@ -145,7 +148,11 @@ class LevelRows:
     # -- pieces -------------------------------------------------------------------
     def _gather(self, frames, region):
         """All obstacle points in the parent frame F_{k-2} (= frames[-1]), culled to ``region``;
-        at level 1 the points are returned in F_0. Returns (points (m, 3), class index (m,))."""
+        at level 1 the points are returned in F_0.
+
+        Returns (points (m, 3), class id (m,)): class index * motion levels + the level of the
+        prefix motion each point needs covered (levels.motion_bound).
+        """
         inv = invert(frames[-1])
         out, cls_ids = [], []
         for ci, (pts, owner) in enumerate(self.samples):
@@ -162,10 +169,27 @@ class LevelRows:
                 keep = (local[:, 2] >= z_lo) & (local[:, 2] <= z_hi) & (rho2 <= rho_hi ** 2) & (rho2 >= rho_lo ** 2)
                 local = local[keep]
             out.append(local)
-            cls_ids.append(np.full(len(local), ci, dtype=np.int64))
+            cls_ids.append(np.full(len(local), ci * self.n_levels, dtype=np.int64))
         if not out:
             return np.zeros((0, 3)), np.zeros(0, np.int64)
-        return np.concatenate(out), np.concatenate(cls_ids)
+        pts, cls = np.concatenate(out), np.concatenate(cls_ids)
+        if self.n_levels > 1 and len(pts):
+            cls += self._motion_level(pts, frames, inv)
+        return pts, cls
+
+    def _motion_level(self, pts, frames, inv):
+        """(m,) int — the motion level each point (in F_{k-2}) needs: distances to the prefix
+        axes are the same in every row of the parent (the rows turn about axis k-1)."""
+        k, chain = self.k, self.chain
+        dist = np.empty((len(pts), k - 1))
+        for jj in range(k - 1):
+            t = inv @ frames[jj]  # F_jj in F_{k-2}
+            a = t[:3, :3] @ chain.axis_points[jj] + t[:3, 3]
+            u = t[:3, 2]
+            v = pts - a
+            dist[:, jj] = np.linalg.norm(v - np.outer(v @ u, u), axis=1)
+        m = motion_bound(self.level, dist)
+        return np.minimum(np.searchsorted(self.level.motion_levels, m, side="left"), self.n_levels - 1)
 
     def _to_row_frames(self, pts, value):
         """x, y, z (r, m) — points (m, 3) of F_{k-2} in F_{k-1} for the row joint's DH values (r,)."""
@@ -194,30 +218,23 @@ class LevelRows:
         n_rows = 1 if row_values is None else len(row_values)
         out = np.zeros((n_rows, level.n_cells), dtype=bool)
         g_inv = invert(frames[-1])
-        jk = k - 1
-        for gi, refs, j, shape, pose, radius in self.cands:
+        if row_values is None:
+            to_row = np.eye(4)[None]
+        elif self.row_prismatic:
+            to_row = dh_matrix(dh.a[k - 2], dh.alpha[k - 2], row_values, dh.theta[k - 2])
+        else:
+            to_row = dh_matrix(dh.a[k - 2], dh.alpha[k - 2], dh.d[k - 2], row_values)
+        for j, shape, pose, radius, refs in self.cand_targets:
             t_obj = g_inv @ (pose if j is None else frames[j] @ pose)
-            if self.region is not None:
-                rho_lo, rho_hi, z_lo, z_hi = self.region
-                c = t_obj[:3, 3]
-                rc = float(np.hypot(c[0], c[1]))
-                if c[2] + radius < z_lo or c[2] - radius > z_hi or rc - radius > rho_hi or rc + radius < rho_lo:
-                    continue
-            if level.prismatic:
-                tk = dh_matrix(dh.a[jk], dh.alpha[jk], level.variable, dh.theta[jk])
-            else:
-                tk = dh_matrix(dh.a[jk], dh.alpha[jk], dh.d[jk], level.variable)
-            pk = (np.einsum("nij,rj->nri", tk[:, :3, :3], refs) + tk[:, None, :3, 3]).reshape(-1, 3)
-            if row_values is None:
-                to_obj = invert(t_obj)[None]
-            else:
-                if self.row_prismatic:
-                    ta = dh_matrix(dh.a[k - 2], dh.alpha[k - 2], row_values, dh.theta[k - 2])
-                else:
-                    ta = dh_matrix(dh.a[k - 2], dh.alpha[k - 2], dh.d[k - 2], row_values)
-                to_obj = invert(t_obj) @ ta
-            inside = rasterise.contains(shape, np.eye(4), _apply(to_obj, pk).reshape(-1, 3))
-            out |= inside.reshape(n_rows, level.n_cells, -1).any(axis=2)
+            # rows whose link (within `reach` of P_k) cannot meet the obstacle's bounding ball
+            to_obj = invert(t_obj) @ to_row  # F_{k-1} of each row → the obstacle's frame
+            pk_obj = to_obj[:, :3, :3] @ level.center + to_obj[:, :3, 3]
+            near = np.linalg.norm(pk_obj, axis=1) <= radius + level.reach
+            if not near.any():
+                continue
+            pts = _apply(to_obj[near], refs)  # (r', N_k * e, 3)
+            inside = rasterise.contains(shape, np.eye(4), pts.reshape(-1, 3))
+            out[near] |= inside.reshape(int(near.sum()), level.n_cells, -1).any(axis=2)
         return out
 
 
@@ -255,7 +272,7 @@ class _Batch:
         row = flat // n_pts
         pt = flat - row * n_pts
         bins = np.minimum(ia.astype(np.int64), lv.n_a - 1) * lv.n_b + ib.astype(np.int64)
-        g = self.rows.table[cls[pt] * max(1, lv.n_bins) + bins]
+        g = self.rows.table[cls[pt] * max(1, lv.n_bins) + bins]  # cls = class * levels + level
         ok = g >= 0
         key = g[ok] * lv.n_fft + m[ok]
         row = row[ok]
@@ -376,4 +393,58 @@ def containment_candidates(chain, scene, level: Level, classes) -> list:
             if (w <= shape_max_width(shape) + 1e-12 and span <= 2.0 * shape.bounding_radius() + 1e-12
                     and rasterise.can_enclose(shape)):
                 out.append((gi, refs, j, shape, pose, shape.bounding_radius()))
+    return out
+
+
+def estimate_row_points(chain, level: Level, samples, free_red, reps, lower, res, *, n_parents: int = 8) -> float:
+    """Mean number of obstacle points a row of this level sees after culling, from a few
+    parents spread over the free ones (an upper bound: binning drops more)."""
+    k = level.k
+    class Probe(LevelRows):  # only the gathering part, without profiles
+        def __init__(self):
+            self.chain, self.level, self.samples, self.k = chain, level, samples, k
+            self.region = cull_region(chain, level) if k >= 2 else None
+            self.n_levels = 1  # counting only
+
+    probe = Probe()
+    if k == 1:
+        pts, _ = probe._gather(chain.base[None], None)
+        return float(len(pts))
+    parents_shape = free_red.shape[:-1]
+    any_free = free_red.reshape(-1, free_red.shape[-1]).any(axis=1)
+    ids = np.flatnonzero(any_free)
+    if len(ids) == 0:
+        return 0.0
+    ids = ids[np.linspace(0, len(ids) - 1, min(n_parents, len(ids))).astype(int)]
+    widths = (chain.upper - chain.lower) / res
+    if parents_shape:
+        idx = np.array(np.unravel_index(ids, parents_shape)).reshape(len(parents_shape), -1).T
+    else:
+        idx = np.zeros((len(ids), 0), dtype=np.int64)
+    qp = np.column_stack([lower[j] + (reps[j][idx[:, j]] + 0.5) * widths[j] for j in range(k - 2)]) \
+        if k > 2 else np.zeros((len(ids), 0))
+    frames = forward(chain.base, sub_table(chain.dh, k - 2), qp)
+    counts = [len(probe._gather(frames[b], probe.region)[0]) for b in range(len(ids))]
+    return float(np.mean(counts))
+
+
+def _group_candidates(cands, chain, level: Level) -> list:
+    """Containment candidates grouped by obstacle: (j, shape, pose, bounding radius, refs)
+    with refs (N_k * e, 3) — every candidate element's reference points, in F_{k-1}, at the
+    centre of every cell of joint k (cell-major)."""
+    if not cands:
+        return []
+    dh, jk = chain.dh, level.k - 1
+    if level.prismatic:
+        tk = dh_matrix(dh.a[jk], dh.alpha[jk], level.variable, dh.theta[jk])
+    else:
+        tk = dh_matrix(dh.a[jk], dh.alpha[jk], dh.d[jk], level.variable)
+    groups: dict = {}
+    for gi, refs, j, shape, pose, radius in cands:
+        groups.setdefault((j, id(shape), id(pose)), (j, shape, pose, radius, []))[4].append(refs)
+    out = []
+    for j, shape, pose, radius, refs in groups.values():
+        r = np.concatenate(refs)
+        pk = np.einsum("nij,rj->nri", tk[:, :3, :3], r) + tk[:, None, :3, 3]
+        out.append((j, shape, pose, radius, pk.reshape(-1, 3)))
     return out

@@ -1,0 +1,228 @@
+"""The deconstruction engine against the exact checker: no missed collision, ever.
+
+Every claim is checked against ``ExactChecker`` (python-fcl on the chain's own
+primitives), an independent reference: configurations drawn uniformly, and
+configurations drawn inside the free cells that touch the C-obstacle boundary
+(uniformly inside, and pressed against the cell faces and corners).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conftest import ROBOTS, SCENES
+from cspace_planner import BuildError, load_robot, load_scene
+from cspace_planner.engine import build_cspace
+from cspace_planner.exact import ExactChecker
+from cspace_planner.geometry import Shape, pose_from_xyz_rpy
+from cspace_planner.scene import Obstacle, Scene
+from scene_factory import random_scene
+
+# (robot file, load_robot keyword arguments, scene file) — every bundled robot with at most
+# four active joints (arm6 with its wrist locked) against each of its bundled scenes
+CASES = {
+    "planar_2r-maze": ("planar_2r.urdf", {}, "planar_maze.yaml"),
+    "planar_3r-maze": ("planar_3r.urdf", {}, "planar_maze.yaml"),
+    "paper_arm-paper_case": ("paper_arm.urdf", {}, "paper_case.yaml"),
+    "paper_arm-clutter": ("paper_arm.urdf", {}, "clutter.yaml"),
+    "arm6_3-shelf": ("arm6.urdf", {"joints": ["joint_1", "joint_2", "joint_3"]}, "shelf.yaml"),
+    "arm6_3-clutter": ("arm6.urdf", {"joints": ["joint_1", "joint_2", "joint_3"]}, "clutter.yaml"),
+    "scara-bins": ("scara.urdf", {}, "scara_bins.yaml"),
+}
+
+
+def setup(case):
+    urdf, kwargs, scene_file = CASES[case]
+    chain = load_robot(ROBOTS / urdf, **kwargs)
+    scene = load_scene(SCENES / scene_file)
+    return chain, scene
+
+
+def resolution_for(chain, n_cells):
+    """About ``n_cells`` cells per turn for revolute joints (two turns: twice as many), and
+    a quarter of that for prismatic ones and for joints after the third."""
+    span = np.where(chain.prismatic, np.pi / 2, chain.upper - chain.lower)
+    span[3:] = np.minimum(span[3:], np.pi / 2)
+    return tuple(int(max(4, round(n_cells * s / (2 * np.pi)))) for s in span)
+
+
+def boundary_free_cells(cmap) -> np.ndarray:
+    """(c, n) int — free cells with a colliding face neighbour (wrapping on continuous joints)."""
+    free = cmap.free
+    touch = np.zeros_like(free)
+    for axis in range(free.ndim):
+        for step in (1, -1):
+            nb = np.roll(free, step, axis=axis)
+            if not cmap.wrap[axis]:  # no neighbour beyond the limits
+                edge = [slice(None)] * free.ndim
+                edge[axis] = 0 if step == 1 else -1
+                nb[tuple(edge)] = True
+            touch |= free & ~nb
+    return np.argwhere(touch)
+
+
+def samples_in_cells(cmap, cells, m, rng) -> np.ndarray:
+    """(m, n) configurations inside the given cells: half uniform, half pressed against faces/corners."""
+    pick = cells[rng.integers(0, len(cells), size=m)]
+    lo = cmap.lower + pick * cmap.cell_size
+    u = rng.random((m, cmap.ndim))
+    half = m // 2
+    snap = rng.random((half, cmap.ndim)) < 0.5  # some coordinates to a face (0 or 1, or within 1e-9)
+    u[:half][snap] = rng.choice([0.0, 1.0, 1e-9, 1 - 1e-9], size=int(snap.sum()))
+    return np.minimum(lo + u * cmap.cell_size, cmap.upper)
+
+
+def assert_certified(chain, scene, cmap, rng, *, n_uniform, n_boundary, padding=0.0, **exact_kwargs):
+    """Whenever the exact checker reports a collision, the map must not say free."""
+    exact = ExactChecker(chain, scene, padding=padding, **exact_kwargs)
+    Q = chain.sample(n_uniform, rng)
+    cells = boundary_free_cells(cmap)
+    if len(cells):
+        Q = np.vstack([Q, samples_in_cells(cmap, cells, n_boundary, rng)])
+    free = cmap.is_free_batch(Q)
+    missed = free & exact.in_collision_batch(np.where(free[:, None], Q, chain.lower))
+    assert not missed.any(), "map says free, exact checker says collision at %s" % Q[missed][:5]
+    return int(free.sum())
+
+
+@pytest.mark.parametrize("case", ["planar_3r-maze", "paper_arm-paper_case", "arm6_3-shelf"])
+def test_no_missed_collisions_quick(case, rng):
+    chain, scene = setup(case)
+    cmap = build_cspace(chain, scene, resolution=resolution_for(chain, 48 if chain.n < 4 else 16))
+    assert 0.0 < cmap.free_fraction < 1.0
+    assert assert_certified(chain, scene, cmap, rng, n_uniform=4000, n_boundary=4000) > 0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_no_missed_collisions_exhaustive(case):
+    chain, scene = setup(case)
+    rng = np.random.default_rng(sum(map(ord, case)))
+    resolutions = (32, 48) if chain.n == 4 else (48, 96)
+    for res in resolutions:
+        cmap = build_cspace(chain, scene, resolution=resolution_for(chain, res))
+        assert_certified(chain, scene, cmap, rng, n_uniform=100_000, n_boundary=100_000)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", range(4))
+def test_no_missed_collisions_random_scenes(seed):
+    rng = np.random.default_rng(1000 + seed)
+    name = ["paper_arm.urdf", "planar_3r.urdf", "arm6.urdf", "paper_arm.urdf"][seed]
+    kwargs = {"joints": ["joint_1", "joint_2", "joint_3"]} if name == "arm6.urdf" else {}
+    chain = load_robot(ROBOTS / name, **kwargs)
+    scene = random_scene(rng, n=10, reach=0.9 if name != "arm6.urdf" else 1.1,
+                         z_range=(0.2, 0.4) if name.startswith("planar") else (-0.8, 1.2))
+    cmap = build_cspace(chain, scene, resolution=48)
+    assert_certified(chain, scene, cmap, rng, n_uniform=100_000, n_boundary=100_000)
+
+
+def test_margin_and_self_collision_settings(rng):
+    chain = load_robot(ROBOTS / "planar_3r.urdf")
+    scene = load_scene(SCENES / "planar_maze.yaml")
+    base = build_cspace(chain, scene, resolution=32)
+    padded = build_cspace(chain, scene, resolution=32, margin=0.03)
+    assert np.all(base.free >= padded.free) and padded.free_fraction < base.free_fraction
+    assert_certified(chain, scene, padded, rng, n_uniform=3000, n_boundary=3000, padding=0.03)
+    no_self = build_cspace(chain, scene, resolution=32, self_collision=False)
+    assert np.all(no_self.free >= base.free) and no_self.free_fraction > base.free_fraction
+    allowed = build_cspace(chain, scene, resolution=32, allowed_pairs=[("link_1", "link_3")])
+    assert np.all(allowed.free >= base.free)
+    assert_certified(chain, scene, allowed, rng, n_uniform=3000, n_boundary=3000,
+                     allowed_pairs=[("link_1", "link_3")])
+
+
+def brute_force_colliding(chain, scene, cmap, per_axis=8, **kwargs) -> np.ndarray:
+    """Reference C-obstacle, cell by cell: ExactChecker on a dense lattice inside every cell
+    (per_axis^n points) plus the cell's corners; True where any of them collides."""
+    exact = ExactChecker(chain, scene, **kwargs)
+    n = cmap.ndim
+    t = (np.arange(per_axis) + 0.5) / per_axis
+    lattice = np.array(np.meshgrid(*([t] * n), indexing="ij")).reshape(n, -1).T
+    corners = np.array(np.meshgrid(*([[0.0, 1.0]] * n), indexing="ij")).reshape(n, -1).T
+    offsets = np.vstack([lattice, corners])
+    cells = np.argwhere(np.ones(cmap.shape, bool))
+    Q = np.minimum((cmap.lower + (cells[:, None, :] + offsets[None]) * cmap.cell_size).reshape(-1, n), cmap.upper)
+    return exact.in_collision_batch(Q).reshape(len(cells), -1).any(axis=1).reshape(cmap.shape)
+
+
+@pytest.mark.parametrize("seed", [0, pytest.param(1, marks=pytest.mark.slow), pytest.param(2, marks=pytest.mark.slow)])
+def test_fft_map_contains_the_brute_force_reference(seed):
+    chain = load_robot(ROBOTS / "planar_2r.urdf")
+    scene = random_scene(np.random.default_rng(seed), n=6, reach=0.9, z_range=(0.2, 0.4))
+    extras = []
+    for res in (32, 64):
+        cmap = build_cspace(chain, scene, resolution=res, self_collision=False)
+        ref = brute_force_colliding(chain, scene, cmap, per_axis=6, self_collision=False)
+        assert not np.any(ref & cmap.free)  # the FFT map's colliding set contains the reference's
+        extras.append(float((~cmap.free & ~ref).sum() / max(1, (~ref).sum())))
+    # conservative, but not by much, and less so on a finer grid
+    assert extras[1] < 0.3 and extras[1] < extras[0], extras
+
+
+def test_periodic_joint_range_reuses_rows():
+    chain = load_robot(ROBOTS / "arm6.urdf", joints=["joint_1", "joint_2", "joint_3"])
+    assert chain.upper[0] - chain.lower[0] > 2 * np.pi  # joint_1 spans two turns
+    scene = load_scene(SCENES / "shelf.yaml")
+    cmap = build_cspace(chain, scene, resolution=(32, 24, 24))
+    half = cmap.shape[0] // 2
+    assert np.array_equal(cmap.free[:half], cmap.free[half:])  # the same angle mod 2 pi
+    level2 = cmap.stats["levels"][1]
+    assert level2["rows_reused"] == level2["rows_total"] - level2["rows_pruned"] - level2["rows_evaluated"]
+    assert level2["rows_evaluated"] <= half
+
+
+def test_prismatic_and_continuous_joints(rng):
+    chain = load_robot(ROBOTS / "scara.urdf")
+    scene = load_scene(SCENES / "scara_bins.yaml")
+    cmap = build_cspace(chain, scene, resolution=(48, 48, 8, 8))
+    assert cmap.shape == (48, 48, 8, 8) and 0 < cmap.free_fraction < 1
+    assert_certified(chain, scene, cmap, rng, n_uniform=3000, n_boundary=3000)
+    chain3 = load_robot(ROBOTS / "planar_3r.urdf")
+    assert chain3.wrap[2]
+    scene3 = load_scene(SCENES / "planar_maze.yaml")
+    cmap3 = build_cspace(chain3, scene3, resolution=24)
+    assert cmap3.wrap[2] and cmap3.is_free_batch(np.array([[0.0, 0.0, 7.0]]))[0] == cmap3.is_free([0.0, 0.0, 7.0 - 2 * np.pi])
+
+
+def test_stats_and_progress():
+    chain = load_robot(ROBOTS / "paper_arm.urdf")
+    scene = load_scene(SCENES / "paper_case.yaml")
+    calls = []
+    cmap = build_cspace(chain, scene, resolution=24, progress=lambda *a: calls.append(a))
+    assert {c[0] for c in calls} <= {1, 2, 3} and calls[-1][1] == calls[-1][2]
+    levels = cmap.stats["levels"]
+    assert [lv["level"] for lv in levels] == [1, 2, 3]
+    for lv in levels:
+        for key in ("rows_evaluated", "rows_pruned", "points", "time_s"):
+            assert key in lv
+    assert levels[2]["rows_pruned"] > 0  # deconstruction prunes colliding prefixes
+    assert levels[2]["rows_evaluated"] + levels[2]["rows_pruned"] == levels[2]["rows_total"]
+
+
+def test_bad_settings_raise_build_error():
+    chain = load_robot(ROBOTS / "paper_arm.urdf")
+    scene = load_scene(SCENES / "paper_case.yaml")
+    with pytest.raises(BuildError, match="at least 2"):
+        build_cspace(chain, scene, resolution=1)
+    with pytest.raises(BuildError, match="GiB"):
+        build_cspace(chain, scene, resolution=4096)
+    with pytest.raises(BuildError, match="3 integers"):
+        build_cspace(chain, scene, resolution=(8, 8))
+    with pytest.raises(BuildError, match="margin"):
+        build_cspace(chain, scene, margin=-1.0)
+    arm6 = load_robot(ROBOTS / "arm6.urdf")
+    with pytest.raises(BuildError, match="up to 4 active joints.*--fix"):
+        build_cspace(arm6, scene, resolution=8)
+
+
+def test_empty_scene_and_base_in_an_obstacle():
+    chain = load_robot(ROBOTS / "planar_2r.urdf")
+    empty = Scene(obstacles=(), queries=(), source=None)
+    assert build_cspace(chain, empty, resolution=16, self_collision=False).free.all()  # nothing to hit
+    block = Scene(obstacles=(Obstacle("block", Shape.box((0.5, 0.5, 0.5)), pose_from_xyz_rpy((0, 0, 0.1))),),
+                  queries=(), source=None)
+    cmap = build_cspace(chain, block, resolution=16)
+    assert not cmap.free.any()
+    assert cmap.stats["base_in_collision"]
