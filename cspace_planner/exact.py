@@ -43,6 +43,7 @@ __all__ = ["ExactChecker"]
 
 _OT_BVH = 1  # fcl.OBJECT_TYPE.OT_BVH
 _PRUNE = 1e-12  # distance traversals keep visiting pairs whose AABBs are closer than this
+_CHUNK = 2048  # configurations per vectorised FK block in in_collision_batch
 
 
 def _fcl():
@@ -178,6 +179,7 @@ class ExactChecker:
             self._objs.append(fcl.CollisionObject(fcl_geometry(g.shape), fcl.Transform(world[:3, :3], world[:3, 3])))
         self._moving = np.flatnonzero(self._body > 0)
         self._moving_objs = [self._objs[i] for i in self._moving]
+        self._moving_body, self._moving_local = self._body[self._moving], self._local[self._moving]
         self._static = np.flatnonzero(self._body == 0)
 
         # obstacles: static fcl objects in one broadphase manager, the moving geometries in another
@@ -250,8 +252,11 @@ class ExactChecker:
         """True when configuration ``q`` (n,) float (rad or m) collides (or is closer than the padding)."""
         if self._base_pairs:
             return True
-        frames = self._frames(np.asarray(q, dtype=float)[None])[0]
-        self._place_matrices(frames)
+        # one configuration: FK of the 1-D q is cheaper than a batch of one
+        frames = self.chain.fk(np.asarray(q, dtype=float))[self._moving_body] @ self._moving_local
+        for obj, rot, t in zip(self._moving_objs, frames[:, :3, :3], frames[:, :3, 3]):
+            obj.setRotation(rot)
+            obj.setTranslation(t)
         return self._check()
 
     def in_collision_batch(self, Q) -> np.ndarray:
@@ -264,15 +269,16 @@ class ExactChecker:
         out = np.zeros(len(Q), dtype=bool)
         if len(Q) == 0 or not len(self._moving):
             return out
-        mv = self._frames(Q)[:, self._moving]
-        quats = quaternions_wxyz(mv[..., :3, :3]).tolist()
-        trans = np.ascontiguousarray(mv[..., :3, 3])
         objs, check = self._moving_objs, self._check
-        for i in range(len(Q)):
-            for obj, qr, t in zip(objs, quats[i], trans[i]):
-                obj.setQuatRotation(qr)
-                obj.setTranslation(t)
-            out[i] = check()
+        for lo in range(0, len(Q), _CHUNK):  # FK and quaternions vectorised per chunk
+            mv = self._frames(Q[lo:lo + _CHUNK])[:, self._moving]
+            quats = quaternions_wxyz(mv[..., :3, :3]).tolist()
+            trans = np.ascontiguousarray(mv[..., :3, 3])
+            for i in range(len(mv)):
+                for obj, qr, t in zip(objs, quats[i], trans[i]):
+                    obj.setQuatRotation(qr)
+                    obj.setTranslation(t)
+                out[lo + i] = check()
         return out
 
     def distance(self, q) -> float:
@@ -336,9 +342,10 @@ class ExactChecker:
 
     def _place_matrices(self, frames) -> None:
         """Move the moving fcl objects to ``frames`` (g, 4, 4) (one configuration)."""
-        for obj, f in zip(self._moving_objs, frames[self._moving]):
-            obj.setRotation(f[:3, :3])
-            obj.setTranslation(f[:3, 3])
+        mv = frames[self._moving]
+        for obj, rot, t in zip(self._moving_objs, mv[:, :3, :3], mv[:, :3, 3]):
+            obj.setRotation(rot)
+            obj.setTranslation(t)
 
     def _boxes(self, frames) -> tuple[np.ndarray, np.ndarray]:
         """World AABB centres and half extents, each (g, 3), of every robot geometry at ``frames``."""

@@ -352,3 +352,14 @@ def test_bench_exact_numbers(planar_2r):
     ex = ExactChecker(planar_2r, scene)
     Q = planar_2r.sample(50, np.random.default_rng(1))
     assert out["collision_fraction"] == pytest.approx(np.mean([ex.in_collision(q) for q in Q]))
+
+
+def test_batch_matches_single_calls_across_chunks():
+    # two code paths (quaternion placement in blocks of 2048, matrix placement one by one)
+    chain = load_robot(ROBOTS / "paper_arm.urdf")
+    ex = ExactChecker(chain, load_scene(SCENES / "paper_case.yaml"))
+    Q = chain.sample(2100, np.random.default_rng(8))
+    batch = ex.in_collision_batch(Q)
+    assert batch.dtype == bool and batch.shape == (2100,)
+    assert batch.tolist() == [ex.in_collision(q) for q in Q]
+    assert 0.1 < batch.mean() < 0.9
