@@ -43,6 +43,7 @@ class EngineOptions:
         ``finest`` of the defaults while the budget allows, and grow up to ``coarsest``
     grid_max : distance evaluations allowed for one link occupancy
     dilation_levels : classes of obstacle points by the prefix motion they need covered
+    threads : worker threads for the rows of a level (numpy releases the GIL)
     pair_budget : obstacle-point × row pairs per batch (memory bound)
     """
 
@@ -59,6 +60,7 @@ class EngineOptions:
     grid_max: float = 6e6
     pair_budget: int = 3_000_000
     dilation_levels: int = 4
+    threads: int = 1
 
 
 @dataclass
@@ -268,20 +270,34 @@ def build_profiles(level: Level, chain, self_masks, options: EngineOptions) -> L
 
     self_masks : list of (key, mask, extra) — classes of obstacle points, the subset of
         body k's geometries each is checked against, and the margin added to it
-    Profiles are keyed ``(key, motion level index)``.
+    Profiles are keyed ``(key, motion level index)``. The swept distance field is computed
+    once per distinct subset of geometries; each class and level only thresholds it.
     """
     geoms = chain.bodies[level.k].collisions
+    K = max(1, int(options.sub))
     indices = {}
+    fields = {}
     offset = 0
     spectra = []
+    worst = max(max(extra, 0.0) for _, _, extra in self_masks) if self_masks else 0.0
+    t_far, sigma = _thresholds(level, level.cover + worst, K, None)
+    reach_d = float((t_far + sigma).max())
     for key, mask, extra in self_masks:
-        sel = [i for i in range(len(geoms)) if mask[i]]
+        sel = tuple(i for i in range(len(geoms)) if mask[i])
         if not sel:
             continue
+        if sel not in fields:
+            fields[sel] = _swept_distance(level, [geoms[i].shape for i in sel], [level.poses[i] for i in sel],
+                                          reach_d, options, indices)
+        wmin = fields[sel]
         for li, cap in enumerate(level.motion_levels):
             last = li == len(level.motion_levels) - 1
-            occ = _occupancy(level, [geoms[i].shape for i in sel], [level.poses[i] for i in sel], extra, options,
-                             indices, motion_cap=None if last else float(cap))
+            t, sigma = _thresholds(level, level.cover + max(extra, 0.0), K, None if last else float(cap))
+            occ = wmin <= (t + sigma)[:, :, None]
+            if level.prismatic:
+                full = np.zeros(occ.shape[:2] + (level.n_fft,), dtype=bool)
+                full[:, :, :level.n_link] = occ
+                occ = full
             ps = _group_rows(occ, level.n_fft, level.prismatic)
             ps.offset = offset
             offset += len(ps.rows)
@@ -313,7 +329,7 @@ def profile_work(level: Level, options: EngineOptions) -> float:
     """Distance evaluations the occupancy of one class takes at the current bins (upper bound)."""
     K = max(1, int(options.sub))
     along = level.n_fft if not level.prismatic else level.n_link
-    return float(level.n_a * level.n_b) * K ** 3 * along * len(level.motion_levels)
+    return float(level.n_a * level.n_b) * K ** 3 * along
 
 
 def _thresholds(level, s, K, motion_cap=None):
@@ -374,34 +390,35 @@ def _cross_section_bounds(level, shapes, poses):
     return best
 
 
-def _occupancy(level, shapes, poses, extra, options, indices, motion_cap=None) -> np.ndarray:
-    """(n_a, n_b, n_fft) bool — bins within ``t`` of the link swept over ±sweep.
+def _swept_distance(level, shapes, poses, reach_d, options, indices) -> np.ndarray:
+    """(n_a, n_b, n_along) float32 — for every bin, a lower bound of the distance from the
+    bin's points to the link swept over ±sweep along the joint coordinate (inf beyond
+    ``reach_d``, where no threshold can mark it).
 
-    The distance to the link is evaluated at sub-cell centres (K per bin and axis),
-    for the cross-section bins whose box bound does not already rule them out.
+    The distance to the link is evaluated at sub-cell centres (K per bin and axis) and the
+    sub-cell cover is added by the thresholds; only the cross-section bins whose box bound
+    allows it, and only the samples along the joint within reach of each element, are
+    evaluated.
     """
     K = max(1, int(options.sub))
     size = level.size
-    t, sigma = _thresholds(level, level.cover + max(extra, 0.0), K, motion_cap)
-    need = _cross_section_bounds(level, shapes, poses) <= t + sigma + size
+    need = _cross_section_bounds(level, shapes, poses) <= reach_d + size
     n_along = level.n_fft * K if not level.prismatic else level.n_link * K
     step = level.pitch / K
     along = (np.arange(n_along) + 0.5) * step
     if level.prismatic:
         along = level.lo_z + along
     sub = (np.arange(K) + 0.5) * size / K
-    wmin = np.full((level.n_a, level.n_b, level.n_fft if not level.prismatic else level.n_link), np.inf,
-                   dtype=np.float32)
+    n_out = level.n_fft if not level.prismatic else level.n_link
+    wmin = np.full((level.n_a, level.n_b, n_out), np.inf, dtype=np.float32)
     A = int(np.ceil(level.sweep / step - 1e-9))
     win = K + 2 * A
-    reach_d = float((t + sigma).max())  # beyond this distance from an element nothing is marked
     elems = []
     for shape, pose in zip(shapes, poses):
         key = id(shape)
         if shape.kind.value == "mesh" and key not in indices:
             indices[key] = rasterise.mesh_distance_index(shape, cover=size / (4 * K))
-        c = pose[:3, 3]
-        elems.append((shape, pose, indices.get(key), c, shape.bounding_radius() + reach_d))
+        elems.append((shape, pose, indices.get(key), pose[:3, 3], shape.bounding_radius() + reach_d))
     for ia in np.flatnonzero(need.any(axis=1)):
         cols = np.flatnonzero(need[ia])
         ua = level.lo_a + ia * size + sub  # (K,)
@@ -424,19 +441,12 @@ def _occupancy(level, shapes, poses, extra, options, indices, motion_cap=None) -
         if level.prismatic:
             pad_l = np.full((len(cols), A), np.inf, np.float32)
             pad_r = np.full((len(cols), A + K), np.inf, np.float32)
-            n_out = level.n_link
         else:
             pad_l, pad_r = f[:, n_along - A:], f[:, :A + K]
-            n_out = level.n_fft
         padded = np.concatenate([pad_l, f, pad_r], axis=1)
         view = np.lib.stride_tricks.sliding_window_view(padded, win, axis=1)[:, ::K][:, :n_out]
         wmin[ia, cols] = view.min(axis=-1)
-    occ = wmin <= (t + sigma)[:, :, None]
-    if level.prismatic:
-        full = np.zeros(occ.shape[:2] + (level.n_fft,), dtype=bool)
-        full[:, :, :level.n_link] = occ
-        occ = full
-    return occ
+    return wmin
 
 
 def _along_window(level, ua, ub, along, centre, radius):

@@ -12,6 +12,9 @@ spectra by FFT.
 
 from __future__ import annotations
 
+import threading
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 import scipy.fft
 
@@ -109,10 +112,14 @@ class LevelRows:
         sub = sub_table(dh, k - 2)
         jr = k - 2
         total_rows = int(free_red.sum())
-        done = 0
         budget = self.options.pair_budget
-        for start in range(0, len(parent_ids), 256):
-            ids = parent_ids[start:start + 256]
+        lock = threading.Lock()
+        done = [0]
+
+        def run(ids):
+            """Rows of these parents; every row writes its own part of ``hit``."""
+            batch = _Batch(self)
+            local = {"rows_evaluated": 0, "points": 0}
             if parents_shape:
                 idx = np.array(np.unravel_index(ids, parents_shape)).reshape(len(parents_shape), -1).T
             else:
@@ -127,22 +134,36 @@ class LevelRows:
                 if self.cands:
                     hit[pidx][rows] |= self._contained(fr, value)
                 pts, cls = self._gather(fr, self.region)
-                stats["rows_evaluated"] += len(rows)
-                done += len(rows)
+                local["rows_evaluated"] += len(rows)
                 if len(pts) == 0:
                     continue
                 step = max(1, budget // len(pts))
                 for r0 in range(0, len(rows), step):
+                    chunk = rows[r0:r0 + step]
                     x, y, z = self._to_row_frames(pts, value[r0:r0 + step])
-                    batch.add(x, y, z, cls, [pidx + (int(r),) for r in rows[r0:r0 + step]])
-                    stats["points"] += x.size
+                    batch.add(x, y, z, cls, [pidx + (int(r),) for r in chunk])
+                    local["points"] += len(chunk) * len(pts)
                     if batch.pairs >= budget:
                         for index, row in batch.flush():
                             hit[index] |= row
-            if progress is not None:
-                progress(k, done, total_rows)
-        for index, row in batch.flush():
-            hit[index] |= row
+            for index, row in batch.flush():
+                hit[index] |= row
+            with lock:
+                stats["rows_evaluated"] += local["rows_evaluated"]
+                stats["points"] += local["points"]
+                done[0] += local["rows_evaluated"]
+                if progress is not None:
+                    progress(k, done[0], total_rows)
+
+        blocks = [parent_ids[i:i + 64] for i in range(0, len(parent_ids), 64)]
+        workers = max(1, int(self.options.threads))
+        if workers == 1 or len(blocks) < 2:
+            for ids in blocks:
+                run(ids)
+        else:  # numpy and scipy.fft release the GIL in the heavy loops: two cores, two threads
+            with ThreadPoolExecutor(max_workers=workers) as pool:
+                for f in [pool.submit(run, ids) for ids in blocks]:
+                    f.result()
         return hit, stats
 
     # -- pieces -------------------------------------------------------------------
@@ -192,24 +213,36 @@ class LevelRows:
         return np.minimum(np.searchsorted(self.level.motion_levels, m, side="left"), self.n_levels - 1)
 
     def _to_row_frames(self, pts, value):
-        """x, y, z (r, m) — points (m, 3) of F_{k-2} in F_{k-1} for the row joint's DH values (r,)."""
+        """x, y, z — points (m, 3) of F_{k-2} in F_{k-1} for the row joint's DH values (r,).
+
+        Each coordinate comes back as (r, m), or as (1, m) when it does not depend on the row
+        (e.g. z along parallel axes): the constant part of the row transform is folded into
+        per-point coefficients, so a row costs two multiply-adds per coordinate at most.
+        """
         x, y, z = pts[:, 0], pts[:, 1], pts[:, 2]
+        r, t = self.inv_const[:3, :3], self.inv_const[:3, 3]
+        dtype = np.float32 if np.abs(pts).max(initial=0.0) + np.abs(t).max() < 1e3 else np.float64
+        out = []
         if self.row_prismatic:
             th = self.chain.dh.theta[self.k - 2]
             c, s = np.cos(th), np.sin(th)
-            x1 = np.broadcast_to(c * x + s * y, (len(value), len(x)))
-            y1 = np.broadcast_to(-s * x + c * y, (len(value), len(x)))
-            z1 = z[None, :] - value[:, None]
-        else:
-            c, s = np.cos(value)[:, None], np.sin(value)[:, None]
-            x1 = c * x[None] + s * y[None]
-            y1 = c * y[None] - s * x[None]
-            z1 = np.broadcast_to(z[None], x1.shape)
-        r, t = self.inv_const[:3, :3], self.inv_const[:3, 3]
-        xo = r[0, 0] * x1 + r[0, 1] * y1 + r[0, 2] * z1 + t[0]
-        yo = r[1, 0] * x1 + r[1, 1] * y1 + r[1, 2] * z1 + t[1]
-        zo = r[2, 0] * x1 + r[2, 1] * y1 + r[2, 2] * z1 + t[2]
-        return xo, yo, zo
+            x1, y1 = c * x + s * y, c * y - s * x
+            d = value.astype(dtype)[:, None]
+            for i in range(3):
+                base = (r[i, 0] * x1 + r[i, 1] * y1 + r[i, 2] * z + t[i]).astype(dtype)[None]
+                out.append(base if abs(r[i, 2]) < 1e-15 else base - dtype(r[i, 2]) * d)
+            return tuple(out)
+        c = np.cos(value).astype(dtype)[:, None]
+        s = np.sin(value).astype(dtype)[:, None]
+        for i in range(3):
+            base = (r[i, 2] * z + t[i]).astype(dtype)[None]
+            if abs(r[i, 0]) < 1e-15 and abs(r[i, 1]) < 1e-15:
+                out.append(base)  # unchanged by the row's rotation about axis k-1
+                continue
+            a = (r[i, 0] * x + r[i, 1] * y).astype(dtype)[None]
+            b = (r[i, 0] * y - r[i, 1] * x).astype(dtype)[None]
+            out.append(c * a + s * b + base)
+        return tuple(out)
 
     def _contained(self, frames, row_values):
         """(r, N_k) bool — cell centres of the rows where a reference point of an element of
@@ -224,12 +257,21 @@ class LevelRows:
             to_row = dh_matrix(dh.a[k - 2], dh.alpha[k - 2], row_values, dh.theta[k - 2])
         else:
             to_row = dh_matrix(dh.a[k - 2], dh.alpha[k - 2], dh.d[k - 2], row_values)
-        for j, shape, pose, radius, refs in self.cand_targets:
+        for j, shape, pose, radius, refs, rings in self.cand_targets:
             t_obj = g_inv @ (pose if j is None else frames[j] @ pose)
-            # rows whose link (within `reach` of P_k) cannot meet the obstacle's bounding ball
             to_obj = invert(t_obj) @ to_row  # F_{k-1} of each row → the obstacle's frame
-            pk_obj = to_obj[:, :3, :3] @ level.center + to_obj[:, :3, 3]
-            near = np.linalg.norm(pk_obj, axis=1) <= radius + level.reach
+            # the obstacle's centre in each row's F_{k-1}; a reference point can only be inside
+            # when its circle about axis k (its segment along it, prismatic) meets the bounding ball
+            c = -np.einsum("rji,rj->ri", to_obj[:, :3, :3], to_obj[:, :3, 3])
+            if level.prismatic:
+                dxy = np.hypot(c[:, None, 0] - rings[None, :, 0], c[:, None, 1] - rings[None, :, 1])
+                dz = np.maximum(0.0, np.maximum(rings[None, :, 2] - c[:, None, 2],
+                                                c[:, None, 2] - rings[None, :, 3]))
+                gap = np.hypot(dxy, dz)
+            else:
+                gap = np.hypot(np.hypot(c[:, 0], c[:, 1])[:, None] - rings[None, :, 0],
+                               c[:, None, 2] - rings[None, :, 1])
+            near = (gap <= radius).any(axis=1)
             if not near.any():
                 continue
             pts = _apply(to_obj[near], refs)  # (r', N_k * e, 3)
@@ -247,40 +289,64 @@ class _Batch:
         self.pairs = 0
 
     def add(self, x, y, z, cls, indices) -> None:
-        """x, y, z (r, m) point coordinates in F_{k-1} for r rows; cls (m,) class per point."""
+        """Bin the points of r rows: x, y, z in F_{k-1}, each (r, m) or (1, m) when the same for
+        every row; cls (m,) class id per point; indices: the r row index tuples."""
         lv = self.rows.level
         inv = 1.0 / lv.size
-        n_pts = x.shape[1]
+        n_rows = len(indices)
         if lv.prismatic:
-            ia = np.floor((x - lv.lo_a) * inv)
-            ib = np.floor((y - lv.lo_b) * inv)
-            mz = np.floor((z - lv.lo_z) / lv.pitch)
-            valid = (ia >= 0) & (ia < lv.n_a) & (ib >= 0) & (ib < lv.n_b) & (mz >= 0) & (mz < lv.n_zb)
-            flat = np.flatnonzero(valid)
-            ia, ib, m = ia.ravel()[flat], ib.ravel()[flat], mz.ravel()[flat].astype(np.int64)
+            axes = [(x, lv.lo_a, inv, lv.n_a), (y, lv.lo_b, inv, lv.n_b), (z, lv.lo_z, 1.0 / lv.pitch, lv.n_zb)]
         else:
-            ib = np.floor((z - lv.lo_b) * inv)
-            rho2 = x * x + y * y
-            valid = (rho2 < (lv.n_a * lv.size) ** 2) & (ib >= 0) & (ib < lv.n_b)
+            axes = [(z, lv.lo_b, inv, lv.n_b)]
+        # coordinates that are the same in every row: bin and drop their points once
+        keep = np.ones(x.shape[1], dtype=bool)
+        for c, lo, sc, n in axes:
+            if c.shape[0] == 1:
+                i = np.floor((c[0] - lo) * sc)
+                keep &= (i >= 0) & (i < n)
+        sel = np.flatnonzero(keep)
+        x, y, z, cls = x[:, sel], y[:, sel], z[:, sel], cls[sel]
+        n_pts = len(sel)
+        if lv.prismatic:
+            axes = [(x, lv.lo_a, inv, lv.n_a), (y, lv.lo_b, inv, lv.n_b), (z, lv.lo_z, 1.0 / lv.pitch, lv.n_zb)]
+            valid = np.ones((1, n_pts), dtype=bool)
+            idx = []
+            for c, lo, sc, n in axes:
+                i = np.floor((c - lo) * sc)
+                idx.append(i)
+                if c.shape[0] != 1:
+                    valid = valid & (i >= 0) & (i < n)
+            valid = np.broadcast_to(valid, (n_rows, n_pts))
             flat = np.flatnonzero(valid)
-            xs, ys = x.ravel()[flat], y.ravel()[flat]
-            ia = np.floor(np.sqrt(rho2.ravel()[flat]) * inv)
-            ib = ib.ravel()[flat]
+            row = flat // max(1, n_pts)
+            pt = flat - row * n_pts
+            got = [(i[0, pt] if i.shape[0] == 1 else i.ravel()[flat]).astype(np.int64) for i in idx]
+            ia, ib, m = got
+        else:
+            zi = np.floor((z - lv.lo_b) * inv)
+            rho2 = np.broadcast_to(x * x + y * y, (n_rows, n_pts))
+            valid = rho2 < (lv.n_a * lv.size) ** 2
+            if z.shape[0] != 1:
+                valid &= (zi >= 0) & (zi < lv.n_b)
+            flat = np.flatnonzero(valid)
+            row = flat // max(1, n_pts)
+            pt = flat - row * n_pts
+            xs = x[0, pt] if x.shape[0] == 1 else x.ravel()[flat]
+            ys = y[0, pt] if y.shape[0] == 1 else y.ravel()[flat]
+            ia = np.minimum(np.sqrt(rho2.ravel()[flat]) * inv, lv.n_a - 1).astype(np.int64)
+            ib = (zi[0, pt] if zi.shape[0] == 1 else zi.ravel()[flat]).astype(np.int64)
             phi = np.arctan2(ys, xs)
             phi[phi < 0] += TWO_PI
             m = np.minimum((phi * (1.0 / lv.pitch)).astype(np.int64), lv.n_fft - 1)
-        row = flat // n_pts
-        pt = flat - row * n_pts
-        bins = np.minimum(ia.astype(np.int64), lv.n_a - 1) * lv.n_b + ib.astype(np.int64)
+        bins = ia * lv.n_b + ib
         g = self.rows.table[cls[pt] * max(1, lv.n_bins) + bins]  # cls = class * levels + level
         ok = g >= 0
         key = g[ok] * lv.n_fft + m[ok]
-        row = row[ok]
         base = len(self.index)
         self.index.extend(indices)
         self.keys.append(key)
-        self.counts.append(row + base)
-        self.pairs += x.size
+        self.counts.append(row[ok] + base)
+        self.pairs += n_rows * n_pts
 
     def flush(self):
         """Yield ``(row index tuple, (N_k,) bool colliding)`` for the accumulated rows.
@@ -445,6 +511,10 @@ def _group_candidates(cands, chain, level: Level) -> list:
     out = []
     for j, shape, pose, radius, refs in groups.values():
         r = np.concatenate(refs)
-        pk = np.einsum("nij,rj->nri", tk[:, :3, :3], r) + tk[:, None, :3, 3]
-        out.append((j, shape, pose, radius, pk.reshape(-1, 3)))
+        pk = np.einsum("nij,rj->nri", tk[:, :3, :3], r) + tk[:, None, :3, 3]  # (N_k, e, 3)
+        if level.prismatic:  # x, y and the z range each reference point sweeps
+            rings = np.stack([pk[0, :, 0], pk[0, :, 1], pk[:, :, 2].min(0), pk[:, :, 2].max(0)], axis=1)
+        else:  # radius and height of each reference point's circle about axis k
+            rings = np.stack([np.hypot(pk[0, :, 0], pk[0, :, 1]), pk[0, :, 2]], axis=1)
+        out.append((j, shape, pose, radius, pk.reshape(-1, 3), rings))
     return out
