@@ -1,0 +1,74 @@
+"""The map cache: built maps kept under the user cache folder, keyed by content.
+
+The key is a hash of everything the map depends on: the robot model (DH chain and
+every body's geometry, meshes included), the scene's obstacles, the build options
+(resolution, margin, self-collision rules) and the engine and file-format
+versions. A stale or corrupt entry is rebuilt, never used; writes are atomic.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import os
+from pathlib import Path
+
+from .cmap import FORMAT_VERSION, CSpaceMap
+from .errors import MapError
+
+log = logging.getLogger(__name__)
+
+
+def cache_dir() -> Path:
+    """``$XDG_CACHE_HOME/cspace-planner``, default ``~/.cache/cspace-planner``."""
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base).expanduser() / "cspace-planner"
+
+
+def build_key(chain, scene, *, resolution, margin, self_collision, rules_digest) -> str:
+    """Content hash naming the map these inputs build."""
+    from .engine import ENGINE_VERSION
+
+    spec = {
+        "robot": chain.digest(), "scene": scene.digest(), "resolution": [int(r) for r in resolution],
+        "margin": float(margin), "self_collision": bool(self_collision), "rules": rules_digest,
+        "engine": ENGINE_VERSION, "format": FORMAT_VERSION,
+    }
+    return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()
+
+
+def cached_map(chain, scene, *, resolution=64, margin=0.0, self_collision=True, allowed_pairs=(), srdf=None,
+               use_cache=True, progress=None, folder=None) -> tuple[CSpaceMap, bool, Path | None]:
+    """The map of these inputs: from the cache when a valid entry exists, else built (and cached).
+
+    Returns ``(cmap, reused, path)``; ``path`` is the cache file (None with ``use_cache=False``).
+    """
+    from .engine import build_cspace, resolution_of
+    from .selfcollision import SelfCollisionRules
+
+    res = resolution_of(chain, resolution)
+    rules = SelfCollisionRules(chain, allowed_pairs=allowed_pairs, srdf=srdf) if self_collision else None
+    key = build_key(chain, scene, resolution=res, margin=margin, self_collision=self_collision,
+                    rules_digest=rules.digest() if rules is not None else None)
+    path = Path(folder or cache_dir()) / ("%s.cspace" % key[:32])
+    if use_cache and path.is_file():
+        try:
+            cmap = CSpaceMap.load(path, chain=chain, scene=scene)
+            if cmap.meta.get("cache_key") == key:
+                return cmap, True, path
+            log.warning("%s: cache entry does not match its key; rebuilding", path)
+        except MapError as exc:
+            log.warning("%s; rebuilding", exc)
+    cmap = build_cspace(chain, scene, resolution=res, margin=margin, self_collision=self_collision,
+                        allowed_pairs=allowed_pairs, srdf=srdf, progress=progress)
+    cmap.meta["cache_key"] = key
+    if not use_cache:
+        return cmap, False, None
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        cmap.save(path)
+    except OSError as exc:  # a read-only cache is not an error: the map is still good
+        log.warning("cannot write the map cache %s: %s", path, exc)
+        return cmap, False, None
+    return cmap, False, path
