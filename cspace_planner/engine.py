@@ -144,10 +144,18 @@ def build_cspace(chain, scene, *, resolution=64, margin=0.0, self_collision=True
             masks = [(c.key, c.mask, c.extra) for c in classes]
             _choose_bins(chain, scene, level, classes, free_red, reps, lower, res, margin, options,
                          sample_cache, rows_todo)
-            build_profiles(level, chain, masks, options)
             samples = _samples(classes, scene, level, sample_cache)
-            rows = LevelRows(chain, scene, level, classes, samples, options)
-            hit, lstats = rows.evaluate(free_red, reps, lower, res, progress)
+            if sum(len(p) for p, _ in samples) == 0:
+                # no obstacle surface anywhere body k can reach: free, unless the whole reach
+                # ball lies inside an obstacle (then nothing of it is on a surface either)
+                inside = any(rasterise.contains(ob.shape, ob.pose, level.window[0][None])[0]
+                             for ob in scene.obstacles if rasterise.can_enclose(ob.shape))
+                hit = np.full(free_red.shape + (int(res[k - 1]),), inside, dtype=bool)
+                lstats = {"rows_evaluated": 0, "points": 0, "no_obstacle_in_reach": True}
+            else:
+                build_profiles(level, chain, masks, options)
+                rows = LevelRows(chain, scene, level, classes, samples, options)
+                hit, lstats = rows.evaluate(free_red, reps, lower, res, progress)
         new_free = free_red[..., None] & ~hit
         collided.append(hit & free_red[..., None])
         lstats.update({

@@ -45,6 +45,8 @@ class EngineOptions:
     dilation_levels : classes of obstacle points by the prefix motion they need covered
     threads : worker threads for the rows of a level (numpy releases the GIL)
     pair_budget : obstacle-point × row pairs per batch (memory bound)
+    flush_rows : rows per FFT batch (small batches keep the FFT work in cache)
+    merge_tolerance : a link-profile row may use a superset row with this fraction more bins
     """
 
     oversample: int = 2
@@ -57,8 +59,10 @@ class EngineOptions:
     pairs_max: float = 1.5e8
     finest: float = 0.3
     coarsest: float = 2.0
-    grid_max: float = 6e6
+    grid_max: float = 3e6
     pair_budget: int = 3_000_000
+    flush_rows: int = 128
+    merge_tolerance: float = 0.1
     dilation_levels: int = 4
     threads: int = 1
 
@@ -67,15 +71,13 @@ class EngineOptions:
 class ProfileSet:
     """Link occupancy of one level against one class of obstacle points.
 
-    group_of_bin : (n_bins,) int32 — distinct-row group of each cross-section bin, -1 when empty
-    spectra : (G, P // 2 + 1) complex — conjugate spectra of the group rows
-    rows : (G, P) bool — the group rows themselves
+    group_of_bin : (n_bins,) int32 — the level's group each cross-section bin uses, -1 when empty
     """
 
     group_of_bin: np.ndarray
-    spectra: np.ndarray
-    rows: np.ndarray
-    offset: int = 0  # index of this set's first group in the level's concatenated groups
+    spectra: np.ndarray | None = None
+    rows: np.ndarray | None = None
+    offset: int = 0
 
 
 @dataclass
@@ -116,6 +118,7 @@ class Level:
     motion_floor: float = 0.0  # prismatic prefix motion, m
     motion_levels: np.ndarray = field(default_factory=lambda: np.zeros(1))  # caps of the point classes, m
     profiles: dict = field(default_factory=dict)  # key -> ProfileSet
+    group_rows: np.ndarray | None = None  # (G, P) bool — the link profile row of every group
     n_groups: int = 0
     spectra: np.ndarray | None = None  # (G_total, n_fft // 2 + 1) complex, all sets concatenated
     empty: bool = False  # body k has no collision geometry
@@ -270,15 +273,16 @@ def build_profiles(level: Level, chain, self_masks, options: EngineOptions) -> L
 
     self_masks : list of (key, mask, extra) — classes of obstacle points, the subset of
         body k's geometries each is checked against, and the margin added to it
-    Profiles are keyed ``(key, motion level index)``. The swept distance field is computed
-    once per distinct subset of geometries; each class and level only thresholds it.
+    Profiles are keyed ``(key, motion level index)``; their ``group_of_bin`` index one
+    list of groups shared by the whole level (see :func:`merge_groups`). The swept
+    distance field is computed once per distinct subset of geometries; each class and
+    level only thresholds it.
     """
     geoms = chain.bodies[level.k].collisions
     K = max(1, int(options.sub))
     indices = {}
     fields = {}
-    offset = 0
-    spectra = []
+    occupancies = {}
     worst = max(max(extra, 0.0) for _, _, extra in self_masks) if self_masks else 0.0
     t_far, sigma = _thresholds(level, level.cover + worst, K, None)
     reach_d = float((t_far + sigma).max())
@@ -298,14 +302,66 @@ def build_profiles(level: Level, chain, self_masks, options: EngineOptions) -> L
                 full = np.zeros(occ.shape[:2] + (level.n_fft,), dtype=bool)
                 full[:, :, :level.n_link] = occ
                 occ = full
-            ps = _group_rows(occ, level.n_fft, level.prismatic)
-            ps.offset = offset
-            offset += len(ps.rows)
-            level.profiles[(key, li)] = ps
-            spectra.append(ps.spectra)
-    level.n_groups = offset
-    level.spectra = np.concatenate(spectra) if spectra else np.zeros((0, level.n_fft // 2 + 1), complex)
+            occupancies[(key, li)] = occ.reshape(-1, occ.shape[-1])
+    # one list of distinct rows for the whole level, merged into supersets where that costs little
+    rows = [o for o in occupancies.values()]
+    stacked = np.concatenate(rows) if rows else np.zeros((0, level.n_fft), bool)
+    group, uniq = merge_groups(stacked, options.merge_tolerance)
+    start = 0
+    for key, occ in occupancies.items():
+        level.profiles[key] = ProfileSet(group_of_bin=group[start:start + len(occ)], spectra=None, rows=None)
+        start += len(occ)
+    level.group_rows = uniq
+    level.n_groups = len(uniq)
+    level.spectra = np.conj(scipy.fft.rfft(uniq.astype(np.float64), n=level.n_fft, axis=1))
     return level
+
+
+def merge_groups(rows: np.ndarray, tolerance: float) -> tuple[np.ndarray, np.ndarray]:
+    """Group the non-empty rows (r, P) bool: ``(group (r,) int32, -1 for empty rows; groups (G, P))``.
+
+    Identical rows share a group. A row may also join a group whose row is a superset of
+    it with at most ``tolerance`` (a fraction of its own count, at least one) more bins:
+    its points are then correlated against a slightly larger link profile, which only
+    marks more cells colliding — certification is kept, and fewer groups mean fewer FFTs.
+    """
+    group = np.full(len(rows), -1, dtype=np.int32)
+    nonempty = np.flatnonzero(rows.any(axis=1))
+    if len(nonempty) == 0:
+        return group, np.zeros((0, rows.shape[1]), dtype=bool)
+    packed = np.packbits(rows[nonempty], axis=1)
+    seen: dict = {}
+    first = []
+    inverse = np.empty(len(nonempty), dtype=np.int64)
+    for n, key in enumerate(map(bytes, packed)):
+        if key not in seen:
+            seen[key] = len(seen)
+            first.append(n)
+        inverse[n] = seen[key]
+    uniq = rows[nonempty[first]]
+    pop = uniq.sum(axis=1)
+    rep_of = np.arange(len(uniq))
+    if tolerance > 0 and len(uniq) > 1:
+        order = np.argsort(-pop, kind="stable")  # large rows first: they become the groups
+        reps: list = []
+        for i in order:
+            best, best_extra = -1, None
+            allow = max(1, int(tolerance * pop[i]))
+            for r in reps:
+                extra = pop[r] - pop[i]
+                if extra < 0 or extra > allow or (best_extra is not None and extra >= best_extra):
+                    continue
+                if not np.any(uniq[i] & ~uniq[r]):
+                    best, best_extra = r, extra
+            if best < 0:
+                reps.append(i)
+            else:
+                rep_of[i] = best
+    keep = np.unique(rep_of)
+    new_id = np.full(len(uniq), -1, dtype=np.int64)
+    new_id[keep] = np.arange(len(keep))
+    group[nonempty] = new_id[rep_of[inverse]]
+    return group, uniq[keep]
 
 
 def motion_bound(level: Level, dist_to_axes: np.ndarray) -> np.ndarray:
@@ -476,22 +532,6 @@ def _along_window(level, ua, ub, along, centre, radius):
     gap = np.abs((along - phi_e + np.pi) % TWO_PI - np.pi)
     sel = np.flatnonzero(gap <= half)
     return sel if len(sel) else None
-
-
-def _group_rows(occ: np.ndarray, n_fft: int, prismatic: bool) -> ProfileSet:
-    """Distinct non-empty rows of the occupancy (one FFT spectrum each) and each bin's group."""
-    rows = occ.reshape(-1, occ.shape[-1])
-    group = np.full(len(rows), -1, dtype=np.int32)
-    nonempty = np.flatnonzero(rows.any(axis=1))
-    packed = np.packbits(rows[nonempty], axis=1)
-    seen: dict = {}
-    for i, key in zip(nonempty, map(bytes, packed)):
-        group[i] = seen.setdefault(key, len(seen))
-    uniq = np.zeros((len(seen), occ.shape[-1]), dtype=bool)
-    for key, g in seen.items():
-        uniq[g] = np.unpackbits(np.frombuffer(key, dtype=np.uint8), count=occ.shape[-1]).astype(bool)
-    spectra = np.conj(scipy.fft.rfft(uniq.astype(np.float64), n=n_fft, axis=1))
-    return ProfileSet(group_of_bin=group, spectra=spectra, rows=uniq)
 
 
 def shape_min_width(shape: Shape) -> float:

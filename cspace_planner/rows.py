@@ -65,10 +65,10 @@ class LevelRows:
                 ps = level.profiles.get((cls.key, li))
                 if ps is not None:
                     g = ps.group_of_bin.astype(np.int64)
-                    table[ci, li] = np.where(g >= 0, g + ps.offset, -1)
+                    table[ci, li] = g
         self.table = table.reshape(-1)
         self.spectra32 = level.spectra.astype(np.complex64)
-        rows = np.concatenate([ps.rows for ps in level.profiles.values()]) if level.profiles else np.zeros((0, 1))
+        rows = level.group_rows if level.group_rows is not None else np.zeros((0, 1))
         self.group_norms = np.sqrt(rows.sum(axis=1)).astype(np.float64)
         self.cands = containment_candidates(chain, scene, level, classes)
         self.cand_targets = _group_candidates(self.cands, chain, level)
@@ -98,8 +98,8 @@ class LevelRows:
 
         if k == 1:
             pts, cls = self._gather(chain.base[None], None)
-            x, y, z = pts[:, 0][None], pts[:, 1][None], pts[:, 2][None]
-            batch.add(x, y, z, cls, [()])
+            base = batch.register([()])
+            batch.add(pts[:, 0], pts[:, 1], pts[:, 2], cls, np.full(len(pts), base, np.int64))
             for index, row in batch.flush():
                 hit[index] |= row
             hit |= self._contained(chain.base[None], None)[0]
@@ -137,15 +137,19 @@ class LevelRows:
                 local["rows_evaluated"] += len(rows)
                 if len(pts) == 0:
                     continue
-                step = max(1, budget // len(pts))
-                for r0 in range(0, len(rows), step):
-                    chunk = rows[r0:r0 + step]
-                    x, y, z = self._to_row_frames(pts, value[r0:r0 + step])
-                    batch.add(x, y, z, cls, [pidx + (int(r),) for r in chunk])
-                    local["points"] += len(chunk) * len(pts)
-                    if batch.pairs >= budget:
+                # only the (point, row) pairs where the point can reach the row's bins
+                indices = [pidx + (int(r),) for r in rows]
+                base = batch.register(indices)
+                for p_idx, r_idx in self._pair_blocks(pts, value, budget):
+                    if base is None:  # the batch was flushed part-way through this parent
+                        base = batch.register(indices)
+                    x, y, z = self._pair_frames(pts, p_idx, value, r_idx)
+                    batch.add(x, y, z, cls[p_idx], r_idx + base)
+                    local["points"] += len(p_idx)
+                    if batch.pairs >= budget or batch.n_rows >= self.options.flush_rows:
                         for index, row in batch.flush():
                             hit[index] |= row
+                        base = None
             for index, row in batch.flush():
                 hit[index] |= row
             with lock:
@@ -212,36 +216,111 @@ class LevelRows:
         m = motion_bound(self.level, dist)
         return np.minimum(np.searchsorted(self.level.motion_levels, m, side="left"), self.n_levels - 1)
 
-    def _to_row_frames(self, pts, value):
-        """x, y, z — points (m, 3) of F_{k-2} in F_{k-1} for the row joint's DH values (r,).
+    def _windows(self, pts):
+        """Per point, the interval of the row joint's DH variable over which the point lies in
+        the bounding ball of level k's bins: (lo (m,), hi (m,), always (m,) bool, never (m,) bool)."""
+        lv, dh, jr = self.level, self.chain.dh, self.k - 2
+        if lv.prismatic:
+            lo_c = np.array([lv.lo_a, lv.lo_b, lv.lo_z])
+            hi_c = np.array([lv.lo_a + lv.n_a * lv.size, lv.lo_b + lv.n_b * lv.size, lv.lo_z + lv.n_zb * lv.pitch])
+            centre, radius = (lo_c + hi_c) / 2, float(np.linalg.norm(hi_c - lo_c)) / 2
+        else:
+            z0, z1 = lv.lo_b, lv.lo_b + lv.n_b * lv.size
+            centre = np.array([0.0, 0.0, (z0 + z1) / 2])
+            radius = float(np.hypot(lv.n_a * lv.size, (z1 - z0) / 2))
+        radius += 1e-9
+        if self.row_prismatic:
+            t = dh_matrix(dh.a[jr], dh.alpha[jr], 0.0, dh.theta[jr])
+            c = t[:3, :3] @ centre + t[:3, 3]
+            dxy2 = (pts[:, 0] - c[0]) ** 2 + (pts[:, 1] - c[1]) ** 2
+            never = dxy2 > radius ** 2
+            h = np.sqrt(np.maximum(radius ** 2 - dxy2, 0.0))
+            mid = pts[:, 2] - c[2]
+            return mid - h, mid + h, np.zeros(len(pts), bool), never
+        t = dh_matrix(dh.a[jr], dh.alpha[jr], dh.d[jr], 0.0)
+        c = t[:3, :3] @ centre + t[:3, 3]
+        rho_c, phi_c = float(np.hypot(c[0], c[1])), float(np.arctan2(c[1], c[0]))
+        rho_p = np.hypot(pts[:, 0], pts[:, 1])
+        phi_p = np.arctan2(pts[:, 1], pts[:, 0])
+        base = rho_c ** 2 + rho_p ** 2 + (c[2] - pts[:, 2]) ** 2 - radius ** 2
+        den = 2.0 * rho_c * rho_p
+        with np.errstate(divide="ignore", invalid="ignore"):
+            kk = np.where(den > 1e-12, base / np.where(den > 1e-12, den, 1.0), np.where(base <= 0, -2.0, 2.0))
+        never = kk > 1.0
+        always = kk <= -1.0
+        half = np.arccos(np.clip(kk, -1.0, 1.0))
+        mid = phi_p - phi_c
+        return mid - half, mid + half, always, never
 
-        Each coordinate comes back as (r, m), or as (1, m) when it does not depend on the row
-        (e.g. z along parallel axes): the constant part of the row transform is folded into
-        per-point coefficients, so a row costs two multiply-adds per coordinate at most.
-        """
-        x, y, z = pts[:, 0], pts[:, 1], pts[:, 2]
+    def _pair_blocks(self, pts, values, budget):
+        """Yield (point index, row index) arrays of the pairs whose point lies in the bounding
+        ball of the row's bins at the row's centre (the disk of interest, along the row joint),
+        in blocks of about ``budget`` pairs; pairs are grouped by point."""
+        lo, hi, always, never = self._windows(pts)
+        n_rows = len(values)
+        order = np.argsort(values, kind="stable")
+        v = values[order]
+        pids, starts, counts = [], [], []
+        keep = ~never & ~always
+        idx = np.flatnonzero(keep)
+        if self.row_prismatic:
+            shifts = [0.0]
+        else:  # windows repeat every turn: every turn that can meet the rows' values
+            span_lo = v[0] - float(hi[idx].max(initial=0.0))
+            span_hi = v[-1] - float(lo[idx].min(initial=0.0))
+            shifts = [TWO_PI * i for i in range(int(np.floor(span_lo / TWO_PI)) - 1, int(np.ceil(span_hi / TWO_PI)) + 2)]
+        for sh in shifts:
+            a = np.searchsorted(v, lo[idx] + sh, side="left")
+            b = np.searchsorted(v, hi[idx] + sh, side="right")
+            ok = b > a
+            pids.append(idx[ok])
+            starts.append(a[ok])
+            counts.append((b - a)[ok])
+        full = np.flatnonzero(always)
+        pids.append(full)
+        starts.append(np.zeros(len(full), np.int64))
+        counts.append(np.full(len(full), n_rows, np.int64))
+        pid = np.concatenate(pids)
+        start = np.concatenate(starts)
+        count = np.concatenate(counts)
+        o = np.argsort(pid, kind="stable")  # group pairs by point
+        pid, start, count = pid[o], start[o], count[o]
+        ends = np.cumsum(count)
+        first = 0
+        while first < len(pid):
+            last = int(np.searchsorted(ends, ends[first] - count[first] + budget, side="right"))
+            last = max(last, first + 1)
+            c = count[first:last]
+            total = int(c.sum())
+            if total:
+                within = np.arange(total) - np.repeat(np.cumsum(c) - c, c)
+                rank = np.repeat(start[first:last], c) + within
+                yield np.repeat(pid[first:last], c), order[rank]
+            first = last
+
+    def _pair_frames(self, pts, p_idx, values, r_idx):
+        """x, y, z (pairs,) — point p_idx (of F_{k-2}) in the F_{k-1} of row r_idx."""
         r, t = self.inv_const[:3, :3], self.inv_const[:3, 3]
-        dtype = np.float32 if np.abs(pts).max(initial=0.0) + np.abs(t).max() < 1e3 else np.float64
-        out = []
+        p = pts[p_idx]
+        x, y, z = p[:, 0], p[:, 1], p[:, 2]
         if self.row_prismatic:
             th = self.chain.dh.theta[self.k - 2]
             c, s = np.cos(th), np.sin(th)
-            x1, y1 = c * x + s * y, c * y - s * x
-            d = value.astype(dtype)[:, None]
-            for i in range(3):
-                base = (r[i, 0] * x1 + r[i, 1] * y1 + r[i, 2] * z + t[i]).astype(dtype)[None]
-                out.append(base if abs(r[i, 2]) < 1e-15 else base - dtype(r[i, 2]) * d)
-            return tuple(out)
-        c = np.cos(value).astype(dtype)[:, None]
-        s = np.sin(value).astype(dtype)[:, None]
+            x1, y1, z1 = c * x + s * y, c * y - s * x, z - values[r_idx]
+        else:
+            c, s = np.cos(values)[r_idx], np.sin(values)[r_idx]
+            x1, y1, z1 = c * x + s * y, c * y - s * x, z
+        out = []
         for i in range(3):
-            base = (r[i, 2] * z + t[i]).astype(dtype)[None]
-            if abs(r[i, 0]) < 1e-15 and abs(r[i, 1]) < 1e-15:
-                out.append(base)  # unchanged by the row's rotation about axis k-1
-                continue
-            a = (r[i, 0] * x + r[i, 1] * y).astype(dtype)[None]
-            b = (r[i, 0] * y - r[i, 1] * x).astype(dtype)[None]
-            out.append(c * a + s * b + base)
+            terms = [(r[i, 0], x1), (r[i, 1], y1), (r[i, 2], z1)]
+            acc = None
+            for coef, arr in terms:
+                if abs(coef) < 1e-15:
+                    continue
+                term = arr if coef == 1.0 else coef * arr
+                acc = term if acc is None else acc + term
+            acc = np.zeros(len(p_idx)) if acc is None else acc
+            out.append(acc + t[i] if t[i] != 0.0 else acc)
         return tuple(out)
 
     def _contained(self, frames, row_values):
@@ -271,12 +350,21 @@ class LevelRows:
             else:
                 gap = np.hypot(np.hypot(c[:, 0], c[:, 1])[:, None] - rings[None, :, 0],
                                c[:, None, 2] - rings[None, :, 1])
-            near = (gap <= radius).any(axis=1)
-            if not near.any():
+            near = np.flatnonzero((gap <= radius).any(axis=1))
+            if len(near) == 0:
                 continue
-            pts = _apply(to_obj[near], refs)  # (r', N_k * e, 3)
-            inside = rasterise.contains(shape, np.eye(4), pts.reshape(-1, 3))
-            out[near] |= inside.reshape(int(near.sum()), level.n_cells, -1).any(axis=2)
+            # reference points (every cell of joint k) inside the bounding ball, per near row
+            cn = c[near]
+            d2 = (refs * refs).sum(1)[None] - 2.0 * cn @ refs.T + (cn * cn).sum(1)[:, None]
+            rr, pp = np.nonzero(d2 <= radius * radius)
+            if len(rr) == 0:
+                continue
+            tt = to_obj[near[rr]]
+            q = refs[pp]
+            local = np.einsum("pij,pj->pi", tt[:, :3, :3], q) + tt[:, :3, 3]
+            inside = rasterise.contains(shape, np.eye(4), local)
+            n_e = refs.shape[0] // level.n_cells
+            out[near[rr[inside]], pp[inside] // n_e] = True
         return out
 
 
@@ -288,65 +376,44 @@ class _Batch:
         self.index, self.keys, self.counts = [], [], []
         self.pairs = 0
 
-    def add(self, x, y, z, cls, indices) -> None:
-        """Bin the points of r rows: x, y, z in F_{k-1}, each (r, m) or (1, m) when the same for
-        every row; cls (m,) class id per point; indices: the r row index tuples."""
+    @property
+    def n_rows(self) -> int:
+        return len(self.index)
+
+    def register(self, indices) -> int:
+        """Add rows (their index tuples) to the batch; returns the batch index of the first."""
+        base = len(self.index)
+        self.index.extend(indices)
+        return base
+
+    def add(self, x, y, z, cls, row) -> None:
+        """Bin pairs: x, y, z (p,) point coordinates in F_{k-1} of their row, cls (p,) class id,
+        row (p,) batch index of each pair's row (see register)."""
         lv = self.rows.level
         inv = 1.0 / lv.size
-        n_rows = len(indices)
         if lv.prismatic:
-            axes = [(x, lv.lo_a, inv, lv.n_a), (y, lv.lo_b, inv, lv.n_b), (z, lv.lo_z, 1.0 / lv.pitch, lv.n_zb)]
+            ia = np.floor((x - lv.lo_a) * inv)
+            ib = np.floor((y - lv.lo_b) * inv)
+            m = np.floor((z - lv.lo_z) / lv.pitch)
+            ok = (ia >= 0) & (ia < lv.n_a) & (ib >= 0) & (ib < lv.n_b) & (m >= 0) & (m < lv.n_zb)
+            sel = np.flatnonzero(ok)
+            ia, ib, m = ia[sel].astype(np.int64), ib[sel].astype(np.int64), m[sel].astype(np.int64)
         else:
-            axes = [(z, lv.lo_b, inv, lv.n_b)]
-        # coordinates that are the same in every row: bin and drop their points once
-        keep = np.ones(x.shape[1], dtype=bool)
-        for c, lo, sc, n in axes:
-            if c.shape[0] == 1:
-                i = np.floor((c[0] - lo) * sc)
-                keep &= (i >= 0) & (i < n)
-        sel = np.flatnonzero(keep)
-        x, y, z, cls = x[:, sel], y[:, sel], z[:, sel], cls[sel]
-        n_pts = len(sel)
-        if lv.prismatic:
-            axes = [(x, lv.lo_a, inv, lv.n_a), (y, lv.lo_b, inv, lv.n_b), (z, lv.lo_z, 1.0 / lv.pitch, lv.n_zb)]
-            valid = np.ones((1, n_pts), dtype=bool)
-            idx = []
-            for c, lo, sc, n in axes:
-                i = np.floor((c - lo) * sc)
-                idx.append(i)
-                if c.shape[0] != 1:
-                    valid = valid & (i >= 0) & (i < n)
-            valid = np.broadcast_to(valid, (n_rows, n_pts))
-            flat = np.flatnonzero(valid)
-            row = flat // max(1, n_pts)
-            pt = flat - row * n_pts
-            got = [(i[0, pt] if i.shape[0] == 1 else i.ravel()[flat]).astype(np.int64) for i in idx]
-            ia, ib, m = got
-        else:
-            zi = np.floor((z - lv.lo_b) * inv)
-            rho2 = np.broadcast_to(x * x + y * y, (n_rows, n_pts))
-            valid = rho2 < (lv.n_a * lv.size) ** 2
-            if z.shape[0] != 1:
-                valid &= (zi >= 0) & (zi < lv.n_b)
-            flat = np.flatnonzero(valid)
-            row = flat // max(1, n_pts)
-            pt = flat - row * n_pts
-            xs = x[0, pt] if x.shape[0] == 1 else x.ravel()[flat]
-            ys = y[0, pt] if y.shape[0] == 1 else y.ravel()[flat]
-            ia = np.minimum(np.sqrt(rho2.ravel()[flat]) * inv, lv.n_a - 1).astype(np.int64)
-            ib = (zi[0, pt] if zi.shape[0] == 1 else zi.ravel()[flat]).astype(np.int64)
+            ib = np.floor((z - lv.lo_b) * inv)
+            rho2 = x * x + y * y
+            ok = (rho2 < (lv.n_a * lv.size) ** 2) & (ib >= 0) & (ib < lv.n_b)
+            sel = np.flatnonzero(ok)
+            xs, ys = x[sel], y[sel]
+            ia = np.minimum(np.sqrt(rho2[sel]) * inv, lv.n_a - 1).astype(np.int64)
+            ib = ib[sel].astype(np.int64)
             phi = np.arctan2(ys, xs)
             phi[phi < 0] += TWO_PI
             m = np.minimum((phi * (1.0 / lv.pitch)).astype(np.int64), lv.n_fft - 1)
-        bins = ia * lv.n_b + ib
-        g = self.rows.table[cls[pt] * max(1, lv.n_bins) + bins]  # cls = class * levels + level
-        ok = g >= 0
-        key = g[ok] * lv.n_fft + m[ok]
-        base = len(self.index)
-        self.index.extend(indices)
-        self.keys.append(key)
-        self.counts.append(row[ok] + base)
-        self.pairs += n_rows * n_pts
+        g = self.rows.table[cls[sel] * max(1, lv.n_bins) + ia * lv.n_b + ib]  # cls = class * levels + level
+        good = g >= 0
+        self.keys.append(g[good] * lv.n_fft + m[good])
+        self.counts.append(row[sel][good])
+        self.pairs += len(x)
 
     def flush(self):
         """Yield ``(row index tuple, (N_k,) bool colliding)`` for the accumulated rows.
