@@ -17,6 +17,7 @@ sub-cell half-diagonal added, so it errs only towards "occupied".
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -64,7 +65,7 @@ class EngineOptions:
     flush_rows: int = 128
     merge_tolerance: float = 0.1
     dilation_levels: int = 4
-    threads: int = 1
+    threads: int = field(default_factory=lambda: min(2, os.cpu_count() or 1))
 
 
 @dataclass

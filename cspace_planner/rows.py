@@ -116,8 +116,9 @@ class LevelRows:
         lock = threading.Lock()
         done = [0]
 
-        def run(ids):
-            """Rows of these parents; every row writes its own part of ``hit``."""
+        def run(ids, part=0, parts=1):
+            """Rows of these parents (every ``parts``-th from ``part``); each row writes its own
+            part of ``hit``. Containment is tested last, on the cells still free."""
             batch = _Batch(self)
             local = {"rows_evaluated": 0, "points": 0}
             if parents_shape:
@@ -126,13 +127,16 @@ class LevelRows:
                 idx = np.zeros((len(ids), 0), dtype=np.int64)
             qp = np.column_stack([centres(j, idx[:, j]) for j in range(k - 2)]) if k > 2 else np.zeros((len(ids), 0))
             frames = forward(chain.base, sub, qp)  # (b, k - 1, 4, 4): F_0 … F_{k-2}
+            later = []
             for b in range(len(ids)):
                 pidx = tuple(int(i) for i in idx[b])
-                rows = np.flatnonzero(free_red[pidx])
+                rows = np.flatnonzero(free_red[pidx])[part::parts]
+                if len(rows) == 0:
+                    continue
                 fr = frames[b]
                 value = dh.sign[jr] * centres(jr, rows) + (dh.d[jr] if self.row_prismatic else dh.theta[jr])
                 if self.cands:
-                    hit[pidx][rows] |= self._contained(fr, value)
+                    later.append((pidx, fr, rows, value))
                 pts, cls = self._gather(fr, self.region)
                 local["rows_evaluated"] += len(rows)
                 if len(pts) == 0:
@@ -140,18 +144,23 @@ class LevelRows:
                 # only the (point, row) pairs where the point can reach the row's bins
                 indices = [pidx + (int(r),) for r in rows]
                 base = batch.register(indices)
-                for p_idx, r_idx in self._pair_blocks(pts, value, budget):
+                for pid, count, r_idx in self._pair_blocks(pts, value, budget):
                     if base is None:  # the batch was flushed part-way through this parent
                         base = batch.register(indices)
-                    x, y, z = self._pair_frames(pts, p_idx, value, r_idx)
-                    batch.add(x, y, z, cls[p_idx], r_idx + base)
-                    local["points"] += len(p_idx)
+                    x, y, z = self._pair_frames(pts, pid, count, value, r_idx)
+                    batch.add(x, y, z, np.repeat(cls[pid], count), r_idx + base)
+                    local["points"] += len(r_idx)
                     if batch.pairs >= budget or batch.n_rows >= self.options.flush_rows:
                         for index, row in batch.flush():
                             hit[index] |= row
                         base = None
             for index, row in batch.flush():
                 hit[index] |= row
+            for pidx, fr, rows, value in later:
+                view = hit[pidx]
+                still = ~view[rows]
+                if still.any():
+                    view[rows] |= self._contained(fr, value, still)
             with lock:
                 stats["rows_evaluated"] += local["rows_evaluated"]
                 stats["points"] += local["points"]
@@ -159,14 +168,16 @@ class LevelRows:
                 if progress is not None:
                     progress(k, done[0], total_rows)
 
-        blocks = [parent_ids[i:i + 64] for i in range(0, len(parent_ids), 64)]
         workers = max(1, int(self.options.threads))
+        blocks = [(parent_ids[i:i + 64], 0, 1) for i in range(0, len(parent_ids), 64)]
+        if len(parent_ids) < 2 * workers:  # few parents (level 2): split their rows instead
+            blocks = [(parent_ids, p, 2 * workers) for p in range(2 * workers)]
         if workers == 1 or len(blocks) < 2:
-            for ids in blocks:
-                run(ids)
+            for block in blocks:
+                run(*block)
         else:  # numpy and scipy.fft release the GIL in the heavy loops: two cores, two threads
             with ThreadPoolExecutor(max_workers=workers) as pool:
-                for f in [pool.submit(run, ids) for ids in blocks]:
+                for f in [pool.submit(run, *block) for block in blocks]:
                     f.result()
         return hit, stats
 
@@ -253,9 +264,10 @@ class LevelRows:
         return mid - half, mid + half, always, never
 
     def _pair_blocks(self, pts, values, budget):
-        """Yield (point index, row index) arrays of the pairs whose point lies in the bounding
-        ball of the row's bins at the row's centre (the disk of interest, along the row joint),
-        in blocks of about ``budget`` pairs; pairs are grouped by point."""
+        """Yield (points (u,), counts (u,), row index (pairs,)) for the pairs whose point lies in
+        the bounding ball of the row's bins at the row's centre (the disk of interest, along the
+        row joint), in blocks of about ``budget`` pairs; the pairs of point ``points[i]`` are
+        ``counts[i]`` consecutive ones."""
         lo, hi, always, never = self._windows(pts)
         n_rows = len(values)
         order = np.argsort(values, kind="stable")
@@ -295,37 +307,38 @@ class LevelRows:
             if total:
                 within = np.arange(total) - np.repeat(np.cumsum(c) - c, c)
                 rank = np.repeat(start[first:last], c) + within
-                yield np.repeat(pid[first:last], c), order[rank]
+                yield pid[first:last], c, order[rank]
             first = last
 
-    def _pair_frames(self, pts, p_idx, values, r_idx):
-        """x, y, z (pairs,) — point p_idx (of F_{k-2}) in the F_{k-1} of row r_idx."""
+    def _pair_frames(self, pts, pid, count, values, r_idx):
+        """x, y, z (pairs,) float32 — each pair's point (of F_{k-2}) in the F_{k-1} of its row."""
         r, t = self.inv_const[:3, :3], self.inv_const[:3, 3]
-        p = pts[p_idx]
-        x, y, z = p[:, 0], p[:, 1], p[:, 2]
+        p = pts[pid].astype(np.float32)
+        x, y, z = (np.repeat(p[:, i], count) for i in range(3))
         if self.row_prismatic:
             th = self.chain.dh.theta[self.k - 2]
-            c, s = np.cos(th), np.sin(th)
-            x1, y1, z1 = c * x + s * y, c * y - s * x, z - values[r_idx]
+            c, s = np.float32(np.cos(th)), np.float32(np.sin(th))
+            x1, y1, z1 = c * x + s * y, c * y - s * x, z - values.astype(np.float32)[r_idx]
         else:
-            c, s = np.cos(values)[r_idx], np.sin(values)[r_idx]
+            c = np.cos(values).astype(np.float32)[r_idx]
+            s = np.sin(values).astype(np.float32)[r_idx]
             x1, y1, z1 = c * x + s * y, c * y - s * x, z
         out = []
         for i in range(3):
-            terms = [(r[i, 0], x1), (r[i, 1], y1), (r[i, 2], z1)]
             acc = None
-            for coef, arr in terms:
+            for coef, arr in ((r[i, 0], x1), (r[i, 1], y1), (r[i, 2], z1)):
                 if abs(coef) < 1e-15:
                     continue
-                term = arr if coef == 1.0 else coef * arr
+                term = arr if coef == 1.0 else (-arr if coef == -1.0 else np.float32(coef) * arr)
                 acc = term if acc is None else acc + term
-            acc = np.zeros(len(p_idx)) if acc is None else acc
-            out.append(acc + t[i] if t[i] != 0.0 else acc)
+            acc = np.zeros(len(r_idx), np.float32) if acc is None else acc
+            out.append(acc + np.float32(t[i]) if t[i] != 0.0 else acc)
         return tuple(out)
 
-    def _contained(self, frames, row_values):
+    def _contained(self, frames, row_values, still=None):
         """(r, N_k) bool — cell centres of the rows where a reference point of an element of
-        body k is inside an obstacle (see containment_candidates)."""
+        body k is inside an obstacle (see containment_candidates); only the cells where
+        ``still`` (r, N_k) is True are tested."""
         level, dh, k = self.level, self.chain.dh, self.k
         n_rows = 1 if row_values is None else len(row_values)
         out = np.zeros((n_rows, level.n_cells), dtype=bool)
@@ -356,14 +369,17 @@ class LevelRows:
             # reference points (every cell of joint k) inside the bounding ball, per near row
             cn = c[near]
             d2 = (refs * refs).sum(1)[None] - 2.0 * cn @ refs.T + (cn * cn).sum(1)[:, None]
-            rr, pp = np.nonzero(d2 <= radius * radius)
+            n_e = refs.shape[0] // level.n_cells
+            close = d2 <= radius * radius
+            if still is not None:
+                close &= np.repeat(still[near], n_e, axis=1)
+            rr, pp = np.nonzero(close)
             if len(rr) == 0:
                 continue
             tt = to_obj[near[rr]]
             q = refs[pp]
             local = np.einsum("pij,pj->pi", tt[:, :3, :3], q) + tt[:, :3, 3]
             inside = rasterise.contains(shape, np.eye(4), local)
-            n_e = refs.shape[0] // level.n_cells
             out[near[rr[inside]], pp[inside] // n_e] = True
         return out
 
