@@ -1,0 +1,414 @@
+"""Planning on a ``CSpaceMap`` with OMPL: ``plan`` and its ``PlanResult``.
+
+Owns the planner registry (every geometric planner of the OMPL wheel, by name),
+the start/goal checks, the millisecond infeasibility test (connected components
+of the free cells), the covering-space formulation for planners that need a
+RealVector space, and the certification of the returned path. The state space,
+validity checker and motion validator come from ``ompl_adapter``.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass
+from itertools import product
+
+import numpy as np
+from ompl import base as ob, geometric as og, util as ou
+from scipy import ndimage, sparse
+from scipy.sparse import csgraph
+
+from .errors import PlanningError
+from .ompl_adapter import (
+    TWO_PI, CSpaceMotionValidator, CSpaceValidityChecker, _slots, joint_info, map_cached,
+    path_is_certified, q_to_state, segment_is_free, state_space, state_to_q,
+)
+
+log = logging.getLogger(__name__)
+
+PLANNERS = ("PRM", "PRMstar", "RRT", "RRTConnect", "RRTstar", "InformedRRTstar", "SORRTstar", "AORRTC",
+            "BITstar", "FMT", "BFMT", "KPIECE1", "BKPIECE1", "LBKPIECE1")
+_BY_LOWER = {name.lower(): name for name in PLANNERS}
+# informed samplers support RealVector spaces only: planned in the covering space
+_NEEDS_REAL_VECTOR = frozenset({"InformedRRTstar", "SORRTstar", "AORRTC", "BITstar"})
+_NEEDS_PROJECTION = frozenset({"KPIECE1", "BKPIECE1", "LBKPIECE1"})
+_SINGLE_GOAL = frozenset({"AORRTC"})  # fails with several goal states (wheel 2.0.1)
+# AORRTC (wheel 2.0.1) reports "Invalid goal" when the straight start-goal motion is valid
+_DIRECT_FIRST = frozenset({"AORRTC"})
+_MAX_COVER_TURNS = 3
+_INFEASIBLE = "no certified path at this resolution"
+_log_quiet = False
+
+
+@dataclass
+class PlanResult:
+    """The outcome of :func:`plan`.
+
+    path : (m, n) float — URDF joint values, rad or m; row 0 is the start and, for an
+        exact result, the last row is the goal. Continuous joints are unwrapped:
+        consecutive rows differ by less than π on them, so linear interpolation of the
+        rows in R^n is the motion OMPL validated (the short way round), and the last
+        row equals the goal modulo 2π. Empty ((0, n)) when failed or infeasible.
+    status : "exact", "approximate" (the path ends short of the goal), "failed" or
+        "infeasible" (start and goal in different components of the free cells)
+    planner : str — the OMPL planner's name
+    solve_time_s : float — time in the planner's solve, s
+    certified : bool — every segment of ``path``, linearly interpolated, lies in free
+        closed cells (checked again on the returned rows by exact traversal)
+    reason : str — why it failed, is approximate or infeasible ("" otherwise)
+    simplify_time_s, total_time_s : float — path simplification time and the whole call, s
+    formulation : str — "real_vector", "so2" or "cover(K)" (continuous joints unrolled
+        K turns each way for a planner whose sampler needs a RealVector space)
+    """
+
+    path: np.ndarray
+    status: str
+    planner: str
+    solve_time_s: float
+    certified: bool
+    reason: str = ""
+    simplify_time_s: float = 0.0
+    total_time_s: float = 0.0
+    formulation: str = ""
+
+
+def planner_name(name: str) -> str:
+    """The canonical OMPL name of planner ``name`` (case-insensitive); PlanningError if unknown."""
+    canonical = _BY_LOWER.get(str(name).strip().lower())
+    if canonical is None:
+        raise PlanningError("unknown planner %r; available: %s" % (name, ", ".join(PLANNERS)))
+    return canonical
+
+
+# -- start / goal --------------------------------------------------------------
+
+def _where(cmap) -> str:
+    src = cmap.meta.get("file") if isinstance(getattr(cmap, "meta", None), dict) else None
+    return "map %s: " % src if src else ""
+
+
+def check_state(cmap, q, what: str) -> np.ndarray:
+    """(n,) float — ``q`` as an array after checking it can start or end a plan.
+
+    PlanningError naming ``what`` ("start"/"goal") for a wrong length, a non-finite
+    value, a joint outside its limits (continuous joints have none) or a
+    configuration whose cell is not certified free.
+    """
+    names, lower, upper, wrap = joint_info(cmap)
+    try:
+        arr = np.asarray(q, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise PlanningError("%s%s is not a vector of joint values: %r" % (_where(cmap), what, q)) from None
+    if arr.size != len(names):
+        raise PlanningError("%s%s has %d values; the map has %d joints (%s)"
+                            % (_where(cmap), what, arr.size, len(names), ", ".join(names)))
+    for k, v in enumerate(arr.tolist()):
+        if not math.isfinite(v):
+            raise PlanningError("%s%s: joint %r = %r is not finite" % (_where(cmap), what, names[k], v))
+        if not wrap[k] and not (lower[k] <= v <= upper[k]):
+            raise PlanningError("%s%s: joint %r = %.6g is outside its limits [%.6g, %.6g]"
+                                % (_where(cmap), what, names[k], v, lower[k], upper[k]))
+    cell = cmap.cell_of(arr)
+    if cell is None or not cmap.free[cell]:
+        raise PlanningError("%s%s %s is in collision: its cell %s is not certified free"
+                            % (_where(cmap), what, np.array2string(arr, precision=4), cell))
+    return arr
+
+
+# -- connectivity -----------------------------------------------------------
+
+@dataclass
+class Components:
+    """Face-connected components of the free cells.
+
+    labels : (N_1, ..., N_n) int32 — 0 for blocked cells, else the component of the
+        grid cut open at the seams of the continuous joints (``ndimage.label``)
+    count : int — number of those labels
+    seams : list of (axis, (p, 2) int array) — label pairs (at index N-1, at index 0)
+        that touch across the seam of each continuous joint
+    merged : (count + 1,) int — the component of each label once seams are joined
+    """
+
+    labels: np.ndarray
+    count: int
+    seams: list
+    merged: np.ndarray
+
+
+def free_components(cmap) -> Components:
+    """Components of the free cells under face connectivity, seams of continuous joints joined.
+
+    Two cells are neighbours when they share a face: a certified straight motion
+    between them exists through that face. Motions through an edge or a corner need
+    the surrounding cells too (the motion validator treats such ties conservatively),
+    so face connectivity is the honest notion. Cached per map content.
+    """
+    return map_cached(cmap, "components", lambda: _components(cmap))
+
+
+def _components(cmap) -> Components:
+    free = np.asarray(cmap.free, dtype=bool)
+    n = free.ndim
+    labels, count = ndimage.label(free, structure=ndimage.generate_binary_structure(n, 1))
+    labels = labels.astype(np.int32, copy=False)
+    seams = []
+    for k in np.flatnonzero(np.asarray(cmap.wrap, dtype=bool)):
+        top = labels.take(free.shape[k] - 1, axis=k).reshape(-1)
+        bottom = labels.take(0, axis=k).reshape(-1)
+        both = (top > 0) & (bottom > 0)
+        pairs = np.unique(np.stack([top[both], bottom[both]], axis=1), axis=0) if both.any() else np.zeros((0, 2), int)
+        seams.append((int(k), pairs))
+    merged = np.arange(count + 1)
+    if seams and any(len(p) for _, p in seams):
+        allp = np.vstack([p for _, p in seams])
+        g = sparse.coo_matrix((np.ones(len(allp)), (allp[:, 0], allp[:, 1])), shape=(count + 1, count + 1))
+        _, merged = csgraph.connected_components(g, directed=False)
+    return Components(labels, int(count), seams, np.asarray(merged))
+
+
+def _cover_lifts(comp: Components, ls: int, lg: int, n_wrap: int) -> tuple[int, list[tuple[int, ...]]]:
+    """Smallest K <= _MAX_COVER_TURNS and the goal lifts (winding vectors) reachable in the
+    cover unrolled K turns each way; (0, []) when none."""
+    relevant = np.unique(np.concatenate([[ls, lg]] + [p.reshape(-1) for _, p in comp.seams]))
+    index = {int(v): i for i, v in enumerate(relevant.tolist())}
+    L = len(relevant)
+    for K in range(1, _MAX_COVER_TURNS + 1):
+        copies = list(product(range(-K, K + 1), repeat=n_wrap))
+        cid = {w: i for i, w in enumerate(copies)}
+        src, dst = [], []
+        for j, (_, pairs) in enumerate(comp.seams):
+            if not len(pairs):
+                continue
+            a = np.array([index[int(v)] for v in pairs[:, 0]])
+            b = np.array([index[int(v)] for v in pairs[:, 1]])
+            for w in copies:
+                if w[j] == K:
+                    continue
+                up = w[:j] + (w[j] + 1,) + w[j + 1:]
+                src.append(a + L * cid[w])
+                dst.append(b + L * cid[up])
+        if not src:
+            return 0, []
+        src, dst = np.concatenate(src), np.concatenate(dst)
+        g = sparse.coo_matrix((np.ones(len(src)), (src, dst)), shape=(L * len(copies),) * 2)
+        _, cc = csgraph.connected_components(g, directed=False)
+        root = cc[index[ls] + L * cid[(0,) * n_wrap]]
+        lifts = [w for w in copies if cc[index[lg] + L * cid[w]] == root]
+        if lifts:
+            return K, lifts
+    return 0, []
+
+
+# -- OMPL setup helpers ----------------------------------------------------
+
+class _JointProjection(ob.ProjectionEvaluator):
+    """KPIECE projection onto the first joints' values (SO2 angles as they are)."""
+
+    def __init__(self, space, slots):
+        super().__init__(space)
+        self._slots = tuple(slots)
+
+    def getDimension(self):
+        return len(self._slots)
+
+    def defaultCellSizes(self):
+        pass  # OMPL infers cell sizes by sampling the projection
+
+    def project(self, state, out):
+        for i, (c, j, so2) in enumerate(self._slots):
+            out[i] = state[j] if c is None else (state[c].value if so2 else state[c][j])
+
+
+def _seed(seed) -> None:
+    global _log_quiet
+    if not _log_quiet:
+        ou.setLogLevel(ou.LOG_WARN)
+        _log_quiet = True
+    if seed is None:
+        return
+    ou.noOutputHandler()  # silences "random number generation already started" (it still reseeds)
+    try:
+        ou.RNG.setSeed(int(seed) % 0xFFFFFFFF + 1)  # OMPL ignores 0
+    finally:
+        ou.restorePreviousOutputHandler()
+
+
+def _unwrapped_rows(raw: np.ndarray, start: np.ndarray, wrap: np.ndarray) -> np.ndarray:
+    """Rows of an SO2-space path made continuous from ``start`` on continuous joints."""
+    out = raw.copy()
+    out[0] = start
+    if wrap.any():
+        delta = np.diff(raw[:, wrap], axis=0)
+        # as OMPL's SO2 interpolation: keep |Δ| <= π, else go round the short way
+        delta = np.where(delta > math.pi, delta - TWO_PI, np.where(delta < -math.pi, delta + TWO_PI, delta))
+        out[1:, wrap] = start[wrap] + np.cumsum(delta, axis=0)
+    return _split_long(out, wrap)
+
+
+def _split_long(path: np.ndarray, wrap: np.ndarray) -> np.ndarray:
+    """Insert points on segments that move a continuous joint by π or more (same line)."""
+    if not wrap.any() or len(path) < 2:
+        return path
+    rows = [path[0]]
+    for a, b in zip(path[:-1], path[1:]):
+        m = float(np.max(np.abs(b[wrap] - a[wrap])))
+        k = int(math.ceil(m / (0.9 * math.pi))) if m >= 0.99 * math.pi else 1
+        for i in range(1, k):
+            rows.append(a + (b - a) * (i / k))
+        rows.append(b)
+    return np.array(rows)
+
+
+def _path_array(space, path) -> np.ndarray:
+    return np.array([state_to_q(space, path.getState(i)) for i in range(path.getStateCount())], dtype=float)
+
+
+# -- plan ---------------------------------------------------------------------
+
+def plan(cmap, start, goal, *, planner: str = "RRTConnect", time_limit: float = 5.0, seed: int | None = None,
+         simplify: bool = True, improve: bool = False) -> PlanResult:
+    """Plan a certified path on a ``CSpaceMap`` with an OMPL geometric planner.
+
+    cmap : CSpaceMap
+    start, goal : (n,) float — URDF joint values, rad or m
+    planner : one of ``PLANNERS``, case-insensitive
+    time_limit : planning budget, s (simplification gets the same budget again)
+    seed : int, optional — seeds OMPL's random numbers (as ``seed mod (2**32-1) + 1``)
+    simplify : run OMPL's path simplifier; the simplified path is kept only if every
+        segment still passes the exact motion check, else the planner's path is returned
+    improve : let anytime (optimising) planners use the whole budget; by default every
+        planner stops at its first exact solution
+
+    Start and goal are checked first (PlanningError). When they lie in different
+    components of the free cells the result is "infeasible" at once. Planners whose
+    sampler needs a RealVector space (InformedRRTstar, SORRTstar, BITstar, AORRTC)
+    plan, when the map has continuous joints, in the covering space that unrolls them
+    K turns each way (K the smallest in 1..3 for which the components reach a lift of
+    the goal), towards every reachable lift of the goal (AORRTC: the one nearest the
+    start, as it accepts a single goal state). That is equivalent to planning on the
+    circle for every path that winds at most K turns; beyond 3 turns: PlanningError.
+    AORRTC is not run when the straight start-goal motion is certified (the wheel's
+    AORRTC fails on exactly that case); the straight path is returned.
+    """
+    t_call = time.perf_counter()
+    name = planner_name(planner)
+    names, lower, upper, wrap = joint_info(cmap)
+    n = len(names)
+    q_start = check_state(cmap, start, "start")
+    q_goal = check_state(cmap, goal, "goal")
+    if not time_limit > 0:
+        raise PlanningError("time_limit must be positive, got %r" % (time_limit,))
+
+    comp = free_components(cmap)
+    ls = int(comp.labels[cmap.cell_of(q_start)])
+    lg = int(comp.labels[cmap.cell_of(q_goal)])
+    empty = np.zeros((0, n))
+    if comp.merged[ls] != comp.merged[lg]:
+        return PlanResult(empty, "infeasible", name, 0.0, False,
+                          _INFEASIBLE + ": start and goal lie in different face-connected components of the "
+                          "free cells", total_time_s=time.perf_counter() - t_call, formulation="none")
+
+    formulation = "so2" if wrap.any() else "real_vector"
+    start_plan, goals_plan = q_start.copy(), [q_goal.copy()]
+    cover_turns = None
+    if wrap.any() and name in _NEEDS_REAL_VECTOR:
+        K, lifts = _cover_lifts(comp, ls, lg, int(wrap.sum()))
+        if not lifts:
+            raise PlanningError("%splanner %s needs a RealVector space; with continuous joints it plans with them "
+                                "unrolled up to %d turns, but the free cells join start and goal only with more "
+                                "winding; use another planner (e.g. RRTConnect)" % (_where(cmap), name,
+                                                                                   _MAX_COVER_TURNS))
+        cover_turns = K
+        formulation = "cover(%d)" % K
+        start_plan[wrap] = lower[wrap] + np.mod(q_start[wrap] - lower[wrap], TWO_PI)
+        base_goal = q_goal.copy()
+        base_goal[wrap] = lower[wrap] + np.mod(q_goal[wrap] - lower[wrap], TWO_PI)
+        goals_plan = []
+        for w in lifts:
+            g = base_goal.copy()
+            g[wrap] += TWO_PI * np.asarray(w, dtype=float)
+            goals_plan.append(g)
+        if name in _SINGLE_GOAL:
+            goals_plan = [min(goals_plan, key=lambda g: float(np.linalg.norm(g - start_plan)))]
+
+    _seed(seed)
+    direct = None
+    if name in _DIRECT_FIRST:
+        direct = next((g for g in goals_plan if segment_is_free(cmap, start_plan, g, short_way=cover_turns is None)),
+                      None)
+    if direct is not None:  # the straight motion is certified (and optimal): the planner is not needed
+        raw, status, reason, t_solve, t_simp = np.array([start_plan, direct]), "exact", "", 0.0, 0.0
+    else:
+        raw, status, reason, t_solve, t_simp = _solve(cmap, name, start_plan, goals_plan, cover_turns, time_limit,
+                                                      simplify, improve)
+    if len(raw) == 0:
+        path, certified = empty, False
+    elif cover_turns is None:
+        path = _unwrapped_rows(raw, q_start, wrap)
+        certified = path_is_certified(cmap, path, short_way=False)
+    else:  # rows are continuous in the cover already: move them to the start's turn
+        path = raw.copy()
+        path[:, wrap] += q_start[wrap] - start_plan[wrap]
+        path[0] = q_start
+        path = _split_long(path, wrap)
+        certified = path_is_certified(cmap, path, short_way=False)
+    if len(raw) and not certified:
+        reason = (reason + "; " if reason else "") + "a segment of the returned path failed the exact motion check"
+    return PlanResult(path, status, name, t_solve, certified, reason, simplify_time_s=t_simp,
+                      total_time_s=time.perf_counter() - t_call, formulation=formulation)
+
+
+def _solve(cmap, name, start, goals, cover_turns, time_limit, simplify, improve):
+    """Run OMPL; returns (path rows as planned (m, n), status, reason, solve s, simplify s)."""
+    space = state_space(cmap, cover_turns=cover_turns)
+    slots = _slots(space)
+    if name in _NEEDS_PROJECTION and slots[0][0] is not None:
+        space.registerDefaultProjection(_JointProjection(space, slots[:min(2, len(slots))]))
+    ss = og.SimpleSetup(space)
+    si = ss.getSpaceInformation()
+    ss.setStateValidityChecker(CSpaceValidityChecker(si, cmap))
+    si.setMotionValidator(CSpaceMotionValidator(si, cmap))
+    s0 = q_to_state(space, start)
+    if len(goals) == 1:
+        ss.setStartAndGoalStates(s0, q_to_state(space, goals[0]))
+    else:
+        ss.addStartState(s0)
+        gs = ob.GoalStates(si)
+        for g in goals:
+            gs.addState(q_to_state(space, g))
+        ss.setGoal(gs)
+    obj = ob.PathLengthOptimizationObjective(si)
+    if not improve:
+        obj.setCostThreshold(obj.infiniteCost())  # the first solution satisfies it
+    ss.setOptimizationObjective(obj)
+    ss.setPlanner(getattr(og, name)(si))
+    ss.setup()
+    ptc = ob.timedPlannerTerminationCondition(float(time_limit))
+    if not improve:  # also stops planners that ignore the cost threshold (AORRTC)
+        ptc = ob.plannerOrTerminationCondition(ptc, ob.exactSolnPlannerTerminationCondition(ss.getProblemDefinition()))
+    status = ss.solve(ptc)
+    t_solve = ss.getLastPlanComputationTime()
+    kind = status.getStatus()
+    if kind == ob.PlannerStatus.EXACT_SOLUTION:
+        label, reason = "exact", ""
+    elif kind == ob.PlannerStatus.APPROXIMATE_SOLUTION:
+        label = "approximate"
+        reason = "approximate solution: the path ends %.4g from the goal" % ss.getProblemDefinition().getSolutionDifference()
+    else:
+        return np.zeros((0, len(slots))), "failed", "%s: %s within %g s" % (name, status.asString(), time_limit), \
+            t_solve, 0.0
+    raw = _path_array(space, ss.getSolutionPath())
+    t_simp = 0.0
+    if simplify and len(raw) > 2:
+        ss.simplifySolution(ob.timedPlannerTerminationCondition(float(time_limit)))
+        t_simp = ss.getLastSimplificationTime()
+        cand = _path_array(space, ss.getSolutionPath())
+        # keep the certificate: every simplified segment must pass the exact check again
+        if len(cand) >= 2 and np.array_equal(cand[0], raw[0]) and \
+                path_is_certified(cmap, cand, short_way=cover_turns is None):
+            raw = cand
+        else:
+            log.warning("%s: simplified path failed the exact motion check; keeping the planner's path", name)
+    return raw, label, reason, t_solve, t_simp
