@@ -1,0 +1,120 @@
+"""Certified attachment of a start or goal that lies outside the certified-free cells.
+
+The map is conservative: a collision-free configuration close to an obstacle can
+sit in a cell that is not certified free. Such an endpoint is joined to a nearby
+certified-free cell by a straight motion certified with clearance bubbles: if the
+exact clearance at q is δ, every q' with Σ_j |q'_j - q_j| R_j < δ is collision-free,
+where R_j bounds how far any point of the robot can be from joint j's axis (1 for a
+prismatic joint) — moving the joints one at a time, no point moves further than
+that sum, and no gap of δ can close. The motion is walked bubble by bubble.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+
+log = logging.getLogger(__name__)
+
+TWO_PI = 2.0 * np.pi
+
+
+def joint_levers(chain) -> np.ndarray:
+    """(n,) float — R_j: the largest distance any point of bodies j … n can have from joint
+    j's axis at any configuration (m); 1 for a prismatic joint (its motion is a translation)."""
+    frames = chain.fk(np.zeros(chain.n))
+    pts = [(frames[i] @ np.append(chain.axis_points[i], 1.0))[:3] for i in range(chain.n)]
+    dirs = [frames[i][:3, 2] for i in range(chain.n)]
+    travel = np.maximum(np.abs(chain.lower), np.abs(chain.upper))
+    prism = chain.prismatic
+
+    def reach(b):  # largest distance of body b's geometry from P_b (b >= 1)
+        best = 0.0
+        for g in chain.bodies[b].collisions:
+            c = frames[b][:3, :3] @ g.pose[:3, 3] + frames[b][:3, 3]
+            best = max(best, float(np.linalg.norm(c - pts[b - 1])) + g.shape.bounding_radius())
+        return best
+
+    def link(i):  # |P_{i+1} - P_i| at worst over a prismatic joint i
+        return float(np.linalg.norm(pts[i + 1] - pts[i])) + (travel[i] if prism[i] else 0.0)
+
+    out = np.ones(chain.n)
+    for j in range(chain.n):
+        if prism[j]:
+            continue
+        best = reach(j + 1)  # body j+1 (1-based body of joint j): P_j is on the axis
+        for b in range(j + 2, chain.n + 1):
+            v = pts[j + 1] - pts[j]
+            radial = float(np.linalg.norm(v - np.dot(v, dirs[j]) * dirs[j]))
+            best = max(best, radial + sum(link(i) for i in range(j + 1, b - 1)) + reach(b))
+        out[j] = best
+    return out
+
+
+def segment_clear(exact, levers, q0, q1, *, margin=0.0, min_step=1e-6, max_checks=20000) -> bool:
+    """True when the straight motion q0 → q1 is certified collision-free (with ``margin``)
+    by clearance bubbles of the exact checker."""
+    q0, q1 = np.asarray(q0, float), np.asarray(q1, float)
+    d = q1 - q0
+    cost = float(np.dot(np.abs(d), levers))  # workspace motion bound of the whole segment
+    if cost == 0.0:
+        return exact.distance(q0) > margin
+    t = 0.0
+    for _ in range(max_checks):
+        q = q0 + t * d
+        gap = exact.distance(q) - margin
+        if gap <= 0.0:
+            return False
+        step = 0.99 * gap / cost
+        if step < min_step:
+            return False
+        if t + step >= 1.0:
+            # the bubble at t covers the rest; check the end itself too
+            return exact.distance(q1) > margin
+        t += step
+    return False
+
+
+@dataclass
+class Attachment:
+    """An endpoint joined to a certified-free cell: ``q`` → ``to`` (a cell centre)."""
+
+    q: np.ndarray
+    to: np.ndarray
+    cell: tuple
+
+
+def attach(cmap, exact, levers, q, *, margin=0.0, window=6, tries=48) -> Attachment | None:
+    """The nearest certified-free cell centre joined to ``q`` by a bubble-certified motion, or None.
+
+    Candidates are the free cells within ``window`` cells of q's cell on every axis,
+    nearest first in the workspace-motion metric Σ_j R_j |Δq_j|.
+    """
+    q = np.asarray(q, float)
+    shape = np.asarray(cmap.shape)
+    size = cmap.cell_size
+    t = (q - cmap.lower) / size
+    if cmap.wrap.any():
+        t = np.where(cmap.wrap, np.mod(t, shape), t)
+    base = np.clip(np.floor(t).astype(int), 0, shape - 1)
+    ranges = [np.arange(b - window, b + window + 1) for b in base]
+    grid = np.array(np.meshgrid(*ranges, indexing="ij")).reshape(len(base), -1).T
+    wrapped = np.where(cmap.wrap, np.mod(grid, shape), grid)
+    ok = np.all((wrapped >= 0) & (wrapped < shape), axis=1)
+    grid, wrapped = grid[ok], wrapped[ok]
+    free = cmap.free[tuple(wrapped.T)]
+    grid, wrapped = grid[free], wrapped[free]
+    if len(grid) == 0:
+        return None
+    # centres in q's own unwrapped coordinates (grid indices may run past the seam)
+    centres = cmap.lower + (grid + 0.5) * size
+    if cmap.wrap.any():
+        turns = np.floor((q - cmap.lower) / TWO_PI) * TWO_PI
+        centres = centres + np.where(cmap.wrap, turns, 0.0)
+    cost = np.abs(centres - q) @ levers
+    for i in np.argsort(cost, kind="stable")[:tries]:
+        if segment_clear(exact, levers, q, centres[i], margin=margin):
+            return Attachment(q=q, to=centres[i], cell=tuple(int(v) for v in wrapped[i]))
+    return None

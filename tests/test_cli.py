@@ -1,0 +1,208 @@
+"""The cspace-plan command line, through main(argv) and a few real subprocesses."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from conftest import ROBOTS, SCENES
+from cspace_planner.cli import main, parse_values
+from cspace_planner.exact import ExactChecker
+from cspace_planner import load_robot, load_scene
+
+PAPER = str(ROBOTS / "paper_arm.urdf")
+PLANAR = str(ROBOTS / "planar_2r.urdf")
+
+
+@pytest.fixture(autouse=True)
+def private_cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    return tmp_path / "cache" / "cspace-planner"
+
+
+def run(argv, capsys):
+    capsys.readouterr()
+    code = main(argv)
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def one_error_line(err):
+    assert err.startswith("error: ") and err.count("\n") == 1 and "Traceback" not in err, err
+
+
+def test_joint_values_accept_spaces_commas_and_degrees():
+    np.testing.assert_allclose(parse_values("0 45deg 90deg"), [0, np.pi / 4, np.pi / 2])
+    np.testing.assert_allclose(parse_values("0.1,-0.2, 3e-1"), [0.1, -0.2, 0.3])
+    for bad in ("", "a b", "45 degrees", "1,,x"):
+        with pytest.raises(Exception, match="joint values|not a number|no values"):
+            parse_values(bad)
+
+
+def test_plan_a_query_end_to_end_and_reuse_the_cached_map(tmp_path, capsys, private_cache):
+    out_json, html = tmp_path / "path.json", tmp_path / "replay.html"
+    argv = ["plan", PAPER, "--scene", str(SCENES / "paper_case.yaml"), "--query", "crate_left_to_right",
+            "--resolution", "96", "--seed", "3", "-o", str(out_json), "--html", str(html)]
+    code, out, err = run(argv, capsys)
+    assert code == 0, err
+    assert "built in" in out and "certified yes" in out
+    doc = json.loads(out_json.read_text())
+    for key in ("joint_names", "path", "status", "planner", "solve_time_s", "certified", "robot", "scene", "map"):
+        assert key in doc
+    assert doc["status"] == "exact" and doc["certified"] and doc["map"]["resolution"] == [96, 96, 96]
+    path = np.array(doc["path"])
+    scene = load_scene(SCENES / "paper_case.yaml")
+    q = scene.query("crate_left_to_right")
+    np.testing.assert_allclose(path[0], q.start, atol=1e-9)
+    np.testing.assert_allclose(path[-1], q.goal, atol=1e-9)
+    # the whole path, densely interpolated, is collision-free by the exact checker
+    chain = load_robot(PAPER)
+    exact = ExactChecker(chain, scene)
+    steps = []
+    for a, b in zip(path[:-1], path[1:]):
+        n = int(np.ceil(np.max(np.abs(b - a) / (0.005 * (chain.upper - chain.lower))))) + 1
+        steps.append(a + np.linspace(0, 1, n)[:, None] * (b - a))
+    assert not exact.in_collision_batch(np.vstack(steps)).any()
+    assert html.stat().st_size > 100_000 and b"<html" in html.read_bytes()[:2000].lower()
+    # the second run on the same inputs reuses the map and says so
+    code, out, err = run(argv, capsys)
+    assert code == 0 and "reused" in out
+    assert len(list(private_cache.glob("*.cspace"))) == 1
+    # --no-cache builds afresh
+    code, out, err = run(argv + ["--no-cache"], capsys)
+    assert code == 0 and "built in" in out
+
+
+def test_corrupt_cache_entry_is_rebuilt(tmp_path, capsys, private_cache):
+    argv = ["build", PLANAR, "--scene", str(SCENES / "planar_maze.yaml"), "--resolution", "32"]
+    assert run(argv, capsys)[0] == 0
+    (entry,) = private_cache.glob("*.cspace")
+    entry.write_bytes(entry.read_bytes()[:100])  # truncated
+    code, out, err = run(argv, capsys)
+    assert code == 0 and "saved to" in out  # rebuilt, not reused
+    code, out, err = run(argv, capsys)
+    assert code == 0 and "reused" in out
+
+
+def test_build_info_check_scene_robot(tmp_path, capsys):
+    map_file = tmp_path / "m.cspace"
+    code, out, err = run(["build", PLANAR, "--scene", "planar_maze", "--resolution", "40,36", "-o", str(map_file),
+                          "--quiet"], capsys)
+    assert code == 0, err
+    for word in ("cells", "free", "build time", "evaluated", "pruned"):
+        assert word in out
+    code, out, err = run(["info", str(map_file)], capsys)
+    assert code == 0 and "joint_1" in out and "40 cells" in out
+    code, out, err = run(["check", PLANAR, "--scene", "planar_maze", "--q", "0 0", "--map", str(map_file)], capsys)
+    assert code == 0 and "exact:" in out and "map:" in out
+    code, out, err = run(["scene", str(SCENES / "planar_maze.yaml")], capsys)
+    assert code == 0 and "wall_east" in out
+    code, out, err = run(["robot", PLANAR], capsys)
+    assert code == 0 and "DH table" in out
+
+
+def test_view_replays_a_saved_path(tmp_path, capsys):
+    path_file = tmp_path / "p.json"
+    code, out, err = run(["plan", PLANAR, "--scene", "planar_maze", "--query", "2r_south_to_west",
+                          "--resolution", "96", "-o", str(path_file)], capsys)
+    assert code == 0, err
+    html = tmp_path / "v.html"
+    code, out, err = run(["view", PLANAR, "--scene", "planar_maze", "--path", str(path_file), "--html", str(html),
+                          "--cspace", "--resolution", "96"], capsys)
+    assert code == 0, err
+    assert html.is_file() and html.stat().st_size > 100_000
+
+
+def disconnected_scene(tmp_path):
+    """A wall along +x from near the base: joint 1 (limits ±2.9, no wrap) can never cross 0."""
+    text = """obstacles:
+  - name: splitter
+    box: {size: [0.9, 0.04, 0.5]}
+    pose: {xyz: [0.6, 0.0, 0.3]}
+"""
+    p = tmp_path / "split.yaml"
+    p.write_text(text)
+    return p
+
+
+def test_infeasible_plan_exits_1_quickly(tmp_path, capsys):
+    scene = disconnected_scene(tmp_path)
+    out_json = tmp_path / "p.json"
+    code, out, err = run(["plan", PLANAR, "--scene", str(scene), "--start", "-1.2 0", "--goal", "1.2 0",
+                          "--resolution", "64", "--time-limit", "30", "-o", str(out_json)], capsys)
+    assert code == 1
+    assert "no certified path at this resolution" in err
+    assert not out_json.exists()  # nothing written for a failed plan
+
+
+BAD = {
+    "missing_urdf": (["plan", "/nope/robot.urdf", "--scene", "paper_case", "--query", "crate_left_to_right"],
+                     "no such URDF"),
+    "bad_scene": (["plan", PAPER, "--scene", "SCENE_BAD", "--start", "0 0 0", "--goal", "1 0 0"], "SCENE_BAD"),
+    "wrong_length": (["plan", PAPER, "--scene", "paper_case", "--start", "0 0", "--goal", "0 0 0"], "start has 2"),
+    "outside_limits": (["plan", PAPER, "--scene", "paper_case", "--start", "0 0 9", "--goal", "0 0.3 0.4"],
+                       "joint_3"),
+    "in_collision": (["plan", PAPER, "--scene", "paper_case", "--start", "0 45deg 0", "--goal", "0 0.3 0.4"],
+                     "start"),
+    "unknown_planner": (["plan", PAPER, "--scene", "paper_case", "--query", "crate_left_to_right",
+                         "--planner", "Dijkstra9"], "Dijkstra9"),
+    "unknown_query": (["plan", PAPER, "--scene", "paper_case", "--query", "no_such_query"], "no_such_query"),
+    "unwritable_output": (["plan", PAPER, "--scene", "paper_case", "--query", "crate_left_to_right",
+                           "-o", "/nonexistent_dir/p.json"], "does not exist"),
+    "bad_resolution": (["build", PAPER, "--scene", "paper_case", "--resolution", "8,8"], "resolution"),
+    "bad_q": (["check", PAPER, "--scene", "paper_case", "--q", "0 zero 0"], "not a number"),
+    "missing_path_file": (["view", PAPER, "--scene", "paper_case", "--path", "/nope/p.json", "--html", "x.html"],
+                          "cannot read path file"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_bad_input_exits_2_with_one_line(case, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    argv, pattern = BAD[case]
+    if case == "bad_scene":
+        bad = tmp_path / "bad.yaml"
+        bad.write_text("obstacles:\n  - name: a\n    blob: {size: 1}\n")
+        argv = [str(bad) if a == "SCENE_BAD" else a for a in argv]
+        pattern = "bad.yaml"
+    argv = argv + ["--resolution", "24"] if argv[0] in ("plan", "check") and "--resolution" not in argv else argv
+    before = set(os.listdir(tmp_path))
+    code, out, err = run(argv, capsys)
+    assert code == 2, (out, err)
+    one_error_line(err)
+    assert pattern in err
+    assert set(os.listdir(tmp_path)) == before  # nothing half-written
+
+
+def test_map_for_another_robot_or_scene_is_refused(tmp_path, capsys):
+    map_file = tmp_path / "m.cspace"
+    assert run(["build", PAPER, "--scene", "paper_case", "--resolution", "24", "-o", str(map_file)], capsys)[0] == 0
+    code, out, err = run(["plan", PAPER, "--scene", "clutter", "--start", "0 0.3 0.4", "--goal", "0.5 0.3 0.4",
+                          "--map", str(map_file)], capsys)
+    assert code == 2 and "another scene" in err
+    one_error_line(err)
+    code, out, err = run(["plan", PLANAR, "--scene", "paper_case", "--start", "0 0", "--goal", "0.5 0",
+                          "--map", str(map_file)], capsys)
+    assert code == 2 and "another robot" in err
+
+
+def cli(*args, env=None):
+    return subprocess.run([sys.executable, "-m", "cspace_planner.cli", *args], capture_output=True, text=True,
+                          env=env, timeout=300)
+
+
+def test_real_subprocess_success_and_errors(tmp_path):
+    env = dict(os.environ, XDG_CACHE_HOME=str(tmp_path / "cache"))
+    res = cli("plan", PLANAR, "--scene", str(SCENES / "planar_maze.yaml"), "--query", "2r_south_to_west",
+              "--resolution", "96", "-o", str(tmp_path / "p.json"), env=env)
+    assert res.returncode == 0, res.stderr
+    assert "leaked" not in res.stderr and "Traceback" not in res.stderr
+    res = cli("plan", PLANAR, "--scene", str(SCENES / "planar_maze.yaml"), "--query", "nope", env=env)
+    assert res.returncode == 2 and res.stderr.count("\n") == 1 and res.stderr.startswith("error: ")
+    res = cli("robot", str(tmp_path / "missing.urdf"), env=env)
+    assert res.returncode == 2 and "Traceback" not in res.stderr
