@@ -15,7 +15,7 @@ import numpy as np
 from ompl import base as ob
 
 from .ompl_adapter import (
-    CSpaceMotionValidator, CSpaceValidityChecker, _slots, joint_info, q_to_state, state_space,
+    CSpaceMotionValidator, CSpaceValidityChecker, _slots, joint_info, q_to_state, state_space, validity_function,
 )
 
 
@@ -67,7 +67,7 @@ def _array_checker(slots, fn):
 
 
 def bench_validity(cmap, n_calls: int = 1_000_000, *, validity_fn=None, n_calls_fn: int = 20_000,
-                   repeats: int = 5, n_states: int = 1000, seed: int = 0) -> dict:
+                   repeats: int = 7, n_states: int = 1000, seed: int = 0) -> dict:
     """Cost of one state check through ``si.isValid``, µs, on the same random states.
 
     cmap : CSpaceMap
@@ -76,21 +76,25 @@ def bench_validity(cmap, n_calls: int = 1_000_000, *, validity_fn=None, n_calls_
         checker's ``lambda q: not checker.in_collision(q)``; measured as a plain OMPL
         callable that builds the joint-value array from the state
     n_calls_fn : calls per timing of ``validity_fn`` (it is usually much slower)
-    repeats : interleaved repeats; medians are reported
+    repeats : interleaved repeats; medians are reported (ratios: the median over repeats of
+        the ratio within a repeat, robust to a machine whose speed drifts)
     returns dict with, in µs per call: ``floor_us`` (empty Python subclass),
         ``lambda_us`` (``lambda s: True``), ``cspace_us`` (CSpaceValidityChecker),
+        ``plain_us`` (the same test as a plain function, :func:`validity_function`),
         ``fn_us`` (validity_fn, if given), ``loop_us`` (the Python loop itself); ratios
         ``ratio`` = cspace/floor and ``ratio_net`` = the same with the loop subtracted,
         ``fn_ratio``; and the C++-driven figures from ``si.probabilityOfValidState``
         (OMPL samples a state and checks it): ``cpp_sample_us`` (with OMPL's C++
-        all-valid checker), ``cpp_floor_us``, ``cpp_cspace_us`` and
-        ``cpp_ratio_net`` = (cspace - sample) / (floor - sample).
+        all-valid checker), ``cpp_floor_us``, ``cpp_cspace_us``, ``cpp_plain_us``,
+        ``cpp_ratio_net`` = (cspace - sample) / (floor - sample) and ``cpp_plain_ratio_net``;
+        ``plain_ratio`` = plain / floor.
     """
     rng = np.random.default_rng(seed)
     Q = _random_q(cmap, n_states, rng)
     space = state_space(cmap)
     si = ob.SpaceInformation(space)
     checker = CSpaceValidityChecker(si, cmap)
+    plain = validity_function(si, cmap)
     empty = _Empty(si)
     lam = (lambda s: True)  # noqa: E731
     fn_checker = None if validity_fn is None else _array_checker(_slots(space), validity_fn)
@@ -98,12 +102,13 @@ def bench_validity(cmap, n_calls: int = 1_000_000, *, validity_fn=None, n_calls_
     si.setup()
     states = [q_to_state(space, q) for q in Q]
     is_valid = si.isValid
-    res = {k: [] for k in ("floor", "lambda", "cspace", "fn", "loop", "cpp_sample", "cpp_floor", "cpp_cspace")}
+    res = {k: [] for k in ("floor", "lambda", "cspace", "plain", "fn", "loop", "cpp_sample", "cpp_floor", "cpp_cspace",
+                           "cpp_plain")}
     cpp_n = max(1000, n_calls // 5)
     allvalid = ob.AllValidStateValidityChecker(si)
     for _ in range(repeats):
         res["loop"].append(_loop(id, states, n_calls))
-        for key, chk in (("floor", empty), ("lambda", lam), ("cspace", checker)):
+        for key, chk in (("floor", empty), ("lambda", lam), ("cspace", checker), ("plain", plain)):
             si.setStateValidityChecker(chk)
             res[key].append(_loop(is_valid, states, n_calls))
             t0 = time.perf_counter()
@@ -118,16 +123,23 @@ def bench_validity(cmap, n_calls: int = 1_000_000, *, validity_fn=None, n_calls_
             si.setStateValidityChecker(fn_checker)
             res["fn"].append(_loop(is_valid, states, n_calls_fn))
     si.setStateValidityChecker(lam)  # drop our Python checkers before the OMPL objects go
-    med = {k: statistics.median(v) * 1e6 for k, v in res.items() if v}
     out = {"n_calls": n_calls, "repeats": repeats, "ndim": cmap.ndim, "shape": tuple(cmap.shape),
            "wrap": tuple(bool(w) for w in cmap.wrap)}
-    for k, v in med.items():
-        out[k + "_us"] = v
-    out["ratio"] = med["cspace"] / med["floor"]
-    out["ratio_net"] = (med["cspace"] - med["loop"]) / (med["floor"] - med["loop"])
-    out["cpp_ratio_net"] = (med["cpp_cspace"] - med["cpp_sample"]) / (med["cpp_floor"] - med["cpp_sample"])
-    if "fn" in med:
-        out["fn_ratio"] = med["fn"] / med["floor"]
+    for k, v in res.items():
+        if v:
+            out[k + "_us"] = statistics.median(v) * 1e6
+
+    def ratio(num, den, base=None):  # median over repeats of the ratio measured in the same repeat
+        sub = res[base] if base else [0.0] * len(res[num])
+        return statistics.median([(x - z) / (y - z) for x, y, z in zip(res[num], res[den], sub)])
+
+    out["ratio"] = ratio("cspace", "floor")
+    out["ratio_net"] = ratio("cspace", "floor", "loop")
+    out["plain_ratio"] = ratio("plain", "floor")
+    out["cpp_ratio_net"] = ratio("cpp_cspace", "cpp_floor", "cpp_sample")
+    out["cpp_plain_ratio_net"] = ratio("cpp_plain", "cpp_floor", "cpp_sample")
+    if res["fn"]:
+        out["fn_ratio"] = ratio("fn", "floor")
     return out
 
 

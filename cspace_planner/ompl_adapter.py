@@ -2,7 +2,7 @@
 
 This module owns the correspondence between URDF joint values and OMPL states
 (``state_space``, ``state_to_q``, ``q_to_state``), the O(1) bitmap
-``CSpaceValidityChecker``, the exact voxel-traversal ``CSpaceMotionValidator``,
+``CSpaceValidityChecker`` (and its plain-function form ``validity_function``), the exact voxel-traversal ``CSpaceMotionValidator``,
 and the pure traversal functions they rest on (``cells_on_segment``,
 ``segment_is_free``). ``plan`` and ``PlanResult`` live in ``planning.py`` and
 are re-exported here. OMPL is imported only in these two modules.
@@ -12,7 +12,11 @@ Conventions. ``t = (q - lower) * scale`` is a joint value in cell units
 ``[i, i + 1]`` in ``t``. On wrapping (continuous) joints ``q`` is first taken
 mod 2π into ``[lower, lower + 2π)``, exactly as ``CSpaceMap`` does, and cell
 indices are taken mod ``N``. A straight motion is certified when every point of
-it lies in at least one free closed cell.
+it lies in at least one free closed cell; the test is exact except where it is
+conservative on purpose: a motion through an exact cell edge or corner needs the
+cells around that edge or corner too, and a motion lying in a cell face along its
+whole length must stay on one side of it (so certified motions only ever pass
+between face-adjacent cells, the connectivity ``planning`` uses).
 
 Python subclasses of OMPL classes here hold no ``SpaceInformation`` (a
 reference cycle through C++ that the nanobind bindings may report as a leak at
@@ -395,6 +399,21 @@ class CSpaceValidityChecker(ob.StateValidityChecker):
         return self._is_valid(state)
 
 
+def validity_function(si, cmap):
+    """The test of :class:`CSpaceValidityChecker` as a plain function ``state -> bool``.
+
+    For ``si.setStateValidityChecker(fn)``: OMPL then calls it without the subclass
+    trampoline's attribute lookup, about 0.05 µs less per check (measured). Holds no
+    reference to ``si``.
+    """
+    space = si.getStateSpace()
+    slots = _slots(space)
+    grid = _Grid(cmap)
+    if len(slots) != grid.n:
+        raise PlanningError("state space has %d dimensions, the map %d joints" % (len(slots), grid.n))
+    return _make_is_valid(space, slots, grid)
+
+
 # -- exact voxel traversal ----------------------------------------------------
 
 def _t_segment(grid: _Grid, q0, q1, short_way: bool):
@@ -523,8 +542,10 @@ def cells_on_segment(cmap, q0, q1, *, short_way: bool = True) -> list[np.ndarray
         indices outside ``[0, N)`` on other joints mean the motion leaves the limits).
         Usually one array. When some joint does not move and lies exactly on a cell
         boundary, the segment lies in the closed cells on both sides and there is one
-        array per choice of side. The motion is certified iff, for some array, every
-        cell is inside the grid and free. Cells are unique and sorted.
+        array per choice of side. Where the segment passes exactly through a cell edge
+        or corner (crossings tied within 1e-12), every cell around it is listed. The
+        motion is certified iff, for some array, every cell is inside the grid and free.
+        Cells are unique and sorted.
     """
     grid = _Grid(cmap)
     t0, t1 = _t_segment(grid, np.asarray(q0, float).reshape(grid.n), np.asarray(q1, float).reshape(grid.n), short_way)

@@ -22,8 +22,8 @@ from scipy.sparse import csgraph
 
 from .errors import PlanningError
 from .ompl_adapter import (
-    TWO_PI, CSpaceMotionValidator, CSpaceValidityChecker, _slots, joint_info, map_cached,
-    path_is_certified, q_to_state, segment_is_free, state_space, state_to_q,
+    TWO_PI, CSpaceMotionValidator, _slots, joint_info, map_cached, path_is_certified, q_to_state,
+    segment_is_free, state_space, state_to_q, validity_function,
 )
 
 log = logging.getLogger(__name__)
@@ -189,9 +189,8 @@ def _cover_lifts(comp: Components, ls: int, lg: int, n_wrap: int) -> tuple[int, 
                 up = w[:j] + (w[j] + 1,) + w[j + 1:]
                 src.append(a + L * cid[w])
                 dst.append(b + L * cid[up])
-        if not src:
-            return 0, []
-        src, dst = np.concatenate(src), np.concatenate(dst)
+        src = np.concatenate(src) if src else np.zeros(0, dtype=np.int64)
+        dst = np.concatenate(dst) if dst else np.zeros(0, dtype=np.int64)
         g = sparse.coo_matrix((np.ones(len(src)), (src, dst)), shape=(L * len(copies),) * 2)
         _, cc = csgraph.connected_components(g, directed=False)
         root = cc[index[ls] + L * cid[(0,) * n_wrap]]
@@ -343,6 +342,8 @@ def plan(cmap, start, goal, *, planner: str = "RRTConnect", time_limit: float = 
     else:
         raw, status, reason, t_solve, t_simp = _solve(cmap, name, start_plan, goals_plan, cover_turns, time_limit,
                                                       simplify, improve)
+    if len(raw) == 1:  # a one-state solution (FMT when start == goal): list start and goal
+        raw = np.vstack([raw, raw])
     if len(raw) == 0:
         path, certified = empty, False
     elif cover_turns is None:
@@ -368,7 +369,7 @@ def _solve(cmap, name, start, goals, cover_turns, time_limit, simplify, improve)
         space.registerDefaultProjection(_JointProjection(space, slots[:min(2, len(slots))]))
     ss = og.SimpleSetup(space)
     si = ss.getSpaceInformation()
-    ss.setStateValidityChecker(CSpaceValidityChecker(si, cmap))
+    ss.setStateValidityChecker(validity_function(si, cmap))  # = CSpaceValidityChecker, minus the trampoline
     si.setMotionValidator(CSpaceMotionValidator(si, cmap))
     s0 = q_to_state(space, start)
     if len(goals) == 1:

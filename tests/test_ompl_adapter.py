@@ -255,6 +255,7 @@ def test_is_valid_agrees_with_map(rng, wrap, lower0):
             Q[5::7, np.asarray(wrap)] += 2 * PI
         s = si.allocState()
         chk = si.getStateValidityChecker()
+        plain = oa.validity_function(si, cmap)
         for q in Q:
             oa.q_to_state(space, q, s)
             stored = oa.state_to_q(space, s)
@@ -262,6 +263,8 @@ def test_is_valid_agrees_with_map(rng, wrap, lower0):
             got = si.isValid(s)
             assert type(got) is bool and got == want, (q, got, want)
             assert oa.CSpaceValidityChecker.isValid(chk, s) == want  # the class method agrees
+            got = plain(s)
+            assert type(got) is bool and got == want
 
 
 def test_validity_checker_holds_no_space_information():
@@ -559,6 +562,17 @@ def test_cover_turns_follow_the_winding():
         pl.plan(deep, deep.cell_center((0, 0)), goal, planner="BITstar")
 
 
+def test_cover_without_seam_crossings():
+    """A continuous joint whose free cells never reach ±π: the cover still plans (in turn 0)."""
+    free = np.zeros((32, 10), bool)
+    free[4:28, :] = True
+    cmap = CSpaceMap(free, ["th", "x"], [-PI, -1], [PI, 1], wrap=[True, False])
+    res = pl.plan(cmap, [-2.0, -0.5], [2.0, 0.5], planner="InformedRRTstar", seed=4)
+    assert res.formulation == "cover(1)"
+    _check_result(cmap, res, np.array([-2.0, -0.5]), np.array([2.0, 0.5]))
+    assert res.path[:, 0].min() >= -PI and res.path[:, 0].max() <= PI
+
+
 def test_no_nanobind_leak_at_exit():
     code = textwrap.dedent("""
         import numpy as np
@@ -596,7 +610,7 @@ def test_bench_functions_return_numbers():
     cmap = wall_map_2d()
     r = bench_ompl.bench_validity(cmap, n_calls=20_000, validity_fn=cmap.is_free, n_calls_fn=2000, repeats=2,
                                   n_states=200)
-    for key in ("floor_us", "cspace_us", "fn_us", "ratio", "cpp_ratio_net"):
+    for key in ("floor_us", "cspace_us", "plain_us", "fn_us", "ratio", "cpp_ratio_net", "cpp_plain_ratio_net"):
         assert np.isfinite(r[key]) and r[key] > 0
     assert r["cspace_us"] < r["fn_us"]
     m = bench_ompl.bench_motion(cmap, n_calls=2000, repeats=2, n_pairs=50)
