@@ -72,8 +72,8 @@ def bench_validity(cmap, n_calls: int = 1_000_000, *, validity_fn=None, n_calls_
 
     cmap : CSpaceMap
     n_calls : calls per timing of the Python loop (about 1e6 for stable numbers)
-    validity_fn : optional callable ``(n,) float -> bool`` (True when free), e.g. an exact
-        checker's ``lambda q: not checker.in_collision(q)``; measured as a plain OMPL
+    validity_fn : optional callable ``(n,) float -> bool`` (True when free), or an object
+        with ``in_collision(q)`` such as an ``ExactChecker``; measured as a plain OMPL
         callable that builds the joint-value array from the state
     n_calls_fn : calls per timing of ``validity_fn`` (it is usually much slower)
     repeats : interleaved repeats; medians are reported (ratios: the median over repeats of
@@ -97,6 +97,9 @@ def bench_validity(cmap, n_calls: int = 1_000_000, *, validity_fn=None, n_calls_
     plain = validity_function(si, cmap)
     empty = _Empty(si)
     lam = (lambda s: True)  # noqa: E731
+    if validity_fn is not None and hasattr(validity_fn, "in_collision"):  # e.g. an ExactChecker
+        exact = validity_fn
+        validity_fn = lambda q: not exact.in_collision(q)  # noqa: E731
     fn_checker = None if validity_fn is None else _array_checker(_slots(space), validity_fn)
     si.setStateValidityChecker(empty)
     si.setup()
