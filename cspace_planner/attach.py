@@ -86,7 +86,7 @@ class Attachment:
     cell: tuple
 
 
-def attach(cmap, exact, levers, q, *, margin=0.0, window=6, tries=48) -> Attachment | None:
+def attach(cmap, exact, levers, q, *, margin=0.0, window=10, tries=96) -> Attachment | None:
     """The nearest certified-free cell centre joined to ``q`` by a bubble-certified motion, or None.
 
     Candidates are the free cells within ``window`` cells of q's cell on every axis,

@@ -20,7 +20,8 @@ from .cli import EXIT_FAILED, EXIT_OK, UsageError, add_robot_options, bundled, l
 
 log = logging.getLogger(__name__)
 
-CELLS_PER_TURN = {1: 1024, 2: 256, 3: 128, 4: 48}
+# rows of the engine's last level that 'auto' resolution aims at, per number of active joints
+ROW_BUDGET = {2: 1024, 3: 16384, 4: 150_000}
 
 
 # -- shared option groups ----------------------------------------------------------
@@ -33,8 +34,8 @@ def add_scene_option(p, required=True):
 def add_build_options(p):
     g = p.add_argument_group("map build options")
     g.add_argument("--resolution", default="auto",
-                   help="cells per joint: N, or N1,N2,...; 'auto' (default) picks %s cells per turn for 1..4 "
-                        "joints, in proportion to each joint's range" % "/".join(map(str, CELLS_PER_TURN.values())))
+                   help="cells per joint: N, or N1,N2,...; 'auto' (default) balances the cells by each joint's "
+                        "lever arm (a cell of any joint moves the robot about equally far)")
     g.add_argument("--margin", type=float, default=0.0, help="extra clearance around every obstacle, m")
     g.add_argument("--no-self-collision", action="store_true", help="ignore collisions between the robot's links")
     g.add_argument("--srdf", help="MoveIt SRDF whose disable_collisions pairs are allowed")
@@ -50,19 +51,36 @@ def load_scene_arg(args):
     return load_scene(bundled(args.scene, "scenes"))
 
 
+def auto_resolution(chain) -> list:
+    """Cells per joint balanced by lever arm: every cell of a prefix joint moves the robot's
+    farthest point by about the same distance, within a budget of rows for the engine's
+    last level; the last joint (whose row costs one FFT whatever its length) gets cells
+    half that size. Joints spanning more than a turn keep the per-turn density."""
+    from .attach import joint_levers
+
+    levers = joint_levers(chain)
+    span = np.asarray(chain.upper - chain.lower, dtype=float)
+    per_turn = np.where(chain.prismatic, span, np.minimum(span, 2 * np.pi))
+    motion = per_turn * levers  # workspace motion of the farthest point over the joint's (one-turn) range
+    n = chain.n
+    if n == 1:
+        eps = motion[0] / 2048
+    else:
+        eps = (float(np.prod(motion[:-1])) / ROW_BUDGET.get(n, 250_000)) ** (1.0 / (n - 1))
+    cells = motion / eps
+    cells[-1] *= 2.0
+    out = []
+    for k in range(n):
+        turns = span[k] / per_turn[k] if not chain.prismatic[k] else 1.0
+        c = int(np.clip(np.round(cells[k]), 8, 1024))
+        out.append(int(2 * round(c * turns / 2)) if turns > 1 else c)
+    return out
+
+
 def resolution_arg(text, chain) -> list:
     """Cells per joint from ``--resolution``."""
     if text is None or str(text).strip().lower() == "auto":
-        per_turn = CELLS_PER_TURN.get(chain.n, 32)
-        out = []
-        for k in range(chain.n):
-            span = float(chain.upper[k] - chain.lower[k])
-            if chain.prismatic[k]:
-                cells = span / (0.01 if chain.n >= 4 else 0.005)
-            else:
-                cells = per_turn * span / (2 * np.pi)
-            out.append(int(max(8, 2 * round(cells / 2))))
-        return out
+        return auto_resolution(chain)
     try:
         values = [int(v) for v in str(text).replace(",", " ").split()]
     except ValueError:
@@ -265,6 +283,7 @@ def path_document(chain, scene, result, cmap, args) -> dict:
         "solve_time_s": float(result.solve_time_s),
         "certified": bool(result.certified),
         "reason": result.reason,
+        "attached": list(result.meta.get("attached") or []),
         "robot": str(chain.source),
         "scene": str(scene.source) if scene.source else None,
         "locked": dict(chain.locked),
@@ -296,9 +315,16 @@ def cmd_plan(args, out) -> int:
     print("map: %s cells, free %.1f%% (%s)" % ("x".join(map(str, cmap.shape)), 100 * cmap.free_fraction,
                                               "reused from %s" % where if reused else
                                               "built in %.2f s" % cmap.stats.get("time_s", 0.0)), file=out)
-    result = plan(cmap, start, goal, planner=args.planner, time_limit=args.time_limit, seed=args.seed)
-    print("plan: %s with %s in %.3f s, %d waypoints, certified %s%s" % (
+    from .exact import ExactChecker
+
+    exact = ExactChecker(chain, scene, self_collision=not args.no_self_collision,
+                         allowed_pairs=allowed_pairs_arg(args.allow), srdf=args.srdf)
+    result = plan(cmap, start, goal, planner=args.planner, time_limit=args.time_limit, seed=args.seed, exact=exact)
+    attached = result.meta.get("attached") or []
+    print("plan: %s with %s in %.3f s, %d waypoints, certified %s%s%s" % (
         result.status, result.planner, result.solve_time_s, len(result.path), "yes" if result.certified else "no",
+        "" if not attached else " (%s joined to the certified cells by a clearance-certified motion)"
+        % " and ".join(attached),
         "" if not result.reason else " (%s)" % result.reason), file=out)
     if result.status not in ("exact",):
         print("planning %s: %s" % (result.status, result.reason or "no path found"), file=sys.stderr)

@@ -12,7 +12,7 @@ from __future__ import annotations
 import logging
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from itertools import product
 
 import numpy as np
@@ -61,6 +61,8 @@ class PlanResult:
     simplify_time_s, total_time_s : float — path simplification time and the whole call, s
     formulation : str — "real_vector", "so2" or "cover(K)" (continuous joints unrolled
         K turns each way for a planner whose sampler needs a RealVector space)
+    meta : dict — ``attached``: the endpoints joined to the certified cells by a
+        clearance-certified motion (see ``plan(exact=...)``)
     """
 
     path: np.ndarray
@@ -72,6 +74,7 @@ class PlanResult:
     simplify_time_s: float = 0.0
     total_time_s: float = 0.0
     formulation: str = ""
+    meta: dict = field(default_factory=dict)
 
 
 def planner_name(name: str) -> str:
@@ -89,12 +92,12 @@ def _where(cmap) -> str:
     return "map %s: " % src if src else ""
 
 
-def check_state(cmap, q, what: str) -> np.ndarray:
+def check_state(cmap, q, what: str, *, require_free: bool = True) -> np.ndarray:
     """(n,) float — ``q`` as an array after checking it can start or end a plan.
 
     PlanningError naming ``what`` ("start"/"goal") for a wrong length, a non-finite
-    value, a joint outside its limits (continuous joints have none) or a
-    configuration whose cell is not certified free.
+    value, a joint outside its limits (continuous joints have none) or, with
+    ``require_free``, a configuration whose cell is not certified free.
     """
     names, lower, upper, wrap = joint_info(cmap)
     try:
@@ -111,10 +114,34 @@ def check_state(cmap, q, what: str) -> np.ndarray:
             raise PlanningError("%s%s: joint %r = %.6g is outside its limits [%.6g, %.6g]"
                                 % (_where(cmap), what, names[k], v, lower[k], upper[k]))
     cell = cmap.cell_of(arr)
-    if cell is None or not cmap.free[cell]:
-        raise PlanningError("%s%s %s is in collision: its cell %s is not certified free"
+    if require_free and (cell is None or not cmap.free[cell]):
+        raise PlanningError("%s%s %s is not in a certified-free cell (cell %s): it collides, or is too close "
+                            "to an obstacle for this resolution (pass exact= to attach it, or raise the resolution)"
                             % (_where(cmap), what, np.array2string(arr, precision=4), cell))
     return arr
+
+
+def _endpoint(cmap, q, what, exact, levers, margin):
+    """``(q_plan, attachment or None)``: q itself when its cell is certified free, else the
+    certified-free cell centre it is joined to by a bubble-certified motion (attach.py)."""
+    from .attach import attach
+
+    q = check_state(cmap, q, what, require_free=exact is None)
+    cell = cmap.cell_of(q)
+    if cell is not None and cmap.free[cell]:
+        return q, None
+    pairs = exact.colliding_pairs(q) if hasattr(exact, "colliding_pairs") else []
+    clearance = exact.distance(q)
+    if pairs or clearance <= margin:
+        what_hits = ", ".join("%s-%s" % p for p in pairs[:4]) or "clearance %.4f m <= margin %g m" % (clearance, margin)
+        raise PlanningError("%s%s %s is in collision (%s)" % (_where(cmap), what, np.array2string(q, precision=4),
+                                                              what_hits))
+    a = attach(cmap, exact, levers, q, margin=margin)
+    if a is None:
+        raise PlanningError("%s%s %s is collision-free (clearance %.3f m) but no certified-free cell nearby can be "
+                            "reached by a certified straight motion; raise the resolution"
+                            % (_where(cmap), what, np.array2string(q, precision=4), clearance))
+    return a.to, a
 
 
 # -- connectivity -----------------------------------------------------------
@@ -267,7 +294,7 @@ def _path_array(space, path) -> np.ndarray:
 # -- plan ---------------------------------------------------------------------
 
 def plan(cmap, start, goal, *, planner: str = "RRTConnect", time_limit: float = 5.0, seed: int | None = None,
-         simplify: bool = True, improve: bool = False) -> PlanResult:
+         simplify: bool = True, improve: bool = False, exact=None) -> PlanResult:
     """Plan a certified path on a ``CSpaceMap`` with an OMPL geometric planner.
 
     cmap : CSpaceMap
@@ -290,15 +317,46 @@ def plan(cmap, start, goal, *, planner: str = "RRTConnect", time_limit: float = 
     circle for every path that winds at most K turns; beyond 3 turns: PlanningError.
     AORRTC is not run when the straight start-goal motion is certified (the wheel's
     AORRTC fails on exactly that case); the straight path is returned.
+
+    exact : ExactChecker, optional — for a start or goal that is collision-free but not in
+        a certified-free cell (too close to an obstacle for the map's resolution): it is
+        joined to a nearby certified-free cell by a straight motion certified with exact
+        clearance bubbles (attach.py), and the path begins or ends with that motion
+        (``meta["attached"]`` names the endpoints). Without it such an endpoint is an error.
     """
     t_call = time.perf_counter()
     name = planner_name(planner)
     names, lower, upper, wrap = joint_info(cmap)
     n = len(names)
-    q_start = check_state(cmap, start, "start")
-    q_goal = check_state(cmap, goal, "goal")
     if not time_limit > 0:
         raise PlanningError("time_limit must be positive, got %r" % (time_limit,))
+    levers = None
+    if exact is not None:
+        from .attach import joint_levers
+
+        levers = joint_levers(exact.chain)
+    margin = float(cmap.meta.get("margin", 0.0)) if isinstance(getattr(cmap, "meta", None), dict) else 0.0
+    q_start_user = check_state(cmap, start, "start", require_free=False)
+    q_goal_user = check_state(cmap, goal, "goal", require_free=False)
+    q_start, att_start = _endpoint(cmap, q_start_user, "start", exact, levers, margin)
+    q_goal, att_goal = _endpoint(cmap, q_goal_user, "goal", exact, levers, margin)
+    if att_start is not None or att_goal is not None:
+        inner = plan(cmap, q_start, q_goal, planner=planner, time_limit=time_limit, seed=seed, simplify=simplify,
+                     improve=improve)
+        rows = [inner.path]
+        if len(inner.path):
+            if att_start is not None:
+                rows.insert(0, q_start_user[None])
+            if att_goal is not None:
+                goal_row = q_goal_user.copy()
+                if wrap.any():  # the goal on the same turn as the path's last row
+                    last = inner.path[-1]
+                    goal_row[wrap] = last[wrap] + np.mod(q_goal_user[wrap] - last[wrap] + np.pi, TWO_PI) - np.pi
+                rows.append(goal_row[None])
+        inner.path = np.vstack(rows)
+        inner.meta["attached"] = [w for w, a in (("start", att_start), ("goal", att_goal)) if a is not None]
+        inner.total_time_s = time.perf_counter() - t_call
+        return inner
 
     comp = free_components(cmap)
     ls = int(comp.labels[cmap.cell_of(q_start)])

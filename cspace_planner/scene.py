@@ -563,14 +563,30 @@ def _parse_queries(items, where: Where, folder: Path) -> tuple[Query, ...]:
     return tuple(out)
 
 
-def _load_project_yaml(doc, where: Where) -> Scene:
+def _load_project_yaml(doc, where: Where, seen=()) -> Scene:
     folder = where.path.parent
-    extra = set(doc) - {"obstacles", "queries"}
+    extra = set(doc) - {"obstacles", "queries", "include"}
     if extra:
-        raise where.error("unknown top-level key(s) %s (expected obstacles, queries)"
+        raise where.error("unknown top-level key(s) %s (expected obstacles, queries, include)"
                           % ", ".join(map(str, extra)), line=line_of(doc))
-    return Scene(_parse_obstacles(doc.get("obstacles"), where, folder),
-                 _parse_queries(doc.get("queries"), where, folder), where.path)
+    obstacles = list(_parse_obstacles(doc.get("obstacles"), where, folder))
+    includes = doc.get("include") or []
+    if isinstance(includes, str):
+        includes = [includes]
+    if not isinstance(includes, list) or not all(isinstance(f, str) for f in includes):
+        raise where.error("include: expected a file name or a list of file names", line=line_of(doc))
+    for name in includes:
+        target = (folder / name).absolute()
+        if target in seen or target == where.path:
+            raise where.error("include: %s includes itself" % name, line=line_of(doc))
+        other = load_scene(target, _seen=tuple(seen) + (where.path,))
+        taken = {ob.name for ob in obstacles}
+        for ob in other.obstacles:
+            if ob.name in taken:
+                raise where.error("include: obstacle '%s' of %s is defined twice" % (ob.name, target),
+                                  line=line_of(doc))
+            obstacles.append(ob)
+    return Scene(tuple(obstacles), _parse_queries(doc.get("queries"), where, folder), where.path)
 
 
 # -- choosing the format ----------------------------------------------------------
@@ -580,13 +596,15 @@ def _looks_like_scene_text(text: str) -> bool:
     return len(lines) >= 1 and lines[-1] == "." and (len(lines) == 2 or any(ln.startswith("*") for ln in lines))
 
 
-def load_scene(path) -> Scene:
+def load_scene(path, *, _seen=()) -> Scene:
     """Load a scene file; the format is chosen by extension and content.
 
     path : str or Path — the project's YAML (``obstacles:``), a MoveIt ``.scene``
         text file, or a MoveIt PlanningScene YAML (``world: collision_objects:``,
         as MotionBenchMaker writes it). Relative mesh and robot paths are taken
-        relative to the file's folder.
+        relative to the file's folder. A project YAML may ``include:`` other scene
+        files (any of the three formats) whose obstacles it adds to its own — so
+        queries can be written for a MoveIt scene.
 
     Raises SceneError naming the file (and obstacle and line) for bad input.
     """
@@ -607,8 +625,8 @@ def load_scene(path) -> Scene:
     if not isinstance(doc, dict):
         raise where.error("expected a YAML mapping with 'obstacles:' (or MoveIt 'world: collision_objects:'), "
                           "got %s" % ("an empty file" if doc is None else type(doc).__name__))
-    if "obstacles" in doc or "queries" in doc:
-        return _load_project_yaml(doc, where)
+    if "obstacles" in doc or "queries" in doc or "include" in doc:
+        return _load_project_yaml(doc, where, _seen)
     objects = scene_moveit.find_collision_objects(doc)
     if objects is None:
         raise where.error("no 'obstacles:' and no MoveIt 'collision_objects:' found (top-level keys: %s)"

@@ -1,5 +1,7 @@
-# Queries for tabletop.scene (MoveIt .scene files cannot hold queries). This file has no
-# obstacles of its own: load the obstacles from tabletop.scene and take the queries from here.
+# Queries for tabletop.scene (MoveIt .scene files cannot hold queries): this file includes the
+# obstacles of tabletop.scene and adds the queries, so `--scene tabletop_queries.yaml --query ...`
+# plans among the MoveIt scene's obstacles.
+include: tabletop.scene
 queries:
   - name: bottle_gap_to_ball
     robot: ../robots/paper_arm.urdf
