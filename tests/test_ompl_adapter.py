@@ -457,7 +457,7 @@ def test_start_goal_errors():
         pl.plan(cmap, [0, 0, 0], ok)
     with pytest.raises(PlanningError, match="goal: joint 'b' = 1.5 is outside its limits"):
         pl.plan(cmap, ok, [0.5, 1.5])
-    with pytest.raises(PlanningError, match=r"start .* in collision: its cell \(20, 5\)"):
+    with pytest.raises(PlanningError, match=r"start .* is not in a certified-free cell \(cell \(20, 5\)\)"):
         pl.plan(cmap, [0.01, -0.72], ok)
     with pytest.raises(PlanningError, match="goal: joint 'a' = nan is not finite"):
         pl.plan(cmap, ok, [float("nan"), 0.0])
