@@ -1,0 +1,216 @@
+"""``cspace-plan bench plan``: what the map buys a planner, measured in one run.
+
+1. Cost per check through ``si.isValid``: CSpaceValidityChecker against an empty Python
+   checker subclass (the floor for any Python checker) and against ExactChecker.
+2. ``CSpaceMap.is_free_batch`` throughput.
+3. Planning on every bundled query with the same planner and seeds: (a) the map's
+   validity checker and certified motion validator, (b) ExactChecker with OMPL's own
+   discrete motion validator. Median solve time, success rate, ratio.
+4. Optionally (``--arena out.db``) an OMPL benchmark log of several planners on one
+   problem and the Planner Arena SQLite database built from it.
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .data import data_dir
+
+PLANNER = "RRTConnect"
+CHECK_RESOLUTION = 0.005  # OMPL's discrete motion checks every 0.5 % of the space's extent
+
+
+def plan_with_exact(chain, exact, start, goal, *, planner=PLANNER, time_limit=10.0, seed=None):
+    """Plan with ExactChecker as the validity checker and OMPL's default discrete motion
+    validator (a state every 0.5 % of the space extent). Returns (status, solve s, path (m, n))."""
+    from ompl import base as ob, geometric as og
+
+    from .ompl_adapter import q_to_state, state_space, state_to_q
+    from .planning import _path_array, _seed
+
+    space = state_space(chain)
+    ss = og.SimpleSetup(space)
+    si = ss.getSpaceInformation()
+
+    def valid(state):
+        return not exact.in_collision(state_to_q(space, state))
+
+    ss.setStateValidityChecker(valid)
+    si.setStateValidityCheckingResolution(CHECK_RESOLUTION)
+    ss.setStartAndGoalStates(q_to_state(space, start), q_to_state(space, goal))
+    obj = ob.PathLengthOptimizationObjective(si)
+    obj.setCostThreshold(obj.infiniteCost())
+    ss.setOptimizationObjective(obj)
+    ss.setPlanner(getattr(og, planner)(si))
+    _seed(seed)
+    ss.setup()
+    status = ss.solve(ob.timedPlannerTerminationCondition(float(time_limit)))
+    t = ss.getLastPlanComputationTime()
+    exact_sol = status.getStatus() == ob.PlannerStatus.EXACT_SOLUTION
+    path = _path_array(space, ss.getSolutionPath()) if exact_sol else np.zeros((0, chain.n))
+    return ("exact" if exact_sol else "failed"), t, path
+
+
+def bundled_queries(max_joints=4):
+    """(scene file, query) of every bundled query with at most ``max_joints`` active joints."""
+    from .robot import load_robot
+    from .scene import load_scene
+
+    out = []
+    for f in sorted(data_dir("scenes").glob("*.yaml")):
+        scene = load_scene(f)
+        for q in scene.queries:
+            n = len(q.joints) if q.joints else load_robot(q.robot).n - len(q.fixed or {})
+            if n <= max_joints:
+                out.append((f, q))
+    return out
+
+
+def _load(query):
+    from .robot import load_robot
+
+    full = load_robot(query.robot)
+    names = query.check_against(full.joint_names)
+    return load_robot(query.robot, joints=list(names), fixed=query.fixed)
+
+
+def print_plan(out, repeats, quick, arena) -> None:
+    from .bench_ompl import bench_validity
+    from .cache import cached_map
+    from .cli_commands import auto_resolution
+    from .exact import ExactChecker
+    from .planning import plan
+    from .scene import load_scene
+
+    # 1. per-check cost, on the paper arm's 3-joint map
+    scene_file = data_dir("scenes") / "paper_case.yaml"
+    scene = load_scene(scene_file)
+    from .robot import load_robot
+
+    chain = load_robot(data_dir("robots") / "paper_arm.urdf")
+    cmap, _, _ = cached_map(chain, scene, resolution=auto_resolution(chain))
+    exact = ExactChecker(chain, scene)
+    v = bench_validity(cmap, 200_000 if quick else 1_000_000, validity_fn=exact, n_calls_fn=2_000 if quick else 10_000,
+                       repeats=repeats)
+    print("Cost per check through si.isValid (paper_arm, %s map; median of %d)" % ("x".join(map(str, cmap.shape)),
+                                                                                   repeats), file=out)
+    print("| checker | µs per check | ratio to the empty Python checker |", file=out)
+    print("|---|---|---|", file=out)
+    for label, key in (("empty Python subclass (floor)", "floor"), ("CSpaceValidityChecker", "cspace"),
+                       ("the same test as a plain callable (used by plan)", "plain"),
+                       ("ExactChecker (python-fcl)", "fn")):
+        if key + "_us" in v:
+            print("| %s | %.3f | %.1fx |" % (label, v[key + "_us"], v[key + "_us"] / v["floor_us"]), file=out)
+
+    # 2. batch throughput
+    rng = np.random.default_rng(0)
+    Q = rng.uniform(cmap.lower, cmap.upper, size=(2_000_000 if not quick else 500_000, cmap.ndim))
+    rates = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        cmap.is_free_batch(Q)
+        rates.append(len(Q) / (time.perf_counter() - t))
+    print("\nis_free_batch: %.1f M states/s (3 joints, %d states, median of %d)"
+          % (statistics.median(rates) / 1e6, len(Q), repeats), file=out)
+
+    # 3. planning, same planner and seeds
+    seeds = list(range(1, 4 if quick else 6))
+    print("\nPlanning with %s, seeds %s (solve time = OMPL's planner time; time limit 10 s)" % (PLANNER, seeds),
+          file=out)
+    print("| robot | scene:query | map | map build s | map: median solve ms (success) | "
+          "exact: median solve ms (success) | speed-up |", file=out)
+    print("|---|---|---|---|---|---|---|", file=out)
+    queries = bundled_queries()
+    if quick:
+        queries = queries[::4]
+    maps = {}
+    for f, q in queries:
+        chain = _load(q)
+        scene = load_scene(f)
+        key = (str(f), str(q.robot), tuple(chain.joint_names), tuple(sorted((q.fixed or {}).items())))
+        if key not in maps:
+            t = time.perf_counter()
+            cm, reused, _ = cached_map(chain, scene, resolution=auto_resolution(chain))
+            maps[key] = (cm, cm.stats.get("time_s", time.perf_counter() - t))
+        cm, build_s = maps[key]
+        ex = ExactChecker(chain, scene)
+        mt, ms, et, es = [], 0, [], 0
+        for seed in seeds:
+            try:
+                r = plan(cm, q.start, q.goal, planner=PLANNER, time_limit=10.0, seed=seed, exact=ex)
+                if r.status == "exact":
+                    ms += 1
+                    mt.append(r.solve_time_s)
+            except Exception as exc:  # an endpoint the map cannot take counts as a failure
+                print("  (map: %s)" % exc, file=sys.stderr)
+            status, t, _ = plan_with_exact(chain, ex, q.start, q.goal, time_limit=10.0, seed=seed)
+            if status == "exact":
+                es += 1
+                et.append(t)
+        m_med = statistics.median(mt) if mt else float("nan")
+        e_med = statistics.median(et) if et else float("nan")
+        ratio = e_med / m_med if mt and et and m_med > 0 else float("nan")
+        print("| %s | %s:%s | %s | %.2f | %.2f (%d/%d) | %.1f (%d/%d) | %s |" % (
+            q.robot.stem, f.name, q.name, "x".join(map(str, cm.shape)), build_s, 1e3 * m_med, ms, len(seeds),
+            1e3 * e_med, es, len(seeds), "%.0fx" % ratio if np.isfinite(ratio) else "-"), file=out)
+
+    if arena:
+        res = arena_database(arena, quick=quick)
+        print("\nOMPL benchmark log %s and Planner Arena database %s (%s)" % (res["log"], arena, res["summary"]),
+              file=out)
+
+
+_ARENA = r"""
+import json, sys
+from ompl import base as ob, geometric as og, tools as ot
+from cspace_planner.data import data_dir
+from cspace_planner.robot import load_robot
+from cspace_planner.scene import load_scene
+from cspace_planner.cache import cached_map
+from cspace_planner.cli_commands import auto_resolution
+from cspace_planner.ompl_adapter import CSpaceMotionValidator, q_to_state, state_space, validity_function
+spec = json.loads(sys.argv[1])
+chain = load_robot(data_dir("robots") / "paper_arm.urdf")
+scene = load_scene(data_dir("scenes") / "paper_case.yaml")
+cmap, _, _ = cached_map(chain, scene, resolution=auto_resolution(chain))
+q = scene.query("around_the_pillar")
+space = state_space(cmap)
+ss = og.SimpleSetup(space)
+si = ss.getSpaceInformation()
+ss.setStateValidityChecker(validity_function(si, cmap))
+si.setMotionValidator(CSpaceMotionValidator(si, cmap))
+ss.setStartAndGoalStates(q_to_state(space, q.start), q_to_state(space, q.goal))
+ss.setup()
+b = ot.Benchmark(ss, "paper_arm paper_case around_the_pillar (certified map)")
+for name in spec["planners"]:
+    b.addPlanner(getattr(og, name)(si))
+req = ot.Request()
+req.maxTime = spec["max_time"]
+req.runCount = spec["runs"]
+req.displayProgress = False
+b.benchmark(req)
+b.saveResultsToFile(spec["log"])
+ot.readBenchmarkLog(spec["db"], [spec["log"]], False)
+"""
+
+
+def arena_database(db, *, quick=False) -> dict:
+    """Run an OMPL benchmark of several planners on one problem (in a child process: ompl's
+    Benchmark object leaks at exit) and build the Planner Arena database from its log."""
+    db = Path(db)
+    log = db.with_suffix(".log")
+    spec = {"planners": ["RRTConnect", "RRT", "PRM", "KPIECE1", "BITstar"] if not quick else ["RRTConnect", "RRT"],
+            "max_time": 2.0, "runs": 10 if not quick else 3, "log": str(log), "db": str(db)}
+    if db.exists():
+        db.unlink()
+    subprocess.run([sys.executable, "-c", _ARENA, json.dumps(spec)], check=True, capture_output=True, text=True)
+    return {"log": str(log), "summary": "%d planners x %d runs" % (len(spec["planners"]), spec["runs"])}
+
+
