@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from importlib import import_module
 
-from .errors import BuildError, CSpaceError, MapError, PlanningError, RobotModelError, SceneError
+from .errors import BuildError, CSpaceError, MapError, PlanningError, RobotModelError, SceneError, ViewerError
 from .kinematics import JointKind
 from .robot import Chain, load_robot
 from .cmap import CSpaceMap
@@ -25,7 +25,7 @@ _LAZY = {
     "CSpaceMotionValidator": "ompl_adapter", "plan": "ompl_adapter", "PlanResult": "ompl_adapter",
 }
 
-__all__ = ["BuildError", "CSpaceError", "MapError", "PlanningError", "RobotModelError", "SceneError",
+__all__ = ["BuildError", "CSpaceError", "MapError", "PlanningError", "RobotModelError", "SceneError", "ViewerError",
            "JointKind", "Chain", "load_robot", "CSpaceMap", *_LAZY]
 
 

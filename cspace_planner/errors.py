@@ -29,3 +29,7 @@ class BuildError(CSpaceError):
 
 class PlanningError(CSpaceError):
     """A planning request is malformed (bad start/goal, unknown planner, ...)."""
+
+
+class ViewerError(CSpaceError, ValueError):
+    """The replay cannot be drawn (bad path shape, a map that does not fit the view, ...)."""

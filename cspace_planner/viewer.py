@@ -45,7 +45,7 @@ from meshcat.servers.tree import SceneTree, find_node, walk
 from . import viewer_cspace as vc
 from . import viewer_scene as sc
 from . import viewer_shapes as vs
-from .errors import CSpaceError
+from .errors import ViewerError
 from .kinematics import JointKind
 
 log = logging.getLogger(__name__)
@@ -60,10 +60,6 @@ HOLD_START, HOLD_END = 0.3, 0.8  # s — pauses at the start and the goal of eve
 # once and stops at the goal (both checked in headless chromium).
 LOOP_FOREVER = float("inf")
 CSPACE_SIZE = 1.0       # m — edge of the joint box of the C-space view
-
-
-class ViewerError(CSpaceError, ValueError):
-    """The replay cannot be drawn (bad path shape, a map that does not fit the view, ...)."""
 
 
 # -- the path ----------------------------------------------------------------
