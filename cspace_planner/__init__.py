@@ -22,7 +22,8 @@ _LAZY = {
     "ExactChecker": "exact",
     "build_cspace": "engine",
     "state_space": "ompl_adapter", "CSpaceValidityChecker": "ompl_adapter",
-    "CSpaceMotionValidator": "ompl_adapter", "plan": "ompl_adapter", "PlanResult": "ompl_adapter",
+    "CSpaceMotionValidator": "ompl_adapter", "q_to_state": "ompl_adapter", "state_to_q": "ompl_adapter",
+    "plan": "planning", "PlanResult": "planning", "PLANNERS": "planning",
 }
 
 __all__ = ["BuildError", "CSpaceError", "MapError", "PlanningError", "RobotModelError", "SceneError", "ViewerError",
