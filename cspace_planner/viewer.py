@@ -36,11 +36,16 @@ import time
 from functools import lru_cache
 from pathlib import Path
 
+import warnings
+
 import numpy as np
 import umsgpack
-import meshcat
-from meshcat.animation import Animation
-from meshcat.servers.tree import SceneTree, find_node, walk
+
+with warnings.catch_warnings():  # meshcat 0.3.2 imports pyzmq's deprecated event loop
+    warnings.simplefilter("ignore", DeprecationWarning)
+    import meshcat
+    from meshcat.animation import Animation
+    from meshcat.servers.tree import SceneTree, find_node, walk
 
 from . import viewer_cspace as vc
 from . import viewer_scene as sc

@@ -108,12 +108,12 @@ def test_build_info_check_scene_robot(tmp_path, capsys):
 
 def test_view_replays_a_saved_path(tmp_path, capsys):
     path_file = tmp_path / "p.json"
-    code, out, err = run(["plan", PLANAR, "--scene", "planar_maze", "--query", "2r_south_to_west",
-                          "--resolution", "96", "-o", str(path_file)], capsys)
+    code, out, err = run(["plan", PLANAR, "--scene", "planar_maze", "--query", "2r_elbow_flip_under_wall_north",
+                          "--resolution", "256", "-o", str(path_file)], capsys)
     assert code == 0, err
     html = tmp_path / "v.html"
     code, out, err = run(["view", PLANAR, "--scene", "planar_maze", "--path", str(path_file), "--html", str(html),
-                          "--cspace", "--resolution", "96"], capsys)
+                          "--cspace", "--resolution", "256"], capsys)
     assert code == 0, err
     assert html.is_file() and html.stat().st_size > 100_000
 
@@ -171,12 +171,12 @@ def test_bad_input_exits_2_with_one_line(case, tmp_path, capsys, monkeypatch):
         argv = [str(bad) if a == "SCENE_BAD" else a for a in argv]
         pattern = "bad.yaml"
     argv = argv + ["--resolution", "24"] if argv[0] in ("plan", "check") and "--resolution" not in argv else argv
-    before = set(os.listdir(tmp_path))
+    before = set(os.listdir(tmp_path)) | {"cache"}  # the map cache may be filled before the error
     code, out, err = run(argv, capsys)
     assert code == 2, (out, err)
     one_error_line(err)
     assert pattern in err
-    assert set(os.listdir(tmp_path)) == before  # nothing half-written
+    assert set(os.listdir(tmp_path)) <= before  # nothing half-written
 
 
 def test_map_for_another_robot_or_scene_is_refused(tmp_path, capsys):
@@ -198,8 +198,8 @@ def cli(*args, env=None):
 
 def test_real_subprocess_success_and_errors(tmp_path):
     env = dict(os.environ, XDG_CACHE_HOME=str(tmp_path / "cache"))
-    res = cli("plan", PLANAR, "--scene", str(SCENES / "planar_maze.yaml"), "--query", "2r_south_to_west",
-              "--resolution", "96", "-o", str(tmp_path / "p.json"), env=env)
+    res = cli("plan", PLANAR, "--scene", str(SCENES / "planar_maze.yaml"), "--query",
+              "2r_elbow_flip_under_wall_north", "--resolution", "256", "-o", str(tmp_path / "p.json"), env=env)
     assert res.returncode == 0, res.stderr
     assert "leaked" not in res.stderr and "Traceback" not in res.stderr
     res = cli("plan", PLANAR, "--scene", str(SCENES / "planar_maze.yaml"), "--query", "nope", env=env)
