@@ -160,6 +160,12 @@ def dh_from_axes(points: np.ndarray, dirs: np.ndarray, prismatic: np.ndarray, *,
             gap = np.dot(other - foot, x)
             if abs(gap) <= LENGTH_TOL:
                 other = foot
+                # intersecting axes leave the sign of x free: point it at the next joint's
+                # origin (so an arm stretched out at q = 0 has theta offsets of 0, not pi)
+                ahead = next((points[j] - foot for j in range(k + 2, n)
+                              if np.linalg.norm(points[j] - foot) > LENGTH_TOL), None)
+                if ahead is not None and np.dot(ahead, x) < -LENGTH_TOL:
+                    x = -x
             elif gap < 0:
                 x = -x
         else:

@@ -166,10 +166,11 @@ class Chain:
         lines.append("  %-3s %12s %12s %12s %12s %5s  %s" % ("#", "a [m]", "alpha [rad]", "d [m]",
                                                           "theta [rad]", "sign", "variable"))
         t = self.dh
+        clean = [np.where(np.abs(v) < 5e-13, 0.0, v) for v in (t.a, t.alpha, t.d, t.theta)]
         for k in range(self.n):
             var = "d" if t.prismatic[k] else "theta"
             lines.append("  %-3d %12.6f %12.6f %12.6f %12.6f %+5d  %s" % (
-                k + 1, t.a[k], t.alpha[k], t.d[k], t.theta[k], int(t.sign[k]), var))
+                k + 1, clean[0][k], clean[1][k], clean[2][k], clean[3][k], int(t.sign[k]), var))
         if self.locked:
             lines.append("locked joints:")
             for name, value in self.locked.items():
@@ -177,7 +178,7 @@ class Chain:
         else:
             lines.append("locked joints: none")
         lines.append("base transform (world -> F_0):")
-        for row in self.base:
+        for row in np.where(np.abs(self.base) < 5e-13, 0.0, self.base):
             lines.append("  [%s]" % " ".join("%10.6f" % v for v in row))
         lines.append("bodies:")
         for b in self.bodies:
