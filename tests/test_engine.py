@@ -226,3 +226,29 @@ def test_empty_scene_and_base_in_an_obstacle():
     cmap = build_cspace(chain, block, resolution=16)
     assert not cmap.free.any()
     assert cmap.stats["base_in_collision"]
+
+
+def false_colliding_fraction(chain, scene, cmap, rng, cells=2000, per_cell=8) -> float:
+    """Fraction of map-colliding cells whose sampled configurations are all exact-free."""
+    exact = ExactChecker(chain, scene)
+    colliding = np.argwhere(~cmap.free)
+    pick = colliding[rng.choice(len(colliding), size=min(cells, len(colliding)), replace=False)]
+    lo = cmap.lower + pick * cmap.cell_size
+    Q = lo[:, None, :] + rng.random((len(pick), per_cell, cmap.ndim)) * cmap.cell_size
+    hit = exact.in_collision_batch(Q.reshape(-1, cmap.ndim)).reshape(len(pick), per_cell)
+    return float((~hit.any(axis=1)).mean())
+
+
+@pytest.mark.slow
+def test_tightness_improves_with_resolution(capsys):
+    chain = load_robot(ROBOTS / "paper_arm.urdf")
+    scene = load_scene(SCENES / "paper_case.yaml")
+    rng = np.random.default_rng(7)
+    fractions = []
+    for res in (64, 128, 256):
+        cmap = build_cspace(chain, scene, resolution=res)
+        fractions.append(false_colliding_fraction(chain, scene, cmap, rng))
+    with capsys.disabled():
+        print("\nfalse-colliding fraction of map-colliding cells, paper_arm x paper_case at 64/128/256: %s"
+              % ", ".join("%.3f" % f for f in fractions))
+    assert fractions[0] > fractions[1] > fractions[2]
