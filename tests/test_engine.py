@@ -29,6 +29,8 @@ CASES = {
     "arm6_3-shelf": ("arm6.urdf", {"joints": ["joint_1", "joint_2", "joint_3"]}, "shelf.yaml"),
     "arm6_3-clutter": ("arm6.urdf", {"joints": ["joint_1", "joint_2", "joint_3"]}, "clutter.yaml"),
     "scara-bins": ("scara.urdf", {}, "scara_bins.yaml"),
+    "paper_arm-tabletop": ("paper_arm.urdf", {}, "tabletop.scene"),  # a MoveIt .scene file
+    "paper_arm-workcell_mesh": ("paper_arm.urdf", {}, "workcell_mesh.yaml"),  # STL mesh obstacles
 }
 
 
@@ -86,7 +88,7 @@ def assert_certified(chain, scene, cmap, rng, *, n_uniform, n_boundary, padding=
     return int(free.sum())
 
 
-@pytest.mark.parametrize("case", ["planar_3r-maze", "paper_arm-paper_case", "arm6_3-shelf"])
+@pytest.mark.parametrize("case", ["planar_3r-maze", "paper_arm-paper_case", "arm6_3-shelf", "paper_arm-workcell_mesh"])
 def test_no_missed_collisions_quick(case, rng):
     chain, scene = setup(case)
     cmap = build_cspace(chain, scene, resolution=resolution_for(chain, 48 if chain.n < 4 else 16))
