@@ -233,11 +233,11 @@ def cmd_build(args, out) -> int:
 
 
 def cmd_info(args, out) -> int:
-    from .cmap import CSpaceMap
+    from .cmap import FORMAT_VERSION, CSpaceMap
 
     cmap = CSpaceMap.load(args.map)
     m = cmap.meta
-    print("map file %s: format %d, engine %s" % (args.map, 1, m.get("engine_version")), file=out)
+    print("map file %s: format %d, engine %s" % (args.map, FORMAT_VERSION, m.get("engine_version")), file=out)
     print("robot %s (hash %s...)" % (m.get("robot"), str(m.get("robot_digest"))[:16]), file=out)
     print("scene %s (hash %s...)" % (m.get("scene"), str(m.get("scene_digest"))[:16]), file=out)
     for name, lo, hi, n, w in zip(cmap.joint_names, cmap.lower, cmap.upper, cmap.shape, cmap.wrap):

@@ -77,7 +77,6 @@ class CSpaceMap:
         self._padded = padded.reshape(-1)
         self._pstrides = np.array([int(np.prod(shape[k + 1:] + 2)) for k in range(len(shape))], dtype=np.int64)
         self._offset = 1.0 - self.lower * self._scale  # t = q * scale + offset lies in [1, N + 1]
-        self._labels = None
 
     # -- grid -------------------------------------------------------------
     @property

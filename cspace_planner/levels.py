@@ -69,19 +69,6 @@ class EngineOptions:
 
 
 @dataclass
-class ProfileSet:
-    """Link occupancy of one level against one class of obstacle points.
-
-    group_of_bin : (n_bins,) int32 — the level's group each cross-section bin uses, -1 when empty
-    """
-
-    group_of_bin: np.ndarray
-    spectra: np.ndarray | None = None
-    rows: np.ndarray | None = None
-    offset: int = 0
-
-
-@dataclass
 class Level:
     """Everything about level k that does not depend on the prefix."""
 
@@ -118,7 +105,7 @@ class Level:
     prefix_revolute: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
     motion_floor: float = 0.0  # prismatic prefix motion, m
     motion_levels: np.ndarray = field(default_factory=lambda: np.zeros(1))  # caps of the point classes, m
-    profiles: dict = field(default_factory=dict)  # key -> ProfileSet
+    profiles: dict = field(default_factory=dict)  # (class key, motion level) -> (n_bins,) int32 group, -1 empty
     group_rows: np.ndarray | None = None  # (G, P) bool — the link profile row of every group
     n_groups: int = 0
     spectra: np.ndarray | None = None  # (G_total, n_fft // 2 + 1) complex, all sets concatenated
@@ -274,8 +261,8 @@ def build_profiles(level: Level, chain, self_masks, options: EngineOptions) -> L
 
     self_masks : list of (key, mask, extra) — classes of obstacle points, the subset of
         body k's geometries each is checked against, and the margin added to it
-    Profiles are keyed ``(key, motion level index)``; their ``group_of_bin`` index one
-    list of groups shared by the whole level (see :func:`merge_groups`). The swept
+    ``level.profiles[(key, motion level index)]`` gives each cross-section bin's group in
+    one list of groups shared by the whole level (see :func:`merge_groups`), -1 where empty. The swept
     distance field is computed once per distinct subset of geometries; each class and
     level only thresholds it.
     """
@@ -310,7 +297,7 @@ def build_profiles(level: Level, chain, self_masks, options: EngineOptions) -> L
     group, uniq = merge_groups(stacked, options.merge_tolerance)
     start = 0
     for key, occ in occupancies.items():
-        level.profiles[key] = ProfileSet(group_of_bin=group[start:start + len(occ)], spectra=None, rows=None)
+        level.profiles[key] = group[start:start + len(occ)]
         start += len(occ)
     level.group_rows = uniq
     level.n_groups = len(uniq)
@@ -535,40 +522,20 @@ def _along_window(level, ua, ub, along, centre, radius):
     return sel if len(sel) else None
 
 
-def shape_min_width(shape: Shape) -> float:
-    """A lower bound of the shape's smallest width (for "can it sit inside an obstacle?")."""
+def shape_widths(shape: Shape) -> tuple[float, float, float]:
+    """``(min width, lower bound; min width, upper bound; diameter, lower bound)`` of a shape,
+    m — for "could this element sit inside that obstacle?" (it can only if its smallest
+    width and its diameter do not exceed the obstacle's)."""
     k = shape.kind.value
     if k == "box":
-        return float(min(shape.size))
+        w = float(min(shape.size))
+        return w, w, float(max(shape.size))
     if k == "sphere":
-        return 2.0 * shape.radius
-    if k == "cylinder":
-        return float(min(2.0 * shape.radius, shape.length))
-    if k == "cone":
+        return 2.0 * shape.radius, 2.0 * shape.radius, 2.0 * shape.radius
+    if k in ("cylinder", "cone"):
         r, h = shape.radius, shape.length
-        return 2.0 * r * h / (r + np.hypot(r, h))  # inscribed-ball diameter
-    return 0.0
-
-
-def shape_max_width(shape: Shape) -> float:
-    """An upper bound of the shape's smallest width."""
-    k = shape.kind.value
-    if k == "box":
-        return float(min(shape.size))
-    if k == "sphere":
-        return 2.0 * shape.radius
-    if k in ("cylinder", "cone"):
-        return float(min(2.0 * shape.radius, shape.length))
-    return float(np.ptp(shape.vertices, axis=0).min()) if len(shape.vertices) else 0.0
-
-
-def shape_min_diameter(shape: Shape) -> float:
-    """A lower bound of the shape's diameter (largest distance between two of its points)."""
-    k = shape.kind.value
-    if k == "box":
-        return float(max(shape.size))
-    if k == "sphere":
-        return 2.0 * shape.radius
-    if k in ("cylinder", "cone"):
-        return float(max(2.0 * shape.radius, shape.length))
-    return float(np.ptp(shape.vertices, axis=0).max()) if len(shape.vertices) else 0.0
+        upper = float(min(2.0 * r, h))
+        lower = upper if k == "cylinder" else 2.0 * r * h / (r + np.hypot(r, h))  # cone: inscribed ball
+        return lower, upper, float(max(2.0 * r, h))
+    ext = np.ptp(shape.vertices, axis=0) if len(shape.vertices) else np.zeros(3)
+    return 0.0, float(ext.min()), float(ext.max())

@@ -21,7 +21,7 @@ import scipy.fft
 from . import rasterise
 from .geometry import invert
 from .kinematics import DHTable, dh_matrix, forward
-from .levels import Level, motion_bound, shape_max_width, shape_min_diameter, shape_min_width
+from .levels import Level, motion_bound, shape_widths
 
 TWO_PI = 2.0 * np.pi
 
@@ -62,9 +62,8 @@ class LevelRows:
         table = np.full((len(classes), self.n_levels, max(1, level.n_bins)), -1, dtype=np.int64)
         for ci, cls in enumerate(classes):
             for li in range(self.n_levels):
-                ps = level.profiles.get((cls.key, li))
-                if ps is not None:
-                    g = ps.group_of_bin.astype(np.int64)
+                g = level.profiles.get((cls.key, li))
+                if g is not None:
                     table[ci, li] = g
         self.table = table.reshape(-1)
         self.spectra32 = level.spectra.astype(np.complex64)
@@ -189,28 +188,10 @@ class LevelRows:
         Returns (points (m, 3), class id (m,)): class index * motion levels + the level of the
         prefix motion each point needs covered (levels.motion_bound).
         """
-        inv = invert(frames[-1])
-        out, cls_ids = [], []
-        for ci, (pts, owner) in enumerate(self.samples):
-            if len(pts) == 0:
-                continue
-            local = np.empty_like(pts)
-            for j in np.unique(owner):
-                sel = owner == j
-                t = inv if j < 0 else inv @ frames[j]
-                local[sel] = pts[sel] @ t[:3, :3].T + t[:3, 3]
-            if region is not None:
-                rho_lo, rho_hi, z_lo, z_hi = region
-                rho2 = local[:, 0] ** 2 + local[:, 1] ** 2
-                keep = (local[:, 2] >= z_lo) & (local[:, 2] <= z_hi) & (rho2 <= rho_hi ** 2) & (rho2 >= rho_lo ** 2)
-                local = local[keep]
-            out.append(local)
-            cls_ids.append(np.full(len(local), ci * self.n_levels, dtype=np.int64))
-        if not out:
-            return np.zeros((0, 3)), np.zeros(0, np.int64)
-        pts, cls = np.concatenate(out), np.concatenate(cls_ids)
+        pts, ci = gather_points(self.samples, frames, region)
+        cls = ci * self.n_levels
         if self.n_levels > 1 and len(pts):
-            cls += self._motion_level(pts, frames, inv)
+            cls += self._motion_level(pts, frames, invert(frames[-1]))
         return pts, cls
 
     def _motion_level(self, pts, frames, inv):
@@ -531,34 +512,56 @@ def containment_candidates(chain, scene, level: Level, classes) -> list:
     body = chain.bodies[level.k]
     out = []
     for gi, g in enumerate(body.collisions):
-        w = shape_min_width(g.shape)
-        span = shape_min_diameter(g.shape)
+        w, _, span = shape_widths(g.shape)
         refs = (g.pose[:3, :3] @ rasterise.reference_points(g.shape).T + g.pose[:3, 3:4]).T
         targets = [(None, ob.shape, ob.pose) for ob in scene.obstacles]
         for cls in classes:
             if cls.key != "world" and cls.mask[gi]:
                 targets.extend(cls.sources)
         for j, shape, pose in targets:
-            if (w <= shape_max_width(shape) + 1e-12 and span <= 2.0 * shape.bounding_radius() + 1e-12
+            if (w <= shape_widths(shape)[1] + 1e-12 and span <= 2.0 * shape.bounding_radius() + 1e-12
                     and rasterise.can_enclose(shape)):
                 out.append((gi, refs, j, shape, pose, shape.bounding_radius()))
     return out
+
+
+def gather_points(samples, frames, region):
+    """Obstacle points of every class in the frame ``frames[-1]`` (F_{k-2}), culled to ``region``.
+
+    samples : per class, (points (m, 3), owner (m,)): world points (owner -1) or points in
+        body ``owner``'s frame, placed with ``frames[owner]``
+    region : (rho_lo, rho_hi, z_lo, z_hi) about the frame's z axis, or None
+    returns (points (p, 3), class index (p,))
+    """
+    inv = invert(frames[-1])
+    out, cls_ids = [], []
+    for ci, (pts, owner) in enumerate(samples):
+        if len(pts) == 0:
+            continue
+        local = np.empty_like(pts)
+        for j in np.unique(owner):
+            sel = owner == j
+            t = inv if j < 0 else inv @ frames[j]
+            local[sel] = pts[sel] @ t[:3, :3].T + t[:3, 3]
+        if region is not None:
+            rho_lo, rho_hi, z_lo, z_hi = region
+            rho2 = local[:, 0] ** 2 + local[:, 1] ** 2
+            keep = (local[:, 2] >= z_lo) & (local[:, 2] <= z_hi) & (rho2 <= rho_hi ** 2) & (rho2 >= rho_lo ** 2)
+            local = local[keep]
+        out.append(local)
+        cls_ids.append(np.full(len(local), ci, dtype=np.int64))
+    if not out:
+        return np.zeros((0, 3)), np.zeros(0, np.int64)
+    return np.concatenate(out), np.concatenate(cls_ids)
 
 
 def estimate_row_points(chain, level: Level, samples, free_red, reps, lower, res, *, n_parents: int = 8) -> float:
     """Mean number of obstacle points a row of this level sees after culling, from a few
     parents spread over the free ones (an upper bound: binning drops more)."""
     k = level.k
-    class Probe(LevelRows):  # only the gathering part, without profiles
-        def __init__(self):
-            self.chain, self.level, self.samples, self.k = chain, level, samples, k
-            self.region = cull_region(chain, level) if k >= 2 else None
-            self.n_levels = 1  # counting only
-
-    probe = Probe()
     if k == 1:
-        pts, _ = probe._gather(chain.base[None], None)
-        return float(len(pts))
+        return float(len(gather_points(samples, chain.base[None], None)[0]))
+    region = cull_region(chain, level)
     parents_shape = free_red.shape[:-1]
     any_free = free_red.reshape(-1, free_red.shape[-1]).any(axis=1)
     ids = np.flatnonzero(any_free)
@@ -573,8 +576,7 @@ def estimate_row_points(chain, level: Level, samples, free_red, reps, lower, res
     qp = np.column_stack([lower[j] + (reps[j][idx[:, j]] + 0.5) * widths[j] for j in range(k - 2)]) \
         if k > 2 else np.zeros((len(ids), 0))
     frames = forward(chain.base, sub_table(chain.dh, k - 2), qp)
-    counts = [len(probe._gather(frames[b], probe.region)[0]) for b in range(len(ids))]
-    return float(np.mean(counts))
+    return float(np.mean([len(gather_points(samples, frames[b], region)[0]) for b in range(len(ids))]))
 
 
 def _group_candidates(cands, chain, level: Level) -> list:
