@@ -16,6 +16,7 @@ import json
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -204,13 +205,15 @@ ot.readBenchmarkLog(spec["db"], [spec["log"]], False)
 def arena_database(db, *, quick=False) -> dict:
     """Run an OMPL benchmark of several planners on one problem (in a child process: ompl's
     Benchmark object leaks at exit) and build the Planner Arena database from its log."""
-    db = Path(db)
+    db = Path(db).absolute()
     log = db.with_suffix(".log")
     spec = {"planners": ["RRTConnect", "RRT", "PRM", "KPIECE1", "BITstar"] if not quick else ["RRTConnect", "RRT"],
             "max_time": 2.0, "runs": 10 if not quick else 3, "log": str(log), "db": str(db)}
     if db.exists():
         db.unlink()
-    subprocess.run([sys.executable, "-c", _ARENA, json.dumps(spec)], check=True, capture_output=True, text=True)
+    with tempfile.TemporaryDirectory() as tmp:  # ompl's Benchmark writes a console log into the working folder
+        subprocess.run([sys.executable, "-c", _ARENA, json.dumps(spec)], check=True, capture_output=True, text=True,
+                       cwd=tmp)
     return {"log": str(log), "summary": "%d planners x %d runs" % (len(spec["planners"]), spec["runs"])}
 
 
