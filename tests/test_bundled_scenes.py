@@ -2,50 +2,63 @@
 
 For each query: the joint count matches the robot (``Query.check_against``), start
 and goal lie within the joint limits with at least 5 cm clearance
-(``ExactChecker.distance``), and the straight joint-space line between them is
-blocked (ExactChecker on a dense interpolation). The slow test plans every query
-with OMPL's RRTConnect on a 1 cm padded ExactChecker and re-checks the path densely.
+(``ExactChecker.distance``, the robot's SRDF applied), and the straight joint-space
+line between them is blocked (ExactChecker on a dense interpolation). The slow tests
+plan every query with OMPL's RRTConnect on a 1 cm padded ExactChecker, and every
+query of at most 4 active joints with the certified planner of the command line at
+its default (auto) resolution, re-checking each path densely with the ExactChecker.
 
-A MoveIt ``.scene`` file cannot hold queries: ``<stem>_queries.yaml`` next to it
-(queries only, no obstacles) supplies them.
+A MoveIt ``.scene`` file cannot hold queries: ``tabletop_queries.yaml`` includes the
+obstacles of ``tabletop.scene`` (``include:``) and adds them, so it is a complete scene.
 """
 
 from __future__ import annotations
 
+import json
 import re
+import xml.etree.ElementTree as ET
 
 import numpy as np
 import pytest
 
 from conftest import ROBOTS, SCENES
+from cspace_planner import cli
 from cspace_planner.exact import ExactChecker
 from cspace_planner.robot import load_robot
 from cspace_planner.scene import Scene, load_scene
 
 CLEARANCE = 0.05  # m, at start and goal
 STEP = 0.002  # rad or m: largest joint step of the straight-line interpolation
+MAP_JOINTS = 4  # the dense certified map supports up to this many active joints
 # arm6's wrist yoke (link_4) and its flange and palm (link_6, gripper_base) are non-adjacent
 # bodies when all six joints move; they never touch within the joint limits (see
-# test_arm6_wrist_pairs_never_touch) but are never more than 4 cm apart either.
+# test_arm6_wrist_pairs_never_touch) but are never more than 4 cm apart either, so
+# robots/arm6.srdf disables them (reason "Never").
 ARM6_WRIST_PAIRS = [("link_4", "link_6"), ("link_4", "gripper_base")]
 
 SCENE_FILES = sorted(p.name for p in SCENES.iterdir() if p.suffix in (".yaml", ".scene"))
-QUERY_FILES = [n for n in SCENE_FILES if not n.endswith("_queries.yaml")]
+QUERY_FILES = [n for n in SCENE_FILES if not n.endswith(".scene")]  # a .scene file holds no queries
+
+_robots: dict = {}
 
 
-def scene_with_queries(name: str) -> Scene:
-    scene = load_scene(SCENES / name)
-    companion = SCENES / (name.rsplit(".", 1)[0] + "_queries.yaml")
-    if name.endswith(".scene") and companion.is_file():
-        scene = Scene(scene.obstacles, load_scene(companion).queries, scene.source)
-    return scene
+def robot_joint_count(urdf) -> int:
+    if urdf not in _robots:
+        _robots[urdf] = load_robot(urdf).n
+    return _robots[urdf]
 
 
-def all_queries():
+def active_joints(q) -> int:
+    """Number of joints a query plans (its ``joints``, else the robot's movable ones less ``fixed``)."""
+    return len(q.joints) if q.joints else robot_joint_count(q.robot) - len(q.fixed or {})
+
+
+def all_queries(max_joints=None):
     out = []
     for name in QUERY_FILES:
-        for q in scene_with_queries(name).queries:
-            out.append(pytest.param(name, q.name, id="%s:%s" % (name, q.name)))
+        for q in load_scene(SCENES / name).queries:
+            if max_joints is None or active_joints(q) <= max_joints:
+                out.append(pytest.param(name, q.name, id="%s:%s" % (name, q.name)))
     return out
 
 
@@ -56,7 +69,7 @@ def problem(scene_name: str, query_name: str, **checker_kwargs):
     """(query, chain, checker) of one bundled query; the robot's SRDF is used when it has one."""
     key = (scene_name, query_name, tuple(sorted(checker_kwargs.items())))
     if key not in _cache:
-        scene = scene_with_queries(scene_name)
+        scene = load_scene(SCENES / scene_name)
         q = scene.query(query_name)
         full = load_robot(q.robot)
         planned = q.check_against(full.joint_names)
@@ -77,6 +90,17 @@ def straight_line(a, b, step=STEP) -> np.ndarray:
     return a + np.linspace(0.0, 1.0, m)[:, None] * (b - a)
 
 
+def dense_path(path, steps) -> np.ndarray:
+    """(m, n) float — the polyline ``path`` (k, n) sampled so that no joint j moves more than
+    ``steps[j]`` between samples (rad or m); the vertices are included."""
+    path = np.asarray(path, float)
+    rows = [path[:1]]
+    for a, b in zip(path[:-1], path[1:]):
+        m = max(1, int(np.ceil(np.max(np.abs(b - a) / steps))))
+        rows.append(a + np.linspace(0.0, 1.0, m + 1)[1:, None] * (b - a))
+    return np.vstack(rows)
+
+
 # -- files ------------------------------------------------------------------------------------
 
 def test_the_expected_scenes_are_bundled():
@@ -90,17 +114,31 @@ def test_the_expected_scenes_are_bundled():
 @pytest.mark.parametrize("name", SCENE_FILES)
 def test_scene_loads(name):
     scene = load_scene(SCENES / name)
-    if name.endswith("_queries.yaml"):
-        assert scene.obstacles == () and len(scene.queries) >= 3
-        return
     assert len(scene.obstacles) >= 5
-    assert len(scene_with_queries(name).queries) >= 3
-    for q in scene_with_queries(name).queries:
+    if name.endswith(".scene"):
+        assert scene.queries == ()
+        return
+    assert len(scene.queries) >= 3
+    for q in scene.queries:
         assert q.robot is not None and q.robot.is_file() and q.robot.parent == ROBOTS.resolve()
 
 
+def test_tabletop_queries_include_the_moveit_scene():
+    # the include gives exactly the .scene file's obstacles, at the same poses
+    text = (SCENES / "tabletop_queries.yaml").read_text()
+    assert re.search(r"^include: tabletop\.scene$", text, flags=re.M)
+    assert "obstacles:" not in text
+    own = load_scene(SCENES / "tabletop.scene").obstacles
+    got = load_scene(SCENES / "tabletop_queries.yaml").obstacles
+    assert [ob.name for ob in got] == [ob.name for ob in own]
+    for a, b in zip(got, own):
+        assert (a.shape.kind, a.shape.size, a.shape.radius, a.shape.length) == \
+            (b.shape.kind, b.shape.size, b.shape.radius, b.shape.length)
+        np.testing.assert_allclose(a.pose, b.pose, atol=1e-12)
+
+
 def test_kinds_of_obstacles():
-    kinds = {n: {ob.shape.kind.value for ob in load_scene(SCENES / n).obstacles} for n in QUERY_FILES}
+    kinds = {n: {ob.shape.kind.value for ob in load_scene(SCENES / n).obstacles} for n in SCENE_FILES}
     assert kinds["clutter.yaml"] == {"box", "sphere", "cylinder", "cone"}
     assert 18 <= len(load_scene(SCENES / "clutter.yaml").obstacles) <= 24
     assert "mesh" in kinds["workcell_mesh.yaml"]
@@ -116,16 +154,17 @@ def test_tabletop_scene_is_moveit2_text():
 
 
 def test_robots_of_the_queries():
-    robots = {n: {q.robot.name for q in scene_with_queries(n).queries} for n in QUERY_FILES}
+    robots = {n: {q.robot.name for q in load_scene(SCENES / n).queries} for n in QUERY_FILES}
     assert robots["paper_case.yaml"] == {"paper_arm.urdf"}
     assert robots["planar_maze.yaml"] == {"planar_2r.urdf", "planar_3r.urdf"}
     assert robots["shelf.yaml"] == {"arm6.urdf"}
     assert robots["clutter.yaml"] == {"paper_arm.urdf", "arm6.urdf"}
     assert robots["scara_bins.yaml"] == {"scara.urdf"}
-    assert robots["tabletop.scene"] == {"paper_arm.urdf"}
-    shelf = scene_with_queries("shelf.yaml").queries
-    assert any(q.joints == ("joint_1", "joint_2", "joint_3") and set(q.fixed) == {"joint_4", "joint_5", "joint_6"}
-               for q in shelf)
+    assert robots["tabletop_queries.yaml"] == {"paper_arm.urdf"}
+    shelf = load_scene(SCENES / "shelf.yaml").queries
+    locked = [q for q in shelf if q.joints == ("joint_1", "joint_2", "joint_3")
+              and set(q.fixed) == {"joint_4", "joint_5", "joint_6"}]
+    assert len(locked) >= 3  # the certified planner's showcase; the six-joint queries come on top
     assert any(all_six_arm6(q) for q in shelf)
 
 
@@ -134,7 +173,7 @@ def test_readme_describes_every_scene_and_query():
     for name in SCENE_FILES:
         assert name in text, name
     for name in QUERY_FILES:
-        for q in scene_with_queries(name).queries:
+        for q in load_scene(SCENES / name).queries:
             assert re.search(r"\b%s\b" % re.escape(q.name), text), q.name
 
 
@@ -143,7 +182,7 @@ def test_readme_describes_every_scene_and_query():
 @pytest.mark.parametrize("scene_name,query_name", all_queries())
 def test_query_fits_the_robot(scene_name, query_name):
     q, chain, _ = problem(scene_name, query_name)
-    assert chain.n == len(q.start) == len(q.goal)
+    assert chain.n == len(q.start) == len(q.goal) == active_joints(q)
     assert tuple(chain.joint_names) == (q.joints or chain.joint_names)
     for v in (np.array(q.start), np.array(q.goal)):
         assert np.all(v >= chain.lower) and np.all(v <= chain.upper), (v, chain.lower, chain.upper)
@@ -152,23 +191,34 @@ def test_query_fits_the_robot(scene_name, query_name):
 @pytest.mark.parametrize("scene_name,query_name", all_queries())
 def test_query_clearance(scene_name, query_name):
     q, chain, checker = problem(scene_name, query_name)
-    if all_six_arm6(q):
-        # the obstacles keep their 5 cm; the wrist's own pairs allow at most 4 cm (see above)
-        _, _, relaxed = problem(scene_name, query_name, allowed_pairs=tuple(ARM6_WRIST_PAIRS))
-        for v in (q.start, q.goal):
-            assert relaxed.distance(v) >= CLEARANCE
-            assert checker.distance(v) >= 0.035
-        return
     for v in (q.start, q.goal):
         assert checker.distance(v) >= CLEARANCE, (v, checker.colliding_pairs(v))
 
 
-@pytest.mark.xfail(strict=True, reason="arm6: link_4 (wrist yoke) is within 4 cm of link_6 / gripper_base at "
-                                       "every wrist angle; robots/arm6.srdf does not disable these pairs")
+def test_arm6_srdf_disables_the_wrist_pairs_and_no_other_non_adjacent_pair():
+    # bodies of arm6 (robots/README.md): 0 base, 1..6 = link_1..link_6, body 6 also holds the gripper
+    body = {"base_link": 0, "link_1": 1, "link_2": 2, "link_3": 3, "link_4": 4, "link_5": 5,
+            "link_6": 6, "tool0": 6, "gripper_base": 6, "finger_left": 6, "finger_right": 6}
+    root = ET.parse(ROBOTS / "arm6.srdf").getroot()
+    far = {}
+    for e in root.iter("disable_collisions"):
+        a, b = e.get("link1"), e.get("link2")
+        if abs(body[a] - body[b]) >= 2:
+            far[frozenset((a, b))] = e.get("reason")
+    assert far == {frozenset(p): "Never" for p in ARM6_WRIST_PAIRS}
+
+
 def test_arm6_six_joint_queries_full_clearance():
-    worst = min(problem("shelf.yaml", q.name)[2].distance(v)
-                for q in scene_with_queries("shelf.yaml").queries if all_six_arm6(q) for v in (q.start, q.goal))
-    assert worst >= CLEARANCE
+    # with the wrist pairs disabled by the SRDF, the six-joint queries keep 5 cm from everything,
+    # the robot's own other pairs included; without it the wrist pairs are closer than that
+    six = [q for q in load_scene(SCENES / "shelf.yaml").queries if all_six_arm6(q)]
+    assert len(six) >= 3
+    for q in six:
+        _, chain, checker = problem("shelf.yaml", q.name)
+        bare = ExactChecker(chain, Scene(()))  # no SRDF, no obstacles: self-clearance only
+        for v in (q.start, q.goal):
+            assert checker.distance(v) >= CLEARANCE, (q.name, v)
+            assert bare.distance(v) < CLEARANCE, (q.name, v)
 
 
 def test_arm6_wrist_pairs_never_touch():
@@ -231,4 +281,41 @@ def test_query_is_solvable(scene_name, query_name):
     np.testing.assert_allclose(pts[0], q.start, atol=1e-9)
     np.testing.assert_allclose(pts[-1], q.goal, atol=1e-9)
     dense = np.concatenate([straight_line(a, b) for a, b in zip(pts[:-1], pts[1:])])
+    assert not checker.in_collision_batch(dense).any()
+
+
+# -- the certified planner of the command line on every query it supports ---------------------
+
+@pytest.fixture(scope="module")
+def map_cache(tmp_path_factory):
+    """One cache folder for the module: a scene's map is built once and reused by its queries."""
+    folder = tmp_path_factory.mktemp("map_cache")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("XDG_CACHE_HOME", str(folder))
+        yield folder
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scene_name,query_name", all_queries(max_joints=MAP_JOINTS))
+def test_query_plans_certified_at_auto_resolution(scene_name, query_name, map_cache, tmp_path, capsys):
+    q, chain, checker = problem(scene_name, query_name)
+    out = tmp_path / "path.json"
+    code = cli.main(["plan", str(q.robot), "--scene", str(SCENES / scene_name), "--query", query_name,
+                     "--quiet", "--seed", "1", "-o", str(out)])
+    printed = capsys.readouterr()
+    assert code == 0, printed.err
+    assert re.search(r"^plan: exact .* certified yes", printed.out, flags=re.M), printed.out
+    doc = json.loads(out.read_text())
+    assert doc["status"] == "exact" and doc["certified"] is True
+    assert doc["joint_names"] == list(chain.joint_names)
+    path = np.array(doc["path"])
+    assert path.ndim == 2 and path.shape[1] == chain.n and len(path) >= 2
+    # the path joins the query's start and goal (continuous joints: the goal up to whole turns)
+    np.testing.assert_allclose(path[0], q.start, atol=1e-9)
+    turns = np.where(chain.wrap, np.round((path[-1] - np.asarray(q.goal)) / (2 * np.pi)), 0.0)
+    np.testing.assert_allclose(path[-1] - 2 * np.pi * turns, q.goal, atol=1e-9)
+    # ... and is collision-free all along: no joint moves more than 0.5 % of its range (and not
+    # more than STEP) between two checked configurations
+    span = np.where(chain.wrap, 2 * np.pi, chain.upper - chain.lower)
+    dense = dense_path(path, np.minimum(STEP, 0.005 * span))
     assert not checker.in_collision_batch(dense).any()
