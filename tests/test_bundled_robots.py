@@ -377,12 +377,14 @@ def test_arm6_srdf():
     root = ET.parse(ROBOTS_DIR / "arm6.srdf").getroot()
     assert root.tag == "robot" and root.get("name") == "arm6"
     assert frozenset(("finger_left", "gripper_base")) in pairs
+    never = {frozenset(("link_4", "link_6")), frozenset(("link_4", "gripper_base"))}
     for pair in pairs:
         a, b = sorted(pair)
         assert a in urdf.link_map and b in urdf.link_map, pair
-        # The SRDF only excuses contacts the product ignores anyway; it must
-        # never hide a collision between non-adjacent bodies.
-        assert abs(body[a] - body[b]) <= 1, pair
+        # Apart from the two wrist pairs that never touch within the limits (reason "Never"),
+        # the SRDF only excuses contacts the product ignores anyway.
+        assert abs(body[a] - body[b]) <= 1 or pair in never, pair
+    assert never <= pairs
 
 
 def test_arm6_twisted_frames():

@@ -48,7 +48,7 @@ def test_parse_srdf_matches_elementtree():
     expected = {frozenset((e.get("link1"), e.get("link2"))) for e in root.iter("disable_collisions")}
     got = parse_srdf(path)
     assert got == expected
-    assert len(got) == 13
+    assert len(got) == 15
     assert frozenset(("finger_left", "finger_right")) in got
 
 
@@ -187,8 +187,10 @@ def test_digest():
     chain = load_robot(ROBOTS / "arm6.urdf")
     plain = SelfCollisionRules(chain)
     assert plain.digest() == SelfCollisionRules(chain).digest()
-    # arm6.srdf only disables pairs within a body or between adjacent bodies: no effect
-    assert SelfCollisionRules(chain, srdf=ROBOTS / "arm6.srdf").digest() == plain.digest()
+    # arm6.srdf disables two non-adjacent wrist pairs ("Never"): the rules change
+    with_srdf = SelfCollisionRules(chain, srdf=ROBOTS / "arm6.srdf")
+    assert with_srdf.digest() != plain.digest()
+    assert len(with_srdf.checked_geometry_pairs()) < len(plain.checked_geometry_pairs())
     fewer = SelfCollisionRules(chain, allowed_pairs=[("link_1", "gripper_base")])
     assert fewer.digest() != plain.digest()
     assert len(fewer.checked_geometry_pairs()) == len(plain.checked_geometry_pairs()) - 2
