@@ -60,7 +60,7 @@ class EngineOptions:
     pairs_max: float = 1.5e8
     finest: float = 0.3
     coarsest: float = 2.0
-    grid_max: float = 3e6
+    grid_max: float = 1.5e6
     pair_budget: int = 3_000_000
     flush_rows: int = 128
     merge_tolerance: float = 0.1

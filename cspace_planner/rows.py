@@ -500,28 +500,67 @@ def cull_region(chain, level: Level):
     return rho_lo, rho_hi, z_lo, z_hi
 
 
-def containment_candidates(chain, scene, level: Level, classes) -> list:
-    """(element, obstacle) pairs where element gi of body k could sit wholly inside the obstacle.
+def _components(geoms, idx) -> list:
+    """Connected parts of body k's geometry: the elements ``idx`` grouped by overlap (exact FCL
+    test in the body frame). Meshes, which may hold several parts, stay on their own."""
+    from .exact import fcl_geometry, _fcl
 
-    The FFT rows see obstacle surfaces only. If link k meets no surface anywhere in a
-    cell, each (connected) element is inside an obstacle for the whole cell or for none
-    of it, so one reference point per element at the cell centre decides. Only pairs
-    whose sizes allow it are kept: the element's smallest width and its diameter must
-    not exceed the obstacle's.
+    fcl = _fcl()
+    prims = [i for i in idx if geoms[i].shape.kind.value != "mesh"]
+    objs = {i: fcl.CollisionObject(fcl_geometry(geoms[i].shape),
+                                   fcl.Transform(geoms[i].pose[:3, :3], geoms[i].pose[:3, 3])) for i in prims}
+    parent = {i: i for i in idx}
+
+    def root(i):
+        while parent[i] != i:
+            i = parent[i]
+        return i
+
+    for a in range(len(prims)):
+        for b in range(a + 1, len(prims)):
+            i, j = prims[a], prims[b]
+            if root(i) != root(j) and fcl.collide(objs[i], objs[j], fcl.CollisionRequest(), fcl.CollisionResult()):
+                parent[root(j)] = root(i)
+    groups: dict = {}
+    for i in idx:
+        groups.setdefault(root(i), []).append(i)
+    return list(groups.values())
+
+
+def containment_candidates(chain, scene, level: Level, classes) -> list:
+    """(part, obstacle) pairs where a connected part of body k could sit wholly inside the obstacle.
+
+    The FFT rows see obstacle surfaces only. If the part meets no surface anywhere in a
+    cell, it is inside the obstacle for the whole cell or for none of it (it is connected,
+    and so is the cell), so one reference point of it at the cell centre decides. Parts are
+    the connected unions of body k's elements checked against that obstacle (a part partly
+    outside would cross the surface, which the rows see). Only pairs whose sizes allow it
+    are kept: the part's widest element's smallest width and the part's diameter must not
+    exceed the obstacle's.
     """
-    body = chain.bodies[level.k]
+    geoms = chain.bodies[level.k].collisions
+    refs_of = [(g.pose[:3, :3] @ rasterise.reference_points(g.shape).T + g.pose[:3, 3:4]).T for g in geoms]
+    targets = [((None, ob.shape, ob.pose), np.ones(len(geoms), bool)) for ob in scene.obstacles]
+    for cls in classes:
+        if cls.key != "world":
+            targets.extend((src, cls.mask) for src in cls.sources)
+    parts_of: dict = {}
     out = []
-    for gi, g in enumerate(body.collisions):
-        w, _, span = shape_widths(g.shape)
-        refs = (g.pose[:3, :3] @ rasterise.reference_points(g.shape).T + g.pose[:3, 3:4]).T
-        targets = [(None, ob.shape, ob.pose) for ob in scene.obstacles]
-        for cls in classes:
-            if cls.key != "world" and cls.mask[gi]:
-                targets.extend(cls.sources)
-        for j, shape, pose in targets:
-            if (w <= shape_widths(shape)[1] + 1e-12 and span <= 2.0 * shape.bounding_radius() + 1e-12
-                    and rasterise.can_enclose(shape)):
-                out.append((gi, refs, j, shape, pose, shape.bounding_radius()))
+    for (j, shape, pose), mask in targets:
+        if not rasterise.can_enclose(shape):
+            continue
+        key = tuple(np.flatnonzero(mask))
+        if key not in parts_of:
+            parts_of[key] = _components(geoms, list(key))
+        o_width, o_radius = shape_widths(shape)[1], shape.bounding_radius()
+        for part in parts_of[key]:
+            refs = np.concatenate([refs_of[i] for i in part])
+            width = max(shape_widths(geoms[i].shape)[0] for i in part)
+            span = max(max(shape_widths(geoms[i].shape)[2] for i in part),
+                       float(np.max(np.linalg.norm(refs[:, None] - refs[None], axis=2))))
+            if width <= o_width + 1e-12 and span <= 2.0 * o_radius + 1e-12:
+                single = refs if any(geoms[i].shape.kind.value == "mesh" for i in part) else refs[:1]
+                out.append((part[0], single, j, shape, pose, o_radius))
     return out
 
 

@@ -254,3 +254,34 @@ def test_tightness_improves_with_resolution(capsys):
         print("\nfalse-colliding fraction of map-colliding cells, paper_arm x paper_case at 64/128/256: %s"
               % ", ".join("%.3f" % f for f in fractions))
     assert fractions[0] > fractions[1] > fractions[2]
+
+
+def test_a_link_wholly_inside_an_obstacle_is_caught(tmp_path, rng):
+    """Containment: link 2 is a sphere hanging off the elbow (not touching link 1), and a big box
+    swallows it for some configurations while link 1 stays outside: no surface is touched there,
+    yet those configurations collide."""
+    from urdf_factory import joint_xml, robot_xml
+
+    def link(name, geom, xyz):
+        return ('<link name="%s"><collision><origin xyz="%s"/><geometry>%s</geometry></collision></link>'
+                % (name, xyz, geom))
+
+    links = [link("base", '<cylinder radius="0.05" length="0.1"/>', "0 0 0.05"),
+             link("l1", '<box size="0.3 0.04 0.04"/>', "0.15 0 0"),
+             link("l2", '<sphere radius="0.05"/>', "0.45 0 0")]
+    joints = [joint_xml("j1", "revolute", "base", "l1", (0, 0, 0.3), (0, 0, 0), (0, 0, 1), (-3.0, 3.0)),
+              joint_xml("j2", "revolute", "l1", "l2", (0.3, 0, 0), (0, 0, 0), (0, 0, 1), (-3.0, 3.0))]
+    path = tmp_path / "hanging.urdf"
+    path.write_text(robot_xml(links, joints))
+    chain = load_robot(path)
+    box = Obstacle("vault", Shape.box((0.5, 0.5, 0.4)), pose_from_xyz_rpy((0.0, 0.62, 0.3)))
+    scene = Scene(obstacles=(box,), queries=(), source=None)
+    cmap = build_cspace(chain, scene, resolution=64)
+    exact = ExactChecker(chain, scene)
+    Q = chain.sample(20000, rng)
+    col = exact.in_collision_batch(Q)
+    # configurations with the sphere deep inside the vault (clear of its surface): they exist
+    sphere = np.array([chain.link_pose(q, "l2")[:3, 3] + chain.link_pose(q, "l2")[:3, :3] @ [0.45, 0, 0] for q in Q])
+    deep = np.all(np.abs(sphere - [0.0, 0.62, 0.3]) < [0.25 - 0.07, 0.25 - 0.07, 0.2 - 0.07], axis=1)
+    assert deep.sum() > 50 and col[deep].all()
+    assert not (cmap.is_free_batch(Q) & col).any()
