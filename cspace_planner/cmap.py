@@ -31,7 +31,7 @@ from .errors import MapError
 TWO_PI = 2.0 * np.pi
 MAGIC = b"CSPACEMAP\n"
 FORMAT_VERSION = 1
-_CHUNK = 1 << 14  # states per block in is_free_batch: keeps the work arrays in cache
+_CHUNK = 1 << 15  # states per block in is_free_batch: keeps the work arrays in cache
 
 
 class CSpaceMap:
@@ -77,6 +77,8 @@ class CSpaceMap:
         self._padded = padded.reshape(-1)
         self._pstrides = np.array([int(np.prod(shape[k + 1:] + 2)) for k in range(len(shape))], dtype=np.int64)
         self._offset = 1.0 - self.lower * self._scale  # t = q * scale + offset lies in [1, N + 1]
+        self._bscale = self._scale * (1.0 - 2.0 ** -50)  # the upper limit lands just inside the last cell
+        self._boffset = 1.0 - self.lower * self._bscale
 
     # -- grid -------------------------------------------------------------
     @property
@@ -140,40 +142,48 @@ class CSpaceMap:
     def is_free_batch(self, Q) -> np.ndarray:
         """(m,) bool for configurations ``Q`` of shape (m, n); outside the limits → False.
 
-        Vectorised: per block, one multiply-add per coordinate, a clip into the padded
-        grid (the padding is "not free"), truncation to cell indices and one gather.
+        Vectorised, one axis at a time over cache-sized blocks: a multiply-add into cell
+        units, a clamp into the padded grid (its border cells are "not free", so no bounds
+        test is needed; NaN clamps to the border too), a truncation to the cell index, and
+        one gather. The scale is shortened by 2^-50 so that the upper limit itself falls in
+        the last cell (cells are closed); that moves cell boundaries by ~1e-13 of a cell,
+        below the rounding of the float arithmetic itself.
         """
         Q = np.asarray(Q, dtype=float)
         if Q.ndim != 2 or Q.shape[1] != self.ndim:
             raise ValueError("Q must have shape (m, %d), got %s" % (self.ndim, Q.shape))
         n = self.ndim
         out = np.empty(len(Q), dtype=bool)
-        top = self._shape + 1.5  # anything past the upper limit clips into the far padding
-        t_buf = np.empty((min(_CHUNK, len(Q)), n))
-        i_buf = np.empty((min(_CHUNK, len(Q)), n), dtype=np.int64)
-        scale, offset, strides, flat = self._scale, self._offset, self._pstrides, self._padded
-        upper, wrap = self.upper, self.wrap.any()
+        itype = np.int32 if self._padded.size < 2**31 else np.int64
+        size = min(_CHUNK, max(1, len(Q)))
+        t, idx, lin = np.empty(size), np.empty(size, itype), np.empty(size, itype)
+        scale, offset, top = self._bscale, self._boffset, self._shape + 1.5
+        strides, flat, wrap, lower = self._pstrides, self._padded, self.wrap, self.lower
         for s in range(0, len(Q), _CHUNK):
             q = Q[s:s + _CHUNK]
             m = len(q)
-            if wrap:
-                q = self._wrapped(q)
-            t, it = t_buf[:m], i_buf[:m]
-            np.multiply(q, scale, out=t)
-            t += offset
-            np.clip(t, 0.0, top, out=t)  # NaN stays NaN: handled below
-            with np.errstate(invalid="ignore"):
-                it[...] = t  # truncation is floor for t >= 0
-            edge = q == upper  # the upper limit belongs to the last cell
-            if edge.any():
-                it[edge] -= 1
-            lin = it[:, 0] * strides[0]
-            for j in range(1, n):
-                lin += it[:, j] * strides[j]
-            np.take(flat, lin, out=out[s:s + m], mode="clip")
-        bad = ~np.isfinite(Q).all(axis=1)
-        if bad.any():
-            out[bad] = False
+            tt, ii, ll = t[:m], idx[:m], lin[:m]
+            for j in range(n):
+                if wrap[j]:
+                    with np.errstate(invalid="ignore"):
+                        np.mod(q[:, j] - lower[j], TWO_PI, out=tt)
+                    tt *= scale[j]
+                    tt += 1.0
+                else:
+                    np.multiply(q[:, j], scale[j], out=tt)
+                    tt += offset[j]
+                np.fmax(tt, 0.0, out=tt)
+                np.fmin(tt, top[j], out=tt)
+                if j == 0:
+                    ll[...] = tt  # truncation is floor for t >= 0
+                    if strides[0] != 1:
+                        ll *= strides[0]
+                else:
+                    ii[...] = tt
+                    if strides[j] != 1:
+                        ii *= strides[j]
+                    ll += ii
+            np.take(flat, ll, out=out[s:s + m])
         return out
 
     # -- files ------------------------------------------------------------
