@@ -41,6 +41,11 @@ from ompl import base as ob
 
 from .errors import PlanningError
 
+try:  # the compiled cell lookup (optional: built at install time when a C compiler is there)
+    from ._gridcheck import Grid as _CGrid
+except ImportError:  # pragma: no cover - depends on the install
+    _CGrid = None
+
 log = logging.getLogger(__name__)
 
 TWO_PI = 2.0 * math.pi
@@ -339,12 +344,22 @@ class _Grid:
 def _make_is_valid(space, slots, grid: _Grid):
     """Compile ``isValid(state) -> bool`` specialised to this map and state layout.
 
+    With the compiled lookup (``cspace_planner._gridcheck``, built at install when a C
+    compiler is there) the function reads the joint values and makes one call; else:
+
     Fast path: read the values, then per joint one subtract, multiply, ``floor`` and a
     dict lookup (joint cell index -> offset into the flat table; a missing key means
     outside the grid, which raises, so there is no bounds test), one table read.
     Anything unusual (outside the limits, exactly on the upper limit, NaN) raises and
     goes to the exact scalar path.
     """
+    if _CGrid is not None and grid.n <= 8:
+        ns = {"_g": map_cached(grid.cmap, "compiled_grid", lambda: _CGrid(
+            grid.lower, grid.upper, grid.shape, grid.wrap, bytes(grid.flat.view(np.uint8))))}
+        body = _reader_source(space, slots, ns)
+        src = "def isValid(s):\n" + "\n".join(body) + "\n    return _g(%s)\n" % ", ".join(
+            "q%d" % k for k in range(grid.n))
+        return _compile(src, ns, "isValid")
     read = _make_reader(space, slots)
     ns = {"floor": math.floor, "_slow": lambda s: grid.cell_free_scalar(read(s))}
     table = grid.table()

@@ -15,7 +15,7 @@ def code_blocks(lang):
 def test_ci_runs_the_readme_test_command():
     setup = code_blocks("sh")
     assert len(setup) >= 2
-    test_cmd = setup[1].strip().split("&&")[-2:]  # pip install ".[test]" && python -m pytest -q
+    test_cmd = setup[1].strip().split("&&")[-2:]  # pip install ".[test]" && pytest -q
     ci = (ROOT / ".ci" / "run").read_text()
     assert "&&".join(test_cmd).strip() in ci
 
