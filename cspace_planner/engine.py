@@ -14,6 +14,7 @@ is covered by dilation (levels.py), so a cell marked free is free throughout.
 from __future__ import annotations
 
 import logging
+import os
 import time
 from dataclasses import dataclass
 
@@ -29,7 +30,16 @@ log = logging.getLogger(__name__)
 
 ENGINE_VERSION = "1.0"
 MAX_JOINTS = 4
-MEMORY_BUDGET = 8 << 30  # bytes the dense map and its working arrays may take
+BYTES_PER_CELL = 24  # measured peak of a build, per cell (256^3: 0.4 GiB above the interpreter's own)
+BASE_BYTES = 256 << 20  # rows, samples and link profiles that do not grow with the grid
+
+
+def memory_budget() -> int:
+    """Bytes a build may take: half of this machine's physical memory (8 GiB if unknown)."""
+    try:
+        return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")) // 2
+    except (ValueError, OSError, AttributeError):
+        return 8 << 30
 TWO_PI = 2.0 * np.pi
 
 
@@ -65,11 +75,12 @@ def _check_size(chain, res) -> None:
             % (MAX_JOINTS, chain.source.name if chain.source else "the chain", chain.n,
                ", ".join(chain.joint_names)))
     cells = int(np.prod(res.astype(object)))
-    need = cells * 3  # free bits unpacked, first-colliding labels, one level's working copy
-    if need > MEMORY_BUDGET:
+    need = cells * BYTES_PER_CELL + BASE_BYTES
+    budget = memory_budget()
+    if need > budget:
         raise BuildError("a %s grid has %d cells and needs about %.1f GiB of memory (limit %.0f GiB); "
                          "lower the resolution" % ("x".join(map(str, res)), cells, need / 2**30,
-                                                   MEMORY_BUDGET / 2**30))
+                                                   budget / 2**30))
 
 
 def _canonical(chain, j, n_cells):
