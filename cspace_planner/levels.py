@@ -17,7 +17,6 @@ sub-cell half-diagonal added, so it errs only towards "occupied".
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -44,7 +43,8 @@ class EngineOptions:
         ``finest`` of the defaults while the budget allows, and grow up to ``coarsest``
     grid_max : distance evaluations allowed for one link occupancy
     dilation_levels : classes of obstacle points by the prefix motion they need covered
-    threads : worker threads for the rows of a level (numpy releases the GIL)
+    threads : worker threads for the rows of a level (numpy releases the GIL; measured no gain on
+        this project's 2-vCPU machines, so 1 by default)
     pair_budget : obstacle-point × row pairs per batch (memory bound)
     flush_rows : rows per FFT batch (small batches keep the FFT work in cache)
     merge_tolerance : a link-profile row may use a superset row with this fraction more bins
@@ -58,14 +58,14 @@ class EngineOptions:
     pairs_per_cell: float = 6.0
     pairs_min: float = 4e6
     pairs_max: float = 1.5e8
-    finest: float = 0.3
+    finest: float = 0.6
     coarsest: float = 2.0
     grid_max: float = 1.5e6
     pair_budget: int = 3_000_000
     flush_rows: int = 128
     merge_tolerance: float = 0.1
     dilation_levels: int = 4
-    threads: int = field(default_factory=lambda: min(2, os.cpu_count() or 1))
+    threads: int = 1
 
 
 @dataclass
