@@ -13,6 +13,7 @@
 from __future__ import annotations
 
 import json
+import os
 import statistics
 import subprocess
 import sys
@@ -211,9 +212,16 @@ def arena_database(db, *, quick=False) -> dict:
             "max_time": 2.0, "runs": 10 if not quick else 3, "log": str(log), "db": str(db)}
     if db.exists():
         db.unlink()
-    with tempfile.TemporaryDirectory() as tmp:  # ompl's Benchmark writes a console log into the working folder
-        subprocess.run([sys.executable, "-c", _ARENA, json.dumps(spec)], check=True, capture_output=True, text=True,
-                       cwd=tmp)
+    # the child imports this very package (wherever it is), in a temporary folder: ompl's
+    # Benchmark writes a console log into the working folder
+    env = dict(os.environ)
+    here = str(Path(__file__).resolve().parents[1])
+    env["PYTHONPATH"] = here + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    with tempfile.TemporaryDirectory() as tmp:
+        res = subprocess.run([sys.executable, "-c", _ARENA, json.dumps(spec)], capture_output=True, text=True,
+                             cwd=tmp, env=env)
+    if res.returncode != 0:
+        raise RuntimeError("the OMPL benchmark run failed: %s" % res.stderr.strip().splitlines()[-1:])
     return {"log": str(log), "summary": "%d planners x %d runs" % (len(spec["planners"]), spec["runs"])}
 
 
