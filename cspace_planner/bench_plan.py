@@ -29,9 +29,10 @@ PLANNER = "RRTConnect"
 CHECK_RESOLUTION = 0.005  # OMPL's discrete motion checks every 0.5 % of the space's extent
 
 
-def plan_with_exact(chain, exact, start, goal, *, planner=PLANNER, time_limit=10.0, seed=None):
+def plan_with_exact(chain, exact, start, goal, *, planner=PLANNER, time_limit=10.0, seed=None, step=None):
     """Plan with ExactChecker as the validity checker and OMPL's default discrete motion
-    validator (a state every 0.5 % of the space extent). Returns (status, solve s, path (m, n))."""
+    validator (a state every 0.5 % of the space extent); ``step``: the planner's range, as
+    the map planner's (planning.planner_range). Returns (status, solve s, path (m, n))."""
     from ompl import base as ob, geometric as og
 
     from .ompl_adapter import q_to_state, state_space, state_to_q
@@ -50,7 +51,10 @@ def plan_with_exact(chain, exact, start, goal, *, planner=PLANNER, time_limit=10
     obj = ob.PathLengthOptimizationObjective(si)
     obj.setCostThreshold(obj.infiniteCost())
     ss.setOptimizationObjective(obj)
-    ss.setPlanner(getattr(og, planner)(si))
+    p = getattr(og, planner)(si)
+    if step is not None and hasattr(p, "setRange"):
+        p.setRange(step)
+    ss.setPlanner(p)
     _seed(seed)
     ss.setup()
     status = ss.solve(ob.timedPlannerTerminationCondition(float(time_limit)))
@@ -88,7 +92,7 @@ def print_plan(out, repeats, quick, arena) -> None:
     from .cache import cached_map
     from .cli_commands import auto_resolution
     from .exact import ExactChecker
-    from .planning import plan
+    from .planning import plan, planner_range
     from .scene import load_scene
 
     # 1. per-check cost, on the paper arm's 3-joint map
@@ -124,8 +128,8 @@ def print_plan(out, repeats, quick, arena) -> None:
 
     # 3. planning, same planner and seeds
     seeds = list(range(1, 4 if quick else 6))
-    print("\nPlanning with %s, seeds %s (solve time = OMPL's planner time; time limit 10 s)" % (PLANNER, seeds),
-          file=out)
+    print("\nPlanning with %s, seeds %s, the same range in both (8 map cell diagonals); solve time = OMPL's "
+          "planner time; time limit 10 s" % (PLANNER, seeds), file=out)
     print("| robot | scene:query | map | map build s | map: median solve ms (success) | "
           "exact: median solve ms (success) | speed-up |", file=out)
     print("|---|---|---|---|---|---|---|", file=out)
@@ -152,7 +156,8 @@ def print_plan(out, repeats, quick, arena) -> None:
                     mt.append(r.solve_time_s)
             except Exception as exc:  # an endpoint the map cannot take counts as a failure
                 print("  (map: %s)" % exc, file=sys.stderr)
-            status, t, _ = plan_with_exact(chain, ex, q.start, q.goal, time_limit=10.0, seed=seed)
+            status, t, _ = plan_with_exact(chain, ex, q.start, q.goal, time_limit=10.0, seed=seed,
+                                           step=planner_range(cm))
             if status == "exact":
                 es += 1
                 et.append(t)

@@ -419,6 +419,19 @@ def plan(cmap, start, goal, *, planner: str = "RRTConnect", time_limit: float = 
                       total_time_s=time.perf_counter() - t_call, formulation=formulation)
 
 
+RANGE_CELLS = 8.0
+
+
+def planner_range(cmap) -> float:
+    """Longest extension step for planners that take one: RANGE_CELLS cell diagonals.
+
+    OMPL's default (a fifth of the space's extent) is far longer than the certified
+    straight motions that fit between C-obstacles, so extensions mostly fail; measured on
+    the bundled queries, 8 cell diagonals is never much slower and up to 30x faster.
+    """
+    return RANGE_CELLS * float(np.linalg.norm(cmap.cell_size))
+
+
 def _solve(cmap, name, start, goals, cover_turns, time_limit, simplify, improve):
     """Run OMPL; returns (path rows as planned (m, n), status, reason, solve s, simplify s)."""
     space = state_space(cmap, cover_turns=cover_turns)
@@ -442,7 +455,10 @@ def _solve(cmap, name, start, goals, cover_turns, time_limit, simplify, improve)
     if not improve:
         obj.setCostThreshold(obj.infiniteCost())  # the first solution satisfies it
     ss.setOptimizationObjective(obj)
-    ss.setPlanner(getattr(og, name)(si))
+    planner = getattr(og, name)(si)
+    if hasattr(planner, "setRange"):
+        planner.setRange(planner_range(cmap))
+    ss.setPlanner(planner)
     ss.setup()
     ptc = ob.timedPlannerTerminationCondition(float(time_limit))
     if not improve:  # also stops planners that ignore the cost threshold (AORRTC)
