@@ -42,15 +42,16 @@ from ompl import base as ob
 from .errors import PlanningError
 
 try:  # the compiled cell lookup (optional: built at install time when a C compiler is there)
-    from ._gridcheck import Grid as _CGrid
+    from ._gridcheck import Grid as _CGrid, Walker as _CWalker
 except ImportError:  # pragma: no cover - depends on the install
-    _CGrid = None
+    _CGrid = _CWalker = None
 
 log = logging.getLogger(__name__)
 
 TWO_PI = 2.0 * math.pi
 _TIE_TOL = 1e-12  # crossings closer than this (in segment parameter) count as simultaneous
 _FAST_MAX_CROSSINGS = 2000  # above this many cell crossings the numpy traversal is faster (measured)
+_MAX_WALK = 10 ** 7  # cell crossings; longer motions (many turns of a continuous joint) are not certified
 _TUPLE_TABLE_MAX = 1 << 15  # cells; larger grids use a bytes table (1 byte per cell: fewer cache misses)
 
 
@@ -540,9 +541,22 @@ def _cells_free(grid: _Grid, cells: np.ndarray) -> bool:
     return bool(grid.flat[cells @ grid.strides_arr].all())
 
 
-def _free_t(grid: _Grid, t0: np.ndarray, t1: np.ndarray) -> bool:
+def _walk_refusal(grid: _Grid, t0: np.ndarray, t1: np.ndarray):
+    """Why the traversal of ``t0 -> t1`` is not walked (None: walk it)."""
     if not (np.all(np.isfinite(t0)) and np.all(np.isfinite(t1))):
-        return False
+        return "non-finite joint values"
+    bounded = ~np.asarray(grid.wrap, bool)
+    N = grid.shape_arr
+    if np.any(bounded & ((np.minimum(t0, t1) < 0) | (np.maximum(t0, t1) > N))):
+        return "the motion leaves the joint limits"
+    if float(np.abs(t1 - t0).sum()) > _MAX_WALK:
+        return "the motion crosses more than %d cells" % _MAX_WALK
+    return None
+
+
+def _free_t(grid: _Grid, t0: np.ndarray, t1: np.ndarray) -> bool:
+    if _walk_refusal(grid, t0, t1) is not None:
+        return False  # outside the limits, or refused as too long: not certified
     return any(_cells_free(grid, cells) for cells in _alternatives(grid, t0, t1))
 
 
@@ -566,13 +580,17 @@ def cells_on_segment(cmap, q0, q1, *, short_way: bool = True) -> list[np.ndarray
     t0, t1 = _t_segment(grid, np.asarray(q0, float).reshape(grid.n), np.asarray(q1, float).reshape(grid.n), short_way)
     if not (np.all(np.isfinite(t0)) and np.all(np.isfinite(t1))):
         raise PlanningError("non-finite joint values in a motion: %s -> %s" % (list(q0), list(q1)))
+    if float(np.abs(t1 - t0).sum()) > _MAX_WALK:
+        raise PlanningError("the motion %s -> %s crosses more than %d cells" % (list(q0), list(q1), _MAX_WALK))
     return [np.unique(cells, axis=0) for cells in _alternatives(grid, t0, t1)]
 
 
 def segment_is_free(cmap, q0, q1, *, short_way: bool = True) -> bool:
     """True when every point of the straight motion ``q0 -> q1`` lies in a free closed cell.
 
-    See :func:`cells_on_segment` for the arguments. Non-finite values: False.
+    See :func:`cells_on_segment` for the arguments. Non-finite values, or a motion of
+    more than ``_MAX_WALK`` (10^7) cell crossings (many turns of a continuous joint in
+    the cover space): False.
     """
     grid = _Grid(cmap)
     t0, t1 = _t_segment(grid, np.asarray(q0, float).reshape(grid.n), np.asarray(q1, float).reshape(grid.n), short_way)
@@ -603,7 +621,8 @@ def _make_check_motion(space, slots, grid: _Grid, short_way: bool):
     with the smallest next crossing, steps its cell and the flat-table index, reads one
     entry. Ties (crossings within ``_TIE_TOL``), a joint at rest exactly on a cell
     boundary, and motions of more than ``_FAST_MAX_CROSSINGS`` crossings go to the
-    numpy traversal, which decides them exactly (ties conservatively).
+    numpy traversal, which decides them exactly (ties conservatively). With the compiled
+    extension the same walk runs in C (``_gridcheck.Walker``), with the same fallbacks.
     """
     n = grid.n
     ns = {"floor": math.floor, "ceil": math.ceil, "INF": float("inf"), "_tab": grid.table()}
@@ -619,6 +638,13 @@ def _make_check_motion(space, slots, grid: _Grid, short_way: bool):
     A = "(%s,)" % ", ".join("a%d" % k for k in range(n))
     B = "(%s,)" % ", ".join("b%d" % k for k in range(n))
     slow_call = "return _slow(%s, %s)" % (A, B)
+    if _CWalker is not None and n <= 8:
+        ns["_w"] = map_cached(grid.cmap, "compiled_walker_%d" % short_way, lambda: _CWalker(
+            grid.lower, grid.upper, grid.shape, grid.wrap, bytes(grid.flat.view(np.uint8)),
+            short_way, _TIE_TOL, _MAX_WALK))
+        lines += ["    r = _w(%s, %s)" % (A[1:-2], B[1:-2]),
+                  "    if r is None:", "        " + slow_call, "    return r"]
+        return _compile("\n".join(lines) + "\n", ns, "checkMotion")
     lines.append("    try:")
     for k in range(n):
         lo, sc, N = repr(grid.lower[k]), repr(grid.scale[k]), grid.shape[k]
@@ -644,10 +670,12 @@ def _make_check_motion(space, slots, grid: _Grid, short_way: bool):
                  "    c%d = ceil(t0_%d) - 1" % (k, k),
                  "    r%d = c%d - floor(t1_%d)" % (k, k, k),
                  "    st%d = -1" % k, "    of%d = 0" % k,
-                 "else:",
+                 "elif d%d == 0.0:" % k,
                  "    c%d = floor(t0_%d)" % (k, k),
                  "    if c%d == t0_%d:" % (k, k), "        " + slow_call,
                  "    r%d = 0" % k, "    st%d = 0" % k, "    of%d = 0" % k,
+                 "else:",
+                 "    return False  # NaN",
                  "if r%d > 0:" % k,
                  "    nx%d = (c%d + of%d - t0_%d) / d%d" % (k, k, k, k, k),
                  "else:",
@@ -698,8 +726,9 @@ class CSpaceMotionValidator(ob.MotionValidator):
     ``checkMotion(s1, s2)`` is True iff every point of the motion, interpolated as the
     space interpolates (continuous joints the short way round on SO2 axes, linearly in
     the RealVector cover), lies in a free closed cell: an exact voxel traversal, not
-    sampling. The ``lastValid`` overload is not served by the bindings (planners get
-    True/False only). Holds no reference to ``si``.
+    sampling. Motions of more than 10^7 cell crossings are refused (False). The
+    ``lastValid`` overload is not served by the bindings (planners get True/False
+    only). Holds no reference to ``si``.
     """
 
     def __init__(self, si, cmap):

@@ -24,10 +24,9 @@ def test_levers_bound_the_motion_of_every_robot_point(rng):
                 moved = chain.fk(q + dq)
                 for b in range(j + 1, chain.n + 1):
                     for g in chain.bodies[b].collisions:
-                        r = g.shape.bounding_radius()
                         c0 = (frames[b] @ g.pose)[:3, 3]
                         c1 = (moved[b] @ g.pose)[:3, 3]
-                        # the centre moves by at most R_j dq; the sphere around it by r dq more
+                        # the geometry origin moves by at most R_j dq
                         assert np.linalg.norm(c1 - c0) <= levers[j] * 1e-4 * (1 + 1e-6) + 1e-12
 
 

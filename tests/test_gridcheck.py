@@ -67,3 +67,75 @@ def test_compiled_grid_rejects_bad_input():
         g(0.5)
     with pytest.raises(ValueError):
         oa._CGrid([0.0], [1.0], [3], [False], bytes(2))
+
+
+def _motion_checkers(cmap, cover_turns, monkeypatch):
+    """checkMotion of the same map and space, compiled walk and Python walk."""
+    from ompl import base as ob
+
+    space = oa.state_space(cmap, cover_turns=cover_turns)
+    si = ob.SpaceInformation(space)
+    slots = oa._slots(space)
+    grid = oa._Grid(cmap)
+    short_way = any(so2 for _, _, so2 in slots)
+    compiled = oa._make_check_motion(space, slots, grid, short_way)
+    with monkeypatch.context() as m:
+        m.setattr(oa, "_CWalker", None)
+        python = oa._make_check_motion(space, slots, grid, short_way)
+    return space, si, compiled, python
+
+
+@pytest.mark.parametrize("cover_turns", [None, 1])
+def test_compiled_walk_matches_python_walk(cover_turns, rng, monkeypatch):
+    """Random, grid-aligned (tied), long, out-of-limit and non-finite motions: same verdicts,
+    and both equal to the numpy traversal ``segment_is_free``."""
+    if oa._CWalker is None:
+        if in_ci() or os.environ.get("CSPACE_REQUIRE_COMPILED"):
+            pytest.fail("the compiled walk cspace_planner._gridcheck.Walker was not built")
+        pytest.skip("the compiled walk is not built here")
+    n_free = n_blocked = 0
+    for cmap in maps(rng):
+        cmap = CSpaceMap(np.where(rng.random(cmap.shape) < 0.9, True, cmap.free), cmap.joint_names,
+                         cmap.lower, cmap.upper, wrap=cmap.wrap)
+        space, si, compiled, python = _motion_checkers(cmap, cover_turns, monkeypatch)
+        span = cmap.upper - cmap.lower
+        for i in range(1500):
+            q0 = rng.uniform(cmap.lower - 0.05 * span, cmap.upper + 0.05 * span)
+            kind = i % 5
+            if kind == 0:  # short random motion
+                q1 = q0 + rng.normal(0, 0.1, cmap.ndim) * span
+            elif kind == 1:  # cell-aligned: ties and motions along faces
+                c = rng.integers(0, cmap.shape)
+                q0 = cmap.lower + (c + rng.choice([0.0, 0.5], cmap.ndim)) * cmap.cell_size
+                q1 = q0 + rng.integers(-3, 4, cmap.ndim) * cmap.cell_size
+            elif kind == 2:  # long motion, some joints at rest
+                q1 = np.where(rng.random(cmap.ndim) < 0.3, q0, rng.uniform(cmap.lower, cmap.upper))
+            elif kind == 3:  # many turns of a continuous joint (the cover space's long way)
+                q1 = q0 + np.where(cmap.wrap, rng.uniform(-30, 30, cmap.ndim), 0.0)
+            else:  # non-finite or far outside
+                q1 = q0.copy()
+                q1[rng.integers(cmap.ndim)] = rng.choice([np.nan, np.inf, -1e300, 1e17])
+            s0, s1 = oa.q_to_state(space, q0), oa.q_to_state(space, q1)
+            a, b = oa.state_to_q(space, s0), oa.state_to_q(space, s1)
+            got = compiled(s0, s1)
+            assert got == python(s0, s1), (a, b)
+            if np.all(np.isfinite(a)) and np.all(np.isfinite(b)) and np.abs(np.r_[a, b]).max() < 1e6:
+                assert got == oa.segment_is_free(cmap, a, b, short_way=cover_turns is None), (a, b)
+            n_free += got
+            n_blocked += not got
+    assert n_free > 500 and n_blocked > 500
+
+
+def test_compiled_walk_defers_ties_and_rejects_bad_input():
+    if oa._CWalker is None:
+        pytest.skip("the compiled walk is not built here")
+    w = oa._CWalker([0.0, 0.0], [4.0, 4.0], [4, 4], [False, False], bytes([1] * 16), False, 1e-12, 100)
+    assert w(0.5, 0.5, 3.5, 0.7) is True
+    assert w(1.5, 1.5, 2.5, 2.5) is None  # through a corner: the exact slow path decides
+    assert w(0.5, 2.0, 3.5, 2.0) is None  # at rest on a face
+    assert w(3.9, 0.5, 4.1, 0.5) is False  # leaves the limits
+    assert w(0.5, float("nan"), 0.5, 0.5) is False
+    w = oa._CWalker([0.0], [4.0], [4], [False], bytes([1, 1, 0, 1]), False, 1e-12, 100)
+    assert w(0.5, 1.9) is True and w(0.5, 2.1) is False and w(3.5, 2.9) is False
+    with pytest.raises(TypeError):
+        w(0.5)

@@ -279,6 +279,17 @@ def test_validity_checker_holds_no_space_information():
 
 # -- motions ---------------------------------------------------------------------
 
+@pytest.fixture(params=["compiled", "python"])
+def walk(request, monkeypatch):
+    """Run a motion test once with the compiled walk (``_gridcheck.Walker``), once without."""
+    if request.param == "compiled":
+        if oa._CWalker is None:
+            pytest.skip("the compiled walk is not built here")
+    else:
+        monkeypatch.setattr(oa, "_CWalker", None)
+    return request.param
+
+
 def _random_segment(rng, cmap, scale):
     q0 = rng.uniform(cmap.lower, cmap.upper)
     q1 = q0 + rng.normal(0, scale, cmap.ndim) * (cmap.upper - cmap.lower)
@@ -289,7 +300,7 @@ def _random_segment(rng, cmap, scale):
 @pytest.mark.parametrize("shape,wrap", [((12, 10), (False, False)), ((14, 9), (True, False)),
                                         ((9, 11), (True, True)), ((6, 7, 5), (False, True, False)),
                                         ((5, 6, 4), (False, False, False))])
-def test_motion_validator_exact(rng, shape, wrap):
+def test_motion_validator_exact(rng, shape, wrap, walk):
     cmap = random_map(rng, shape, wrap, p=0.8)
     space, si = make_si(cmap)
     s0, s1 = si.allocState(), si.allocState()
@@ -313,7 +324,7 @@ def test_motion_validator_exact(rng, shape, wrap):
 
 
 @pytest.mark.parametrize("wrap", [(False, False), (True, False), (False, True, False)])
-def test_grid_aligned_motions_are_conservative(rng, wrap):
+def test_grid_aligned_motions_are_conservative(rng, wrap, walk):
     """Motions between cell centres and corners tie crossings and run along faces: never accepted
     unless dense sampling accepts (the tie and face rules may reject more, never less)."""
     shape = (8, 7, 6)[:len(wrap)]
@@ -333,7 +344,7 @@ def test_grid_aligned_motions_are_conservative(rng, wrap):
     assert n_ok > 20
 
 
-def test_corner_clips_are_rejected():
+def test_corner_clips_are_rejected(walk):
     free = np.ones((4, 4), bool)
     free[2, 1] = False  # the box [2, 3] x [1, 2]
     cmap = CSpaceMap(free, ["x", "y"], [0, 0], [4, 4])
@@ -360,7 +371,7 @@ def test_corner_clips_are_rejected():
         {(1, 1), (1, 2), (2, 1), (2, 2)}
 
 
-def test_motions_on_cell_boundaries_and_limits():
+def test_motions_on_cell_boundaries_and_limits(walk):
     free = np.ones((4, 4), bool)
     free[1, 1] = False  # below the line y = 2 at x in [1, 2]
     cmap = CSpaceMap(free, ["x", "y"], [0, 0], [4, 4])
@@ -384,7 +395,7 @@ def test_motions_on_cell_boundaries_and_limits():
     assert not check([0.5, float("nan")], [0.5, 0.5])
 
 
-def test_motion_across_the_seam_goes_the_short_way():
+def test_motion_across_the_seam_goes_the_short_way(walk):
     cmap = seam_map()
     space, si = make_si(cmap)
     # from th = 3.0 to th = -3.0: the short way crosses ±π (free), the long way crosses 0 (blocked)
