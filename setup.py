@@ -1,6 +1,6 @@
 """Build hook for the optional compiled cell lookup (pyproject.toml holds the metadata).
 
-The extension speeds up the OMPL validity checker; when no C compiler is available the
+The extension speeds up the OMPL validity checker and motion validator; when no C compiler is available the
 install still succeeds and the checker uses its pure-Python path (same answers, slower).
 """
 
