@@ -388,6 +388,16 @@ def _make_is_valid(space, slots, grid: _Grid):
     return _compile(src, ns, "isValid")
 
 
+def _space_and_grid(si, cmap):
+    """``(space, slots, grid)`` of a space information and a map, checked to match."""
+    space = si.getStateSpace()
+    slots = _slots(space)
+    grid = _Grid(cmap)
+    if len(slots) != grid.n:
+        raise PlanningError("state space has %d dimensions, the map %d joints" % (len(slots), grid.n))
+    return space, slots, grid
+
+
 class CSpaceValidityChecker(ob.StateValidityChecker):
     """OMPL state validity from a ``CSpaceMap``: quantise the state, read one bit.
 
@@ -402,11 +412,7 @@ class CSpaceValidityChecker(ob.StateValidityChecker):
 
     def __init__(self, si, cmap):
         super().__init__(si)
-        space = si.getStateSpace()
-        slots = _slots(space)
-        grid = _Grid(cmap)
-        if len(slots) != grid.n:
-            raise PlanningError("state space has %d dimensions, the map %d joints" % (len(slots), grid.n))
+        space, slots, grid = _space_and_grid(si, cmap)
         fast = _make_is_valid(space, slots, grid)
         self._is_valid = fast
         self.isValid = fast  # found first by the trampoline: no bound-method call
@@ -422,12 +428,7 @@ def validity_function(si, cmap):
     trampoline's attribute lookup, about 0.05 µs less per check (measured). Holds no
     reference to ``si``.
     """
-    space = si.getStateSpace()
-    slots = _slots(space)
-    grid = _Grid(cmap)
-    if len(slots) != grid.n:
-        raise PlanningError("state space has %d dimensions, the map %d joints" % (len(slots), grid.n))
-    return _make_is_valid(space, slots, grid)
+    return _make_is_valid(*_space_and_grid(si, cmap))
 
 
 # -- exact voxel traversal ----------------------------------------------------
@@ -733,11 +734,7 @@ class CSpaceMotionValidator(ob.MotionValidator):
 
     def __init__(self, si, cmap):
         super().__init__(si)
-        space = si.getStateSpace()
-        slots = _slots(space)
-        grid = _Grid(cmap)
-        if len(slots) != grid.n:
-            raise PlanningError("state space has %d dimensions, the map %d joints" % (len(slots), grid.n))
+        space, slots, grid = _space_and_grid(si, cmap)
         short_way = any(so2 for _, _, so2 in slots)
         fast = _make_check_motion(space, slots, grid, short_way)
         self._check = fast
