@@ -457,6 +457,8 @@ def _swept_distance(level, shapes, poses, reach_d, options, indices) -> np.ndarr
     wmin = np.full((level.n_a, level.n_b, n_out), np.inf, dtype=np.float32)
     A = int(np.ceil(level.sweep / step - 1e-9))
     win = K + 2 * A
+    if not level.prismatic:  # the bins' angles, once: every element reads its window of them
+        cos_along, sin_along = np.cos(along), np.sin(along)
     elems = []
     for shape, pose in zip(shapes, poses):
         key = id(shape)
@@ -472,12 +474,17 @@ def _swept_distance(level, shapes, poses, reach_d, options, indices) -> np.ndarr
             sel = _along_window(level, ua, ub, along, c, radius)  # samples within reach of the element
             if sel is None:
                 continue
+            m = len(sel)
+            pts = np.empty((K, len(ub), m, 3))
             if level.prismatic:
-                X, Y, Z = np.meshgrid(ua, ub, along[sel], indexing="ij")
+                pts[..., 0] = ua[:, None, None]
+                pts[..., 1] = ub[None, :, None]
+                pts[..., 2] = along[sel][None, None, :]
             else:
-                R, B, P = np.meshgrid(ua, ub, along[sel], indexing="ij")
-                X, Y, Z = R * np.cos(P), R * np.sin(P), B
-            pts = np.stack([X.ravel(), Y.ravel(), Z.ravel()], axis=1)
+                pts[..., 0] = ua[:, None, None] * cos_along[sel][None, None, :]
+                pts[..., 1] = ua[:, None, None] * sin_along[sel][None, None, :]
+                pts[..., 2] = ub[None, :, None]
+            pts = pts.reshape(-1, 3)
             d = rasterise.solid_distance(shape, pose, pts, mesh_index=index).reshape(K, len(ub), -1)
             dist[:, :, sel] = np.minimum(dist[:, :, sel], d)
         f = dist.reshape(K, len(cols), K, n_along).min(axis=(0, 2)).astype(np.float32)  # (c, n_along)

@@ -99,8 +99,7 @@ class LevelRows:
             pts, cls = self._gather(chain.base[None], None)
             base = batch.register([()])
             batch.add(pts[:, 0], pts[:, 1], pts[:, 2], cls, np.full(len(pts), base, np.int64))
-            for index, row in batch.flush():
-                hit[index] |= row
+            batch.flush_into(hit)
             hit |= self._contained(chain.base[None], None)[0]
             stats["rows_evaluated"], stats["points"] = 1, int(len(pts))
             return hit, stats
@@ -150,11 +149,9 @@ class LevelRows:
                     batch.add(x, y, z, np.repeat(cls[pid], count), r_idx + base)
                     local["points"] += len(r_idx)
                     if batch.pairs >= budget or batch.n_rows >= self.options.flush_rows:
-                        for index, row in batch.flush():
-                            hit[index] |= row
+                        batch.flush_into(hit)
                         base = None
-            for index, row in batch.flush():
-                hit[index] |= row
+            batch.flush_into(hit)
             for pidx, fr, rows, value in later:
                 view = hit[pidx]
                 still = ~view[rows]
@@ -412,8 +409,26 @@ class _Batch:
         self.counts.append(row[sel][good])
         self.pairs += len(x)
 
+    def flush_into(self, hit) -> None:
+        """Flush the batch: OR each accumulated row's colliding cells into ``hit`` (the level's
+        (prefix..., N_k) bool array; the batch's row index tuples index its leading axes)."""
+        index, colliding = self.flush()
+        if colliding is None:
+            return
+        if hit.ndim == 1:  # level 1: the one row, index ()
+            hit |= colliding.any(axis=0)
+            return
+        idx = tuple(np.array(index, dtype=np.intp).reshape(len(index), hit.ndim - 1).T)
+        flat = np.ravel_multi_index(idx, hit.shape[:-1])
+        if len(np.unique(flat)) == len(flat):
+            hit[idx] |= colliding
+        else:  # a row registered twice: OR them one by one
+            for i, ind in enumerate(index):
+                hit[ind] |= colliding[i]
+
     def flush(self):
-        """Yield ``(row index tuple, (N_k,) bool colliding)`` for the accumulated rows.
+        """``(row index tuples, (rows, N_k) bool colliding)`` of the accumulated rows, and
+        the batch emptied; ``([], None)`` when it holds no rows.
 
         Only the (row, group) pairs that hold obstacle points are transformed: a group's
         obstacle occupancy is binary, its spectrum is multiplied by the group's conjugate
@@ -423,7 +438,7 @@ class _Batch:
         rows_obj = self.rows
         lv = rows_obj.level
         if not self.index:
-            return
+            return [], None
         n_rows = len(self.index)
         G, P = lv.n_groups, lv.n_fft
         colliding = np.zeros((n_rows, lv.n_cells), dtype=bool)
@@ -450,8 +465,7 @@ class _Batch:
             colliding[prow[starts]] = corr[:, lv.shifts] > 0.5
         index = self.index
         self.index, self.keys, self.counts, self.pairs = [], [], [], 0
-        for i, ind in enumerate(index):
-            yield ind, colliding[i]
+        return index, colliding
 
 
 def _fft_error_bound(occ, norms, starts, n_fft) -> float:
