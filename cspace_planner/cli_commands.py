@@ -167,6 +167,8 @@ def map_summary(cmap, out, *, reused=False, where=None) -> None:
         if st.get("base_in_collision"):
             print("the robot's base touches: %s (every configuration collides)"
                   % ", ".join(sorted({b for _, b in st["base_in_collision"]})), file=out)
+        for warning in st.get("warnings", []):
+            print("warning: %s" % warning, file=out)
         print("  %-5s %-22s %12s %12s %12s %14s %8s" % ("level", "joint", "rows", "evaluated", "pruned", "points",
                                                        "time s"), file=out)
         for lv in st.get("levels", []):

@@ -180,6 +180,8 @@ def build_cspace(chain, scene, *, resolution=64, margin=0.0, self_collision=True
         })
         stats["levels"].append(lstats)
         log.info("level %d (%s): %s", k, chain.joint_names[k - 1], lstats)
+        if free_red.any() and not new_free.any():
+            _note_all_colliding(stats, chain, k, any(c.key != "world" for c in classes))
         free_red = new_free if k == n else new_free[..., reps[k - 1]]
 
     # expand the reduced prefix axes back to the full grid
@@ -193,6 +195,18 @@ def build_cspace(chain, scene, *, resolution=64, margin=0.0, self_collision=True
     stats["free_fraction"] = float(free.mean())
     return CSpaceMap(free, chain.joint_names, lower, upper, wrap=chain.wrap, level=level_map,
                      meta=_meta(chain, scene, rules, stats))
+
+
+def _note_all_colliding(stats, chain, k, self_checked) -> None:
+    """Level k left no free cell: say so, with what usually causes it."""
+    body = chain.bodies[k].name
+    hint = ("if parts of the robot sit this close by design (a UR5's upper arm passes within 6-17 mm of its "
+            "base), pass the robot's SRDF (--srdf) or allowed pairs; otherwise raise the resolution"
+            if self_checked else "raise the resolution, or check the scene")
+    msg = "every cell still free before level %d (%s, body %s) collides there: the map has no free cell; %s" % (
+        k, chain.joint_names[k - 1], body, hint)
+    stats.setdefault("warnings", []).append(msg)
+    log.warning("%s", msg)
 
 
 def _meta(chain, scene, rules, stats) -> dict:

@@ -485,7 +485,7 @@ def _swept_distance(level, shapes, poses, reach_d, options, indices) -> np.ndarr
                 pts[..., 1] = ua[:, None, None] * sin_along[sel][None, None, :]
                 pts[..., 2] = ub[None, :, None]
             pts = pts.reshape(-1, 3)
-            d = rasterise.solid_distance(shape, pose, pts, mesh_index=index).reshape(K, len(ub), -1)
+            d = rasterise.solid_distance(shape, pose, pts, mesh_index=index, upper=reach_d).reshape(K, len(ub), -1)
             dist[:, :, sel] = np.minimum(dist[:, :, sel], d)
         f = dist.reshape(K, len(cols), K, n_along).min(axis=(0, 2)).astype(np.float32)  # (c, n_along)
         # window along the joint coordinate: sub-cells covering [m p - sweep, (m + 1) p + sweep]

@@ -182,12 +182,14 @@ def _profile_distance(rho: np.ndarray, z: np.ndarray, radius: float, length: flo
     return np.where(inside, 0.0, d)
 
 
-def solid_distance(shape: Shape, pose: np.ndarray, points: np.ndarray, *, mesh_index=None) -> np.ndarray:
+def solid_distance(shape: Shape, pose: np.ndarray, points: np.ndarray, *, mesh_index=None,
+                   upper: float = np.inf) -> np.ndarray:
     """(m,) float — a lower bound of the distance (m) from ``points`` (m, 3) to the solid shape at ``pose``.
 
     Exact for primitives. For meshes, ``mesh_index`` (from :func:`mesh_distance_index`)
     gives the distance to dense surface samples minus their cover radius, and 0 inside
-    a watertight mesh.
+    a watertight mesh; a mesh distance beyond ``upper`` may come back as +inf (the
+    nearest-sample search stops there, which is what makes mesh links affordable).
     """
     local = (points - pose[:3, 3]) @ pose[:3, :3]
     k = shape.kind
@@ -202,7 +204,8 @@ def solid_distance(shape: Shape, pose: np.ndarray, points: np.ndarray, *, mesh_i
     if mesh_index is None:
         mesh_index = mesh_distance_index(shape)
     tree, cover, mesh = mesh_index
-    d, _ = tree.query(local, workers=1)
+    bound = (upper + cover) * (1.0 + 1e-9) + 1e-12 if np.isfinite(upper) else np.inf
+    d, _ = tree.query(local, workers=-1, distance_upper_bound=bound)
     d = np.maximum(d - cover, 0.0)
     if mesh is not None:
         d[mesh.contains(local)] = 0.0

@@ -363,11 +363,12 @@ class LevelRows:
 
 
 class _Batch:
-    """Rows waiting for one FFT batch: their binned points as keys (group * P + phi bin)."""
+    """Rows waiting for one FFT batch: each binned pair as its (row, group) slot
+    (batch row * groups + group) and its phi bin."""
 
     def __init__(self, rows: LevelRows):
         self.rows = rows
-        self.index, self.keys, self.counts = [], [], []
+        self.index, self.phi_bins, self.row_groups = [], [], []
         self.pairs = 0
 
     @property
@@ -404,9 +405,9 @@ class _Batch:
             phi[phi < 0] += TWO_PI
             m = np.minimum((phi * (1.0 / lv.pitch)).astype(np.int64), lv.n_fft - 1)
         g = self.rows.table[cls[sel] * max(1, lv.n_bins) + ia * lv.n_b + ib]  # cls = class * levels + level
-        good = g >= 0
-        self.keys.append(g[good] * lv.n_fft + m[good])
-        self.counts.append(row[sel][good])
+        good = np.flatnonzero(g >= 0)
+        self.phi_bins.append(m[good])
+        self.row_groups.append(row[sel[good]] * lv.n_groups + g[good])
         self.pairs += len(x)
 
     def flush_into(self, hit) -> None:
@@ -442,16 +443,15 @@ class _Batch:
         n_rows = len(self.index)
         G, P = lv.n_groups, lv.n_fft
         colliding = np.zeros((n_rows, lv.n_cells), dtype=bool)
-        keys = np.concatenate(self.keys) if self.keys else np.zeros(0, np.int64)
-        if len(keys):
-            row_of = np.concatenate(self.counts)
-            rg = row_of * G + keys // P
+        phi_bin = np.concatenate(self.phi_bins) if self.phi_bins else np.zeros(0, np.int64)
+        if len(phi_bin):
+            rg = np.concatenate(self.row_groups)
             present = np.zeros(n_rows * G, dtype=bool)
             present[rg] = True
             pair_ids = np.flatnonzero(present)
             slot = np.cumsum(present) - 1
             occ = np.zeros((len(pair_ids), P), dtype=np.float32)
-            occ[slot[rg], keys % P] = 1.0
+            occ.reshape(-1)[slot[rg] * P + phi_bin] = 1.0
             groups = pair_ids % G
             prow = pair_ids // G
             starts = np.flatnonzero(np.r_[True, prow[1:] != prow[:-1]])
@@ -464,7 +464,7 @@ class _Batch:
                 corr = scipy.fft.irfft(np.add.reduceat(spec, starts, axis=0), n=P, axis=1)
             colliding[prow[starts]] = corr[:, lv.shifts] > 0.5
         index = self.index
-        self.index, self.keys, self.counts, self.pairs = [], [], [], 0
+        self.index, self.phi_bins, self.row_groups, self.pairs = [], [], [], 0
         return index, colliding
 
 

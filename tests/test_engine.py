@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from conftest import ROBOTS, SCENES
+from conftest import ROBOTS, SCENES, example_robot_data, in_ci
 from cspace_planner import BuildError, load_robot, load_scene
 from cspace_planner.engine import build_cspace
 from cspace_planner.exact import ExactChecker
@@ -118,6 +118,68 @@ def test_no_missed_collisions_random_scenes(seed):
                          z_range=(0.2, 0.4) if name.startswith("planar") else (-0.8, 1.2))
     cmap = build_cspace(chain, scene, resolution=48)
     assert_certified(chain, scene, cmap, rng, n_uniform=100_000, n_boundary=100_000)
+
+
+# Real robots with STL collision meshes (example-robot-data), three joints active and the rest
+# locked, with the robot's own MoveIt SRDF as a user would pass it. Their meshes sit close
+# together (the UR5's upper arm passes 6-17 mm from its base), so without the SRDF's
+# disabled pairs a certified map at these cell sizes is all colliding.
+MESH_ROBOTS = {
+    "ur5": ("ur_description/urdf/ur5_robot.urdf", "ur_description/srdf/ur5.srdf",
+            ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint"]),
+    "panda": ("panda_description/urdf/panda.urdf", "panda_description/srdf/panda.srdf",
+              ["panda_joint1", "panda_joint2", "panda_joint4"]),
+}
+
+
+def mesh_robot(name):
+    root = example_robot_data()
+    assert root is not None, "example-robot-data must be installed in CI (test extra)"
+    urdf, srdf, joints = MESH_ROBOTS[name]
+    chain = load_robot(root / urdf, joints=joints)
+    assert any(g.shape.kind.value == "mesh" for b in chain.bodies[1:] for g in b.collisions)
+    return chain, root / srdf
+
+
+@pytest.mark.skipif(example_robot_data() is None and not in_ci(), reason="example-robot-data not installed")
+@pytest.mark.parametrize("name", sorted(MESH_ROBOTS))
+def test_real_mesh_robots_quick(name, rng):
+    chain, srdf = mesh_robot(name)
+    scene = load_scene(SCENES / "clutter.yaml")
+    cmap = build_cspace(chain, scene, resolution=resolution_for(chain, 48), srdf=srdf)
+    assert 0.05 < cmap.free_fraction < 1.0  # certified, and still useful
+    assert assert_certified(chain, scene, cmap, rng, n_uniform=4000, n_boundary=4000, srdf=srdf) > 0
+
+
+@pytest.mark.skipif(example_robot_data() is None and not in_ci(), reason="example-robot-data not installed")
+def test_all_colliding_map_says_why(capsys, tmp_path, monkeypatch):
+    from cspace_planner.cli import main
+
+    chain, srdf = mesh_robot("ur5")
+    cmap = build_cspace(chain, Scene([]), resolution=48)  # no SRDF: base and upper arm "collide" everywhere
+    assert cmap.free_fraction == 0.0
+    (warning,) = cmap.stats["warnings"]
+    assert "level 2 (shoulder_lift_joint, body upper_arm_link)" in warning and "SRDF" in warning
+    assert build_cspace(chain, Scene([]), resolution=48, srdf=srdf).free_fraction > 0.3
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    empty = tmp_path / "empty.yaml"
+    empty.write_text("obstacles: []\n")
+    assert main(["build", str(chain.source), "--scene", str(empty), "--joints", ",".join(chain.joint_names),
+                 "--resolution", "48", "--no-cache", "--quiet"]) == 0
+    assert "warning: every cell still free before level 2" in capsys.readouterr().out
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(example_robot_data() is None and not in_ci(), reason="example-robot-data not installed")
+@pytest.mark.parametrize("name", sorted(MESH_ROBOTS))
+def test_real_mesh_robots_exhaustive(name):
+    chain, srdf = mesh_robot(name)
+    rng = np.random.default_rng(sum(map(ord, name)))
+    for scene_file in ("clutter.yaml", "paper_case.yaml"):
+        scene = load_scene(SCENES / scene_file)
+        cmap = build_cspace(chain, scene, resolution=resolution_for(chain, 64), srdf=srdf)
+        assert cmap.free_fraction > 0.05
+        assert_certified(chain, scene, cmap, rng, n_uniform=100_000, n_boundary=100_000, srdf=srdf)
 
 
 def test_margin_and_self_collision_settings(rng):
