@@ -225,9 +225,10 @@ def mesh_distance_index(shape: Shape, cover: float | None = None):
     return cKDTree(pts), cover, (mesh if mesh.is_watertight else None)
 
 
-def contains(shape: Shape, pose: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """(m,) bool — points (m, 3) inside the solid shape (meshes: only when watertight, else False)."""
-    local = (points - pose[:3, 3]) @ pose[:3, :3]
+def contains(shape: Shape, pose: np.ndarray | None, points: np.ndarray) -> np.ndarray:
+    """(m,) bool — points (m, 3) inside the solid shape at ``pose`` (None: the points are in the
+    shape's frame already); meshes only when watertight, else False."""
+    local = points if pose is None else (points - pose[:3, 3]) @ pose[:3, :3]
     k = shape.kind
     if k is ShapeKind.BOX:
         return np.all(np.abs(local) <= 0.5 * np.asarray(shape.size), axis=1)

@@ -54,7 +54,7 @@ class LevelRows:
     def __init__(self, chain, scene, level: Level, classes, samples, options):
         self.chain, self.level, self.options = chain, level, options
         self.classes = classes
-        self.samples = samples
+        self.grouped = by_owner(samples)
         self.k = level.k
         dh = chain.dh
         # one table (class, motion level, bin) → global group index, -1 where the link never reaches
@@ -185,7 +185,7 @@ class LevelRows:
         Returns (points (m, 3), class id (m,)): class index * motion levels + the level of the
         prefix motion each point needs covered (levels.motion_bound).
         """
-        pts, ci = gather_points(self.samples, frames, region)
+        pts, ci = gather_points(self.grouped, frames, region)
         cls = ci * self.n_levels
         if self.n_levels > 1 and len(pts):
             cls += self._motion_level(pts, frames, invert(frames[-1]))
@@ -354,10 +354,12 @@ class LevelRows:
             rr, pp = np.nonzero(close)
             if len(rr) == 0:
                 continue
-            tt = to_obj[near[rr]]
+            m = to_obj[near, :3, :].reshape(len(near), 12)[rr]  # each pair's row: R | t
             q = refs[pp]
-            local = np.einsum("pij,pj->pi", tt[:, :3, :3], q) + tt[:, :3, 3]
-            inside = rasterise.contains(shape, np.eye(4), local)
+            local = np.empty_like(q)
+            for i in range(3):
+                local[:, i] = m[:, 4 * i] * q[:, 0] + m[:, 4 * i + 1] * q[:, 1] + m[:, 4 * i + 2] * q[:, 2] + m[:, 4 * i + 3]
+            inside = rasterise.contains(shape, None, local)
             out[near[rr[inside]], pp[inside] // n_e] = True
         return out
 
@@ -578,31 +580,41 @@ def containment_candidates(chain, scene, level: Level, classes) -> list:
     return out
 
 
-def gather_points(samples, frames, region):
+def by_owner(samples) -> list:
+    """The samples of every class split by owner, once: per class, a list of (owner, points)."""
+    out = []
+    for pts, owner in samples:
+        if len(pts) == 0:
+            out.append([])
+            continue
+        order = np.argsort(owner, kind="stable")
+        owners, starts = np.unique(owner[order], return_index=True)
+        ends = np.r_[starts[1:], len(order)]
+        out.append([(int(j), np.ascontiguousarray(pts[order[a:b]])) for j, a, b in zip(owners, starts, ends)])
+    return out
+
+
+def gather_points(grouped, frames, region):
     """Obstacle points of every class in the frame ``frames[-1]`` (F_{k-2}), culled to ``region``.
 
-    samples : per class, (points (m, 3), owner (m,)): world points (owner -1) or points in
-        body ``owner``'s frame, placed with ``frames[owner]``
+    grouped : per class, a list of (owner, points (m, 3)) (see :func:`by_owner`): world points
+        (owner -1) or points in body ``owner``'s frame, placed with ``frames[owner]``
     region : (rho_lo, rho_hi, z_lo, z_hi) about the frame's z axis, or None
     returns (points (p, 3), class index (p,))
     """
     inv = invert(frames[-1])
     out, cls_ids = [], []
-    for ci, (pts, owner) in enumerate(samples):
-        if len(pts) == 0:
-            continue
-        local = np.empty_like(pts)
-        for j in np.unique(owner):
-            sel = owner == j
+    for ci, parts in enumerate(grouped):
+        for j, pts in parts:
             t = inv if j < 0 else inv @ frames[j]
-            local[sel] = pts[sel] @ t[:3, :3].T + t[:3, 3]
-        if region is not None:
-            rho_lo, rho_hi, z_lo, z_hi = region
-            rho2 = local[:, 0] ** 2 + local[:, 1] ** 2
-            keep = (local[:, 2] >= z_lo) & (local[:, 2] <= z_hi) & (rho2 <= rho_hi ** 2) & (rho2 >= rho_lo ** 2)
-            local = local[keep]
-        out.append(local)
-        cls_ids.append(np.full(len(local), ci, dtype=np.int64))
+            local = pts @ t[:3, :3].T + t[:3, 3]
+            if region is not None:
+                rho_lo, rho_hi, z_lo, z_hi = region
+                rho2 = local[:, 0] ** 2 + local[:, 1] ** 2
+                keep = (local[:, 2] >= z_lo) & (local[:, 2] <= z_hi) & (rho2 <= rho_hi ** 2) & (rho2 >= rho_lo ** 2)
+                local = local[keep]
+            out.append(local)
+            cls_ids.append(np.full(len(local), ci, dtype=np.int64))
     if not out:
         return np.zeros((0, 3)), np.zeros(0, np.int64)
     return np.concatenate(out), np.concatenate(cls_ids)
@@ -613,7 +625,7 @@ def estimate_row_points(chain, level: Level, samples, free_red, reps, lower, res
     parents spread over the free ones (an upper bound: binning drops more)."""
     k = level.k
     if k == 1:
-        return float(len(gather_points(samples, chain.base[None], None)[0]))
+        return float(len(gather_points(by_owner(samples), chain.base[None], None)[0]))
     region = cull_region(chain, level)
     parents_shape = free_red.shape[:-1]
     any_free = free_red.reshape(-1, free_red.shape[-1]).any(axis=1)
@@ -629,7 +641,8 @@ def estimate_row_points(chain, level: Level, samples, free_red, reps, lower, res
     qp = np.column_stack([lower[j] + (reps[j][idx[:, j]] + 0.5) * widths[j] for j in range(k - 2)]) \
         if k > 2 else np.zeros((len(ids), 0))
     frames = forward(chain.base, sub_table(chain.dh, k - 2), qp)
-    return float(np.mean([len(gather_points(samples, frames[b], region)[0]) for b in range(len(ids))]))
+    grouped = by_owner(samples)
+    return float(np.mean([len(gather_points(grouped, frames[b], region)[0]) for b in range(len(ids))]))
 
 
 def _group_candidates(cands, chain, level: Level) -> list:
