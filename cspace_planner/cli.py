@@ -62,6 +62,20 @@ def parse_fixed(items) -> dict:
     return fixed
 
 
+def parse_limits(items) -> dict:
+    """{name: (lower, upper)} from ``["shoulder=-90deg:90deg", "slide=0:0.2"]``."""
+    limits = {}
+    for item in items or ():
+        name, sep, value = item.partition("=")
+        lo_text, colon, hi_text = value.partition(":")
+        if not sep or not name.strip() or not colon or not lo_text.strip() or not hi_text.strip():
+            raise UsageError("--limit expects name=lower:upper, got %r" % item)
+        (lo,) = parse_values(lo_text, what="--limit %s lower" % name)
+        (hi,) = parse_values(hi_text, what="--limit %s upper" % name)
+        limits[name.strip()] = (float(lo), float(hi))
+    return limits
+
+
 def parse_joints(text):
     if text is None:
         return None
@@ -76,6 +90,9 @@ def add_robot_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--joints", help="active joints, comma-separated, in chain order (default: all on the path to the tip)")
     p.add_argument("--fix", action="append", default=[], metavar="NAME=VALUE",
                    help="lock a joint at a value (rad or m; 'deg' suffix allowed); repeatable")
+    p.add_argument("--limit", action="append", default=[], metavar="NAME=LO:HI",
+                   help="narrower limits for an active joint, inside the URDF's (rad or m; 'deg' suffix "
+                        "allowed); repeatable")
     p.add_argument("--tip-link", help="end link of the chain (default: end of the longest serial path)")
     p.add_argument("--package-path", action="append", default=[], metavar="DIR",
                    help="folder holding ROS package folders, for package:// URIs; repeatable")
@@ -85,7 +102,7 @@ def load_chain(args):
     from .robot import load_robot
 
     return load_robot(bundled(args.urdf, "robots"), joints=parse_joints(args.joints), fixed=parse_fixed(args.fix),
-                      tip_link=args.tip_link, package_paths=args.package_path)
+                      tip_link=args.tip_link, package_paths=args.package_path, limits=parse_limits(args.limit))
 
 
 # -- subcommands ------------------------------------------------------------------

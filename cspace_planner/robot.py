@@ -189,7 +189,7 @@ class Chain:
 
 # -- loading -------------------------------------------------------------------
 
-def load_robot(urdf, *, joints=None, fixed=None, tip_link=None, package_paths=()) -> Chain:
+def load_robot(urdf, *, joints=None, fixed=None, tip_link=None, package_paths=(), limits=None) -> Chain:
     """Load a URDF as a serial DH chain.
 
     urdf : str or Path — the URDF file
@@ -200,6 +200,10 @@ def load_robot(urdf, *, joints=None, fixed=None, tip_link=None, package_paths=()
     tip_link : str, optional — end of the chain (default: the end of the single
         longest serial path; an error lists the candidates when that is ambiguous)
     package_paths : folders that hold package folders, for ``package://`` URIs
+    limits : {joint name: (lower, upper)}, optional — narrower limits for active joints
+        (rad or m), inside the URDF's; a continuous joint given limits becomes a bounded
+        revolute joint. A map's cells tile the limits, so a UR-style ±2π joint that only
+        needs one turn gets cells half as wide for the same memory.
 
     Raises RobotModelError naming the file and the joint or link.
     """
@@ -252,11 +256,16 @@ def load_robot(urdf, *, joints=None, fixed=None, tip_link=None, package_paths=()
         bodies.append(Body(index=k, links=tuple(links), link_frames=link_frames,
                            collisions=tuple(collisions), visuals=tuple(v for v in visuals if v is not None)))
 
+    user_limits = _user_limits(model, active, limits)
     kinds, lower, upper = [], [], []
     for name in active:
         j = model.joints[name]
         kind = JointKind(j.type)
         lo, hi = model.limits(name)
+        if name in user_limits:
+            lo, hi = user_limits[name]
+            if kind is JointKind.CONTINUOUS:
+                kind = JointKind.REVOLUTE
         kinds.append(kind)
         lower.append(lo)
         upper.append(hi)
@@ -267,6 +276,34 @@ def load_robot(urdf, *, joints=None, fixed=None, tip_link=None, package_paths=()
         locked={nm: values[nm] for nm in model.movable_order if nm not in active},
         source=path, root_link=model.root, tip_link=tip)
     return replace(chain, model_digest=_digest(chain))
+
+
+def _user_limits(model, active, limits) -> dict:
+    """{joint: (lower, upper)} — the user's narrower limits, checked against the URDF's."""
+    out = {}
+    path = model.path
+    for name, value in dict(limits or {}).items():
+        if name not in active:
+            raise RobotModelError("%s: joint '%s' in limits is not an active joint (active: %s)"
+                                  % (path, name, ", ".join(active)))
+        try:
+            lo, hi = (float(v) for v in value)
+        except (TypeError, ValueError):
+            raise RobotModelError("%s: limits of joint '%s' must be (lower, upper), got %r"
+                                  % (path, name, value)) from None
+        if not (np.isfinite(lo) and np.isfinite(hi)) or hi <= lo:
+            raise RobotModelError("%s: limits of joint '%s' must be finite with lower < upper, got [%g, %g]"
+                                  % (path, name, lo, hi))
+        j = model.joints[name]
+        if j.type != "continuous":
+            u_lo, u_hi = model.limits(name)
+            tol = 1e-9 * max(1.0, abs(u_lo), abs(u_hi))
+            if lo < u_lo - tol or hi > u_hi + tol:
+                raise RobotModelError("%s: limits [%g, %g] of joint '%s' (line %s) are wider than the URDF's [%g, %g]"
+                                      % (path, lo, hi, name, j.line, u_lo, u_hi))
+            lo, hi = max(lo, u_lo), min(hi, u_hi)
+        out[name] = (lo, hi)
+    return out
 
 
 def _axis_sign(urdf_axis: np.ndarray, prev_dir, world_axis: np.ndarray) -> float:

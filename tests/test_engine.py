@@ -182,6 +182,18 @@ def test_real_mesh_robots_exhaustive(name):
         assert_certified(chain, scene, cmap, rng, n_uniform=100_000, n_boundary=100_000, srdf=srdf)
 
 
+def test_user_limits_give_a_certified_map_of_the_narrower_box(rng):
+    limits = {"joint_1": (-1.0, 2.0), "joint_3": (-1.5, 1.5)}  # joint_3 is continuous in the URDF
+    chain = load_robot(ROBOTS / "planar_3r.urdf", limits=limits)
+    scene = load_scene(SCENES / "planar_maze.yaml")
+    cmap = build_cspace(chain, scene, resolution=48)
+    np.testing.assert_allclose(cmap.lower, chain.lower)
+    np.testing.assert_allclose(cmap.upper, chain.upper)
+    assert not cmap.wrap.any() and 0.0 < cmap.free_fraction < 1.0
+    assert not cmap.is_free([2.1, 0.0, 0.0]) and not cmap.is_free([0.0, 0.0, 1.6])  # outside the new limits
+    assert assert_certified(chain, scene, cmap, rng, n_uniform=4000, n_boundary=4000) > 0
+
+
 def test_margin_and_self_collision_settings(rng):
     chain = load_robot(ROBOTS / "planar_3r.urdf")
     scene = load_scene(SCENES / "planar_maze.yaml")

@@ -312,3 +312,42 @@ def test_batched_fk_has_no_python_loop_over_configurations(rng):
     batched = chain.fk(Q)
     assert batched.shape == (2000, chain.n + 1, 4, 4)
     np.testing.assert_allclose(batched[17], chain.fk(Q[17]), atol=1e-15)
+
+
+def test_user_limits_narrow_the_chain(rng):
+    full = load_robot(ROBOTS / "planar_3r.urdf")
+    assert full.kinds[2] is JointKind.CONTINUOUS
+    chain = load_robot(ROBOTS / "planar_3r.urdf", limits={"joint_1": (-1.0, 0.5), "joint_3": (-2.0, 2.0)})
+    np.testing.assert_allclose(chain.lower, [-1.0, full.lower[1], -2.0])
+    np.testing.assert_allclose(chain.upper, [0.5, full.upper[1], 2.0])
+    assert chain.kinds[2] is JointKind.REVOLUTE and not chain.wrap.any()  # a bounded continuous joint
+    assert chain.digest() != full.digest()  # maps and cache entries of the two never mix
+    q = chain.sample(50, rng)
+    np.testing.assert_allclose(chain.fk(q), full.fk(q))  # the kinematics are untouched
+    et, er = max_fk_error(chain, ROBOTS / "planar_3r.urdf", 100, rng)
+    assert et < TOL and er < TOL
+    from cspace_planner.ompl_adapter import state_space
+    assert state_space(chain).getDimension() == 3
+
+
+@pytest.mark.parametrize("limits, message", [
+    ({"nope": (0, 1)}, "joint 'nope' in limits is not an active joint"),
+    ({"joint_1": (1.0, -1.0)}, "limits of joint 'joint_1' must be finite with lower < upper"),
+    ({"joint_1": (0.0, np.inf)}, "limits of joint 'joint_1' must be finite"),
+    ({"joint_1": (-10.0, 0.0)}, "limits [-10, 0] of joint 'joint_1' (line"),
+    ({"joint_1": 3.0}, "limits of joint 'joint_1' must be (lower, upper)"),
+])
+def test_user_limits_bad_input(limits, message):
+    with pytest.raises(RobotModelError) as err:
+        load_robot(ROBOTS / "planar_3r.urdf", limits=limits)
+    assert message in str(err.value) and "planar_3r.urdf" in str(err.value)
+
+
+def test_cli_limit_option(capsys):
+    assert main(["robot", "planar_3r", "--limit", "joint_1=-90deg:45deg", "--limit", "joint_3=-1:1"]) == 0
+    out = capsys.readouterr().out
+    assert "-1.5708" in out and "0.785398" in out and "continuous" not in out
+    for bad in ("joint_1=1", "joint_1=a:b", "=0:1", "joint_1=1:-1", "joint_9=0:1"):
+        assert main(["robot", "planar_3r", "--limit", bad]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and err.startswith("error: ") and "Traceback" not in err
