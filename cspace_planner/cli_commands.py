@@ -276,6 +276,24 @@ def _query_setup(args):
     return chain, scene, start, goal, query
 
 
+def _check_endpoints(chain, exact, start, goal, margin) -> None:
+    """Start and goal within the limits and collision-free (exact check), in milliseconds."""
+    from .errors import PlanningError
+
+    for what, q in (("start", start), ("goal", goal)):
+        for k, v in enumerate(q.tolist()):
+            if not np.isfinite(v):
+                raise PlanningError("%s: joint %r = %r is not finite" % (what, chain.joint_names[k], v))
+            if not chain.wrap[k] and not (chain.lower[k] <= v <= chain.upper[k]):
+                raise PlanningError("%s: joint %r = %.6g is outside its limits [%.6g, %.6g]"
+                                    % (what, chain.joint_names[k], v, chain.lower[k], chain.upper[k]))
+        pairs = exact.colliding_pairs(q)
+        clearance = exact.distance(q) if margin > 0 and not pairs else np.inf
+        if pairs or clearance <= margin:
+            hits = ", ".join("%s-%s" % p for p in pairs[:4]) or "clearance %.4f m <= margin %g m" % (clearance, margin)
+            raise PlanningError("%s %s is in collision (%s)" % (what, np.array2string(q, precision=4), hits))
+
+
 def path_document(chain, scene, result, cmap, args) -> dict:
     return {
         "joint_names": list(chain.joint_names),
@@ -313,14 +331,18 @@ def cmd_plan(args, out) -> int:
     path_out = check_writable(args.output, "path file")
     html_out = check_writable(args.html, "replay file")
     chain, scene, start, goal, query = _query_setup(args)
-    cmap, reused, where = obtain_map(args, chain, scene)
-    print("map: %s cells, free %.1f%% (%s)" % ("x".join(map(str, cmap.shape)), 100 * cmap.free_fraction,
-                                              "reused from %s" % where if reused else
-                                              "built in %.2f s" % cmap.stats.get("time_s", 0.0)), file=out)
     from .exact import ExactChecker
 
     exact = ExactChecker(chain, scene, self_collision=not args.no_self_collision,
                          allowed_pairs=allowed_pairs_arg(args.allow), srdf=args.srdf)
+    if not args.map:  # before any map is built (a --map file is checked against the inputs first)
+        _check_endpoints(chain, exact, start, goal, float(args.margin or 0.0))
+    cmap, reused, where = obtain_map(args, chain, scene)
+    if args.map:
+        _check_endpoints(chain, exact, start, goal, float(args.margin or 0.0))
+    print("map: %s cells, free %.1f%% (%s)" % ("x".join(map(str, cmap.shape)), 100 * cmap.free_fraction,
+                                              "reused from %s" % where if reused else
+                                              "built in %.2f s" % cmap.stats.get("time_s", 0.0)), file=out)
     result = plan(cmap, start, goal, planner=args.planner, time_limit=args.time_limit, seed=args.seed, exact=exact)
     attached = result.meta.get("attached") or []
     print("plan: %s with %s in %.3f s, %d waypoints, certified %s%s%s" % (

@@ -179,6 +179,29 @@ def test_bad_input_exits_2_with_one_line(case, tmp_path, capsys, monkeypatch):
     assert set(os.listdir(tmp_path)) <= before  # nothing half-written
 
 
+@pytest.mark.parametrize("start, pattern", [
+    ("0 45deg 0", "start [0.     0.7854 0.    ] is in collision ("),
+    ("0 0 9", "start: joint 'joint_3' = 9 is outside its limits"),
+])
+def test_bad_endpoints_are_refused_before_any_map_is_built(start, pattern, capsys, private_cache):
+    code, out, err = run(["plan", PAPER, "--scene", "paper_case", "--start", start, "--goal", "0 0.3 0.4",
+                          "--resolution", "96"], capsys)
+    assert code == 2 and pattern in err and out == ""  # no "map: ..." line: nothing was built
+    one_error_line(err)
+    assert not private_cache.exists() or not list(private_cache.iterdir())
+
+
+def test_limit_option_narrows_the_plan(capsys, tmp_path):
+    code, out, err = run(["plan", PAPER, "--scene", "paper_case", "--query", "around_the_pillar",
+                          "--limit", "joint_1=-0.5:0.5"], capsys)
+    assert code == 2 and "start: joint 'joint_1' = 1.14 is outside its limits [-0.5, 0.5]" in err and out == ""
+    path = tmp_path / "p.json"
+    assert run(["plan", PAPER, "--scene", "paper_case", "--query", "around_the_pillar", "--limit",
+                "joint_2=-1.2:2.5", "--resolution", "48", "-o", str(path)], capsys)[0] == 0
+    q = np.array(json.loads(path.read_text())["path"])
+    assert q[:, 1].min() >= -1.2 and q[:, 1].max() <= 2.5
+
+
 def test_map_for_another_robot_or_scene_is_refused(tmp_path, capsys):
     map_file = tmp_path / "m.cspace"
     assert run(["build", PAPER, "--scene", "paper_case", "--resolution", "24", "-o", str(map_file)], capsys)[0] == 0
