@@ -278,20 +278,10 @@ def _query_setup(args):
 
 def _check_endpoints(chain, exact, start, goal, margin) -> None:
     """Start and goal within the limits and collision-free (exact check), in milliseconds."""
-    from .errors import PlanningError
+    from .planning import check_clear, check_limits
 
     for what, q in (("start", start), ("goal", goal)):
-        for k, v in enumerate(q.tolist()):
-            if not np.isfinite(v):
-                raise PlanningError("%s: joint %r = %r is not finite" % (what, chain.joint_names[k], v))
-            if not chain.wrap[k] and not (chain.lower[k] <= v <= chain.upper[k]):
-                raise PlanningError("%s: joint %r = %.6g is outside its limits [%.6g, %.6g]"
-                                    % (what, chain.joint_names[k], v, chain.lower[k], chain.upper[k]))
-        pairs = exact.colliding_pairs(q)
-        clearance = exact.distance(q) if margin > 0 and not pairs else np.inf
-        if pairs or clearance <= margin:
-            hits = ", ".join("%s-%s" % p for p in pairs[:4]) or "clearance %.4f m <= margin %g m" % (clearance, margin)
-            raise PlanningError("%s %s is in collision (%s)" % (what, np.array2string(q, precision=4), hits))
+        check_clear(exact, check_limits(chain, q, what), what, margin)
 
 
 def path_document(chain, scene, result, cmap, args) -> dict:
@@ -335,11 +325,11 @@ def cmd_plan(args, out) -> int:
 
     exact = ExactChecker(chain, scene, self_collision=not args.no_self_collision,
                          allowed_pairs=allowed_pairs_arg(args.allow), srdf=args.srdf)
-    if not args.map:  # before any map is built (a --map file is checked against the inputs first)
-        _check_endpoints(chain, exact, start, goal, float(args.margin or 0.0))
-    cmap, reused, where = obtain_map(args, chain, scene)
-    if args.map:
-        _check_endpoints(chain, exact, start, goal, float(args.margin or 0.0))
+    # before any map is built; a --map file is read first, so a map for other inputs is refused first
+    cmap, reused, where = obtain_map(args, chain, scene) if args.map else (None, False, None)
+    _check_endpoints(chain, exact, start, goal, float(args.margin or 0.0))
+    if cmap is None:
+        cmap, reused, where = obtain_map(args, chain, scene)
     print("map: %s cells, free %.1f%% (%s)" % ("x".join(map(str, cmap.shape)), 100 * cmap.free_fraction,
                                               "reused from %s" % where if reused else
                                               "built in %.2f s" % cmap.stats.get("time_s", 0.0)), file=out)

@@ -92,27 +92,44 @@ def _where(cmap) -> str:
     return "map %s: " % src if src else ""
 
 
-def check_state(cmap, q, what: str, *, require_free: bool = True) -> np.ndarray:
-    """(n,) float — ``q`` as an array after checking it can start or end a plan.
+def check_limits(joints, q, what: str, *, where: str = "") -> np.ndarray:
+    """(n,) float — ``q`` as an array after checking it against a ``Chain`` or ``CSpaceMap``.
 
-    PlanningError naming ``what`` ("start"/"goal") for a wrong length, a non-finite
-    value, a joint outside its limits (continuous joints have none) or, with
-    ``require_free``, a configuration whose cell is not certified free.
+    PlanningError naming ``what`` ("start"/"goal"), prefixed by ``where``, for a wrong
+    length, a non-finite value or a joint outside its limits (continuous joints have none).
     """
-    names, lower, upper, wrap = joint_info(cmap)
+    names, lower, upper, wrap = joint_info(joints)
     try:
         arr = np.asarray(q, dtype=float).reshape(-1)
     except (TypeError, ValueError):
-        raise PlanningError("%s%s is not a vector of joint values: %r" % (_where(cmap), what, q)) from None
+        raise PlanningError("%s%s is not a vector of joint values: %r" % (where, what, q)) from None
     if arr.size != len(names):
-        raise PlanningError("%s%s has %d values; the map has %d joints (%s)"
-                            % (_where(cmap), what, arr.size, len(names), ", ".join(names)))
+        raise PlanningError("%s%s has %d values; the %s has %d joints (%s)"
+                            % (where, what, arr.size, "map" if hasattr(joints, "cell_of") else "chain", len(names),
+                               ", ".join(names)))
     for k, v in enumerate(arr.tolist()):
         if not math.isfinite(v):
-            raise PlanningError("%s%s: joint %r = %r is not finite" % (_where(cmap), what, names[k], v))
+            raise PlanningError("%s%s: joint %r = %r is not finite" % (where, what, names[k], v))
         if not wrap[k] and not (lower[k] <= v <= upper[k]):
             raise PlanningError("%s%s: joint %r = %.6g is outside its limits [%.6g, %.6g]"
-                                % (_where(cmap), what, names[k], v, lower[k], upper[k]))
+                                % (where, what, names[k], v, lower[k], upper[k]))
+    return arr
+
+
+def check_clear(exact, q, what: str, margin: float, *, where: str = "") -> float:
+    """The exact clearance of ``q``; PlanningError when it collides or is within ``margin``."""
+    pairs = exact.colliding_pairs(q) if hasattr(exact, "colliding_pairs") else []
+    clearance = exact.distance(q)
+    if pairs or clearance <= margin:
+        what_hits = ", ".join("%s-%s" % p for p in pairs[:4]) or "clearance %.4f m <= margin %g m" % (clearance, margin)
+        raise PlanningError("%s%s %s is in collision (%s)" % (where, what, np.array2string(q, precision=4), what_hits))
+    return clearance
+
+
+def check_state(cmap, q, what: str, *, require_free: bool = True) -> np.ndarray:
+    """(n,) float — ``q`` after :func:`check_limits` against the map and, with
+    ``require_free``, PlanningError when its cell is not certified free."""
+    arr = check_limits(cmap, q, what, where=_where(cmap))
     cell = cmap.cell_of(arr)
     if require_free and (cell is None or not cmap.free[cell]):
         raise PlanningError("%s%s %s is not in a certified-free cell (cell %s): it collides, or is too close "
@@ -130,12 +147,7 @@ def _endpoint(cmap, q, what, exact, levers, margin):
     cell = cmap.cell_of(q)
     if cell is not None and cmap.free[cell]:
         return q, None
-    pairs = exact.colliding_pairs(q) if hasattr(exact, "colliding_pairs") else []
-    clearance = exact.distance(q)
-    if pairs or clearance <= margin:
-        what_hits = ", ".join("%s-%s" % p for p in pairs[:4]) or "clearance %.4f m <= margin %g m" % (clearance, margin)
-        raise PlanningError("%s%s %s is in collision (%s)" % (_where(cmap), what, np.array2string(q, precision=4),
-                                                              what_hits))
+    clearance = check_clear(exact, q, what, margin, where=_where(cmap))
     a = attach(cmap, exact, levers, q, margin=margin)
     if a is None:
         raise PlanningError("%s%s %s is collision-free (clearance %.3f m) but no certified-free cell nearby can be "

@@ -372,6 +372,7 @@ class _Batch:
         self.rows = rows
         self.index, self.phi_bins, self.row_groups = [], [], []
         self.pairs = 0
+        self._registered = set()  # row index tuples of this batch: each at most once
 
     @property
     def n_rows(self) -> int:
@@ -380,6 +381,9 @@ class _Batch:
     def register(self, indices) -> int:
         """Add rows (their index tuples) to the batch; returns the batch index of the first."""
         base = len(self.index)
+        if not self._registered.isdisjoint(indices):  # flush_into ORs rows by fancy indexing
+            raise RuntimeError("a row was registered twice in one FFT batch")
+        self._registered.update(indices)
         self.index.extend(indices)
         return base
 
@@ -422,12 +426,7 @@ class _Batch:
             hit |= colliding.any(axis=0)
             return
         idx = tuple(np.array(index, dtype=np.intp).reshape(len(index), hit.ndim - 1).T)
-        flat = np.ravel_multi_index(idx, hit.shape[:-1])
-        if len(np.unique(flat)) == len(flat):
-            hit[idx] |= colliding
-        else:  # a row registered twice: OR them one by one
-            for i, ind in enumerate(index):
-                hit[ind] |= colliding[i]
+        hit[idx] |= colliding  # rows are distinct within a batch (register)
 
     def flush(self):
         """``(row index tuples, (rows, N_k) bool colliding)`` of the accumulated rows, and
@@ -467,6 +466,7 @@ class _Batch:
             colliding[prow[starts]] = corr[:, lv.shifts] > 0.5
         index = self.index
         self.index, self.phi_bins, self.row_groups, self.pairs = [], [], [], 0
+        self._registered = set()
         return index, colliding
 
 
@@ -603,13 +603,14 @@ def gather_points(grouped, frames, region):
     returns (points (p, 3), class index (p,))
     """
     inv = invert(frames[-1])
+    if region is not None:
+        rho_lo, rho_hi, z_lo, z_hi = region
     out, cls_ids = [], []
     for ci, parts in enumerate(grouped):
         for j, pts in parts:
             t = inv if j < 0 else inv @ frames[j]
             local = pts @ t[:3, :3].T + t[:3, 3]
             if region is not None:
-                rho_lo, rho_hi, z_lo, z_hi = region
                 rho2 = local[:, 0] ** 2 + local[:, 1] ** 2
                 keep = (local[:, 2] >= z_lo) & (local[:, 2] <= z_hi) & (rho2 <= rho_hi ** 2) & (rho2 >= rho_lo ** 2)
                 local = local[keep]
@@ -624,8 +625,9 @@ def estimate_row_points(chain, level: Level, samples, free_red, reps, lower, res
     """Mean number of obstacle points a row of this level sees after culling, from a few
     parents spread over the free ones (an upper bound: binning drops more)."""
     k = level.k
+    grouped = by_owner(samples)
     if k == 1:
-        return float(len(gather_points(by_owner(samples), chain.base[None], None)[0]))
+        return float(len(gather_points(grouped, chain.base[None], None)[0]))
     region = cull_region(chain, level)
     parents_shape = free_red.shape[:-1]
     any_free = free_red.reshape(-1, free_red.shape[-1]).any(axis=1)
@@ -641,7 +643,6 @@ def estimate_row_points(chain, level: Level, samples, free_red, reps, lower, res
     qp = np.column_stack([lower[j] + (reps[j][idx[:, j]] + 0.5) * widths[j] for j in range(k - 2)]) \
         if k > 2 else np.zeros((len(ids), 0))
     frames = forward(chain.base, sub_table(chain.dh, k - 2), qp)
-    grouped = by_owner(samples)
     return float(np.mean([len(gather_points(grouped, frames[b], region)[0]) for b in range(len(ids))]))
 
 
