@@ -13,6 +13,7 @@ import pytest
 from conftest import ROBOTS, SCENES
 from cspace_planner.cli import main, parse_values
 from cspace_planner.exact import ExactChecker
+from cspace_planner.cmap import CSpaceMap
 from cspace_planner import load_robot, load_scene
 
 PAPER = str(ROBOTS / "paper_arm.urdf")
@@ -191,7 +192,7 @@ def test_bad_endpoints_are_refused_before_any_map_is_built(start, pattern, capsy
     assert not private_cache.exists() or not list(private_cache.iterdir())
 
 
-def test_limit_option_narrows_the_plan(capsys, tmp_path):
+def test_limit_option_narrows_the_plan(capsys, tmp_path, private_cache):
     code, out, err = run(["plan", PAPER, "--scene", "paper_case", "--query", "around_the_pillar",
                           "--limit", "joint_1=-0.5:0.5"], capsys)
     assert code == 2 and "start: joint 'joint_1' = 1.14 is outside its limits [-0.5, 0.5]" in err and out == ""
@@ -200,6 +201,9 @@ def test_limit_option_narrows_the_plan(capsys, tmp_path):
                 "joint_2=-1.2:2.5", "--resolution", "48", "-o", str(path)], capsys)[0] == 0
     q = np.array(json.loads(path.read_text())["path"])
     assert q[:, 1].min() >= -1.2 and q[:, 1].max() <= 2.5
+    (entry,) = private_cache.iterdir()  # the map the plan built tiles the narrowed range
+    cmap = CSpaceMap.load(entry)
+    assert cmap.lower[1] == -1.2 and cmap.upper[1] == 2.5 and cmap.shape[1] == 48
 
 
 def test_map_for_another_robot_or_scene_is_refused(tmp_path, capsys):

@@ -326,8 +326,14 @@ def test_user_limits_narrow_the_chain(rng):
     np.testing.assert_allclose(chain.fk(q), full.fk(q))  # the kinematics are untouched
     et, er = max_fk_error(chain, ROBOTS / "planar_3r.urdf", 100, rng)
     assert et < TOL and er < TOL
+    from ompl import base as ob
     from cspace_planner.ompl_adapter import state_space
-    assert state_space(chain).getDimension() == 3
+    assert isinstance(state_space(full), ob.CompoundStateSpace)  # the URDF's continuous joint: an SO2 part
+    space = state_space(chain)  # all bounded now: one RealVector space with the narrowed bounds
+    assert isinstance(space, ob.RealVectorStateSpace)
+    bounds = space.getBounds()
+    np.testing.assert_allclose([bounds.low[i] for i in range(3)], chain.lower)
+    np.testing.assert_allclose([bounds.high[i] for i in range(3)], chain.upper)
 
 
 @pytest.mark.parametrize("limits, message", [
