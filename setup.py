@@ -1,10 +1,13 @@
-"""Build hook for the optional compiled cell lookup (pyproject.toml holds the metadata).
+"""Build hook for the optional compiled helpers (pyproject.toml holds the metadata).
 
-The extension speeds up the OMPL validity checker and motion validator; when no C compiler is available the
-install still succeeds and the checker uses its pure-Python path (same answers, slower).
+``_gridcheck`` speeds up the OMPL validity checker and motion validator, ``_rowbins`` the binning
+step of the map build. When no C compiler is available the install still succeeds and both fall
+back to their pure-Python/numpy paths (same method, slower).
 """
 
 from setuptools import Extension, setup
 
 setup(ext_modules=[Extension("cspace_planner._gridcheck", ["cspace_planner/_gridcheck.c"],
-                             extra_compile_args=["-O2"], optional=True)])
+                             extra_compile_args=["-O2"], optional=True),
+                   Extension("cspace_planner._rowbins", ["cspace_planner/_rowbins.c"],
+                             extra_compile_args=["-O2", "-ffp-contract=off"], optional=True)])

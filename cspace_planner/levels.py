@@ -62,7 +62,7 @@ class EngineOptions:
     coarsest: float = 2.0
     grid_max: float = 1.5e6
     pair_budget: int = 3_000_000
-    flush_rows: int = 128
+    flush_rows: int = 64
     merge_tolerance: float = 0.1
     dilation_levels: int = 4
     threads: int = 1

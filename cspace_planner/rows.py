@@ -7,7 +7,8 @@ earlier non-adjacent bodies) are transformed once and culled to the region link
 k can reach for any value of joint k-1 (the disk of interest; with parallel axes
 a thin slab). Each row then only turns those points about, or slides them along,
 axis k-1 into F_{k-1}, bins them, and the batch is correlated with the link's
-spectra by FFT.
+spectra by FFT. The binning and the product-and-sum of the spectra run compiled
+(``_rowbins``) when it is built, else in numpy; both give the same map.
 """
 
 from __future__ import annotations
@@ -22,6 +23,11 @@ from . import rasterise
 from .geometry import invert
 from .kinematics import DHTable, dh_matrix, forward
 from .levels import Level, motion_bound, shape_widths
+
+try:  # the compiled binning step (optional: built at install time when a C compiler is there)
+    from ._rowbins import accumulate_spectra as _accumulate, bin_pairs as _bin_pairs
+except ImportError:  # pragma: no cover - depends on the install
+    _accumulate = _bin_pairs = None
 
 TWO_PI = 2.0 * np.pi
 
@@ -79,6 +85,10 @@ class LevelRows:
             t_const = dh_matrix(dh.a[jr], dh.alpha[jr], 0.0 if self.row_prismatic else dh.d[jr], 0.0)
             self.inv_const = invert(t_const)
             self.region = cull_region(chain, level)
+            self._bin_geom = np.concatenate([self.inv_const[:3, :3].reshape(-1), self.inv_const[:3, 3],
+                                             [level.size, level.lo_a, level.lo_b, level.lo_z, level.pitch]])
+            self._bin_ints = np.array([level.prismatic, level.n_a, level.n_b, level.n_zb, level.n_fft,
+                                       max(1, level.n_bins), level.n_groups, 0], dtype=np.int64)
         else:
             self.row_prismatic, self.inv_const, self.region = False, None, None
 
@@ -111,6 +121,8 @@ class LevelRows:
         jr = k - 2
         total_rows = int(free_red.sum())
         budget = self.options.pair_budget
+        # the numpy binning holds a dozen float64 temporaries per pair: half the block for it
+        block_pairs = budget if _bin_pairs is not None else budget // 2
         lock = threading.Lock()
         done = [0]
 
@@ -142,12 +154,11 @@ class LevelRows:
                 # only the (point, row) pairs where the point can reach the row's bins
                 indices = [pidx + (int(r),) for r in rows]
                 base = batch.register(indices)
-                for pid, count, r_idx in self._pair_blocks(pts, value, budget):
+                turn = self._row_turns(value)
+                for pid, count, start, order in self._pair_blocks(pts, value, block_pairs):
                     if base is None:  # the batch was flushed part-way through this parent
                         base = batch.register(indices)
-                    x, y, z = self._pair_frames(pts, pid, count, value, r_idx)
-                    batch.add(x, y, z, np.repeat(cls[pid], count), r_idx + base)
-                    local["points"] += len(r_idx)
+                    local["points"] += self._bin_block(batch, pts, cls, (pid, count, start, order), turn, base)
                     if batch.pairs >= budget or batch.n_rows >= self.options.flush_rows:
                         batch.flush_into(hit)
                         base = None
@@ -189,7 +200,8 @@ class LevelRows:
         cls = ci * self.n_levels
         if self.n_levels > 1 and len(pts):
             cls += self._motion_level(pts, frames, invert(frames[-1]))
-        return pts, cls
+        # C-contiguous float64 / int64, as the compiled binning reads them
+        return np.ascontiguousarray(pts, dtype=np.float64), np.ascontiguousarray(cls, dtype=np.int64)
 
     def _motion_level(self, pts, frames, inv):
         """(m,) int — the motion level each point (in F_{k-2}) needs: distances to the prefix
@@ -242,10 +254,10 @@ class LevelRows:
         return mid - half, mid + half, always, never
 
     def _pair_blocks(self, pts, values, budget):
-        """Yield (points (u,), counts (u,), row index (pairs,)) for the pairs whose point lies in
-        the bounding ball of the row's bins at the row's centre (the disk of interest, along the
-        row joint), in blocks of about ``budget`` pairs; the pairs of point ``points[i]`` are
-        ``counts[i]`` consecutive ones."""
+        """Yield (points (u,), counts (u,), first ranks (u,), order (r,)) for the pairs whose point
+        lies in the bounding ball of the row's bins at the row's centre (the disk of interest,
+        along the row joint), in blocks of about ``budget`` pairs: point ``points[i]`` meets the
+        ``counts[i]`` rows ``order[first[i]:first[i] + counts[i]]`` (rows sorted by value)."""
         lo, hi, always, never = self._windows(pts)
         n_rows = len(values)
         order = np.argsort(values, kind="stable")
@@ -281,37 +293,48 @@ class LevelRows:
             last = int(np.searchsorted(ends, ends[first] - count[first] + budget, side="right"))
             last = max(last, first + 1)
             c = count[first:last]
-            total = int(c.sum())
-            if total:
-                within = np.arange(total) - np.repeat(np.cumsum(c) - c, c)
-                rank = np.repeat(start[first:last], c) + within
-                yield pid[first:last], c, order[rank]
+            if c.any():
+                yield pid[first:last], c, start[first:last], order
             first = last
 
-    def _pair_frames(self, pts, pid, count, values, r_idx):
-        """x, y, z (pairs,) float32 — each pair's point (of F_{k-2}) in the F_{k-1} of its row."""
-        r, t = self.inv_const[:3, :3], self.inv_const[:3, 3]
-        p = pts[pid].astype(np.float32)
-        x, y, z = (np.repeat(p[:, i], count) for i in range(3))
+    def _row_turns(self, values):
+        """Per row, (cos (r,), sin (r,), dz (r,)) float64 of the joint motion that takes a point of
+        F_{k-2} to the row: x' = c x + s y, y' = c y - s x, z' = z - dz (then ``inv_const``)."""
         if self.row_prismatic:
             th = self.chain.dh.theta[self.k - 2]
-            c, s = np.float32(np.cos(th)), np.float32(np.sin(th))
-            x1, y1, z1 = c * x + s * y, c * y - s * x, z - values.astype(np.float32)[r_idx]
-        else:
-            c = np.cos(values).astype(np.float32)[r_idx]
-            s = np.sin(values).astype(np.float32)[r_idx]
-            x1, y1, z1 = c * x + s * y, c * y - s * x, z
-        out = []
-        for i in range(3):
-            acc = None
-            for coef, arr in ((r[i, 0], x1), (r[i, 1], y1), (r[i, 2], z1)):
-                if abs(coef) < 1e-15:
-                    continue
-                term = arr if coef == 1.0 else (-arr if coef == -1.0 else np.float32(coef) * arr)
-                acc = term if acc is None else acc + term
-            acc = np.zeros(len(r_idx), np.float32) if acc is None else acc
-            out.append(acc + np.float32(t[i]) if t[i] != 0.0 else acc)
-        return tuple(out)
+            n = len(values)
+            return np.full(n, np.cos(th)), np.full(n, np.sin(th)), np.ascontiguousarray(values, dtype=np.float64)
+        return np.cos(values), np.sin(values), np.zeros(len(values))
+
+    def _bin_block(self, batch, pts, cls, block, turn, base) -> int:
+        """Bin one block of (point, row) pairs (see _pair_blocks) into ``batch``; returns the
+        number of pairs. Compiled (``_rowbins``, double precision) when it is built, else numpy."""
+        pid, count, start, order = block
+        total = int(count.sum())
+        if _bin_pairs is not None:
+            ints = self._bin_ints.copy()
+            ints[7] = base
+            out_bin = np.empty(total, np.int64)
+            out_slot = np.empty(total, np.int64)
+            kept = _bin_pairs(pts, cls, pid, count, start, order, turn[0], turn[1], turn[2], self._bin_geom, ints,
+                              self.table, out_bin, out_slot)
+            batch.extend(out_bin[:kept], out_slot[:kept], total)
+            return total
+        within = np.arange(total) - np.repeat(np.cumsum(count) - count, count)
+        r_idx = order[np.repeat(start, count) + within]
+        x, y, z = self._pair_frames(pts, pid, count, turn, r_idx)
+        batch.add(x, y, z, np.repeat(cls[pid], count), r_idx + base)
+        return total
+
+    def _pair_frames(self, pts, pid, count, turn, r_idx):
+        """x, y, z (pairs,) float64 — each pair's point (of F_{k-2}) in the F_{k-1} of its row
+        (the numpy twin of the compiled ``bin_pairs``: the same operations in the same order)."""
+        g = self._bin_geom
+        p = pts[pid]
+        x, y, z = (np.repeat(p[:, i], count) for i in range(3))
+        c, s, dz = (a[r_idx] for a in turn)
+        x1, y1, z1 = c * x + s * y, c * y - s * x, z - dz
+        return tuple(g[3 * i] * x1 + g[3 * i + 1] * y1 + g[3 * i + 2] * z1 + g[9 + i] for i in range(3))
 
     def _contained(self, frames, row_values, still=None):
         """(r, N_k) bool — cell centres of the rows where a reference point of an element of
@@ -416,6 +439,13 @@ class _Batch:
         self.row_groups.append(row[sel[good]] * lv.n_groups + g[good])
         self.pairs += len(x)
 
+    def extend(self, phi_bin, slot, pairs) -> None:
+        """Add pairs binned elsewhere (the compiled ``bin_pairs``): their phi bins, (row, group)
+        slots, and the number of pairs they came from."""
+        self.phi_bins.append(phi_bin)
+        self.row_groups.append(slot)
+        self.pairs += pairs
+
     def flush_into(self, hit) -> None:
         """Flush the batch: OR each accumulated row's colliding cells into ``hit`` (the level's
         (prefix..., N_k) bool array; the batch's row index tuples index its leading axes)."""
@@ -457,8 +487,13 @@ class _Batch:
             prow = pair_ids // G
             starts = np.flatnonzero(np.r_[True, prow[1:] != prow[:-1]])
             spec = scipy.fft.rfft(occ, axis=1)
-            spec *= rows_obj.spectra32[groups]
-            corr = scipy.fft.irfft(np.add.reduceat(spec, starts, axis=0), n=P, axis=1)
+            if _accumulate is not None:  # compiled: no gathered (slots, P/2 + 1) temporary
+                acc = np.empty((len(starts), spec.shape[1]), np.complex64)
+                _accumulate(spec, rows_obj.spectra32, groups, starts, acc)
+            else:
+                spec *= rows_obj.spectra32[groups]
+                acc = np.add.reduceat(spec, starts, axis=0)
+            corr = scipy.fft.irfft(acc, n=P, axis=1)
             if _fft_error_bound(occ, rows_obj.group_norms[groups], starts, P) >= 0.25:
                 # float32 round-off could blur the threshold: redo in float64
                 spec = scipy.fft.rfft(occ.astype(np.float64), axis=1) * lv.spectra[groups]
@@ -472,10 +507,14 @@ class _Batch:
 
 def _fft_error_bound(occ, norms, starts, n_fft) -> float:
     """An upper bound of the float32 FFT correlation's round-off for binary inputs:
-    c * eps * log2(P) * sum_g ||B_g|| ||L_g|| per row, with a generous constant."""
+    c * eps * (log2(P) + s) * sum_g ||B_g|| ||L_g|| per row, with a generous constant; the
+    transforms contribute log2(P), the sum over a row's s group products (in sequence) s."""
     eps = float(np.finfo(np.float32).eps)
+    if not len(starts):
+        return 0.0
     per_row = np.add.reduceat(np.sqrt(occ.sum(axis=1)) * norms, starts)
-    return float(8.0 * eps * np.log2(max(2, n_fft)) * per_row.max()) if len(per_row) else 0.0
+    terms = int(np.diff(np.r_[starts, len(occ)]).max())
+    return float(8.0 * eps * (np.log2(max(2, n_fft)) + terms) * per_row.max())
 
 
 def cull_region(chain, level: Level):
