@@ -26,6 +26,7 @@ import numpy as np
 from .data import data_dir
 
 PLANNER = "RRTConnect"
+TIGHT_BIN_BUDGET = 24.0  # the second map column: 4x the engine's default bin budget
 CHECK_RESOLUTION = 0.005  # OMPL's discrete motion checks every 0.5 % of the space's extent
 
 
@@ -126,47 +127,70 @@ def print_plan(out, repeats, quick, arena) -> None:
     print("\nis_free_batch: %.1f M states/s (3 joints, %d states, median of %d)"
           % (statistics.median(rates) / 1e6, len(Q), repeats), file=out)
 
-    # 3. planning, same planner and seeds
+    # 3. planning, same planner and seeds; the map side on default maps and on tighter ones
+    from .levels import EngineOptions
+
+    budgets = (("default bins", None), ("bin budget %g" % TIGHT_BIN_BUDGET, EngineOptions(pairs_per_cell=TIGHT_BIN_BUDGET)))
     seeds = list(range(1, 4 if quick else 6))
     print("\nPlanning with %s, seeds %s, the same range in both (8 map cell diagonals); solve time = OMPL's "
-          "planner time; time limit 10 s" % (PLANNER, seeds), file=out)
-    print("| robot | scene:query | map | map build s | map: median solve ms (success) | "
-          "exact: median solve ms (success) | speed-up |", file=out)
-    print("|---|---|---|---|---|---|---|", file=out)
+          "planner time; time limit 10 s; maps at the auto resolution, with the default bin budget and with "
+          "--bin-budget %g (finer link bins: a tighter map for a longer build)" % (PLANNER, seeds, TIGHT_BIN_BUDGET),
+          file=out)
+    print("| robot | scene:query | map | exact: median ms (success) | " + " | ".join(
+        "%s: build s, median ms (success), speed-up" % label for label, _ in budgets) + " |", file=out)
+    print("|---|---|---|---|" + "---|" * len(budgets), file=out)
     queries = bundled_queries()
     if quick:
         queries = queries[::4]
     maps = {}
+    ratios = {label: [] for label, _ in budgets}
     for f, q in queries:
         chain = _load(q)
         scene = load_scene(f)
-        key = (str(f), str(q.robot), tuple(chain.joint_names), tuple(sorted((q.fixed or {}).items())))
-        if key not in maps:
-            t = time.perf_counter()
-            cm, reused, _ = cached_map(chain, scene, resolution=auto_resolution(chain))
-            maps[key] = (cm, cm.stats.get("time_s", time.perf_counter() - t))
-        cm, build_s = maps[key]
         ex = ExactChecker(chain, scene)
-        mt, ms, et, es = [], 0, [], 0
+        cells = []
+        for label, options in budgets:
+            key = (str(f), str(q.robot), tuple(chain.joint_names), tuple(sorted((q.fixed or {}).items())), label)
+            if key not in maps:
+                t = time.perf_counter()
+                cm, reused, _ = cached_map(chain, scene, resolution=auto_resolution(chain), options=options)
+                maps[key] = (cm, cm.stats.get("time_s", time.perf_counter() - t))
+            cells.append(maps[key])
+        times = {label: [] for label, _ in budgets}
+        wins = dict.fromkeys(times, 0)
+        et, es = [], 0
         for seed in seeds:
-            try:
-                r = plan(cm, q.start, q.goal, planner=PLANNER, time_limit=10.0, seed=seed, exact=ex)
-                if r.status == "exact":
-                    ms += 1
-                    mt.append(r.solve_time_s)
-            except Exception as exc:  # an endpoint the map cannot take counts as a failure
-                print("  (map: %s)" % exc, file=sys.stderr)
+            for (label, _), (cm, _) in zip(budgets, cells):
+                try:
+                    r = plan(cm, q.start, q.goal, planner=PLANNER, time_limit=10.0, seed=seed, exact=ex)
+                    if r.status == "exact":
+                        wins[label] += 1
+                        times[label].append(r.solve_time_s)
+                except Exception as exc:  # an endpoint the map cannot take counts as a failure
+                    print("  (map: %s)" % exc, file=sys.stderr)
+            # the exact planner takes the default map's range (both maps have the same cells)
             status, t, _ = plan_with_exact(chain, ex, q.start, q.goal, time_limit=10.0, seed=seed,
-                                           step=planner_range(cm))
+                                           step=planner_range(cells[0][0]))
             if status == "exact":
                 es += 1
                 et.append(t)
-        m_med = statistics.median(mt) if mt else float("nan")
         e_med = statistics.median(et) if et else float("nan")
-        ratio = e_med / m_med if mt and et and m_med > 0 else float("nan")
-        print("| %s | %s:%s | %s | %.2f | %.2f (%d/%d) | %.1f (%d/%d) | %s |" % (
-            q.robot.stem, f.name, q.name, "x".join(map(str, cm.shape)), build_s, 1e3 * m_med, ms, len(seeds),
-            1e3 * e_med, es, len(seeds), "%.0fx" % ratio if np.isfinite(ratio) else "-"), file=out)
+        parts = []
+        for (label, _), (cm, build_s) in zip(budgets, cells):
+            m_med = statistics.median(times[label]) if times[label] else float("nan")
+            ratio = e_med / m_med if times[label] and et and m_med > 0 else float("nan")
+            if chain.n == 3:
+                ratios[label].append(ratio)
+            parts.append("%.2f, %.2f (%d/%d), %s" % (build_s, 1e3 * m_med, wins[label], len(seeds),
+                                                    "%.0fx" % ratio if np.isfinite(ratio) else "-"))
+        print("| %s | %s:%s | %s | %.1f (%d/%d) | %s |" % (
+            q.robot.stem, f.name, q.name, "x".join(map(str, cells[0][0].shape)), 1e3 * e_med, es, len(seeds),
+            " | ".join(parts)), file=out)
+    for label, values in ratios.items():
+        ok = [v for v in values if np.isfinite(v)]
+        if ok:
+            print("3-joint problems, %s: speed-up >= 20x on %d of %d, median %.0fx"
+                  % (label, sum(v >= 20 for v in ok), len(values), statistics.median(ok)), file=out)
 
     if arena:
         res = arena_database(arena, quick=quick)

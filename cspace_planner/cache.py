@@ -26,21 +26,30 @@ def cache_dir() -> Path:
     return Path(base).expanduser() / "cspace-planner"
 
 
-def build_key(chain, scene, *, resolution, margin, self_collision, rules_digest) -> str:
-    """Content hash naming the map these inputs build."""
+_SCHEDULING = ("threads", "pair_budget", "flush_rows")
+
+
+def build_key(chain, scene, *, resolution, margin, self_collision, rules_digest, options=None) -> str:
+    """Content hash naming the map these inputs build (``options``: EngineOptions, None = defaults)."""
+    from dataclasses import asdict
+
     from .engine import ENGINE_VERSION
+    from .levels import EngineOptions
 
     spec = {
         "robot": chain.digest(), "scene": scene.digest(), "resolution": [int(r) for r in resolution],
         "margin": float(margin), "self_collision": bool(self_collision), "rules": rules_digest,
         "engine": ENGINE_VERSION, "format": FORMAT_VERSION,
+        # the engine's options, less those that only schedule the work (the map is the same)
+        "options": {k: v for k, v in asdict(options or EngineOptions()).items() if k not in _SCHEDULING},
     }
     return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()
 
 
 def cached_map(chain, scene, *, resolution=64, margin=0.0, self_collision=True, allowed_pairs=(), srdf=None,
-               use_cache=True, progress=None, folder=None) -> tuple[CSpaceMap, bool, Path | None]:
+               use_cache=True, progress=None, folder=None, options=None) -> tuple[CSpaceMap, bool, Path | None]:
     """The map of these inputs: from the cache when a valid entry exists, else built (and cached).
+    ``options``: the engine's EngineOptions (None: the defaults); they are part of the cache key.
 
     Returns ``(cmap, reused, path)``; ``path`` is the cache file (None with ``use_cache=False``).
     """
@@ -50,7 +59,7 @@ def cached_map(chain, scene, *, resolution=64, margin=0.0, self_collision=True, 
     res = resolution_of(chain, resolution)
     rules = SelfCollisionRules(chain, allowed_pairs=allowed_pairs, srdf=srdf) if self_collision else None
     key = build_key(chain, scene, resolution=res, margin=margin, self_collision=self_collision,
-                    rules_digest=rules.digest() if rules is not None else None)
+                    rules_digest=rules.digest() if rules is not None else None, options=options)
     path = Path(folder or cache_dir()) / ("%s.cspace" % key[:32])
     if use_cache and path.is_file():
         try:
@@ -61,7 +70,7 @@ def cached_map(chain, scene, *, resolution=64, margin=0.0, self_collision=True, 
         except MapError as exc:
             log.warning("%s; rebuilding", exc)
     cmap = build_cspace(chain, scene, resolution=res, margin=margin, self_collision=self_collision,
-                        allowed_pairs=allowed_pairs, srdf=srdf, progress=progress)
+                        allowed_pairs=allowed_pairs, srdf=srdf, progress=progress, options=options)
     cmap.meta["cache_key"] = key
     if not use_cache:
         return cmap, False, None

@@ -22,6 +22,7 @@ log = logging.getLogger(__name__)
 
 # rows of the engine's last level that 'auto' resolution aims at, per number of active joints
 ROW_BUDGET = {2: 1024, 3: 16384, 4: 150_000}
+BIN_BUDGET_DEFAULT = 6.0  # = EngineOptions.pairs_per_cell (checked in the tests)
 
 
 # -- shared option groups ----------------------------------------------------------
@@ -36,6 +37,10 @@ def add_build_options(p):
     g.add_argument("--resolution", default="auto",
                    help="cells per joint: N, or N1,N2,...; 'auto' (default) balances the cells by each joint's "
                         "lever arm (a cell of any joint moves the robot about equally far)")
+    g.add_argument("--bin-budget", metavar="PAIRS", default=None,
+                   help="obstacle-point x row pairs per map cell the engine may spend on finer link bins "
+                        "(default %g): more gives a tighter map (more certified-free cells) for a longer build"
+                        % BIN_BUDGET_DEFAULT)
     g.add_argument("--margin", type=float, default=0.0, help="extra clearance around every obstacle, m")
     g.add_argument("--no-self-collision", action="store_true", help="ignore collisions between the robot's links")
     g.add_argument("--srdf", help="MoveIt SRDF whose disable_collisions pairs are allowed")
@@ -135,7 +140,23 @@ def obtain_map(args, chain, scene):
     res = resolution_arg(args.resolution, chain)
     return cached_map(chain, scene, resolution=res, margin=args.margin, self_collision=not args.no_self_collision,
                       allowed_pairs=allowed_pairs_arg(args.allow), srdf=args.srdf, use_cache=not args.no_cache,
-                      progress=Progress(not args.quiet))
+                      progress=Progress(not args.quiet), options=engine_options_arg(args.bin_budget))
+
+
+def engine_options_arg(text):
+    """EngineOptions from ``--bin-budget`` (None: the engine's defaults)."""
+    from .levels import EngineOptions
+
+    if text is None:
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not (np.isfinite(value) and value > 0):
+        raise UsageError("--bin-budget expects a positive number of pairs per map cell (default %g), got %r"
+                         % (BIN_BUDGET_DEFAULT, text))
+    return EngineOptions(pairs_per_cell=value)
 
 
 def check_writable(path, what):
@@ -161,9 +182,10 @@ def map_summary(cmap, out, *, reused=False, where=None) -> None:
         100 * cmap.free_fraction, "" if not where else ", %s %s" % ("reused" if reused else "saved to", where)),
         file=out)
     if st:
-        print("build time %.2f s, margin %g m, self-collision %s" % (
-            st.get("time_s", 0.0), st.get("margin", 0.0), "on" if st.get("self_collision", True) else "off"),
-            file=out)
+        budget = st.get("options", {}).get("pairs_per_cell")
+        print("build time %.2f s, margin %g m, self-collision %s%s" % (
+            st.get("time_s", 0.0), st.get("margin", 0.0), "on" if st.get("self_collision", True) else "off",
+            "" if budget is None else ", bin budget %g" % budget), file=out)
         if st.get("base_in_collision"):
             print("the robot's base touches: %s (every configuration collides)"
                   % ", ".join(sorted({b for _, b in st["base_in_collision"]})), file=out)

@@ -16,7 +16,7 @@ from __future__ import annotations
 import logging
 import os
 import time
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 import numpy as np
 
@@ -116,6 +116,9 @@ def build_cspace(chain, scene, *, resolution=64, margin=0.0, self_collision=True
 
     t_start = time.perf_counter()
     options = options or EngineOptions()
+    if not (np.isfinite(options.pairs_per_cell) and options.pairs_per_cell > 0):
+        raise BuildError("EngineOptions.pairs_per_cell (the bin budget) must be a positive number, got %r"
+                         % (options.pairs_per_cell,))
     res = resolution_of(chain, resolution)
     _check_size(chain, res)
     if margin < 0 or not np.isfinite(margin):
@@ -124,7 +127,8 @@ def build_cspace(chain, scene, *, resolution=64, margin=0.0, self_collision=True
     lower, upper = chain.lower.astype(float), chain.upper.astype(float)
     n = chain.n
     stats = {"levels": [], "engine_version": ENGINE_VERSION, "resolution": res.tolist(),
-             "margin": float(margin), "self_collision": bool(self_collision), "obstacles": len(scene.obstacles)}
+             "margin": float(margin), "self_collision": bool(self_collision), "obstacles": len(scene.obstacles),
+             "options": asdict(options)}
 
     base_hits = _base_collisions(chain, scene, margin)
     if base_hits:

@@ -107,6 +107,25 @@ def test_build_info_check_scene_robot(tmp_path, capsys):
     assert code == 0 and "DH table" in out
 
 
+def test_bin_budget_option(tmp_path, capsys, private_cache):
+    from cspace_planner.cli_commands import BIN_BUDGET_DEFAULT
+    from cspace_planner.levels import EngineOptions
+
+    assert BIN_BUDGET_DEFAULT == EngineOptions().pairs_per_cell
+    base = ["build", PLANAR, "--scene", "planar_maze", "--resolution", "40,36", "--quiet"]
+    code, out, err = run(base, capsys)
+    assert code == 0 and "bin budget 6" in out, err
+    code, out, err = run(base + ["--bin-budget", "30"], capsys)
+    assert code == 0 and "bin budget 30" in out and "saved to" in out, err  # not the default's entry
+    assert len(list(private_cache.glob("*.cspace"))) == 2
+    code, out, err = run(base + ["--bin-budget", "30"], capsys)
+    assert code == 0 and "reused" in out
+    for bad in ("0", "-1", "nan", "inf", "lots"):
+        code, out, err = run(base + ["--bin-budget", bad], capsys)
+        assert code == 2 and "--bin-budget" in err and out == ""
+        one_error_line(err)
+
+
 def test_view_replays_a_saved_path(tmp_path, capsys):
     path_file = tmp_path / "p.json"
     code, out, err = run(["plan", PLANAR, "--scene", "planar_maze", "--query", "2r_elbow_flip_under_wall_north",

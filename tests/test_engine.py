@@ -12,7 +12,9 @@ import numpy as np
 import pytest
 
 from conftest import ROBOTS, SCENES, example_robot_data, in_ci
-from cspace_planner import BuildError, load_robot, load_scene
+from cspace_planner import BuildError, EngineOptions, load_robot, load_scene
+from cspace_planner.cache import cached_map
+from cspace_planner.cli_commands import auto_resolution
 from cspace_planner.engine import build_cspace
 from cspace_planner.exact import ExactChecker
 from cspace_planner.geometry import Shape, pose_from_xyz_rpy
@@ -288,6 +290,9 @@ def test_bad_settings_raise_build_error():
         build_cspace(chain, scene, resolution=(8, 8))
     with pytest.raises(BuildError, match="margin"):
         build_cspace(chain, scene, margin=-1.0)
+    for bad in (0.0, -2.0, float("nan"), float("inf")):
+        with pytest.raises(BuildError, match="pairs_per_cell"):
+            build_cspace(chain, scene, resolution=8, options=EngineOptions(pairs_per_cell=bad))
     arm6 = load_robot(ROBOTS / "arm6.urdf")
     with pytest.raises(BuildError, match="up to 4 active joints.*--fix"):
         build_cspace(arm6, scene, resolution=8)
@@ -359,3 +364,39 @@ def test_a_link_wholly_inside_an_obstacle_is_caught(tmp_path, rng):
     deep = np.all(np.abs(sphere - [0.0, 0.62, 0.3]) < [0.25 - 0.07, 0.25 - 0.07, 0.2 - 0.07], axis=1)
     assert deep.sum() > 50 and col[deep].all()
     assert not (cmap.is_free_batch(Q) & col).any()
+
+
+def test_a_larger_bin_budget_gives_a_tighter_certified_map(rng, tmp_path):
+    """More obstacle-point x row pairs let the last level use finer bins and a denser obstacle
+    cover: more free cells, fewer falsely colliding ones, and still no missed collision."""
+    chain, scene = setup("planar_3r-maze")
+    res = auto_resolution(chain)  # 1.8 M cells: the default budget leaves the last level's bins coarse
+    loose, loose_new, loose_path = cached_map(chain, scene, resolution=res, folder=tmp_path)
+    # options that only schedule the work give the same map: the same cache entry
+    same, reused, path = cached_map(chain, scene, resolution=res, folder=tmp_path,
+                                    options=EngineOptions(flush_rows=16, pair_budget=500_000, threads=2))
+    assert reused and path == loose_path
+    scheduled = build_cspace(chain, scene, resolution=res, options=EngineOptions(flush_rows=16, pair_budget=500_000,
+                                                                                threads=2))
+    assert np.array_equal(scheduled.free, loose.free)
+    tight, tight_new, tight_path = cached_map(chain, scene, resolution=res, folder=tmp_path,
+                                              options=EngineOptions(pairs_per_cell=24.0))
+    assert not loose_new and not tight_new  # two builds: the options are part of the cache key
+    assert len(list(tmp_path.glob("*.cspace"))) == 2
+    again, reused, path = cached_map(chain, scene, resolution=res, folder=tmp_path,
+                                     options=EngineOptions(pairs_per_cell=24.0))
+    assert reused and path == tight_path and np.array_equal(again.free, tight.free)
+    assert tight.stats["options"]["pairs_per_cell"] == 24.0 and loose.stats["options"]["pairs_per_cell"] == 6.0
+    last_loose, last_tight = loose.stats["levels"][-1], tight.stats["levels"][-1]
+    assert last_tight["bin_size_m"] < last_loose["bin_size_m"] and last_tight["cover_m"] < last_loose["cover_m"]
+    assert tight.free_fraction > loose.free_fraction + 0.02  # measured: 18.7 % -> 25.7 %
+    # compared on the same cells (the loose map's colliding ones): fewer of them are false
+    exact = ExactChecker(chain, scene)
+    colliding = np.argwhere(~loose.free)
+    pick = colliding[rng.choice(len(colliding), size=3000, replace=False)]
+    Q = loose.lower + (pick[:, None, :] + rng.random((len(pick), 6, loose.ndim))) * loose.cell_size
+    exact_free = ~exact.in_collision_batch(Q.reshape(-1, loose.ndim)).reshape(len(pick), 6).any(axis=1)
+    freed = tight.free[tuple(pick.T)]
+    assert freed[exact_free].mean() > 0.1  # a good share of the falsely colliding cells is free now
+    assert not (freed & ~exact_free).any()  # and no cell holding a colliding sample
+    assert_certified(chain, scene, tight, rng, n_uniform=6000, n_boundary=6000)
