@@ -28,6 +28,7 @@ from .data import data_dir
 PLANNER = "RRTConnect"
 TIGHT_BIN_BUDGET = 24.0  # the second map column: 4x the engine's default bin budget
 CHECK_RESOLUTION = 0.005  # OMPL's discrete motion checks every 0.5 % of the space's extent
+TWO_PI = 2.0 * np.pi
 
 
 def plan_with_exact(chain, exact, start, goal, *, planner=PLANNER, time_limit=10.0, seed=None, step=None):
@@ -63,6 +64,24 @@ def plan_with_exact(chain, exact, start, goal, *, planner=PLANNER, time_limit=10
     exact_sol = status.getStatus() == ob.PlannerStatus.EXACT_SOLUTION
     path = _path_array(space, ss.getSolutionPath()) if exact_sol else np.zeros((0, chain.n))
     return ("exact" if exact_sol else "failed"), t, path
+
+
+DENSE_FRACTION = 0.0005  # re-check of the exact planner's paths: a tenth of its validator's step
+
+
+def collides_between_checks(chain, exact, path, frac=DENSE_FRACTION) -> bool:
+    """True when ``path`` (the exact planner's, (m, n)) hits an obstacle between the states its
+    discrete motion validator checked: the path re-checked in steps of ``frac`` of every joint
+    range (continuous joints the short way round, as OMPL's SO2 space interpolates)."""
+    span = chain.upper - chain.lower
+    span = np.where(np.isfinite(span), span, TWO_PI)
+    for a, b in zip(path[:-1], path[1:]):
+        d = b - a
+        d[chain.wrap] = (d[chain.wrap] + np.pi) % TWO_PI - np.pi
+        m = int(np.ceil(np.max(np.abs(d) / (frac * span)))) + 1
+        if exact.in_collision_batch(a + np.linspace(0.0, 1.0, m)[:, None] * d).any():
+            return True
+    return False
 
 
 def bundled_queries(max_joints=4):
@@ -136,7 +155,7 @@ def print_plan(out, repeats, quick, arena) -> None:
           "planner time; time limit 10 s; maps at the auto resolution, with the default bin budget and with "
           "--bin-budget %g (finer link bins: a tighter map for a longer build)" % (PLANNER, seeds, TIGHT_BIN_BUDGET),
           file=out)
-    print("| robot | scene:query | map | exact: median ms (success) | " + " | ".join(
+    print("| robot | scene:query | map | exact: median ms (success), paths colliding between checks | " + " | ".join(
         "%s: build s, median ms (success), speed-up" % label for label, _ in budgets) + " |", file=out)
     print("|---|---|---|---|" + "---|" * len(budgets), file=out)
     queries = bundled_queries()
@@ -144,6 +163,8 @@ def print_plan(out, repeats, quick, arena) -> None:
         queries = queries[::4]
     maps = {}
     ratios = {label: [] for label, _ in budgets}
+    total_tunnels = total_exact = 0
+    map_paths = [0, 0]  # map planner's paths, of them certified (every segment passed the cell walk)
     for f, q in queries:
         chain = _load(q)
         scene = load_scene(f)
@@ -158,7 +179,7 @@ def print_plan(out, repeats, quick, arena) -> None:
             cells.append(maps[key])
         times = {label: [] for label, _ in budgets}
         wins = dict.fromkeys(times, 0)
-        et, es = [], 0
+        et, es, tunnels = [], 0, 0
         for seed in seeds:
             for (label, _), (cm, _) in zip(budgets, cells):
                 try:
@@ -166,14 +187,17 @@ def print_plan(out, repeats, quick, arena) -> None:
                     if r.status == "exact":
                         wins[label] += 1
                         times[label].append(r.solve_time_s)
+                        map_paths[0] += 1
+                        map_paths[1] += bool(r.certified)
                 except Exception as exc:  # an endpoint the map cannot take counts as a failure
                     print("  (map: %s)" % exc, file=sys.stderr)
             # the exact planner takes the default map's range (both maps have the same cells)
-            status, t, _ = plan_with_exact(chain, ex, q.start, q.goal, time_limit=10.0, seed=seed,
-                                           step=planner_range(cells[0][0]))
+            status, t, path = plan_with_exact(chain, ex, q.start, q.goal, time_limit=10.0, seed=seed,
+                                              step=planner_range(cells[0][0]))
             if status == "exact":
                 es += 1
                 et.append(t)
+                tunnels += collides_between_checks(chain, ex, path)
         e_med = statistics.median(et) if et else float("nan")
         parts = []
         for (label, _), (cm, build_s) in zip(budgets, cells):
@@ -183,9 +207,14 @@ def print_plan(out, repeats, quick, arena) -> None:
                 ratios[label].append(ratio)
             parts.append("%.2f, %.2f (%d/%d), %s" % (build_s, 1e3 * m_med, wins[label], len(seeds),
                                                     "%.0fx" % ratio if np.isfinite(ratio) else "-"))
-        print("| %s | %s:%s | %s | %.1f (%d/%d) | %s |" % (
+        print("| %s | %s:%s | %s | %.1f (%d/%d), %d | %s |" % (
             q.robot.stem, f.name, q.name, "x".join(map(str, cells[0][0].shape)), 1e3 * e_med, es, len(seeds),
-            " | ".join(parts)), file=out)
+            tunnels, " | ".join(parts)), file=out)
+        total_tunnels += tunnels
+        total_exact += es
+    print("exact planner: %d of its %d paths collide between the states its validator checked (re-checked at "
+          "%g %% of every joint range); map planner: %d of its %d paths certified"
+          % (total_tunnels, total_exact, 100 * DENSE_FRACTION, map_paths[1], map_paths[0]), file=out)
     for label, values in ratios.items():
         ok = [v for v in values if np.isfinite(v)]
         if ok:

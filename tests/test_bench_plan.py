@@ -1,0 +1,28 @@
+"""Pieces of ``cspace-plan bench plan`` that decide what the table says."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from conftest import ROBOTS
+from cspace_planner import load_robot
+from cspace_planner.bench_plan import collides_between_checks
+from cspace_planner.exact import ExactChecker
+from cspace_planner.geometry import Shape, pose_from_xyz_rpy
+from cspace_planner.scene import Obstacle, Scene
+
+
+def test_a_path_through_a_thin_post_is_caught_only_by_a_fine_recheck():
+    chain = load_robot(ROBOTS / "planar_2r.urdf")
+    # a 2 cm post the first link sweeps through at 45 degrees; both ends of the motion are free
+    post = Obstacle("post", Shape.cylinder(0.02, 2.0), pose_from_xyz_rpy((0.25 * np.cos(np.pi / 4),
+                                                                          0.25 * np.sin(np.pi / 4), 0.0)))
+    exact = ExactChecker(chain, Scene(obstacles=(post,), queries=(), source=None))
+    path = np.array([[0.0, 0.0], [np.pi / 2, 0.0]])
+    assert not exact.in_collision(path[0]) and not exact.in_collision(path[1])
+    assert exact.in_collision(np.array([np.pi / 4, 0.0]))
+    assert collides_between_checks(chain, exact, path)
+    # checks 1.7 rad apart (a 0.3 share of the 5.8 rad range) step over the post, as a coarse validator would
+    assert not collides_between_checks(chain, exact, path, frac=0.3)
+    # a motion that stays clear of the post
+    assert not collides_between_checks(chain, exact, np.array([[-1.0, 0.3], [-0.2, 1.0]]))
