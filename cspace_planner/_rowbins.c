@@ -42,8 +42,9 @@ static int get(PyObject *obj, Py_buffer *view, const char *fmt, int writable, co
     return 0;
 }
 
-/* atan(a) for a in [0, 1]: Abramowitz & Stegun 4.4.49, |error| <= 1e-5 (tests/test_rowbins.py
- * sweeps it). Good enough to pick the bin away from its boundaries; near them atan2 decides. */
+/* atan(a) for a in [0, 1]: Abramowitz & Stegun 4.4.49, |error| <= 1e-5. Good enough to pick the bin
+ * away from its boundaries; near them atan2 decides (tests/test_rowbins.py puts points at 1e-7 to
+ * 1e-3 rad from every boundary). */
 static inline double atan_unit(double a) {
     const double a2 = a * a;
     return a * (0.9998660 + a2 * (-0.3302995 + a2 * (0.1801410 + a2 * (-0.0851330 + a2 * 0.0208351))));
