@@ -34,7 +34,9 @@ _BY_LOWER = {name.lower(): name for name in PLANNERS}
 # informed samplers support RealVector spaces only: planned in the covering space
 _NEEDS_REAL_VECTOR = frozenset({"InformedRRTstar", "SORRTstar", "AORRTC", "BITstar"})
 _NEEDS_PROJECTION = frozenset({"KPIECE1", "BKPIECE1", "LBKPIECE1"})
-_SINGLE_GOAL = frozenset({"AORRTC"})  # fails with several goal states (wheel 2.0.1)
+# with several goal states (wheel 2.0.1) AORRTC fails and PRM hangs in solve() (a Python validity
+# checker; measured: blocked after 20 s of a 1 s budget). Only the cover formulation makes several.
+_SINGLE_GOAL = frozenset({"AORRTC", "PRM"})
 # AORRTC (wheel 2.0.1) reports "Invalid goal" when the straight start-goal motion is valid
 _DIRECT_FIRST = frozenset({"AORRTC"})
 _MAX_COVER_TURNS = 3
