@@ -4,8 +4,10 @@
    checker subclass (the floor for any Python checker) and against ExactChecker.
 2. ``CSpaceMap.is_free_batch`` throughput.
 3. Planning on every bundled query with the same planner and seeds: (a) the map's
-   validity checker and certified motion validator, (b) ExactChecker with OMPL's own
-   discrete motion validator. Median solve time, success rate, ratio.
+   validity checker and certified motion validator, on the auto-resolution map with the
+   default bin budget and with a 4x larger one, (b) ExactChecker with OMPL's own discrete
+   motion validator, whose paths are re-checked ten times finer (how many collide between
+   the states it checked). Median solve time, success rate, ratio.
 4. Optionally (``--arena out.db``) an OMPL benchmark log of several planners on one
    problem and the Planner Arena SQLite database built from it.
 """
@@ -149,7 +151,8 @@ def print_plan(out, repeats, quick, arena) -> None:
     # 3. planning, same planner and seeds; the map side on default maps and on tighter ones
     from .levels import EngineOptions
 
-    budgets = (("default bins", None), ("bin budget %g" % TIGHT_BIN_BUDGET, EngineOptions(pairs_per_cell=TIGHT_BIN_BUDGET)))
+    budgets = (("default bins", None),
+               ("bin budget %g" % TIGHT_BIN_BUDGET, EngineOptions(pairs_per_cell=TIGHT_BIN_BUDGET)))
     seeds = list(range(1, 4 if quick else 6))
     print("\nPlanning with %s, seeds %s, the same range in both (8 map cell diagonals); solve time = OMPL's "
           "planner time; time limit 10 s; maps at the auto resolution, with the default bin budget and with "
