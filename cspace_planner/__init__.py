@@ -20,7 +20,7 @@ __version__ = "0.1.0"
 _LAZY = {
     "load_scene": "scene", "Scene": "scene", "Obstacle": "scene", "Query": "scene",
     "ExactChecker": "exact",
-    "build_cspace": "engine", "EngineOptions": "levels",
+    "build_cspace": "engine", "EngineOptions": "options",
     "state_space": "ompl_adapter", "CSpaceValidityChecker": "ompl_adapter",
     "CSpaceMotionValidator": "ompl_adapter", "q_to_state": "ompl_adapter", "state_to_q": "ompl_adapter",
     "plan": "planning", "PlanResult": "planning", "PLANNERS": "planning",

@@ -28,14 +28,15 @@
 
 #define TWO_PI 6.283185307179586476925286766559
 
-static int get(PyObject *obj, Py_buffer *view, const char *fmt, int writable, const char *name) {
+/* kind: 'd' float64, 'i' int64 */
+static int get(PyObject *obj, Py_buffer *view, char kind, int writable, const char *name) {
     int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
     if (PyObject_GetBuffer(obj, view, flags) < 0) return -1;
     const char *f = view->format ? view->format : "B";
     if (*f == '<' || *f == '=' || *f == '@') f++;
-    int ok = (fmt[0] == 'd') ? (strcmp(f, "d") == 0) : (view->itemsize == 8 && (strcmp(f, "l") == 0 || strcmp(f, "q") == 0));
+    int ok = (kind == 'd') ? (strcmp(f, "d") == 0) : (view->itemsize == 8 && (strcmp(f, "l") == 0 || strcmp(f, "q") == 0));
     if (!ok) {
-        PyErr_Format(PyExc_TypeError, "%s: expected a C-contiguous %s array", name, fmt[0] == 'd' ? "float64" : "int64");
+        PyErr_Format(PyExc_TypeError, "%s: expected a C-contiguous %s array", name, kind == 'd' ? "float64" : "int64");
         PyBuffer_Release(view);
         return -1;
     }
@@ -78,7 +79,7 @@ static inline int64_t phi_bin(double x, double y, double inv_pitch, double guard
 
 static PyObject *bin_pairs(PyObject *self, PyObject *args) {
     PyObject *obj[N_BUF];
-    static const char *fmt = "diiiiiddddiii";
+    static const char kinds[] = "diiiiiddddiii";
     static const char *names[N_BUF] = {"pts", "cls", "pid", "count", "start", "order", "cos_r", "sin_r",
                                        "dz_r", "geom", "ints", "table", "out_bin"};
     PyObject *out_slot_obj;
@@ -88,9 +89,9 @@ static PyObject *bin_pairs(PyObject *self, PyObject *args) {
     Py_buffer b[N_BUF + 1];
     int got = 0;
     for (; got < N_BUF; got++) {
-        if (get(obj[got], &b[got], fmt[got] == 'd' ? "d" : "i", got == 12, names[got]) < 0) goto fail;
+        if (get(obj[got], &b[got], kinds[got], got == 12, names[got]) < 0) goto fail;
     }
-    if (get(out_slot_obj, &b[N_BUF], "i", 1, "out_slot") < 0) goto fail;
+    if (get(out_slot_obj, &b[N_BUF], 'i', 1, "out_slot") < 0) goto fail;
     got++;
 
     const double *pts = b[0].buf, *cr = b[6].buf, *sr = b[7].buf, *dz = b[8].buf, *geom = b[9].buf;
@@ -211,9 +212,9 @@ static PyObject *accumulate_spectra(PyObject *self, PyObject *args) {
     got++;
     if (get_c64(o_spectra, &b[1], 0, "spectra") < 0) goto fail;
     got++;
-    if (get(o_groups, &b[2], "i", 0, "groups") < 0) goto fail;
+    if (get(o_groups, &b[2], 'i', 0, "groups") < 0) goto fail;
     got++;
-    if (get(o_starts, &b[3], "i", 0, "starts") < 0) goto fail;
+    if (get(o_starts, &b[3], 'i', 0, "starts") < 0) goto fail;
     got++;
     if (get_c64(o_out, &b[4], 1, "out") < 0) goto fail;
     got++;

@@ -149,7 +149,7 @@ def print_plan(out, repeats, quick, arena) -> None:
           % (statistics.median(rates) / 1e6, len(Q), repeats), file=out)
 
     # 3. planning, same planner and seeds; the map side on default maps and on tighter ones
-    from .levels import EngineOptions
+    from .options import EngineOptions
 
     budgets = (("default bins", None),
                ("bin budget %g" % TIGHT_BIN_BUDGET, EngineOptions(pairs_per_cell=TIGHT_BIN_BUDGET)))

@@ -26,22 +26,16 @@ def cache_dir() -> Path:
     return Path(base).expanduser() / "cspace-planner"
 
 
-_SCHEDULING = ("threads", "pair_budget", "flush_rows")
-
-
 def build_key(chain, scene, *, resolution, margin, self_collision, rules_digest, options=None) -> str:
     """Content hash naming the map these inputs build (``options``: EngineOptions, None = defaults)."""
-    from dataclasses import asdict
-
     from .engine import ENGINE_VERSION
-    from .levels import EngineOptions
+    from .options import EngineOptions
 
     spec = {
         "robot": chain.digest(), "scene": scene.digest(), "resolution": [int(r) for r in resolution],
         "margin": float(margin), "self_collision": bool(self_collision), "rules": rules_digest,
         "engine": ENGINE_VERSION, "format": FORMAT_VERSION,
-        # the engine's options, less those that only schedule the work (the map is the same)
-        "options": {k: v for k, v in asdict(options or EngineOptions()).items() if k not in _SCHEDULING},
+        "options": (options or EngineOptions()).map_settings(),
     }
     return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()
 

@@ -17,12 +17,12 @@ from pathlib import Path
 import numpy as np
 
 from .cli import EXIT_FAILED, EXIT_OK, UsageError, add_robot_options, bundled, load_chain, parse_values
+from .options import EngineOptions
 
 log = logging.getLogger(__name__)
 
 # rows of the engine's last level that 'auto' resolution aims at, per number of active joints
 ROW_BUDGET = {2: 1024, 3: 16384, 4: 150_000}
-BIN_BUDGET_DEFAULT = 6.0  # = EngineOptions.pairs_per_cell (checked in the tests)
 
 
 # -- shared option groups ----------------------------------------------------------
@@ -40,7 +40,7 @@ def add_build_options(p):
     g.add_argument("--bin-budget", metavar="PAIRS", default=None,
                    help="obstacle-point x row pairs per map cell the engine may spend on finer link bins "
                         "(default %g): more gives a tighter map (more certified-free cells) for a longer build"
-                        % BIN_BUDGET_DEFAULT)
+                        % EngineOptions.pairs_per_cell)
     g.add_argument("--margin", type=float, default=0.0, help="extra clearance around every obstacle, m")
     g.add_argument("--no-self-collision", action="store_true", help="ignore collisions between the robot's links")
     g.add_argument("--srdf", help="MoveIt SRDF whose disable_collisions pairs are allowed")
@@ -144,18 +144,15 @@ def obtain_map(args, chain, scene):
 
 
 def engine_options_arg(text):
-    """EngineOptions from ``--bin-budget`` (None: the engine's defaults)."""
-    from .levels import EngineOptions
-
+    """EngineOptions from ``--bin-budget`` (None: the engine's defaults); EngineOptions
+    refuses a value that is not positive and finite."""
     if text is None:
         return None
     try:
         value = float(text)
     except ValueError:
-        value = float("nan")
-    if not (np.isfinite(value) and value > 0):
         raise UsageError("--bin-budget expects a positive number of pairs per map cell (default %g), got %r"
-                         % (BIN_BUDGET_DEFAULT, text))
+                         % (EngineOptions.pairs_per_cell, text)) from None
     return EngineOptions(pairs_per_cell=value)
 
 

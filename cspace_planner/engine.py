@@ -23,7 +23,8 @@ import numpy as np
 from . import rasterise
 from .cmap import CSpaceMap
 from .errors import BuildError
-from .levels import EngineOptions, build_profiles, plan_level, profile_work, set_bins
+from .levels import build_profiles, plan_level, profile_work, set_bins
+from .options import EngineOptions
 from .rows import LevelRows, estimate_row_points
 
 log = logging.getLogger(__name__)
@@ -116,9 +117,6 @@ def build_cspace(chain, scene, *, resolution=64, margin=0.0, self_collision=True
 
     t_start = time.perf_counter()
     options = options or EngineOptions()
-    if not (np.isfinite(options.pairs_per_cell) and options.pairs_per_cell > 0):
-        raise BuildError("EngineOptions.pairs_per_cell (the bin budget) must be a positive number, got %r"
-                         % (options.pairs_per_cell,))
     res = resolution_of(chain, resolution)
     _check_size(chain, res)
     if margin < 0 or not np.isfinite(margin):

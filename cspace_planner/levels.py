@@ -23,49 +23,11 @@ import numpy as np
 import scipy.fft
 
 from . import rasterise
+from .options import EngineOptions
 from .geometry import Shape
 from .kinematics import dh_matrix
 
 TWO_PI = 2.0 * np.pi
-
-
-@dataclass(frozen=True)
-class EngineOptions:
-    """Knobs of the engine (defaults are what the benchmarks and tests use).
-
-    oversample : bins per cell along the joint's own coordinate (phi or z)
-    bin_scale : radial/axial bin size as a fraction of the level's inherent slack
-    cover_scale : obstacle sample cover radius as a fraction of that slack
-    sub : sub-cells per bin and axis for the link occupancy test
-    min_size : smallest bin / cover size, m
-    pairs_per_cell, pairs_min, pairs_max : the work budget of a level in obstacle-point ×
-        row pairs (per cell of the whole grid, clipped): bins and cover shrink down to
-        ``finest`` of the defaults while the budget allows, and grow up to ``coarsest``
-    grid_max : distance evaluations allowed for one link occupancy
-    dilation_levels : classes of obstacle points by the prefix motion they need covered
-    threads : worker threads for the rows of a level (numpy releases the GIL; measured no gain on
-        this project's 2-vCPU machines, so 1 by default)
-    pair_budget : obstacle-point × row pairs per batch (memory bound)
-    flush_rows : rows per FFT batch (small batches keep the FFT work in cache)
-    merge_tolerance : a link-profile row may use a superset row with this fraction more bins
-    """
-
-    oversample: int = 2
-    bin_scale: float = 0.5
-    cover_scale: float = 0.35
-    sub: int = 2
-    min_size: float = 2e-3
-    pairs_per_cell: float = 6.0
-    pairs_min: float = 4e6
-    pairs_max: float = 1.5e8
-    finest: float = 0.6
-    coarsest: float = 2.0
-    grid_max: float = 1.5e6
-    pair_budget: int = 3_000_000
-    flush_rows: int = 64
-    merge_tolerance: float = 0.1
-    dilation_levels: int = 4
-    threads: int = 1
 
 
 @dataclass

@@ -108,10 +108,6 @@ def test_build_info_check_scene_robot(tmp_path, capsys):
 
 
 def test_bin_budget_option(tmp_path, capsys, private_cache):
-    from cspace_planner.cli_commands import BIN_BUDGET_DEFAULT
-    from cspace_planner.levels import EngineOptions
-
-    assert BIN_BUDGET_DEFAULT == EngineOptions().pairs_per_cell
     base = ["build", PLANAR, "--scene", "planar_maze", "--resolution", "40,36", "--quiet"]
     code, out, err = run(base, capsys)
     assert code == 0 and "bin budget 6" in out, err
