@@ -5,7 +5,7 @@
 2. ``CSpaceMap.is_free_batch`` throughput.
 3. Planning on every bundled query with the same planner and seeds: (a) the map's
    validity checker and certified motion validator, on the auto-resolution map with the
-   default bin budget and with a 4x larger one, (b) ExactChecker with OMPL's own discrete
+   default bin budget and with an 8x larger one, (b) ExactChecker with OMPL's own discrete
    motion validator, whose paths are re-checked ten times finer (how many collide between
    the states it checked). Median solve time, success rate, ratio.
 4. Optionally (``--arena out.db``) an OMPL benchmark log of several planners on one
@@ -28,7 +28,7 @@ import numpy as np
 from .data import data_dir
 
 PLANNER = "RRTConnect"
-TIGHT_BIN_BUDGET = 24.0  # the second map column: 4x the engine's default bin budget
+TIGHT_BIN_BUDGET = 48.0  # the second map column: 8x the engine's default bin budget
 CHECK_RESOLUTION = 0.005  # OMPL's discrete motion checks every 0.5 % of the space's extent
 TWO_PI = 2.0 * np.pi
 

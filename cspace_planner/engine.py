@@ -29,7 +29,7 @@ from .rows import LevelRows, estimate_row_points
 
 log = logging.getLogger(__name__)
 
-ENGINE_VERSION = "1.0"
+ENGINE_VERSION = "1.1"  # 1.1: the vector (anisotropic) prefix-motion bound, 8 dilation classes
 MAX_JOINTS = 4
 BYTES_PER_CELL = 24  # measured peak of a build, per cell (256^3: 0.4 GiB above the interpreter's own)
 BASE_BYTES = 256 << 20  # rows, samples and link profiles that do not grow with the grid
@@ -307,6 +307,8 @@ def _choose_bins(chain, scene, level, classes, free_red, reps, lower, res, margi
     sample rows at the default cover; bins and cover then scale by
     sqrt(rows * points / budget), within [finest, coarsest] of the defaults. Finer
     bins and denser samples only tighten the map: certification holds at any size.
+    A bin budget r times the default's (r > 1) lifts the limits with it: pairs_max and
+    grid_max times r, finest over sqrt(r) (the work grows as 1 / scale²).
     """
     inherent = max(level.inherent, options.min_size)
     cover_t = max(options.min_size, options.cover_scale * inherent)
@@ -316,13 +318,15 @@ def _choose_bins(chain, scene, level, classes, free_red, reps, lower, res, margi
     samples = _samples(classes, scene, level, cache)
     per_row = estimate_row_points(chain, level, samples, free_red, reps, lower, res)
     cells = float(np.prod(res.astype(float)))
-    budget = float(np.clip(options.pairs_per_cell * cells, options.pairs_min, options.pairs_max))
-    scale = np.sqrt(max(rows_todo, 1) * per_row / budget) if per_row > 0 else options.finest
-    scale = float(np.clip(scale, options.finest, options.coarsest))
+    raised = options.budget_ratio()  # a larger bin budget also lifts the limits of the work
+    finest = options.finest / np.sqrt(raised)
+    budget = float(np.clip(options.pairs_per_cell * cells, options.pairs_min, options.pairs_max * raised))
+    scale = np.sqrt(max(rows_todo, 1) * per_row / budget) if per_row > 0 else finest
+    scale = float(np.clip(scale, finest, options.coarsest))
     cover = max(options.min_size, cover_t * scale)
     size = max(options.min_size, size_t * scale)
     set_bins(level, size, cover, margin)
-    while profile_work(level, options) > options.grid_max:
+    while profile_work(level, options) > options.grid_max * raised:
         size *= 1.25
         set_bins(level, size, cover, margin)
     level.window = _reach_window(chain, level)

@@ -66,6 +66,8 @@ class Level:
     halves: np.ndarray = field(default_factory=lambda: np.zeros(0))  # prefix cell half-widths
     prefix_revolute: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
     motion_floor: float = 0.0  # prismatic prefix motion, m
+    second_order: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (k-1,) eps_j of motion_bound
+    bound_d2: float = 0.0  # sum over revolute prefix joints of h_j eps_j (see motion_bound)
     motion_levels: np.ndarray = field(default_factory=lambda: np.zeros(1))  # caps of the point classes, m
     profiles: dict = field(default_factory=dict)  # (class key, motion level) -> (n_bins,) int32 group, -1 empty
     group_rows: np.ndarray | None = None  # (G, P) bool — the link profile row of every group
@@ -177,6 +179,12 @@ def plan_level(chain, k: int, grid_lower, grid_upper, resolution, options: Engin
     rev = ~np.asarray(chain.prismatic[:k - 1], bool)
     level.halves, level.prefix_revolute = halves, rev
     level.motion_floor = float(halves[~rev].sum())
+    # second-order terms of the vector bound (motion_bound): joint j's stage turns through at most
+    # h_j (chord vs tangent: h_j (1/2 + h_j / 6) per unit distance) about an axis the earlier
+    # revolute stages have turned by at most theta_j = sum of their h_i
+    theta = np.concatenate([[0.0], np.cumsum(np.where(rev, halves, 0.0))[:-1]]) if k > 1 else np.zeros(0)
+    level.second_order = np.where(rev, halves * (0.5 + halves / 6.0), 0.0) + theta
+    level.bound_d2 = float((halves * level.second_order)[rev].sum())
     top = bound_c + bound_d * level.reach
     n_lv = max(1, int(options.dilation_levels)) if k > 1 else 1
     level.motion_levels = np.linspace(level.motion_floor, top, n_lv + 1)[1:] if n_lv > 1 else np.array([top])
@@ -314,21 +322,45 @@ def merge_groups(rows: np.ndarray, tolerance: float) -> tuple[np.ndarray, np.nda
     return group, uniq[keep]
 
 
-def motion_bound(level: Level, dist_to_axes: np.ndarray) -> np.ndarray:
+def motion_bound(level: Level, dist_to_axes: np.ndarray, turns: np.ndarray | None = None) -> np.ndarray:
     """(m,) float — prefix motion to cover near obstacle points, from their distances (m, k-1)
-    to the prefix joints' axes at the row's centre configuration.
+    to the prefix joints' axes at the row's centre configuration and, optionally, the vectors
+    ``turns`` (k-1, 3, m) (per joint, per component): for a revolute joint j, h_j u_j x (p - a_j) (h_j its cell half-width,
+    u_j, a_j its axis); for a prismatic one, h_j u_j.
 
     Move the prefix joints from the row's centre c to any q in the cell one at a time, in
     chain order: while joint j turns, the joints after it are still at c, so a link point x
     turns at distance d_j(x; c) from axis j and moves at most (Δ_j / 2) d_j(x; c) (a prismatic
     joint moves it Δ_j / 2). With d_j(x; c) <= d_j(p; c) + |x - p| the total is at most
-    motion_bound(p) + D |x - p|; the D |x - p| part is divided out by the dilation.
+    the sum (L1) bound(p) + D |x - p|; the D |x - p| part is divided out by the dilation.
     Earlier bodies move along with the joints before them, so the bound covers them too.
+
+    With ``turns`` the bound is also taken as a vector sum, which is smaller when the joints
+    move points in different directions (a yaw and a pitch joint: at right angles). Stage j
+    moves x by M_j (R_j(δ_j) - I)(x - a_j), M_j the rotation of the earlier stages (angle at
+    most theta_j = Σ_{i<j revolute} h_i). Against δ_j w_j(x), w_j = u_j x (x - a_j), it differs
+    by at most h_j d_j (h_j (1/2 + h_j/6) + theta_j) (chord against tangent, then the turned
+    frame); a prismatic stage by h_j theta_j. The first-order part over the cell's box of δ is
+    at most sqrt(Σ_ij |w_i(p)·w_j(p)|) (its maximum is at a corner s: |Σ s_j w_j|² <= that sum),
+    and w_j(x) - w_j(p) adds D |x - p| as before; the second-order part adds
+    ``level.bound_d2`` |x - p| (the thresholds divide by 1 - D - bound_d2). The smaller of the
+    two bounds is returned.
     """
     rev = level.prefix_revolute
     if dist_to_axes.shape[1] == 0:
         return np.full(len(dist_to_axes), level.motion_floor)
-    return dist_to_axes[:, rev] @ level.halves[rev] + level.motion_floor
+    l1 = dist_to_axes[:, rev] @ level.halves[rev] + level.motion_floor
+    if turns is None:
+        return l1
+    n = len(turns)
+    gram = (turns * turns).sum(axis=(0, 1))
+    for i in range(n):
+        for j in range(i + 1, n):
+            dot = turns[i, 0] * turns[j, 0] + turns[i, 1] * turns[j, 1] + turns[i, 2] * turns[j, 2]
+            gram += 2.0 * np.abs(dot)
+    eps = level.second_order
+    second = dist_to_axes[:, rev] @ (level.halves * eps)[rev] + float((level.halves * eps)[~rev].sum())
+    return np.minimum(l1, np.sqrt(gram) + second)
 
 
 def profile_work(level: Level, options: EngineOptions) -> float:
@@ -367,8 +399,8 @@ def _thresholds(level, s, K, motion_cap=None):
     t = np.full(rmax.shape, dc + s + dd * level.reach)
     if dd < 1.0:
         t = np.minimum(t, (dc + s + dd * rmax) / (1.0 - dd))
-        if motion_cap is not None:
-            t = np.minimum(t, (motion_cap + s) / (1.0 - dd))
+        if motion_cap is not None and dd + level.bound_d2 < 1.0:  # the class bound (motion_bound)
+            t = np.minimum(t, (motion_cap + s) / (1.0 - dd - level.bound_d2))
     return t, sigma
 
 

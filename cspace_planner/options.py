@@ -23,9 +23,12 @@ class EngineOptions:
     min_size : smallest bin / cover size, m
     pairs_per_cell, pairs_min, pairs_max : the work budget of a level in obstacle-point ×
         row pairs (per cell of the whole grid, clipped): bins and cover shrink down to
-        ``finest`` of the defaults while the budget allows, and grow up to ``coarsest``
+        ``finest`` of the defaults while the budget allows, and grow up to ``coarsest``.
+        A budget r times the default (r > 1, see budget_ratio) multiplies pairs_max and
+        grid_max by r and divides finest by sqrt(r), so that it buys a tighter map
     grid_max : distance evaluations allowed for one link occupancy
     dilation_levels : classes of obstacle points by the prefix motion they need covered
+        (more classes: each point's dilation closer to its own bound, a few more FFT groups)
     threads : worker threads for the rows of a level (numpy releases the GIL; measured no gain on
         this project's 2-vCPU machines, so 1 by default)
     pair_budget : obstacle-point × row pairs per batch (memory bound)
@@ -47,7 +50,7 @@ class EngineOptions:
     pair_budget: int = 3_000_000
     flush_rows: int = 64
     merge_tolerance: float = 0.1
-    dilation_levels: int = 4
+    dilation_levels: int = 8
     threads: int = 1
 
     def __post_init__(self):
@@ -55,7 +58,14 @@ class EngineOptions:
             raise BuildError("the bin budget (EngineOptions.pairs_per_cell; --bin-budget on the command line) must be "
                              "a positive number of pairs per map cell, got %r" % (self.pairs_per_cell,))
 
+    def budget_ratio(self) -> float:
+        """How many times the default bin budget this one is, at least 1."""
+        return max(1.0, self.pairs_per_cell / _DEFAULT_PAIRS)
+
     def map_settings(self) -> dict:
         """The options that decide the map (all but those that only schedule the work): what a
         cache key must hold."""
         return {k: v for k, v in asdict(self).items() if k not in SCHEDULING}
+
+
+_DEFAULT_PAIRS = EngineOptions.__dataclass_fields__["pairs_per_cell"].default
