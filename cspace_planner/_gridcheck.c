@@ -4,7 +4,8 @@
  * returns True when the configuration lies in a certified-free cell, with exactly the
  * semantics of CSpaceMap.is_free: continuous (wrap) joints are taken mod 2 pi into
  * [lower, lower + 2 pi); outside the limits, NaN or inf -> False; cells are closed, so the
- * upper limit belongs to the last cell. table holds one byte per cell (C order).
+ * upper limit belongs to the last cell. table holds one byte per cell (C order); the objects
+ * keep it packed to one bit per cell (8x less memory to miss in cache on large maps).
  * It exists because a Python state validity check costs three times OMPL's own call
  * overhead, most of it in per-joint floor() calls and dict lookups; this costs one call.
  * Walker does the same for the motion validator's cell traversal.
@@ -13,6 +14,7 @@
 #include <Python.h>
 #include <structmember.h>
 #include <math.h>
+#include <string.h>
 
 #define MAX_JOINTS 8
 #define TWO_PI 6.283185307179586476925286766559
@@ -24,9 +26,11 @@ typedef struct {
     double lower[MAX_JOINTS], upper[MAX_JOINTS], scale[MAX_JOINTS];
     Py_ssize_t shape[MAX_JOINTS], strides[MAX_JOINTS];
     int wrap[MAX_JOINTS];
-    PyObject *table;
+    PyObject *table;  /* bytes: the free cells packed one bit per cell, bit (lin & 7) of byte lin >> 3 */
     const unsigned char *bits;
 } Grid;
+
+#define CELL_FREE(g, lin) (((g)->bits[(lin) >> 3] >> ((lin) & 7)) & 1)
 
 static PyObject *grid_vectorcall(PyObject *self, PyObject *const *args, size_t nargsf, PyObject *kwnames) {
     Grid *g = (Grid *)self;
@@ -53,7 +57,7 @@ static PyObject *grid_vectorcall(PyObject *self, PyObject *const *args, size_t n
         if (i < 0) i = 0;
         lin += i * g->strides[k];
     }
-    if (g->bits[lin]) Py_RETURN_TRUE;
+    if (CELL_FREE(g, lin)) Py_RETURN_TRUE;
     Py_RETURN_FALSE;
 }
 
@@ -102,9 +106,15 @@ static int grid_init(Grid *g, PyObject *args, PyObject *kwargs) {
         PyErr_Format(PyExc_ValueError, "table has %zd bytes, the grid %zd cells", PyBytes_GET_SIZE(table), total);
         return -1;
     }
-    Py_INCREF(table);
-    Py_XSETREF(g->table, table);
-    g->bits = (const unsigned char *)PyBytes_AS_STRING(table);
+    PyObject *packed = PyBytes_FromStringAndSize(NULL, (total + 7) / 8);
+    if (packed == NULL) return -1;
+    unsigned char *dst = (unsigned char *)PyBytes_AS_STRING(packed);
+    const unsigned char *src = (const unsigned char *)PyBytes_AS_STRING(table);
+    memset(dst, 0, (size_t)((total + 7) / 8));
+    for (Py_ssize_t i = 0; i < total; i++)
+        if (src[i]) dst[i >> 3] |= (unsigned char)(1u << (i & 7));
+    Py_XSETREF(g->table, packed);
+    g->bits = dst;
     g->vectorcall = grid_vectorcall;
     return 0;
 }
@@ -219,7 +229,7 @@ static PyObject *walker_vectorcall(PyObject *self, PyObject *const *args, size_t
     if (total > w->max_crossings) Py_RETURN_NONE;
     Py_ssize_t lin = 0;
     for (int k = 0; k < n; k++) lin += (Py_ssize_t)wc[k] * g->strides[k];
-    if (!g->bits[lin]) Py_RETURN_FALSE;
+    if (!CELL_FREE(g, lin)) Py_RETURN_FALSE;
     for (;;) {
         int k = 0;  /* the first joint whose next crossing is not after any later one's */
         for (int j = 1; j < n; j++)
@@ -236,7 +246,7 @@ static PyObject *walker_vectorcall(PyObject *self, PyObject *const *args, size_t
         } else {
             lin += (Py_ssize_t)st[k] * g->strides[k];
         }
-        if (!g->bits[lin]) Py_RETURN_FALSE;
+        if (!CELL_FREE(g, lin)) Py_RETURN_FALSE;
         r[k] -= 1;
         nx[k] = r[k] ? ((double)(c[k] + of[k]) - t0[k]) / d[k] : INFINITY;
     }

@@ -29,6 +29,7 @@ from .data import data_dir
 
 PLANNER = "RRTConnect"
 TIGHT_BIN_BUDGET = 48.0  # the second map column: 8x the engine's default bin budget
+SEEDS = 15  # solve times are heavy-tailed: medians of 5 seeds moved 2x between seed sets (measured)
 CHECK_RESOLUTION = 0.005  # OMPL's discrete motion checks every 0.5 % of the space's extent
 TWO_PI = 2.0 * np.pi
 
@@ -153,11 +154,11 @@ def print_plan(out, repeats, quick, arena) -> None:
 
     budgets = (("default bins", None),
                ("bin budget %g" % TIGHT_BIN_BUDGET, EngineOptions(pairs_per_cell=TIGHT_BIN_BUDGET)))
-    seeds = list(range(1, 4 if quick else 6))
-    print("\nPlanning with %s, seeds %s, the same range in both (8 map cell diagonals); solve time = OMPL's "
+    seeds = list(range(1, 1 + (3 if quick else SEEDS)))
+    print("\nPlanning with %s, seeds %d-%d, the same range in both (8 map cell diagonals); solve time = OMPL's "
           "planner time; time limit 10 s; maps at the auto resolution, with the default bin budget and with "
-          "--bin-budget %g (finer link bins: a tighter map for a longer build)" % (PLANNER, seeds, TIGHT_BIN_BUDGET),
-          file=out)
+          "--bin-budget %g (finer link bins: a tighter map for a longer build)"
+          % (PLANNER, seeds[0], seeds[-1], TIGHT_BIN_BUDGET), file=out)
     print("| robot | scene:query | map | exact: median ms (success), paths colliding between checks | " + " | ".join(
         "%s: build s, median ms (success), speed-up" % label for label, _ in budgets) + " |", file=out)
     print("|---|---|---|---|" + "---|" * len(budgets), file=out)
