@@ -307,8 +307,10 @@ def _choose_bins(chain, scene, level, classes, free_red, reps, lower, res, margi
     sample rows at the default cover; bins and cover then scale by
     sqrt(rows * points / budget), within [finest, coarsest] of the defaults. Finer
     bins and denser samples only tighten the map: certification holds at any size.
-    A bin budget r times the default's (r > 1) lifts the limits with it: pairs_max and
-    grid_max times r, finest over sqrt(r) (the work grows as 1 / scale²).
+    A bin budget r times the default's (r > 1) lifts the limits with it: pairs_max times r,
+    finest over sqrt(r) (the work grows as 1 / scale²). grid_max, the cap on one link
+    occupancy's distance evaluations, is not lifted: on mesh links those evaluations cost far
+    more, and a lifted cap took a UR5's build at 8x from 15 s to 163 s (measured).
     """
     inherent = max(level.inherent, options.min_size)
     cover_t = max(options.min_size, options.cover_scale * inherent)
@@ -326,7 +328,7 @@ def _choose_bins(chain, scene, level, classes, free_red, reps, lower, res, margi
     cover = max(options.min_size, cover_t * scale)
     size = max(options.min_size, size_t * scale)
     set_bins(level, size, cover, margin)
-    while profile_work(level, options) > options.grid_max * raised:
+    while profile_work(level, options) > options.grid_max:
         size *= 1.25
         set_bins(level, size, cover, margin)
     level.window = _reach_window(chain, level)

@@ -24,9 +24,10 @@ class EngineOptions:
     pairs_per_cell, pairs_min, pairs_max : the work budget of a level in obstacle-point ×
         row pairs (per cell of the whole grid, clipped): bins and cover shrink down to
         ``finest`` of the defaults while the budget allows, and grow up to ``coarsest``.
-        A budget r times the default (r > 1, see budget_ratio) multiplies pairs_max and
-        grid_max by r and divides finest by sqrt(r), so that it buys a tighter map
-    grid_max : distance evaluations allowed for one link occupancy
+        A budget r times the default (r > 1, see budget_ratio) multiplies pairs_max by r
+        and divides finest by sqrt(r), so that it buys a tighter map
+    grid_max : distance evaluations allowed for one link occupancy (not lifted by the budget:
+        on mesh links they are costly)
     dilation_levels : classes of obstacle points by the prefix motion they need covered
         (more classes: each point's dilation closer to its own bound, a few more FFT groups)
     threads : worker threads for the rows of a level (numpy releases the GIL; measured no gain on

@@ -400,3 +400,19 @@ def test_a_larger_bin_budget_gives_a_tighter_certified_map(rng, tmp_path):
     assert freed[exact_free].mean() > 0.1  # a good share of the falsely colliding cells is free now
     assert not (freed & ~exact_free).any()  # and no cell holding a colliding sample
     assert_certified(chain, scene, tight, rng, n_uniform=6000, n_boundary=6000)
+
+
+def test_a_budget_past_the_default_limits_still_buys_tightness(rng):
+    """A bin budget r times the default lifts the work limits with it (finest / sqrt(r)): at 16x
+    the last level's bins and cover go below the finest the default allows, the map is tighter
+    than at 4x, and it is still certified."""
+    chain = load_robot(ROBOTS / "arm6.urdf", joints=["joint_1", "joint_2", "joint_3"])
+    scene = load_scene(SCENES / "shelf.yaml")
+    res = (171, 48, 67)  # half the auto resolution per axis: a quick build
+    four = build_cspace(chain, scene, resolution=res, options=EngineOptions(pairs_per_cell=24.0))
+    sixteen = build_cspace(chain, scene, resolution=res, options=EngineOptions(pairs_per_cell=96.0))
+    last4, last16 = four.stats["levels"][-1], sixteen.stats["levels"][-1]
+    assert last16["work_budget"]["scale"] < EngineOptions().finest <= last4["work_budget"]["scale"]
+    assert last16["bin_size_m"] < last4["bin_size_m"] and last16["cover_m"] < last4["cover_m"]
+    assert sixteen.free_fraction > four.free_fraction + 0.03  # measured: 53.2 % -> 58.9 %
+    assert_certified(chain, scene, sixteen, rng, n_uniform=4000, n_boundary=6000)
