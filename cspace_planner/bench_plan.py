@@ -132,11 +132,13 @@ def print_plan(out, repeats, quick, arena) -> None:
                                                                                    repeats), file=out)
     print("| checker | µs per check | ratio to the empty Python checker |", file=out)
     print("|---|---|---|", file=out)
-    for label, key in (("empty Python subclass (floor)", "floor"), ("CSpaceValidityChecker", "cspace"),
-                       ("the same test as a plain callable (used by plan)", "plain"),
-                       ("ExactChecker (python-fcl)", "fn")):
+    # ratios: the median over the interleaved repeats of the ratio within a repeat (bench_validity)
+    for label, key, ratio in (("empty Python subclass (floor)", "floor", None),
+                              ("CSpaceValidityChecker", "cspace", "ratio"),
+                              ("the same test as a plain callable (used by plan)", "plain", "plain_ratio"),
+                              ("ExactChecker (python-fcl)", "fn", "fn_ratio")):
         if key + "_us" in v:
-            print("| %s | %.3f | %.1fx |" % (label, v[key + "_us"], v[key + "_us"] / v["floor_us"]), file=out)
+            print("| %s | %.3f | %.1fx |" % (label, v[key + "_us"], v[ratio] if ratio else 1.0), file=out)
 
     # 2. batch throughput
     rng = np.random.default_rng(0)
