@@ -325,8 +325,8 @@ def merge_groups(rows: np.ndarray, tolerance: float) -> tuple[np.ndarray, np.nda
 def motion_bound(level: Level, dist_to_axes: np.ndarray, turns: np.ndarray | None = None) -> np.ndarray:
     """(m,) float — prefix motion to cover near obstacle points, from their distances (m, k-1)
     to the prefix joints' axes at the row's centre configuration and, optionally, the vectors
-    ``turns`` (k-1, 3, m) (per joint, per component): for a revolute joint j, h_j u_j x (p - a_j) (h_j its cell half-width,
-    u_j, a_j its axis); for a prismatic one, h_j u_j.
+    ``turns`` (k-1, 3, m) (per joint, per component): for a revolute joint j, h_j u_j x (p - a_j)
+    (h_j its cell half-width, u_j and a_j its axis); for a prismatic one, h_j u_j.
 
     Move the prefix joints from the row's centre c to any q in the cell one at a time, in
     chain order: while joint j turns, the joints after it are still at c, so a link point x
