@@ -39,7 +39,8 @@ def add_build_options(p):
                         "lever arm (a cell of any joint moves the robot about equally far)")
     g.add_argument("--bin-budget", metavar="PAIRS", default=None,
                    help="obstacle-point x row pairs per map cell the engine may spend on finer link bins "
-                        "(default %g): more gives a tighter map (more certified-free cells) for a longer build"
+                        "(default %g): more gives a tighter map (more certified-free cells) for a longer build; "
+                        "for planning through narrow passages try 48 (see the README's planning benchmark)"
                         % EngineOptions.pairs_per_cell)
     g.add_argument("--margin", type=float, default=0.0, help="extra clearance around every obstacle, m")
     g.add_argument("--no-self-collision", action="store_true", help="ignore collisions between the robot's links")
