@@ -28,15 +28,19 @@
 
 #define TWO_PI 6.283185307179586476925286766559
 
-/* kind: 'd' float64, 'i' int64 */
+/* kind: 'd' float64, 'i' int64, 'c' complex64 (2-d) */
 static int get(PyObject *obj, Py_buffer *view, char kind, int writable, const char *name) {
     int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
     if (PyObject_GetBuffer(obj, view, flags) < 0) return -1;
     const char *f = view->format ? view->format : "B";
     if (*f == '<' || *f == '=' || *f == '@') f++;
-    int ok = (kind == 'd') ? (strcmp(f, "d") == 0) : (view->itemsize == 8 && (strcmp(f, "l") == 0 || strcmp(f, "q") == 0));
+    int ok;
+    if (kind == 'd') ok = strcmp(f, "d") == 0;
+    else if (kind == 'c') ok = strcmp(f, "Zf") == 0 && view->itemsize == 8 && view->ndim == 2;
+    else ok = view->itemsize == 8 && (strcmp(f, "l") == 0 || strcmp(f, "q") == 0);
     if (!ok) {
-        PyErr_Format(PyExc_TypeError, "%s: expected a C-contiguous %s array", name, kind == 'd' ? "float64" : "int64");
+        PyErr_Format(PyExc_TypeError, "%s: expected a C-contiguous %s array", name,
+                     kind == 'd' ? "float64" : kind == 'c' ? "2-d complex64" : "int64");
         PyBuffer_Release(view);
         return -1;
     }
@@ -190,33 +194,20 @@ fail:
 /* accumulate_spectra(spec, spectra, groups, starts, out): out[r] = sum over the slots i of row r
  * (starts[r] <= i < starts[r + 1], the last row to the end) of spec[i] * spectra[groups[i]], complex64;
  * the product-and-sum of the FFT correlation without numpy's gathered temporary. */
-static int get_c64(PyObject *obj, Py_buffer *view, int writable, const char *name) {
-    if (PyObject_GetBuffer(obj, view, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0)) < 0)
-        return -1;
-    const char *f = view->format ? view->format : "B";
-    if (*f == '<' || *f == '=' || *f == '@') f++;
-    if (strcmp(f, "Zf") != 0 || view->itemsize != 8 || view->ndim != 2) {
-        PyErr_Format(PyExc_TypeError, "%s: expected a C-contiguous 2-d complex64 array", name);
-        PyBuffer_Release(view);
-        return -1;
-    }
-    return 0;
-}
-
 static PyObject *accumulate_spectra(PyObject *self, PyObject *args) {
     PyObject *o_spec, *o_spectra, *o_groups, *o_starts, *o_out;
     if (!PyArg_ParseTuple(args, "OOOOO", &o_spec, &o_spectra, &o_groups, &o_starts, &o_out)) return NULL;
     Py_buffer b[5];
     int got = 0;
-    if (get_c64(o_spec, &b[0], 0, "spec") < 0) goto fail;
+    if (get(o_spec, &b[0], 'c', 0, "spec") < 0) goto fail;
     got++;
-    if (get_c64(o_spectra, &b[1], 0, "spectra") < 0) goto fail;
+    if (get(o_spectra, &b[1], 'c', 0, "spectra") < 0) goto fail;
     got++;
     if (get(o_groups, &b[2], 'i', 0, "groups") < 0) goto fail;
     got++;
     if (get(o_starts, &b[3], 'i', 0, "starts") < 0) goto fail;
     got++;
-    if (get_c64(o_out, &b[4], 1, "out") < 0) goto fail;
+    if (get(o_out, &b[4], 'c', 1, "out") < 0) goto fail;
     got++;
     const Py_ssize_t S = b[0].shape[0], F = b[0].shape[1], G = b[1].shape[0], R = b[3].len / 8;
     const int64_t *groups = b[2].buf, *starts = b[3].buf;

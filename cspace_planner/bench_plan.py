@@ -175,19 +175,19 @@ def print_plan(out, repeats, quick, arena) -> None:
         chain = _load(q)
         scene = load_scene(f)
         ex = ExactChecker(chain, scene)
-        cells = []
+        built = []  # (map, build s) per bin budget
         for label, options in budgets:
             key = (str(f), str(q.robot), tuple(chain.joint_names), tuple(sorted((q.fixed or {}).items())), label)
             if key not in maps:
                 t = time.perf_counter()
                 cm, reused, _ = cached_map(chain, scene, resolution=auto_resolution(chain), options=options)
                 maps[key] = (cm, cm.stats.get("time_s", time.perf_counter() - t))
-            cells.append(maps[key])
+            built.append(maps[key])
         times = {label: [] for label, _ in budgets}
         wins = dict.fromkeys(times, 0)
         et, es, tunnels = [], 0, 0
         for seed in seeds:
-            for (label, _), (cm, _) in zip(budgets, cells):
+            for (label, _), (cm, _) in zip(budgets, built):
                 try:
                     r = plan(cm, q.start, q.goal, planner=PLANNER, time_limit=10.0, seed=seed, exact=ex)
                     if r.status == "exact":
@@ -199,14 +199,14 @@ def print_plan(out, repeats, quick, arena) -> None:
                     print("  (map: %s)" % exc, file=sys.stderr)
             # the exact planner takes the default map's range (both maps have the same cells)
             status, t, path = plan_with_exact(chain, ex, q.start, q.goal, time_limit=10.0, seed=seed,
-                                              step=planner_range(cells[0][0]))
+                                              step=planner_range(built[0][0]))
             if status == "exact":
                 es += 1
                 et.append(t)
                 tunnels += collides_between_checks(chain, ex, path)
         e_med = statistics.median(et) if et else float("nan")
         parts = []
-        for (label, _), (cm, build_s) in zip(budgets, cells):
+        for (label, _), (cm, build_s) in zip(budgets, built):
             m_med = statistics.median(times[label]) if times[label] else float("nan")
             ratio = e_med / m_med if times[label] and et and m_med > 0 else float("nan")
             if chain.n == 3:
@@ -214,7 +214,7 @@ def print_plan(out, repeats, quick, arena) -> None:
             parts.append("%.2f, %.2f (%d/%d), %s" % (build_s, 1e3 * m_med, wins[label], len(seeds),
                                                     "%.0fx" % ratio if np.isfinite(ratio) else "-"))
         print("| %s | %s:%s | %s | %.1f (%d/%d), %d | %s |" % (
-            q.robot.stem, f.name, q.name, "x".join(map(str, cells[0][0].shape)), 1e3 * e_med, es, len(seeds),
+            q.robot.stem, f.name, q.name, "x".join(map(str, built[0][0].shape)), 1e3 * e_med, es, len(seeds),
             tunnels, " | ".join(parts)), file=out)
         total_tunnels += tunnels
         total_exact += es

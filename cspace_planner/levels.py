@@ -66,8 +66,8 @@ class Level:
     halves: np.ndarray = field(default_factory=lambda: np.zeros(0))  # prefix cell half-widths
     prefix_revolute: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
     motion_floor: float = 0.0  # prismatic prefix motion, m
-    second_order: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (k-1,) eps_j of motion_bound
-    bound_d2: float = 0.0  # sum over revolute prefix joints of h_j eps_j (see motion_bound)
+    second_order: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (k-1,) h_j eps_j of motion_bound
+    bound_d2: float = 0.0  # the revolute joints' second_order summed (see motion_bound)
     motion_levels: np.ndarray = field(default_factory=lambda: np.zeros(1))  # caps of the point classes, m
     profiles: dict = field(default_factory=dict)  # (class key, motion level) -> (n_bins,) int32 group, -1 empty
     group_rows: np.ndarray | None = None  # (G, P) bool — the link profile row of every group
@@ -183,8 +183,8 @@ def plan_level(chain, k: int, grid_lower, grid_upper, resolution, options: Engin
     # h_j (chord vs tangent: h_j (1/2 + h_j / 6) per unit distance) about an axis the earlier
     # revolute stages have turned by at most theta_j = sum of their h_i
     theta = np.concatenate([[0.0], np.cumsum(np.where(rev, halves, 0.0))[:-1]]) if k > 1 else np.zeros(0)
-    level.second_order = np.where(rev, halves * (0.5 + halves / 6.0), 0.0) + theta
-    level.bound_d2 = float((halves * level.second_order)[rev].sum())
+    level.second_order = halves * (np.where(rev, halves * (0.5 + halves / 6.0), 0.0) + theta)
+    level.bound_d2 = float(level.second_order[rev].sum())
     top = bound_c + bound_d * level.reach
     n_lv = max(1, int(options.dilation_levels)) if k > 1 else 1
     level.motion_levels = np.linspace(level.motion_floor, top, n_lv + 1)[1:] if n_lv > 1 else np.array([top])
@@ -322,11 +322,10 @@ def merge_groups(rows: np.ndarray, tolerance: float) -> tuple[np.ndarray, np.nda
     return group, uniq[keep]
 
 
-def motion_bound(level: Level, dist_to_axes: np.ndarray, turns: np.ndarray | None = None) -> np.ndarray:
-    """(m,) float — prefix motion to cover near obstacle points, from their distances (m, k-1)
-    to the prefix joints' axes at the row's centre configuration and, optionally, the vectors
-    ``turns`` (k-1, 3, m) (per joint, per component): for a revolute joint j, h_j u_j x (p - a_j)
-    (h_j its cell half-width, u_j and a_j its axis); for a prismatic one, h_j u_j.
+def motion_bound(level: Level, pts: np.ndarray, axes) -> np.ndarray:
+    """(m,) float — prefix motion to cover near obstacle points ``pts`` (m, 3), from the prefix
+    joints' axes ``axes`` (k-1 pairs (a_j, u_j): a point of the axis and its unit direction, in the
+    points' frame, at the row's centre configuration).
 
     Move the prefix joints from the row's centre c to any q in the cell one at a time, in
     chain order: while joint j turns, the joints after it are still at c, so a link point x
@@ -335,31 +334,37 @@ def motion_bound(level: Level, dist_to_axes: np.ndarray, turns: np.ndarray | Non
     the sum (L1) bound(p) + D |x - p|; the D |x - p| part is divided out by the dilation.
     Earlier bodies move along with the joints before them, so the bound covers them too.
 
-    With ``turns`` the bound is also taken as a vector sum, which is smaller when the joints
-    move points in different directions (a yaw and a pitch joint: at right angles). Stage j
-    moves x by M_j (R_j(δ_j) - I)(x - a_j), M_j the rotation of the earlier stages (angle at
-    most theta_j = Σ_{i<j revolute} h_i). Against δ_j w_j(x), w_j = u_j x (x - a_j), it differs
-    by at most h_j d_j (h_j (1/2 + h_j/6) + theta_j) (chord against tangent, then the turned
-    frame); a prismatic stage by h_j theta_j. The first-order part over the cell's box of δ is
-    at most sqrt(Σ_ij |w_i(p)·w_j(p)|) (its maximum is at a corner s: |Σ s_j w_j|² <= that sum),
-    and w_j(x) - w_j(p) adds D |x - p| as before; the second-order part adds
-    ``level.bound_d2`` |x - p| (the thresholds divide by 1 - D - bound_d2). The smaller of the
-    two bounds is returned.
+    The bound is also taken as a vector sum, which is smaller when the joints move points in
+    different directions (a yaw and a pitch joint: at right angles). Stage j moves x by
+    M_j (R_j(δ_j) - I)(x - a_j), M_j the rotation of the earlier stages (angle at most
+    theta_j = Σ_{i<j revolute} h_i, h_j = Δ_j / 2). Against δ_j w_j(x), w_j = u_j x (x - a_j),
+    it differs by at most h_j d_j (h_j (1/2 + h_j/6) + theta_j) (chord against tangent, then the
+    turned frame); a prismatic stage (w_j = u_j) by h_j theta_j. The first-order part over the
+    cell's box of δ is at most sqrt(Σ_ij h_i h_j |w_i(p)·w_j(p)|) (its maximum is at a corner s:
+    |Σ s_j h_j w_j|² <= that sum), and w_j(x) - w_j(p) adds D |x - p| as before; the
+    second-order part adds ``level.bound_d2`` |x - p| (the thresholds divide by
+    1 - D - bound_d2). The smaller of the two bounds is returned.
     """
-    rev = level.prefix_revolute
-    if dist_to_axes.shape[1] == 0:
-        return np.full(len(dist_to_axes), level.motion_floor)
-    l1 = dist_to_axes[:, rev] @ level.halves[rev] + level.motion_floor
-    if turns is None:
-        return l1
-    n = len(turns)
+    if len(axes) == 0:
+        return np.full(len(pts), level.motion_floor)
+    h, rev = level.halves, level.prefix_revolute
+    turns = np.empty((len(axes), 3, len(pts)))  # h_j w_j(p), per component
+    dist = np.zeros((len(pts), len(axes)))  # d_j(p) = |w_j(p)| (revolute joints; unused otherwise)
+    for j, (a, u) in enumerate(axes):
+        if rev[j]:
+            v = pts - a
+            w = np.stack([u[1] * v[:, 2] - u[2] * v[:, 1], u[2] * v[:, 0] - u[0] * v[:, 2],
+                          u[0] * v[:, 1] - u[1] * v[:, 0]])
+            dist[:, j] = np.sqrt((w * w).sum(axis=0))
+            turns[j] = h[j] * w
+        else:
+            turns[j] = (h[j] * np.asarray(u, float))[:, None]
+    l1 = dist[:, rev] @ h[rev] + level.motion_floor
     gram = (turns * turns).sum(axis=(0, 1))
-    for i in range(n):
-        for j in range(i + 1, n):
-            dot = turns[i, 0] * turns[j, 0] + turns[i, 1] * turns[j, 1] + turns[i, 2] * turns[j, 2]
-            gram += 2.0 * np.abs(dot)
-    eps = level.second_order
-    second = dist_to_axes[:, rev] @ (level.halves * eps)[rev] + float((level.halves * eps)[~rev].sum())
+    for i in range(len(axes)):
+        for j in range(i + 1, len(axes)):
+            gram += 2.0 * np.abs((turns[i] * turns[j]).sum(axis=0))
+    second = dist[:, rev] @ level.second_order[rev] + float(level.second_order[~rev].sum())
     return np.minimum(l1, np.sqrt(gram) + second)
 
 

@@ -206,24 +206,11 @@ class LevelRows:
     def _motion_level(self, pts, frames, inv):
         """(m,) int — the motion level each point (in F_{k-2}) needs: distances to the prefix
         axes are the same in every row of the parent (the rows turn about axis k-1)."""
-        k, chain, level = self.k, self.chain, self.level
-        dist = np.empty((len(pts), k - 1))
-        turns = np.empty((k - 1, 3, len(pts)))
-        for jj in range(k - 1):
+        axes = []
+        for jj in range(self.k - 1):
             t = inv @ frames[jj]  # F_jj in F_{k-2}
-            a = t[:3, :3] @ chain.axis_points[jj] + t[:3, 3]
-            u = t[:3, 2]
-            v = pts - a
-            dist[:, jj] = np.linalg.norm(v - np.outer(v @ u, u), axis=1)
-            h = level.halves[jj]
-            if level.prefix_revolute[jj]:  # h u x v, per component
-                vx, vy, vz = v[:, 0], v[:, 1], v[:, 2]
-                turns[jj, 0] = (h * u[1]) * vz - (h * u[2]) * vy
-                turns[jj, 1] = (h * u[2]) * vx - (h * u[0]) * vz
-                turns[jj, 2] = (h * u[0]) * vy - (h * u[1]) * vx
-            else:
-                turns[jj] = (h * u)[:, None]
-        m = motion_bound(level, dist, turns)
+            axes.append((t[:3, :3] @ self.chain.axis_points[jj] + t[:3, 3], t[:3, 2]))
+        m = motion_bound(self.level, pts, axes)
         return np.minimum(np.searchsorted(self.level.motion_levels, m, side="left"), self.n_levels - 1)
 
     def _windows(self, pts):

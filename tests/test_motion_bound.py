@@ -15,20 +15,17 @@ from cspace_planner.options import EngineOptions
 from cspace_planner.robot import load_robot
 
 
-def _vectors(chain, level, frames, pts):
-    """distances (m, k-1) and turn vectors (k-1, 3, m) of world points to the prefix axes,
-    as rows.LevelRows._motion_level forms them (here in the world frame)."""
-    k = level.k
-    dist = np.empty((len(pts), k - 1))
-    turns = np.empty((k - 1, 3, len(pts)))
-    for jj in range(k - 1):
-        a = frames[jj][:3, :3] @ chain.axis_points[jj] + frames[jj][:3, 3]
-        u = frames[jj][:3, 2]
-        v = pts - a
-        dist[:, jj] = np.linalg.norm(v - np.outer(v @ u, u), axis=1)
-        h = level.halves[jj]
-        turns[jj] = (h * np.cross(u, v)).T if level.prefix_revolute[jj] else (h * u)[:, None]
-    return dist, turns
+def _axes(chain, k, frames):
+    """The prefix joints' axes (point, unit direction) in the world at the frames of one configuration."""
+    return [(frames[j][:3, :3] @ chain.axis_points[j] + frames[j][:3, 3], frames[j][:3, 2]) for j in range(k - 1)]
+
+
+def _moved(chain, k, c, deltas, local):
+    """World positions (s, m, 3) of points fixed in F_{k-1} with the prefix joints at c + deltas."""
+    Q = np.repeat(c[None], len(deltas), axis=0)
+    Q[:, :k - 1] += deltas
+    fq = chain.fk(Q)[:, k - 1]
+    return np.einsum("sij,mj->smi", fq[:, :3, :3], local) + fq[:, None, :3, 3]
 
 
 CASES = [  # robot, level k, resolution: coarse cells make the second-order terms count
@@ -54,17 +51,14 @@ def test_bound_covers_every_motion_inside_the_cell(robot, k, res):
         f0 = chain.fk(c)
         local = rng.uniform(-1.0, 1.0, size=(64, 3))  # points fixed in F_{k-1}, up to ~1.7 m out
         pts = (f0[k - 1][:3, :3] @ local.T).T + f0[k - 1][:3, 3]
-        dist, turns = _vectors(chain, level, f0, pts)
-        bound = motion_bound(level, dist, turns)
-        l1 = motion_bound(level, dist)
-        assert np.all(bound <= l1 + 1e-15)
+        bound = motion_bound(level, pts, _axes(chain, k, f0))
+        # the sum bound: every joint's own travel, h_j times the distance to its axis (the axis
+        # distance from the point-line formula, not from the code under test)
+        l1 = sum(h[j] * (np.linalg.norm(np.cross(u, pts - a), axis=1) if level.prefix_revolute[j] else 1.0)
+                 for j, (a, u) in enumerate(_axes(chain, k, f0)))
         tighter += int(np.sum(bound < 0.95 * l1))
         deltas = np.vstack([corners, rng.uniform(-1.0, 1.0, size=(200, k - 1))]) * h
-        Q = np.repeat(c[None], len(deltas), axis=0)
-        Q[:, :k - 1] += deltas
-        fq = chain.fk(Q)[:, k - 1]  # (s, 4, 4)
-        moved = np.einsum("sij,mj->smi", fq[:, :3, :3], local) + fq[:, None, :3, 3]
-        worst = np.linalg.norm(moved - pts[None], axis=2).max(axis=0)
+        worst = np.linalg.norm(_moved(chain, k, c, deltas, local) - pts[None], axis=2).max(axis=0)
         assert np.all(worst <= bound * (1 + 1e-9) + 1e-12), (worst - bound).max()
     if robot.startswith("arm6") or robot == "paper_arm.urdf":
         assert tighter > 0  # the vector bound is not just the sum bound on these arms
@@ -85,14 +79,10 @@ def test_second_order_terms_are_needed():
         f0 = chain.fk(c)
         local = rng.uniform(-1.0, 1.0, size=(64, 3))
         pts = (f0[k - 1][:3, :3] @ local.T).T + f0[k - 1][:3, 3]
-        dist, turns = _vectors(chain, level, f0, pts)
-        first = np.sqrt(sum(np.abs(np.einsum("dm,dm->m", turns[i], turns[j]))
-                            for i in range(k - 1) for j in range(k - 1)))
-        Q = np.repeat(c[None], len(corners), axis=0)
-        Q[:, :k - 1] += corners
-        fq = chain.fk(Q)[:, k - 1]
-        moved = np.einsum("sij,mj->smi", fq[:, :3, :3], local) + fq[:, None, :3, 3]
-        worst = np.linalg.norm(moved - pts[None], axis=2).max(axis=0)
+        axes = _axes(chain, k, f0)
+        w = [level.halves[j] * np.cross(u, pts - a) for j, (a, u) in enumerate(axes)]  # all revolute here
+        first = np.sqrt(sum(np.abs(np.sum(w[i] * w[j], axis=1)) for i in range(k - 1) for j in range(k - 1)))
+        worst = np.linalg.norm(_moved(chain, k, c, corners, local) - pts[None], axis=2).max(axis=0)
         over += int(np.sum(worst > first))
-        assert np.all(worst <= motion_bound(level, dist, turns) * (1 + 1e-9))
+        assert np.all(worst <= motion_bound(level, pts, axes) * (1 + 1e-9))
     assert over > 0
