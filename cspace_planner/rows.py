@@ -110,7 +110,7 @@ class LevelRows:
             base = batch.register([()])
             batch.add(pts[:, 0], pts[:, 1], pts[:, 2], cls, np.full(len(pts), base, np.int64))
             batch.flush_into(hit)
-            hit |= self._contained(chain.base[None], None)[0]
+            hit |= self._contained(chain.base[None], None, ~hit[None])[0]
             stats["rows_evaluated"], stats["points"] = 1, int(len(pts))
             return hit, stats
 
@@ -332,10 +332,28 @@ class LevelRows:
         x1, y1, z1 = c * x + s * y, c * y - s * x, z - dz
         return tuple(g[3 * i] * x1 + g[3 * i + 1] * y1 + g[3 * i + 2] * z1 + g[9 + i] for i in range(3))
 
-    def _contained(self, frames, row_values, still=None):
-        """(r, N_k) bool — cell centres of the rows where a reference point of an element of
-        body k is inside an obstacle (see containment_candidates); only the cells where
-        ``still`` (r, N_k) is True are tested."""
+    def _contained(self, frames, row_values, still):
+        """(r, N_k) bool — the cells of the rows where a part of body k is wholly inside an
+        obstacle (see containment_candidates); only the cells where ``still`` (r, N_k) is True
+        (no surface touched: the FFT found them free) are decided.
+
+        Along a row, a run of consecutive such cells is a connected set of configurations on
+        which no part meets a surface, so each part is inside an obstacle on the whole run or
+        nowhere on it: one cell per run is tested (a reference point at its centre) and the run
+        takes its answer.
+        """
+        first = still.copy()
+        first[:, 1:] &= ~still[:, :-1]  # the first cell of every run
+        tested = self._contained_at(frames, row_values, first)
+        run = np.cumsum(first.reshape(-1)) - 1  # each cell's run, numbered over all rows
+        out = np.zeros(still.size, dtype=bool)
+        flat = still.reshape(-1)
+        out[flat] = tested.reshape(-1)[first.reshape(-1)][run[flat]]
+        return out.reshape(still.shape)
+
+    def _contained_at(self, frames, row_values, still):
+        """(r, N_k) bool — the cells (of those where ``still``) whose centre puts a reference point
+        of a part of body k inside an obstacle it is a containment candidate of."""
         level, dh, k = self.level, self.chain.dh, self.k
         n_rows = 1 if row_values is None else len(row_values)
         out = np.zeros((n_rows, level.n_cells), dtype=bool)
@@ -346,7 +364,10 @@ class LevelRows:
             to_row = dh_matrix(dh.a[k - 2], dh.alpha[k - 2], row_values, dh.theta[k - 2])
         else:
             to_row = dh_matrix(dh.a[k - 2], dh.alpha[k - 2], dh.d[k - 2], row_values)
+        live = still.any(axis=1)
         for j, shape, pose, radius, refs, rings in self.cand_targets:
+            n_e = refs.shape[0] // level.n_cells
+            refs_by_cell = refs.reshape(level.n_cells, n_e, 3)
             t_obj = g_inv @ (pose if j is None else frames[j] @ pose)
             to_obj = invert(t_obj) @ to_row  # F_{k-1} of each row → the obstacle's frame
             # the obstacle's centre in each row's F_{k-1}; a reference point can only be inside
@@ -360,19 +381,16 @@ class LevelRows:
             else:
                 gap = np.hypot(np.hypot(c[:, 0], c[:, 1])[:, None] - rings[None, :, 0],
                                c[:, None, 2] - rings[None, :, 1])
-            near = np.flatnonzero((gap <= radius).any(axis=1))
+            near = np.flatnonzero((gap <= radius).any(axis=1) & live)
             if len(near) == 0:
                 continue
-            # reference points (every cell of joint k) inside the bounding ball, per near row
-            cn = c[near]
-            d2 = (refs * refs).sum(1)[None] - 2.0 * cn @ refs.T + (cn * cn).sum(1)[:, None]
-            n_e = refs.shape[0] // level.n_cells
-            close = d2 <= radius * radius
-            if still is not None:
-                close &= np.repeat(still[near], n_e, axis=1)
-            rr, pp = np.nonzero(close)
-            if len(rr) == 0:
+            # the cells to decide in the near rows, and their reference points inside the bounding ball
+            rows_c, cells_c = np.nonzero(still[near])
+            diff = refs_by_cell[cells_c] - c[near][rows_c][:, None, :]  # (pairs, e, 3)
+            pair, elem = np.nonzero(np.einsum("pei,pei->pe", diff, diff) <= radius * radius)
+            if len(pair) == 0:
                 continue
+            rr, pp = rows_c[pair], cells_c[pair] * n_e + elem
             m = to_obj[near, :3, :].reshape(len(near), 12)[rr]  # each pair's row: R | t
             q = refs[pp]
             local = np.empty_like(q)

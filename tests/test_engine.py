@@ -335,10 +335,9 @@ def test_tightness_improves_with_resolution(capsys):
     assert fractions[0] > fractions[1] > fractions[2]
 
 
-def test_a_link_wholly_inside_an_obstacle_is_caught(tmp_path, rng):
-    """Containment: link 2 is a sphere hanging off the elbow (not touching link 1), and a big box
-    swallows it for some configurations while link 1 stays outside: no surface is touched there,
-    yet those configurations collide."""
+def hanging_sphere_in_vault(tmp_path):
+    """Link 2 is a sphere hanging off the elbow (not touching link 1), and a big box swallows it
+    for some configurations while link 1 stays outside: (chain, scene)."""
     from urdf_factory import joint_xml, robot_xml
 
     def link(name, geom, xyz):
@@ -352,9 +351,14 @@ def test_a_link_wholly_inside_an_obstacle_is_caught(tmp_path, rng):
               joint_xml("j2", "revolute", "l1", "l2", (0.3, 0, 0), (0, 0, 0), (0, 0, 1), (-3.0, 3.0))]
     path = tmp_path / "hanging.urdf"
     path.write_text(robot_xml(links, joints))
-    chain = load_robot(path)
     box = Obstacle("vault", Shape.box((0.5, 0.5, 0.4)), pose_from_xyz_rpy((0.0, 0.62, 0.3)))
-    scene = Scene(obstacles=(box,), queries=(), source=None)
+    return load_robot(path), Scene(obstacles=(box,), queries=(), source=None)
+
+
+def test_a_link_wholly_inside_an_obstacle_is_caught(tmp_path, rng):
+    """Containment: the hanging sphere deep inside the vault touches no surface, yet those
+    configurations collide."""
+    chain, scene = hanging_sphere_in_vault(tmp_path)
     cmap = build_cspace(chain, scene, resolution=64)
     exact = ExactChecker(chain, scene)
     Q = chain.sample(20000, rng)
@@ -364,6 +368,25 @@ def test_a_link_wholly_inside_an_obstacle_is_caught(tmp_path, rng):
     deep = np.all(np.abs(sphere - [0.0, 0.62, 0.3]) < [0.25 - 0.07, 0.25 - 0.07, 0.2 - 0.07], axis=1)
     assert deep.sum() > 50 and col[deep].all()
     assert not (cmap.is_free_batch(Q) & col).any()
+
+
+@pytest.mark.parametrize("res", [64, 200])
+def test_containment_decided_once_per_run_is_the_per_cell_test(tmp_path, monkeypatch, res):
+    """The engine decides containment at one cell per run of surface-free cells along q_k (a
+    part cannot pass into or out of an obstacle without touching its surface). Reference: the
+    test at the centre of every such cell. The maps are the same, and containment decides
+    cells here (without it they would be free)."""
+    from cspace_planner.rows import LevelRows
+
+    chain, scene = hanging_sphere_in_vault(tmp_path)
+    by_run = build_cspace(chain, scene, resolution=res)
+
+    monkeypatch.setattr(LevelRows, "_contained", LevelRows._contained_at)
+    per_cell = build_cspace(chain, scene, resolution=res)
+    monkeypatch.setattr(LevelRows, "_contained", lambda self, frames, values, still: np.zeros_like(still))
+    without = build_cspace(chain, scene, resolution=res)
+    assert np.array_equal(by_run.free, per_cell.free)
+    assert (without.free & ~per_cell.free).sum() > res  # many cells, over several runs
 
 
 def test_a_larger_bin_budget_gives_a_tighter_certified_map(rng, tmp_path):
