@@ -9,6 +9,11 @@
  * It exists because a Python state validity check costs three times OMPL's own call
  * overhead, most of it in per-joint floor() calls and dict lookups; this costs one call.
  * Walker does the same for the motion validator's cell traversal.
+ *
+ * Both can also take OMPL states of a RealVector space directly: grid.on_states() and
+ * walker.on_states(fallback) return twins (sharing the packed table) called as twin(state) and
+ * twin(s1, s2), which read state[k] themselves, so OMPL's callback reaches C without a Python
+ * frame in between; the walker's twin calls fallback(s1, s2) where it would return None.
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -28,21 +33,61 @@ typedef struct {
     int wrap[MAX_JOINTS];
     PyObject *table;  /* bytes: the free cells packed one bit per cell, bit (lin & 7) of byte lin >> 3 */
     const unsigned char *bits;
+    int from_states;  /* called with OMPL RealVector states (read state[k]) instead of joint values */
 } Grid;
+
+/* The n joint values of a RealVector state: state[0] ... state[n-1]; -1 with an exception set. */
+static int read_state(PyObject *state, int n, double *out) {
+    for (int k = 0; k < n; k++) {
+        PyObject *key = PyLong_FromLong(k);
+        if (key == NULL) return -1;
+        PyObject *v = PyObject_GetItem(state, key);
+        Py_DECREF(key);
+        if (v == NULL) return -1;
+        out[k] = PyFloat_AsDouble(v);
+        Py_DECREF(v);
+        if (out[k] == -1.0 && PyErr_Occurred()) return -1;
+    }
+    return 0;
+}
+
+/* The values a call passes: n floats, or (from_states) `states` states of n values each. */
+static int read_args(Grid *g, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames, int states,
+                     double *out) {
+    int n = g->n;
+    if (kwnames != NULL && PyTuple_GET_SIZE(kwnames) != 0) {
+        PyErr_SetString(PyExc_TypeError, "positional arguments only");
+        return -1;
+    }
+    if (g->from_states) {
+        if (nargs != states) {
+            PyErr_Format(PyExc_TypeError, "expected %d OMPL state(s)", states);
+            return -1;
+        }
+        for (int s = 0; s < states; s++)
+            if (read_state(args[s], n, out + s * n) < 0) return -1;
+        return 0;
+    }
+    if (nargs != states * n) {
+        PyErr_Format(PyExc_TypeError, "expected %d joint values", states * n);
+        return -1;
+    }
+    for (Py_ssize_t i = 0; i < nargs; i++) {
+        out[i] = PyFloat_CheckExact(args[i]) ? PyFloat_AS_DOUBLE(args[i]) : PyFloat_AsDouble(args[i]);
+        if (out[i] == -1.0 && PyErr_Occurred()) return -1;
+    }
+    return 0;
+}
 
 #define CELL_FREE(g, lin) (((g)->bits[(lin) >> 3] >> ((lin) & 7)) & 1)
 
 static PyObject *grid_vectorcall(PyObject *self, PyObject *const *args, size_t nargsf, PyObject *kwnames) {
     Grid *g = (Grid *)self;
-    Py_ssize_t nargs = PyVectorcall_NARGS(nargsf);
-    if (nargs != g->n || (kwnames != NULL && PyTuple_GET_SIZE(kwnames) != 0)) {
-        PyErr_Format(PyExc_TypeError, "expected %d joint values", g->n);
-        return NULL;
-    }
+    double q[MAX_JOINTS];
+    if (read_args(g, args, PyVectorcall_NARGS(nargsf), kwnames, 1, q) < 0) return NULL;
     Py_ssize_t lin = 0;
     for (int k = 0; k < g->n; k++) {
-        double x = PyFloat_CheckExact(args[k]) ? PyFloat_AS_DOUBLE(args[k]) : PyFloat_AsDouble(args[k]);
-        if (x == -1.0 && PyErr_Occurred()) return NULL;
+        double x = q[k];
         if (!isfinite(x)) Py_RETURN_FALSE;
         double lo = g->lower[k];
         if (g->wrap[k]) {  /* the same float operations as numpy's mod: lo + (x - lo) mod 2 pi */
@@ -68,6 +113,7 @@ static int grid_init(Grid *g, PyObject *args, PyObject *kwargs) {
         return -1;
     }
     if (!PyArg_ParseTuple(args, "OOOOO", &lower, &upper, &shape, &wrap, &table)) return -1;
+    g->from_states = 0;
     Py_ssize_t n = PySequence_Length(lower);
     if (n < 1 || n > MAX_JOINTS || PySequence_Length(upper) != n || PySequence_Length(shape) != n ||
         PySequence_Length(wrap) != n) {
@@ -124,6 +170,39 @@ static void grid_dealloc(Grid *g) {
     Py_TYPE(g)->tp_free((PyObject *)g);
 }
 
+/* A twin of grid g (sharing its packed table) of type `type`, called with OMPL states. */
+static Grid *state_twin(Grid *g, PyTypeObject *type) {
+    Grid *t = (Grid *)type->tp_alloc(type, 0);
+    if (t == NULL) return NULL;
+    t->n = g->n;
+    memcpy(t->lower, g->lower, sizeof g->lower);
+    memcpy(t->upper, g->upper, sizeof g->upper);
+    memcpy(t->scale, g->scale, sizeof g->scale);
+    memcpy(t->shape, g->shape, sizeof g->shape);
+    memcpy(t->strides, g->strides, sizeof g->strides);
+    memcpy(t->wrap, g->wrap, sizeof g->wrap);
+    Py_XINCREF(g->table);
+    t->table = g->table;
+    t->bits = g->bits;
+    t->from_states = 1;
+    t->vectorcall = g->vectorcall;
+    return t;
+}
+
+static PyObject *grid_on_states(PyObject *self, PyObject *unused) {
+    if (((Grid *)self)->table == NULL) {
+        PyErr_SetString(PyExc_ValueError, "the grid is not initialised");
+        return NULL;
+    }
+    return (PyObject *)state_twin((Grid *)self, Py_TYPE(self));
+}
+
+static PyMethodDef grid_methods[] = {
+    {"on_states", grid_on_states, METH_NOARGS,
+     "on_states() -> a twin called as twin(state) with an OMPL RealVector state (reads state[k])"},
+    {NULL, NULL, 0, NULL},
+};
+
 static PyMemberDef grid_members[] = {
     {"__vectorcalloffset__", T_PYSSIZET, offsetof(Grid, vectorcall), READONLY, NULL},
     {NULL, 0, 0, 0, NULL},
@@ -141,6 +220,7 @@ static PyTypeObject GridType = {
     .tp_call = PyVectorcall_Call,
     .tp_vectorcall_offset = offsetof(Grid, vectorcall),
     .tp_members = grid_members,
+    .tp_methods = grid_methods,
 };
 
 
@@ -155,6 +235,7 @@ typedef struct {
     int short_way;
     double tie_tol;
     long long max_crossings;
+    PyObject *fallback;  /* with states: fallback(s1, s2) decides the motions the walk leaves (None) */
 } Walker;
 
 static double py_mod(double x, double m) {  /* Python's float %: the result has the sign of m */
@@ -168,22 +249,30 @@ static long long py_imod(long long x, long long m) {
     return r < 0 ? r + m : r;
 }
 
+static PyObject *walk(Walker *w, const double *q);
+
 static PyObject *walker_vectorcall(PyObject *self, PyObject *const *args, size_t nargsf, PyObject *kwnames) {
     Walker *w = (Walker *)self;
+    double q[2 * MAX_JOINTS];
+    Py_ssize_t nargs = PyVectorcall_NARGS(nargsf);
+    if (read_args(&w->grid, args, nargs, kwnames, 2, q) < 0) return NULL;
+    PyObject *res = walk(w, q);
+    if (res == Py_None && w->grid.from_states && w->fallback != NULL) {
+        Py_DECREF(res);
+        return PyObject_Vectorcall(w->fallback, args, (size_t)nargs, NULL);
+    }
+    return res;
+}
+
+/* The walk of the motion q[0..n-1] -> q[n..2n-1]: True, False, or None (slow path). */
+static PyObject *walk(Walker *w, const double *q) {
     Grid *g = &w->grid;
     int n = g->n;
-    Py_ssize_t nargs = PyVectorcall_NARGS(nargsf);
-    if (nargs != 2 * n || (kwnames != NULL && PyTuple_GET_SIZE(kwnames) != 0)) {
-        PyErr_Format(PyExc_TypeError, "expected %d joint values (start, then end)", 2 * n);
-        return NULL;
-    }
     double t0[MAX_JOINTS], d[MAX_JOINTS], nx[MAX_JOINTS];
     long long c[MAX_JOINTS], r[MAX_JOINTS], st[MAX_JOINTS], of[MAX_JOINTS], wc[MAX_JOINTS];
     long long total = 0;
     for (int k = 0; k < n; k++) {
-        double a = PyFloat_CheckExact(args[k]) ? PyFloat_AS_DOUBLE(args[k]) : PyFloat_AsDouble(args[k]);
-        double b = PyFloat_CheckExact(args[n + k]) ? PyFloat_AS_DOUBLE(args[n + k]) : PyFloat_AsDouble(args[n + k]);
-        if (PyErr_Occurred()) return NULL;
+        double a = q[k], b = q[n + k];
         if (!isfinite(a) || !isfinite(b)) Py_RETURN_FALSE;
         double lo = g->lower[k], sc = g->scale[k], t1;
         if (g->wrap[k]) {
@@ -268,8 +357,42 @@ static int walker_init(Walker *w, PyObject *args, PyObject *kwargs) {
     w->short_way = short_way;
     w->tie_tol = tie_tol;
     w->max_crossings = max_crossings;
+    Py_CLEAR(w->fallback);
     w->grid.vectorcall = walker_vectorcall;
     return 0;
+}
+
+static PyObject *walker_on_states(PyObject *self, PyObject *fallback) {
+    Walker *w = (Walker *)self;
+    if (w->grid.table == NULL) {
+        PyErr_SetString(PyExc_ValueError, "the walker is not initialised");
+        return NULL;
+    }
+    if (!PyCallable_Check(fallback)) {
+        PyErr_SetString(PyExc_TypeError, "fallback must be callable");
+        return NULL;
+    }
+    Walker *t = (Walker *)state_twin(&w->grid, Py_TYPE(self));
+    if (t == NULL) return NULL;
+    t->short_way = w->short_way;
+    t->tie_tol = w->tie_tol;
+    t->max_crossings = w->max_crossings;
+    Py_INCREF(fallback);
+    t->fallback = fallback;
+    return (PyObject *)t;
+}
+
+static PyMethodDef walker_methods[] = {
+    {"on_states", walker_on_states, METH_O,
+     "on_states(fallback) -> a twin called as twin(s1, s2) with two OMPL RealVector states; "
+     "fallback(s1, s2) decides the motions the walk leaves to the slow path"},
+    {NULL, NULL, 0, NULL},
+};
+
+static void walker_dealloc(Walker *w) {
+    Py_XDECREF(w->fallback);
+    Py_XDECREF(w->grid.table);
+    Py_TYPE(w)->tp_free((PyObject *)w);
 }
 
 static PyTypeObject WalkerType = {
@@ -281,10 +404,11 @@ static PyTypeObject WalkerType = {
     .tp_flags = Py_TPFLAGS_DEFAULT | Py_TPFLAGS_HAVE_VECTORCALL,
     .tp_new = PyType_GenericNew,
     .tp_init = (initproc)walker_init,
-    .tp_dealloc = (destructor)grid_dealloc,
+    .tp_dealloc = (destructor)walker_dealloc,
     .tp_call = PyVectorcall_Call,
     .tp_vectorcall_offset = offsetof(Grid, vectorcall),
     .tp_members = grid_members,
+    .tp_methods = walker_methods,
 };
 
 static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_gridcheck", NULL, -1, NULL};

@@ -139,3 +139,33 @@ def test_compiled_walk_defers_ties_and_rejects_bad_input():
     assert w(0.5, 1.9) is True and w(0.5, 2.1) is False and w(3.5, 2.9) is False
     with pytest.raises(TypeError):
         w(0.5)
+
+
+def test_state_twins_read_states_and_hand_the_slow_path_back():
+    """The twins OMPL calls on RealVector spaces read ``state[k]`` themselves (any sequence
+    here); the walker's twin returns the fallback's verdict where the walk leaves the motion."""
+    if oa._CWalker is None:
+        pytest.skip("the compiled walk is not built here")
+    g = oa._CGrid([0.0, 0.0], [1.0, 1.0], [2, 2], [False, False], bytes([1, 0, 0, 1]))
+    gs = g.on_states()
+    del g  # the twin keeps the packed table alive
+    assert gs([0.25, 0.25]) is True and gs([0.75, 0.25]) is False and gs([float("nan"), 0.5]) is False
+    with pytest.raises(TypeError):
+        gs(0.25, 0.25)  # joint values, not a state
+    with pytest.raises(IndexError):
+        gs([0.25])  # a state with too few values
+    w = oa._CWalker([0.0, 0.0], [4.0, 4.0], [4, 4], [False, False], bytes([1] * 16), False, 1e-12, 100)
+    calls = []
+
+    def slow(s1, s2):
+        calls.append((list(s1), list(s2)))
+        return "slow"
+
+    ws = w.on_states(slow)
+    assert ws([0.5, 0.5], [3.5, 0.7]) is True and ws([3.9, 0.5], [4.1, 0.5]) is False and not calls
+    assert ws([1.5, 1.5], [2.5, 2.5]) == "slow"  # through a corner
+    assert calls == [([1.5, 1.5], [2.5, 2.5])]
+    with pytest.raises(TypeError):
+        ws([0.5, 0.5])
+    with pytest.raises(TypeError):
+        w.on_states(42)
