@@ -10,10 +10,11 @@
  * overhead, most of it in per-joint floor() calls and dict lookups; this costs one call.
  * Walker does the same for the motion validator's cell traversal.
  *
- * Both can also take OMPL states of a RealVector space directly: grid.on_states() and
- * walker.on_states(fallback) return twins (sharing the packed table) called as twin(state) and
- * twin(s1, s2), which read state[k] themselves, so OMPL's callback reaches C without a Python
- * frame in between; the walker's twin calls fallback(s1, s2) where it would return None.
+ * Both can also take OMPL states directly: grid.on_states(reader) and walker.on_states(fallback,
+ * reader) return twins (sharing the packed table) called as twin(state) and twin(s1, s2), which
+ * read the states themselves (state[k], or one serialize call into a buffer), so OMPL's callback
+ * reaches C without a Python frame in between; the walker's twin calls fallback(s1, s2) where
+ * it would return None.
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -33,11 +34,23 @@ typedef struct {
     int wrap[MAX_JOINTS];
     PyObject *table;  /* bytes: the free cells packed one bit per cell, bit (lin & 7) of byte lin >> 3 */
     const unsigned char *bits;
-    int from_states;  /* called with OMPL RealVector states (read state[k]) instead of joint values */
+    int from_states;  /* called with OMPL states instead of joint values */
+    /* reading a state: ser(cap, state) writes its n values into the buffer buf (at vals), or,
+       when ser is NULL, state[0] ... state[n-1] */
+    PyObject *ser, *cap, *buf;
+    const double *vals;
 } Grid;
 
-/* The n joint values of a RealVector state: state[0] ... state[n-1]; -1 with an exception set. */
-static int read_state(PyObject *state, int n, double *out) {
+/* The n joint values of a state; -1 with an exception set. */
+static int read_state(Grid *g, PyObject *state, int n, double *out) {
+    if (g->ser != NULL) {
+        PyObject *call[2] = {g->cap, state};
+        PyObject *r = PyObject_Vectorcall(g->ser, call, 2, NULL);
+        if (r == NULL) return -1;
+        Py_DECREF(r);
+        memcpy(out, g->vals, (size_t)n * sizeof(double));
+        return 0;
+    }
     for (int k = 0; k < n; k++) {
         PyObject *key = PyLong_FromLong(k);
         if (key == NULL) return -1;
@@ -65,7 +78,7 @@ static int read_args(Grid *g, PyObject *const *args, Py_ssize_t nargs, PyObject 
             return -1;
         }
         for (int s = 0; s < states; s++)
-            if (read_state(args[s], n, out + s * n) < 0) return -1;
+            if (read_state(g, args[s], n, out + s * n) < 0) return -1;
         return 0;
     }
     if (nargs != states * n) {
@@ -78,6 +91,8 @@ static int read_args(Grid *g, PyObject *const *args, Py_ssize_t nargs, PyObject 
     }
     return 0;
 }
+
+static void clear_reader(Grid *g);
 
 #define CELL_FREE(g, lin) (((g)->bits[(lin) >> 3] >> ((lin) & 7)) & 1)
 
@@ -114,6 +129,7 @@ static int grid_init(Grid *g, PyObject *args, PyObject *kwargs) {
     }
     if (!PyArg_ParseTuple(args, "OOOOO", &lower, &upper, &shape, &wrap, &table)) return -1;
     g->from_states = 0;
+    clear_reader(g);
     Py_ssize_t n = PySequence_Length(lower);
     if (n < 1 || n > MAX_JOINTS || PySequence_Length(upper) != n || PySequence_Length(shape) != n ||
         PySequence_Length(wrap) != n) {
@@ -166,14 +182,45 @@ static int grid_init(Grid *g, PyObject *args, PyObject *kwargs) {
 }
 
 static void grid_dealloc(Grid *g) {
+    clear_reader(g);
     Py_XDECREF(g->table);
     Py_TYPE(g)->tp_free((PyObject *)g);
 }
 
-/* A twin of grid g (sharing its packed table) of type `type`, called with OMPL states. */
-static Grid *state_twin(Grid *g, PyTypeObject *type) {
+/* A twin of grid g (sharing its packed table) of type `type`, called with OMPL states; reader is
+   NULL/None (read state[k]) or (serialize, capsule, buffer): serialize(capsule, state) writes the
+   n values as doubles into buffer. */
+static Grid *state_twin(Grid *g, PyTypeObject *type, PyObject *reader) {
+    PyObject *ser = NULL, *cap = NULL, *buf = NULL;
+    const double *vals = NULL;
+    if (reader != NULL && reader != Py_None) {
+        if (!PyTuple_Check(reader) || PyTuple_GET_SIZE(reader) != 3 ||
+            !PyCallable_Check(PyTuple_GET_ITEM(reader, 0))) {
+            PyErr_SetString(PyExc_TypeError, "reader must be None or (serialize, capsule, buffer)");
+            return NULL;
+        }
+        ser = PyTuple_GET_ITEM(reader, 0);
+        cap = PyTuple_GET_ITEM(reader, 1);
+        buf = PyTuple_GET_ITEM(reader, 2);
+        Py_buffer view;
+        if (PyObject_GetBuffer(buf, &view, PyBUF_SIMPLE) < 0) return NULL;
+        Py_ssize_t len = view.len;
+        vals = (const double *)view.buf;  /* the buffer does not move while we hold it */
+        PyBuffer_Release(&view);
+        if (len < (Py_ssize_t)(g->n * sizeof(double))) {
+            PyErr_Format(PyExc_ValueError, "the buffer holds %zd bytes, %d joint values need more", len, g->n);
+            return NULL;
+        }
+    }
     Grid *t = (Grid *)type->tp_alloc(type, 0);
     if (t == NULL) return NULL;
+    Py_XINCREF(ser);
+    Py_XINCREF(cap);
+    Py_XINCREF(buf);
+    t->ser = ser;
+    t->cap = cap;
+    t->buf = buf;
+    t->vals = vals;
     t->n = g->n;
     memcpy(t->lower, g->lower, sizeof g->lower);
     memcpy(t->upper, g->upper, sizeof g->upper);
@@ -189,17 +236,26 @@ static Grid *state_twin(Grid *g, PyTypeObject *type) {
     return t;
 }
 
-static PyObject *grid_on_states(PyObject *self, PyObject *unused) {
+static PyObject *grid_on_states(PyObject *self, PyObject *args) {
+    PyObject *reader = NULL;
+    if (!PyArg_ParseTuple(args, "|O", &reader)) return NULL;
     if (((Grid *)self)->table == NULL) {
         PyErr_SetString(PyExc_ValueError, "the grid is not initialised");
         return NULL;
     }
-    return (PyObject *)state_twin((Grid *)self, Py_TYPE(self));
+    return (PyObject *)state_twin((Grid *)self, Py_TYPE(self), reader);
+}
+
+static void clear_reader(Grid *g) {
+    Py_CLEAR(g->ser);
+    Py_CLEAR(g->cap);
+    Py_CLEAR(g->buf);
 }
 
 static PyMethodDef grid_methods[] = {
-    {"on_states", grid_on_states, METH_NOARGS,
-     "on_states() -> a twin called as twin(state) with an OMPL RealVector state (reads state[k])"},
+    {"on_states", grid_on_states, METH_VARARGS,
+     "on_states(reader=None) -> a twin called as twin(state) with an OMPL state: it reads state[k], or "
+     "with reader = (serialize, capsule, buffer) calls serialize(capsule, state) and reads the buffer"},
     {NULL, NULL, 0, NULL},
 };
 
@@ -362,8 +418,10 @@ static int walker_init(Walker *w, PyObject *args, PyObject *kwargs) {
     return 0;
 }
 
-static PyObject *walker_on_states(PyObject *self, PyObject *fallback) {
+static PyObject *walker_on_states(PyObject *self, PyObject *args) {
     Walker *w = (Walker *)self;
+    PyObject *fallback, *reader = NULL;
+    if (!PyArg_ParseTuple(args, "O|O", &fallback, &reader)) return NULL;
     if (w->grid.table == NULL) {
         PyErr_SetString(PyExc_ValueError, "the walker is not initialised");
         return NULL;
@@ -372,7 +430,7 @@ static PyObject *walker_on_states(PyObject *self, PyObject *fallback) {
         PyErr_SetString(PyExc_TypeError, "fallback must be callable");
         return NULL;
     }
-    Walker *t = (Walker *)state_twin(&w->grid, Py_TYPE(self));
+    Walker *t = (Walker *)state_twin(&w->grid, Py_TYPE(self), reader);
     if (t == NULL) return NULL;
     t->short_way = w->short_way;
     t->tie_tol = w->tie_tol;
@@ -383,14 +441,15 @@ static PyObject *walker_on_states(PyObject *self, PyObject *fallback) {
 }
 
 static PyMethodDef walker_methods[] = {
-    {"on_states", walker_on_states, METH_O,
-     "on_states(fallback) -> a twin called as twin(s1, s2) with two OMPL RealVector states; "
-     "fallback(s1, s2) decides the motions the walk leaves to the slow path"},
+    {"on_states", walker_on_states, METH_VARARGS,
+     "on_states(fallback, reader=None) -> a twin called as twin(s1, s2) with two OMPL states (read as "
+     "Grid.on_states reads them); fallback(s1, s2) decides the motions the walk leaves to the slow path"},
     {NULL, NULL, 0, NULL},
 };
 
 static void walker_dealloc(Walker *w) {
     Py_XDECREF(w->fallback);
+    clear_reader(&w->grid);
     Py_XDECREF(w->grid.table);
     Py_TYPE(w)->tp_free((PyObject *)w);
 }

@@ -346,9 +346,10 @@ def _make_is_valid(space, slots, grid: _Grid):
     """Compile ``isValid(state) -> bool`` specialised to this map and state layout.
 
     With the compiled lookup (``cspace_planner._gridcheck``, built at install when a C
-    compiler is there) the function reads the joint values and makes one call; on a
-    RealVector space the compiled lookup's state twin is returned itself (it reads
-    ``state[k]`` in C: no Python frame per check). Else:
+    compiler is there) the compiled lookup's state twin is returned itself: it reads the
+    state in C (``state[k]``, or one ``serialize`` call on compound spaces), with no Python
+    frame per check; where serialisation is unavailable a generated function reads the
+    joint values and makes one call. Without the compiled lookup:
 
     Fast path: read the values, then per joint one subtract, multiply, ``floor`` and a
     dict lookup (joint cell index -> offset into the flat table; a missing key means
@@ -359,8 +360,9 @@ def _make_is_valid(space, slots, grid: _Grid):
     if _CGrid is not None and grid.n <= 8:
         compiled = map_cached(grid.cmap, "compiled_grid", lambda: _CGrid(
             grid.lower, grid.upper, grid.shape, grid.wrap, bytes(grid.flat.view(np.uint8))))
-        if slots[0][0] is None:  # a RealVector state: the compiled lookup reads state[k] itself
-            return compiled.on_states()
+        reader = None if slots[0][0] is None else _serializer(space, slots)
+        if slots[0][0] is None or reader is not None:  # the compiled lookup reads the state itself
+            return compiled.on_states(reader)
         ns = {"_g": compiled}
         body = _reader_source(space, slots, ns)
         src = "def isValid(s):\n" + "\n".join(body) + "\n    return _g(%s)\n" % ", ".join(
@@ -628,8 +630,8 @@ def _make_check_motion(space, slots, grid: _Grid, short_way: bool):
     entry. Ties (crossings within ``_TIE_TOL``), a joint at rest exactly on a cell
     boundary, and motions of more than ``_FAST_MAX_CROSSINGS`` crossings go to the
     numpy traversal, which decides them exactly (ties conservatively). With the compiled
-    extension the same walk runs in C (``_gridcheck.Walker``), with the same fallbacks; on a
-    RealVector space its state twin is returned itself (it reads the states in C and calls
+    extension the same walk runs in C (``_gridcheck.Walker``), with the same fallbacks; its
+    state twin is returned itself (it reads the states in C, as the lookup's does, and calls
     the numpy traversal for the motions it leaves).
     """
     n = grid.n
@@ -650,9 +652,10 @@ def _make_check_motion(space, slots, grid: _Grid, short_way: bool):
         ns["_w"] = map_cached(grid.cmap, "compiled_walker_%d" % short_way, lambda: _CWalker(
             grid.lower, grid.upper, grid.shape, grid.wrap, bytes(grid.flat.view(np.uint8)),
             short_way, _TIE_TOL, _MAX_WALK))
-        if slots[0][0] is None:  # RealVector states: the walk reads them itself; the slow path in Python
-            read = _make_reader(space, slots)
-            return ns["_w"].on_states(lambda s1, s2: slow(read(s1), read(s2)))
+        reader = None if slots[0][0] is None else _serializer(space, slots)
+        if slots[0][0] is None or reader is not None:  # the walk reads the states itself; the slow path
+            read = _make_reader(space, slots)  # in Python
+            return ns["_w"].on_states(lambda s1, s2: slow(read(s1), read(s2)), reader)
         lines += ["    r = _w(%s, %s)" % (A[1:-2], B[1:-2]),
                   "    if r is None:", "        " + slow_call, "    return r"]
         return _compile("\n".join(lines) + "\n", ns, "checkMotion")

@@ -169,3 +169,29 @@ def test_state_twins_read_states_and_hand_the_slow_path_back():
         ws([0.5, 0.5])
     with pytest.raises(TypeError):
         w.on_states(42)
+    with pytest.raises(TypeError):
+        w.on_states(slow, (1, 2))  # a reader is (serialize, capsule, buffer)
+    with pytest.raises(ValueError):
+        w.on_states(slow, (print, None, bytearray(8)))  # room for one double, not two
+
+
+def test_state_twins_read_compound_states_through_serialize(rng):
+    """On compound spaces (SO2 joints) the twins read a state with one ``serialize`` call into
+    a buffer: the same verdicts as reading it joint by joint."""
+    if oa._CWalker is None:
+        pytest.skip("the compiled walk is not built here")
+    from ompl import base as ob
+
+    cmap = list(maps(rng))[1]  # a continuous third joint: a compound state
+    space = oa.state_space(cmap)
+    slots = oa._slots(space)
+    assert slots[0][0] is not None
+    reader = oa._serializer(space, slots)
+    assert reader is not None, "the ompl wheel's serialize() no longer behaves as expected"
+    g = oa._CGrid(cmap.lower, cmap.upper, cmap.shape, cmap.wrap, bytes(cmap.free.reshape(-1).view(np.uint8)))
+    twin = g.on_states(reader)
+    read = oa._make_reader(space, slots)
+    for q in states(cmap, rng, 500):
+        s = oa.q_to_state(space, q)
+        assert twin(s) is g(*read(s))
+    assert isinstance(oa.validity_function(ob.SpaceInformation(space), cmap), type(g))
