@@ -38,6 +38,8 @@ typedef struct {
     /* reading a state: ser(cap, state) writes its n values into the buffer buf (at vals), or,
        when ser is NULL, state[0] ... state[n-1] */
     PyObject *ser, *cap, *buf;
+    Py_buffer view;  /* held while the twin lives (buf cannot be resized or freed under it) */
+    int has_view;
     const double *vals;
 } Grid;
 
@@ -192,7 +194,8 @@ static void grid_dealloc(Grid *g) {
    n values as doubles into buffer. */
 static Grid *state_twin(Grid *g, PyTypeObject *type, PyObject *reader) {
     PyObject *ser = NULL, *cap = NULL, *buf = NULL;
-    const double *vals = NULL;
+    Py_buffer view;
+    int has_view = 0;
     if (reader != NULL && reader != Py_None) {
         if (!PyTuple_Check(reader) || PyTuple_GET_SIZE(reader) != 3 ||
             !PyCallable_Check(PyTuple_GET_ITEM(reader, 0))) {
@@ -202,25 +205,30 @@ static Grid *state_twin(Grid *g, PyTypeObject *type, PyObject *reader) {
         ser = PyTuple_GET_ITEM(reader, 0);
         cap = PyTuple_GET_ITEM(reader, 1);
         buf = PyTuple_GET_ITEM(reader, 2);
-        Py_buffer view;
         if (PyObject_GetBuffer(buf, &view, PyBUF_SIMPLE) < 0) return NULL;
-        Py_ssize_t len = view.len;
-        vals = (const double *)view.buf;  /* the buffer does not move while we hold it */
-        PyBuffer_Release(&view);
-        if (len < (Py_ssize_t)(g->n * sizeof(double))) {
-            PyErr_Format(PyExc_ValueError, "the buffer holds %zd bytes, %d joint values need more", len, g->n);
+        if (view.len < (Py_ssize_t)(g->n * sizeof(double))) {
+            PyErr_Format(PyExc_ValueError, "the buffer holds %zd bytes, %d joint values need more", view.len, g->n);
+            PyBuffer_Release(&view);
             return NULL;
         }
+        has_view = 1;
     }
     Grid *t = (Grid *)type->tp_alloc(type, 0);
-    if (t == NULL) return NULL;
+    if (t == NULL) {
+        if (has_view) PyBuffer_Release(&view);
+        return NULL;
+    }
+    if (has_view) {
+        t->view = view;
+        t->has_view = 1;
+        t->vals = (const double *)view.buf;
+    }
     Py_XINCREF(ser);
     Py_XINCREF(cap);
     Py_XINCREF(buf);
     t->ser = ser;
     t->cap = cap;
     t->buf = buf;
-    t->vals = vals;
     t->n = g->n;
     memcpy(t->lower, g->lower, sizeof g->lower);
     memcpy(t->upper, g->upper, sizeof g->upper);
@@ -247,6 +255,11 @@ static PyObject *grid_on_states(PyObject *self, PyObject *args) {
 }
 
 static void clear_reader(Grid *g) {
+    if (g->has_view) {
+        PyBuffer_Release(&g->view);
+        g->has_view = 0;
+        g->vals = NULL;
+    }
     Py_CLEAR(g->ser);
     Py_CLEAR(g->cap);
     Py_CLEAR(g->buf);

@@ -173,6 +173,12 @@ def test_state_twins_read_states_and_hand_the_slow_path_back():
         w.on_states(slow, (1, 2))  # a reader is (serialize, capsule, buffer)
     with pytest.raises(ValueError):
         w.on_states(slow, (print, None, bytearray(8)))  # room for one double, not two
+    buf = bytearray(16)
+    held = w.on_states(slow, (print, None, buf))
+    with pytest.raises(BufferError):
+        buf.extend(b"x")  # the twin reads this buffer: it cannot move while the twin lives
+    del held
+    buf.extend(b"x")
 
 
 def test_state_twins_read_compound_states_through_serialize(rng):
