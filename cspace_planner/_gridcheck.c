@@ -94,7 +94,17 @@ static int read_args(Grid *g, PyObject *const *args, Py_ssize_t nargs, PyObject 
     return 0;
 }
 
-static void clear_reader(Grid *g);
+/* Drop a twin's state reader (a no-op on a plain grid). */
+static void clear_reader(Grid *g) {
+    if (g->has_view) {
+        PyBuffer_Release(&g->view);
+        g->has_view = 0;
+        g->vals = NULL;
+    }
+    Py_CLEAR(g->ser);
+    Py_CLEAR(g->cap);
+    Py_CLEAR(g->buf);
+}
 
 #define CELL_FREE(g, lin) (((g)->bits[(lin) >> 3] >> ((lin) & 7)) & 1)
 
@@ -254,17 +264,6 @@ static PyObject *grid_on_states(PyObject *self, PyObject *args) {
     return (PyObject *)state_twin((Grid *)self, Py_TYPE(self), reader);
 }
 
-static void clear_reader(Grid *g) {
-    if (g->has_view) {
-        PyBuffer_Release(&g->view);
-        g->has_view = 0;
-        g->vals = NULL;
-    }
-    Py_CLEAR(g->ser);
-    Py_CLEAR(g->cap);
-    Py_CLEAR(g->buf);
-}
-
 static PyMethodDef grid_methods[] = {
     {"on_states", grid_on_states, METH_VARARGS,
      "on_states(reader=None) -> a twin called as twin(state) with an OMPL state: it reads state[k], or "
@@ -316,21 +315,6 @@ static double py_mod(double x, double m) {  /* Python's float %: the result has 
 static long long py_imod(long long x, long long m) {
     long long r = x % m;
     return r < 0 ? r + m : r;
-}
-
-static PyObject *walk(Walker *w, const double *q);
-
-static PyObject *walker_vectorcall(PyObject *self, PyObject *const *args, size_t nargsf, PyObject *kwnames) {
-    Walker *w = (Walker *)self;
-    double q[2 * MAX_JOINTS];
-    Py_ssize_t nargs = PyVectorcall_NARGS(nargsf);
-    if (read_args(&w->grid, args, nargs, kwnames, 2, q) < 0) return NULL;
-    PyObject *res = walk(w, q);
-    if (res == Py_None && w->grid.from_states && w->fallback != NULL) {
-        Py_DECREF(res);
-        return PyObject_Vectorcall(w->fallback, args, (size_t)nargs, NULL);
-    }
-    return res;
 }
 
 /* The walk of the motion q[0..n-1] -> q[n..2n-1]: True, False, or None (slow path). */
@@ -410,6 +394,19 @@ static PyObject *walk(Walker *w, const double *q) {
     }
 }
 
+static PyObject *walker_vectorcall(PyObject *self, PyObject *const *args, size_t nargsf, PyObject *kwnames) {
+    Walker *w = (Walker *)self;
+    double q[2 * MAX_JOINTS];
+    Py_ssize_t nargs = PyVectorcall_NARGS(nargsf);
+    if (read_args(&w->grid, args, nargs, kwnames, 2, q) < 0) return NULL;
+    PyObject *res = walk(w, q);
+    if (res == Py_None && w->fallback != NULL) {  /* a twin: the slow path in Python */
+        Py_DECREF(res);
+        return PyObject_Vectorcall(w->fallback, args, (size_t)nargs, NULL);
+    }
+    return res;
+}
+
 static int walker_init(Walker *w, PyObject *args, PyObject *kwargs) {
     PyObject *lower, *upper, *shape, *wrap, *table;
     int short_way;
@@ -461,10 +458,8 @@ static PyMethodDef walker_methods[] = {
 };
 
 static void walker_dealloc(Walker *w) {
-    Py_XDECREF(w->fallback);
-    clear_reader(&w->grid);
-    Py_XDECREF(w->grid.table);
-    Py_TYPE(w)->tp_free((PyObject *)w);
+    Py_CLEAR(w->fallback);
+    grid_dealloc(&w->grid);
 }
 
 static PyTypeObject WalkerType = {

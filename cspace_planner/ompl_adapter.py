@@ -259,6 +259,15 @@ def _serializer(space, slots):
         return None
 
 
+def _twin_reader(space, slots):
+    """How the compiled objects' state twins read a state of ``space`` (``Grid.on_states``):
+    None (``state[k]``, a RealVector state), ``(serialize, capsule, buffer)`` (a compound state),
+    or False when they cannot (serialisation unavailable: a generated function reads it)."""
+    if slots[0][0] is None:
+        return None
+    return _serializer(space, slots) or False
+
+
 def _reader_source(space, slots, ns: dict, state: str = "s", var: str = "q") -> list[str]:
     """Source lines that set ``{var}0 .. {var}{n-1}`` from the state ``state`` (entries added to ``ns``)."""
     n = len(slots)
@@ -360,8 +369,8 @@ def _make_is_valid(space, slots, grid: _Grid):
     if _CGrid is not None and grid.n <= 8:
         compiled = map_cached(grid.cmap, "compiled_grid", lambda: _CGrid(
             grid.lower, grid.upper, grid.shape, grid.wrap, bytes(grid.flat.view(np.uint8))))
-        reader = None if slots[0][0] is None else _serializer(space, slots)
-        if slots[0][0] is None or reader is not None:  # the compiled lookup reads the state itself
+        reader = _twin_reader(space, slots)
+        if reader is not False:  # the compiled lookup reads the state itself
             return compiled.on_states(reader)
         ns = {"_g": compiled}
         body = _reader_source(space, slots, ns)
@@ -641,6 +650,15 @@ def _make_check_motion(space, slots, grid: _Grid, short_way: bool):
         t0, t1 = _t_segment(grid, a, b, short_way)
         return _free_t(grid, t0, t1)
 
+    walker = None
+    if _CWalker is not None and n <= 8:
+        walker = map_cached(grid.cmap, "compiled_walker_%d" % short_way, lambda: _CWalker(
+            grid.lower, grid.upper, grid.shape, grid.wrap, bytes(grid.flat.view(np.uint8)),
+            short_way, _TIE_TOL, _MAX_WALK))
+        reader = _twin_reader(space, slots)
+        if reader is not False:  # the walk reads the states itself; the slow path in Python
+            read = _make_reader(space, slots)
+            return walker.on_states(lambda s1, s2: slow(read(s1), read(s2)), reader)
     ns["_slow"] = slow
     lines = ["def checkMotion(s1, s2):"]
     lines += _reader_source(space, slots, ns, state="s1", var="a")
@@ -648,14 +666,8 @@ def _make_check_motion(space, slots, grid: _Grid, short_way: bool):
     A = "(%s,)" % ", ".join("a%d" % k for k in range(n))
     B = "(%s,)" % ", ".join("b%d" % k for k in range(n))
     slow_call = "return _slow(%s, %s)" % (A, B)
-    if _CWalker is not None and n <= 8:
-        ns["_w"] = map_cached(grid.cmap, "compiled_walker_%d" % short_way, lambda: _CWalker(
-            grid.lower, grid.upper, grid.shape, grid.wrap, bytes(grid.flat.view(np.uint8)),
-            short_way, _TIE_TOL, _MAX_WALK))
-        reader = None if slots[0][0] is None else _serializer(space, slots)
-        if slots[0][0] is None or reader is not None:  # the walk reads the states itself; the slow path
-            read = _make_reader(space, slots)  # in Python
-            return ns["_w"].on_states(lambda s1, s2: slow(read(s1), read(s2)), reader)
+    if walker is not None:
+        ns["_w"] = walker
         lines += ["    r = _w(%s, %s)" % (A[1:-2], B[1:-2]),
                   "    if r is None:", "        " + slow_call, "    return r"]
         return _compile("\n".join(lines) + "\n", ns, "checkMotion")

@@ -344,12 +344,11 @@ class LevelRows:
         """
         first = still.copy()
         first[:, 1:] &= ~still[:, :-1]  # the first cell of every run
-        tested = self._contained_at(frames, row_values, first)
-        run = np.cumsum(first.reshape(-1)) - 1  # each cell's run, numbered over all rows
-        out = np.zeros(still.size, dtype=bool)
-        flat = still.reshape(-1)
-        out[flat] = tested.reshape(-1)[first.reshape(-1)][run[flat]]
-        return out.reshape(still.shape)
+        verdict = self._contained_at(frames, row_values, first)[first]  # one per run, in order
+        run = np.cumsum(first) - 1  # each cell's run, numbered over all rows (C order)
+        out = np.zeros_like(still)
+        out[still] = verdict[run.reshape(still.shape)[still]]
+        return out
 
     def _contained_at(self, frames, row_values, still):
         """(r, N_k) bool — the cells (of those where ``still``) whose centre puts a reference point
@@ -386,7 +385,7 @@ class LevelRows:
                 continue
             # the cells to decide in the near rows, and their reference points inside the bounding ball
             rows_c, cells_c = np.nonzero(still[near])
-            diff = refs_by_cell[cells_c] - c[near][rows_c][:, None, :]  # (pairs, e, 3)
+            diff = refs_by_cell[cells_c] - c[near[rows_c]][:, None, :]  # (pairs, e, 3)
             pair, elem = np.nonzero(np.einsum("pei,pei->pe", diff, diff) <= radius * radius)
             if len(pair) == 0:
                 continue

@@ -183,7 +183,7 @@ def test_state_twins_read_states_and_hand_the_slow_path_back():
 
 def test_state_twins_read_compound_states_through_serialize(rng):
     """On compound spaces (SO2 joints) the twins read a state with one ``serialize`` call into
-    a buffer: the same verdicts as reading it joint by joint."""
+    a buffer: the verdicts of CSpaceMap.is_free on the values the state holds."""
     if oa._CWalker is None:
         pytest.skip("the compiled walk is not built here")
     from ompl import base as ob
@@ -196,8 +196,7 @@ def test_state_twins_read_compound_states_through_serialize(rng):
     assert reader is not None, "the ompl wheel's serialize() no longer behaves as expected"
     g = oa._CGrid(cmap.lower, cmap.upper, cmap.shape, cmap.wrap, bytes(cmap.free.reshape(-1).view(np.uint8)))
     twin = g.on_states(reader)
-    read = oa._make_reader(space, slots)
     for q in states(cmap, rng, 500):
         s = oa.q_to_state(space, q)
-        assert twin(s) is g(*read(s))
+        assert twin(s) is cmap.is_free(oa.state_to_q(space, s))
     assert isinstance(oa.validity_function(ob.SpaceInformation(space), cmap), type(g))
