@@ -77,6 +77,7 @@ class LevelRows:
         self.group_norms = np.sqrt(rows.sum(axis=1)).astype(np.float64)
         self.cands = containment_candidates(chain, scene, level, classes)
         self.cand_targets = _group_candidates(self.cands, chain, level)
+        self._index_targets()
         if self.k >= 2:
             jr = self.k - 2
             self.row_prismatic = bool(dh.prismatic[jr])
@@ -91,6 +92,30 @@ class LevelRows:
                                        max(1, level.n_bins), level.n_groups, 0], dtype=np.int64)
         else:
             self.row_prismatic, self.inv_const, self.region = False, None, None
+
+    def _index_targets(self):
+        """Arrays of the containment targets for :meth:`_near_targets`: each obstacle's centre
+        (world, or in the frame of the body carrying it), its bounding radius, and the box that
+        bounds its parts' reference circles about axis k (rho, z; x, y, z for a prismatic joint)."""
+        targets = self.cand_targets
+        n = len(targets)
+        self._cand_origins = np.zeros((n, 4))
+        self._cand_local = np.zeros((n, 4))
+        self._cand_radius = np.array([t[3] for t in targets], dtype=float)
+        self._cand_box = np.zeros((n, 3, 2))
+        attached: dict = {}
+        for i, (j, _, pose, _, _, rings) in enumerate(targets):
+            if j is None:
+                self._cand_origins[i] = pose[:, 3]
+            else:
+                self._cand_local[i] = pose[:, 3]
+                attached.setdefault(j, []).append(i)
+            if self.level.prismatic:  # rings: x, y, z_lo, z_hi
+                self._cand_box[i] = [[rings[:, 0].min(), rings[:, 0].max()], [rings[:, 1].min(), rings[:, 1].max()],
+                                     [rings[:, 2].min(), rings[:, 3].max()]]
+            else:  # rings: rho, z
+                self._cand_box[i, :2] = [[rings[:, 0].min(), rings[:, 0].max()], [rings[:, 1].min(), rings[:, 1].max()]]
+        self._cand_attached = {j: np.array(idx) for j, idx in attached.items()}
 
     # -- the whole level --------------------------------------------------------
     def evaluate(self, free_red, reps, lower, res, progress=None):
@@ -356,6 +381,9 @@ class LevelRows:
         level, dh, k = self.level, self.chain.dh, self.k
         n_rows = 1 if row_values is None else len(row_values)
         out = np.zeros((n_rows, level.n_cells), dtype=bool)
+        live = still.any(axis=1)
+        if not self.cand_targets or not live.any():
+            return out
         g_inv = invert(frames[-1])
         if row_values is None:
             to_row = np.eye(4)[None]
@@ -363,12 +391,13 @@ class LevelRows:
             to_row = dh_matrix(dh.a[k - 2], dh.alpha[k - 2], row_values, dh.theta[k - 2])
         else:
             to_row = dh_matrix(dh.a[k - 2], dh.alpha[k - 2], dh.d[k - 2], row_values)
-        live = still.any(axis=1)
-        for j, shape, pose, radius, refs, rings in self.cand_targets:
+        targets, rows_of = self._near_targets(frames, g_inv, to_row, live)
+        for ti, rows in zip(targets, rows_of):
+            j, shape, pose, radius, refs, rings = self.cand_targets[ti]
             n_e = refs.shape[0] // level.n_cells
             refs_by_cell = refs.reshape(level.n_cells, n_e, 3)
             t_obj = g_inv @ (pose if j is None else frames[j] @ pose)
-            to_obj = invert(t_obj) @ to_row  # F_{k-1} of each row → the obstacle's frame
+            to_obj = invert(t_obj) @ to_row[rows]  # F_{k-1} of each such row → the obstacle's frame
             # the obstacle's centre in each row's F_{k-1}; a reference point can only be inside
             # when its circle about axis k (its segment along it, prismatic) meets the bounding ball
             c = -np.einsum("rji,rj->ri", to_obj[:, :3, :3], to_obj[:, :3, 3])
@@ -380,17 +409,18 @@ class LevelRows:
             else:
                 gap = np.hypot(np.hypot(c[:, 0], c[:, 1])[:, None] - rings[None, :, 0],
                                c[:, None, 2] - rings[None, :, 1])
-            near = np.flatnonzero((gap <= radius).any(axis=1) & live)
-            if len(near) == 0:
+            close = np.flatnonzero((gap <= radius).any(axis=1))  # of ``rows``
+            if len(close) == 0:
                 continue
+            near = rows[close]
             # the cells to decide in the near rows, and their reference points inside the bounding ball
             rows_c, cells_c = np.nonzero(still[near])
-            diff = refs_by_cell[cells_c] - c[near[rows_c]][:, None, :]  # (pairs, e, 3)
+            diff = refs_by_cell[cells_c] - c[close[rows_c]][:, None, :]  # (pairs, e, 3)
             pair, elem = np.nonzero(np.einsum("pei,pei->pe", diff, diff) <= radius * radius)
             if len(pair) == 0:
                 continue
             rr, pp = rows_c[pair], cells_c[pair] * n_e + elem
-            m = to_obj[near, :3, :].reshape(len(near), 12)[rr]  # each pair's row: R | t
+            m = to_obj[close, :3, :].reshape(len(close), 12)[rr]  # each pair's row: R | t
             q = refs[pp]
             local = np.empty_like(q)
             for i in range(3):
@@ -398,6 +428,31 @@ class LevelRows:
             inside = rasterise.contains(shape, None, local)
             out[near[rr[inside]], pp[inside] // n_e] = True
         return out
+
+    def _near_targets(self, frames, g_inv, to_row, live):
+        """``(targets, rows)``: the containment targets that can hold a reference point in some
+        live row, and for each the (ascending) indices of those rows. All targets at once, by
+        the distance from the obstacle's centre (in each row's F_{k-1}) to the box (rho, z about
+        axis k; x, y, z prismatic) that bounds the parts' reference circles (segments) — a lower
+        bound of the distance to every one of them."""
+        origins = self._cand_origins.copy()
+        for j, idx in self._cand_attached.items():  # obstacles carried by a robot body
+            origins[idx] = self._cand_local[idx] @ frames[j].T
+        o = origins[:, :3] @ g_inv[:3, :3].T + g_inv[:3, 3]  # (T, 3) in F_{k-2}
+        rows = np.flatnonzero(live)
+        rot, pos = to_row[rows, :3, :3], to_row[rows, :3, 3]
+        c = np.einsum("rji,trj->tri", rot, o[:, None, :] - pos[None])  # (T, r, 3) in each row's F_{k-1}
+        lo, hi = self._cand_box[:, None, :, 0], self._cand_box[:, None, :, 1]  # (T, 1, 3)
+        if self.level.prismatic:
+            gap = np.maximum(0.0, np.maximum(lo - c, c - hi))
+        else:
+            rz = np.stack([np.hypot(c[..., 0], c[..., 1]), c[..., 2]], axis=-1)
+            gap = np.maximum(0.0, np.maximum(lo[..., :2] - rz, rz - hi[..., :2]))
+        reach = np.einsum("tri,tri->tr", gap, gap)
+        slack = self._cand_radius * (1.0 + 1e-9) + 1e-12  # the exact test follows: err towards keeping
+        hit = reach <= (slack * slack)[:, None]
+        targets = np.flatnonzero(hit.any(axis=1))
+        return targets, [rows[hit[t]] for t in targets]
 
 
 class _Batch:

@@ -14,7 +14,6 @@ import pytest
 from conftest import ROBOTS, SCENES, example_robot_data, in_ci
 from cspace_planner import BuildError, EngineOptions, load_robot, load_scene
 from cspace_planner.cache import cached_map
-from cspace_planner.cli_commands import auto_resolution
 from cspace_planner.engine import build_cspace
 from cspace_planner.exact import ExactChecker
 from cspace_planner.geometry import Shape, pose_from_xyz_rpy
@@ -389,11 +388,60 @@ def test_containment_decided_once_per_run_is_the_per_cell_test(tmp_path, monkeyp
     assert (without.free & ~per_cell.free).sum() > res  # many cells, over several runs
 
 
+@pytest.mark.parametrize("robot,joints,fixed,scene_name,res", [
+    ("arm6.urdf", ["joint_1", "joint_2", "joint_3"], {"joint_4": 0.0, "joint_5": 0.0, "joint_6": 0.0}, "shelf.yaml",
+     (86, 24, 34)),  # 18 targets at the last level, 2 of them carried by a robot body
+    ("scara.urdf", None, None, "scara_bins.yaml", (40, 30, 8, 20)),  # a prismatic level; carried targets
+])
+def test_containment_prefilter_keeps_every_target_the_ring_test_keeps(monkeypatch, robot, joints, fixed,
+                                                                      scene_name, res):
+    """The engine picks the containment targets, and their rows, worth testing in a batch of
+    rows with one bound for all of them (obstacle centre to the box of the parts' reference
+    circles). Reference: each target's own test, the distance from its centre to every
+    reference circle (segment, prismatic) in every live row. No (target, row) that test keeps
+    is dropped, many targets are, and the map is the one with every target tested in every
+    live row."""
+    from cspace_planner.rows import LevelRows
+
+    chain = load_robot(ROBOTS / robot, joints=joints, fixed=fixed)
+    scene = load_scene(SCENES / scene_name)
+    filtered = LevelRows._near_targets
+    seen = {"kept": 0, "needed": 0, "calls": 0}
+
+    def checked(self, frames, g_inv, to_row, live):
+        targets, rows_of = filtered(self, frames, g_inv, to_row, live)
+        kept = {t: set(r.tolist()) for t, r in zip(targets.tolist(), rows_of)}
+        for ti, (j, _, pose, radius, _, rings) in enumerate(self.cand_targets):
+            t_obj = g_inv @ (pose if j is None else frames[j] @ pose)
+            centre = np.linalg.solve(to_row, np.broadcast_to(t_obj[:, 3], (len(to_row), 4))[..., None])[:, :3, 0]
+            if self.level.prismatic:
+                dz = np.maximum(0.0, np.maximum(rings[None, :, 2] - centre[:, None, 2], centre[:, None, 2] - rings[None, :, 3]))
+                gap = np.sqrt((centre[:, None, 0] - rings[None, :, 0]) ** 2 + (centre[:, None, 1] - rings[None, :, 1]) ** 2
+                              + dz ** 2)
+            else:
+                rho = np.sqrt(centre[:, 0] ** 2 + centre[:, 1] ** 2)
+                gap = np.sqrt((rho[:, None] - rings[None, :, 0]) ** 2 + (centre[:, None, 2] - rings[None, :, 1]) ** 2)
+            need = np.flatnonzero((gap <= radius - 1e-9).any(axis=1) & live)
+            if len(need):
+                assert ti in kept and kept[ti].issuperset(need.tolist()), (self.k, ti)
+                seen["needed"] += 1
+        seen["kept"] += len(kept)
+        seen["calls"] += len(self.cand_targets)
+        return targets, rows_of
+
+    monkeypatch.setattr(LevelRows, "_near_targets", checked)
+    filtered_map = build_cspace(chain, scene, resolution=res)
+    assert seen["needed"] > 0 and seen["kept"] < 0.6 * seen["calls"], seen
+    monkeypatch.setattr(LevelRows, "_near_targets", lambda self, frames, g_inv, to_row, live: (
+        np.arange(len(self.cand_targets)), [np.flatnonzero(live)] * len(self.cand_targets)))
+    assert np.array_equal(build_cspace(chain, scene, resolution=res).free, filtered_map.free)
+
+
 def test_a_larger_bin_budget_gives_a_tighter_certified_map(rng, tmp_path):
     """More obstacle-point x row pairs let the last level use finer bins and a denser obstacle
     cover: more free cells, fewer falsely colliding ones, and still no missed collision."""
     chain, scene = setup("planar_3r-maze")
-    res = auto_resolution(chain)  # 1.8 M cells: the default budget leaves the last level's bins coarse
+    res = (164, 100, 108)  # 1.8 M cells: the default budget leaves the last level's bins coarse
     loose, loose_new, loose_path = cached_map(chain, scene, resolution=res, folder=tmp_path)
     # options that only schedule the work give the same map: the same cache entry
     same, reused, path = cached_map(chain, scene, resolution=res, folder=tmp_path,
