@@ -21,8 +21,13 @@ from .options import EngineOptions
 
 log = logging.getLogger(__name__)
 
-# rows of the engine's last level that 'auto' resolution aims at, per number of active joints
-ROW_BUDGET = {2: 1024, 3: 16384, 4: 150_000}
+# rows of the engine's last level that 'auto' resolution aims at, per number of active joints.
+# 3 joints: every margin of the map (prefix motion, link sweep, bins, obstacle cover) scales with
+# the cell width, so a finer grid frees narrow passages that a larger bin budget frees only at a
+# higher build cost. Measured on the bundled 3-joint queries: 26 000 rows (16 384 before; 1.26x the
+# cells per axis) made RRTConnect on the shelf's narrowest query 2.1x faster (median of 15 seeds) for
+# a 1.2-2.3x longer build; --bin-budget 48 on the old grid bought 2.3x for a 3.2x longer build.
+ROW_BUDGET = {2: 1024, 3: 26_000, 4: 150_000}
 
 
 # -- shared option groups ----------------------------------------------------------
