@@ -50,8 +50,11 @@ class CSpaceMap:
 
     def __init__(self, free, joint_names, lower, upper, *, wrap=None, level=None, meta=None):
         free = np.asarray(free, dtype=bool)
+        if free.flags.writeable or not free.flags.owndata:
+            free = free.copy()  # the map is a snapshot of the caller's array
+        free.flags.writeable = False
         n = free.ndim
-        self.free = free
+        self._free = free
         self.joint_names = tuple(joint_names)
         self.lower = np.asarray(lower, dtype=float).reshape(n)
         self.upper = np.asarray(upper, dtype=float).reshape(n)
@@ -81,6 +84,13 @@ class CSpaceMap:
         self._boffset = 1.0 - self.lower * self._bscale
 
     # -- grid -------------------------------------------------------------
+    @property
+    def free(self) -> np.ndarray:
+        """(N_1, ..., N_n) bool, read-only — True where every configuration in the cell is
+        collision-free. A map never changes (its lookups, compiled tables and component labels
+        are computed once per map); build a new CSpaceMap for other cells."""
+        return self._free
+
     @property
     def shape(self) -> tuple[int, ...]:
         return self.free.shape

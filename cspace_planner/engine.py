@@ -195,6 +195,7 @@ def build_cspace(chain, scene, *, resolution=64, margin=0.0, self_collision=True
         level_map[np.broadcast_to(full, level_map.shape) & (level_map == 0)] = k
     stats["time_s"] = time.perf_counter() - t_start
     stats["free_fraction"] = float(free.mean())
+    free.flags.writeable = False  # handed over: the map adopts an array it owns without a copy
     return CSpaceMap(free, chain.joint_names, lower, upper, wrap=chain.wrap, level=level_map,
                      meta=_meta(chain, scene, rules, stats))
 

@@ -59,13 +59,20 @@ _CACHE: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 
 
 def map_cached(cmap, kind: str, build):
-    """``build()`` once per map content: cached on the map object (weakly) under ``kind``.
+    """``build()`` once per map: cached on the map object (weakly) under ``kind``.
 
-    The cache entry is keyed by a digest of the free bits, so a map whose bits were
-    changed in place is recomputed. Used for lookup tables and component labels.
+    A ``CSpaceMap`` never changes (its free bits are a read-only snapshot), so its entries
+    are keyed by the map alone; any other object with a ``free`` array (duck-typed maps)
+    is keyed by a digest of its bits, so bits changed in place are recomputed. Used for
+    lookup tables and component labels.
     """
-    free = np.ascontiguousarray(cmap.free, dtype=bool)
-    key = (free.shape, hashlib.blake2b(np.packbits(free).tobytes(), digest_size=16).digest())
+    from .cmap import CSpaceMap
+
+    if isinstance(cmap, CSpaceMap):
+        key = True
+    else:
+        free = np.ascontiguousarray(cmap.free, dtype=bool)
+        key = (free.shape, hashlib.blake2b(np.packbits(free).tobytes(), digest_size=16).digest())
     try:
         entry = _CACHE.setdefault(cmap, {})
     except TypeError:  # not weak-referenceable: no caching
@@ -615,18 +622,33 @@ def segment_is_free(cmap, q0, q1, *, short_way: bool = True) -> bool:
 
 
 def path_is_certified(cmap, path, *, short_way: bool = True) -> bool:
-    """True when every segment of ``path`` ((m, n) float, joint values) passes :func:`segment_is_free`."""
+    """True when every segment of ``path`` ((m, n) float, joint values) passes :func:`segment_is_free`:
+    the motion validator's walk (compiled when built), the numpy traversal for what it leaves."""
     path = np.asarray(path, dtype=float)
     grid = _Grid(cmap)
     if path.ndim != 2 or path.shape[1] != grid.n or len(path) == 0:
         return False
     if len(path) == 1:
         return grid.cell_free_scalar(path[0].tolist())
+    walker = _compiled_walker(grid, short_way)
     for a, b in zip(path[:-1], path[1:]):
-        t0, t1 = _t_segment(grid, a, b, short_way)
-        if not _free_t(grid, t0, t1):
+        verdict = None if walker is None else walker(*a.tolist(), *b.tolist())
+        if verdict is None:  # a tie, a joint at rest on a cell boundary, a long motion: exactly, in numpy
+            t0, t1 = _t_segment(grid, a, b, short_way)
+            verdict = _free_t(grid, t0, t1)
+        if not verdict:
             return False
     return True
+
+
+def _compiled_walker(grid: _Grid, short_way: bool):
+    """The compiled cell walk of the map (``_gridcheck.Walker``, one per map and interpolation),
+    or None without the extension or beyond 8 joints."""
+    if _CWalker is None or grid.n > 8:
+        return None
+    return map_cached(grid.cmap, "compiled_walker_%d" % short_way, lambda: _CWalker(
+        grid.lower, grid.upper, grid.shape, grid.wrap, bytes(grid.flat.view(np.uint8)),
+        short_way, _TIE_TOL, _MAX_WALK))
 
 
 def _make_check_motion(space, slots, grid: _Grid, short_way: bool):
@@ -650,11 +672,8 @@ def _make_check_motion(space, slots, grid: _Grid, short_way: bool):
         t0, t1 = _t_segment(grid, a, b, short_way)
         return _free_t(grid, t0, t1)
 
-    walker = None
-    if _CWalker is not None and n <= 8:
-        walker = map_cached(grid.cmap, "compiled_walker_%d" % short_way, lambda: _CWalker(
-            grid.lower, grid.upper, grid.shape, grid.wrap, bytes(grid.flat.view(np.uint8)),
-            short_way, _TIE_TOL, _MAX_WALK))
+    walker = _compiled_walker(grid, short_way)
+    if walker is not None:
         reader = _twin_reader(space, slots)
         if reader is not False:  # the walk reads the states itself; the slow path in Python
             read = _make_reader(space, slots)

@@ -45,6 +45,35 @@ def test_lookups_match_the_definition(rng):
     assert [cmap.is_free(q) for q in Q[:2000]] == ref[:2000].tolist()
 
 
+def test_a_map_is_a_read_only_snapshot(rng, monkeypatch):
+    """The map copies the caller's array and never changes: its lookups, compiled tables and
+    component labels are computed once per map (plan() on the same map reuses them)."""
+    import cspace_planner.planning as pl
+
+    free = rng.random((16, 12, 10)) > 0.4
+    cmap = CSpaceMap(free, ["a", "b", "c"], [-1.0, -1.0, 0.0], [2.0, 1.0, 0.3])
+    q = cmap.cell_center((3, 4, 5))
+    before = cmap.is_free(q)
+    free[3, 4, 5] = not free[3, 4, 5]  # the caller's array changes; the map does not
+    assert cmap.free[3, 4, 5] == before == cmap.is_free(q) != free[3, 4, 5]
+    with pytest.raises(ValueError):
+        cmap.free[3, 4, 5] = True
+    with pytest.raises(AttributeError):
+        cmap.free = free
+    # an array handed over read-only and owned is adopted without a copy
+    owned = np.ones((4, 4), bool)
+    owned.flags.writeable = False
+    assert CSpaceMap(owned, ["a", "b"], [0, 0], [1, 1]).free is owned
+    # labels computed once for the map, not once per call
+    calls = []
+    real = pl._components
+    monkeypatch.setattr(pl, "_components", lambda m: calls.append(1) or real(m))
+    first = pl.free_components(cmap)
+    assert pl.free_components(cmap) is first and len(calls) == 1
+    other = CSpaceMap(free, ["a", "b", "c"], [-1.0, -1.0, 0.0], [2.0, 1.0, 0.3])
+    assert pl.free_components(other) is not first and len(calls) == 2  # another map: its own labels
+
+
 def test_cell_helpers(rng):
     cmap = make_map(rng)
     idx = (3, 5, 9)

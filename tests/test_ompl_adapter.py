@@ -344,6 +344,48 @@ def test_grid_aligned_motions_are_conservative(rng, wrap, walk):
     assert n_ok > 20
 
 
+@pytest.mark.parametrize("shape,wrap", [((12, 10), (False, True)), ((6, 7, 5), (False, True, False))])
+def test_path_certificate_is_the_motion_validators(rng, monkeypatch, shape, wrap, walk):
+    """path_is_certified (plan's certificate of the paths it returns and simplifies) accepts a
+    path iff every segment passes the numpy traversal (segment_is_free), and in general
+    position iff every segment passes the slab test; with the compiled walk built, the walk
+    decides all but the tied and grid-aligned segments."""
+    cmap = random_map(rng, shape, wrap, p=0.85)
+    slow = []
+    real = oa._free_t
+    monkeypatch.setattr(oa, "_free_t", lambda *a: slow.append(1) or real(*a))
+    counts = {True: 0, False: 0}
+    segments = fallbacks = 0
+    for i in range(300):
+        aligned = i % 5 == 0  # cell centres and corners: ties and motions along faces
+        q = rng.uniform(cmap.lower, cmap.upper)
+        if aligned:
+            q = cmap.lower + (rng.integers(0, shape) + rng.choice([0.0, 0.5], len(shape))) * cmap.cell_size
+        pts = [q]
+        for _ in range(rng.integers(1, 5)):
+            while True:  # general position: strictly inside the limits of the bounded joints
+                step = (rng.integers(-2, 3, len(shape)) * cmap.cell_size if aligned
+                        else rng.normal(0, 0.06, len(shape)) * (cmap.upper - cmap.lower))
+                nxt = pts[-1] + step
+                if aligned or np.all(cmap.wrap | ((nxt > cmap.lower) & (nxt < cmap.upper))):
+                    break
+            pts.append(nxt)
+        path = np.where(cmap.wrap, np.array(pts), np.clip(np.array(pts), cmap.lower, cmap.upper))
+        before = len(slow)
+        got = oa.path_is_certified(cmap, path)
+        fallbacks += len(slow) - before
+        segments += len(path) - 1
+        assert got == all(oa.segment_is_free(cmap, a, b) for a, b in zip(path[:-1], path[1:]))
+        if not aligned:
+            assert got == all(exact_ok(cmap, a, b) for a, b in zip(path[:-1], path[1:]))
+        counts[got] += 1
+    assert counts[True] > 30 and counts[False] > 30
+    if walk == "compiled":
+        assert fallbacks < 0.2 * segments  # the walk decides most segments itself
+    else:
+        assert fallbacks > 0.5 * segments / 5  # every segment up to the first refused one
+
+
 def test_corner_clips_are_rejected(walk):
     free = np.ones((4, 4), bool)
     free[2, 1] = False  # the box [2, 3] x [1, 2]
