@@ -549,6 +549,36 @@ def test_wait_forever_closes_on_ctrl_c_and_on_server_exit(monkeypatch):
         assert fake.closed == 1 and fake.checks == 3
 
 
+def test_ctrl_c_right_after_the_url_still_stops_the_server(monkeypatch):
+    """The command line prints the viewer's URL, then waits; a Ctrl-C between the two (a user
+    or a test reacting to the URL at once) must stop the server too, not orphan it."""
+    import io
+
+    from cspace_planner import cli_commands
+
+    class Fake:
+        url, closed = "http://127.0.0.1:7000/static/", 0
+
+        def close(self):
+            self.closed += 1
+
+    fake = Fake()
+
+    def interrupted(viewer, **kw):
+        raise KeyboardInterrupt  # as if SIGINT landed before wait_forever's own handler
+
+    monkeypatch.setattr(viewer, "serve", lambda *a, **k: fake)
+    monkeypatch.setattr(viewer, "wait_forever", interrupted)
+    out = io.StringIO()
+    escaped = False
+    try:
+        cli_commands._serve(None, None, None, None, False, out)
+    except KeyboardInterrupt:  # the command line would exit 130; the server is what matters
+        escaped = True
+    assert fake.closed >= 1 and fake.url in out.getvalue()
+    assert not escaped  # and the stop is the normal one, as inside wait_forever
+
+
 # -- headless chromium ------------------------------------------------------------------
 
 def _in_ci() -> bool:
