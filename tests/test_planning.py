@@ -72,7 +72,7 @@ def test_cli_view_serves_until_interrupted(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "cspace_planner.cli", "plan", str(ROBOTS / "planar_2r.urdf"),
                              "--scene", str(SCENES / "planar_maze.yaml"), "--query", "2r_elbow_flip_under_wall_north",
                              "--resolution", "128", "--view"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, env=env)
+                            text=True, env=env, start_new_session=True)  # its own process group, as in a terminal
     try:
         url = None
         deadline = time.time() + 120
@@ -86,11 +86,11 @@ def test_cli_view_serves_until_interrupted(tmp_path):
         body = urllib.request.urlopen(url, timeout=20).read()
         assert b"meshcat" in body.lower() or b"<html" in body.lower()
     finally:
-        proc.send_signal(signal.SIGINT)
+        os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C reaches the whole foreground group, meshcat's server too
         try:
             proc.wait(timeout=30)
         except subprocess.TimeoutExpired:
-            proc.kill()
+            os.killpg(proc.pid, signal.SIGKILL)  # nothing of the group outlives the test
             proc.wait()
     err = proc.stderr.read()
     assert "Traceback" not in err and "leaked" not in err
