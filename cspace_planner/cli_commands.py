@@ -388,14 +388,12 @@ def _serve(chain, scene, path, cmap, cspace, out) -> None:
     from .viewer import serve, wait_forever
 
     viewer = serve(chain, scene, path, cmap=cmap, cspace=cspace)
-    try:  # Ctrl-C can come at any moment once the server runs; the server must not outlive us
+
+    def announce():
         print("meshcat viewer at %s (Ctrl-C to stop)" % viewer.url, file=out)
         out.flush()
-        wait_forever(viewer)
-    except KeyboardInterrupt:
-        pass  # before wait_forever took over: the same stop the user asked for
-    finally:
-        viewer.close()
+
+    wait_forever(viewer, announce=announce)
 
 
 def load_path_file(path, chain) -> np.ndarray:

@@ -39,6 +39,7 @@ from itertools import product
 import numpy as np
 from ompl import base as ob
 
+from .cmap import CSpaceMap
 from .errors import PlanningError
 
 try:  # the compiled cell lookup (optional: built at install time when a C compiler is there)
@@ -66,8 +67,6 @@ def map_cached(cmap, kind: str, build):
     is keyed by a digest of its bits, so bits changed in place are recomputed. Used for
     lookup tables and component labels.
     """
-    from .cmap import CSpaceMap
-
     if isinstance(cmap, CSpaceMap):
         key = True
     else:

@@ -99,16 +99,12 @@ class LevelRows:
         bounds its parts' reference circles about axis k (rho, z; x, y, z for a prismatic joint)."""
         targets = self.cand_targets
         n = len(targets)
-        self._cand_origins = np.zeros((n, 4))
-        self._cand_local = np.zeros((n, 4))
+        self._cand_centre = np.array([t[2][:, 3] for t in targets]).reshape(n, 4)
         self._cand_radius = np.array([t[3] for t in targets], dtype=float)
         self._cand_box = np.zeros((n, 3, 2))
         attached: dict = {}
-        for i, (j, _, pose, _, _, rings) in enumerate(targets):
-            if j is None:
-                self._cand_origins[i] = pose[:, 3]
-            else:
-                self._cand_local[i] = pose[:, 3]
+        for i, (j, _, _, _, _, rings) in enumerate(targets):
+            if j is not None:
                 attached.setdefault(j, []).append(i)
             if self.level.prismatic:  # rings: x, y, z_lo, z_hi
                 self._cand_box[i] = [[rings[:, 0].min(), rings[:, 0].max()], [rings[:, 1].min(), rings[:, 1].max()],
@@ -435,9 +431,9 @@ class LevelRows:
         the distance from the obstacle's centre (in each row's F_{k-1}) to the box (rho, z about
         axis k; x, y, z prismatic) that bounds the parts' reference circles (segments) — a lower
         bound of the distance to every one of them."""
-        origins = self._cand_origins.copy()
+        origins = self._cand_centre.copy()
         for j, idx in self._cand_attached.items():  # obstacles carried by a robot body
-            origins[idx] = self._cand_local[idx] @ frames[j].T
+            origins[idx] = origins[idx] @ frames[j].T
         o = origins[:, :3] @ g_inv[:3, :3].T + g_inv[:3, 3]  # (T, 3) in F_{k-2}
         rows = np.flatnonzero(live)
         rot, pos = to_row[rows, :3, :3], to_row[rows, :3, 3]

@@ -441,9 +441,15 @@ def serve(chain, scene, path, *, cmap=None, cspace: bool = False) -> LiveViewer:
     return viewer
 
 
-def wait_forever(viewer: LiveViewer, *, poll: float = 0.5) -> None:
-    """Sleep until Ctrl-C (or until the server stops by itself), then close ``viewer``."""
+def wait_forever(viewer: LiveViewer, *, poll: float = 0.5, announce=None) -> None:
+    """Sleep until Ctrl-C (or until the server stops by itself), then close ``viewer``.
+
+    announce : optional callable run first, inside the Ctrl-C handling (printing the URL: a
+        Ctrl-C right after it stops the server too, instead of orphaning it)
+    """
     try:
+        if announce is not None:
+            announce()
         while viewer.running:
             time.sleep(poll)
         log.warning("the meshcat server stopped")

@@ -557,19 +557,18 @@ def test_ctrl_c_right_after_the_url_still_stops_the_server(monkeypatch):
     from cspace_planner import cli_commands
 
     class Fake:
-        url, closed = "http://127.0.0.1:7000/static/", 0
+        url, closed, running = "http://127.0.0.1:7000/static/", 0, True
 
         def close(self):
             self.closed += 1
 
+    class InterruptedAfterPrinting(io.StringIO):
+        def flush(self):
+            raise KeyboardInterrupt  # as if SIGINT landed right after the URL was written
+
     fake = Fake()
-
-    def interrupted(viewer, **kw):
-        raise KeyboardInterrupt  # as if SIGINT landed before wait_forever's own handler
-
     monkeypatch.setattr(viewer, "serve", lambda *a, **k: fake)
-    monkeypatch.setattr(viewer, "wait_forever", interrupted)
-    out = io.StringIO()
+    out = InterruptedAfterPrinting()
     escaped = False
     try:
         cli_commands._serve(None, None, None, None, False, out)
