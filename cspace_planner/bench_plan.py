@@ -5,7 +5,7 @@
 2. ``CSpaceMap.is_free_batch`` throughput.
 3. Planning on every bundled query with the same planner and seeds: (a) the map's
    validity checker and certified motion validator, on the auto-resolution map with the
-   default bin budget and with an 8x larger one, (b) ExactChecker with OMPL's own discrete
+   bin budget of an 'auto' map (what cspace-plan builds) and with 48, (b) ExactChecker with OMPL's own discrete
    motion validator, whose paths are re-checked ten times finer (how many collide between
    the states it checked). Median solve time, success rate, ratio.
 4. Optionally (``--arena out.db``) an OMPL benchmark log of several planners on one
@@ -28,7 +28,7 @@ import numpy as np
 from .data import data_dir
 
 PLANNER = "RRTConnect"
-TIGHT_BIN_BUDGET = 48.0  # the second map column: 8x the engine's default bin budget
+TIGHT_BIN_BUDGET = 48.0  # the second map column: 8x the engine's default bin budget, 2x the 3-joint auto one
 SEEDS = 15  # solve times are heavy-tailed: medians of 5 seeds moved 2x between seed sets (measured)
 CHECK_RESOLUTION = 0.005  # OMPL's discrete motion checks every 0.5 % of the space's extent
 TWO_PI = 2.0 * np.pi
@@ -113,7 +113,6 @@ def _load(query):
 def print_plan(out, repeats, quick, arena) -> None:
     from .bench_ompl import bench_validity
     from .cache import cached_map
-    from .cli_commands import auto_resolution
     from .exact import ExactChecker
     from .planning import plan, planner_range
     from .scene import load_scene
@@ -124,7 +123,7 @@ def print_plan(out, repeats, quick, arena) -> None:
     from .robot import load_robot
 
     chain = load_robot(data_dir("robots") / "paper_arm.urdf")
-    cmap, _, _ = cached_map(chain, scene, resolution=auto_resolution(chain))
+    cmap, _, _ = cached_map(chain, scene, resolution="auto")
     exact = ExactChecker(chain, scene)
     v = bench_validity(cmap, 200_000 if quick else 1_000_000, validity_fn=exact, n_calls_fn=2_000 if quick else 10_000,
                        repeats=repeats)
@@ -152,15 +151,18 @@ def print_plan(out, repeats, quick, arena) -> None:
           % (statistics.median(rates) / 1e6, len(Q), repeats), file=out)
 
     # 3. planning, same planner and seeds; the map side on default maps and on tighter ones
+    from .auto import AUTO_BIN_BUDGET
     from .options import EngineOptions
 
-    budgets = (("default bins", None),
+    budgets = (("auto bins", None),  # None: the auto map's own budget (auto.auto_options)
                ("bin budget %g" % TIGHT_BIN_BUDGET, EngineOptions(pairs_per_cell=TIGHT_BIN_BUDGET)))
     seeds = list(range(1, 1 + (3 if quick else SEEDS)))
     print("\nPlanning with %s, seeds %d-%d, the same range in both (8 map cell diagonals); solve time = OMPL's "
-          "planner time; time limit 10 s; maps at the auto resolution, with the default bin budget and with "
-          "--bin-budget %g (finer link bins: a tighter map for a longer build)"
-          % (PLANNER, seeds[0], seeds[-1], TIGHT_BIN_BUDGET), file=out)
+          "planner time; time limit 10 s; maps at the auto resolution, with the auto map's bin budget (%s, "
+          "else %g) and with --bin-budget %g (finer link bins: a tighter map for a longer build)"
+          % (PLANNER, seeds[0], seeds[-1], ", ".join("%g for %d joints" % (b, n) for n, b in
+                                                     sorted(AUTO_BIN_BUDGET.items())),
+             EngineOptions.pairs_per_cell, TIGHT_BIN_BUDGET), file=out)
     print("| robot | scene:query | map | exact: median ms (success), paths colliding between checks | " + " | ".join(
         "%s: build s, median ms (success), speed-up" % label for label, _ in budgets) + " |", file=out)
     print("|---|---|---|---|" + "---|" * len(budgets), file=out)
@@ -180,7 +182,7 @@ def print_plan(out, repeats, quick, arena) -> None:
             key = (str(f), str(q.robot), tuple(chain.joint_names), tuple(sorted((q.fixed or {}).items())), label)
             if key not in maps:
                 t = time.perf_counter()
-                cm, reused, _ = cached_map(chain, scene, resolution=auto_resolution(chain), options=options)
+                cm, reused, _ = cached_map(chain, scene, resolution="auto", options=options)
                 maps[key] = (cm, cm.stats.get("time_s", time.perf_counter() - t))
             built.append(maps[key])
         times = {label: [] for label, _ in budgets}
@@ -240,12 +242,11 @@ from cspace_planner.data import data_dir
 from cspace_planner.robot import load_robot
 from cspace_planner.scene import load_scene
 from cspace_planner.cache import cached_map
-from cspace_planner.cli_commands import auto_resolution
 from cspace_planner.ompl_adapter import CSpaceMotionValidator, q_to_state, state_space, validity_function
 spec = json.loads(sys.argv[1])
 chain = load_robot(data_dir("robots") / "paper_arm.urdf")
 scene = load_scene(data_dir("scenes") / "paper_case.yaml")
-cmap, _, _ = cached_map(chain, scene, resolution=auto_resolution(chain))
+cmap, _, _ = cached_map(chain, scene, resolution="auto")
 q = scene.query("around_the_pillar")
 space = state_space(cmap)
 ss = og.SimpleSetup(space)

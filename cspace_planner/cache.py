@@ -43,13 +43,16 @@ def build_key(chain, scene, *, resolution, margin, self_collision, rules_digest,
 def cached_map(chain, scene, *, resolution=64, margin=0.0, self_collision=True, allowed_pairs=(), srdf=None,
                use_cache=True, progress=None, folder=None, options=None) -> tuple[CSpaceMap, bool, Path | None]:
     """The map of these inputs: from the cache when a valid entry exists, else built (and cached).
-    ``options``: the engine's EngineOptions (None: the defaults); they are part of the cache key.
+    ``resolution`` as build_cspace takes it ("auto" too); ``options``: the engine's EngineOptions
+    (None: the defaults, or the auto map's); they are part of the cache key.
 
     Returns ``(cmap, reused, path)``; ``path`` is the cache file (None with ``use_cache=False``).
     """
+    from .auto import resolve
     from .engine import build_cspace, resolution_of
     from .selfcollision import SelfCollisionRules
 
+    resolution, options = resolve(chain, resolution, options)
     res = resolution_of(chain, resolution)
     rules = SelfCollisionRules(chain, allowed_pairs=allowed_pairs, srdf=srdf) if self_collision else None
     key = build_key(chain, scene, resolution=res, margin=margin, self_collision=self_collision,

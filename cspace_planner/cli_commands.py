@@ -17,17 +17,10 @@ from pathlib import Path
 import numpy as np
 
 from .cli import EXIT_FAILED, EXIT_OK, UsageError, add_robot_options, bundled, load_chain, parse_values
+from .auto import AUTO_BIN_BUDGET, is_auto
 from .options import EngineOptions
 
 log = logging.getLogger(__name__)
-
-# rows of the engine's last level that 'auto' resolution aims at, per number of active joints.
-# 3 joints: every margin of the map (prefix motion, link sweep, bins, obstacle cover) scales with
-# the cell width, so a finer grid frees narrow passages that a larger bin budget frees only at a
-# higher build cost. Measured on the bundled 3-joint queries: 26 000 rows (16 384 before; 1.26x the
-# cells per axis) made RRTConnect on the shelf's narrowest query 2.1x faster (median of 15 seeds) for
-# a 1.2-2.3x longer build; --bin-budget 48 on the old grid bought 2.3x for a 3.2x longer build.
-ROW_BUDGET = {2: 1024, 3: 26_000, 4: 150_000}
 
 
 # -- shared option groups ----------------------------------------------------------
@@ -41,12 +34,15 @@ def add_build_options(p):
     g = p.add_argument_group("map build options")
     g.add_argument("--resolution", default="auto",
                    help="cells per joint: N, or N1,N2,...; 'auto' (default) balances the cells by each joint's "
-                        "lever arm (a cell of any joint moves the robot about equally far)")
+                        "lever arm (a cell of any joint moves the robot about equally far) and takes the auto "
+                        "bin budget (--bin-budget)")
     g.add_argument("--bin-budget", metavar="PAIRS", default=None,
                    help="obstacle-point x row pairs per map cell the engine may spend on finer link bins "
-                        "(default %g): more gives a tighter map (more certified-free cells) for a longer build; "
-                        "for planning through narrow passages try 48 (see the README's planning benchmark)"
-                        % EngineOptions.pairs_per_cell)
+                        "(default: %s with --resolution auto, else %g): more gives a tighter map (more "
+                        "certified-free cells) for a longer build; for planning through narrow passages try 48 "
+                        "(see the README's planning benchmark)"
+                        % (", ".join("%g for %d joints" % (b, n) for n, b in sorted(AUTO_BIN_BUDGET.items())),
+                           EngineOptions.pairs_per_cell))
     g.add_argument("--margin", type=float, default=0.0, help="extra clearance around every obstacle, m")
     g.add_argument("--no-self-collision", action="store_true", help="ignore collisions between the robot's links")
     g.add_argument("--srdf", help="MoveIt SRDF whose disable_collisions pairs are allowed")
@@ -62,36 +58,10 @@ def load_scene_arg(args):
     return load_scene(bundled(args.scene, "scenes"))
 
 
-def auto_resolution(chain) -> list:
-    """Cells per joint balanced by lever arm: every cell of a prefix joint moves the robot's
-    farthest point by about the same distance, within a budget of rows for the engine's
-    last level; the last joint (whose row costs one FFT whatever its length) gets cells
-    half that size. Joints spanning more than a turn keep the per-turn density."""
-    from .attach import joint_levers
-
-    levers = joint_levers(chain)
-    span = np.asarray(chain.upper - chain.lower, dtype=float)
-    per_turn = np.where(chain.prismatic, span, np.minimum(span, 2 * np.pi))
-    motion = per_turn * levers  # workspace motion of the farthest point over the joint's (one-turn) range
-    n = chain.n
-    if n == 1:
-        eps = motion[0] / 2048
-    else:
-        eps = (float(np.prod(motion[:-1])) / ROW_BUDGET.get(n, 250_000)) ** (1.0 / (n - 1))
-    cells = motion / eps
-    cells[-1] *= 2.0
-    out = []
-    for k in range(n):
-        turns = span[k] / per_turn[k] if not chain.prismatic[k] else 1.0
-        c = int(np.clip(np.round(cells[k]), 8, 1024))
-        out.append(int(2 * round(c * turns / 2)) if turns > 1 else c)
-    return out
-
-
-def resolution_arg(text, chain) -> list:
-    """Cells per joint from ``--resolution``."""
-    if text is None or str(text).strip().lower() == "auto":
-        return auto_resolution(chain)
+def resolution_arg(text, chain) -> list | str:
+    """Cells per joint from ``--resolution``, or "auto" (what the cache and the engine take)."""
+    if is_auto(text):
+        return "auto"
     try:
         values = [int(v) for v in str(text).replace(",", " ").split()]
     except ValueError:
@@ -150,14 +120,14 @@ def obtain_map(args, chain, scene):
 
 
 def engine_options_arg(text):
-    """EngineOptions from ``--bin-budget`` (None: the engine's defaults); EngineOptions
-    refuses a value that is not positive and finite."""
+    """EngineOptions from ``--bin-budget`` (None: not given, the defaults apply: see
+    auto_options); EngineOptions refuses a value that is not positive and finite."""
     if text is None:
         return None
     try:
         value = float(text)
     except ValueError:
-        raise UsageError("--bin-budget expects a positive number of pairs per map cell (default %g), got %r"
+        raise UsageError("--bin-budget expects a positive number of pairs per map cell (e.g. %g or 48), got %r"
                          % (EngineOptions.pairs_per_cell, text)) from None
     return EngineOptions(pairs_per_cell=value)
 

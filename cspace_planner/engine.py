@@ -55,12 +55,13 @@ class _Class:
 
 
 def resolution_of(chain, resolution) -> np.ndarray:
-    """(n,) int cell counts from one int or one per joint; BuildError when unusable."""
+    """(n,) int cell counts from one int or one per joint ('auto' is resolved before, by
+    auto.resolve); BuildError when unusable."""
     res = np.atleast_1d(np.asarray(resolution))
     if res.size == 1:
         res = np.repeat(res, chain.n)
-    if res.size != chain.n or not np.all(np.equal(np.mod(res, 1), 0)):
-        raise BuildError("resolution must be one integer or %d integers (one per joint: %s), got %s"
+    if res.size != chain.n or res.dtype.kind not in "iuf" or not np.all(np.equal(np.mod(res, 1), 0)):
+        raise BuildError("resolution must be 'auto', one integer or %d integers (one per joint: %s), got %s"
                          % (chain.n, ", ".join(chain.joint_names), resolution))
     res = res.astype(np.int64)
     if np.any(res < 2):
@@ -105,7 +106,9 @@ def build_cspace(chain, scene, *, resolution=64, margin=0.0, self_collision=True
 
     chain : Chain with at most 4 active joints
     scene : Scene (``.obstacles`` with ``.shape`` and world ``.pose``)
-    resolution : int, or (n,) ints — cells per joint; cells tile each joint's limits
+    resolution : int, or (n,) ints — cells per joint; cells tile each joint's limits; or "auto":
+        the cells balanced by lever arm and, unless ``options`` are given, the bin budget that
+        goes with them (auto.py; what the command line builds by default)
     margin : float — extra clearance around every obstacle, m
     self_collision : bool — check non-adjacent bodies against each other
     allowed_pairs : iterable of (link, link) — URDF link pairs whose contact is allowed
@@ -115,7 +118,10 @@ def build_cspace(chain, scene, *, resolution=64, margin=0.0, self_collision=True
     """
     from .selfcollision import SelfCollisionRules
 
+    from .auto import resolve
+
     t_start = time.perf_counter()
+    resolution, options = resolve(chain, resolution, options)
     options = options or EngineOptions()
     res = resolution_of(chain, resolution)
     _check_size(chain, res)

@@ -122,6 +122,28 @@ def test_bin_budget_option(tmp_path, capsys, private_cache):
         one_error_line(err)
 
 
+def test_auto_maps_take_the_auto_bin_budget(capsys, private_cache):
+    """--resolution auto (the default) builds a 3-joint map with the auto bin budget, a 2-joint
+    one with the engine's default; --bin-budget and a fixed resolution keep theirs."""
+    from cspace_planner.auto import AUTO_BIN_BUDGET, auto_resolution
+    from cspace_planner.options import EngineOptions
+
+    three = ["build", PAPER, "--scene", "paper_case", "--quiet"]
+    code, out, err = run(three, capsys)
+    shape = " x ".join("%d %s" % (n, j) for n, j in zip(auto_resolution(load_robot(PAPER)),
+                                                        ("joint_1", "joint_2", "joint_3")))
+    assert code == 0 and "bin budget %g" % AUTO_BIN_BUDGET[3] in out and shape in out, err
+    assert AUTO_BIN_BUDGET[3] > EngineOptions.pairs_per_cell
+    code, out, err = run(three + ["--resolution", "AUTO"], capsys)
+    assert code == 0 and "reused" in out  # the same map, the same cache entry
+    code, out, err = run(three + ["--bin-budget", "8"], capsys)
+    assert code == 0 and "bin budget 8" in out and "saved to" in out, err
+    code, out, err = run(three + ["--resolution", "24"], capsys)
+    assert code == 0 and "bin budget %g" % EngineOptions.pairs_per_cell in out, err
+    code, out, err = run(["build", PLANAR, "--scene", "planar_maze", "--quiet"], capsys)
+    assert code == 0 and "bin budget %g" % EngineOptions.pairs_per_cell in out, err
+
+
 def test_view_replays_a_saved_path(tmp_path, capsys):
     path_file = tmp_path / "p.json"
     code, out, err = run(["plan", PLANAR, "--scene", "planar_maze", "--query", "2r_elbow_flip_under_wall_north",

@@ -109,6 +109,22 @@ def test_no_missed_collisions_exhaustive(case):
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("case", ["planar_3r-maze", "arm6_3-shelf", "paper_arm-workcell_mesh", "paper_arm-tabletop"])
+def test_no_missed_collisions_on_the_auto_maps(case):
+    """The maps the command line builds by default (resolution "auto": its cells and, for 3
+    joints, its larger bin budget: finer link bins and a denser obstacle cover)."""
+    from cspace_planner.auto import AUTO_BIN_BUDGET, auto_resolution
+
+    chain, scene = setup(case)
+    rng = np.random.default_rng(sum(map(ord, case)) + 7)
+    cmap = build_cspace(chain, scene, resolution="auto")
+    assert cmap.shape == tuple(auto_resolution(chain))
+    assert cmap.stats["options"]["pairs_per_cell"] == AUTO_BIN_BUDGET[3]
+    assert 0.0 < cmap.free_fraction < 1.0
+    assert_certified(chain, scene, cmap, rng, n_uniform=100_000, n_boundary=100_000)
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", range(4))
 def test_no_missed_collisions_random_scenes(seed):
     rng = np.random.default_rng(1000 + seed)
