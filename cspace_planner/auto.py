@@ -20,9 +20,9 @@ ROW_BUDGET = {2: 1024, 3: 26_000, 4: 150_000}
 # the bin budget (EngineOptions.pairs_per_cell) of 'auto' maps without --bin-budget, per number of
 # active joints; others get the engine's default (6). 3 joints: the default leaves the last level's
 # bins and obstacle cover coarse (arm6 x shelf: 3.2 and 2.25 cm, against 2.5 and 1.1 cm at 24), and
-# RRTConnect through the shelf's compartments was 1.3-2x faster on the tighter map (medians of 40
-# seeds) for a build about twice as long, paid once per robot and scene (cached). A fixed
-# --resolution keeps the engine's default, which bench build measures.
+# RRTConnect through the shelf's compartments was 1.2-1.5x faster on the tighter map (medians of 40
+# seeds, interleaved with the old map, two runs) for a 1.4-2.3x longer build, paid once per robot and
+# scene (cached). A fixed --resolution keeps the engine's default, which bench build measures.
 AUTO_BIN_BUDGET = {3: 24.0}
 
 
