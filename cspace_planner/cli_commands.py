@@ -355,15 +355,16 @@ def cmd_plan(args, out) -> int:
 
 
 def _serve(chain, scene, path, cmap, cspace, out) -> None:
-    from .viewer import serve, wait_forever
+    from .viewer import serve, stop_on_termination, wait_forever
 
-    viewer = serve(chain, scene, path, cmap=cmap, cspace=cspace)
+    with stop_on_termination():  # from the server's start: serve() stops it on any interruption
+        viewer = serve(chain, scene, path, cmap=cmap, cspace=cspace)
 
-    def announce():
-        print("meshcat viewer at %s (Ctrl-C to stop)" % viewer.url, file=out)
-        out.flush()
+        def announce():
+            print("meshcat viewer at %s (Ctrl-C to stop)" % viewer.url, file=out)
+            out.flush()
 
-    wait_forever(viewer, announce=announce)
+        wait_forever(viewer, announce=announce)
 
 
 def load_path_file(path, chain) -> np.ndarray:

@@ -29,6 +29,7 @@ import html
 import io
 import logging
 import os
+import signal
 import subprocess
 import tempfile
 import threading
@@ -441,19 +442,47 @@ def serve(chain, scene, path, *, cmap=None, cspace: bool = False) -> LiveViewer:
     return viewer
 
 
+class _Stop(KeyboardInterrupt):
+    """SIGTERM or SIGHUP while a viewer serves: handled as Ctrl-C is."""
+
+
+@contextlib.contextmanager
+def stop_on_termination():
+    """Within the block, SIGTERM and SIGHUP raise KeyboardInterrupt in the main thread, so the
+    meshcat server is stopped (``kill``, a closed terminal) instead of orphaned: it runs in a
+    session of its own, so no signal to the viewer's process group reaches it. A signal that is
+    ignored (``nohup``) or handled already keeps its disposition; outside the main thread
+    nothing changes. The previous handlers are restored on exit."""
+    previous = {}
+    if threading.current_thread() is threading.main_thread():
+        def stop(signum, frame):
+            raise _Stop(signal.Signals(signum).name)
+
+        for sig in (signal.SIGTERM, signal.SIGHUP):
+            if signal.getsignal(sig) is signal.SIG_DFL:
+                previous[sig] = signal.signal(sig, stop)
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
 def wait_forever(viewer: LiveViewer, *, poll: float = 0.5, announce=None) -> None:
-    """Sleep until Ctrl-C (or until the server stops by itself), then close ``viewer``.
+    """Sleep until Ctrl-C, SIGTERM or SIGHUP (or until the server stops by itself), then close
+    ``viewer``.
 
     announce : optional callable run first, inside the Ctrl-C handling (printing the URL: a
         Ctrl-C right after it stops the server too, instead of orphaning it)
     """
-    try:
-        if announce is not None:
-            announce()
-        while viewer.running:
-            time.sleep(poll)
-        log.warning("the meshcat server stopped")
-    except KeyboardInterrupt:
-        pass
-    finally:
-        viewer.close()
+    with stop_on_termination():
+        try:
+            if announce is not None:
+                announce()
+            while viewer.running:
+                time.sleep(poll)
+            log.warning("the meshcat server stopped")
+        except KeyboardInterrupt:
+            pass
+        finally:
+            viewer.close()

@@ -67,12 +67,50 @@ def test_attached_endpoints_are_exactly_collision_free(problem):
     assert done >= 2
 
 
-def test_cli_view_serves_until_interrupted(tmp_path):
+def _children(pid: int) -> list[int]:
+    """Process ids whose parent is ``pid`` (Linux /proc)."""
+    out = []
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open("/proc/%s/stat" % entry) as f:
+                    stat = f.read()
+            except OSError:
+                continue
+            if int(stat[stat.rindex(")") + 2:].split()[1]) == pid:
+                out.append(int(entry))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    """True while ``pid`` runs (a zombie, exited but not yet reaped, does not count)."""
+    try:
+        with open("/proc/%d/stat" % pid) as f:
+            stat = f.read()
+    except OSError:
+        return False
+    return stat[stat.rindex(")") + 2] != "Z"
+
+
+def _terminal_signals():
+    # a shell without job control starts background jobs with SIGINT ignored, and the child would
+    # inherit that (it is how this suite often runs: then no Ctrl-C could reach the CLI); a terminal
+    # starts a foreground command with the default disposition
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+@pytest.mark.parametrize("how", ["ctrl_c", "sigterm"])
+def test_cli_view_serves_until_interrupted(tmp_path, how):
+    """The CLI serves until Ctrl-C (SIGINT to its process group, as a terminal sends it) or a
+    plain ``kill`` (SIGTERM to the CLI alone), then exits by itself with code 0, and meshcat's
+    server, which runs in a session of its own where neither signal reaches it, is gone too."""
     env = dict(os.environ, XDG_CACHE_HOME=str(tmp_path / "cache"))
     proc = subprocess.Popen([sys.executable, "-m", "cspace_planner.cli", "plan", str(ROBOTS / "planar_2r.urdf"),
                              "--scene", str(SCENES / "planar_maze.yaml"), "--query", "2r_elbow_flip_under_wall_north",
                              "--resolution", "128", "--view"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, env=env, start_new_session=True)  # its own process group, as in a terminal
+                            text=True, env=env, start_new_session=True,  # its own process group, as in a terminal
+                            preexec_fn=_terminal_signals)
+    servers = []
     try:
         url = None
         deadline = time.time() + 120
@@ -85,12 +123,27 @@ def test_cli_view_serves_until_interrupted(tmp_path):
         assert url, "no viewer URL printed"
         body = urllib.request.urlopen(url, timeout=20).read()
         assert b"meshcat" in body.lower() or b"<html" in body.lower()
-    finally:
-        os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C reaches the whole foreground group, meshcat's server too
+        servers = [c for c in _children(proc.pid) if _alive(c)]
+        assert servers, "no meshcat server process under the CLI"
+        if how == "ctrl_c":
+            os.killpg(proc.pid, signal.SIGINT)
+        else:
+            os.kill(proc.pid, signal.SIGTERM)
         try:
-            proc.wait(timeout=30)
+            code = proc.wait(timeout=30)
         except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)  # nothing of the group outlives the test
+            pytest.fail("the CLI did not exit within 30 s of %s" % how)
+        assert code == 0, proc.stderr.read()
+        deadline = time.time() + 10
+        while time.time() < deadline and any(map(_alive, servers)):
+            time.sleep(0.1)
+        assert not any(map(_alive, servers)), "meshcat's server outlived the CLI"
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
+        for pid in servers:  # nothing the test started outlives it
+            if _alive(pid):
+                os.kill(pid, signal.SIGKILL)
     err = proc.stderr.read()
     assert "Traceback" not in err and "leaked" not in err

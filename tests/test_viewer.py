@@ -17,6 +17,7 @@ import os
 import re
 import shutil
 import subprocess
+import threading
 import time
 import urllib.request
 
@@ -547,6 +548,40 @@ def test_wait_forever_closes_on_ctrl_c_and_on_server_exit(monkeypatch):
         fake = Fake(interrupt)
         viewer.wait_forever(fake, poll=0.001)
         assert fake.closed == 1 and fake.checks == 3
+
+
+def test_sigterm_and_sighup_stop_the_server_as_ctrl_c_does():
+    """``kill`` (SIGTERM) or a closed terminal (SIGHUP) while waiting closes the viewer and
+    returns normally; the handlers are the previous ones afterwards, and a signal that was
+    ignored (nohup) stays ignored."""
+    import signal
+
+    class Fake:
+        closed, running = 0, True
+
+        def close(self):
+            self.closed += 1
+
+    before = {sig: signal.getsignal(sig) for sig in (signal.SIGTERM, signal.SIGHUP)}
+    try:
+        for sig in (signal.SIGTERM, signal.SIGHUP):
+            signal.signal(signal.SIGTERM, signal.SIG_DFL)
+            signal.signal(signal.SIGHUP, signal.SIG_DFL)
+            fake = Fake()
+            timer = threading.Timer(0.2, os.kill, (os.getpid(), sig))
+            timer.start()
+            viewer.wait_forever(fake, poll=0.01)
+            timer.join()
+            assert fake.closed == 1
+            assert signal.getsignal(sig) is signal.SIG_DFL
+        signal.signal(signal.SIGHUP, signal.SIG_IGN)
+        with viewer.stop_on_termination():
+            assert signal.getsignal(signal.SIGHUP) is signal.SIG_IGN
+            assert signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL
+        assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+    finally:
+        for sig, handler in before.items():
+            signal.signal(sig, handler)
 
 
 def test_ctrl_c_right_after_the_url_still_stops_the_server(monkeypatch):
