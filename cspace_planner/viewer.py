@@ -452,11 +452,14 @@ def stop_on_termination():
     meshcat server is stopped (``kill``, a closed terminal) instead of orphaned: it runs in a
     session of its own, so no signal to the viewer's process group reaches it. A signal that is
     ignored (``nohup``) or handled already keeps its disposition; outside the main thread
-    nothing changes. The previous handlers are restored on exit."""
+    nothing changes. Only the first signal interrupts; the previous handlers are restored on exit."""
     previous = {}
+    stopping = []
     if threading.current_thread() is threading.main_thread():
         def stop(signum, frame):
-            raise _Stop(signal.Signals(signum).name)
+            if not stopping:  # once: a second signal must not break into the closing of the server
+                stopping.append(signum)
+                raise _Stop(signal.Signals(signum).name)
 
         for sig in (signal.SIGTERM, signal.SIGHUP):
             if signal.getsignal(sig) is signal.SIG_DFL:

@@ -574,6 +574,16 @@ def test_sigterm_and_sighup_stop_the_server_as_ctrl_c_does():
             timer.join()
             assert fake.closed == 1
             assert signal.getsignal(sig) is signal.SIG_DFL
+        # a second signal while the server is being closed does not interrupt the closing
+        class SlowClose(Fake):
+            def close(self):
+                os.kill(os.getpid(), signal.SIGTERM)
+                self.closed += 1
+
+        slow = SlowClose()
+        threading.Timer(0.2, os.kill, (os.getpid(), signal.SIGTERM)).start()
+        viewer.wait_forever(slow, poll=0.01)
+        assert slow.closed == 1
         signal.signal(signal.SIGHUP, signal.SIG_IGN)
         with viewer.stop_on_termination():
             assert signal.getsignal(signal.SIGHUP) is signal.SIG_IGN
