@@ -149,6 +149,10 @@ def run(args, out) -> int:
         print_exact(out, repeats, args.quick)
     elif args.what == "build":
         print_build(out, repeats, args.quick)
+    elif getattr(args, "interleaved", None):
+        from .bench_plan import print_interleaved
+
+        print_interleaved(out, args.interleaved, max(1, int(args.seeds)))
     else:
         from .bench_plan import print_plan
 

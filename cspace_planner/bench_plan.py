@@ -10,6 +10,9 @@
    the states it checked). Median solve time, success rate, ratio.
 4. Optionally (``--arena out.db``) an OMPL benchmark log of several planners on one
    problem and the Planner Arena SQLite database built from it.
+
+``--interleaved SCENE`` instead compares the auto map's bin budget with the engine's default on
+one scene's 3-joint queries, seeds interleaved (print_interleaved).
 """
 
 from __future__ import annotations
@@ -233,6 +236,50 @@ def print_plan(out, repeats, quick, arena) -> None:
         res = arena_database(arena, quick=quick)
         print("\nOMPL benchmark log %s and Planner Arena database %s (%s)" % (res["log"], arena, res["summary"]),
               file=out)
+
+
+def print_interleaved(out, scene_name, n_seeds=40) -> None:
+    """The auto map's bin budget against the engine's default, on one scene's 3-joint queries:
+    per seed in turn, RRTConnect on the auto map at the default budget, on the auto map at its
+    own budget, and with ExactChecker (the range of the auto map in all three). Interleaving per
+    seed lets the VM's drifts in speed fall on all three alike. Medians and speed-ups."""
+    from .auto import AUTO_BIN_BUDGET
+    from .cache import cached_map
+    from .cli import UsageError
+    from .data import resolve
+    from .exact import ExactChecker
+    from .options import EngineOptions
+    from .planning import plan, planner_range
+    from .scene import load_scene
+
+    scene_file = resolve(scene_name, "scenes").resolve()
+    queries = [(f, q) for f, q in bundled_queries(3) if f.resolve() == scene_file and _load(q).n == 3]
+    if not queries:
+        raise UsageError("--interleaved: %s is not a bundled scene with 3-joint queries (%s)" % (scene_name, ", ".join(
+            sorted({f.stem for f, q in bundled_queries(3) if _load(q).n == 3}))))
+    default = EngineOptions.pairs_per_cell
+    print("RRTConnect on %s, seeds 1-%d interleaved: the auto map at the engine's default bin budget (%g) and at "
+          "the auto one (%g), and the exact planner; median solve ms, speed-up against the exact planner"
+          % (scene_file.name, n_seeds, default, AUTO_BIN_BUDGET[3]), file=out)
+    print("| query | exact ms | budget %g: ms, speed-up | budget %g (auto): ms, speed-up |"
+          % (default, AUTO_BIN_BUDGET[3]), file=out)
+    print("|---|---|---|---|", file=out)
+    for f, q in queries:
+        chain, scene = _load(q), load_scene(f)
+        ex = ExactChecker(chain, scene)
+        maps = [cached_map(chain, scene, resolution="auto", options=EngineOptions())[0],
+                cached_map(chain, scene, resolution="auto")[0]]
+        times = [[], [], []]
+        for seed in range(1, n_seeds + 1):
+            for i, cm in enumerate(maps):
+                r = plan(cm, q.start, q.goal, planner=PLANNER, time_limit=10.0, seed=seed, exact=ex)
+                times[i].append(r.solve_time_s if r.status == "exact" else float("inf"))
+            status, t, _ = plan_with_exact(chain, ex, q.start, q.goal, time_limit=10.0, seed=seed,
+                                           step=planner_range(maps[1]))
+            times[2].append(t if status == "exact" else float("inf"))
+        med = [1e3 * statistics.median(v) for v in times]
+        print("| %s | %.1f | %.2f, %.0fx | %.2f, %.0fx |" % (q.name, med[2], med[0], med[2] / med[0], med[1],
+                                                          med[2] / med[1]), file=out)
 
 
 _ARENA = r"""

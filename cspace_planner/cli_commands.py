@@ -472,5 +472,9 @@ def register(sub) -> None:
     p.add_argument("--repeats", type=int, default=3, help="repeats per measurement (medians are printed)")
     p.add_argument("--quick", action="store_true", help="smaller problems, for a smoke test")
     p.add_argument("--arena", help="plan: also write an OMPL benchmark log and Planner Arena database here")
+    p.add_argument("--interleaved", metavar="SCENE",
+                   help="plan: instead, the auto map's bin budget against the engine's default on this scene's "
+                        "3-joint queries, seeds interleaved")
+    p.add_argument("--seeds", type=int, default=40, help="plan --interleaved: seeds per query (default 40)")
     p.set_defaults(func=cmd_bench)
 

@@ -26,3 +26,30 @@ def test_a_path_through_a_thin_post_is_caught_only_by_a_fine_recheck():
     assert not collides_between_checks(chain, exact, path, frac=0.3)
     # a motion that stays clear of the post
     assert not collides_between_checks(chain, exact, np.array([[-1.0, 0.3], [-0.2, 1.0]]))
+
+
+def test_interleaved_budget_comparison_prints_every_3_joint_query(tmp_path, monkeypatch, capsys):
+    """``bench plan --interleaved SCENE``: one row per 3-joint query of the scene, each with the
+    exact planner's median and both maps' medians and speed-ups; a scene without such queries
+    is a usage error (exit 2, one line)."""
+    import re
+
+    from cspace_planner.cli import main
+    from cspace_planner.data import data_dir
+    from cspace_planner.scene import load_scene
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    assert main(["bench", "plan", "--interleaved", "paper_case", "--seeds", "2"]) == 0
+    out = capsys.readouterr().out
+    rows = re.findall(r"^\| (\w+) \| ([0-9.]+) \| ([0-9.]+), ([0-9]+)x \| ([0-9.]+), ([0-9]+)x \|$", out, flags=re.M)
+    names = [q.name for q in load_scene(data_dir("scenes") / "paper_case.yaml").queries]
+    assert [r[0] for r in rows] == names
+    for _, exact_ms, *maps in rows:
+        e = float(exact_ms)
+        assert e > 0
+        for m, r in zip(maps[::2], maps[1::2]):  # the speed-up is exact / map, within the printed digits
+            m, r = float(m), float(r)
+            assert m > 0 and (e - 0.05) / (m + 0.005) - 0.5 <= r <= (e + 0.05) / max(m - 0.005, 1e-9) + 0.5
+    assert main(["bench", "plan", "--interleaved", "planar_2r_nowhere"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and err.count("\n") == 1 and "shelf" in err
