@@ -116,9 +116,8 @@ def build_cspace(chain, scene, *, resolution=64, margin=0.0, self_collision=True
     progress : callable ``(level, done, total)``, optional
     returns CSpaceMap whose free cells are collision-free for every configuration inside
     """
-    from .selfcollision import SelfCollisionRules
-
     from .auto import resolve
+    from .selfcollision import SelfCollisionRules
 
     t_start = time.perf_counter()
     resolution, options = resolve(chain, resolution, options)
