@@ -57,6 +57,11 @@ def auto_options(chain) -> EngineOptions | None:
     return None if budget is None else EngineOptions(pairs_per_cell=budget)
 
 
+def budget_text() -> str:
+    """The auto bin budgets in words, for help texts and tables: "24 for 3 joints"."""
+    return ", ".join("%g for %d joints" % (b, n) for n, b in sorted(AUTO_BIN_BUDGET.items()))
+
+
 def is_auto(resolution) -> bool:
     """True for the resolution 'auto' (any case; None, the command line's unset value, too)."""
     return resolution is None or (isinstance(resolution, str) and resolution.strip().lower() == "auto")
@@ -65,6 +70,6 @@ def is_auto(resolution) -> bool:
 def resolve(chain, resolution, options):
     """``(resolution, options)`` with 'auto' replaced by its cells and, unless options are
     given, its bin budget; anything else is returned as it is."""
-    if isinstance(resolution, str) and is_auto(resolution):
+    if resolution is not None and is_auto(resolution):
         return auto_resolution(chain), options if options is not None else auto_options(chain)
     return resolution, options

@@ -154,7 +154,7 @@ def print_plan(out, repeats, quick, arena) -> None:
           % (statistics.median(rates) / 1e6, len(Q), repeats), file=out)
 
     # 3. planning, same planner and seeds; the map side on default maps and on tighter ones
-    from .auto import AUTO_BIN_BUDGET
+    from .auto import budget_text
     from .options import EngineOptions
 
     budgets = (("auto bins", None),  # None: the auto map's own budget (auto.auto_options)
@@ -163,9 +163,7 @@ def print_plan(out, repeats, quick, arena) -> None:
     print("\nPlanning with %s, seeds %d-%d, the same range in both (8 map cell diagonals); solve time = OMPL's "
           "planner time; time limit 10 s; maps at the auto resolution, with the auto map's bin budget (%s, "
           "else %g) and with --bin-budget %g (finer link bins: a tighter map for a longer build)"
-          % (PLANNER, seeds[0], seeds[-1], ", ".join("%g for %d joints" % (b, n) for n, b in
-                                                     sorted(AUTO_BIN_BUDGET.items())),
-             EngineOptions.pairs_per_cell, TIGHT_BIN_BUDGET), file=out)
+          % (PLANNER, seeds[0], seeds[-1], budget_text(), EngineOptions.pairs_per_cell, TIGHT_BIN_BUDGET), file=out)
     print("| robot | scene:query | map | exact: median ms (success), paths colliding between checks | " + " | ".join(
         "%s: build s, median ms (success), speed-up" % label for label, _ in budgets) + " |", file=out)
     print("|---|---|---|---|" + "---|" * len(budgets), file=out)
@@ -253,10 +251,12 @@ def print_interleaved(out, scene_name, n_seeds=40) -> None:
     from .scene import load_scene
 
     scene_file = resolve(scene_name, "scenes").resolve()
-    queries = [(f, q) for f, q in bundled_queries(3) if f.resolve() == scene_file and _load(q).n == 3]
+    three = [(f, q, chain) for f, q, chain in ((f, q, _load(q)) for f, q in bundled_queries(3)) if chain.n == 3]
+    queries = [(q, chain) for f, q, chain in three if f.resolve() == scene_file]
     if not queries:
-        raise UsageError("--interleaved: %s is not a bundled scene with 3-joint queries (%s)" % (scene_name, ", ".join(
-            sorted({f.stem for f, q in bundled_queries(3) if _load(q).n == 3}))))
+        raise UsageError("--interleaved: %s is not a bundled scene with 3-joint queries (%s)"
+                         % (scene_name, ", ".join(sorted({f.stem for f, _, _ in three}))))
+    scene = load_scene(scene_file)
     default = EngineOptions.pairs_per_cell
     print("RRTConnect on %s, seeds 1-%d interleaved: the auto map at the engine's default bin budget (%g) and at "
           "the auto one (%g), and the exact planner; median solve ms, speed-up against the exact planner"
@@ -264,8 +264,7 @@ def print_interleaved(out, scene_name, n_seeds=40) -> None:
     print("| query | exact ms | budget %g: ms, speed-up | budget %g (auto): ms, speed-up |"
           % (default, AUTO_BIN_BUDGET[3]), file=out)
     print("|---|---|---|---|", file=out)
-    for f, q in queries:
-        chain, scene = _load(q), load_scene(f)
+    for q, chain in queries:
         ex = ExactChecker(chain, scene)
         maps = [cached_map(chain, scene, resolution="auto", options=EngineOptions())[0],
                 cached_map(chain, scene, resolution="auto")[0]]

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from .cli import EXIT_FAILED, EXIT_OK, UsageError, add_robot_options, bundled, load_chain, parse_values
-from .auto import AUTO_BIN_BUDGET, is_auto
+from .auto import budget_text, is_auto
 from .options import EngineOptions
 
 log = logging.getLogger(__name__)
@@ -41,8 +41,7 @@ def add_build_options(p):
                         "(default: %s with --resolution auto, else %g): more gives a tighter map (more "
                         "certified-free cells) for a longer build; for planning through narrow passages try 48 "
                         "(see the README's planning benchmark)"
-                        % (", ".join("%g for %d joints" % (b, n) for n, b in sorted(AUTO_BIN_BUDGET.items())),
-                           EngineOptions.pairs_per_cell))
+                        % (budget_text(), EngineOptions.pairs_per_cell))
     g.add_argument("--margin", type=float, default=0.0, help="extra clearance around every obstacle, m")
     g.add_argument("--no-self-collision", action="store_true", help="ignore collisions between the robot's links")
     g.add_argument("--srdf", help="MoveIt SRDF whose disable_collisions pairs are allowed")
