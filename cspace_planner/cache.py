@@ -3,7 +3,9 @@
 The key is a hash of everything the map depends on: the robot model (DH chain and
 every body's geometry, meshes included), the scene's obstacles, the build options
 (resolution, margin, self-collision rules) and the engine and file-format
-versions. A stale or corrupt entry is rebuilt, never used; writes are atomic.
+versions. A stale or corrupt entry is rebuilt, never used; writes are atomic, and the
+temporary files of writes that never finished (a killed process) are removed once they
+are older than ``STALE_TEMP_AGE``.
 """
 
 from __future__ import annotations
@@ -12,18 +14,55 @@ import hashlib
 import json
 import logging
 import os
+import re
+import stat
+import time
 from pathlib import Path
 
-from .cmap import FORMAT_VERSION, CSpaceMap
+from .cmap import FORMAT_VERSION, TEMP_SUFFIX, CSpaceMap
 from .errors import MapError
 
 log = logging.getLogger(__name__)
+
+STALE_TEMP_AGE = 3600.0  # s: a live write renews its temporary's mtime within seconds
+_ENTRY_TEMP = re.compile(r"\.[0-9a-f]{32}\.cspace\.\w+%s\Z" % re.escape(TEMP_SUFFIX))
 
 
 def cache_dir() -> Path:
     """``$XDG_CACHE_HOME/cspace-planner``, default ``~/.cache/cspace-planner``."""
     base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
     return Path(base).expanduser() / "cspace-planner"
+
+
+def remove_stale_temporaries(folder, *, max_age: float = STALE_TEMP_AGE) -> list[Path]:
+    """Remove the temporaries of cache writes that never finished (``.KEY.cspace.XXXX.tmp``,
+    left by a process killed while writing) from ``folder``; returns the removed paths.
+
+    Only regular files named like a cache entry's temporary that were last modified more
+    than ``max_age`` seconds ago are removed: a concurrent writer's live temporary is younger
+    (it is written in one go right after it is created, then renamed). Errors (a file already gone, a read-only
+    folder) are ignored: the cache works without the cleanup.
+    """
+    removed = []
+    now = time.time()
+    try:
+        names = os.listdir(folder)
+    except OSError:
+        return removed
+    for name in names:
+        if not _ENTRY_TEMP.match(name):
+            continue
+        path = Path(folder) / name
+        try:
+            st = path.lstat()
+            if stat.S_ISREG(st.st_mode) and now - st.st_mtime > max_age:
+                path.unlink()
+                removed.append(path)
+        except OSError:
+            continue
+    if removed:
+        log.info("removed %d stale temporary file(s) from the map cache %s", len(removed), folder)
+    return removed
 
 
 def build_key(chain, scene, *, resolution, margin, self_collision, rules_digest, options=None) -> str:
@@ -58,6 +97,8 @@ def cached_map(chain, scene, *, resolution=64, margin=0.0, self_collision=True, 
     key = build_key(chain, scene, resolution=res, margin=margin, self_collision=self_collision,
                     rules_digest=rules.digest() if rules is not None else None, options=options)
     path = Path(folder or cache_dir()) / ("%s.cspace" % key[:32])
+    if use_cache:
+        remove_stale_temporaries(path.parent)
     if use_cache and path.is_file():
         try:
             cmap = CSpaceMap.load(path, chain=chain, scene=scene)

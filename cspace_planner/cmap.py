@@ -4,23 +4,35 @@
 joints), the free bits, and their file format. It knows nothing about robots
 or obstacles beyond the content hashes recorded when it was built.
 
-File format (version 1), all little-endian::
+File format (version 2), all little-endian::
 
     b"CSPACEMAP\\n"  magic, 10 bytes
     uint32           format version
     uint64           header length H
-    H bytes          header, UTF-8 JSON: grid, metadata, payload sizes and its SHA-256
+    H bytes          header, UTF-8 JSON: grid, metadata, payload sizes
     payload          free bits (numpy.packbits, C order, big bit order), then the
                      first-colliding-body labels compressed with zlib (may be empty)
+    32 bytes         SHA-256 of every byte before it (magic, version, header, payload)
+
+Every byte of the file is covered by the final SHA-256: a changed, missing or
+added byte anywhere is a MapError. The checksum guards against damage, not
+against a deliberate forger, so every header value is validated as well (the
+grid through the CSpaceMap constructor, before anything is allocated), and the
+labels are inflated only up to the size the grid implies. Version 1 files
+had no checksum over the header; they are refused with a request to rebuild.
 """
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import json
+import math
+import numbers
 import os
+import secrets
+import stat
 import struct
-import tempfile
 import zlib
 from pathlib import Path
 
@@ -30,7 +42,10 @@ from .errors import MapError
 
 TWO_PI = 2.0 * np.pi
 MAGIC = b"CSPACEMAP\n"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+_DIGEST_LEN = 32  # the SHA-256 that ends the file
+LIMIT_MAX = 1e6  # |joint limit| of a map, rad or m
+MIN_CELL_WIDTH = 1e-9  # rad or m: narrower cells are below the resolution of the lookups' arithmetic
 _CHUNK = 1 << 15  # states per block in is_free_batch: keeps the work arrays in cache
 
 
@@ -49,24 +64,15 @@ class CSpaceMap:
     """
 
     def __init__(self, free, joint_names, lower, upper, *, wrap=None, level=None, meta=None):
-        free = np.asarray(free, dtype=bool)
+        free = _bool_grid(free)
+        names, self.lower, self.upper, self.wrap, self.meta = check_grid(
+            joint_names, lower, upper, free.shape, wrap, meta)
+        self.joint_names = names
+        self.level = _labels(level, free.shape)
         if free.flags.writeable or not free.flags.owndata:
             free = free.copy()  # the map is a snapshot of the caller's array
         free.flags.writeable = False
-        n = free.ndim
         self._free = free
-        self.joint_names = tuple(joint_names)
-        self.lower = np.asarray(lower, dtype=float).reshape(n)
-        self.upper = np.asarray(upper, dtype=float).reshape(n)
-        self.wrap = np.zeros(n, bool) if wrap is None else np.asarray(wrap, dtype=bool).reshape(n)
-        self.level = None if level is None else np.asarray(level, dtype=np.uint8)
-        self.meta = dict(meta or {})
-        if len(self.joint_names) != n:
-            raise ValueError("joint_names has %d entries for a %d-D grid" % (len(self.joint_names), n))
-        if np.any(self.upper <= self.lower):
-            raise ValueError("every upper limit must exceed its lower limit")
-        if self.level is not None and self.level.shape != free.shape:
-            raise ValueError("level has shape %s, free has %s" % (self.level.shape, free.shape))
         self._prepare()
 
     def _prepare(self) -> None:
@@ -198,21 +204,21 @@ class CSpaceMap:
 
     # -- files ------------------------------------------------------------
     def save(self, path) -> Path:
-        """Write the map (bits packed, metadata, checksum) atomically to ``path``."""
+        """Write the map (bits packed, labels compressed, metadata, a SHA-256 of the whole file)
+        to ``path`` with :func:`atomic_write`."""
         path = Path(path)
         bits = np.packbits(self.free.reshape(-1)).tobytes()
         labels = b"" if self.level is None else zlib.compress(np.ascontiguousarray(self.level).tobytes(), 6)
-        payload = bits + labels
         header = {
             "joint_names": list(self.joint_names),
             "lower": self.lower.tolist(), "upper": self.upper.tolist(),
             "shape": list(self.shape), "wrap": self.wrap.tolist(),
             "meta": _jsonable(self.meta),
-            "payload": {"bits": len(bits), "labels": len(labels), "sha256": hashlib.sha256(payload).hexdigest()},
+            "payload": {"bits": len(bits), "labels": len(labels)},
         }
         head = json.dumps(header, sort_keys=True).encode()
-        data = MAGIC + struct.pack("<IQ", FORMAT_VERSION, len(head)) + head + payload
-        atomic_write(path, data)
+        body = MAGIC + struct.pack("<IQ", FORMAT_VERSION, len(head)) + head + bits + labels
+        atomic_write(path, body + hashlib.sha256(body).digest())
         return path
 
     @classmethod
@@ -221,8 +227,10 @@ class CSpaceMap:
 
         chain, scene : optional — when given, the map's recorded content hashes must match
             ``chain.digest()`` and ``scene.digest()``.
-        Raises MapError for a missing, truncated, corrupted or foreign file, another format
-        version, or hashes that do not match.
+        Raises MapError naming the file for a missing, truncated, padded, corrupted or foreign
+        file, another format version, header values that do not make a valid grid (checked
+        before the grid is allocated), labels that inflate beyond the grid, or hashes that do
+        not match.
         """
         path = Path(path)
         try:
@@ -235,42 +243,38 @@ class CSpaceMap:
         if len(data) < fixed:
             raise MapError("%s: truncated map file" % path)
         version, head_len = struct.unpack("<IQ", data[len(MAGIC):fixed])
+        if version == 1:
+            raise MapError("%s: map format version 1, written by an older cspace-planner without header "
+                           "protection; rebuild the map" % path)
         if version != FORMAT_VERSION:
             raise MapError("%s: map format version %d, this cspace-planner reads version %d; rebuild the map"
                            % (path, version, FORMAT_VERSION))
-        if len(data) < fixed + head_len:
+        if len(data) < fixed + head_len + _DIGEST_LEN:
             raise MapError("%s: truncated map file (header)" % path)
+        body = data[:-_DIGEST_LEN]
+        if hashlib.sha256(body).digest() != data[-_DIGEST_LEN:]:
+            raise MapError("%s: corrupted, truncated or padded map file (checksum mismatch)" % path)
         try:
             header = json.loads(data[fixed:fixed + head_len].decode())
-            pay = header["payload"]
-            shape = tuple(int(v) for v in header["shape"])
-            n_bits, n_labels, digest = int(pay["bits"]), int(pay["labels"]), pay["sha256"]
-        except (ValueError, KeyError, TypeError, UnicodeDecodeError):
-            raise MapError("%s: corrupted map header" % path) from None
-        payload = data[fixed + head_len:]
-        if len(payload) != n_bits + n_labels:
-            raise MapError("%s: truncated or padded map file (payload %d bytes, expected %d)"
-                           % (path, len(payload), n_bits + n_labels))
-        if hashlib.sha256(payload).hexdigest() != digest:
-            raise MapError("%s: corrupted map file (checksum mismatch)" % path)
-        cells = int(np.prod(shape))
+        except (ValueError, UnicodeDecodeError, RecursionError):
+            raise MapError("%s: corrupted map header (not JSON)" % path) from None
+        free_shape, sizes, meta = _header_grid(header, path)
+        names, lower, upper, wrap, meta = check_grid(header["joint_names"], header["lower"], header["upper"],
+                                                     free_shape, header["wrap"], meta, where=str(path))
+        cells = math.prod(free_shape)
+        n_bits, n_labels = sizes
         if n_bits != (cells + 7) // 8:
-            raise MapError("%s: corrupted map file (bit count does not match the grid)" % path)
-        free = np.unpackbits(np.frombuffer(payload[:n_bits], dtype=np.uint8), count=cells).astype(bool)
+            raise MapError("%s: corrupted map header (%d bytes of bits for %d cells)" % (path, n_bits, cells))
+        payload = body[fixed + head_len:]
+        if len(payload) != n_bits + n_labels:
+            raise MapError("%s: corrupted map header (payload %d bytes, the header says %d)"
+                           % (path, len(payload), n_bits + n_labels))
+        free = np.unpackbits(np.frombuffer(payload, dtype=np.uint8, count=n_bits), count=cells).astype(bool)
+        free.flags.writeable = False  # owned and read-only: the map adopts it without a copy
         level = None
         if n_labels:
-            try:
-                raw = zlib.decompress(payload[n_bits:])
-            except zlib.error:
-                raise MapError("%s: corrupted map file (labels)" % path) from None
-            if len(raw) != cells:
-                raise MapError("%s: corrupted map file (label count)" % path)
-            level = np.frombuffer(raw, dtype=np.uint8).reshape(shape).copy()
-        try:
-            cmap = cls(free.reshape(shape), header["joint_names"], header["lower"], header["upper"],
-                       wrap=header["wrap"], level=level, meta=header.get("meta", {}))
-        except (ValueError, KeyError, TypeError) as exc:
-            raise MapError("%s: corrupted map header: %s" % (path, exc)) from None
+            level = np.frombuffer(_inflate(payload[n_bits:], cells, path), dtype=np.uint8).reshape(free_shape)
+        cmap = cls(free.reshape(free_shape), names, lower, upper, wrap=wrap, level=level, meta=meta)
         cmap.meta["file"] = str(path)
         if chain is not None or scene is not None:
             cmap.check_matches(chain=chain, scene=scene, where=str(path))
@@ -293,23 +297,260 @@ class CSpaceMap:
                                % (where, str(want)[:12], scene.digest()[:12]))
 
 
-def atomic_write(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file in the same folder and a rename:
-    the file is either the old one or the complete new one, never half-written."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix="." + path.name + ".", suffix=".tmp", dir=str(path.parent))
+
+
+def _header_grid(header, path):
+    """``(shape, (bits bytes, label bytes), meta)`` from a map header after checking the JSON
+    types of every field the grid is made from (values are checked by :func:`check_grid`)."""
+    def bad(field, value):
+        return MapError("%s: corrupted map header: %s = %.80r" % (path, field, value))
+
+    if not isinstance(header, dict):
+        raise bad("header", header)
+    for key in ("joint_names", "lower", "upper", "shape", "wrap"):
+        if not isinstance(header.get(key), list):
+            raise bad(key, header.get(key))
+    if not all(isinstance(v, int) and not isinstance(v, bool) for v in header["shape"]):
+        raise bad("shape", header["shape"])
+    for key in ("lower", "upper"):
+        if not all(_real(v) for v in header[key]):
+            raise bad(key, header[key])
+    if not all(isinstance(v, bool) for v in header["wrap"]):
+        raise bad("wrap", header["wrap"])
+    pay = header.get("payload")
+    sizes = (pay.get("bits"), pay.get("labels")) if isinstance(pay, dict) else (None, None)
+    if not all(isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in sizes):
+        raise bad("payload", pay)
+    meta = header.get("meta", {})
+    if not isinstance(meta, dict):
+        raise bad("meta", meta)
+    return tuple(header["shape"]), sizes, meta
+
+
+def _inflate(blob: bytes, cells: int, path) -> bytes:
+    """The ``cells`` label bytes zlib-compressed in ``blob``; never inflates more than one byte
+    past them, so a small file whose labels would inflate to gigabytes fails fast."""
+    dec = zlib.decompressobj()
     try:
-        with os.fdopen(fd, "wb") as fh:
+        raw = dec.decompress(blob, cells + 1)
+    except zlib.error:
+        raise MapError("%s: corrupted map file (labels)" % path) from None
+    if len(raw) > cells or dec.unconsumed_tail:
+        raise MapError("%s: corrupted map file (the labels inflate beyond the %d cells of the grid)" % (path, cells))
+    if not dec.eof or dec.unused_data or len(raw) != cells:
+        raise MapError("%s: corrupted map file (%d labels for %d cells)" % (path, len(raw), cells))
+    return raw
+
+
+def max_cells() -> int:
+    """The most cells a map may have: a map holds about two bytes per cell (its bits and a
+    padded copy), so more than half of this machine's physical memory cannot fit."""
+    try:
+        return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")) // 2
+    except (ValueError, OSError, AttributeError):
+        return 1 << 34
+
+
+def _real(v) -> bool:
+    return isinstance(v, numbers.Real) and not isinstance(v, (bool, np.bool_))
+
+
+def _numbers(values, n, what, where) -> np.ndarray:
+    """(n,) float from a sequence of n real numbers; MapError for anything else."""
+    try:
+        arr = np.asarray(values)
+    except (ValueError, TypeError):
+        raise MapError("%s: %s must be %d numbers, got %r" % (where, what, n, values)) from None
+    if arr.dtype.kind not in "iuf" or arr.size != n or arr.ndim > 1:
+        raise MapError("%s: %s must be %d numbers, got %r" % (where, what, n, values))
+    return arr.astype(float).reshape(n)
+
+
+def check_grid(joint_names, lower, upper, shape, wrap=None, meta=None, *, where="CSpaceMap"):
+    """Validated ``(joint_names, lower, upper, wrap, meta)`` of a grid of ``shape`` cells.
+
+    Checks, before anything is allocated: a shape of n >= 1 axes of at least one cell each,
+    with no more cells (padded copy included) than fit in memory; n unique non-empty joint
+    names; finite limits within +-LIMIT_MAX with lower < upper and cells at least
+    MIN_CELL_WIDTH wide; one bool wrap flag per joint, and every continuous (wrap) joint
+    spanning exactly 2 pi (its cells tile one turn, the last neighbouring the first); and the
+    build settings in ``meta`` that are read back (margin, self_collision, locked values,
+    content hashes). MapError names ``where`` and the joint or field.
+    """
+    shape = tuple(shape)
+    n = len(shape)
+    if n < 1 or not all(isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_)) for v in shape):
+        raise MapError("%s: the grid shape must be one or more cell counts, got %r" % (where, list(shape)))
+    if any(v < 1 for v in shape):
+        raise MapError("%s: the grid shape %s has an axis of fewer than one cell" % (where, list(map(int, shape))))
+    limit = max_cells()
+    if math.prod(int(v) for v in shape) > limit or math.prod(int(v) + 2 for v in shape) > limit:
+        raise MapError("%s: a grid of %s cells cannot fit in this machine's memory (%d cells at most)"
+                       % (where, " x ".join(str(int(v)) for v in shape), limit))
+    if isinstance(joint_names, (str, bytes)) or not hasattr(joint_names, "__iter__"):
+        raise MapError("%s: joint_names must be a sequence of names, got %r" % (where, joint_names))
+    names = tuple(joint_names)
+    if len(names) != n:
+        raise MapError("%s: joint_names has %d entries for a %d-D grid" % (where, len(names), n))
+    for name in names:
+        if not isinstance(name, str) or not name:
+            raise MapError("%s: joint names must be non-empty strings, got %r" % (where, name))
+    if len(set(names)) != n:
+        raise MapError("%s: joint_names lists a joint twice: %s" % (where, ", ".join(names)))
+    lo = _numbers(lower, n, "lower limits", where)
+    hi = _numbers(upper, n, "upper limits", where)
+    if wrap is None:
+        wr = np.zeros(n, bool)
+    else:
+        try:
+            wr = np.asarray(wrap)
+        except (ValueError, TypeError):
+            wr = np.asarray(None)
+        if wr.size != n or wr.ndim > 1 or not (wr.dtype.kind == "b" or (wr.dtype.kind in "iu" and np.all((wr == 0) | (wr == 1)))):
+            raise MapError("%s: wrap must be one flag (true/false) per joint, %d in all, got %r" % (where, n, wrap))
+        wr = wr.astype(bool).reshape(n)
+    for j, name in enumerate(names):
+        a, b = float(lo[j]), float(hi[j])
+        if not (math.isfinite(a) and math.isfinite(b)) or max(abs(a), abs(b)) > LIMIT_MAX:
+            raise MapError("%s: joint '%s': limits [%r, %r] must be finite numbers within +-%g"
+                           % (where, name, a, b, LIMIT_MAX))
+        if not a < b:
+            raise MapError("%s: joint '%s': the lower limit %r must be below the upper limit %r" % (where, name, a, b))
+        if (b - a) / int(shape[j]) < MIN_CELL_WIDTH:
+            raise MapError("%s: joint '%s': %d cells over [%r, %r] are narrower than %g"
+                           % (where, name, int(shape[j]), a, b, MIN_CELL_WIDTH))
+        if wr[j] and abs((b - a) - TWO_PI) > 8 * np.finfo(float).eps * max(TWO_PI, abs(a), abs(b)):
+            raise MapError("%s: joint '%s' is continuous (wrap) but its limits [%r, %r] span %r, not one turn (2 pi)"
+                           % (where, name, a, b, b - a))
+    return names, lo, hi, wr, _check_meta(meta, names, where)
+
+
+def _check_meta(meta, names, where) -> dict:
+    """A copy of ``meta`` after checking the build settings a map's users read from it."""
+    if meta is None:
+        return {}
+    if not isinstance(meta, dict):
+        raise MapError("%s: meta must be a dict, got %r" % (where, type(meta).__name__))
+    meta = dict(meta)
+    margin = meta.get("margin", 0.0)
+    if not (_real(margin) and math.isfinite(margin) and 0.0 <= margin <= LIMIT_MAX):
+        raise MapError("%s: meta field margin must be a finite distance >= 0 m, got %r" % (where, margin))
+    if not isinstance(meta.get("self_collision", True), (bool, np.bool_)):
+        raise MapError("%s: meta field self_collision must be true or false, got %r" % (where, meta["self_collision"]))
+    locked = meta.get("locked", {})
+    if not isinstance(locked, dict):
+        raise MapError("%s: meta field locked must map joint names to values, got %r" % (where, locked))
+    for name, value in locked.items():
+        if not (isinstance(name, str) and _real(value) and math.isfinite(value) and abs(value) <= LIMIT_MAX):
+            raise MapError("%s: meta field locked: joint %r = %r must be a finite value" % (where, name, value))
+        if name in names:
+            raise MapError("%s: meta field locked: joint '%s' is also an axis of the grid" % (where, name))
+    for key in ("robot_digest", "scene_digest", "rules_digest", "cache_key", "robot", "scene", "file"):
+        if not isinstance(meta.get(key), (str, type(None))):
+            raise MapError("%s: meta field %s must be a string, got %r" % (where, key, meta[key]))
+    if not isinstance(meta.get("stats", {}), dict):
+        raise MapError("%s: meta field stats must be a dict, got %r" % (where, meta["stats"]))
+    return meta
+
+
+def _bool_grid(free) -> np.ndarray:
+    """``free`` as a bool array: bool, or numbers that are all 0 or 1."""
+    try:
+        arr = np.asarray(free)
+    except (ValueError, TypeError):
+        raise MapError("CSpaceMap: free must be an array of bools") from None
+    if arr.dtype.kind != "b":
+        if arr.dtype.kind not in "iuf" or not np.all((arr == 0) | (arr == 1)):
+            raise MapError("CSpaceMap: free must be an array of bools (or of 0 and 1), got dtype %s" % arr.dtype)
+        arr = arr.astype(bool)
+    return arr
+
+
+def _labels(level, shape) -> np.ndarray | None:
+    """``level`` as a uint8 array of ``shape`` (None stays None); MapError otherwise."""
+    if level is None:
+        return None
+    try:
+        arr = np.asarray(level)
+    except (ValueError, TypeError):
+        raise MapError("CSpaceMap: level must be an array of body numbers 0-255") from None
+    if arr.shape != tuple(shape):
+        raise MapError("CSpaceMap: level has shape %s, free has %s" % (arr.shape, tuple(shape)))
+    if arr.dtype != np.uint8:
+        if arr.dtype.kind not in "iu" or (arr.size and (arr.min() < 0 or arr.max() > 255)):
+            raise MapError("CSpaceMap: level must hold body numbers 0-255, got dtype %s" % arr.dtype)
+        arr = arr.astype(np.uint8)
+    return arr
+
+
+TEMP_SUFFIX = ".tmp"  # atomic_write's temporaries: ".<name>.<random>.tmp" beside the target
+
+
+def atomic_write(path, data: bytes) -> None:
+    """Write ``data`` to ``path`` as Unix tools do; the one writer of every output file.
+
+    - A regular file (new or existing) is written to a temporary file in its folder and
+      renamed over it: the file is either the old one or the complete new one, never
+      half-written. A new file gets mode ``0o666`` less the umask; a replaced one keeps its
+      mode; a file without write permission is refused (PermissionError), as a shell
+      redirection refuses it.
+    - A symlink is written through: its target is replaced (or created), the link stays.
+    - A target that exists and is not a regular file (a FIFO, a terminal, a device) and a
+      path through ``/proc`` or ``/dev/fd`` (``/dev/stdout``, ``/proc/self/fd/1``: an open
+      file, not a place in a folder) are opened and written directly.
+
+    On any failure (OSError such as ENOSPC, or an interrupt) the error propagates; a
+    renamed-over target is left as it was and the temporary file is removed.
+    """
+    path = os.fspath(path)
+    try:
+        st = os.stat(path)  # follows symlinks
+    except FileNotFoundError:
+        st = None  # a new file (perhaps at the end of a dangling link)
+    if (st is not None and not stat.S_ISREG(st.st_mode)) or _names_an_open_file(path):
+        with open(path, "wb") as fh:
             fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
+        return
+    if st is not None and not os.access(path, os.W_OK):
+        raise PermissionError(errno.EACCES, os.strerror(errno.EACCES), path)  # a read-only file stays so
+    target = os.path.realpath(path)  # a symlink's target is replaced, the link stays
+    folder, name = os.path.split(target)
+    while True:
+        tmp = os.path.join(folder, ".%s.%s%s" % (name, secrets.token_hex(4), TEMP_SUFFIX))
+        try:
+            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_CLOEXEC", 0), 0o666)
+            break
+        except FileExistsError:
+            continue
+    try:
+        try:
+            if st is not None:
+                os.fchmod(fd, stat.S_IMODE(st.st_mode))
+            view = memoryview(data)
+            while view:
+                view = view[os.write(fd, view):]
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        os.replace(tmp, target)
     except BaseException:
         try:
             os.unlink(tmp)
         except OSError:
             pass
         raise
+
+
+def _names_an_open_file(path: str) -> bool:
+    """True when ``path``, or a symlink it leads through, lies under /proc or /dev/fd."""
+    p = os.path.abspath(path)
+    for _ in range(40):  # the kernel's own limit on symlink hops
+        if p.startswith(("/proc/", "/dev/fd/")):
+            return True
+        if not os.path.islink(p):
+            return False
+        p = os.path.abspath(os.path.join(os.path.dirname(p), os.readlink(p)))
+    return False
 
 
 def _jsonable(obj):
