@@ -168,11 +168,17 @@ static int grid_init(Grid *g, PyObject *args, PyObject *kwargs) {
         Py_XDECREF(sh);
         Py_XDECREF(wr);
         if (PyErr_Occurred()) return -1;
-        if (g->shape[k] < 1 || !(g->upper[k] > g->lower[k])) {
-            PyErr_SetString(PyExc_ValueError, "every axis needs cells and upper > lower");
+        g->scale[k] = (double)g->shape[k] / (g->upper[k] - g->lower[k]);
+        if (g->shape[k] < 1 || !isfinite(g->lower[k]) || !isfinite(g->upper[k]) || !(g->upper[k] > g->lower[k]) ||
+            !isfinite(g->scale[k]) || !(g->scale[k] > 0.0)) {
+            PyErr_SetString(PyExc_ValueError, "every axis needs cells and finite limits with upper > lower "
+                            "(and a finite cell width)");
             return -1;
         }
-        g->scale[k] = (double)g->shape[k] / (g->upper[k] - g->lower[k]);
+        if (total > PY_SSIZE_T_MAX / g->shape[k]) {
+            PyErr_SetString(PyExc_ValueError, "the grid has too many cells");
+            return -1;
+        }
         g->strides[k] = total;
         total *= g->shape[k];
     }

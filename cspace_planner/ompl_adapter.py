@@ -194,16 +194,48 @@ def state_to_q(space, state, joints=None) -> np.ndarray:
     return q
 
 
-def q_to_state(space, q, state=None):
+def _space_joint_names(space) -> list[str]:
+    """The joint names of a space from :func:`state_space`, in joint order (for messages)."""
+    if isinstance(space, ob.RealVectorStateSpace):
+        return [space.getDimensionName(k) for k in range(space.getDimension())]
+    out = []
+    for sub in space.getSubspaces():
+        if isinstance(sub, ob.SO2StateSpace):
+            out.append(sub.getName())
+        else:
+            out.extend(sub.getDimensionName(i) for i in range(sub.getDimension()))
+    return out
+
+
+def finite_joint_values(q, names, what: str = "joint values") -> np.ndarray:
+    """(n,) float — ``q`` as an array; PlanningError naming ``what`` and the joint when it is not a
+    vector of len(names) finite numbers."""
+    try:
+        arr = np.asarray(q, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise PlanningError("%s are not a vector of numbers: %r" % (what, q)) from None
+    if arr.size != len(names):
+        raise PlanningError("%s have %d values for %d joints (%s)" % (what, arr.size, len(names), ", ".join(names)))
+    if not np.all(np.isfinite(arr)):
+        k = int(np.flatnonzero(~np.isfinite(arr))[0])
+        raise PlanningError("%s: joint %r = %r is not finite" % (what, names[k], float(arr[k])))
+    return arr
+
+
+def q_to_state(space, q, state=None, *, check: bool = True):
     """Write joint values ``q`` ((n,) float, rad or m) into an OMPL state of ``space``.
 
     SO2 components receive ``q`` wrapped into [-π, π); RealVector ones receive ``q``
     unchanged. Allocates a state (owned by Python) when ``state`` is None; returns it.
+    A non-finite value is a PlanningError naming the joint; ``check=False`` writes the values
+    as they are (for testing how the checkers treat such states: they are never valid).
     """
     slots = _slots(space)
     q = np.asarray(q, dtype=float).reshape(-1)
     if len(q) != len(slots):
         raise PlanningError("%d joint values for a %d-D state space" % (len(q), len(slots)))
+    if check and not np.all(np.isfinite(q)):
+        finite_joint_values(q, _space_joint_names(space), "state values")
     if state is None:
         state = space.allocState()
     for (c, i, so2), v in zip(slots, q.tolist()):
@@ -324,10 +356,18 @@ class _Grid:
         self.shape = tuple(int(v) for v in cmap.free.shape)
         if len(self.shape) != self.n:
             raise PlanningError("map grid is %d-D but has %d joints" % (len(self.shape), self.n))
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            scale = np.asarray(self.shape) / (upper - lower)
+        for k in range(self.n):
+            if not (math.isfinite(lower[k]) and math.isfinite(upper[k]) and lower[k] < upper[k]
+                    and math.isfinite(scale[k]) and scale[k] > 0 and self.shape[k] >= 1):
+                raise PlanningError("map joint %r: limits [%r, %r] over %d cells are not a usable grid axis (finite "
+                                    "limits, lower < upper, a finite cell width)"
+                                    % (names[k], float(lower[k]), float(upper[k]), self.shape[k]))
         self.lower = tuple(float(v) for v in lower)
         self.upper = tuple(float(v) for v in upper)
         self.wrap = tuple(bool(v) for v in wrap)
-        self.scale = tuple(float(v) for v in np.asarray(self.shape) / (upper - lower))
+        self.scale = tuple(float(v) for v in scale)
         self.strides = tuple(int(np.prod(self.shape[k + 1:], dtype=np.int64)) for k in range(self.n))
         self.shape_arr = np.asarray(self.shape, dtype=np.int64)
         self.strides_arr = np.asarray(self.strides, dtype=np.int64)
@@ -598,11 +638,14 @@ def cells_on_segment(cmap, q0, q1, *, short_way: bool = True) -> list[np.ndarray
         or corner (crossings tied within 1e-12), every cell around it is listed. The
         motion is certified iff, for some array, every cell is inside the grid and free.
         Cells are unique and sorted.
+    A non-finite joint value, or a motion of more than 10^7 cell crossings: PlanningError.
     """
     grid = _Grid(cmap)
-    t0, t1 = _t_segment(grid, np.asarray(q0, float).reshape(grid.n), np.asarray(q1, float).reshape(grid.n), short_way)
+    q0 = finite_joint_values(q0, grid.names, "motion start")
+    q1 = finite_joint_values(q1, grid.names, "motion end")
+    t0, t1 = _t_segment(grid, q0, q1, short_way)
     if not (np.all(np.isfinite(t0)) and np.all(np.isfinite(t1))):
-        raise PlanningError("non-finite joint values in a motion: %s -> %s" % (list(q0), list(q1)))
+        raise PlanningError("the motion %s -> %s is too far outside the joint limits" % (list(q0), list(q1)))
     if float(np.abs(t1 - t0).sum()) > _MAX_WALK:
         raise PlanningError("the motion %s -> %s crosses more than %d cells" % (list(q0), list(q1), _MAX_WALK))
     return [np.unique(cells, axis=0) for cells in _alternatives(grid, t0, t1)]
@@ -611,22 +654,32 @@ def cells_on_segment(cmap, q0, q1, *, short_way: bool = True) -> list[np.ndarray
 def segment_is_free(cmap, q0, q1, *, short_way: bool = True) -> bool:
     """True when every point of the straight motion ``q0 -> q1`` lies in a free closed cell.
 
-    See :func:`cells_on_segment` for the arguments. Non-finite values, or a motion of
-    more than ``_MAX_WALK`` (10^7) cell crossings (many turns of a continuous joint in
-    the cover space): False.
+    See :func:`cells_on_segment` for the arguments. A motion of more than ``_MAX_WALK``
+    (10^7) cell crossings (many turns of a continuous joint in the cover space): False.
+    A non-finite joint value: PlanningError naming the joint.
     """
     grid = _Grid(cmap)
-    t0, t1 = _t_segment(grid, np.asarray(q0, float).reshape(grid.n), np.asarray(q1, float).reshape(grid.n), short_way)
+    q0 = finite_joint_values(q0, grid.names, "motion start")
+    q1 = finite_joint_values(q1, grid.names, "motion end")
+    t0, t1 = _t_segment(grid, q0, q1, short_way)
     return _free_t(grid, t0, t1)
 
 
 def path_is_certified(cmap, path, *, short_way: bool = True) -> bool:
     """True when every segment of ``path`` ((m, n) float, joint values) passes :func:`segment_is_free`:
-    the motion validator's walk (compiled when built), the numpy traversal for what it leaves."""
-    path = np.asarray(path, dtype=float)
+    the motion validator's walk (compiled when built), the numpy traversal for what it leaves.
+    A path that is not an (m, n) array: False; a non-finite value: PlanningError naming the row
+    and the joint."""
+    try:
+        path = np.asarray(path, dtype=float)
+    except (TypeError, ValueError):
+        return False
     grid = _Grid(cmap)
     if path.ndim != 2 or path.shape[1] != grid.n or len(path) == 0:
         return False
+    if not np.all(np.isfinite(path)):
+        row = int(np.flatnonzero(~np.all(np.isfinite(path), axis=1))[0])
+        finite_joint_values(path[row], grid.names, "path row %d" % row)
     if len(path) == 1:
         return grid.cell_free_scalar(path[0].tolist())
     walker = _compiled_walker(grid, short_way)

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import logging
 import math
+import numbers
+import threading
 import time
 from dataclasses import dataclass, field
 from itertools import product
@@ -22,8 +24,8 @@ from scipy.sparse import csgraph
 
 from .errors import PlanningError
 from .ompl_adapter import (
-    TWO_PI, CSpaceMotionValidator, _slots, joint_info, map_cached, path_is_certified, q_to_state,
-    segment_is_free, state_space, state_to_q, validity_function,
+    TWO_PI, CSpaceMotionValidator, _slots, finite_joint_values, joint_info, map_cached, path_is_certified,
+    q_to_state, segment_is_free, state_space, state_to_q, validity_function,
 )
 
 log = logging.getLogger(__name__)
@@ -41,7 +43,13 @@ _SINGLE_GOAL = frozenset({"AORRTC", "PRM"})
 _DIRECT_FIRST = frozenset({"AORRTC"})
 _MAX_COVER_TURNS = 3
 _INFEASIBLE = "no certified path at this resolution"
+_MAX_TIME_LIMIT = 1e6  # s; OMPL's timed termination wraps around past ~9.2e9 s (int64 nanoseconds)
+_MAX_TURN_VALUE = 1e6  # rad: a continuous joint's value beyond this loses the precision of a cell
 _log_quiet = False
+# OMPL seeds every random generator it creates from one process-wide generator (ou.RNG.setSeed
+# reseeds it): the seeding and every use of OMPL that may create generators (planner, samplers,
+# simplifier) happen under this lock, so concurrent plan() calls cannot interleave their draws.
+_OMPL_LOCK = threading.Lock()
 
 
 @dataclass
@@ -98,7 +106,8 @@ def check_limits(joints, q, what: str, *, where: str = "") -> np.ndarray:
     """(n,) float — ``q`` as an array after checking it against a ``Chain`` or ``CSpaceMap``.
 
     PlanningError naming ``what`` ("start"/"goal"), prefixed by ``where``, for a wrong
-    length, a non-finite value or a joint outside its limits (continuous joints have none).
+    length, a non-finite value or a joint outside its limits (continuous joints have none,
+    but their values must lie within +-1e6 rad, where a cell is still resolved).
     """
     names, lower, upper, wrap = joint_info(joints)
     try:
@@ -112,6 +121,9 @@ def check_limits(joints, q, what: str, *, where: str = "") -> np.ndarray:
     for k, v in enumerate(arr.tolist()):
         if not math.isfinite(v):
             raise PlanningError("%s%s: joint %r = %r is not finite" % (where, what, names[k], v))
+        if wrap[k] and abs(v) > _MAX_TURN_VALUE:
+            raise PlanningError("%s%s: continuous joint %r = %.6g is beyond +-%g rad (take it mod 2 pi)"
+                                % (where, what, names[k], v, _MAX_TURN_VALUE))
         if not wrap[k] and not (lower[k] <= v <= upper[k]):
             raise PlanningError("%s%s: joint %r = %.6g is outside its limits [%.6g, %.6g]"
                                 % (where, what, names[k], v, lower[k], upper[k]))
@@ -119,7 +131,9 @@ def check_limits(joints, q, what: str, *, where: str = "") -> np.ndarray:
 
 
 def check_clear(exact, q, what: str, margin: float, *, where: str = "") -> float:
-    """The exact clearance of ``q``; PlanningError when it collides or is within ``margin``."""
+    """The exact clearance of ``q``; PlanningError when it collides or is within ``margin``, or when
+    ``q`` is not a vector of finite values of the checker's joints."""
+    q = finite_joint_values(q, tuple(exact.chain.joint_names), "%s%s" % (where, what))
     pairs = exact.colliding_pairs(q) if hasattr(exact, "colliding_pairs") else []
     clearance = exact.distance(q)
     if pairs or clearance <= margin:
@@ -138,6 +152,94 @@ def check_state(cmap, q, what: str, *, require_free: bool = True) -> np.ndarray:
                             "to an obstacle for this resolution (pass exact= to attach it, or raise the resolution)"
                             % (_where(cmap), what, np.array2string(arr, precision=4), cell))
     return arr
+
+
+def _short(v) -> str:
+    return v[:16] + "..." if isinstance(v, str) and len(v) > 16 else repr(v)
+
+
+def check_exact(cmap, exact) -> None:
+    """PlanningError unless ``exact`` (an ExactChecker) answers the question the map was built for.
+
+    Compared, each when the map records it (``cmap.meta``; joints and limits always): the joint
+    names, the joint limits, the locked joint values, the robot model (``robot_digest``), the
+    scene (``scene_digest``), self-collision on/off, the checked self-collision pairs
+    (``rules_digest``: allowed pairs and SRDF rules) and the checker's padding against the map's
+    margin (0 when the map records none). The message names the setting and both values.
+    """
+    where = _where(cmap)
+    meta = cmap.meta if isinstance(getattr(cmap, "meta", None), dict) else {}
+
+    def differ(setting, map_value, exact_value):
+        raise PlanningError("%sthe exact checker does not match the map: %s: the map's %s, the checker's %s"
+                            % (where, setting, map_value, exact_value))
+
+    chain = getattr(exact, "chain", None)
+    if chain is None or not hasattr(exact, "distance"):
+        raise PlanningError("%sexact= must be an ExactChecker (with .chain and .distance), got %r" % (where, exact))
+    names, lower, upper, _ = joint_info(cmap)
+    if tuple(chain.joint_names) != tuple(names):
+        differ("joints", ", ".join(names), ", ".join(chain.joint_names))
+    for k, name in enumerate(names):
+        lo, hi = float(chain.lower[k]), float(chain.upper[k])
+        if abs(lo - lower[k]) > 1e-12 or abs(hi - upper[k]) > 1e-12:
+            differ("limits of joint %r" % name, "[%r, %r]" % (float(lower[k]), float(upper[k])), "[%r, %r]" % (lo, hi))
+    locked = meta.get("locked")
+    if isinstance(locked, dict):
+        mine = dict(getattr(chain, "locked", {}) or {})
+        for name in sorted(set(locked) | set(mine)):
+            a, b = locked.get(name), mine.get(name)
+            if a is None or b is None or not abs(float(a) - float(b)) <= 1e-12:
+                differ("locked joint %r" % name, "none" if a is None else repr(a), "none" if b is None else repr(b))
+    if meta.get("robot_digest") is not None and meta["robot_digest"] != chain.digest():
+        differ("robot model (robot_digest)", _short(meta["robot_digest"]), _short(chain.digest()))
+    if meta.get("scene_digest") is not None:
+        scene = getattr(exact, "scene", None)
+        got = scene.digest() if scene is not None else None
+        if meta["scene_digest"] != got:
+            differ("scene (scene_digest)", _short(meta["scene_digest"]), _short(got))
+    if "self_collision" in meta:
+        mine = getattr(exact, "self_collision", None)
+        if bool(meta["self_collision"]) is not mine:
+            differ("self-collision", "on" if meta["self_collision"] else "off",
+                   {True: "on", False: "off"}.get(mine, repr(mine)))
+        if meta["self_collision"] and meta.get("rules_digest") is not None:
+            rules = getattr(exact, "rules", None)
+            got = rules.digest() if rules is not None else None
+            if meta["rules_digest"] != got:
+                differ("self-collision pairs (allowed pairs / SRDF, rules_digest)", _short(meta["rules_digest"]),
+                       _short(got))
+    margin = _map_margin(cmap)
+    padding = getattr(exact, "padding", None)
+    if not isinstance(padding, numbers.Real) or abs(float(padding) - margin) > 1e-12:
+        differ("margin (the checker's padding)", "%r m" % margin, "%r m" % (padding,))
+
+
+def _map_margin(cmap) -> float:
+    """The map's margin (m, 0 when it records none); PlanningError when recorded but unusable."""
+    meta = cmap.meta if isinstance(getattr(cmap, "meta", None), dict) else {}
+    value = meta.get("margin", 0.0)
+    try:
+        margin = float(value)
+    except (TypeError, ValueError):
+        margin = math.nan
+    if not (math.isfinite(margin) and margin >= 0.0) or isinstance(value, bool):
+        raise PlanningError("%sthe map's margin %r is not a finite distance >= 0 m" % (_where(cmap), value))
+    return margin
+
+
+def _check_budget(time_limit, seed) -> tuple[float, int | None]:
+    """``(time_limit, seed)`` checked: a finite time in (0, 1e6] s, an integer seed or None."""
+    try:
+        t = math.nan if isinstance(time_limit, bool) or not isinstance(time_limit, numbers.Real) else float(time_limit)
+    except OverflowError:
+        t = math.inf
+    if not 0.0 < t <= _MAX_TIME_LIMIT:
+        raise PlanningError("time_limit must be a finite number of seconds in (0, %g], got %r"
+                            % (_MAX_TIME_LIMIT, time_limit))
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, numbers.Integral)):
+        raise PlanningError("seed must be an integer or None, got %r" % (seed,))
+    return t, None if seed is None else int(seed)
 
 
 def _endpoint(cmap, q, what, exact, levers, margin):
@@ -312,10 +414,12 @@ def plan(cmap, start, goal, *, planner: str = "RRTConnect", time_limit: float = 
     """Plan a certified path on a ``CSpaceMap`` with an OMPL geometric planner.
 
     cmap : CSpaceMap
-    start, goal : (n,) float — URDF joint values, rad or m
+    start, goal : (n,) float — URDF joint values, rad or m (finite; continuous joints within
+        +-1e6 rad, the others within their limits)
     planner : one of ``PLANNERS``, case-insensitive
-    time_limit : planning budget, s (simplification gets the same budget again)
-    seed : int, optional — seeds OMPL's random numbers (as ``seed mod (2**32-1) + 1``)
+    time_limit : planning budget, s, finite in (0, 1e6] (simplification gets the same budget again)
+    seed : int, optional — seeds OMPL's random numbers (as ``seed mod (2**32-1) + 1``); see
+        "Reproducibility" below
     simplify : run OMPL's path simplifier; the simplified path is kept only if every
         segment still passes the exact motion check, else the planner's path is returned
     improve : let anytime (optimising) planners use the whole budget; by default every
@@ -337,19 +441,36 @@ def plan(cmap, start, goal, *, planner: str = "RRTConnect", time_limit: float = 
         joined to a nearby certified-free cell by a straight motion certified with exact
         clearance bubbles (attach.py), and the path begins or ends with that motion
         (``meta["attached"]`` names the endpoints). Without it such an endpoint is an error.
+        The checker must answer the map's own question (:func:`check_exact`): same joints and
+        limits, locked joint values, robot model, scene, self-collision setting and pairs
+        (allowed pairs / SRDF), and padding equal to the map's margin; else PlanningError naming
+        the setting and both values.
+
+    Reproducibility. OMPL draws the seed of every random generator it creates (planner,
+    samplers, path simplifier) from one process-wide generator, which ``seed`` resets. Every
+    plan() holds a process-wide lock from that reset (or, unseeded, from its first OMPL object)
+    to the end of simplification, so plans from several threads never interleave their draws:
+    a seeded plan gives the same path in any thread, alongside any other plan() calls, as it
+    does alone (tested with 4 threads). Plans from threads run one solve at a time; that costs
+    no throughput, as the OMPL binding holds the GIL through ``solve()`` (measured). Not
+    reproducible, seeded or not: a result reached by hitting ``time_limit`` (anytime planners
+    with ``improve=True``, a timeout, a simplification cut short) depends on the machine's
+    speed; PRM and PRMstar search their roadmap for a solution in a second thread while it
+    grows, so where they stop depends on thread timing; OMPL objects created outside plan()
+    by other code in the process while a plan runs draw from the same generator.
     """
     t_call = time.perf_counter()
     name = planner_name(planner)
     names, lower, upper, wrap = joint_info(cmap)
     n = len(names)
-    if not time_limit > 0:
-        raise PlanningError("time_limit must be positive, got %r" % (time_limit,))
+    time_limit, seed = _check_budget(time_limit, seed)
+    margin = _map_margin(cmap)
     levers = None
     if exact is not None:
         from .attach import joint_levers
 
+        check_exact(cmap, exact)
         levers = joint_levers(exact.chain)
-    margin = float(cmap.meta.get("margin", 0.0)) if isinstance(getattr(cmap, "meta", None), dict) else 0.0
     q_start_user = check_state(cmap, start, "start", require_free=False)
     q_goal_user = check_state(cmap, goal, "goal", require_free=False)
     q_start, att_start = _endpoint(cmap, q_start_user, "start", exact, levers, margin)
@@ -404,7 +525,6 @@ def plan(cmap, start, goal, *, planner: str = "RRTConnect", time_limit: float = 
         if name in _SINGLE_GOAL:
             goals_plan = [min(goals_plan, key=lambda g: float(np.linalg.norm(g - start_plan)))]
 
-    _seed(seed)
     direct = None
     if name in _DIRECT_FIRST:
         direct = next((g for g in goals_plan if segment_is_free(cmap, start_plan, g, short_way=cover_turns is None)),
@@ -412,8 +532,10 @@ def plan(cmap, start, goal, *, planner: str = "RRTConnect", time_limit: float = 
     if direct is not None:  # the straight motion is certified (and optimal): the planner is not needed
         raw, status, reason, t_solve, t_simp = np.array([start_plan, direct]), "exact", "", 0.0, 0.0
     else:
-        raw, status, reason, t_solve, t_simp = _solve(cmap, name, start_plan, goals_plan, cover_turns, time_limit,
-                                                      simplify, improve)
+        with _OMPL_LOCK:  # the seeding and every random draw of this plan, undisturbed by other threads
+            _seed(seed)
+            raw, status, reason, t_solve, t_simp = _solve(cmap, name, start_plan, goals_plan, cover_turns,
+                                                          time_limit, simplify, improve)
     if len(raw) == 1:  # a one-state solution (FMT when start == goal): list start and goal
         raw = np.vstack([raw, raw])
     if len(raw) == 0:

@@ -115,7 +115,7 @@ def test_compiled_walk_matches_python_walk(cover_turns, rng, monkeypatch):
             else:  # non-finite or far outside
                 q1 = q0.copy()
                 q1[rng.integers(cmap.ndim)] = rng.choice([np.nan, np.inf, -1e300, 1e17])
-            s0, s1 = oa.q_to_state(space, q0), oa.q_to_state(space, q1)
+            s0, s1 = oa.q_to_state(space, q0), oa.q_to_state(space, q1, check=False)
             a, b = oa.state_to_q(space, s0), oa.state_to_q(space, s1)
             got = compiled(s0, s1)
             assert got == python(s0, s1), (a, b)

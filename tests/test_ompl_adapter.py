@@ -257,7 +257,7 @@ def test_is_valid_agrees_with_map(rng, wrap, lower0):
         chk = si.getStateValidityChecker()
         plain = oa.validity_function(si, cmap)
         for q in Q:
-            oa.q_to_state(space, q, s)
+            oa.q_to_state(space, q, s, check=False)  # NaN and inf rows too: never valid
             stored = oa.state_to_q(space, s)
             want = cmap.is_free(stored)
             got = si.isValid(s)
@@ -420,7 +420,7 @@ def test_motions_on_cell_boundaries_and_limits(walk):
     space, si = make_si(cmap)
 
     def check(q0, q1):
-        return si.checkMotion(oa.q_to_state(space, q0), oa.q_to_state(space, q1))
+        return si.checkMotion(oa.q_to_state(space, q0, check=False), oa.q_to_state(space, q1, check=False))
 
     # along the face y = 2: every point is in a free closed cell of row 2
     assert check([0.5, 2.0], [3.5, 2.0])
