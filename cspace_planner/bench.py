@@ -144,7 +144,7 @@ def print_build(out, repeats, quick) -> None:
 
 
 def run(args, out) -> int:
-    repeats = max(1, int(args.repeats))
+    repeats = int(args.repeats)  # >= 1: the command line refuses less
     if args.what == "exact":
         print_exact(out, repeats, args.quick)
     elif args.what == "build":
@@ -152,7 +152,7 @@ def run(args, out) -> int:
     elif getattr(args, "interleaved", None):
         from .bench_plan import print_interleaved
 
-        print_interleaved(out, args.interleaved, max(1, int(args.seeds)))
+        print_interleaved(out, args.interleaved, int(args.seeds))
     else:
         from .bench_plan import print_plan
 

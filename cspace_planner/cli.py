@@ -2,15 +2,23 @@
 
 ``main(argv) -> int`` is the whole interface (testable without a subprocess).
 Exit codes: 0 success; 1 planning failed or infeasible; 2 bad input, reported
-as one ``error: ...`` line on stderr with no traceback.
+as one ``error: ...`` line on stderr with no traceback (warnings logged by a
+command that then fails are dropped: the error line is the whole report); a
+closed standard output (``cspace-plan info MAP | head -1``) ends the command
+quietly with the status of a process killed by SIGPIPE, as Unix tools do.
 """
 
 from __future__ import annotations
 
 import argparse
 import logging
+import math
+import os
 import re
+import signal
 import sys
+import warnings
+
 import numpy as np
 
 from .data import resolve as bundled
@@ -19,10 +27,17 @@ from .errors import CSpaceError
 log = logging.getLogger(__name__)
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+EXIT_BROKEN_PIPE = 128 + getattr(signal, "SIGPIPE", 13)  # what a shell reports for a tool SIGPIPE ended
+
+MAX_JOINT_VALUE = 1e6  # |value| of any joint value from the command line, rad or m: beyond it is a typo
 
 
 class UsageError(CSpaceError):
     """Bad command-line input that argparse itself does not catch."""
+
+
+class OutputError(CSpaceError):
+    """An output file that cannot be written (a full disk, a vanished folder)."""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -34,7 +49,9 @@ _NUMBER = re.compile(r"^([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)(deg)?$")
 
 
 def parse_values(text: str, *, what: str = "joint values") -> np.ndarray:
-    """(n,) float from ``"0 45deg 0.1"`` or ``"0,0.5,1"``: radians or metres, ``deg`` suffix allowed."""
+    """(n,) float from ``"0 45deg 0.1"`` or ``"0,0.5,1"``: radians or metres, ``deg`` suffix allowed.
+    UsageError (naming ``what``) for a token that is not a number, or not finite (``1e400``),
+    or beyond ±MAX_JOINT_VALUE."""
     tokens = [t for t in re.split(r"[\s,]+", text.strip()) if t]
     if not tokens:
         raise UsageError("%s: no values in %r" % (what, text))
@@ -44,8 +61,61 @@ def parse_values(text: str, *, what: str = "joint values") -> np.ndarray:
         if not m:
             raise UsageError("%s: %r is not a number (use radians or metres, or a 'deg' suffix)" % (what, tok))
         v = float(m.group(1))
-        out.append(np.deg2rad(v) if m.group(2) else v)
+        v = math.radians(v) if m.group(2) else v
+        if not math.isfinite(v) or abs(v) > MAX_JOINT_VALUE:
+            raise UsageError("%s: %r is not a joint value (finite, at most %g in magnitude)"
+                             % (what, tok, MAX_JOINT_VALUE))
+        out.append(v)
     return np.array(out)
+
+
+def number_type(what: str, *, minimum=None, positive=False, maximum=None, integer=False):
+    """An argparse ``type=`` for a finite number (``integer``: a whole one) with bounds;
+    argparse turns its refusal into a usage error naming the option."""
+    def convert(text):
+        kind = "an integer" if integer else "a finite number"
+        fmt = "%d" if integer else "%g"
+        bounds = ["> 0"] if positive else []
+        bounds += [">= " + fmt % minimum] if minimum is not None else []
+        bounds += ["<= " + fmt % maximum] if maximum is not None else []
+        try:
+            value = int(text) if integer else float(text)
+        except (TypeError, ValueError):
+            value = None
+        if value is None or not math.isfinite(value) or (positive and not value > 0) or \
+                (minimum is not None and value < minimum) or (maximum is not None and value > maximum):
+            raise argparse.ArgumentTypeError("expected %s %s, got %r" % (kind, " and ".join(bounds), text))
+        return value
+    convert.__name__ = what  # argparse names the type in its messages
+    return convert
+
+
+# options whose value may start with "-" (a negative joint value or number): "--start -0.5,0.8" is
+# joined into "--start=-0.5,0.8" before argparse, which would take "-0.5,0.8" for an option
+VALUE_OPTIONS = frozenset(("--start", "--goal", "--q", "--fix", "--limit", "--margin", "--time-limit", "--seed",
+                           "--repeats", "--seeds", "--bin-budget", "--resolution"))
+_NEGATIVE = re.compile(r"^-(?:\d|\.\d)")
+
+
+def join_negative_values(argv) -> list:
+    """``argv`` with every ``OPTION VALUE`` pair whose value looks like a negative number
+    written as ``OPTION=VALUE`` (OPTION one of VALUE_OPTIONS, or an unambiguous prefix of one)."""
+    out, args = [], list(argv)
+    i = 0
+    while i < len(args):
+        a = args[i]
+        if a == "--":
+            out.extend(args[i:])
+            break
+        full = [o for o in VALUE_OPTIONS if o == a] or [o for o in VALUE_OPTIONS if a.startswith("--") and
+                                                         len(a) > 2 and o.startswith(a)]
+        if len(full) == 1 and i + 1 < len(args) and _NEGATIVE.match(args[i + 1]):
+            out.append("%s=%s" % (a, args[i + 1]))
+            i += 2
+            continue
+        out.append(a)
+        i += 1
+    return out
 
 
 def parse_fixed(items) -> dict:
@@ -98,11 +168,14 @@ def add_robot_options(p: argparse.ArgumentParser) -> None:
                    help="folder holding ROS package folders, for package:// URIs; repeatable")
 
 
-def load_chain(args):
+def load_chain(args, *, fixed=None, limits=None):
+    """The chain of the robot options; ``fixed`` ({joint: value}) replaces ``--fix`` and
+    ``limits`` ({joint: (lo, hi)}) replaces ``--limit``."""
     from .robot import load_robot
 
-    return load_robot(bundled(args.urdf, "robots"), joints=parse_joints(args.joints), fixed=parse_fixed(args.fix),
-                      tip_link=args.tip_link, package_paths=args.package_path, limits=parse_limits(args.limit))
+    return load_robot(bundled(args.urdf, "robots"), joints=parse_joints(args.joints),
+                      fixed=parse_fixed(args.fix) if fixed is None else fixed, tip_link=args.tip_link,
+                      package_paths=args.package_path, limits=parse_limits(args.limit) if limits is None else limits)
 
 
 # -- subcommands ------------------------------------------------------------------
@@ -128,25 +201,106 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class HeldWarnings(logging.Handler):
+    """Log records on stderr: held back until the command ends (then printed, or dropped when
+    it fails with an error line), or, with ``live``, at once (``-v``)."""
+
+    def __init__(self, stream, live: bool):
+        super().__init__()
+        self.stream, self.live, self.held = stream, live, []
+        self.setFormatter(logging.Formatter("%(levelname)s %(name)s: %(message)s"))
+
+    def emit(self, record):
+        if self.live:
+            self._write(record)
+        else:
+            self.held.append(record)
+
+    def release(self) -> None:
+        """Print the held records now (and any later ones at once)."""
+        held, self.held, self.live = self.held, [], True
+        for record in held:
+            self._write(record)
+
+    def _write(self, record):
+        try:
+            self.stream.write(self.format(record) + "\n")
+            self.stream.flush()
+        except (OSError, ValueError):
+            pass
+
+
+_handler = None  # the running command's HeldWarnings (release_warnings)
+
+
+def release_warnings() -> None:
+    """Print the warnings held so far (before a command starts to wait, e.g. a live view)."""
+    if _handler is not None:
+        _handler.release()
+
+
+def _quiet_stdout() -> None:
+    """Standard output was closed by its reader: point it at /dev/null, so that nothing more
+    fails, not even the interpreter's flush at exit."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError, AttributeError):  # not a real file (a test's capture)
+        pass
+
+
 def main(argv=None) -> int:
     """Run ``cspace-plan`` with ``argv`` (default: sys.argv[1:]); returns the exit code."""
+    global _handler
     out, err = sys.stdout, sys.stderr
     try:
         parser = build_parser()
-        args = parser.parse_args(argv)
+        args = parser.parse_args(join_negative_values(sys.argv[1:] if argv is None else argv))
     except UsageError as exc:
         print("error: %s" % exc, file=err)
         return EXIT_BAD_INPUT
-    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
-                        format="%(levelname)s %(name)s: %(message)s", stream=err)
+    root = logging.getLogger()
+    handler, old_level = HeldWarnings(err, live=args.verbose), root.level
+    root.addHandler(handler)
+    root.setLevel(logging.INFO if args.verbose else logging.WARNING)
+    _handler = handler
+    failed = True
     try:
-        return int(args.func(args, out))
+        with warnings.catch_warnings():
+            warnings.simplefilter("default")
+            logging.captureWarnings(True)  # numpy's RuntimeWarnings too: held and dropped alike
+            try:
+                code = int(args.func(args, out))
+                out.flush()
+                failed = False
+                return code
+            finally:
+                logging.captureWarnings(False)
     except CSpaceError as exc:
         print("error: %s" % str(exc).replace("\n", " "), file=err)
         return EXIT_BAD_INPUT
+    except BrokenPipeError:
+        _quiet_stdout()
+        return EXIT_BROKEN_PIPE
     except KeyboardInterrupt:
         print("interrupted", file=err)
         return 130
+    except OSError as exc:  # a file operation no check foresaw: still one line
+        print("error: %s%s" % ("%s: " % exc.filename if exc.filename else "", exc.strerror or exc), file=err)
+        return EXIT_BAD_INPUT
+    except Exception as exc:  # noqa: BLE001 - no traceback for any input; -v shows it
+        if args.verbose:
+            log.exception("unexpected error")
+        print("error: unexpected %s: %s (please report it; -v shows where)"
+              % (type(exc).__name__, str(exc).replace("\n", " ")), file=err)
+        return EXIT_BAD_INPUT
+    finally:
+        _handler = None
+        root.removeHandler(handler)
+        root.setLevel(old_level)
+        if not failed:
+            handler.release()
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -3,6 +3,14 @@
 Each ``cmd_*`` takes the parsed arguments and the output stream and returns the
 exit code; bad input raises a CSpaceError subclass that ``cli.main`` turns into
 one ``error:`` line and exit code 2.
+
+A ``--map`` answers only the question it was built for: the settings it records
+(joints, limits, locked joint values, margin, self-collision, allowed link pairs,
+resolution, bin budget) apply when the command line does not give them, and one it
+gives that differs is a MapError naming the setting and both values (see
+``map_settings``). Output paths (``-o``, ``--html``, ``--arena``) are checked before
+any work (``check_output``); ``-`` is standard output, an input of the same command
+is never overwritten, and a device or FIFO (``/dev/stdout``) is written through.
 """
 
 from __future__ import annotations
@@ -16,9 +24,15 @@ from pathlib import Path
 
 import numpy as np
 
-from .cli import EXIT_FAILED, EXIT_OK, UsageError, add_robot_options, bundled, load_chain, parse_values
+from .cli import (EXIT_FAILED, EXIT_OK, MAX_JOINT_VALUE, OutputError, UsageError, add_robot_options, bundled, load_chain, number_type,
+                  parse_values, release_warnings)
 from .auto import budget_text, is_auto
+from .errors import MapError
 from .options import EngineOptions
+
+STDOUT = "-"  # an output path meaning standard output
+MAX_MARGIN = 1e3  # m: a clearance beyond this is a typo
+MAX_TIME_LIMIT = 1e6  # s: OMPL's timed termination overflows (and stops at once) for huge limits
 
 log = logging.getLogger(__name__)
 
@@ -32,7 +46,7 @@ def add_scene_option(p, required=True):
 
 def add_build_options(p):
     g = p.add_argument_group("map build options")
-    g.add_argument("--resolution", default="auto",
+    g.add_argument("--resolution", default=None,
                    help="cells per joint: N, or N1,N2,...; 'auto' (default) balances the cells by each joint's "
                         "lever arm (a cell of any joint moves the robot about equally far) and takes the auto "
                         "bin budget (--bin-budget)")
@@ -42,8 +56,13 @@ def add_build_options(p):
                         "certified-free cells) for a longer build; for planning through narrow passages try 48 "
                         "(see the README's planning benchmark)"
                         % (budget_text(), EngineOptions.pairs_per_cell))
-    g.add_argument("--margin", type=float, default=0.0, help="extra clearance around every obstacle, m")
-    g.add_argument("--no-self-collision", action="store_true", help="ignore collisions between the robot's links")
+    g.add_argument("--margin", type=number_type("--margin", minimum=0.0, maximum=MAX_MARGIN), default=None,
+                   help="extra clearance around every obstacle, m (default 0, or a --map's own)")
+    g.add_argument("--self-collision", dest="self_collision", action="store_true", default=None,
+                   help="check collisions between the robot's links (the default, unless a --map was built "
+                        "without)")
+    g.add_argument("--no-self-collision", dest="self_collision", action="store_false",
+                   help="ignore collisions between the robot's links")
     g.add_argument("--srdf", help="MoveIt SRDF whose disable_collisions pairs are allowed")
     g.add_argument("--allow", action="append", default=[], metavar="LINK_A,LINK_B",
                    help="allow contact between two links; repeatable")
@@ -65,6 +84,8 @@ def resolution_arg(text, chain) -> list | str:
         values = [int(v) for v in str(text).replace(",", " ").split()]
     except ValueError:
         raise UsageError("--resolution expects N or N1,N2,... (integers) or 'auto', got %r" % text) from None
+    if not values or min(values) < 2:
+        raise UsageError("--resolution expects cell counts of at least 2 per joint, got %r" % text)
     if len(values) == 1:
         values = values * chain.n
     if len(values) != chain.n:
@@ -105,17 +126,235 @@ class Progress:
         sys.stderr.flush()
 
 
-def obtain_map(args, chain, scene):
-    """The map for these inputs: ``--map`` (checked against robot and scene), else cached or built."""
-    from .cache import cached_map
+class Settings:
+    """The build settings a command works with: margin, self-collision and allowed link pairs
+    (``allowed_pairs`` and ``srdf`` as SelfCollisionRules takes them), with where each came
+    from ("given", "from the map" or "default") for the summary line."""
+
+    def __init__(self):
+        self.margin, self.self_collision, self.allowed_pairs, self.srdf = 0.0, True, [], None
+        self.n_allowed = 0
+        self.items = []  # (text, source)
+
+    def exact_checker(self, chain, scene, *, padding=0.0):
+        from .exact import ExactChecker
+
+        return ExactChecker(chain, scene, self_collision=self.self_collision, allowed_pairs=self.allowed_pairs,
+                            srdf=self.srdf, padding=padding)
+
+    def summary(self) -> str:
+        """"margin 0 m, self-collision off (from the map)": consecutive items of one source share its tag."""
+        groups = []
+        for text, source in self.items:
+            if groups and groups[-1][1] == source:
+                groups[-1][0].append(text)
+            else:
+                groups.append(([text], source))
+        return ", ".join("%s%s" % (", ".join(texts), "" if source == "default" else " (%s)" % source)
+                         for texts, source in groups)
+
+
+def _same(a, b) -> bool:
+    return abs(float(a) - float(b)) <= 1e-12 * max(1.0, abs(float(a)), abs(float(b)))
+
+
+def _map_pairs(cmap, where) -> list | None:
+    """The allowed link pairs a map records (engine._meta), None when it records none."""
+    pairs = cmap.meta.get("allowed_pairs")
+    if pairs is None:
+        return None
+    if not isinstance(pairs, list) or not all(isinstance(p, list) and len(p) == 2 and
+                                              all(isinstance(x, str) for x in p) for p in pairs):
+        raise MapError("%s: corrupted map header: allowed_pairs must be a list of link-name pairs" % where)
+    return [tuple(p) for p in pairs]
+
+
+def _pairs_text(pairs) -> str:
+    pairs = sorted(tuple(sorted(p)) for p in pairs)
+    return "none" if not pairs else "%d: %s" % (len(pairs), ", ".join("%s-%s" % p for p in pairs))
+
+
+def map_settings(args, chain, cmap=None, where="map") -> Settings:
+    """The settings of this command: each one the command line gives, else the map's (with a
+    --map), else the default. With a map, MapError for a given setting the map was not built
+    with, naming the setting and both values."""
+    from .selfcollision import SelfCollisionRules
+
+    st = Settings()
+    meta = cmap.meta if cmap is not None else {}
+
+    def pick(given, recorded, default):
+        if given is not None:
+            return given, "given" if cmap is None else "given, as the map's"
+        if cmap is not None:
+            return recorded, "from the map"
+        return default, "default"
+
+    map_margin = float(meta.get("margin", 0.0)) if cmap is not None else 0.0
+    if args.margin is not None and cmap is not None and not _same(args.margin, map_margin):
+        raise MapError("%s: built with margin %g m, asked for --margin %g m (rebuild the map, or leave --margin "
+                       "out to use the map's)" % (where, map_margin, args.margin))
+    st.margin, source = pick(args.margin, map_margin, 0.0)
+    st.items.append(("margin %g m" % st.margin, source))
+
+    map_self = bool(meta.get("self_collision", True))
+    if args.self_collision is not None and cmap is not None and args.self_collision != map_self:
+        raise MapError("%s: built with self-collision %s, asked for self-collision %s (rebuild the map, or leave "
+                       "--%sself-collision out to use the map's)" % (where, "on" if map_self else "off",
+                                                                     "on" if args.self_collision else "off",
+                                                                     "" if args.self_collision else "no-"))
+    st.self_collision, source = pick(args.self_collision, map_self, True)
+    st.items.append(("self-collision %s" % ("on" if st.self_collision else "off"), source))
+
+    given_rules = args.srdf is not None or bool(args.allow)
+    if given_rules:
+        st.allowed_pairs, st.srdf = allowed_pairs_arg(args.allow), args.srdf
+    if st.self_collision:
+        if given_rules:
+            rules = SelfCollisionRules(chain, allowed_pairs=st.allowed_pairs, srdf=st.srdf)
+            if cmap is not None and rules.digest() != meta.get("rules_digest"):
+                recorded = _map_pairs(cmap, where)
+                raise MapError("%s: built with other allowed link pairs (%s), asked for %s (--srdf/--allow)"
+                               % (where, _pairs_text(recorded) if recorded is not None else
+                                  "rules hash %s..." % str(meta.get("rules_digest"))[:12], _pairs_text(rules.listed)))
+            source = "given" if cmap is None else "given, as the map's"
+        elif cmap is not None:
+            recorded = _map_pairs(cmap, where)
+            rules = SelfCollisionRules(chain, allowed_pairs=recorded or ())
+            if rules.digest() != meta.get("rules_digest"):
+                raise MapError("%s: built with allowed link pairs %s; give the --srdf or --allow it was built with"
+                               % (where, "that it records only as a hash" if recorded is None else
+                                  "(%s) that do not give its self-collision rules" % _pairs_text(recorded)))
+            st.allowed_pairs = sorted(tuple(sorted(p)) for p in rules.listed)
+            source = "from the map"
+        else:
+            rules, source = None, "default"
+        st.n_allowed = len(rules.listed) if rules is not None else 0
+        st.items.append(("%d allowed link pair%s" % (st.n_allowed, "s" * (st.n_allowed > 1)) if st.n_allowed
+                          else "no allowed link pairs",
+                         source))
+
+    if cmap is not None:
+        if args.resolution is not None:
+            from .auto import auto_resolution
+            from .engine import resolution_of
+
+            res = resolution_arg(args.resolution, chain)
+            asked = list(auto_resolution(chain) if res == "auto" else resolution_of(chain, res))
+            if [int(r) for r in asked] != list(cmap.shape):
+                raise MapError("%s: built at resolution %s, asked for --resolution %s (%s)"
+                               % (where, "x".join(map(str, cmap.shape)), args.resolution,
+                                  "x".join(str(int(r)) for r in asked)))
+        if args.bin_budget is not None:
+            asked = engine_options_arg(args.bin_budget).pairs_per_cell
+            recorded = ((meta.get("stats") or {}).get("options") or {}).get("pairs_per_cell")
+            if recorded is not None and not _same(asked, recorded):
+                raise MapError("%s: built with bin budget %g, asked for --bin-budget %g" % (where, recorded, asked))
+    return st
+
+
+def read_map_arg(args):
+    """The ``--map`` file, read and integrity-checked (not yet matched to a chain), or None."""
     from .cmap import CSpaceMap
 
-    if getattr(args, "map", None):
-        return CSpaceMap.load(args.map, chain=chain, scene=scene), True, Path(args.map)
+    return CSpaceMap.load(args.map) if getattr(args, "map", None) else None
+
+
+def chain_for_map(args, cmap, where="map"):
+    """The chain of the robot options; with a map, the map's joints, locked values and limits
+    where the command line gives none. MapError (naming the joint and both values) when the
+    chain and the map still differ in any of them."""
+    if cmap is None:
+        return load_chain(args), []
+    from .errors import RobotModelError
+
+    taken = []
+    joints_from_map = args.joints is None
+    if joints_from_map:
+        args.joints = ",".join(cmap.joint_names)
+    locked = cmap.meta.get("locked") or {}
+    if not isinstance(locked, dict) or not all(isinstance(k, str) and isinstance(v, (int, float)) and
+                                               not isinstance(v, bool) and np.isfinite(v) for k, v in locked.items()):
+        raise MapError("%s: corrupted map header: locked must map joint names to finite numbers" % where)
+    fixed = None
+
+    def load(limits=None):
+        return load_chain(args, fixed=fixed, limits=limits)
+
+    try:
+        chain = load()
+    except RobotModelError as exc:
+        if not joints_from_map:
+            raise
+        raise MapError("%s: built for another robot model, with joints %s: %s"
+                       % (where, ", ".join(cmap.joint_names), exc)) from None
+    if not args.fix and locked:
+        # lock the joints whose default value differs from the map's, one at a time: a joint
+        # that mimics another cannot be locked, and follows once its master is
+        fixed, tried = {}, set()
+        while True:
+            differ = [k for k, v in locked.items() if k in chain.locked and k not in tried
+                      and not _same(chain.locked[k], v)]
+            if not differ:
+                break
+            tried.add(differ[0])
+            fixed[differ[0]] = float(locked[differ[0]])
+            try:
+                chain = load()
+            except RobotModelError:
+                del fixed[differ[0]]
+        if fixed:
+            taken.append("locked %s" % ", ".join("%s=%g" % kv for kv in fixed.items()))
+    if not args.limit and tuple(chain.joint_names) == tuple(cmap.joint_names):
+        differ = {name: (float(lo), float(hi)) for name, lo, hi, w, clo, chi in
+                  zip(cmap.joint_names, cmap.lower, cmap.upper, cmap.wrap, chain.lower, chain.upper)
+                  if not w and not (_same(lo, clo) and _same(hi, chi))}
+        if differ:
+            try:
+                chain = load(limits=differ)
+            except RobotModelError as exc:
+                raise MapError("%s: the map's joint limits do not fit this robot: %s" % (where, exc)) from None
+            taken.append("limits %s" % ", ".join("%s=%g:%g" % (n, lo, hi) for n, (lo, hi) in differ.items()))
+    if tuple(chain.joint_names) != tuple(cmap.joint_names):
+        raise MapError("%s: built for joints %s, asked for %s" % (where, ", ".join(cmap.joint_names),
+                                                                  ", ".join(chain.joint_names)))
+    for name, lo, hi, w, clo, chi, cw in zip(cmap.joint_names, cmap.lower, cmap.upper, cmap.wrap, chain.lower,
+                                             chain.upper, chain.wrap):
+        if bool(w) != bool(cw):
+            raise MapError("%s: built with joint %s %s, asked for it %s" % (
+                where, name, "continuous" if w else "bounded", "continuous" if cw else "bounded (--limit)"))
+        if not w and not (_same(lo, clo) and _same(hi, chi)):
+            raise MapError("%s: built for limits [%g, %g] of joint %s, asked for [%g, %g] (--limit)"
+                           % (where, lo, hi, name, clo, chi))
+    asked = dict(chain.locked)
+    if set(asked) != set(locked):
+        raise MapError("%s: built with locked joints %s, asked for %s" % (
+            where, ", ".join(sorted(locked)) or "none", ", ".join(sorted(asked)) or "none"))
+    for name, value in asked.items():
+        if not _same(value, locked[name]):
+            raise MapError("%s: built with joint %s locked at %g, asked for %g (--fix)"
+                           % (where, name, locked[name], value))
+    return chain, taken
+
+
+def obtain_map(args, chain, scene, settings, cmap=None):
+    """The map for these inputs: ``cmap`` (the --map, matched to robot and scene), else cached or built."""
+    from .cache import cached_map
+
+    if cmap is not None:
+        cmap.check_matches(chain=chain, scene=scene, where=str(args.map))
+        return cmap, True, Path(args.map)
     res = resolution_arg(args.resolution, chain)
-    return cached_map(chain, scene, resolution=res, margin=args.margin, self_collision=not args.no_self_collision,
-                      allowed_pairs=allowed_pairs_arg(args.allow), srdf=args.srdf, use_cache=not args.no_cache,
+    return cached_map(chain, scene, resolution=res, margin=settings.margin, self_collision=settings.self_collision,
+                      allowed_pairs=settings.allowed_pairs, srdf=settings.srdf, use_cache=not args.no_cache,
                       progress=Progress(not args.quiet), options=engine_options_arg(args.bin_budget))
+
+
+def settings_line(settings, taken) -> str:
+    text = settings.summary()
+    if taken:
+        text += "; %s (from the map)" % "; ".join(taken)
+    return "settings: %s" % text
 
 
 def engine_options_arg(text):
@@ -131,10 +370,34 @@ def engine_options_arg(text):
     return EngineOptions(pairs_per_cell=value)
 
 
-def check_writable(path, what):
-    """UsageError unless ``path`` can be written (its folder exists and is writable)."""
+def input_files(args) -> list:
+    """(option, path) of every input file a command reads (robot, scene, SRDF, map, path)."""
+    out = []
+    for option, attr, kind in (("the robot", "urdf", "robots"), ("--scene", "scene", "scenes"),
+                               ("--srdf", "srdf", None), ("--map", "map", None), ("--path", "path", None)):
+        value = getattr(args, attr, None)
+        if isinstance(value, str) and value:
+            out.append((option, bundled(value, kind) if kind else Path(value).expanduser()))
+    return out
+
+
+def _is_same_file(a: Path, b: Path) -> bool:
+    try:
+        return os.path.samefile(a, b)
+    except (OSError, ValueError):
+        return False
+
+
+def check_output(path, what, inputs=(), *, stdout_ok=True):
+    """The output ``path`` checked before any work: STDOUT for ``-``, else the Path. UsageError
+    when it is a folder, its folder does not exist or is not writable, or it is one of
+    ``inputs`` ((option, path), symlinks and other names of the same file included)."""
     if path is None:
         return None
+    if path == STDOUT:
+        if not stdout_ok:
+            raise UsageError("%s cannot be '-' (standard output)" % what)
+        return STDOUT
     p = Path(path).expanduser()
     folder = p.parent if str(p.parent) else Path(".")
     if p.is_dir():
@@ -143,7 +406,91 @@ def check_writable(path, what):
         raise UsageError("%s %s: folder %s does not exist" % (what, p, folder))
     if not os.access(folder, os.W_OK) or (p.exists() and not os.access(p, os.W_OK)):
         raise UsageError("%s %s is not writable" % (what, p))
+    for option, inp in inputs:
+        if _is_same_file(p, inp):
+            raise UsageError("%s %s is the file given as %s (%s); refusing to overwrite an input"
+                             % (what, p, option, inp))
     return p
+
+
+def check_outputs(args, *targets):
+    """check_output of each (path, what) of one command: distinct files, at most one on stdout."""
+    inputs = input_files(args)
+    out = [check_output(path, what, inputs) for path, what in targets]
+    given = [(t, what) for t, (_, what) in zip(out, targets) if t is not None]
+    for i, (a, wa) in enumerate(given):
+        for b, wb in given[i + 1:]:
+            if (a is STDOUT and b is STDOUT) or (a is not STDOUT and b is not STDOUT and
+                                                 (a.resolve() == b.resolve() or _is_same_file(a, b))):
+                raise UsageError("%s and %s %s" % (wa, wb, "both write to standard output" if a is STDOUT else
+                                                   "are the same file (%s)" % a))
+    return out
+
+
+def _writes_through(target) -> bool:
+    """True for standard output, and for an existing file that is not a regular one (a device,
+    a FIFO, /dev/stdout): written in place; a regular file is replaced atomically."""
+    return target is STDOUT or (target.exists() and not target.is_file())
+
+
+def write_output(target, data: bytes, what: str) -> None:
+    """Write ``data`` to an output of check_output; OutputError naming it when that fails."""
+    from .cmap import atomic_write
+
+    try:
+        if target is STDOUT:
+            stream = getattr(sys.stdout, "buffer", None)
+            sys.stdout.flush()
+            if stream is None:
+                sys.stdout.write(data.decode("utf-8", "replace"))
+            else:
+                stream.write(data)
+                stream.flush()
+        elif _writes_through(target):
+            with open(target, "wb") as fh:
+                fh.write(data)
+        else:
+            atomic_write(target, data)
+    except BrokenPipeError:
+        raise
+    except OSError as exc:
+        raise OutputError("cannot write %s %s: %s" % (what, "to standard output" if target is STDOUT else target,
+                                                     exc.strerror or exc)) from None
+
+
+def save_map(cmap, target) -> None:
+    """Write the map file to an output of check_output (OutputError when that fails)."""
+    if not _writes_through(target):
+        try:
+            cmap.save(target)
+        except OSError as exc:
+            raise OutputError("cannot write output map %s: %s" % (target, exc.strerror or exc)) from None
+        return
+    import tempfile
+
+    try:
+        with tempfile.TemporaryDirectory() as tmp:  # the file's bytes, as CSpaceMap.save writes them
+            cmap.save(Path(tmp) / "map.cspace")
+            data = (Path(tmp) / "map.cspace").read_bytes()
+    except OSError as exc:
+        raise OutputError("cannot write output map: %s" % (exc.strerror or exc)) from None
+    write_output(target, data, "output map")
+
+
+def save_html(target, chain, scene, path, *, cmap=None, cspace=False) -> None:
+    """Write the replay page to an output of check_output."""
+    from .viewer import replay_html, save_replay_html
+
+    if _writes_through(target):
+        write_output(target, replay_html(chain, scene, path, cmap=cmap, cspace=cspace).encode("utf-8"),
+                     "replay file")
+    else:
+        save_replay_html(target, chain, scene, path, cmap=cmap, cspace=cspace)
+
+
+def message_stream(out, *targets):
+    """Where a command's messages go: stderr when one of its outputs is standard output."""
+    return sys.stderr if any(t is STDOUT for t in targets) else out
 
 
 def map_summary(cmap, out, *, reused=False, where=None) -> None:
@@ -180,16 +527,18 @@ def cmd_scene(args, out) -> int:
 
 
 def cmd_check(args, out) -> int:
-    from .exact import ExactChecker
-
-    chain = load_chain(args)
     scene = load_scene_arg(args)
+    cmap = read_map_arg(args) if not args.no_map else None
+    chain, taken = chain_for_map(args, cmap, str(args.map))
+    settings = map_settings(args, chain, cmap, str(args.map))
     q = parse_values(args.q, what="--q")
     if len(q) != chain.n:
         raise UsageError("--q has %d values; the chain has %d active joints (%s)"
                          % (len(q), chain.n, ", ".join(chain.joint_names)))
-    exact = ExactChecker(chain, scene, self_collision=not args.no_self_collision,
-                         allowed_pairs=allowed_pairs_arg(args.allow), srdf=args.srdf, padding=args.margin)
+    if cmap is not None:
+        cmap.check_matches(chain=chain, scene=scene, where=str(args.map))
+    exact = settings.exact_checker(chain, scene, padding=settings.margin)
+    print(settings_line(settings, taken), file=out)
     print("configuration: %s" % "  ".join("%s=%.6g" % (n, v) for n, v in zip(chain.joint_names, q)), file=out)
     outside = [n for n, v, lo, hi, w in zip(chain.joint_names, q, chain.lower, chain.upper, chain.wrap)
                if not w and not lo <= v <= hi]
@@ -201,7 +550,7 @@ def cmd_check(args, out) -> int:
     for a, b in pairs:
         print("  %s - %s" % (a, b), file=out)
     if not args.no_map:
-        cmap, reused, where = obtain_map(args, chain, scene)
+        cmap, reused, where = obtain_map(args, chain, scene, settings, cmap)
         cell = cmap.cell_of(q)
         if cell is None:
             verdict = "not free (outside the map's limits)"
@@ -217,13 +566,15 @@ def cmd_check(args, out) -> int:
 
 
 def cmd_build(args, out) -> int:
+    (target,) = check_outputs(args, (args.output, "output map"))
+    out = message_stream(out, target)
     chain = load_chain(args)
     scene = load_scene_arg(args)
-    target = check_writable(args.output, "output map")
-    cmap, reused, where = obtain_map(args, chain, scene)
+    settings = map_settings(args, chain)
+    cmap, reused, where = obtain_map(args, chain, scene, settings)
     if target is not None:
-        cmap.save(target)
-        where = target
+        save_map(cmap, target)
+        where = "standard output" if target is STDOUT else target
     map_summary(cmap, out, reused=reused, where=where)
     return EXIT_OK
 
@@ -244,8 +595,8 @@ def cmd_info(args, out) -> int:
     return EXIT_OK
 
 
-def _query_setup(args):
-    """Chain, scene, start, goal and the query (or None) for plan."""
+def _query_setup(args, cmap=None):
+    """Chain, scene, start, goal, the query (or None) and what chain_for_map took from ``cmap``, for plan."""
     scene = load_scene_arg(args)
     query = None
     if args.query:
@@ -258,7 +609,7 @@ def _query_setup(args):
             args.fix = ["%s=%r" % kv for kv in query.fixed.items()]
     elif not (args.start and args.goal):
         raise UsageError("give --start and --goal (joint values), or --query NAME")
-    chain = load_chain(args)
+    chain, taken = chain_for_map(args, cmap, str(getattr(args, "map", None)))
     if query is not None:
         start, goal = np.asarray(query.start, float), np.asarray(query.goal, float)
     else:
@@ -267,7 +618,7 @@ def _query_setup(args):
         if len(q) != chain.n:
             raise UsageError("%s has %d values; the chain has %d active joints (%s)"
                              % (what, len(q), chain.n, ", ".join(chain.joint_names)))
-    return chain, scene, start, goal, query
+    return chain, scene, start, goal, query, taken
 
 
 def _check_endpoints(chain, exact, start, goal, margin) -> None:
@@ -302,28 +653,21 @@ def hash_of_map(cmap) -> str:
     return hashlib.sha256(np.packbits(cmap.free.reshape(-1)).tobytes()).hexdigest()
 
 
-def write_json(path: Path, doc: dict) -> None:
-    from .cmap import atomic_write
-
-    atomic_write(path, (json.dumps(doc, indent=1) + "\n").encode())
-
-
 def cmd_plan(args, out) -> int:
     from .planning import plan, planner_name
 
     planner_name(args.planner)  # unknown planner: error before any work
-    path_out = check_writable(args.output, "path file")
-    html_out = check_writable(args.html, "replay file")
-    chain, scene, start, goal, query = _query_setup(args)
-    from .exact import ExactChecker
-
-    exact = ExactChecker(chain, scene, self_collision=not args.no_self_collision,
-                         allowed_pairs=allowed_pairs_arg(args.allow), srdf=args.srdf)
-    # before any map is built; a --map file is read first, so a map for other inputs is refused first
-    cmap, reused, where = obtain_map(args, chain, scene) if args.map else (None, False, None)
-    _check_endpoints(chain, exact, start, goal, float(args.margin or 0.0))
-    if cmap is None:
-        cmap, reused, where = obtain_map(args, chain, scene)
+    path_out, html_out = check_outputs(args, (args.output, "path file"), (args.html, "replay file"))
+    out = message_stream(out, path_out, html_out)
+    cmap = read_map_arg(args)  # a --map for other inputs is refused before any other work
+    chain, scene, start, goal, query, taken = _query_setup(args, cmap)
+    settings = map_settings(args, chain, cmap, str(args.map))
+    if cmap is not None:
+        cmap.check_matches(chain=chain, scene=scene, where=str(args.map))
+    exact = settings.exact_checker(chain, scene)
+    _check_endpoints(chain, exact, start, goal, settings.margin)  # before any map is built
+    cmap, reused, where = obtain_map(args, chain, scene, settings, cmap)
+    print(settings_line(settings, taken), file=out)
     print("map: %s cells, free %.1f%% (%s)" % ("x".join(map(str, cmap.shape)), 100 * cmap.free_fraction,
                                               "reused from %s" % where if reused else
                                               "built in %.2f s" % cmap.stats.get("time_s", 0.0)), file=out)
@@ -341,13 +685,12 @@ def cmd_plan(args, out) -> int:
     if query is not None:
         doc["query"] = query.name
     if path_out is not None:
-        write_json(path_out, doc)
-        print("path written to %s" % path_out, file=out)
+        write_output(path_out, (json.dumps(doc, indent=1) + "\n").encode(), "path file")
+        print("path written to %s" % ("standard output" if path_out is STDOUT else path_out), file=out)
     if html_out is not None:
-        from .viewer import save_replay_html
-
-        save_replay_html(html_out, chain, scene, result.path, cmap=cmap if args.cspace else None, cspace=args.cspace)
-        print("replay written to %s (open it in a browser)" % html_out, file=out)
+        save_html(html_out, chain, scene, result.path, cmap=cmap if args.cspace else None, cspace=args.cspace)
+        print("replay written to %s%s" % ("standard output" if html_out is STDOUT else html_out,
+                                         "" if html_out is STDOUT else " (open it in a browser)"), file=out)
     if args.view:
         _serve(chain, scene, result.path, cmap if args.cspace else None, args.cspace, out)
     return EXIT_OK
@@ -360,6 +703,7 @@ def _serve(chain, scene, path, cmap, cspace, out) -> None:
         viewer = serve(chain, scene, path, cmap=cmap, cspace=cspace)
 
         def announce():
+            release_warnings()
             print("meshcat viewer at %s (Ctrl-C to stop)" % viewer.url, file=out)
             out.flush()
 
@@ -367,49 +711,76 @@ def _serve(chain, scene, path, cmap, cspace, out) -> None:
 
 
 def load_path_file(path, chain) -> np.ndarray:
+    """(m, n) joint values of a path file written by ``plan -o``, for ``chain``. UsageError naming
+    the file and the field (row, joint) for anything else: not JSON, joint_names not the
+    chain's list of names, rows not lists of n finite numbers, values outside the limits."""
     p = Path(path)
     try:
-        doc = json.loads(p.read_text())
+        doc = json.loads(p.read_bytes().decode("utf-8"))
     except OSError as exc:
         raise UsageError("%s: cannot read path file: %s" % (p, exc.strerror or exc)) from None
-    except ValueError as exc:
-        raise UsageError("%s: not a JSON path file: %s" % (p, exc)) from None
+    except (ValueError, RecursionError) as exc:  # UnicodeDecodeError is a ValueError
+        raise UsageError("%s: not a JSON path file: %s" % (p, str(exc)[:200])) from None
     if not isinstance(doc, dict) or "path" not in doc or "joint_names" not in doc:
         raise UsageError("%s: not a cspace-plan path file (needs joint_names and path)" % p)
-    if list(doc["joint_names"]) != list(chain.joint_names):
+    names = doc["joint_names"]
+    if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+        raise UsageError("%s: joint_names must be a list of joint names (strings), got %s"
+                         % (p, json.dumps(names)[:200]))
+    if names != list(chain.joint_names):
         raise UsageError("%s: path is for joints %s, the chain has %s"
-                         % (p, ", ".join(doc["joint_names"]), ", ".join(chain.joint_names)))
-    try:
-        arr = np.asarray(doc["path"], dtype=float)
-    except (TypeError, ValueError):
-        raise UsageError("%s: path rows must be numbers" % p) from None
-    if arr.ndim != 2 or arr.shape[1] != chain.n or len(arr) < 1:
-        raise UsageError("%s: path must be a list of %d-value rows" % (p, chain.n))
+                         % (p, ", ".join(names) or "none", ", ".join(chain.joint_names)))
+    rows = doc["path"]
+    if not isinstance(rows, list) or not rows:
+        raise UsageError("%s: path must be a non-empty list of %d-value rows" % (p, chain.n))
+    for i, row in enumerate(rows):
+        if not isinstance(row, list) or len(row) != chain.n or not all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) for v in row):
+            raise UsageError("%s: path row %d must be a list of %d numbers, got %s"
+                             % (p, i, chain.n, json.dumps(row)[:200]))
+    arr = np.array(rows, dtype=float)
+    for i, row in enumerate(arr):
+        for name, v, lo, hi, w in zip(chain.joint_names, row, chain.lower, chain.upper, chain.wrap):
+            tol = 1e-9 * max(1.0, abs(lo), abs(hi))
+            if not np.isfinite(v) or (not w and not lo - tol <= v <= hi + tol) or abs(v) > MAX_JOINT_VALUE:
+                raise UsageError("%s: path row %d: joint %s = %r is %s" % (
+                    p, i, name, float(v), "not finite" if not np.isfinite(v) else
+                    "outside its limits [%g, %g]" % (lo, hi)))
     return arr
 
 
 def cmd_view(args, out) -> int:
     """Replay a saved path: into a self-contained HTML file with --html, else in a live viewer."""
-    chain = load_chain(args)
+    (html_out,) = check_outputs(args, (args.html, "replay file"))
+    out = message_stream(out, html_out)
     scene = load_scene_arg(args)
+    cmap = read_map_arg(args)
+    chain, taken = chain_for_map(args, cmap, str(args.map))
+    settings = map_settings(args, chain, cmap, str(args.map))
+    if cmap is not None:
+        cmap.check_matches(chain=chain, scene=scene, where=str(args.map))
     path = load_path_file(args.path, chain)
-    html_out = check_writable(args.html, "replay file")
-    cmap = None
     if args.cspace:
-        cmap, _, _ = obtain_map(args, chain, scene)
+        cmap, _, _ = obtain_map(args, chain, scene, settings, cmap)
+    if cmap is not None:
+        print(settings_line(settings, taken), file=out)
     if html_out is not None:
-        from .viewer import save_replay_html
-
-        save_replay_html(html_out, chain, scene, path, cmap=cmap, cspace=args.cspace)
-        print("replay written to %s" % html_out, file=out)
+        save_html(html_out, chain, scene, path, cmap=cmap if args.cspace else None, cspace=args.cspace)
+        print("replay written to %s" % ("standard output" if html_out is STDOUT else html_out), file=out)
     else:
-        _serve(chain, scene, path, cmap, args.cspace, out)
+        _serve(chain, scene, path, cmap if args.cspace else None, args.cspace, out)
     return EXIT_OK
 
 
 def cmd_bench(args, out) -> int:
     from . import bench
 
+    if args.arena is not None:
+        if args.what != "plan" or args.interleaved:
+            raise UsageError("--arena goes with bench plan (without --interleaved)")
+        db = check_output(args.arena, "--arena database", stdout_ok=False)
+        check_output(str(db.with_suffix(".log")), "--arena log (beside the database)", [("--arena", db)])
+        args.arena = str(db)
     return bench.run(args, out)
 
 
@@ -432,7 +803,7 @@ def register(sub) -> None:
     add_robot_options(p)
     add_scene_option(p)
     add_build_options(p)
-    p.add_argument("-o", "--output", help="also write the map to this file")
+    p.add_argument("-o", "--output", help="also write the map to this file ('-': standard output)")
     p.set_defaults(func=cmd_build)
 
     p = sub.add_parser("plan", help="plan a certified path and write it (JSON, HTML replay, live view)")
@@ -444,10 +815,12 @@ def register(sub) -> None:
     p.add_argument("--map", help="a saved map to use (must match robot and scene)")
     add_build_options(p)
     p.add_argument("--planner", default="RRTConnect", help="OMPL planner (default RRTConnect)")
-    p.add_argument("--time-limit", type=float, default=5.0, help="planning time budget, s")
-    p.add_argument("--seed", type=int, help="random seed for repeatable plans")
-    p.add_argument("-o", "--output", help="write the path as JSON")
-    p.add_argument("--html", help="write a self-contained replay page")
+    p.add_argument("--time-limit", type=number_type("--time-limit", positive=True, maximum=MAX_TIME_LIMIT),
+                   default=5.0, help="planning time budget, s")
+    p.add_argument("--seed", type=number_type("--seed", integer=True, minimum=0, maximum=2 ** 32 - 1),
+                   help="random seed for repeatable plans (0 to 2^32-1)")
+    p.add_argument("-o", "--output", help="write the path as JSON ('-': standard output)")
+    p.add_argument("--html", help="write a self-contained replay page ('-': standard output)")
     p.add_argument("--cspace", action="store_true", help="draw the C-space view too (2 or 3 joints)")
     p.add_argument("--view", action="store_true", help="serve a live meshcat view until Ctrl-C")
     p.set_defaults(func=cmd_plan)
@@ -456,7 +829,8 @@ def register(sub) -> None:
     add_robot_options(p)
     add_scene_option(p)
     p.add_argument("--path", required=True, help="path JSON written by plan -o")
-    p.add_argument("--html", help="write a self-contained replay page instead of serving a live view")
+    p.add_argument("--html", help="write a self-contained replay page instead of serving a live view ('-': "
+                                  "standard output)")
     p.add_argument("--cspace", action="store_true", help="draw the C-space view too (builds or reuses the map)")
     p.add_argument("--map", help="a saved map for --cspace")
     add_build_options(p)
@@ -468,12 +842,14 @@ def register(sub) -> None:
 
     p = sub.add_parser("bench", help="benchmarks: exact checker, map build, planning")
     p.add_argument("what", choices=["exact", "build", "plan"])
-    p.add_argument("--repeats", type=int, default=3, help="repeats per measurement (medians are printed)")
+    p.add_argument("--repeats", type=number_type("--repeats", integer=True, minimum=1), default=3,
+                   help="repeats per measurement (medians are printed)")
     p.add_argument("--quick", action="store_true", help="smaller problems, for a smoke test")
     p.add_argument("--arena", help="plan: also write an OMPL benchmark log and Planner Arena database here")
     p.add_argument("--interleaved", metavar="SCENE",
                    help="plan: instead, the auto map's bin budget against the engine's default on this scene's "
                         "3-joint queries, seeds interleaved")
-    p.add_argument("--seeds", type=int, default=40, help="plan --interleaved: seeds per query (default 40)")
+    p.add_argument("--seeds", type=number_type("--seeds", integer=True, minimum=1), default=40,
+                   help="plan --interleaved: seeds per query (default 40)")
     p.set_defaults(func=cmd_bench)
 

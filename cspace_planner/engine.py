@@ -31,6 +31,8 @@ log = logging.getLogger(__name__)
 
 ENGINE_VERSION = "1.1"  # 1.1: the vector (anisotropic) prefix-motion bound, 8 dilation classes
 MAX_JOINTS = 4
+MAX_AXIS_CELLS = 1 << 20  # cells on one joint (the memory check bounds the grid as a whole)
+MAX_MARGIN = 1e3  # m: a larger clearance is a mistake, not a robot's
 BYTES_PER_CELL = 24  # measured peak of a build, per cell (256^3: 0.4 GiB above the interpreter's own)
 BASE_BYTES = 256 << 20  # rows, samples and link profiles that do not grow with the grid
 
@@ -56,17 +58,53 @@ class _Class:
 
 def resolution_of(chain, resolution) -> np.ndarray:
     """(n,) int cell counts from one int or one per joint ('auto' is resolved before, by
-    auto.resolve); BuildError when unusable."""
-    res = np.atleast_1d(np.asarray(resolution))
+    auto.resolve); BuildError when unusable (not integers, bool, fewer than 2 or more than
+    MAX_AXIS_CELLS cells on an axis)."""
+    items = resolution if isinstance(resolution, (list, tuple)) else [resolution]
+    if any(isinstance(v, (bool, np.bool_)) for v in items) or (isinstance(resolution, np.ndarray)
+                                                               and resolution.dtype.kind == "b"):
+        raise BuildError("resolution must be 'auto', one integer or %d integers (one per joint: %s), got %r"
+                         % (chain.n, ", ".join(chain.joint_names), resolution))
+    try:
+        res = np.atleast_1d(np.asarray(resolution))
+    except (TypeError, ValueError):
+        res = np.zeros(0)
     if res.size == 1:
-        res = np.repeat(res, chain.n)
-    if res.size != chain.n or res.dtype.kind not in "iuf" or not np.all(np.equal(np.mod(res, 1), 0)):
+        res = np.repeat(res.reshape(1), chain.n)
+    with np.errstate(invalid="ignore"):
+        integral = res.dtype.kind in "iuf" and bool(np.all(np.equal(np.mod(res, 1), 0)))
+    if res.ndim != 1 or res.size != chain.n or not integral:
         raise BuildError("resolution must be 'auto', one integer or %d integers (one per joint: %s), got %s"
                          % (chain.n, ", ".join(chain.joint_names), resolution))
-    res = res.astype(np.int64)
     if np.any(res < 2):
         raise BuildError("resolution must be at least 2 cells per joint, got %s" % res.tolist())
-    return res
+    if np.any(res > MAX_AXIS_CELLS):
+        raise BuildError("resolution must be at most %d cells per joint, got %s" % (MAX_AXIS_CELLS, res.tolist()))
+    return res.astype(np.int64)
+
+
+def _margin_of(margin) -> float:
+    """The margin as a float; BuildError unless a finite number of metres in [0, MAX_MARGIN]."""
+    try:
+        m = float("nan") if isinstance(margin, (bool, np.bool_, str, bytes)) else float(margin)
+    except (TypeError, ValueError, OverflowError):
+        m = float("nan")
+    if not (np.isfinite(m) and 0.0 <= m <= MAX_MARGIN):
+        raise BuildError("margin must be a finite non-negative distance in metres (at most %g), got %r"
+                         % (MAX_MARGIN, margin))
+    return m
+
+
+def _pairs_of(allowed_pairs) -> tuple:
+    """``allowed_pairs`` as a tuple of (link, link) string pairs; BuildError otherwise."""
+    try:
+        pairs = tuple(tuple(p) for p in allowed_pairs)
+    except TypeError:
+        pairs = None
+    if isinstance(allowed_pairs, (str, bytes)) or pairs is None or \
+            any(len(p) != 2 or not all(isinstance(x, str) for x in p) for p in pairs):
+        raise BuildError("allowed_pairs must be pairs of link names, got %r" % (allowed_pairs,))
+    return pairs
 
 
 def _check_size(chain, res) -> None:
@@ -120,12 +158,18 @@ def build_cspace(chain, scene, *, resolution=64, margin=0.0, self_collision=True
     from .selfcollision import SelfCollisionRules
 
     t_start = time.perf_counter()
+    if options is not None and not isinstance(options, EngineOptions):
+        raise BuildError("options must be an EngineOptions or None, got %r" % (options,))
     resolution, options = resolve(chain, resolution, options)
     options = options or EngineOptions()
     res = resolution_of(chain, resolution)
     _check_size(chain, res)
-    if margin < 0 or not np.isfinite(margin):
-        raise BuildError("margin must be a finite non-negative distance in metres, got %r" % margin)
+    margin = _margin_of(margin)
+    if not isinstance(self_collision, (bool, np.bool_)):
+        raise BuildError("self_collision must be True or False, got %r" % (self_collision,))
+    allowed_pairs = _pairs_of(allowed_pairs)
+    if progress is not None and not callable(progress):
+        raise BuildError("progress must be a callable (level, done, total) or None, got %r" % (progress,))
     rules = SelfCollisionRules(chain, allowed_pairs=allowed_pairs, srdf=srdf) if self_collision else None
     lower, upper = chain.lower.astype(float), chain.upper.astype(float)
     n = chain.n
@@ -229,6 +273,9 @@ def _meta(chain, scene, rules, stats) -> dict:
         "margin": stats["margin"],
         "self_collision": stats["self_collision"],
         "rules_digest": rules.digest() if rules is not None else None,
+        # the allowed link pairs themselves (rules_digest is their hash): a map used without
+        # --srdf/--allow applies its own (cli_commands.map_settings)
+        "allowed_pairs": sorted(sorted(p) for p in rules.listed) if rules is not None else [],
         "locked": dict(chain.locked),
         "stats": stats,
     }
