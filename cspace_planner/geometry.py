@@ -14,6 +14,18 @@ from enum import Enum
 
 import numpy as np
 
+# The sane range of the numbers a model is made of. A robot or obstacle
+# dimension, an offset between frames, or a mesh vertex beyond MAX_LENGTH metres
+# is a unit mistake or garbage, and far beyond it the collision library
+# overflows (python-fcl crashes on a 1e200 box); MAX_ANGLE bounds angles given
+# in radians (URDF rpy), where sin and cos still keep full precision.
+MAX_LENGTH = 1e3
+MAX_ANGLE = 1e3
+# Frames derived from the model (DH frames, shape poses in them) may sit farther
+# out than any input offset: the common normal of two nearly parallel joint axes
+# is long. They stay finite and within this bound, far inside what FCL handles.
+MAX_OFFSET = 1e9
+
 
 class ShapeKind(Enum):
     BOX = "box"
@@ -127,6 +139,59 @@ class Shape:
         if k in (ShapeKind.CYLINDER, ShapeKind.CONE):
             return "%s r=%.3g l=%.3g" % (k.value, self.radius, self.length)
         return "mesh %s (%d faces)" % (self.source or "<inline>", len(self.faces))
+
+
+def shape_problem(shape) -> str | None:
+    """Why ``shape`` cannot be handed to a collision checker, or None when it can.
+
+    Primitive dimensions must be finite, positive and at most MAX_LENGTH; a mesh
+    needs at least one triangle, finite vertices within MAX_LENGTH of its frame
+    that do not all coincide, and face indices into its vertices.
+    """
+    k = shape.kind
+    if k is ShapeKind.MESH:
+        v, f = shape.vertices, shape.faces
+        if v is None or f is None or len(f) == 0:
+            return "mesh has no triangles"
+        if not np.all(np.isfinite(v)):
+            return "mesh has non-finite vertex coordinates"
+        if np.abs(v).max() > MAX_LENGTH:
+            return "mesh reaches %.3g m from its frame (more than %g m)" % (np.abs(v).max(), MAX_LENGTH)
+        if f.min() < 0 or f.max() >= len(v):
+            return "mesh faces index vertices out of range 0..%d" % (len(v) - 1)
+        if not np.any(v.max(axis=0) > v.min(axis=0)):
+            return "mesh has zero size (all its vertices coincide)"
+        return None
+    if k is ShapeKind.BOX:
+        dims = {"size": shape.size}
+    elif k is ShapeKind.SPHERE:
+        dims = {"radius": shape.radius}
+    else:
+        dims = {"radius": shape.radius, "length": shape.length}
+    for name, value in dims.items():
+        vals = np.atleast_1d(np.asarray(value if value is not None else np.nan, dtype=float))
+        if k is ShapeKind.BOX and vals.shape != (3,):
+            return "box size must be 3 numbers, got %s" % (value,)
+        if not np.all((vals > 0) & (vals <= MAX_LENGTH)):
+            return "%s %s must be positive and at most %g m, got %s" % (
+                k.value, name, MAX_LENGTH, " ".join("%g" % x for x in vals))
+    return None
+
+
+def pose_problem(pose) -> str | None:
+    """Why ``pose`` is not a usable (4, 4) transform, or None: finite entries, a
+    translation within MAX_OFFSET, and a 3x3 block with entries within [-1, 1] (up
+    to rounding), as every rotation has."""
+    t = np.asarray(pose, dtype=float)
+    if t.shape != (4, 4):
+        return "pose must be a (4, 4) matrix, got shape %s" % (t.shape,)
+    if not np.all(np.isfinite(t)):
+        return "pose has non-finite entries"
+    if np.abs(t[:3, 3]).max() > MAX_OFFSET:
+        return "pose translation %s is beyond %g m" % (t[:3, 3], MAX_OFFSET)
+    if np.abs(t[:3, :3]).max() > 1.0 + 1e-6:
+        return "pose rotation block is not a rotation"
+    return None
 
 
 # -- transforms -------------------------------------------------------------

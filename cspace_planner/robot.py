@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import RobotModelError
-from .geometry import Shape, invert
+from .geometry import Shape, invert, pose_problem
 from .kinematics import DHTable, JointKind, dh_from_axes, forward
 from . import urdf_io
 
@@ -209,7 +209,19 @@ def load_robot(urdf, *, joints=None, fixed=None, tip_link=None, package_paths=()
     """
     model = urdf_io.read_urdf(urdf)
     path = model.path
-    fixed = dict(fixed or {})
+    fixed = _mapping(path, "fixed", fixed)
+    limits = _mapping(path, "limits", limits)
+    if isinstance(package_paths, (str, Path)):
+        package_paths = [package_paths]
+    if joints is not None:
+        if isinstance(joints, str):
+            joints = [joints]
+        joints = list(joints)
+        for name in joints:
+            if not isinstance(name, str):
+                raise RobotModelError("%s: joints must be joint names, got %r" % (path, name))
+    if tip_link is not None and not isinstance(tip_link, str):
+        raise RobotModelError("%s: tip_link must be a link name, got %r" % (path, tip_link))
     tip = _choose_tip(model, tip_link, joints)
     chain_path = model.path_to(tip)  # joints from the root to the tip, in order
     active = _choose_active(model, chain_path, joints, tip)
@@ -266,16 +278,69 @@ def load_robot(urdf, *, joints=None, fixed=None, tip_link=None, package_paths=()
             lo, hi = user_limits[name]
             if kind is JointKind.CONTINUOUS:
                 kind = JointKind.REVOLUTE
+        _check_active_range(model, name, lo, hi, name in user_limits)
         kinds.append(kind)
         lower.append(lo)
         upper.append(hi)
     axis_points = np.array([(invert(frames0[k]) @ np.append(points[k], 1.0))[:3] for k in range(len(active))])
+    _check_derived(path, base, table, frames0, bodies)
     chain = Chain(
         joint_names=tuple(active), kinds=tuple(kinds), lower=np.array(lower), upper=np.array(upper),
         dh=table, base=base, bodies=tuple(bodies), axis_points=axis_points,
         locked={nm: values[nm] for nm in model.movable_order if nm not in active},
         source=path, root_link=model.root, tip_link=tip)
     return replace(chain, model_digest=_digest(chain))
+
+
+# Joint values (locked values, limits of active joints) beyond this many rad or m
+# are not a robot's: they only make cells absurdly wide or overflow later products.
+MAX_JOINT_VALUE = 1e3
+
+
+def _mapping(path, what: str, value) -> dict:
+    """``value`` (a mapping or None) as a dict keyed by joint name; RobotModelError otherwise."""
+    if value is None:
+        return {}
+    try:
+        out = dict(value)
+    except (TypeError, ValueError):
+        raise RobotModelError("%s: %s must map joint names to values, got %r" % (path, what, value)) from None
+    for name in out:
+        if not isinstance(name, str):
+            raise RobotModelError("%s: %s must map joint names to values, got key %r" % (path, what, name))
+    return out
+
+
+def _check_active_range(model, name, lo, hi, narrowed: bool) -> None:
+    """An active joint must be able to move, within a sane range."""
+    j = model.joints[name]
+    src = "given" if narrowed else "URDF (line %s)" % j.line
+    if not hi > lo:
+        raise RobotModelError("%s: joint '%s' has lower == upper == %g in its %s limits, so it cannot move; "
+                              "lock it with --fix %s=%g (load_robot(fixed={'%s': %g})), choose other active "
+                              "joints with --joints, or give it a range in the URDF's <limit>"
+                              % (model.path, name, lo, src, name, lo, name, lo))
+    if max(abs(lo), abs(hi)) > MAX_JOINT_VALUE:
+        unit = "m" if j.type == "prismatic" else "rad"
+        raise RobotModelError("%s: active joint '%s' has %s limits [%g, %g] beyond +-%g %s; give the range the "
+                              "task needs with --limit %s=LO:HI (load_robot(limits={'%s': (lo, hi)}))"
+                              % (model.path, name, src, lo, hi, MAX_JOINT_VALUE, unit, name, name))
+
+
+def _check_derived(path, base, table, frames0, bodies) -> None:
+    """The DH model built from checked inputs must be finite; say so (naming the file) if not."""
+    for what, arr in (("DH a", table.a), ("DH alpha", table.alpha), ("DH d", table.d), ("DH theta", table.theta)):
+        if not np.all(np.isfinite(arr)):
+            raise RobotModelError("%s: the DH table has non-finite %s values %s" % (path, what, arr))
+    for k, frame in enumerate(frames0):
+        problem = pose_problem(frame)
+        if problem is not None:
+            raise RobotModelError("%s: DH frame F_%d at q = 0: %s" % (path, k, problem))
+    for b in bodies:
+        for g in b.collisions:
+            problem = pose_problem(g.pose)
+            if problem is not None:
+                raise RobotModelError("%s: link '%s' collision geometry in its DH frame: %s" % (path, g.link, problem))
 
 
 def _user_limits(model, active, limits) -> dict:
@@ -287,6 +352,8 @@ def _user_limits(model, active, limits) -> dict:
             raise RobotModelError("%s: joint '%s' in limits is not an active joint (active: %s)"
                                   % (path, name, ", ".join(active)))
         try:
+            if isinstance(value, (str, bytes)):
+                raise TypeError(value)
             lo, hi = (float(v) for v in value)
         except (TypeError, ValueError):
             raise RobotModelError("%s: limits of joint '%s' must be (lower, upper), got %r"
@@ -344,16 +411,16 @@ def _default_tip(model, *, strict: bool):
     fingers) hangs off the chain and the walk stops there; otherwise the walk goes
     into the branch with the most movable joints, which must be unique.
     """
-    depth = {}
+    depth = {}  # link: most independent movable joints on a path below it
+    for ln in reversed(model.link_order):  # children before parents: no recursion, any depth
+        best = 0
+        for j in model.children[ln]:
+            jt = model.joints[j]
+            own = 1 if (jt.type in ("revolute", "continuous", "prismatic") and jt.mimic is None) else 0
+            best = max(best, own + depth[jt.child])
+        depth[ln] = best
 
     def movable_depth(link):
-        if link not in depth:
-            best = 0
-            for j in model.children[link]:
-                jt = model.joints[j]
-                own = 1 if (jt.type in ("revolute", "continuous", "prismatic") and jt.mimic is None) else 0
-                best = max(best, own + movable_depth(jt.child))
-            depth[link] = best
         return depth[link]
 
     def subtree_moves(j):
@@ -441,13 +508,21 @@ def _locked_values(model, active, fixed) -> dict:
             raise RobotModelError("%s: joint '%s' is %s and cannot be locked at a scalar value"
                                   % (path, name, jt.type))
         try:
+            if isinstance(value, (str, bytes)):
+                raise TypeError(value)
             value = float(value)
         except (TypeError, ValueError):
-            raise RobotModelError("%s: locked value of joint '%s' is not a number: %r" % (path, name, value))
+            raise RobotModelError("%s: locked value of joint '%s' is not a number: %r"
+                                  % (path, name, value)) from None
+        if not np.isfinite(value):
+            raise RobotModelError("%s: locked value of joint '%s' must be finite, got %g" % (path, name, value))
         lo, hi = model.limits(name)
         if jt.type != "continuous" and not (lo - 1e-12 <= value <= hi + 1e-12):
             raise RobotModelError("%s: locked value %g of joint '%s' is outside its limits [%g, %g]"
                                   % (path, value, name, lo, hi))
+        if abs(value) > MAX_JOINT_VALUE:
+            raise RobotModelError("%s: locked value %g of joint '%s' is beyond +-%g %s"
+                                  % (path, value, name, MAX_JOINT_VALUE, "m" if jt.type == "prismatic" else "rad"))
         fixed[name] = value
     values = {}
     for name in model.movable_order:
@@ -458,22 +533,40 @@ def _locked_values(model, active, fixed) -> dict:
             lo, hi = model.limits(name)
             values[name] = fixed.get(name, float(np.clip(0.0, lo, hi)))
 
-    def mimic_value(name, seen=()):
-        jt = model.joints[name]
-        leader = jt.mimic.joint
-        if leader not in model.joints:
-            raise RobotModelError("%s: joint '%s' mimics unknown joint '%s'" % (path, name, leader))
-        if leader in active:
-            raise RobotModelError("%s: joint '%s' mimics active joint '%s'; coupled joints are not supported "
-                                  "(lock '%s' or choose other active joints)" % (path, name, leader, leader))
-        if leader in seen:
-            raise RobotModelError("%s: mimic joints form a cycle through '%s'" % (path, name))
-        lead = mimic_value(leader, seen + (name,)) if model.joints[leader].mimic is not None else values[leader]
-        return jt.mimic.multiplier * lead + jt.mimic.offset
+    def mimic_value(name):
+        # follow the mimic links up to an independent joint (a loop, not recursion: chains of any length)
+        steps, seen = [], set()
+        while model.joints[name].mimic is not None:
+            jt = model.joints[name]
+            leader = jt.mimic.joint
+            if leader not in model.joints:
+                raise RobotModelError("%s: joint '%s' mimics unknown joint '%s'" % (path, name, leader))
+            if leader in active:
+                raise RobotModelError("%s: joint '%s' mimics active joint '%s'; coupled joints are not supported "
+                                      "(lock '%s' or choose other active joints)" % (path, name, leader, leader))
+            if leader in seen or leader == name:
+                raise RobotModelError("%s: mimic joints form a cycle through '%s'" % (path, name))
+            if model.joints[leader].type not in urdf_io.MOVABLE:
+                raise RobotModelError("%s: joint '%s' (line %s) mimics '%s', a %s joint; a mimic joint follows a "
+                                      "revolute, continuous or prismatic joint"
+                                      % (path, name, jt.line, leader, model.joints[leader].type))
+            seen.add(name)
+            steps.append(jt.mimic)
+            name = leader
+        value = values[name]
+        with np.errstate(all="ignore"):
+            for m in reversed(steps):
+                value = m.multiplier * value + m.offset
+        return float(value)
 
     for name in model.movable_order:
         if name not in active and model.joints[name].mimic is not None:
             values[name] = mimic_value(name)
+            if not abs(values[name]) <= MAX_JOINT_VALUE:
+                jt = model.joints[name]
+                raise RobotModelError("%s: mimic joint '%s' (line %s) comes to %g (= %g * '%s' + %g), beyond +-%g"
+                                      % (path, name, jt.line, values[name], jt.mimic.multiplier, jt.mimic.joint,
+                                         jt.mimic.offset, MAX_JOINT_VALUE))
     return values
 
 

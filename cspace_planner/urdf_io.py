@@ -8,6 +8,7 @@ strictly first, so malformed files fail with a line number instead of being
 
 from __future__ import annotations
 
+import io
 import logging
 import os
 from dataclasses import dataclass
@@ -16,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import RobotModelError
-from .geometry import Shape, transform
+from .geometry import MAX_ANGLE, MAX_LENGTH, Shape, shape_problem, transform
 
 log = logging.getLogger(__name__)
 
@@ -92,6 +93,16 @@ class UrdfModel:
             stack.extend(self.joints[j].child for j in reversed(self.children[link]))
         if len(self.link_order) != len(self.links):
             missing = sorted(set(self.links) - set(self.link_order))
+            for start in missing:  # unreachable links either form a cycle of joints or hang off one
+                seen, link = [], start
+                while link in self.parent_joint and link not in seen:
+                    seen.append(link)
+                    link = self.joints[self.parent_joint[link]].parent
+                if link in seen:
+                    loop = seen[seen.index(link):]
+                    raise RobotModelError("%s: joints %s form a cycle through links %s; a URDF must be a tree"
+                                          % (path, ", ".join("'%s'" % self.parent_joint[ln] for ln in loop),
+                                             ", ".join(loop)))
             raise RobotModelError("%s: links not connected to the root '%s': %s"
                                   % (path, self.root, ", ".join(missing)))
         self.joint_order = [self.parent_joint[ln] for ln in self.link_order[1:]]
@@ -102,12 +113,20 @@ class UrdfModel:
         if j.type not in MOVABLE + ("fixed", "floating", "planar"):
             raise RobotModelError("%s: joint '%s' (line %s) has unknown type '%s'" % (path, j.name, line, j.type))
         origin = np.eye(4) if j.origin is None else np.asarray(j.origin, dtype=float)
-        axis = np.array([1.0, 0.0, 0.0]) if j.axis is None else np.asarray(j.axis, dtype=float)
+        axis = np.array([1.0, 0.0, 0.0]) if j.axis is None else np.asarray(j.axis, dtype=float).reshape(-1)
+        if origin.shape != (4, 4) or not np.all(np.isfinite(origin)):
+            raise RobotModelError("%s: joint '%s' (line %s) has an invalid <origin>" % (path, j.name, line))
+        if axis.shape != (3,) or not np.all(np.isfinite(axis)):
+            raise RobotModelError("%s: joint '%s' (line %s) <axis xyz> must be 3 finite numbers, got %s"
+                                  % (path, j.name, line, axis))
         if j.type in MOVABLE:
-            norm = np.linalg.norm(axis)
-            if not np.isfinite(norm) or norm < 1e-12:
-                raise RobotModelError("%s: joint '%s' (line %s) has a zero axis" % (path, j.name, line))
-            axis = axis / norm
+            big = np.abs(axis).max()
+            norm = big * np.linalg.norm(axis / big) if big > 0 else 0.0  # no overflow for 1e308
+            if not norm >= 1e-12:
+                raise RobotModelError("%s: joint '%s' (line %s) has a zero <axis xyz=\"%s\">; a %s joint "
+                                      "needs a direction" % (path, j.name, line, " ".join("%g" % v for v in axis),
+                                                            j.type))
+            axis = (axis / big) / np.linalg.norm(axis / big)
         lower = upper = None
         if j.limit is not None:
             lower, upper = j.limit.lower, j.limit.upper
@@ -160,8 +179,140 @@ class UrdfModel:
         return poses
 
 
+# -- the numbers of the XML -------------------------------------------------------
+#
+# Every numeric attribute yourdfpy converts is checked here first, on the XML
+# itself, so that a bad value is reported with its joint or link, element and
+# line, and nothing non-finite or absurd reaches the model. Each rule is
+# (attribute, counts, kind, required): counts are the allowed numbers of values;
+# kind says which values are sane:
+#   "length"  finite, |v| <= MAX_LENGTH (m)       "angle"  finite, |v| <= MAX_ANGLE (rad)
+#   "size"    finite, 0 < v <= MAX_LENGTH (m)     "finite" finite
+#   "scale"   finite and non-zero                 "number" any float (an attribute the
+#                                                  planner never uses; only parsed)
+# Lists split on whitespace, as yourdfpy does; box sizes and mesh scales on commas too.
+_ORIGIN = {"origin": (("xyz", (3,), "length", False), ("rpy", (3,), "angle", False))}
+_PARSED_ORIGIN = {"origin": (("xyz", (3,), "number", False), ("rpy", (3,), "number", False))}
+_JOINT_RULES = dict(_ORIGIN, **{
+    "axis": (("xyz", (3,), "finite", False),),
+    "limit": (("lower", (1,), "finite", False), ("upper", (1,), "finite", False),
+              ("effort", (1,), "number", False), ("velocity", (1,), "number", False)),
+    "mimic": (("multiplier", (1,), "finite", False), ("offset", (1,), "finite", False)),
+    "calibration": (("rising", (1,), "number", False), ("falling", (1,), "number", False)),
+    "safety_controller": tuple((a, (1,), "number", False) for a in
+                               ("soft_lower_limit", "soft_upper_limit", "k_position", "k_velocity")),
+})
+_GEOMETRY_RULES = {
+    "box": (("size", (3,), "size", True),),
+    "cylinder": (("radius", (1,), "size", True), ("length", (1,), "size", True)),
+    "sphere": (("radius", (1,), "size", True),),
+    "mesh": (("scale", (1, 3), "scale", False),),
+}
+_COLOR_RULES = {"color": (("rgba", (4,), "finite", False),)}
+_INERTIA = tuple((a, (1,), "number", False) for a in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"))
+
+
+def _check_attribute(el, attr, counts, kind, required, what) -> None:
+    """Raise RobotModelError unless attribute ``attr`` of element ``el`` follows its rule."""
+    raw = el.get(attr)
+    where = "%s <%s %s> (line %d)" % (what, el.tag, attr, el.sourceline)
+    if raw is None:
+        if required:
+            raise RobotModelError("%s: attribute is missing" % where)
+        return
+    text = raw.replace(",", " ") if el.tag in ("box", "mesh") else raw
+    tokens = text.split()
+    if kind == "scale" and not tokens:
+        return  # yourdfpy reads an empty scale as none given
+    try:
+        values = [float(t) for t in tokens]
+    except ValueError:
+        raise RobotModelError("%s: %r is not %s" % (where, raw, "a number" if counts == (1,) else "a list of numbers")) from None
+    if len(values) not in counts:
+        raise RobotModelError("%s: expected %s number%s, got %d (%r)"
+                              % (where, " or ".join(map(str, counts)), "" if counts == (1,) else "s",
+                                 len(values), raw))
+    if kind == "number":
+        return
+    v = np.array(values)
+    if not np.all(np.isfinite(v)):
+        raise RobotModelError("%s: %r has a non-finite value" % (where, raw))
+    if kind == "length" and np.abs(v).max() > MAX_LENGTH:
+        raise RobotModelError("%s: %r is beyond %g m" % (where, raw, MAX_LENGTH))
+    if kind == "angle" and np.abs(v).max() > MAX_ANGLE:
+        raise RobotModelError("%s: %r is beyond %g rad" % (where, raw, MAX_ANGLE))
+    if kind == "size" and not np.all((v > 0) & (v <= MAX_LENGTH)):
+        raise RobotModelError("%s: %r must be positive and at most %g m" % (where, raw, MAX_LENGTH))
+    if kind == "scale" and not np.all(v != 0):
+        raise RobotModelError("%s: %r has a zero factor (a mesh without volume)" % (where, raw))
+
+
+def _check_rules(parent, rules, what) -> None:
+    for tag, attrs in rules.items():
+        for el in parent.findall(tag):
+            for attr, counts, kind, required in attrs:
+                _check_attribute(el, attr, counts, kind, required, what)
+
+
+def _check_geometry(elem, what) -> None:
+    """A <visual> or <collision>: its origin, and exactly one known shape with sane numbers."""
+    _check_rules(elem, _ORIGIN, what)
+    geom = elem.find("geometry")
+    if geom is None:
+        raise RobotModelError("%s (line %d) has no <geometry>" % (what, elem.sourceline))
+    shapes = [c for c in geom if isinstance(c.tag, str)]
+    if len(shapes) != 1:
+        raise RobotModelError("%s <geometry> (line %d) must hold exactly one of <box>, <cylinder>, <sphere>, "
+                              "<mesh>; it holds %s" % (what, geom.sourceline,
+                                                       ", ".join("<%s>" % c.tag for c in shapes) or "nothing"))
+    shape = shapes[0]
+    if shape.tag not in _GEOMETRY_RULES:
+        raise RobotModelError("%s <geometry> (line %d): unsupported shape <%s> (use <box>, <cylinder>, "
+                              "<sphere> or <mesh>)" % (what, geom.sourceline, shape.tag))
+    if shape.tag == "mesh" and not (shape.get("filename") or "").strip():
+        raise RobotModelError("%s <mesh> (line %d) has no filename" % (what, shape.sourceline))
+    _check_rules(geom, _GEOMETRY_RULES, what)
+    for mat in elem.findall("material"):
+        _check_rules(mat, _COLOR_RULES, "%s material" % what)
+
+
+def _check_numbers(path: Path, root) -> None:
+    """Check every numeric attribute of the URDF's joints, links and materials (see the rules above)."""
+    for el in root:
+        if not isinstance(el.tag, str):
+            continue
+        name = el.get("name")
+        if el.tag == "joint":
+            what = "%s: joint '%s'" % (path, name)
+            _check_rules(el, _JOINT_RULES, what)
+            jtype = el.get("type")
+            if jtype is None:
+                raise RobotModelError("%s (line %d) has no type" % (what, el.sourceline))
+            if jtype in ("revolute", "prismatic"):
+                limit = el.find("limit")
+                if limit is not None and limit.get("lower") is not None and limit.get("upper") is not None:
+                    lo, hi = float(limit.get("lower")), float(limit.get("upper"))
+                    if lo > hi:
+                        raise RobotModelError("%s <limit> (line %d): lower %g is above upper %g"
+                                              % (what, limit.sourceline, lo, hi))
+        elif el.tag == "link":
+            what = "%s: link '%s'" % (path, name)
+            for role in ("visual", "collision"):
+                for elem in el.findall(role):
+                    _check_geometry(elem, "%s %s" % (what, role))
+            for inertial in el.findall("inertial"):
+                _check_rules(inertial, dict(_PARSED_ORIGIN, mass=(("value", (1,), "number", False),),
+                                            inertia=_INERTIA), what + " inertial")
+        elif el.tag == "material":
+            _check_rules(el, _COLOR_RULES, "%s: material '%s'" % (path, name))
+
+
 def _source_lines(path: Path, text: bytes) -> dict:
-    """Parse strictly with lxml; {(tag, name): line}. Raise RobotModelError on malformed XML."""
+    """Parse strictly with lxml and check the structure and numbers; {(tag, name): line}.
+
+    Raise RobotModelError on malformed XML, a missing name or link reference, a
+    link defined twice, or a number out of its sane range (see ``_check_numbers``).
+    """
     from lxml import etree
 
     try:
@@ -171,13 +322,18 @@ def _source_lines(path: Path, text: bytes) -> dict:
         raise RobotModelError("%s: malformed XML at line %s: %s" % (path, line, exc.msg)) from None
     if root.tag != "robot":
         raise RobotModelError("%s: not a URDF (root element is <%s>, expected <robot>)" % (path, root.tag))
+    if root.get("name") is None:
+        raise RobotModelError("%s: <robot> (line %d) has no name attribute" % (path, root.sourceline))
     lines = {}
     for tag in ("joint", "link"):
         for el in root.iter(tag):
             if el.getparent() is root:
                 if el.get("name") is None:
                     raise RobotModelError("%s: <%s> at line %d has no name" % (path, tag, el.sourceline))
-                lines[(tag, el.get("name"))] = el.sourceline
+                if tag == "link" and (tag, el.get("name")) in lines:
+                    raise RobotModelError("%s: link '%s' is defined twice (lines %d and %d)"
+                                          % (path, el.get("name"), lines[(tag, el.get("name"))], el.sourceline))
+                lines.setdefault((tag, el.get("name")), el.sourceline)
     for el in root.iter("joint"):
         if el.getparent() is root:
             for part in ("parent", "child"):
@@ -185,6 +341,7 @@ def _source_lines(path: Path, text: bytes) -> dict:
                 if sub is None or sub.get("link") is None:
                     raise RobotModelError("%s: joint '%s' (line %d) has no <%s link=...>"
                                           % (path, el.get("name"), el.sourceline, part))
+    _check_numbers(path, root)
     return lines
 
 
@@ -192,18 +349,25 @@ def read_urdf(urdf) -> UrdfModel:
     """Read and check a URDF file (no meshes loaded)."""
     import yourdfpy
 
-    path = Path(urdf).expanduser()
+    try:
+        path = Path(urdf).expanduser()
+    except TypeError:
+        raise RobotModelError("a URDF must be given as a path, got %r" % (urdf,)) from None
     if not path.is_file():
         raise RobotModelError("%s: no such URDF file" % path)
     path = path.resolve()
-    text = path.read_bytes()
+    try:
+        text = path.read_bytes()
+    except OSError as exc:
+        raise RobotModelError("%s: cannot read URDF: %s" % (path, exc.strerror or exc)) from None
     lines = _source_lines(path, text)
     try:
-        urdf_obj = yourdfpy.URDF.load(str(path), build_scene_graph=False, load_meshes=False,
+        # the bytes checked above, not the file again (it may have changed since)
+        urdf_obj = yourdfpy.URDF.load(io.BytesIO(text), build_scene_graph=False, load_meshes=False,
                                       build_collision_scene_graph=False, load_collision_meshes=False,
                                       filename_handler=lambda fname: fname)
     except Exception as exc:  # yourdfpy raises assorted errors for odd content
-        raise RobotModelError("%s: cannot parse URDF: %s" % (path, exc)) from None
+        raise RobotModelError("%s: cannot parse URDF: %s: %s" % (path, type(exc).__name__, exc)) from None
     return UrdfModel(path, urdf_obj.robot, lines)
 
 
@@ -242,25 +406,44 @@ class MeshResolver:
         return p.resolve() if p.is_file() else None
 
 
-def _scale3(scale) -> tuple[float, float, float]:
+def _scale3(scale, what: str = "mesh") -> tuple[float, float, float]:
+    """A mesh scale as 3 finite non-zero factors (none given: 1 1 1)."""
     if scale is None:
         return (1.0, 1.0, 1.0)
-    s = np.broadcast_to(np.asarray(scale, dtype=float).reshape(-1), (3,))
-    return tuple(float(v) for v in s)
+    s = np.asarray(scale, dtype=float).reshape(-1)
+    if s.shape not in ((1,), (3,)) or not np.all(np.isfinite(s) & (s != 0)):
+        raise RobotModelError("%s: scale must be 1 or 3 finite non-zero numbers, got %s" % (what, scale))
+    return tuple(float(v) for v in np.broadcast_to(s, (3,)))
 
 
 def load_mesh_file(file: Path, scale, *, what: str) -> Shape:
-    """A mesh Shape from a file (STL, OBJ, DAE, ... through trimesh), scale applied."""
+    """A mesh Shape from a file (STL, OBJ, DAE, ... through trimesh), scale applied.
+
+    RobotModelError (naming ``what`` and the file) for a file trimesh cannot read
+    as a mesh, a mesh without triangles, a bad scale, or scaled vertices that are
+    not finite or reach beyond MAX_LENGTH.
+    """
+    import warnings
+
     import trimesh
 
+    s = _scale3(scale, what)
     try:
-        mesh = trimesh.load(str(file), force="mesh")
+        # trimesh warns (RuntimeWarning) on overflowing vertex values: the checks below report them
+        with warnings.catch_warnings(), np.errstate(all="ignore"):
+            warnings.simplefilter("ignore")
+            mesh = trimesh.load(str(file), force="mesh")
     except Exception as exc:
         raise RobotModelError("%s: cannot read mesh %s: %s" % (what, file, exc)) from None
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
-        raise RobotModelError("%s: mesh %s has no triangles" % (what, file))
-    s = _scale3(scale)
-    return Shape.mesh(np.asarray(mesh.vertices) * np.asarray(s), mesh.faces, source=str(file), scale=s)
+        raise RobotModelError("%s: mesh %s has no triangles (not a mesh file, or an empty one)" % (what, file))
+    with np.errstate(all="ignore"):
+        vertices = np.asarray(mesh.vertices, dtype=float) * np.asarray(s)
+    shape = Shape.mesh(vertices, mesh.faces, source=str(file), scale=s)
+    problem = shape_problem(shape)
+    if problem is not None:
+        raise RobotModelError("%s: mesh %s (scale %s): %s" % (what, file, " ".join("%g" % v for v in s), problem))
+    return shape
 
 
 def load_shape(geometry, resolver: MeshResolver, path: Path, link: str, role: str) -> Shape | None:
@@ -268,21 +451,21 @@ def load_shape(geometry, resolver: MeshResolver, path: Path, link: str, role: st
     what = "%s: link '%s' %s" % (path, link, role)
     if geometry is None:
         raise RobotModelError("%s has no <geometry>" % what)
-    if geometry.box is not None:
-        size = np.asarray(geometry.box.size, dtype=float)
-        if size.shape != (3,) or np.any(~(size > 0)):
-            raise RobotModelError("%s: box size must be 3 positive numbers, got %s" % (what, size))
-        return Shape.box(size)
-    if geometry.sphere is not None:
-        r = geometry.sphere.radius
-        if r is None or not r > 0:
-            raise RobotModelError("%s: sphere radius must be positive, got %s" % (what, r))
-        return Shape.sphere(r)
-    if geometry.cylinder is not None:
-        r, ln = geometry.cylinder.radius, geometry.cylinder.length
-        if r is None or ln is None or not (r > 0 and ln > 0):
-            raise RobotModelError("%s: cylinder radius and length must be positive, got %s, %s" % (what, r, ln))
-        return Shape.cylinder(r, ln)
+    shape = None
+    try:
+        if geometry.box is not None:
+            shape = Shape.box(np.asarray(geometry.box.size, dtype=float).reshape(-1))
+        elif geometry.sphere is not None:
+            shape = Shape.sphere(geometry.sphere.radius)
+        elif geometry.cylinder is not None:
+            shape = Shape.cylinder(geometry.cylinder.radius, geometry.cylinder.length)
+    except (TypeError, ValueError) as exc:
+        raise RobotModelError("%s: bad shape dimensions: %s" % (what, exc)) from None
+    if shape is not None:
+        problem = shape_problem(shape)
+        if problem is not None:
+            raise RobotModelError("%s: %s" % (what, problem))
+        return shape
     if geometry.mesh is not None:
         uri = geometry.mesh.filename
         file = resolver.resolve(uri)
@@ -311,6 +494,7 @@ def load_visual(elem, resolver: MeshResolver, path: Path, link: str, link_frame:
         file = resolver.resolve(g.mesh.filename)
         if file is None:
             raise RobotModelError("%s: link '%s' visual mesh '%s' not found" % (path, link, g.mesh.filename))
-        return Visual(link, None, pose, rgba, mesh_file=file, scale=_scale3(g.mesh.scale))
+        return Visual(link, None, pose, rgba, mesh_file=file,
+                      scale=_scale3(g.mesh.scale, "%s: link '%s' visual mesh" % (path, link)))
     shape = load_shape(g, resolver, path, link, "visual")
     return Visual(link, shape, pose, rgba)
