@@ -251,11 +251,11 @@ class CSpaceMap:
                            % (path, version, FORMAT_VERSION))
         if len(data) < fixed + head_len + _DIGEST_LEN:
             raise MapError("%s: truncated map file (header)" % path)
-        body = data[:-_DIGEST_LEN]
+        body = memoryview(data)[:-_DIGEST_LEN]  # slices of the file's bytes below are views, not copies
         if hashlib.sha256(body).digest() != data[-_DIGEST_LEN:]:
             raise MapError("%s: corrupted, truncated or padded map file (checksum mismatch)" % path)
         try:
-            header = json.loads(data[fixed:fixed + head_len].decode())
+            header = json.loads(bytes(body[fixed:fixed + head_len]).decode())
         except (ValueError, UnicodeDecodeError, RecursionError):
             raise MapError("%s: corrupted map header (not JSON)" % path) from None
         free_shape, sizes, meta = _header_grid(header, path)
@@ -327,19 +327,27 @@ def _header_grid(header, path):
     return tuple(header["shape"]), sizes, meta
 
 
-def _inflate(blob: bytes, cells: int, path) -> bytes:
-    """The ``cells`` label bytes zlib-compressed in ``blob``; never inflates more than one byte
-    past them, so a small file whose labels would inflate to gigabytes fails fast."""
+def _inflate(blob, cells: int, path) -> bytes:
+    """The ``cells`` label bytes zlib-compressed in ``blob``. The input is fed in small pieces
+    and never inflated more than one byte past ``cells``, so a small file whose labels would
+    inflate to gigabytes fails fast, in memory bounded by the grid."""
     dec = zlib.decompressobj()
+    raw = bytearray()
+    piece = 1 << 16
+    end = 0
     try:
-        raw = dec.decompress(blob, cells + 1)
+        for end in range(piece, len(blob) + piece, piece):
+            raw += dec.decompress(blob[end - piece:end], cells + 1 - len(raw))
+            if len(raw) > cells or dec.unconsumed_tail:
+                raise MapError("%s: corrupted map file (the labels inflate beyond the %d cells of the grid)"
+                               % (path, cells))
+            if dec.eof:
+                break
     except zlib.error:
         raise MapError("%s: corrupted map file (labels)" % path) from None
-    if len(raw) > cells or dec.unconsumed_tail:
-        raise MapError("%s: corrupted map file (the labels inflate beyond the %d cells of the grid)" % (path, cells))
-    if not dec.eof or dec.unused_data or len(raw) != cells:
+    if not dec.eof or dec.unused_data or end < len(blob) or len(raw) != cells:
         raise MapError("%s: corrupted map file (%d labels for %d cells)" % (path, len(raw), cells))
-    return raw
+    return bytes(raw)
 
 
 def max_cells() -> int:

@@ -146,3 +146,470 @@ def test_save_is_atomic(rng, tmp_path, monkeypatch):
         make_map(np.random.default_rng(9)).save(path)
     assert path.read_bytes() == before  # the old file is intact
     assert [p.name for p in tmp_path.iterdir()] == ["m.cspace"]  # no temporary left behind
+
+
+# -- integrity of the whole file ---------------------------------------------------------------
+
+import errno
+import hashlib
+import json
+import math
+import os
+import stat
+import struct
+import subprocess
+import sys
+import time
+import tracemalloc
+import zlib
+
+import cspace_planner.cmap as cmap_mod
+from cspace_planner.cmap import LIMIT_MAX, atomic_write
+
+FIXED = len(MAGIC) + 12  # magic, uint32 version, uint64 header length
+
+
+def split_file(data: bytes):
+    """(header dict, payload bytes) of a version-2 file, read by hand from the documented layout."""
+    head_len = struct.unpack("<Q", data[len(MAGIC) + 4:FIXED])[0]
+    return json.loads(data[FIXED:FIXED + head_len]), data[FIXED + head_len:-32]
+
+
+def seal(header: dict, payload: bytes, version: int = 2) -> bytes:
+    """A file in the documented version-2 layout with a correct trailing SHA-256 (what a forger
+    or a buggy writer could produce): the header values must then be caught on their own."""
+    head = json.dumps(header).encode()
+    body = MAGIC + struct.pack("<IQ", version, len(head)) + head + payload
+    return body + hashlib.sha256(body).digest()
+
+
+def version_1_file(cmap) -> bytes:
+    """The layout of format version 1: payload SHA-256 in the header, nothing over the header."""
+    bits = np.packbits(cmap.free.reshape(-1)).tobytes()
+    labels = zlib.compress(cmap.level.tobytes())
+    payload = bits + labels
+    header = {"joint_names": list(cmap.joint_names), "lower": cmap.lower.tolist(), "upper": cmap.upper.tolist(),
+              "shape": list(cmap.shape), "wrap": cmap.wrap.tolist(), "meta": {},
+              "payload": {"bits": len(bits), "labels": len(labels), "sha256": hashlib.sha256(payload).hexdigest()}}
+    head = json.dumps(header, sort_keys=True).encode()
+    return MAGIC + struct.pack("<IQ", 1, len(head)) + head + payload
+
+
+def load_error(tmp_path, data: bytes, name="bad.cspace") -> str:
+    path = tmp_path / name
+    path.write_bytes(data)
+    with pytest.raises(MapError) as info:
+        CSpaceMap.load(path)
+    assert str(path) in str(info.value)
+    return str(info.value)
+
+
+def test_the_file_ends_with_a_sha256_of_everything_before_it(rng, tmp_path):
+    data = make_map(rng).save(tmp_path / "m.cspace").read_bytes()
+    assert FORMAT_VERSION == 2 and struct.unpack("<I", data[len(MAGIC):len(MAGIC) + 4])[0] == 2
+    assert hashlib.sha256(data[:-32]).digest() == data[-32:]
+    header, payload = split_file(data)
+    assert len(payload) == header["payload"]["bits"] + header["payload"]["labels"]
+
+
+def test_every_changed_byte_of_header_and_payload_is_refused(rng, tmp_path):
+    cmap = make_map(rng, shape=(6, 5, 4))
+    data = cmap.save(tmp_path / "m.cspace").read_bytes()
+    head_end = FIXED + struct.unpack("<Q", data[len(MAGIC) + 4:FIXED])[0]
+    path = tmp_path / "flipped.cspace"
+    for pos in range(len(data)):
+        for bit in (0x01, 0x80):
+            path.write_bytes(data[:pos] + bytes([data[pos] ^ bit]) + data[pos + 1:])
+            with pytest.raises(MapError) as info:
+                CSpaceMap.load(path)
+            assert str(path) in str(info.value), (pos, bit)
+    assert head_end > FIXED + 200 and len(data) > head_end + 10  # both parts were flipped
+
+
+def test_header_edits_from_the_issue_are_refused(rng, tmp_path):
+    """Each edit the issue found accepted: one digit of a limit, a shape of the same cell count,
+    NaN and +-1e308 limits, a zero-size or negative shape, a flipped wrap flag."""
+    free = rng.random((128, 128)) > 0.3
+    cmap = CSpaceMap(free, ["a", "b"], [-2.5, -2.9], [2.5, 2.9], meta={"margin": 0.0})
+    data = cmap.save(tmp_path / "m.cspace").read_bytes()
+    text = data.decode("latin-1")
+    edits = {
+        "limit_digit": ("2.9", "2.8"),
+        "same_cells": ('"shape": [128, 128]', '"shape": [64, 256]'),
+        "nan": ("-2.5", "NaN "),
+        "huge": ("-2.5", "-1e308"),
+        "huge_up": ("2.9]", "1e308]"),
+        "zero": ('"shape": [128, 128]', '"shape": [128,   0]'),
+        "negative": ('"shape": [128, 128]', '"shape": [-128, 128]'),
+        "wrap": ('"wrap": [false, false]', '"wrap": [true, false] '),
+    }
+    for name, (old, new) in edits.items():
+        assert old in text, name
+        edited = text.replace(old, new, 1).encode("latin-1")
+        if len(edited) == len(data):  # the stated header length still fits
+            assert "checksum" in load_error(tmp_path, edited, name + ".cspace"), name
+        else:
+            load_error(tmp_path, edited, name + ".cspace")
+
+
+def resealed_error(tmp_path, data, change, name) -> str:
+    header, payload = split_file(data)
+    change(header)
+    return load_error(tmp_path, seal(header, payload), name + ".cspace")
+
+
+def test_resealed_headers_with_bad_values_are_refused(rng, tmp_path):
+    """A file with a correct checksum over wrong values (a forger, a buggy writer): the values
+    themselves are validated, with the file and the field or joint in the message."""
+    data = make_map(rng).save(tmp_path / "m.cspace").read_bytes()
+
+    def setter(key, value, index=None):
+        def change(h):
+            if index is None:
+                h[key] = value
+            else:
+                h[key][index] = value
+        return change
+
+    cases = {
+        "nan_lower": (setter("lower", float("nan"), 0), "joint 'a'"),
+        "inf_upper": (setter("upper", float("inf"), 2), "joint 'c'"),
+        "huge_lower": (setter("lower", -1e308, 0), "joint 'a'"),
+        "huge_upper": (setter("upper", 1e308, 2), "joint 'c'"),
+        "beyond_max": (setter("upper", LIMIT_MAX * 2, 0), "joint 'a'"),
+        "reversed": (setter("lower", 2.5, 0), "joint 'a'"),
+        "equal": (setter("lower", 0.3, 2), "joint 'c'"),
+        "zero_shape": (setter("shape", 0, 1), "shape"),
+        "negative_shape": (setter("shape", -16, 0), "shape"),
+        "float_shape": (setter("shape", 16.0, 0), "shape"),
+        "bool_shape": (setter("shape", True, 2), "shape"),
+        "absurd_shape": (setter("shape", [2 ** 40, 2 ** 40, 2 ** 40]), "cannot fit"),
+        "same_cells_other_bits": (setter("shape", [16, 12, 5]), "bits"),
+        "short_shape": (setter("shape", [16, 12]), "2-D"),
+        "wrap_flip": (setter("wrap", True, 0), "joint 'a'"),  # [-1, 2] is not one turn
+        "wrap_unwrapped": (setter("lower", -3.0, 1), "joint 'b'"),  # a continuous joint of 6.14 rad
+        "wrap_count": (setter("wrap", [False, True]), "wrap"),
+        "wrap_int": (setter("wrap", 1, 1), "wrap"),
+        "string_limit": (setter("lower", "-1.0", 0), "lower"),
+        "bool_limit": (setter("upper", True, 0), "upper"),
+        "duplicate_name": (setter("joint_names", "a", 1), "twice"),
+        "empty_name": (setter("joint_names", "", 1), "name"),
+        "number_name": (setter("joint_names", 7, 1), "name"),
+        "margin_negative": (lambda h: h["meta"].update(margin=-0.1), "margin"),
+        "margin_nan": (lambda h: h["meta"].update(margin=float("nan")), "margin"),
+        "margin_string": (lambda h: h["meta"].update(margin="0.1"), "margin"),
+        "self_collision": (lambda h: h["meta"].update(self_collision="yes"), "self_collision"),
+        "locked_nan": (lambda h: h["meta"].update(locked={"j4": float("inf")}), "locked"),
+        "meta_list": (setter("meta", [1, 2]), "meta"),
+        "labels_size": (lambda h: h["payload"].update(labels=h["payload"]["labels"] - 1), "payload"),
+        "bits_size": (lambda h: h["payload"].update(bits=-1), "payload"),
+        "no_payload": (lambda h: h.pop("payload"), "payload"),
+        "no_shape": (lambda h: h.pop("shape"), "shape"),
+    }
+    for name, (change, needle) in cases.items():
+        msg = resealed_error(tmp_path, data, change, name)
+        assert needle in msg, (name, msg)
+    # not JSON, deeply nested JSON
+    header, payload = split_file(data)
+    assert "header" in load_error(tmp_path, seal(header, payload)[:FIXED] + b"\xff" * 8, "x.cspace")
+    nested = b"[" * 100_000 + b"]" * 100_000
+    body = MAGIC + struct.pack("<IQ", 2, len(nested)) + nested + payload
+    assert "header" in load_error(tmp_path, body + hashlib.sha256(body).digest(), "nested.cspace")
+
+
+def test_a_resealed_label_stream_must_match_the_grid(rng, tmp_path):
+    data = make_map(rng).save(tmp_path / "m.cspace").read_bytes()
+    header, payload = split_file(data)
+    bits = payload[:header["payload"]["bits"]]
+    cells = 16 * 12 * 10
+    for name, labels in {"short": zlib.compress(bytes(cells - 1)), "long": zlib.compress(bytes(cells + 1)),
+                         "garbage": b"\x78\x9c" + bytes(40), "trailing": zlib.compress(bytes(cells)) + b"x"}.items():
+        header["payload"]["labels"] = len(labels)
+        assert "labels" in load_error(tmp_path, seal(header, bits + labels), name + ".cspace"), name
+
+
+def test_truncated_and_padded_files_are_refused(rng, tmp_path):
+    data = make_map(rng, shape=(6, 5, 4)).save(tmp_path / "m.cspace").read_bytes()
+    path = tmp_path / "cut.cspace"
+    for n in range(len(data)):
+        path.write_bytes(data[:n])
+        with pytest.raises(MapError) as info:
+            CSpaceMap.load(path)
+        assert str(path) in str(info.value), n
+    for pad in (b"\0", bytes(32), data[-32:]):
+        load_error(tmp_path, data + pad)
+
+
+def test_a_version_1_file_asks_for_a_rebuild(rng, tmp_path):
+    msg = load_error(tmp_path, version_1_file(make_map(rng)), "old.cspace")
+    assert "older cspace-planner" in msg and "header protection" in msg and "rebuild" in msg
+
+
+def zlib_bomb(n_bytes: int) -> bytes:
+    """A valid zlib stream of ``n_bytes`` zero bytes (a multiple of 1 MiB), built without
+    inflating it: one compressed 1 MiB block repeated (full flushes make the blocks
+    identical), and the Adler-32 of n zeros, ((n mod 65521) << 16) | 1, as the trailer."""
+    mib = 1 << 20
+    c = zlib.compressobj(9)
+    first = c.compress(bytes(mib)) + c.flush(zlib.Z_FULL_FLUSH)
+    block = c.compress(bytes(mib)) + c.flush(zlib.Z_FULL_FLUSH)
+    end = c.flush()[:-4]  # the final empty block, without the trailer of the 2 MiB really given
+    return first + block * (n_bytes // mib - 1) + end + (((n_bytes % 65521) << 16) | 1).to_bytes(4, "big")
+
+
+def test_zlib_bomb_helper_makes_the_stream_it_claims():
+    assert zlib.decompress(zlib_bomb(5 << 20)) == bytes(5 << 20)
+
+
+def test_labels_that_inflate_to_gigabytes_fail_fast_in_bounded_memory(tmp_path):
+    """A 4 MB file whose labels would inflate to 4 GiB for a grid of 64 x 64 cells."""
+    cmap = CSpaceMap(np.ones((64, 64), bool), ["a", "b"], [0.0, 0.0], [1.0, 1.0], level=np.zeros((64, 64), np.uint8))
+    header, payload = split_file(cmap.save(tmp_path / "m.cspace").read_bytes())
+    bomb = zlib_bomb(4 << 30)
+    assert len(bomb) < 5 << 20
+    header["payload"]["labels"] = len(bomb)
+    path = tmp_path / "bomb.cspace"
+    path.write_bytes(seal(header, payload[:header["payload"]["bits"]] + bomb))
+    tracemalloc.start()
+    t0 = time.perf_counter()
+    try:
+        with pytest.raises(MapError, match="inflate beyond") as info:
+            CSpaceMap.load(path)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert str(path) in str(info.value)
+    assert time.perf_counter() - t0 < 2.0
+    assert peak < path.stat().st_size + (2 << 20)  # the file read once; nothing inflated
+
+
+def test_the_constructor_refuses_bad_grids():
+    ok = dict(free=np.ones((4, 6), bool), joint_names=["a", "b"], lower=[-1.0, -np.pi], upper=[1.0, np.pi],
+              wrap=[False, True], level=None, meta={"margin": 0.01})
+
+    def build(**change):
+        kw = {**ok, **change}
+        return CSpaceMap(kw.pop("free"), kw.pop("joint_names"), kw.pop("lower"), kw.pop("upper"), **kw)
+
+    assert build().wrap.tolist() == [False, True]
+    bad = {
+        "nan": dict(lower=[np.nan, -np.pi]),
+        "inf": dict(upper=[np.inf, np.pi]),
+        "huge": dict(lower=[-1e308, -np.pi]),
+        "reversed": dict(lower=[1.0, -np.pi], upper=[-1.0, np.pi]),
+        "equal": dict(lower=[1.0, -np.pi]),
+        "tiny_cells": dict(lower=[0.0, -np.pi], upper=[1e-12, np.pi]),
+        "zero_axis": dict(free=np.ones((0, 6), bool)),
+        "zero_d": dict(free=np.ones((), bool), joint_names=[], lower=[], upper=[], wrap=[]),
+        "limit_count": dict(lower=[-1.0]),
+        "limit_strings": dict(lower=["-1", "-3"]),
+        "limit_objects": dict(lower=[None, 0.0]),
+        "limit_ragged": dict(lower=[[1.0, 2.0], 3.0]),
+        "wrap_count": dict(wrap=[True]),
+        "wrap_strings": dict(wrap=["no", "yes"]),
+        "wrap_span": dict(upper=[1.0, 3.0]),  # continuous but 6.14 rad
+        "wrap_span_large": dict(lower=[-1.0, -2 * np.pi], upper=[1.0, 2 * np.pi]),  # two turns
+        "names_str": dict(joint_names="ab"),
+        "names_count": dict(joint_names=["a"]),
+        "names_twice": dict(joint_names=["a", "a"]),
+        "names_empty": dict(joint_names=["a", ""]),
+        "names_numbers": dict(joint_names=[1, 2]),
+        "free_nan": dict(free=np.full((4, 6), np.nan)),
+        "free_strings": dict(free=np.full((4, 6), "x")),
+        "free_twos": dict(free=np.full((4, 6), 2)),
+        "level_shape": dict(level=np.zeros((6, 4), np.uint8)),
+        "level_range": dict(level=np.full((4, 6), 300)),
+        "level_negative": dict(level=np.full((4, 6), -1)),
+        "level_float": dict(level=np.full((4, 6), 1.5)),
+        "margin_negative": dict(meta={"margin": -1.0}),
+        "margin_nan": dict(meta={"margin": float("nan")}),
+        "margin_inf": dict(meta={"margin": float("inf")}),
+        "margin_bool": dict(meta={"margin": True}),
+        "meta_type": dict(meta=[("margin", 0.0)]),
+        "locked_axis": dict(meta={"locked": {"a": 0.0}}),
+        "locked_nan": dict(meta={"locked": {"c": float("nan")}}),
+        "digest_type": dict(meta={"robot_digest": 12}),
+        "padded_too_big": dict(free=np.ones((1,) * 24, bool), joint_names=list("abcdefghijklmnopqrstuvwx"),
+                               lower=[0.0] * 24, upper=[1.0] * 24, wrap=None),
+    }
+    for name, change in bad.items():
+        with pytest.raises(MapError):
+            build(**change)
+    # accepted forms: 0/1 numbers, integer labels in range, a turn from 0, an old-style meta
+    m = build(free=np.ones((4, 6)), level=np.ones((4, 6), np.int64), lower=[-1.0, 0.0], upper=[1.0, 2 * np.pi],
+              meta={"margin": 0, "self_collision": False, "locked": {"c": 0.5}, "stats": {}})
+    assert m.free.dtype == bool and m.level.dtype == np.uint8 and m.meta["locked"] == {"c": 0.5}
+    assert math.isclose(float(m.upper[1] - m.lower[1]), 2 * np.pi)
+
+
+def test_every_map_built_from_a_loaded_file_is_validated(rng, tmp_path, monkeypatch):
+    """load goes through check_grid before allocating, and through the constructor itself."""
+    calls = []
+    real = cmap_mod.check_grid
+    monkeypatch.setattr(cmap_mod, "check_grid", lambda *a, **k: calls.append(k.get("where")) or real(*a, **k))
+    path = make_map(rng).save(tmp_path / "m.cspace")
+    CSpaceMap.load(path)
+    assert calls == [None, str(path), None]  # save's map, load's header, load's constructor
+
+
+# -- atomic_write: Unix conventions -----------------------------------------------------------
+
+def only(folder):
+    return sorted(p.name for p in folder.iterdir())
+
+
+@pytest.fixture
+def umask():
+    old = os.umask(0o022)
+    yield lambda m: os.umask(m)
+    os.umask(old)
+
+
+def test_a_new_file_follows_the_umask(tmp_path, umask):
+    for mask in (0o022, 0o077, 0o002):
+        umask(mask)
+        path = tmp_path / ("new%o" % mask)
+        atomic_write(path, b"x")
+        assert stat.S_IMODE(path.stat().st_mode) == 0o666 & ~mask
+    assert only(tmp_path) == ["new2", "new22", "new77"]
+
+
+def test_a_replaced_file_keeps_its_mode_and_content_is_replaced(tmp_path, umask):
+    umask(0o077)
+    path = tmp_path / "out.json"
+    path.write_bytes(b"old content, longer than the new")
+    path.chmod(0o640)
+    atomic_write(path, b"new")
+    assert path.read_bytes() == b"new" and stat.S_IMODE(path.stat().st_mode) == 0o640
+    assert only(tmp_path) == ["out.json"]
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root may write any file")
+def test_a_read_only_file_is_refused_and_kept(tmp_path):
+    path = tmp_path / "ro.json"
+    path.write_bytes(b"keep")
+    path.chmod(0o444)
+    with pytest.raises(PermissionError):
+        atomic_write(path, b"new")
+    assert path.read_bytes() == b"keep" and only(tmp_path) == ["ro.json"]
+
+
+def test_a_symlink_is_written_through(tmp_path, umask):
+    target_dir = tmp_path / "real"
+    target_dir.mkdir()
+    target = target_dir / "map.cspace"
+    target.write_bytes(b"old")
+    target.chmod(0o600)
+    link = tmp_path / "link.cspace"
+    link.symlink_to(target)
+    atomic_write(link, b"new")
+    assert link.is_symlink() and os.readlink(link) == str(target)
+    assert target.read_bytes() == b"new" and stat.S_IMODE(target.stat().st_mode) == 0o600
+    assert only(tmp_path) == ["link.cspace", "real"] and only(target_dir) == ["map.cspace"]
+    # a chain of links, relative ones included, and a dangling link: the final target is created
+    (tmp_path / "link2").symlink_to("link.cspace")
+    atomic_write(tmp_path / "link2", b"newer")
+    assert target.read_bytes() == b"newer" and (tmp_path / "link2").is_symlink()
+    dangling = tmp_path / "dangling"
+    dangling.symlink_to(target_dir / "created.json")
+    umask(0o027)
+    atomic_write(dangling, b"made")
+    assert dangling.is_symlink() and (target_dir / "created.json").read_bytes() == b"made"
+    assert stat.S_IMODE((target_dir / "created.json").stat().st_mode) == 0o640
+    # a map saved through a link: the link stays, the map loads
+    m = CSpaceMap(np.ones((3, 3), bool), ["a", "b"], [0, 0], [1, 1])
+    m.save(link)
+    assert link.is_symlink() and CSpaceMap.load(link).shape == (3, 3)
+
+
+def test_a_fifo_is_written_directly(tmp_path):
+    import threading
+
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    link = tmp_path / "to_pipe"
+    link.symlink_to(fifo)
+    got = []
+    for where in (fifo, link):
+        reader = threading.Thread(target=lambda: got.append(fifo.read_bytes()), daemon=True)
+        reader.start()
+        atomic_write(where, b"through the fifo" * 1000)
+        reader.join(10)
+        assert got.pop() == b"through the fifo" * 1000
+    assert stat.S_ISFIFO(os.lstat(fifo).st_mode) and link.is_symlink()
+    assert only(tmp_path) == ["pipe", "to_pipe"]
+
+
+def test_proc_fd_paths_and_a_terminal_are_written_directly(tmp_path):
+    r, w = os.pipe()
+    try:
+        link = tmp_path / "fd_link"
+        link.symlink_to("/proc/self/fd/%d" % w)
+        atomic_write("/proc/self/fd/%d" % w, b"one ")
+        atomic_write(link, b"two")
+        assert os.read(r, 100) == b"one two"
+        assert link.is_symlink() and only(tmp_path) == ["fd_link"]
+    finally:
+        os.close(r)
+        os.close(w)
+    master, slave = os.openpty()
+    try:
+        atomic_write(os.ttyname(slave), b"tty")
+        assert os.read(master, 100).endswith(b"tty")
+    finally:
+        os.close(master)
+        os.close(slave)
+
+
+@pytest.mark.parametrize("name", ["/dev/stdout", "/proc/self/fd/1", "link"])
+def test_dev_stdout_reaches_the_pipe(tmp_path, name):
+    link = tmp_path / "link"
+    link.symlink_to("/dev/stdout")
+    where = str(link) if name == "link" else name
+    code = "from cspace_planner.cmap import atomic_write; atomic_write(%r, b'to stdout')" % where
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, timeout=60)
+    assert run.returncode == 0 and run.stdout == b"to stdout", run.stderr
+    assert link.is_symlink() and only(tmp_path) == ["link"]
+
+
+def test_a_full_disk_leaves_nothing_half_written(tmp_path, monkeypatch):
+    # through a link to /dev/full: ENOSPC, the link stays
+    link = tmp_path / "full"
+    link.symlink_to("/dev/full")
+    with pytest.raises(OSError) as info:
+        atomic_write(link, b"x" * 100_000)
+    assert info.value.errno == errno.ENOSPC and link.is_symlink() and only(tmp_path) == ["full"]
+    # a regular file on a disk that fills up half-way through the write (and at fsync)
+    path = tmp_path / "out.json"
+    path.write_bytes(b"old")
+    real_write = os.write
+    calls = []
+
+    def filling(fd, data):
+        calls.append(len(data))
+        if len(calls) > 1:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        return real_write(fd, bytes(data[:len(data) // 2]))
+
+    monkeypatch.setattr(cmap_mod.os, "write", filling)
+    with pytest.raises(OSError) as info:
+        atomic_write(path, b"y" * 100_000)
+    monkeypatch.undo()
+    assert info.value.errno == errno.ENOSPC and len(calls) == 2
+    assert path.read_bytes() == b"old" and only(tmp_path) == ["full", "out.json"]
+
+    def no_sync(fd):
+        raise OSError(errno.EIO, os.strerror(errno.EIO))
+
+    monkeypatch.setattr(cmap_mod.os, "fsync", no_sync)
+    with pytest.raises(OSError):
+        CSpaceMap(np.ones((3, 3), bool), ["a", "b"], [0, 0], [1, 1]).save(tmp_path / "new.cspace")
+    assert only(tmp_path) == ["full", "out.json"]
+
+
+def test_a_folder_or_a_missing_folder_is_an_os_error(tmp_path):
+    with pytest.raises(IsADirectoryError):
+        atomic_write(tmp_path, b"x")
+    with pytest.raises(FileNotFoundError):
+        atomic_write(tmp_path / "no" / "such.json", b"x")
+    assert only(tmp_path) == []

@@ -1,0 +1,138 @@
+"""The map cache: corrupt entries are rebuilt with one warning, stale write temporaries removed."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import os
+import struct
+import subprocess
+import sys
+import time
+import zlib
+
+import numpy as np
+import pytest
+
+from conftest import ROBOTS, SCENES
+from cspace_planner import load_robot, load_scene
+from cspace_planner.cache import STALE_TEMP_AGE, cached_map, remove_stale_temporaries
+from cspace_planner.cmap import MAGIC, CSpaceMap
+
+RES = 24
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return load_robot(ROBOTS / "planar_2r.urdf"), load_scene(SCENES / "planar_maze.yaml")
+
+
+def warnings_of(caplog):
+    return [r for r in caplog.records if r.levelno >= logging.WARNING]
+
+
+def entries(folder):
+    return sorted(p.name for p in folder.iterdir())
+
+
+def test_a_header_flipped_entry_is_rebuilt_with_one_warning(robot, tmp_path, caplog):
+    chain, scene = robot
+    first, reused, path = cached_map(chain, scene, resolution=RES, folder=tmp_path)
+    assert not reused and path.is_file()
+    data = path.read_bytes()
+    head_len = struct.unpack("<Q", data[len(MAGIC) + 4:len(MAGIC) + 12])[0]
+    text = data[len(MAGIC) + 12:len(MAGIC) + 12 + head_len]
+    pos = len(MAGIC) + 12 + text.index(b'"upper": [') + len(b'"upper": [')  # first digit of a limit
+    assert data[pos:pos + 1].isdigit()
+    flipped = data[:pos] + (b"1" if data[pos:pos + 1] != b"1" else b"2") + data[pos + 1:]
+    path.write_bytes(flipped)
+    caplog.set_level(logging.WARNING)
+    again, reused, path2 = cached_map(chain, scene, resolution=RES, folder=tmp_path)
+    warned = warnings_of(caplog)
+    assert not reused and path2 == path and len(warned) == 1
+    assert str(path) in warned[0].getMessage() and "rebuilding" in warned[0].getMessage()
+    assert np.array_equal(again.free, first.free) and path.read_bytes() != flipped
+    caplog.clear()
+    third, reused, _ = cached_map(chain, scene, resolution=RES, folder=tmp_path)  # the rebuilt entry is good
+    assert reused and not warnings_of(caplog) and np.array_equal(third.free, first.free)
+    np.testing.assert_array_equal(third.upper, chain.upper)
+
+
+def test_a_version_1_entry_is_rebuilt_with_one_warning(robot, tmp_path, caplog):
+    chain, scene = robot
+    first, _, path = cached_map(chain, scene, resolution=RES, folder=tmp_path)
+    # the same map in the layout of format 1 (no checksum over the header), at the entry's name
+    bits = np.packbits(first.free.reshape(-1)).tobytes()
+    labels = zlib.compress(first.level.tobytes())
+    header = {"joint_names": list(first.joint_names), "lower": first.lower.tolist(), "upper": first.upper.tolist(),
+              "shape": list(first.shape), "wrap": first.wrap.tolist(), "meta": json.loads(json.dumps(
+                  {k: v for k, v in first.meta.items() if k != "file"})),
+              "payload": {"bits": len(bits), "labels": len(labels),
+                          "sha256": hashlib.sha256(bits + labels).hexdigest()}}
+    head = json.dumps(header, sort_keys=True).encode()
+    path.write_bytes(MAGIC + struct.pack("<IQ", 1, len(head)) + head + bits + labels)
+    caplog.set_level(logging.WARNING)
+    again, reused, _ = cached_map(chain, scene, resolution=RES, folder=tmp_path)
+    warned = warnings_of(caplog)
+    assert not reused and len(warned) == 1 and "older cspace-planner" in warned[0].getMessage()
+    assert np.array_equal(again.free, first.free) and CSpaceMap.load(path).shape == first.shape
+
+
+def age(path, seconds):
+    t = time.time() - seconds
+    os.utime(path, (t, t), follow_symlinks=False)
+
+
+def test_stale_temporaries_of_the_cache_are_removed_fresh_ones_kept(robot, tmp_path):
+    chain, scene = robot
+    key = "0123456789abcdef" * 2
+    stale = tmp_path / (".%s.cspace.1a2b3c4d.tmp" % key)
+    stale_mkstemp = tmp_path / (".%s.cspace.k_9xq2ab.tmp" % key)  # the names of earlier versions
+    fresh = tmp_path / (".%s.cspace.5e6f7a8b.tmp" % key)
+    other = tmp_path / ".notes.tmp"  # not a cache temporary: never touched
+    foreign = tmp_path / ".report.cspace.1a2b3c4d.tmp"  # not named by a cache key
+    for p in (stale, stale_mkstemp, fresh, other, foreign):
+        p.write_bytes(b"partial")
+    for p in (stale, stale_mkstemp, other, foreign):
+        age(p, STALE_TEMP_AGE + 60)
+    age(fresh, STALE_TEMP_AGE - 60)  # a concurrent writer's, younger than the safe age
+    link = tmp_path / (".%s.cspace.0000ffff.tmp" % key)  # a symlink is not removed (nor its target)
+    link.symlink_to(other)
+    age(link, STALE_TEMP_AGE + 60)
+    _, _, path = cached_map(chain, scene, resolution=RES, folder=tmp_path)
+    assert entries(tmp_path) == sorted([fresh.name, other.name, foreign.name, link.name, path.name])
+    assert remove_stale_temporaries(tmp_path) == [] and other.read_bytes() == b"partial"
+    assert remove_stale_temporaries(tmp_path / "missing") == []
+
+
+def test_the_temporary_of_a_killed_cache_write_is_cleaned(robot, tmp_path):
+    """A process killed between writing its temporary and renaming it leaves the temporary;
+    once it is older than the safe age the next cache use removes it."""
+    chain, scene = robot
+    code = """if True:
+        import os, sys
+        import numpy as np
+        import cspace_planner.cmap as cm
+        cm.os.replace = lambda src, dst: os.kill(os.getpid(), 9)  # killed just before the rename
+        m = cm.CSpaceMap(np.ones((8, 8), bool), ["a", "b"], [0, 0], [1, 1])
+        m.save(os.path.join(sys.argv[1], "%s.cspace" % ("ab" * 16)))
+    """
+    run = subprocess.run([sys.executable, "-c", code, str(tmp_path)], capture_output=True, timeout=120)
+    assert run.returncode == -9, run.stderr
+    (left,) = tmp_path.iterdir()
+    assert left.name.startswith("." + "ab" * 16 + ".cspace.") and left.name.endswith(".tmp")
+    _, _, path = cached_map(chain, scene, resolution=RES, folder=tmp_path)
+    assert left.exists()  # fresh: it could be a live write
+    age(left, STALE_TEMP_AGE + 1)
+    cached_map(chain, scene, resolution=RES, folder=tmp_path)
+    assert entries(tmp_path) == [path.name]
+
+
+def test_no_cleanup_without_the_cache(robot, tmp_path):
+    chain, scene = robot
+    stale = tmp_path / (".%s.cspace.1a2b3c4d.tmp" % ("f" * 32))
+    stale.write_bytes(b"x")
+    age(stale, STALE_TEMP_AGE * 2)
+    _, _, path = cached_map(chain, scene, resolution=RES, folder=tmp_path, use_cache=False)
+    assert path is None and stale.exists()
