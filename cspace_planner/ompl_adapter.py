@@ -213,9 +213,9 @@ def finite_joint_values(q, names, what: str = "joint values") -> np.ndarray:
     try:
         arr = np.asarray(q, dtype=float).reshape(-1)
     except (TypeError, ValueError):
-        raise PlanningError("%s are not a vector of numbers: %r" % (what, q)) from None
+        raise PlanningError("%s: not a vector of numbers: %r" % (what, q)) from None
     if arr.size != len(names):
-        raise PlanningError("%s have %d values for %d joints (%s)" % (what, arr.size, len(names), ", ".join(names)))
+        raise PlanningError("%s: %d values for %d joints (%s)" % (what, arr.size, len(names), ", ".join(names)))
     if not np.all(np.isfinite(arr)):
         k = int(np.flatnonzero(~np.isfinite(arr))[0])
         raise PlanningError("%s: joint %r = %r is not finite" % (what, names[k], float(arr[k])))

@@ -4,7 +4,8 @@ importing the engine)."""
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+import numbers
+from dataclasses import asdict, dataclass, fields
 
 from .errors import BuildError
 
@@ -35,6 +36,12 @@ class EngineOptions:
     pair_budget : obstacle-point × row pairs per batch (memory bound)
     flush_rows : rows per FFT batch (small batches keep the FFT work in cache)
     merge_tolerance : a link-profile row may use a superset row with this fraction more bins
+
+    Every field is checked when the options are made (BuildError naming the field): the
+    integer knobs are integers (not bool) within ``_INT_RANGES``, the others finite numbers
+    above their lower bound (``_POSITIVE``: > 0; merge_tolerance >= 0), and finest <= coarsest,
+    pairs_min <= pairs_max. Integers are stored as int, other numbers that are not a plain
+    int or float as float.
     """
 
     oversample: int = 2
@@ -55,9 +62,33 @@ class EngineOptions:
     threads: int = 1
 
     def __post_init__(self):
-        if not (math.isfinite(self.pairs_per_cell) and self.pairs_per_cell > 0):
-            raise BuildError("the bin budget (EngineOptions.pairs_per_cell; --bin-budget on the command line) must be "
-                             "a positive number of pairs per map cell, got %r" % (self.pairs_per_cell,))
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.name in _INT_RANGES:
+                lo, hi = _INT_RANGES[f.name]
+                if isinstance(value, bool) or not isinstance(value, numbers.Integral) or not lo <= value <= hi:
+                    raise BuildError("EngineOptions.%s must be an integer in [%d, %d], got %r" % (f.name, lo, hi, value))
+                object.__setattr__(self, f.name, int(value))
+                continue
+            try:
+                x = math.nan if isinstance(value, bool) or not isinstance(value, numbers.Real) else float(value)
+            except OverflowError:
+                x = math.inf
+            ok = math.isfinite(x) and (x >= 0.0 if f.name == "merge_tolerance" else x > 0.0)
+            if not ok and f.name == "pairs_per_cell":
+                raise BuildError("the bin budget (EngineOptions.pairs_per_cell; --bin-budget on the command line) "
+                                 "must be a positive number of pairs per map cell, got %r" % (value,))
+            if not ok:
+                raise BuildError("EngineOptions.%s must be a finite number %s 0, got %r"
+                                 % (f.name, ">=" if f.name == "merge_tolerance" else ">", value))
+            if type(value) not in (int, float):  # numpy scalars and other Reals: a plain float
+                object.__setattr__(self, f.name, x)
+        if self.finest > self.coarsest:
+            raise BuildError("EngineOptions.finest (%r) must not exceed EngineOptions.coarsest (%r)"
+                             % (self.finest, self.coarsest))
+        if self.pairs_min > self.pairs_max:
+            raise BuildError("EngineOptions.pairs_min (%r) must not exceed EngineOptions.pairs_max (%r)"
+                             % (self.pairs_min, self.pairs_max))
 
     def budget_ratio(self) -> float:
         """How many times the default bin budget this one is, at least 1."""
@@ -69,4 +100,6 @@ class EngineOptions:
         return {k: v for k, v in asdict(self).items() if k not in SCHEDULING}
 
 
+_INT_RANGES = {"oversample": (1, 64), "sub": (1, 64), "pair_budget": (1, 10 ** 12), "flush_rows": (1, 10 ** 9),
+               "dilation_levels": (1, 64), "threads": (1, 4096)}
 _DEFAULT_PAIRS = EngineOptions.__dataclass_fields__["pairs_per_cell"].default

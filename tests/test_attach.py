@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from conftest import ROBOTS, SCENES
-from cspace_planner import load_robot, load_scene
+from cspace_planner import PlanningError, load_robot, load_scene
 from cspace_planner.attach import attach, joint_levers, segment_clear
+from cspace_planner.cmap import CSpaceMap
 from cspace_planner.engine import build_cspace
 from cspace_planner.exact import ExactChecker
+from cspace_planner.planning import check_clear
+from cspace_planner.scene import Scene
 
 
 def test_levers_bound_the_motion_of_every_robot_point(rng):
@@ -64,3 +68,36 @@ def test_attach_reaches_a_free_cell_from_an_uncertified_start(rng):
             dense = q + np.linspace(0, 1, 300)[:, None] * (a.to - q)
             assert not exact.in_collision_batch(dense).any()
     assert found >= 5
+
+
+def test_attach_and_segment_clear_refuse_non_finite_input():
+    """Joint values, levers and margins must be finite before they reach the exact checker
+    (NaN and inf transforms crash python-fcl)."""
+    chain = load_robot(ROBOTS / "planar_2r.urdf")
+    exact = ExactChecker(chain, Scene(obstacles=(), queries=(), source=None))
+    levers = joint_levers(chain)
+    cmap = CSpaceMap(np.ones((8, 8), bool), chain.joint_names, chain.lower, chain.upper, wrap=chain.wrap)
+    ok = np.zeros(chain.n)
+    assert segment_clear(exact, levers, ok, ok + 0.1)  # nothing to hit
+    name = chain.joint_names[1]
+    for bad in (float("nan"), float("inf"), -float("inf")):
+        q = ok.copy()
+        q[1] = bad
+        with pytest.raises(PlanningError, match="motion start: joint '%s' = %r is not finite" % (name, bad)):
+            segment_clear(exact, levers, q, ok)
+        with pytest.raises(PlanningError, match="motion end: joint '%s' = %r is not finite" % (name, bad)):
+            segment_clear(exact, levers, ok, q)
+        with pytest.raises(PlanningError, match="configuration to attach: joint '%s' = %r" % (name, bad)):
+            attach(cmap, exact, levers, q)
+        with pytest.raises(PlanningError, match="start: joint '%s' = %r is not finite" % (name, bad)):
+            check_clear(exact, q, "start", 0.0)
+        with pytest.raises(PlanningError, match="joint levers: joint '%s'" % name):
+            segment_clear(exact, np.array([levers[0], bad]), ok, ok + 0.1)
+        with pytest.raises(PlanningError, match="margin must be a finite distance"):
+            segment_clear(exact, levers, ok, ok + 0.1, margin=bad)
+    with pytest.raises(PlanningError, match="margin must be a finite distance"):
+        attach(cmap, exact, levers, ok, margin=-0.1)
+    with pytest.raises(PlanningError, match="window must be an integer"):
+        attach(cmap, exact, levers, ok, window=1000)  # 2001^2 candidate cells
+    with pytest.raises(PlanningError, match="motion start: 3 values for 2 joints"):
+        segment_clear(exact, levers, [0.0, 0.0, 0.0], ok)

@@ -503,3 +503,51 @@ def test_a_budget_past_the_default_limits_still_buys_tightness(rng):
     assert last16["bin_size_m"] < last4["bin_size_m"] and last16["cover_m"] < last4["cover_m"]
     assert sixteen.free_fraction > four.free_fraction + 0.03  # measured: 53.2 % -> 58.9 %
     assert_certified(chain, scene, sixteen, rng, n_uniform=4000, n_boundary=6000)
+
+
+def test_every_engine_option_is_validated():
+    """EngineOptions(oversample=0), sub=0, min_size=-1 were accepted and gave an all-colliding map."""
+    from dataclasses import fields
+
+    ints = {"oversample", "sub", "pair_budget", "flush_rows", "dilation_levels", "threads"}
+    for f in fields(EngineOptions):
+        bad = [float("nan"), float("inf"), -float("inf"), -1, True, "2", None]
+        if f.name != "merge_tolerance":
+            bad.append(0)
+        if f.name in ints:
+            bad += [2.0, 2.5, np.float64(3.0)]
+        for value in bad:
+            with pytest.raises(BuildError, match=f.name):
+                EngineOptions(**{f.name: value})
+        numpy_value = np.int64(3) if f.name in ints else np.float64(f.default)  # numpy numbers are numbers
+        assert getattr(EngineOptions(**{f.name: numpy_value}), f.name) == numpy_value
+    assert type(EngineOptions(sub=np.int64(3)).sub) is int and type(EngineOptions(finest=np.float32(0.5)).finest) is float
+    assert EngineOptions(merge_tolerance=0).merge_tolerance == 0
+    with pytest.raises(BuildError, match="EngineOptions.finest .* must not exceed EngineOptions.coarsest"):
+        EngineOptions(finest=2.5)
+    with pytest.raises(BuildError, match="EngineOptions.pairs_min .* must not exceed EngineOptions.pairs_max"):
+        EngineOptions(pairs_min=2e8)
+    with pytest.raises(BuildError, match="oversample must be an integer in \\[1, 64\\]"):
+        EngineOptions(oversample=10 ** 6)
+
+
+def test_build_arguments_are_validated():
+    chain = load_robot(ROBOTS / "planar_2r.urdf")
+    empty = Scene(obstacles=(), queries=(), source=None)
+    bad = [({"margin": v}, "margin must be a finite non-negative distance")
+           for v in ("0.1", None, True, float("nan"), float("inf"), -0.01, 1e6)]
+    bad += [({"resolution": v}, "resolution must be") for v in
+            ([True, 8], True, [[8, 8]], [8, 8.5], None, 1e300, 2 ** 70, [8, float("nan")], [8, 1])]
+    bad += [({"self_collision": "no"}, "self_collision must be True or False"),
+            ({"options": "fast"}, "options must be an EngineOptions"),
+            ({"progress": 3}, "progress must be a callable"),
+            ({"allowed_pairs": 5}, "allowed_pairs must be pairs of link names"),
+            ({"allowed_pairs": "link_1"}, "allowed_pairs must be pairs of link names"),
+            ({"allowed_pairs": [("link_1",)]}, "allowed_pairs must be pairs of link names")]
+    for kwargs, pattern in bad:
+        kwargs = {"resolution": 8, **kwargs}
+        with pytest.raises(BuildError, match=pattern):
+            build_cspace(chain, empty, **kwargs)
+    ok = build_cspace(chain, empty, resolution=np.array([8, 6], np.uint8), margin=np.float64(0.01),
+                      self_collision=np.bool_(True), allowed_pairs=[["base_link", "link_2"]])
+    assert ok.shape == (8, 6) and ok.free.all()

@@ -668,3 +668,77 @@ def test_bench_functions_return_numbers():
     assert r["cspace_us"] < r["fn_us"]
     m = bench_ompl.bench_motion(cmap, n_calls=2000, repeats=2, n_pairs=50)
     assert 0 < m["cells_0.3_us"] and m["cells_0.3_cells"] < m["random_cells"]
+
+
+# -- non-finite input (issue 15) ---------------------------------------------------------
+
+NONFINITE = (float("nan"), float("inf"), -float("inf"))
+
+
+@pytest.mark.parametrize("bad", NONFINITE)
+def test_non_finite_joint_values_are_refused_naming_the_joint(bad):
+    cmap = seam_map()  # joints th (continuous) and x
+    space = oa.state_space(cmap)
+    for k, name in enumerate(cmap.joint_names):
+        q = [0.5, 0.2]
+        q[k] = bad
+        pattern = "joint '%s' = %r is not finite" % (name, bad)
+        with pytest.raises(PlanningError, match=pattern):
+            oa.q_to_state(space, q)
+        with pytest.raises(PlanningError, match="motion start: " + pattern):
+            oa.segment_is_free(cmap, q, [0.5, 0.2])
+        with pytest.raises(PlanningError, match="motion end: " + pattern):
+            oa.cells_on_segment(cmap, [0.5, 0.2], q)
+        with pytest.raises(PlanningError, match="path row 1: " + pattern):
+            oa.path_is_certified(cmap, [[0.5, 0.2], q, [0.5, 0.2]])
+        with pytest.raises(PlanningError, match="start: " + pattern):
+            pl.check_state(cmap, q, "start")
+        with pytest.raises(PlanningError, match="goal: " + pattern):
+            pl.check_limits(cmap, q, "goal")
+    # a continuous joint's value must still resolve a cell (beyond 1e6 rad it does not)
+    with pytest.raises(PlanningError, match=r"continuous joint 'th' = 1e\+07 is beyond \+-1e\+06 rad"):
+        pl.plan(cmap, [1e7, 0.0], [1.0, 0.0])
+
+
+@pytest.mark.parametrize("walk", ["compiled", "python"])
+def test_states_holding_nan_or_inf_are_invalid_through_ompl(walk, monkeypatch):
+    """States written with NaN/inf by other code (the checkers never see them from plan()):
+    not valid, no motion to or from them valid, on RealVector and compound (SO2) spaces,
+    through OMPL's si.isValid / si.checkMotion and the checkers called directly."""
+    if walk == "python":
+        monkeypatch.setattr(oa, "_CGrid", None)
+        monkeypatch.setattr(oa, "_CWalker", None)
+    for cmap in (wall_map_2d(), seam_map()):
+        space, si = make_si(cmap)
+        good = oa.q_to_state(space, cmap.cell_center(tuple(np.argwhere(cmap.free)[0])))
+        assert si.isValid(good)
+        checker = oa.CSpaceValidityChecker(si, cmap)
+        motion = oa.CSpaceMotionValidator(si, cmap)
+        for k in range(cmap.ndim):
+            for bad in NONFINITE + (1e308, -1e308):
+                q = list(oa.state_to_q(space, good))
+                q[k] = bad
+                s = oa.q_to_state(space, q, check=False)
+                want = bool(cmap.wrap[k] and math.isfinite(bad) and cmap.is_free(q))  # 1e308 mod 2 pi is a value
+                assert si.isValid(s) is want and checker.isValid(s) is want, (q, walk)
+                assert si.checkMotion(good, s) is False or want
+                assert motion.checkMotion(s, good) is False or want
+
+
+def test_compiled_lookups_refuse_non_finite_grids():
+    """The compiled Grid and Walker take only finite limits with a finite cell width (an
+    infinite upper limit gave every configuration cell 0), and the Python views say which joint."""
+    if oa._CGrid is None:
+        pytest.skip("the compiled lookup is not built here")
+    table = bytes([1] * 4)
+    for lo, hi in ((math.nan, 1.0), (0.0, math.inf), (-math.inf, 0.0), (-1e308, 1e308), (1.0, 1.0)):
+        with pytest.raises(ValueError, match="finite limits"):
+            oa._CGrid([lo], [hi], [4], [False], table)
+        with pytest.raises(ValueError, match="finite limits"):
+            oa._CWalker([lo], [hi], [4], [False], table, True, 1e-12, 1000)
+    g = oa._CGrid([0.0], [1.0], [4], [False], table)
+    assert g(0.5) is True and g(math.nan) is False and g(math.inf) is False and g(1e308) is False
+    duck = SimpleNamespace(free=np.ones((4, 4), bool), joint_names=("a", "b"), lower=np.array([0.0, 0.0]),
+                           upper=np.array([1.0, math.inf]), wrap=np.zeros(2, bool), meta={})
+    with pytest.raises(PlanningError, match="map joint 'b': limits"):
+        oa.segment_is_free(duck, [0.1, 0.1], [0.2, 0.2])

@@ -143,3 +143,122 @@ def test_cli_view_serves_until_interrupted(tmp_path, how):
                 os.kill(pid, signal.SIGKILL)
     err = proc.stderr.read()
     assert "Traceback" not in err and "leaked" not in err
+
+
+# -- inputs that must be refused (issue 15) ---------------------------------------------
+
+@pytest.fixture(scope="module")
+def small():
+    """paper_arm x paper_case at 32 cells per joint (self-collision on, margin 0)."""
+    chain = load_robot(ROBOTS / "paper_arm.urdf")
+    scene = load_scene(SCENES / "paper_case.yaml")
+    return chain, scene, build_cspace(chain, scene, resolution=32)
+
+
+def _free_pair(cmap):
+    """Two certified-free cell centres in the largest face-connected component, far apart."""
+    from cspace_planner.planning import free_components
+
+    comp = free_components(cmap)
+    labels = comp.merged[comp.labels]
+    labels[~cmap.free] = -1
+    big = np.bincount(labels[labels >= 0]).argmax()
+    cells = np.argwhere(labels == big)
+    return cmap.cell_center(tuple(cells[0])), cmap.cell_center(tuple(cells[-1]))
+
+
+def test_an_exact_checker_for_other_settings_is_refused(small):
+    from dataclasses import replace
+
+    from cspace_planner import PlanningError
+    from cspace_planner.cmap import CSpaceMap
+    from cspace_planner.scene import Scene
+
+    chain, scene, cmap = small
+    start, goal = _free_pair(cmap)
+    # the matching checker plans (the control: every refusal below is the checker's doing)
+    assert plan(cmap, start, goal, seed=1, exact=ExactChecker(chain, scene)).status == "exact"
+
+    def refused(exact, pattern, m=cmap):
+        with pytest.raises(PlanningError, match=pattern):
+            plan(m, start, goal, seed=1, exact=exact)
+
+    empty = Scene(obstacles=(), queries=(), source=None)
+    refused(ExactChecker(chain, empty), r"does not match the map: scene \(scene_digest\): the map's %s\.\.\., "
+            r"the checker's %s\.\.\." % (scene.digest()[:16], empty.digest()[:16]))
+    refused(ExactChecker(chain, scene, self_collision=False), "self-collision: the map's on, the checker's off")
+    refused(ExactChecker(chain, scene, allowed_pairs=[("base_link", "link_2")]),
+            r"self-collision pairs \(allowed pairs / SRDF, rules_digest\)")
+    refused(ExactChecker(chain, scene, padding=0.05), r"margin \(the checker's padding\): the map's 0\.0 m, "
+            r"the checker's 0\.05 m")
+    narrow = load_robot(ROBOTS / "paper_arm.urdf", limits={"joint_2": (-1.0, 1.0)})
+    refused(ExactChecker(narrow, scene), r"limits of joint 'joint_2': the map's \[-3\.14159.*\], the checker's "
+            r"\[-1\.0, 1\.0\]")
+    locked = load_robot(ROBOTS / "paper_arm.urdf", joints=["joint_1", "joint_2"], fixed={"joint_3": 0.5})
+    refused(ExactChecker(locked, scene), "does not match the map: joints: the map's joint_1, joint_2, joint_3, "
+            "the checker's joint_1, joint_2$")
+    # the same joints and limits, another model (the map's recorded robot hash differs)
+    moved = replace(chain, model_digest="f" * 64)
+    refused(ExactChecker(moved, scene), r"robot model \(robot_digest\): the map's %s\.\.\., the checker's "
+            r"ffffffffffffffff\.\.\." % chain.digest()[:16])
+    # maps that record other settings than the checker's
+    def variant(**meta):
+        return CSpaceMap(cmap.free, cmap.joint_names, cmap.lower, cmap.upper, wrap=cmap.wrap,
+                         meta={**cmap.meta, **meta})
+
+    refused(ExactChecker(chain, scene), "self-collision: the map's off, the checker's on", variant(self_collision=False))
+    refused(ExactChecker(chain, scene), r"margin \(the checker's padding\): the map's 0\.02 m, the checker's 0\.0 m",
+            variant(margin=0.02))
+    refused(ExactChecker(chain, scene), "locked joint 'gripper': the map's 0.5, the checker's none",
+            variant(locked={"gripper": 0.5}))
+
+
+@pytest.mark.parametrize("bad", [float("nan"), float("inf"), -float("inf")])
+def test_non_finite_endpoints_and_budgets_are_refused(small, bad):
+    from cspace_planner import PlanningError
+
+    chain, scene, cmap = small
+    start, goal = _free_pair(cmap)
+    exact = ExactChecker(chain, scene)
+    for k in range(chain.n):
+        q = start.copy()
+        q[k] = bad
+        for ex in (None, exact):
+            with pytest.raises(PlanningError, match="start: joint '%s' = %r is not finite" % (chain.joint_names[k], bad)):
+                plan(cmap, q, goal, exact=ex)
+            with pytest.raises(PlanningError, match="goal: joint '%s' = %r is not finite" % (chain.joint_names[k], bad)):
+                plan(cmap, start, q, exact=ex)
+    for t in (bad, 0.0, -1.0, 1e10, "5", True, None):  # inf and 1e10 s made OMPL stop at once ("Timeout")
+        with pytest.raises(PlanningError, match="time_limit must be a finite number of seconds"):
+            plan(cmap, start, goal, time_limit=t)
+    for seed in (1.5, "3", True, bad):
+        with pytest.raises(PlanningError, match="seed must be an integer"):
+            plan(cmap, start, goal, seed=seed)
+    assert plan(cmap, start, goal, seed=np.int64(3), time_limit=np.float64(2.0)).status == "exact"
+
+
+def test_seeded_plans_are_reproducible_under_threads(small):
+    """Seeded plans run from 4 threads at once, among unseeded ones, give exactly the paths
+    they give one at a time (before the OMPL lock: a third to all of them differed)."""
+    import random
+    from concurrent.futures import ThreadPoolExecutor
+
+    _, _, cmap = small
+    start, goal = _free_pair(cmap)
+    jobs = [(name, seed) for name in ("RRTConnect", "RRT", "KPIECE1", "LBKPIECE1", "BITstar", "RRTstar")
+            for seed in range(1, 7)]
+
+    def run(job):
+        r = plan(cmap, start, goal, planner=job[0], seed=job[1], time_limit=20.0)
+        assert r.status == "exact" and r.certified, (job, r.status, r.reason)
+        return r.path
+
+    alone = {job: run(job) for job in jobs}
+    # the seeds matter (else equal paths would prove nothing)
+    assert len({alone[(n, s)].tobytes() for n, s in jobs if n == "RRT"}) > 3
+    mixed = jobs + [(name, None) for name in ("RRT", "RRTConnect", "KPIECE1")] * 4
+    random.Random(5).shuffle(mixed)
+    with ThreadPoolExecutor(4) as pool:
+        together = dict(zip(mixed, pool.map(run, mixed)))
+    differ = [job for job in jobs if not np.array_equal(together[job], alone[job])]
+    assert not differ, "%d of %d seeded plans differ under threads: %s" % (len(differ), len(jobs), differ)
