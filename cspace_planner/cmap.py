@@ -383,7 +383,8 @@ def check_grid(joint_names, lower, upper, shape, wrap=None, meta=None, *, where=
     MIN_CELL_WIDTH wide; one bool wrap flag per joint, and every continuous (wrap) joint
     spanning exactly 2 pi (its cells tile one turn, the last neighbouring the first); and the
     build settings in ``meta`` that are read back (margin, self_collision, locked values,
-    content hashes). MapError names ``where`` and the joint or field.
+    allowed pairs, content hashes, the typed fields of the build statistics). MapError names
+    ``where`` and the joint or field.
     """
     shape = tuple(shape)
     n = len(shape)
@@ -456,9 +457,56 @@ def _check_meta(meta, names, where) -> dict:
     for key in ("robot_digest", "scene_digest", "rules_digest", "cache_key", "robot", "scene", "file"):
         if not isinstance(meta.get(key), (str, type(None))):
             raise MapError("%s: meta field %s must be a string, got %r" % (where, key, meta[key]))
-    if not isinstance(meta.get("stats", {}), dict):
-        raise MapError("%s: meta field stats must be a dict, got %r" % (where, meta["stats"]))
+    pairs = meta.get("allowed_pairs", [])
+    if not (isinstance(pairs, (list, tuple)) and all(
+            isinstance(p, (list, tuple)) and len(p) == 2 and all(isinstance(x, str) for x in p) for p in pairs)):
+        raise MapError("%s: meta field allowed_pairs must be a list of link-name pairs, got %.80r" % (where, pairs))
+    _check_stats(meta.get("stats", {}), where)
     return meta
+
+
+_LEVEL_FIELDS = {"level": int, "joint": str, "rows_total": int, "rows_evaluated": int, "rows_pruned": int,
+                 "points": int, "time_s": float}
+
+
+def _check_stats(stats, where) -> None:
+    """The build statistics' fields that summaries print, typed as build_cspace writes them."""
+    def bad(field, value):
+        return MapError("%s: meta field stats.%s is malformed: %.80r" % (where, field, value))
+
+    if not isinstance(stats, dict):
+        raise bad("", stats)
+    for key in ("time_s", "margin"):
+        if key in stats and not (_real(stats[key]) and math.isfinite(stats[key])):
+            raise bad(key, stats[key])
+    if not isinstance(stats.get("self_collision", True), (bool, np.bool_)):
+        raise bad("self_collision", stats["self_collision"])
+    options = stats.get("options", {})
+    if not isinstance(options, dict):
+        raise bad("options", options)
+    budget = options.get("pairs_per_cell")
+    if budget is not None and not (_real(budget) and math.isfinite(budget) and budget > 0):
+        raise bad("options.pairs_per_cell", budget)
+    warnings = stats.get("warnings", [])
+    if not (isinstance(warnings, list) and all(isinstance(w, str) for w in warnings)):
+        raise bad("warnings", warnings)
+    base = stats.get("base_in_collision", [])
+    if not (isinstance(base, list) and all(isinstance(p, (list, tuple)) and len(p) == 2 and
+                                           all(isinstance(x, str) for x in p) for p in base)):
+        raise bad("base_in_collision", base)
+    levels = stats.get("levels", [])
+    if not isinstance(levels, list):
+        raise bad("levels", levels)
+    for k, lv in enumerate(levels):
+        if not isinstance(lv, dict):
+            raise bad("levels[%d]" % k, lv)
+        for key, kind in _LEVEL_FIELDS.items():
+            v = lv.get(key)
+            ok = isinstance(v, str) if kind is str else (
+                isinstance(v, numbers.Integral) and not isinstance(v, (bool, np.bool_)) if kind is int
+                else _real(v) and math.isfinite(v))
+            if not ok:
+                raise bad("levels[%d].%s" % (k, key), v)
 
 
 def _bool_grid(free) -> np.ndarray:

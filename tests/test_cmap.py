@@ -14,7 +14,9 @@ def make_map(rng, shape=(16, 12, 10), wrap=(False, True, False)):
     lower = np.array([-1.0, -np.pi, 0.0])[:len(shape)]
     upper = np.array([2.0, np.pi, 0.3])[:len(shape)]
     level = np.where(free, 0, rng.integers(1, 4, size=shape)).astype(np.uint8)
-    meta = {"robot_digest": "r" * 64, "scene_digest": "s" * 64, "stats": {"levels": [{"time_s": 0.1}]}}
+    levels = [{"level": 1, "joint": "a", "rows_total": 1, "rows_evaluated": 1, "rows_pruned": 0, "points": 9,
+               "time_s": 0.1}]
+    meta = {"robot_digest": "r" * 64, "scene_digest": "s" * 64, "stats": {"levels": levels}}
     return CSpaceMap(free, ["a", "b", "c"][:len(shape)], lower, upper, wrap=wrap[:len(shape)], level=level, meta=meta)
 
 
@@ -301,6 +303,14 @@ def test_resealed_headers_with_bad_values_are_refused(rng, tmp_path):
         "self_collision": (lambda h: h["meta"].update(self_collision="yes"), "self_collision"),
         "locked_nan": (lambda h: h["meta"].update(locked={"j4": float("inf")}), "locked"),
         "meta_list": (setter("meta", [1, 2]), "meta"),
+        "pairs": (lambda h: h["meta"].update(allowed_pairs=[["a"]]), "allowed_pairs"),
+        "stats_level": (lambda h: h["meta"]["stats"]["levels"][0].update(level="1"), "levels[0].level"),
+        "stats_missing": (lambda h: h["meta"]["stats"]["levels"][0].pop("points"), "levels[0].points"),
+        "stats_levels": (lambda h: h["meta"]["stats"].update(levels={}), "levels"),
+        "stats_budget": (lambda h: h["meta"]["stats"].update(options={"pairs_per_cell": "6"}), "pairs_per_cell"),
+        "stats_warnings": (lambda h: h["meta"]["stats"].update(warnings=[1]), "warnings"),
+        "stats_base": (lambda h: h["meta"]["stats"].update(base_in_collision=[[1]]), "base_in_collision"),
+        "stats_time": (lambda h: h["meta"]["stats"].update(time_s=None), "time_s"),
         "labels_size": (lambda h: h["payload"].update(labels=h["payload"]["labels"] - 1), "payload"),
         "bits_size": (lambda h: h["payload"].update(bits=-1), "payload"),
         "no_payload": (lambda h: h.pop("payload"), "payload"),
@@ -459,6 +469,21 @@ def only(folder):
 
 
 @pytest.fixture
+def renames_stay_in(tmp_path, monkeypatch):
+    """os.replace / os.rename refuse any destination outside tmp_path: a writer that wrongly
+    renamed over a device or /dev/stdout (these tests may run as root) fails instead."""
+    def guarded(real):
+        def rename(src, dst, *a, **k):
+            if not os.path.realpath(os.path.dirname(os.path.abspath(dst))).startswith(str(tmp_path)):
+                raise PermissionError(errno.EPERM, "test guard: rename onto %s" % dst)
+            return real(src, dst, *a, **k)
+        return rename
+
+    monkeypatch.setattr(os, "replace", guarded(os.replace))
+    monkeypatch.setattr(os, "rename", guarded(os.rename))
+
+
+@pytest.fixture
 def umask():
     old = os.umask(0o022)
     yield lambda m: os.umask(m)
@@ -522,7 +547,7 @@ def test_a_symlink_is_written_through(tmp_path, umask):
     assert link.is_symlink() and CSpaceMap.load(link).shape == (3, 3)
 
 
-def test_a_fifo_is_written_directly(tmp_path):
+def test_a_fifo_is_written_directly(tmp_path, renames_stay_in):
     import threading
 
     fifo = tmp_path / "pipe"
@@ -540,7 +565,7 @@ def test_a_fifo_is_written_directly(tmp_path):
     assert only(tmp_path) == ["pipe", "to_pipe"]
 
 
-def test_proc_fd_paths_and_a_terminal_are_written_directly(tmp_path):
+def test_proc_fd_paths_and_a_terminal_are_written_directly(tmp_path, renames_stay_in):
     r, w = os.pipe()
     try:
         link = tmp_path / "fd_link"
@@ -566,13 +591,18 @@ def test_dev_stdout_reaches_the_pipe(tmp_path, name):
     link = tmp_path / "link"
     link.symlink_to("/dev/stdout")
     where = str(link) if name == "link" else name
-    code = "from cspace_planner.cmap import atomic_write; atomic_write(%r, b'to stdout')" % where
+    # renames are refused in the child: a writer that wrongly renamed over /dev/stdout fails
+    code = ("import os\n"
+            "def refuse(*a, **k): raise PermissionError('test guard: rename %%r' %% (a,))\n"
+            "os.replace = os.rename = refuse\n"
+            "from cspace_planner.cmap import atomic_write\n"
+            "atomic_write(%r, b'to stdout')\n" % where)
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, timeout=60)
     assert run.returncode == 0 and run.stdout == b"to stdout", run.stderr
     assert link.is_symlink() and only(tmp_path) == ["link"]
 
 
-def test_a_full_disk_leaves_nothing_half_written(tmp_path, monkeypatch):
+def test_a_full_disk_leaves_nothing_half_written(tmp_path, monkeypatch, renames_stay_in):
     # through a link to /dev/full: ENOSPC, the link stays
     link = tmp_path / "full"
     link.symlink_to("/dev/full")
