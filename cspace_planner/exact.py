@@ -24,6 +24,11 @@ Conventions and limits
   closer than p; ``distance`` still reports the plain geometric distance.
 * Touching counts as colliding where FCL's narrow phase says so; within about
   1e-6 m of contact the answer is FCL's, not exact arithmetic.
+* python-fcl crashes the process (SIGSEGV) on a NaN, infinite or absurdly large
+  number, so nothing unchecked reaches it: the constructor checks every shape and
+  pose of the chain (RobotModelError) and the scene (SceneError) and the padding,
+  and every query checks its joint values, finite and within +-1e6 (PlanningError
+  naming the joint). Those checks cost one ``np.abs(q) <= bound`` per call.
 """
 
 from __future__ import annotations
@@ -33,8 +38,8 @@ import math
 
 import numpy as np
 
-from .errors import PlanningError
-from .geometry import ShapeKind
+from .errors import PlanningError, RobotModelError, SceneError
+from .geometry import MAX_OFFSET, ShapeKind, pose_problem, shape_problem
 from .selfcollision import SelfCollisionRules
 
 log = logging.getLogger(__name__)
@@ -44,18 +49,29 @@ __all__ = ["ExactChecker"]
 _OT_BVH = 1  # fcl.OBJECT_TYPE.OT_BVH
 _PRUNE = 1e-12  # distance traversals keep visiting pairs whose AABBs are closer than this
 _CHUNK = 2048  # configurations per vectorised FK block in in_collision_batch
+# Joint values (rad or m) a query accepts: far beyond any joint's range, far inside
+# what keeps the placed geometry finite for FCL.
+Q_BOUND = 1e6
 
 
 def _fcl():
     try:
         import fcl
-    except ImportError as exc:  # pragma: no cover - a declared dependency
-        raise PlanningError("the exact checker needs the 'python-fcl' package (pip install python-fcl)") from exc
+    except ImportError:
+        raise PlanningError("the exact checker needs the 'python-fcl' package, which cannot be imported "
+                            "(pip install python-fcl)") from None
     return fcl
 
 
 def fcl_geometry(shape):
-    """An FCL collision geometry for a :class:`~cspace_planner.geometry.Shape` (a new object each call)."""
+    """An FCL collision geometry for a :class:`~cspace_planner.geometry.Shape` (a new object each call).
+
+    ValueError for a shape FCL cannot take safely (see ``geometry.shape_problem``,
+    with dimensions up to MAX_OFFSET): python-fcl would crash on it.
+    """
+    problem = shape_problem(shape, max_length=MAX_OFFSET)
+    if problem is not None:
+        raise ValueError(problem)
     fcl = _fcl()
     k = shape.kind
     if k is ShapeKind.BOX:
@@ -147,11 +163,15 @@ class ExactChecker:
     def __init__(self, chain, scene, *, self_collision=True, allowed_pairs=(), srdf=None, padding=0.0):
         fcl = _fcl()
         try:
+            if isinstance(padding, (str, bytes)):
+                raise TypeError(padding)
             padding = float(padding)
         except (TypeError, ValueError):
             raise PlanningError("padding must be a number of metres, got %r" % (padding,)) from None
-        if not (math.isfinite(padding) and padding >= 0.0):
-            raise PlanningError("padding must be a finite number >= 0 m, got %r" % padding)
+        if not (math.isfinite(padding) and 0.0 <= padding <= MAX_OFFSET):
+            raise PlanningError("padding must be a finite number of metres, >= 0 and at most %g, got %r"
+                                % (MAX_OFFSET, padding))
+        check_geometry(chain, scene)
         self.chain, self.scene, self.padding = chain, scene, padding
         self.rules = SelfCollisionRules(chain, allowed_pairs=allowed_pairs, srdf=srdf)
         self.self_collision = bool(self_collision)
@@ -250,10 +270,11 @@ class ExactChecker:
     # -- public queries ----------------------------------------------------------------
     def in_collision(self, q) -> bool:
         """True when configuration ``q`` (n,) float (rad or m) collides (or is closer than the padding)."""
+        q = self._config(q)
         if self._base_pairs:
             return True
         # one configuration: FK of the 1-D q is cheaper than a batch of one
-        frames = self.chain.fk(np.asarray(q, dtype=float))[self._moving_body] @ self._moving_local
+        frames = self.chain.fk(q)[self._moving_body] @ self._moving_local
         for obj, rot, t in zip(self._moving_objs, frames[:, :3, :3], frames[:, :3, 3]):
             obj.setRotation(rot)
             obj.setTranslation(t)
@@ -261,9 +282,7 @@ class ExactChecker:
 
     def in_collision_batch(self, Q) -> np.ndarray:
         """(m,) bool — :meth:`in_collision` of every row of ``Q`` (m, n) float."""
-        Q = np.asarray(Q, dtype=float)
-        if Q.ndim != 2:
-            raise ValueError("Q must be (m, %d), got shape %s" % (self.chain.n, Q.shape))
+        Q = self._configs(Q)
         if self._base_pairs:
             return np.ones(len(Q), dtype=bool)
         out = np.zeros(len(Q), dtype=bool)
@@ -288,7 +307,7 @@ class ExactChecker:
         colliding pair that involves a mesh; +inf when nothing is checked. The
         padding is not subtracted.
         """
-        frames = self._frames(np.asarray(q, dtype=float)[None])[0]
+        frames = self._frames(self._config(q)[None])[0]
         self._place_matrices(frames)
         best = self._base_min
         if self._scene_mgr is not None:
@@ -312,7 +331,7 @@ class ExactChecker:
         Robot–obstacle pairs are (URDF link, obstacle name); self pairs are
         (link, link) with the link of the lower body first.
         """
-        frames = self._frames(np.asarray(q, dtype=float)[None])[0]
+        frames = self._frames(self._config(q)[None])[0]
         self._place_matrices(frames)
         c, e = self._boxes(frames)
         pad = self.padding
@@ -336,6 +355,44 @@ class ExactChecker:
             len(self._objs), len(self._obs_objs), len(self._pa), self.padding)
 
     # -- internals ---------------------------------------------------------------------
+    def _config(self, q) -> np.ndarray:
+        """``q`` as an (n,) float array; PlanningError unless it is n finite values within +-Q_BOUND."""
+        names = self.chain.joint_names
+        try:
+            arr = np.asarray(q, dtype=float)
+        except (TypeError, ValueError):
+            raise PlanningError("joint values must be %d numbers (%s), got %r"
+                                % (len(names), ", ".join(names), q)) from None
+        if arr.shape != (len(names),):
+            raise PlanningError("joint values must be %d numbers (%s), got shape %s"
+                                % (len(names), ", ".join(names), arr.shape))
+        if not all(-Q_BOUND <= v <= Q_BOUND for v in arr.tolist()):  # False for NaN too; ~1 us for n = 6
+            self._refuse(arr[None])
+        return arr
+
+    def _configs(self, Q) -> np.ndarray:
+        """``Q`` as an (m, n) float array, every value checked as in :meth:`_config`."""
+        names = self.chain.joint_names
+        try:
+            arr = np.asarray(Q, dtype=float)
+        except (TypeError, ValueError):
+            raise PlanningError("Q must be an (m, %d) array of joint values, got %r" % (len(names), Q)) from None
+        if arr.ndim != 2 or arr.shape[1] != len(names):
+            raise PlanningError("Q must be (m, %d) joint values (%s), got shape %s"
+                                % (len(names), ", ".join(names), arr.shape))
+        if not (np.abs(arr) <= Q_BOUND).all():
+            self._refuse(arr)
+        return arr
+
+    def _refuse(self, Q: np.ndarray) -> None:
+        """Raise PlanningError naming the first joint value of ``Q`` (m, n) that is not finite or too large."""
+        i, k = (int(v[0]) for v in np.nonzero(~(np.abs(Q) <= Q_BOUND)))
+        row = "" if len(Q) == 1 else "configuration %d: " % i
+        value = float(Q[i, k])
+        why = "is not finite" if not math.isfinite(value) else "is beyond +-%g" % Q_BOUND
+        raise PlanningError("%sjoint '%s' = %r %s (the exact checker takes finite joint values, rad or m)"
+                            % (row, self.chain.joint_names[k], value, why))
+
     def _frames(self, Q: np.ndarray) -> np.ndarray:
         """(m, g, 4, 4) world poses of every robot geometry for configurations ``Q`` (m, n)."""
         return self.chain.fk(Q)[:, self._body] @ self._local
@@ -441,6 +498,34 @@ class ExactChecker:
             return False, max(flag.min, _PRUNE)
 
         self._collide_cb, self._padded_cb, self._distance_cb = collide_cb, padded_cb, distance_cb
+
+
+def check_geometry(chain, scene) -> None:
+    """Every number of ``chain`` and ``scene`` that reaches FCL must be one it can take.
+
+    RobotModelError naming the link (or the DH table, or the base), SceneError naming
+    the obstacle. The loaders already keep such values out; this covers a Chain or
+    Scene built or changed in code.
+    """
+    src = chain.source or "<chain>"
+    dh = chain.dh
+    for what, arr in (("a", dh.a), ("alpha", dh.alpha), ("d", dh.d), ("theta", dh.theta), ("sign", dh.sign)):
+        arr = np.asarray(arr, dtype=float)
+        if not (np.all(np.isfinite(arr)) and np.all(np.abs(arr) <= MAX_OFFSET)):
+            raise RobotModelError("%s: the DH table's %s values are not finite and within %g: %s"
+                                  % (src, what, MAX_OFFSET, arr))
+    problem = pose_problem(chain.base)
+    if problem is not None:
+        raise RobotModelError("%s: the chain's base transform: %s" % (src, problem))
+    for body in chain.bodies:
+        for g in body.collisions:
+            problem = shape_problem(g.shape, max_length=MAX_OFFSET) or pose_problem(g.pose)
+            if problem is not None:
+                raise RobotModelError("%s: link '%s' collision geometry: %s" % (src, g.link, problem))
+    for ob in scene.obstacles:
+        problem = shape_problem(ob.shape, max_length=MAX_OFFSET) or pose_problem(ob.pose)
+        if problem is not None:
+            raise SceneError("%s: obstacle '%s': %s" % (scene.source or "<scene>", ob.name, problem))
 
 
 def _manager(fcl, objects):

@@ -141,12 +141,12 @@ class Shape:
         return "mesh %s (%d faces)" % (self.source or "<inline>", len(self.faces))
 
 
-def shape_problem(shape) -> str | None:
+def shape_problem(shape, max_length: float = MAX_LENGTH) -> str | None:
     """Why ``shape`` cannot be handed to a collision checker, or None when it can.
 
-    Primitive dimensions must be finite, positive and at most MAX_LENGTH; a mesh
-    needs at least one triangle, finite vertices within MAX_LENGTH of its frame
-    that do not all coincide, and face indices into its vertices.
+    Primitive dimensions must be finite, positive and at most ``max_length`` m; a
+    mesh needs at least one triangle, finite vertices within ``max_length`` of its
+    frame that do not all coincide, and face indices into its vertices.
     """
     k = shape.kind
     if k is ShapeKind.MESH:
@@ -155,8 +155,9 @@ def shape_problem(shape) -> str | None:
             return "mesh has no triangles"
         if not np.all(np.isfinite(v)):
             return "mesh has non-finite vertex coordinates"
-        if np.abs(v).max() > MAX_LENGTH:
-            return "mesh reaches %.3g m from its frame (more than %g m)" % (np.abs(v).max(), MAX_LENGTH)
+        reach = float(np.abs(v).max())
+        if reach > max_length:
+            return "mesh reaches %.3g m from its frame (more than %g m)" % (reach, max_length)
         if f.min() < 0 or f.max() >= len(v):
             return "mesh faces index vertices out of range 0..%d" % (len(v) - 1)
         if not np.any(v.max(axis=0) > v.min(axis=0)):
@@ -169,12 +170,15 @@ def shape_problem(shape) -> str | None:
     else:
         dims = {"radius": shape.radius, "length": shape.length}
     for name, value in dims.items():
-        vals = np.atleast_1d(np.asarray(value if value is not None else np.nan, dtype=float))
+        try:
+            vals = np.atleast_1d(np.asarray(np.nan if value is None else value, dtype=float))
+        except (TypeError, ValueError):
+            return "%s %s must be numbers, got %r" % (k.value, name, value)
         if k is ShapeKind.BOX and vals.shape != (3,):
             return "box size must be 3 numbers, got %s" % (value,)
-        if not np.all((vals > 0) & (vals <= MAX_LENGTH)):
+        if not np.all((vals > 0) & (vals <= max_length)):
             return "%s %s must be positive and at most %g m, got %s" % (
-                k.value, name, MAX_LENGTH, " ".join("%g" % x for x in vals))
+                k.value, name, max_length, " ".join("%g" % x for x in vals.reshape(-1)))
     return None
 
 

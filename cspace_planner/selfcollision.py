@@ -38,7 +38,10 @@ def parse_srdf(path) -> frozenset:
     Raises RobotModelError naming the file (and the line, for XML errors and for
     an entry without both link attributes) when the file is missing or malformed.
     """
-    path = Path(path)
+    try:
+        path = Path(path)
+    except TypeError:
+        raise RobotModelError("an SRDF must be given as a path, got %r" % (path,)) from None
     if not path.is_file():
         raise RobotModelError("%s: SRDF file not found" % path)
     try:
@@ -88,6 +91,11 @@ class SelfCollisionRules:
         self.chain = chain
         self._body_of = {ln: b.index for b in chain.bodies for ln in b.links}
         listed = set()
+        try:
+            allowed_pairs = list(allowed_pairs or ())
+        except TypeError:
+            raise RobotModelError("%s: allowed_pairs must be a list of (link, link) pairs, got %r"
+                                  % (chain.source, allowed_pairs)) from None
         for pair in allowed_pairs:
             try:
                 a, b = pair
@@ -95,6 +103,9 @@ class SelfCollisionRules:
                 raise RobotModelError("%s: allowed pair %r must be two link names"
                                       % (chain.source, pair)) from None
             for ln in (a, b):
+                if not isinstance(ln, str):
+                    raise RobotModelError("%s: allowed pair %r must be two link names"
+                                          % (chain.source, pair))
                 if ln not in self._body_of:
                     raise RobotModelError("%s: allowed pair (%s, %s) names unknown link '%s' (links: %s)"
                                           % (chain.source, a, b, ln, ", ".join(self._body_of)))
@@ -120,7 +131,7 @@ class SelfCollisionRules:
         or form an allowed pair. RobotModelError for a link the chain does not have.
         """
         for ln in (link_a, link_b):
-            if ln not in self._body_of:
+            if not isinstance(ln, str) or ln not in self._body_of:
                 raise RobotModelError("%s: unknown link '%s' (links: %s)"
                                       % (self.chain.source, ln, ", ".join(self._body_of)))
         if abs(self._body_of[link_a] - self._body_of[link_b]) <= 1:
