@@ -216,8 +216,9 @@ class HeldWarnings(logging.Handler):
         else:
             self.held.append(record)
 
-    def release(self) -> None:
-        """Print the held records now (and any later ones at once)."""
+    def print_held(self) -> None:
+        """Print the held records now (and any later ones at once). (Not ``release``: that is
+        logging.Handler's lock.)"""
         held, self.held, self.live = self.held, [], True
         for record in held:
             self._write(record)
@@ -236,7 +237,7 @@ _handler = None  # the running command's HeldWarnings (release_warnings)
 def release_warnings() -> None:
     """Print the warnings held so far (before a command starts to wait, e.g. a live view)."""
     if _handler is not None:
-        _handler.release()
+        _handler.print_held()
 
 
 def _quiet_stdout() -> None:
@@ -300,7 +301,7 @@ def main(argv=None) -> int:
         root.removeHandler(handler)
         root.setLevel(old_level)
         if not failed:
-            handler.release()
+            handler.print_held()
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -664,7 +664,7 @@ def cmd_plan(args, out) -> int:
     settings = map_settings(args, chain, cmap, str(args.map))
     if cmap is not None:
         cmap.check_matches(chain=chain, scene=scene, where=str(args.map))
-    exact = settings.exact_checker(chain, scene)
+    exact = settings.exact_checker(chain, scene, padding=settings.margin)  # as plan(exact=) requires
     _check_endpoints(chain, exact, start, goal, settings.margin)  # before any map is built
     cmap, reused, where = obtain_map(args, chain, scene, settings, cmap)
     print(settings_line(settings, taken), file=out)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 
@@ -270,3 +271,222 @@ def test_real_subprocess_success_and_errors(tmp_path):
     assert res.returncode == 2 and res.stderr.count("\n") == 1 and res.stderr.startswith("error: ")
     res = cli("robot", str(tmp_path / "missing.urdf"), env=env)
     assert res.returncode == 2 and "Traceback" not in res.stderr
+
+
+# -- issue 15: a map answers only its own question ---------------------------------------------------
+
+SELF_HIT = "0.861 -1.446 -2.884"  # paper_arm folded onto itself: only robot-robot pairs collide
+
+
+def test_a_maps_settings_apply_and_a_different_one_is_an_error(tmp_path, capsys):
+    chain, scene = load_robot(PAPER), load_scene(SCENES / "paper_case.yaml")
+    q = parse_values(SELF_HIT)
+    assert ExactChecker(chain, scene).in_collision(q)
+    assert not ExactChecker(chain, scene, self_collision=False).in_collision(q)
+    off = tmp_path / "off.cspace"
+    assert run(["build", PAPER, "--scene", "paper_case", "--resolution", "16", "--no-self-collision", "-o", str(off),
+                "--quiet"], capsys)[0] == 0
+    # no flag: the map's self-collision off applies (to the exact verdict too), and the summary says so
+    code, out, err = run(["check", PAPER, "--scene", "paper_case", "--q", SELF_HIT, "--map", str(off)], capsys)
+    assert code == 0, err
+    assert "settings: margin 0 m, self-collision off (from the map)" in out and "exact: free" in out
+    for extra, words in ((["--self-collision"], ("self-collision off", "self-collision on")),
+                         (["--margin", "0.1"], ("margin 0 m", "--margin 0.1 m"))):
+        for command in (["check", PAPER, "--scene", "paper_case", "--q", SELF_HIT],
+                        ["plan", PAPER, "--scene", "paper_case", "--query", "crate_left_to_right"]):
+            code, out, err = run(command + ["--map", str(off)] + extra, capsys)
+            assert code == 2 and out == "" and all(w in err for w in words), err
+            one_error_line(err)
+    # a map built with allowed pairs applies them; other pairs are an error naming both
+    allowed = tmp_path / "allowed.cspace"
+    assert run(["build", PAPER, "--scene", "paper_case", "--resolution", "16", "--allow", "link_1,link_3",
+                "-o", str(allowed), "--quiet"], capsys)[0] == 0
+    assert CSpaceMap.load(allowed).meta["allowed_pairs"] == [["link_1", "link_3"]]
+    code, out, err = run(["check", PAPER, "--scene", "paper_case", "--q", "0 0 0", "--map", str(allowed)], capsys)
+    assert code == 0 and "self-collision on, 1 allowed link pair (from the map)" in out, err
+    code, out, err = run(["check", PAPER, "--scene", "paper_case", "--q", "0 0 0", "--map", str(allowed),
+                          "--allow", "base_link,link_3"], capsys)
+    assert code == 2 and "link_1-link_3" in err and "base_link-link_3" in err, err
+    one_error_line(err)
+    code, out, err = run(["check", PAPER, "--scene", "paper_case", "--q", "0 0 0", "--map", str(allowed),
+                          "--resolution", "20"], capsys)
+    assert code == 2 and "16x16x16" in err and "20" in err
+
+
+def test_a_maps_joints_locked_values_and_limits_apply(tmp_path, capsys):
+    arm6 = str(ROBOTS / "arm6.urdf")
+    m = tmp_path / "arm6.cspace"
+    assert run(["build", arm6, "--scene", "shelf", "--joints", "joint_1,joint_2,joint_3", "--fix", "joint_4=0.5",
+                "--limit", "joint_2=-1:1", "--resolution", "16", "-o", str(m), "--quiet"], capsys)[0] == 0
+    base = ["check", arm6, "--scene", "shelf", "--q", "0 0.2 0", "--map", str(m)]
+    code, out, err = run(base, capsys)
+    assert code == 0, err
+    assert "locked joint_4=0.5; limits joint_2=-1:1 (from the map)" in out
+    code, out, err = run(base + ["--fix", "joint_4=0.2"], capsys)
+    assert code == 2 and "joint_4 locked at 0.5, asked for 0.2" in err, err
+    code, out, err = run(base + ["--limit", "joint_2=-1:0.9"], capsys)
+    assert code == 2 and "[-1, 1] of joint joint_2, asked for [-1, 0.9]" in err, err
+    code, out, err = run(["check", arm6, "--scene", "shelf", "--q", "0 0", "--map", str(m), "--joints",
+                          "joint_1,joint_2"], capsys)
+    assert code == 2 and "joint_1, joint_2, joint_3" in err
+    one_error_line(err)
+
+
+# -- issue 15: output files -----------------------------------------------------------------------
+
+PLANAR_QUERY = ["plan", PLANAR, "--scene", "planar_maze", "--query", "2r_elbow_flip_under_wall_north",
+                "--resolution", "256"]
+
+
+def test_dash_writes_the_path_to_stdout_and_messages_to_stderr(capsys):
+    code, out, err = run(PLANAR_QUERY + ["-o", "-"], capsys)
+    assert code == 0, err
+    doc = json.loads(out)  # stdout is the JSON document alone
+    assert doc["joint_names"] == ["joint_1", "joint_2"] and doc["certified"]
+    assert "certified yes" in err and "path written to standard output" in err
+
+
+def test_a_full_disk_is_one_error_line_and_devices_are_written_through(tmp_path, capsys):
+    import stat
+
+    assert stat.S_ISCHR(os.stat("/dev/full").st_mode)
+    for argv in (["build", PLANAR, "--scene", "planar_maze", "--resolution", "16", "--quiet", "-o", "/dev/full"],
+                 PLANAR_QUERY + ["-o", "/dev/full"], PLANAR_QUERY + ["--html", "/dev/full"]):
+        code, out, err = run(argv, capsys)
+        assert code == 2 and "No space left on device" in err and "/dev/full" in err, err
+        one_error_line(err)
+        assert stat.S_ISCHR(os.stat("/dev/full").st_mode)  # written through, never replaced
+
+
+def test_inputs_are_never_overwritten(tmp_path, capsys):
+    robot = tmp_path / "robot.urdf"
+    robot.write_bytes(open(PLANAR, "rb").read())
+    link = tmp_path / "link.yaml"
+    link.symlink_to(SCENES / "planar_maze.yaml")
+    before = robot.read_bytes()
+    argv = ["plan", str(robot), "--scene", "planar_maze", "--query", "2r_elbow_flip_under_wall_north"]
+    for extra, words in ((["-o", str(robot)], "the robot"), (["--html", str(link)], "--scene"),
+                         (["-o", str(tmp_path / "p.json"), "--html", str(tmp_path / "." / "p.json")], "same file"),
+                         (["-o", "-", "--html", "-"], "standard output")):
+        code, out, err = run(argv + extra, capsys)
+        assert code == 2 and words in err and out == "", err
+        one_error_line(err)
+    assert robot.read_bytes() == before and link.is_symlink()
+    assert not (tmp_path / "p.json").exists()
+
+
+@pytest.mark.parametrize("doc, words", [
+    ({"joint_names": [1, 2], "path": [[0, 0]]}, "joint_names must be a list"),
+    ({"joint_names": None, "path": [[0, 0]]}, "joint_names must be a list"),
+    ({"joint_names": [["joint_1"], "joint_2"], "path": [[0, 0]]}, "joint_names must be a list"),
+    ({"joint_names": "joint_1joint_2", "path": [[0, 0]]}, "joint_names must be a list"),
+    ({"joint_names": ["joint_1", "joint_2"], "path": [[0, [0]]]}, "row 0 must be a list of 2 numbers"),
+    ({"joint_names": ["joint_1", "joint_2"], "path": [[0, 0], [0, True]]}, "row 1 must be a list of 2 numbers"),
+    ({"joint_names": ["joint_1", "joint_2"], "path": [[0, None]]}, "row 0 must be a list of 2 numbers"),
+    ({"joint_names": ["joint_1", "joint_2"], "path": [[0, float("nan")]]}, "joint_2 = nan is not finite"),
+    ({"joint_names": ["joint_1", "joint_2"], "path": [[0, 9]]}, "outside its limits"),
+    ({"joint_names": ["joint_1", "joint_2"], "path": []}, "non-empty list"),
+    ({"joint_names": ["joint_1", "joint_2"], "path": 3}, "non-empty list"),
+    ([1, 2], "not a cspace-plan path file"),
+])
+def test_malformed_path_files_are_one_error_line(doc, words, tmp_path, capsys):
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps(doc))
+    html = tmp_path / "v.html"
+    code, out, err = run(["view", PLANAR, "--scene", "planar_maze", "--path", str(bad), "--html", str(html)], capsys)
+    assert code == 2 and words in err and str(bad) in err, err
+    one_error_line(err)
+    assert not html.exists()
+
+
+def test_bench_checks_its_options_before_any_work(capsys):
+    import time
+
+    t = time.perf_counter()
+    code, out, err = run(["bench", "plan", "--arena", "/nonexistent/dir/out.db"], capsys)
+    assert code == 2 and "/nonexistent/dir" in err and out == "" and time.perf_counter() - t < 5
+    one_error_line(err)
+    for argv in (["bench", "plan", "--repeats", "0"], ["bench", "exact", "--repeats", "-2"],
+                 ["bench", "plan", "--interleaved", "paper_case", "--seeds", "0"], ["bench", "plan", "--arena", "-"]):
+        code, out, err = run(argv, capsys)
+        assert code == 2 and out == "", (argv, err)
+        one_error_line(err)
+
+
+# -- issue 15: numbers from the command line ------------------------------------------------------
+
+@pytest.mark.parametrize("argv, expect", [
+    (["--q", "-0.5,0.3"], "joint_1=-0.5  joint_2=0.3"),
+    (["--q", "-0.5 0.3"], "joint_1=-0.5  joint_2=0.3"),
+    (["--q=-1,2"], "joint_1=-1  joint_2=2"),
+    (["--q", "-1e-3,2"], "joint_1=-0.001  joint_2=2"),
+    (["--q", "-45deg -0.1"], "joint_1=-0.785398  joint_2=-0.1"),
+])
+def test_negative_joint_values_parse_however_written(argv, expect, capsys):
+    code, out, err = run(["check", PLANAR, "--scene", "planar_maze", "--no-map"] + argv, capsys)
+    assert code == 0 and "configuration: " + expect in out, err
+
+
+def test_negative_values_in_fix_limit_start_goal(capsys):
+    code, out, err = run(["robot", str(ROBOTS / "arm6.urdf"), "--joints", "joint_1,joint_2", "--fix", "joint_4=-0.5",
+                          "--limit", "joint_2=-1:-0.5"], capsys)
+    assert code == 0, err
+    assert re.search(r"joint_2\s+revolute\s+-1\s+-0.5", out) and re.search(r"joint_4\s+-0.5", out)
+    code, out, err = run(["plan", PLANAR, "--scene", "planar_maze", "--start", "-0.5,0.8", "--goal", "-1,-1",
+                          "--resolution", "16"], capsys)
+    assert code == 2 and "start [-0.5  0.8] is in collision" in err, err  # parsed, then refused on its merits
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["check", PLANAR, "--scene", "planar_maze", "--no-map", "--q", "1e400 0"], "--q: '1e400'"),
+    (["check", str(ROBOTS / "arm6.urdf"), "--scene", "shelf", "--no-map", "--joints", "joint_1,joint_2",
+      "--fix", "joint_4=1e400", "--q", "0 0"], "--fix joint_4: '1e400'"),
+    (["check", PLANAR, "--scene", "planar_maze", "--no-map", "--q", "0 2e6"], "--q: '2e6'"),
+    (["plan", PLANAR, "--scene", "planar_maze", "--start", "0 0", "--goal", "1e999,0"], "--goal"),
+    (["build", PLANAR, "--scene", "planar_maze", "--margin", "nan"], "--margin"),
+    (["build", PLANAR, "--scene", "planar_maze", "--margin", "-0.1"], "--margin"),
+    (["build", PLANAR, "--scene", "planar_maze", "--bin-budget", "inf"], "--bin-budget"),
+    (["build", PLANAR, "--scene", "planar_maze", "--resolution", "0"], "--resolution"),
+    (["plan", PLANAR, "--scene", "planar_maze", "--query", "x", "--time-limit", "inf"], "--time-limit"),
+    (["plan", PLANAR, "--scene", "planar_maze", "--query", "x", "--time-limit", "1e300"], "--time-limit"),
+    (["plan", PLANAR, "--scene", "planar_maze", "--query", "x", "--time-limit", "0"], "--time-limit"),
+    (["plan", PLANAR, "--scene", "planar_maze", "--query", "x", "--seed", "-1"], "--seed"),
+])
+def test_non_finite_and_absurd_numbers_exit_2_in_a_real_process(argv, words, tmp_path):
+    res = cli(*argv, env=dict(os.environ, XDG_CACHE_HOME=str(tmp_path)))
+    assert res.returncode == 2 and words in res.stderr, res.stderr
+    assert res.stderr.startswith("error: ") and res.stderr.count("\n") == 1, res.stderr
+
+
+def test_a_failing_command_prints_its_error_line_alone(tmp_path):
+    """A warning logged before the error (here: an SRDF pair naming a link the robot lacks) is dropped."""
+    srdf = tmp_path / "r.srdf"
+    srdf.write_text('<robot name="r"><disable_collisions link1="link_1" link2="no_such_link"/></robot>')
+    env = dict(os.environ, XDG_CACHE_HOME=str(tmp_path))
+    res = cli("plan", PAPER, "--scene", "paper_case", "--srdf", str(srdf), "--start", "0 45deg 0", "--goal",
+              "0 0.3 0.4", env=env)
+    assert res.returncode == 2 and res.stderr.startswith("error: start") and res.stderr.count("\n") == 1, res.stderr
+    # the same warning on success is printed
+    res = cli("check", PAPER, "--scene", "paper_case", "--srdf", str(srdf), "--q", "0 0 0", "--no-map", env=env)
+    assert res.returncode == 0 and "no_such_link" in res.stderr, res.stderr
+
+
+def test_a_closed_stdout_ends_quietly(tmp_path):
+    m = tmp_path / "m.cspace"
+    env = dict(os.environ, XDG_CACHE_HOME=str(tmp_path))
+    assert cli("build", PLANAR, "--scene", "planar_maze", "--resolution", "16", "-o", str(m), env=env).returncode == 0
+    proc = subprocess.Popen([sys.executable, "-m", "cspace_planner.cli", "info", str(m)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, env=env)
+    proc.stdout.close()  # the reader is gone before the first line is written (as `| head -0`)
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=120) == 141 and err == "", err  # as a tool SIGPIPE ended; no traceback
+
+
+def test_build_dash_writes_the_map_bytes(tmp_path):
+    env = dict(os.environ, XDG_CACHE_HOME=str(tmp_path))
+    res = subprocess.run([sys.executable, "-m", "cspace_planner.cli", "build", PLANAR, "--scene", "planar_maze",
+                          "--resolution", "16", "--quiet", "-o", "-"], capture_output=True, env=env, timeout=300)
+    assert res.returncode == 0, res.stderr
+    (tmp_path / "m.cspace").write_bytes(res.stdout)
+    cmap = CSpaceMap.load(tmp_path / "m.cspace")
+    assert cmap.shape == (16, 16) and b"saved to standard output" in res.stderr
