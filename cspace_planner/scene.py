@@ -8,6 +8,11 @@ defined here.
 
 The world frame is the frame of the URDF's root link. Every obstacle pose is
 the ``(4, 4)`` transform of the shape's own frame in the world frame, metres.
+
+Every number is checked where a file gives it (SceneError naming the file, the
+line where the format has lines, the obstacle or query and the field), within
+the sane ranges below; python-fcl crashes the process on non-finite or huge
+values, so nothing else may reach it.
 """
 
 from __future__ import annotations
@@ -15,8 +20,11 @@ from __future__ import annotations
 import hashlib
 import logging
 import math
+import numbers
 import os
 import re
+import reprlib
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
@@ -25,12 +33,76 @@ import numpy as np
 import yaml
 
 from .errors import SceneError
-from .geometry import (Shape, ShapeKind, matrix_to_rpy, pose_from_xyz_rpy, quaternion_to_matrix,
-                       transform)
+from .geometry import (MAX_ANGLE, MAX_LENGTH, Shape, ShapeKind, matrix_to_rpy, pose_from_xyz_rpy,
+                       quaternion_to_matrix, shape_problem, transform)
 
 log = logging.getLogger(__name__)
 
 __all__ = ["Obstacle", "Query", "Scene", "load_scene"]
+
+# -- the sane ranges of scene numbers --------------------------------------------
+MAX_SIZE = MAX_LENGTH  # m: box extents, radii, lengths, a mesh's reach from its own frame
+MAX_POSITION = 1e4  # m: each coordinate of an obstacle's position (and of a pose in a file)
+MAX_RPY = MAX_ANGLE  # rad: each roll, pitch, yaw
+MAX_QUAT = 1e3  # each quaternion component (quaternions are normalised)
+MIN_QUAT_NORM = 1e-6  # a shorter quaternion has no direction: rejected
+MAX_SCALE = 1e3  # each mesh scale factor
+MAX_JOINT_VALUE = 1e3  # rad or m: query start/goal/fixed values (the robot's limits stay within 1e3 too)
+MAX_INCLUDE_DEPTH = 16  # nested include: levels
+MAX_COUNT = 10 ** 9  # counts in a .scene file (shapes, vertices, triangles, subframes)
+
+_repr = reprlib.Repr()
+_repr.maxlevel, _repr.maxstring, _repr.maxother, _repr.maxlist, _repr.maxdict = 2, 60, 60, 6, 4
+_repr.maxlong = 40
+
+
+def show(value) -> str:
+    """A short repr of a value from a file, for messages (at most 160 characters, however
+    large or deeply nested the value)."""
+    text = _repr.repr(value)
+    return text if len(text) <= 160 else text[:157] + "..."
+
+
+def key_text(key) -> str:
+    """A mapping key for messages: a short string as it is, anything else as :func:`show` gives it."""
+    return key if isinstance(key, str) and len(key) <= 60 else show(key)
+
+
+def obstacle_problem(shape, pose) -> str | None:
+    """Why (shape, pose) cannot be an obstacle, or None.
+
+    The shape: a Shape whose dimensions are finite, positive and at most MAX_SIZE m
+    (a mesh: triangles, finite vertices within MAX_SIZE m of its frame, in-range
+    indices, not all triangles of zero area). The pose: a finite (4, 4) proper rigid
+    transform whose position is within MAX_POSITION m on each axis.
+    """
+    if not isinstance(shape, Shape):
+        return "shape must be a Shape, got %s" % show(shape)
+    try:
+        problem = shape_problem(shape)
+    except (TypeError, ValueError):
+        problem = "%s dimensions are not numbers" % shape.kind.value
+    if problem is None and shape.kind is ShapeKind.MESH:
+        tri = shape.vertices[shape.faces]
+        if not np.any(np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1) > 0):
+            problem = "mesh has no triangle of non-zero area"
+    if problem is not None:
+        return problem
+    try:
+        pose = np.asarray(pose, dtype=float)
+    except (TypeError, ValueError):
+        return "pose must be a (4, 4) array of numbers"
+    if pose.shape != (4, 4) or not np.all(np.isfinite(pose)):
+        return "pose must be a finite (4, 4) transform, got shape %s" % (pose.shape,)
+    rot = pose[:3, :3]
+    if not np.allclose(rot @ rot.T, np.eye(3), atol=1e-6) or np.linalg.det(rot) < 0 or \
+            not np.allclose(pose[3], [0, 0, 0, 1]):
+        return "pose rotation is not a proper rotation"
+    far = np.abs(pose[:3, 3]).max()
+    if far > MAX_POSITION:
+        return "position %s is beyond %g m of the world origin" % (
+            " ".join("%.6g" % v for v in pose[:3, 3]), MAX_POSITION)
+    return None
 
 
 # -- the values ----------------------------------------------------------------
@@ -49,13 +121,12 @@ class Obstacle:
     pose: np.ndarray = field(repr=False)
 
     def __post_init__(self):
+        if not isinstance(self.name, str) or not self.name:
+            raise SceneError("an obstacle name must be a non-empty string, got %s" % show(self.name))
+        problem = obstacle_problem(self.shape, self.pose)
+        if problem is not None:
+            raise SceneError("obstacle '%s': %s" % (self.name, problem))
         pose = np.array(self.pose, dtype=float)
-        if pose.shape != (4, 4) or not np.all(np.isfinite(pose)):
-            raise SceneError("obstacle '%s': pose must be a finite (4, 4) transform, got shape %s"
-                             % (self.name, pose.shape))
-        rot = pose[:3, :3]
-        if not np.allclose(rot @ rot.T, np.eye(3), atol=1e-6) or np.linalg.det(rot) < 0:
-            raise SceneError("obstacle '%s': pose rotation is not a proper rotation" % self.name)
         pose.flags.writeable = False
         object.__setattr__(self, "pose", pose)
 
@@ -64,8 +135,32 @@ class Obstacle:
         return self.shape.aabb(self.pose)
 
 
+def _joint_value_problem(value) -> str | None:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        return "must be a number, got %s" % show(value)
+    if not (math.isfinite(float(value)) and abs(float(value)) <= MAX_JOINT_VALUE):
+        return "must be finite and within +-%g, got %r" % (MAX_JOINT_VALUE, value)
+    return None
+
+
 def _query_problem(start, goal, joints, fixed) -> str | None:
     """Why start/goal/joints/fixed do not fit together, or None."""
+    for key, values in (("start", start), ("goal", goal)):
+        if isinstance(values, (str, bytes)) or not isinstance(values, Sequence) or not values:
+            return "%s must be a non-empty sequence of joint values, got %s" % (key, show(values))
+        for i, v in enumerate(values):
+            problem = _joint_value_problem(v)
+            if problem:
+                return "%s value %d %s" % (key, i + 1, problem)
+    if fixed is not None:
+        if not isinstance(fixed, dict):
+            return "fixed must be a mapping joint -> value, got %s" % show(fixed)
+        for k, v in fixed.items():
+            problem = _joint_value_problem(v) if isinstance(k, str) else "name must be a string"
+            if problem:
+                return "fixed joint %s %s" % (show(k), problem)
+    if joints is not None and (isinstance(joints, str) or not all(isinstance(j, str) for j in joints)):
+        return "joints must be a sequence of joint names, got %s" % show(joints)
     if len(start) != len(goal):
         return "start has %d values but goal has %d" % (len(start), len(goal))
     if joints is not None:
@@ -307,94 +402,161 @@ class Where:
         return SceneError("%s: %s" % (head, message))
 
 
-def to_float(value, what: str, where: Where, obstacle=None, line=None) -> float:
-    """A finite float from a YAML/text value (numeric strings such as '1e-3' accepted)."""
+def to_float(value, what: str, where: Where, obstacle=None, line=None, *, bound=None, unit="") -> float:
+    """A finite float from a YAML/text value (numeric strings such as '1e-3' accepted).
+
+    bound : float, optional — the value must also lie in [-bound, bound]
+    unit : str — the unit of the bound, for the message ('m', 'rad')
+    """
     if isinstance(value, bool) or not isinstance(value, (int, float, str)):
-        raise where.error("%s must be a number, got %r" % (what, value), obstacle, line)
+        raise where.error("%s must be a number, got %s" % (what, show(value)), obstacle, line)
     try:
         out = float(value)
+    except OverflowError:  # an integer beyond the float range
+        out = math.inf
     except ValueError:
-        raise where.error("%s must be a number, got %r" % (what, value), obstacle, line) from None
-    if not math.isfinite(out):
-        raise where.error("%s must be finite, got %r" % (what, value), obstacle, line)
+        raise where.error("%s must be a number, got %s" % (what, show(value)), obstacle, line) from None
+    if not math.isfinite(out) or (bound is not None and abs(out) > bound):
+        within = "" if bound is None else " and within +-%g%s" % (bound, " " + unit if unit else "")
+        raise where.error("%s must be finite%s, got %s" % (what, within, show(value)), obstacle, line)
     return out
 
 
-def to_vector(value, n: int, what: str, where: Where, obstacle=None, line=None) -> np.ndarray:
-    """(n,) float from a list of n numbers."""
+def to_vector(value, n: int, what: str, where: Where, obstacle=None, line=None, *, bound=None,
+              unit="") -> np.ndarray:
+    """(n,) float from a list of n numbers, each finite (and within +-bound when given)."""
     if not isinstance(value, (list, tuple)) or len(value) != n:
-        raise where.error("%s must be a list of %d numbers, got %r" % (what, n, value), obstacle, line)
-    return np.array([to_float(v, what, where, obstacle, line) for v in value])
+        raise where.error("%s must be a list of %d numbers, got %s" % (what, n, show(value)), obstacle, line)
+    return np.array([to_float(v, what, where, obstacle, line, bound=bound, unit=unit) for v in value])
 
 
-def positive(value, what: str, where: Where, obstacle=None, line=None) -> float:
-    """A finite float > 0."""
+def positive(value, what: str, where: Where, obstacle=None, line=None, *, bound=MAX_SIZE, unit="m") -> float:
+    """A finite float in (0, bound] (a dimension: at most MAX_SIZE m unless told)."""
     out = to_float(value, what, where, obstacle, line)
-    if out <= 0.0:
-        raise where.error("%s must be positive, got %r" % (what, value), obstacle, line)
+    if not 0.0 < out <= bound:
+        raise where.error("%s must be positive and at most %g%s, got %s"
+                          % (what, bound, " " + unit if unit else "", show(value)), obstacle, line)
     return out
 
 
 def quat_matrix(q, where: Where, obstacle=None, line=None) -> np.ndarray:
-    """(3, 3) rotation of a finite (4,) quaternion (x, y, z, w); warns when far from unit length."""
+    """(3, 3) rotation of a finite (4,) quaternion (x, y, z, w); warns when far from unit length.
+
+    Components beyond +-MAX_QUAT, or a norm below MIN_QUAT_NORM (no direction), are errors.
+    """
+    q = np.asarray(q, dtype=float)
+    if not np.all(np.isfinite(q)) or np.abs(q).max() > MAX_QUAT:
+        raise where.error("quaternion components must be finite and within +-%g, got [%s]"
+                          % (MAX_QUAT, ", ".join("%.6g" % v for v in q)), obstacle, line)
     n = float(np.linalg.norm(q))
-    if n == 0.0:
-        raise where.error("quaternion is zero", obstacle, line)
+    if n < MIN_QUAT_NORM:
+        raise where.error("quaternion is zero (norm %.3g, below %g), got [%s]"
+                          % (n, MIN_QUAT_NORM, ", ".join("%.6g" % v for v in q)), obstacle, line)
     if abs(n - 1.0) > 1e-3:
-        log.warning("%s: obstacle '%s': quaternion %s has norm %.4g; normalised", where.path, obstacle,
-                    list(q), n)
-    return quaternion_to_matrix(q)
+        log.warning("%s: obstacle '%s': quaternion [%s] has norm %.4g; normalised", where.path, obstacle,
+                    ", ".join("%.6g" % v for v in q), n)
+    return quaternion_to_matrix(q / n)
+
+
+def is_file(path: Path) -> bool:
+    """``path.is_file()``, False when the path cannot even be looked at (too long, a loop)."""
+    try:
+        return path.is_file()
+    except (OSError, ValueError):
+        return False
+
+
+def real_path(path: Path) -> Path:
+    """The resolved real path (links followed), or the absolute path when it cannot be resolved."""
+    try:
+        return path.resolve()
+    except (OSError, RuntimeError, ValueError):  # a symlink loop, a name too long
+        return path.absolute()
+
+
+def checked_shape(shape: Shape, where: Where, obstacle=None, line=None, what: str = "") -> Shape:
+    """``shape`` when it can be an obstacle (see :func:`obstacle_problem`); SceneError otherwise."""
+    problem = obstacle_problem(shape, np.eye(4))
+    if problem is not None:
+        raise where.error(what + problem, obstacle, line)
+    return shape
 
 
 def load_mesh(file: Path, scale, where: Where, obstacle=None, line=None) -> Shape:
     """A mesh Shape from a file (STL/OBJ/DAE/... via trimesh), vertices scaled.
 
-    file : absolute path; scale : (3,) float, each > 0
+    file : absolute path; scale : (3,) float, each in (0, MAX_SCALE]
+    The scaled mesh must be a valid obstacle shape (:func:`obstacle_problem`).
     """
-    if not file.is_file():
+    scale = np.asarray(scale, dtype=float)
+    if not np.all((scale > 0) & (scale <= MAX_SCALE)):
+        raise where.error("mesh scale must be positive and at most %g, got %s" % (MAX_SCALE, list(scale)),
+                          obstacle, line)
+    if not is_file(file):
         raise where.error("mesh file %s not found" % file, obstacle, line)
     try:
         import trimesh
     except ImportError as exc:  # pragma: no cover - trimesh comes with yourdfpy
         raise where.error("reading mesh files needs the 'trimesh' package", obstacle, line) from exc
     try:
-        mesh = trimesh.load(str(file), force="mesh")
+        with warnings.catch_warnings(), np.errstate(all="ignore"):
+            warnings.simplefilter("ignore")
+            # unprocessed first: processing would silently drop the faces of NaN vertices
+            mesh = trimesh.load(str(file), force="mesh", process=False)
+            raw = np.asarray(getattr(mesh, "vertices", np.zeros((0, 3))), dtype=float)
+            if raw.size and not np.all(np.isfinite(raw)):
+                raise where.error("mesh file %s has non-finite vertex coordinates" % file, obstacle, line)
+            if hasattr(mesh, "process"):
+                mesh.process()  # what trimesh.load does by default: merge duplicate vertices
+            vertices = np.asarray(getattr(mesh, "vertices", np.zeros((0, 3))), dtype=float).reshape(-1, 3)
+            faces = np.asarray(getattr(mesh, "faces", np.zeros((0, 3))), dtype=np.int64).reshape(-1, 3)
+    except SceneError:
+        raise
     except Exception as exc:  # trimesh raises many kinds for bad files
-        raise where.error("cannot read mesh file %s: %s" % (file, exc), obstacle, line) from exc
-    faces = np.asarray(getattr(mesh, "faces", np.zeros((0, 3))))
+        raise where.error("cannot read mesh file %s: %s" % (file, show(str(exc))), obstacle, line) from None
     if faces.size == 0:
         raise where.error("mesh file %s has no triangles" % file, obstacle, line)
-    scale = np.asarray(scale, dtype=float)
-    return Shape.mesh(np.asarray(mesh.vertices) * scale, faces, source=str(file), scale=scale)
+    with np.errstate(over="ignore", invalid="ignore"):
+        scaled = vertices * scale
+    shape = Shape.mesh(scaled, faces, source=str(file), scale=scale)
+    return checked_shape(shape, where, obstacle, line, "mesh file %s (scale [%s]): " % (file, ", ".join("%g" % v for v in scale)))
 
 
 def inline_mesh(vertices, triangles, where: Where, obstacle=None, line=None) -> Shape:
-    """A mesh Shape from (v, 3) vertices and (f, 3) vertex indices given in the file."""
+    """A mesh Shape from vertices (flat or (v, 3) floats) and triangle vertex indices
+    (flat or (f, 3) Python ints) given in the file."""
     v = np.asarray(vertices, dtype=float).reshape(-1, 3)
-    f = np.asarray(triangles, dtype=np.int64).reshape(-1, 3)
-    if len(v) == 0 or len(f) == 0:
+    flat = [int(i) for tri in triangles for i in (tri if isinstance(tri, (list, tuple, np.ndarray)) else [tri])]
+    if len(v) == 0 or len(flat) == 0:
         raise where.error("mesh has no vertices or no triangles", obstacle, line)
-    if f.min() < 0 or f.max() >= len(v):
+    if len(flat) % 3:
+        raise where.error("mesh triangle indices come in threes, got %d" % len(flat), obstacle, line)
+    if min(flat) < 0 or max(flat) >= len(v):
         raise where.error("mesh triangle index out of range 0..%d" % (len(v) - 1), obstacle, line)
-    return Shape.mesh(v, f)
+    return checked_shape(Shape.mesh(v, np.array(flat, dtype=np.int64)), where, obstacle, line)
 
 
 def unique_names(named: list[tuple[str, Shape, np.ndarray]], where: Where) -> tuple[Obstacle, ...]:
-    """Obstacles from (name, shape, pose) triples; SceneError on a repeated name."""
+    """Obstacles from (name, shape, pose) triples; SceneError on a repeated name or a bad
+    (composed) pose."""
     seen: set[str] = set()
     out = []
     for name, shape, pose in named:
         if name in seen:
             raise where.error("the name is used twice", name)
         seen.add(name)
+        problem = obstacle_problem(shape, pose)
+        if problem is not None:
+            raise where.error(problem, name)
         out.append(Obstacle(name, shape, pose))
     return tuple(out)
 
 
 class _LineDict(dict):
-    """A YAML mapping that remembers its 1-based line."""
+    """A YAML mapping that remembers its 1-based line, and the line of each scalar key."""
 
     line: int | None = None
+    key_lines: dict | None = None
 
 
 class _LineLoader(yaml.SafeLoader):
@@ -404,6 +566,7 @@ class _LineLoader(yaml.SafeLoader):
 def _construct_map(loader, node):
     data = _LineDict()
     data.line = node.start_mark.line + 1
+    data.key_lines = {k.value: k.start_mark.line + 1 for k, _ in node.value if isinstance(k, yaml.ScalarNode)}
     yield data
     data.update(loader.construct_mapping(node))
 
@@ -420,9 +583,18 @@ def parse_yaml(text: str, where: Where):
         problem = getattr(exc, "problem", None) or str(exc)
         raise where.error("YAML does not parse: %s" % problem,
                           line=None if mark is None else mark.line + 1) from None
+    except RecursionError:
+        raise where.error("YAML does not parse: nested too deeply") from None
+    except (ValueError, OverflowError) as exc:  # e.g. an integer of more than 4300 digits
+        raise where.error("YAML does not parse: %s" % exc) from None
 
 
-def line_of(value) -> int | None:
+def line_of(value, key=None) -> int | None:
+    """The 1-based line of a parsed YAML mapping (of its ``key`` when given and known)."""
+    if key is not None:
+        lines = getattr(value, "key_lines", None) or {}
+        if key in lines:
+            return lines[key]
     return getattr(value, "line", None)
 
 
@@ -437,38 +609,41 @@ def _parse_pose(value, where: Where, name: str, line) -> np.ndarray:
         return np.eye(4)
     line = line_of(value) or line
     if not isinstance(value, dict):
-        raise where.error("pose must be a mapping with xyz and rpy or quat, got %r" % (value,), name, line)
+        raise where.error("pose must be a mapping with xyz and rpy or quat, got %s" % show(value), name, line)
     extra = set(value) - {"xyz", "rpy", "quat"}
     if extra:
-        raise where.error("unknown pose key(s) %s (expected xyz, rpy, quat)" % ", ".join(map(str, extra)),
+        raise where.error("unknown pose key(s) %s (expected xyz, rpy, quat)" % ", ".join(map(key_text, extra)),
                           name, line)
     if "rpy" in value and "quat" in value:
         raise where.error("pose gives both rpy and quat", name, line)
-    xyz = to_vector(value.get("xyz", [0, 0, 0]), 3, "pose xyz", where, name, line)
+    xyz = to_vector(value.get("xyz", [0, 0, 0]), 3, "pose xyz", where, name, line_of(value, "xyz") or line,
+                    bound=MAX_POSITION, unit="m")
     if "quat" in value:
-        q = to_vector(value["quat"], 4, "pose quat [x, y, z, w]", where, name, line)
-        return transform(quat_matrix(q, where, name, line), xyz)
-    rpy = to_vector(value.get("rpy", [0, 0, 0]), 3, "pose rpy", where, name, line)
+        qline = line_of(value, "quat") or line
+        q = to_vector(value["quat"], 4, "pose quat [x, y, z, w]", where, name, qline, bound=MAX_QUAT)
+        return transform(quat_matrix(q, where, name, qline), xyz)
+    rpy = to_vector(value.get("rpy", [0, 0, 0]), 3, "pose rpy", where, name, line_of(value, "rpy") or line,
+                    bound=MAX_RPY, unit="rad")
     return pose_from_xyz_rpy(xyz, rpy)
 
 
 def _parse_shape(kind: str, spec, where: Where, name: str, line, folder: Path) -> Shape:
     line = line_of(spec) or line
     if not isinstance(spec, dict):
-        raise where.error("%s must be a mapping of its dimensions, got %r" % (kind, spec), name, line)
+        raise where.error("%s must be a mapping of its dimensions, got %s" % (kind, show(spec)), name, line)
     allowed = {"box": {"size"}, "sphere": {"radius"}, "cylinder": {"radius", "length"},
                "cone": {"radius", "length"}, "mesh": {"file", "scale"}}[kind]
     extra = set(spec) - allowed
     missing = allowed - set(spec) - {"scale"}
     if extra or missing:
         raise where.error("%s needs %s%s" % (kind, ", ".join(sorted(allowed)),
-                                             " (unknown: %s)" % ", ".join(map(str, extra)) if extra else
+                                             " (unknown: %s)" % ", ".join(map(key_text, extra)) if extra else
                                              " (missing: %s)" % ", ".join(sorted(missing))), name, line)
     if kind == "box":
-        size = to_vector(spec["size"], 3, "box size", where, name, line)
-        if np.any(size <= 0):
-            raise where.error("box size must be positive, got %s" % list(size), name, line)
-        return Shape.box(size)
+        size = spec["size"]
+        if not isinstance(size, (list, tuple)) or len(size) != 3:
+            raise where.error("box size must be a list of 3 numbers, got %s" % show(size), name, line)
+        return Shape.box([positive(v, "box size", where, name, line) for v in size])
     if kind == "sphere":
         return Shape.sphere(positive(spec["radius"], "sphere radius", where, name, line))
     if kind in ("cylinder", "cone"):
@@ -478,11 +653,11 @@ def _parse_shape(kind: str, spec, where: Where, name: str, line, folder: Path) -
     scale = spec.get("scale", [1.0, 1.0, 1.0])
     if not isinstance(scale, (list, tuple)):
         scale = [scale] * 3
-    scale = to_vector(scale, 3, "mesh scale", where, name, line)
-    if np.any(scale <= 0):
-        raise where.error("mesh scale must be positive, got %s" % list(scale), name, line)
+    if len(scale) != 3:
+        raise where.error("mesh scale must be a number or a list of 3 numbers, got %s" % show(scale), name, line)
+    scale = [positive(v, "mesh scale", where, name, line, bound=MAX_SCALE, unit="") for v in scale]
     if not isinstance(spec["file"], str) or not spec["file"]:
-        raise where.error("mesh file must be a path, got %r" % (spec["file"],), name, line)
+        raise where.error("mesh file must be a path, got %s" % show(spec["file"]), name, line)
     file = spec["file"][len("file://"):] if spec["file"].startswith("file://") else spec["file"]
     return load_mesh((folder / file).absolute(), scale, where, name, line)
 
@@ -491,25 +666,25 @@ def _parse_obstacles(items, where: Where, folder: Path) -> tuple[Obstacle, ...]:
     if items is None:
         return ()
     if not isinstance(items, list):
-        raise where.error("'obstacles' must be a list", line=line_of(items))
+        raise where.error("'obstacles' must be a list, got %s" % show(items), line=line_of(items))
     named = []
     for i, item in enumerate(items):
         line = line_of(item)
         if not isinstance(item, dict):
-            raise where.error("obstacle %d must be a mapping, got %r" % (i, item), line=line)
+            raise where.error("obstacle %d must be a mapping, got %s" % (i, show(item)), line=line)
         name = item.get("name", "obstacle_%d" % i)
         if not isinstance(name, str) or not name:
-            raise where.error("obstacle %d: name must be a non-empty string, got %r" % (i, name), line=line)
+            raise where.error("obstacle %d: name must be a non-empty string, got %s" % (i, show(name)), line=line)
         extra = set(item) - _OBSTACLE_KEYS
         if extra:
-            raise where.error("unknown key(s) %s (shape kinds: %s)" % (", ".join(map(str, extra)),
+            raise where.error("unknown key(s) %s (shape kinds: %s)" % (", ".join(map(key_text, extra)),
                                                                        ", ".join(_KINDS)), name, line)
         kinds = [k for k in _KINDS if k in item]
         if len(kinds) != 1:
             raise where.error("needs exactly one shape (%s), got %s" % (", ".join(_KINDS), kinds or "none"),
                               name, line)
-        shape = _parse_shape(kinds[0], item[kinds[0]], where, name, line, folder)
-        named.append((name, shape, _parse_pose(item.get("pose"), where, name, line)))
+        shape = _parse_shape(kinds[0], item[kinds[0]], where, name, line_of(item, kinds[0]) or line, folder)
+        named.append((name, shape, _parse_pose(item.get("pose"), where, name, line_of(item, "pose") or line)))
     return unique_names(named, where)
 
 
@@ -517,44 +692,56 @@ def _parse_queries(items, where: Where, folder: Path) -> tuple[Query, ...]:
     if items is None:
         return ()
     if not isinstance(items, list):
-        raise where.error("'queries' must be a list", line=line_of(items))
+        raise where.error("'queries' must be a list, got %s" % show(items), line=line_of(items))
     out, seen = [], set()
     for i, item in enumerate(items):
         line = line_of(item)
         if not isinstance(item, dict):
-            raise where.error("query %d must be a mapping" % i, line=line)
+            raise where.error("query %d must be a mapping, got %s" % (i, show(item)), line=line)
         name = item.get("name", "query_%d" % i)
         if not isinstance(name, str) or not name:
-            raise where.error("query %d: name must be a non-empty string, got %r" % (i, name), line=line)
+            raise where.error("query %d: name must be a non-empty string, got %s" % (i, show(name)), line=line)
         head = "query '%s'" % name
         extra = set(item) - {"name", "robot", "start", "goal", "joints", "fixed"}
         if extra:
-            raise where.error("%s: unknown key(s) %s" % (head, ", ".join(map(str, extra))), line=line)
+            raise where.error("%s: unknown key(s) %s" % (head, ", ".join(map(key_text, extra))), line=line)
         if name in seen:
             raise where.error("%s: the name is used twice" % head, line=line)
         seen.add(name)
         vals = {}
         for key in ("start", "goal"):
             v = item.get(key)
+            kline = line_of(item, key) or line
             if not isinstance(v, list) or not v:
-                raise where.error("%s: %s must be a non-empty list of joint values" % (head, key), line=line)
-            vals[key] = tuple(to_float(x, "%s %s" % (head, key), where, line=line) for x in v)
+                raise where.error("%s: %s must be a non-empty list of joint values, got %s" % (head, key, show(v)),
+                                  line=kline)
+            vals[key] = tuple(to_float(x, "%s %s" % (head, key), where, line=kline,
+                                       bound=MAX_JOINT_VALUE, unit="(rad or m)") for x in v)
         joints = item.get("joints")
         if joints is not None:
-            if not isinstance(joints, list) or not all(isinstance(j, str) for j in joints):
-                raise where.error("%s: joints must be a list of joint names" % head, line=line)
+            if not isinstance(joints, list) or not all(isinstance(j, str) and j for j in joints):
+                raise where.error("%s: joints must be a list of joint names, got %s" % (head, show(joints)),
+                                  line=line_of(item, "joints") or line)
             joints = tuple(joints)
         fixed = item.get("fixed")
         if fixed is not None:
+            fline = line_of(item, "fixed") or line
             if not isinstance(fixed, dict):
-                raise where.error("%s: fixed must be a mapping joint: value" % head, line=line)
-            fixed = {str(k): to_float(v, "%s fixed %s" % (head, k), where, line=line) for k, v in fixed.items()}
+                raise where.error("%s: fixed must be a mapping joint: value, got %s" % (head, show(fixed)),
+                                  line=fline)
+            for k in fixed:
+                if not isinstance(k, str) or not k:
+                    raise where.error("%s: fixed: joint names must be strings, got %s" % (head, show(k)),
+                                      line=fline)
+            fixed = {k: to_float(v, "%s fixed %s" % (head, k), where, line=line_of(fixed, k) or fline,
+                                 bound=MAX_JOINT_VALUE, unit="(rad or m)") for k, v in fixed.items()}
         robot = item.get("robot")
         if robot is not None:
             if not isinstance(robot, str) or not robot:
-                raise where.error("%s: robot must be a path to a URDF" % head, line=line)
-            robot = (folder / robot).resolve()
-            if not robot.is_file():
+                raise where.error("%s: robot must be a path to a URDF, got %s" % (head, show(robot)),
+                                  line=line_of(item, "robot") or line)
+            robot = real_path(folder / robot)
+            if not is_file(robot):
                 log.warning("%s: %s: robot file %s does not exist", where.path, head, robot)
         problem = _query_problem(vals["start"], vals["goal"], joints, fixed)
         if problem:
@@ -564,27 +751,41 @@ def _parse_queries(items, where: Where, folder: Path) -> tuple[Query, ...]:
 
 
 def _load_project_yaml(doc, where: Where, seen=()) -> Scene:
+    """The scene of a project YAML document; ``seen``: the real paths of the files that
+    include this one (outermost first), for cycles and the depth bound."""
     folder = where.path.parent
     extra = set(doc) - {"obstacles", "queries", "include"}
     if extra:
         raise where.error("unknown top-level key(s) %s (expected obstacles, queries, include)"
-                          % ", ".join(map(str, extra)), line=line_of(doc))
+                          % ", ".join(map(key_text, extra)), line=line_of(doc))
     obstacles = list(_parse_obstacles(doc.get("obstacles"), where, folder))
-    includes = doc.get("include") or []
+    includes = doc.get("include")
+    iline = line_of(doc, "include") or line_of(doc)
+    if includes is None:
+        includes = []
     if isinstance(includes, str):
         includes = [includes]
-    if not isinstance(includes, list) or not all(isinstance(f, str) for f in includes):
-        raise where.error("include: expected a file name or a list of file names", line=line_of(doc))
+    if not isinstance(includes, list) or not all(isinstance(f, str) and f for f in includes):
+        raise where.error("include: expected a file name or a list of file names, got %s" % show(includes),
+                          line=iline)
+    chain = tuple(seen) + (real_path(where.path),)
     for name in includes:
         target = (folder / name).absolute()
-        if target in seen or target == where.path:
-            raise where.error("include: %s includes itself" % name, line=line_of(doc))
-        other = load_scene(target, _seen=tuple(seen) + (where.path,))
+        real = real_path(target)
+        if real in chain:
+            cycle = " -> ".join(str(p) for p in chain[chain.index(real):] + (real,))
+            raise where.error("include: %s includes itself (%s)" % (name, cycle), line=iline)
+        if len(chain) > MAX_INCLUDE_DEPTH:
+            raise where.error("include: %s is nested more than %d files deep" % (name, MAX_INCLUDE_DEPTH),
+                              line=iline)
+        if not is_file(target):
+            raise where.error("include: %s: scene file not found" % target, line=iline)
+        other = load_scene(target, _seen=chain)
         taken = {ob.name for ob in obstacles}
         for ob in other.obstacles:
             if ob.name in taken:
-                raise where.error("include: obstacle '%s' of %s is defined twice" % (ob.name, target),
-                                  line=line_of(doc))
+                raise where.error("include: obstacle '%s' of %s is defined twice" % (ob.name, target), line=iline)
+            taken.add(ob.name)
             obstacles.append(ob)
     return Scene(tuple(obstacles), _parse_queries(doc.get("queries"), where, folder), where.path)
 
@@ -610,14 +811,23 @@ def load_scene(path, *, _seen=()) -> Scene:
     """
     from . import scene_moveit
 
-    path = Path(path).absolute()
-    where = Where(path)
-    if not path.is_file():
-        raise where.error("scene file not found" if not path.exists() else "not a file")
     try:
-        text = path.read_text(encoding="utf-8")
+        path = Path(path).absolute()
+    except (TypeError, ValueError, OSError) as exc:
+        raise SceneError("scene file %s: not a path: %s" % (show(path), exc)) from None
+    where = Where(path)
+    if not is_file(path):
+        try:
+            exists = path.exists()
+        except (OSError, ValueError):
+            exists = False
+        raise where.error("not a file" if exists else "scene file not found")
+    try:
+        text = path.read_text(encoding="utf-8-sig")
     except (OSError, UnicodeDecodeError) as exc:
         raise where.error("cannot read scene file: %s" % exc) from None
+    if "\x00" in text:
+        raise where.error("not a text file (it holds NUL bytes)")
     ext = path.suffix.lower()
     if ext == ".scene" or (ext not in (".yaml", ".yml") and _looks_like_scene_text(text)):
         return Scene(scene_moveit.parse_scene_text(text, where), (), path)
@@ -630,5 +840,5 @@ def load_scene(path, *, _seen=()) -> Scene:
     objects = scene_moveit.find_collision_objects(doc)
     if objects is None:
         raise where.error("no 'obstacles:' and no MoveIt 'collision_objects:' found (top-level keys: %s)"
-                          % ", ".join(map(str, doc)), line=line_of(doc))
+                          % ", ".join(map(key_text, doc)), line=line_of(doc))
     return Scene(scene_moveit.parse_collision_objects(objects, doc, where), (), path)

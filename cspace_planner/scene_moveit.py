@@ -20,18 +20,30 @@
    (``{x, y, z, w}``) or lists (``[x, y, z, w]``).
 
 Shape poses are composed with the object pose; every frame id is taken as the
-world frame (the URDF root link).
+world frame (the URDF root link). Every number is checked as it is read, within
+the ranges of :mod:`cspace_planner.scene` (positions within MAX_POSITION m,
+dimensions and a mesh's reach within MAX_SIZE m, quaternion components within
+MAX_QUAT and not zero, scales within MAX_SCALE), with the file, line and object.
 """
 
 from __future__ import annotations
 
 import logging
+import re
 
 import numpy as np
 
 from .geometry import Shape, invert, transform
-from .scene import (Obstacle, Where, inline_mesh, line_of, load_mesh, positive, quat_matrix, to_float,
-                    to_vector, unique_names)
+from .scene import (MAX_COUNT, MAX_POSITION, MAX_QUAT, MAX_SCALE, MAX_SIZE, Obstacle, Where, inline_mesh,
+                    line_of, load_mesh, positive, quat_matrix, show, to_float, to_vector, unique_names)
+
+_DIGITS = re.compile(r"[0-9]{1,18}")  # ASCII digits only: str.isdigit() also takes '²', which int() refuses
+
+
+def _small_int(text: str) -> int | None:
+    """The value of a plain non-negative integer token ('12', ' 3 '), or None."""
+    text = text.strip()
+    return int(text) if _DIGITS.fullmatch(text) else None
 
 log = logging.getLogger(__name__)
 
@@ -56,24 +68,26 @@ class _Tokens:
         self.i += 1
         return value, line
 
-    def number(self, what: str, obstacle: str) -> float:
+    def number(self, what: str, obstacle: str, bound=None, unit="") -> float:
         tok, line = self.token(what, obstacle)
-        return to_float(tok, what, self.where, obstacle, line)
+        return to_float(tok, what, self.where, obstacle, line, bound=bound, unit=unit)
 
     def positive(self, what: str, obstacle: str) -> float:
         tok, line = self.token(what, obstacle)
         return positive(tok, what, self.where, obstacle, line)
 
-    def count(self, what: str, obstacle: str) -> int:
+    def count(self, what: str, obstacle: str, most: int = MAX_COUNT) -> int:
         tok, line = self.token(what, obstacle)
-        if not tok.isdigit():
-            raise self.where.error("%s must be a non-negative integer, got %r" % (what, tok), obstacle, line)
-        return int(tok)
+        value = _small_int(tok)
+        if value is None or value > most:
+            raise self.where.error("%s must be an integer from 0 to %d, got %s" % (what, most, show(tok)),
+                                   obstacle, line)
+        return value
 
     def pose(self, what: str, obstacle: str) -> np.ndarray:
         line = self.peek()[2]
-        xyz = [self.number(what + " position", obstacle) for _ in range(3)]
-        q = [self.number(what + " quaternion", obstacle) for _ in range(4)]
+        xyz = [self.number(what + " position", obstacle, MAX_POSITION, "m") for _ in range(3)]
+        q = [self.number(what + " quaternion", obstacle, MAX_QUAT) for _ in range(4)]
         return transform(quat_matrix(np.array(q), self.where, obstacle, line), xyz)
 
 
@@ -91,13 +105,14 @@ def _text_shape(tokens: _Tokens, obstacle: str) -> Shape:
     if kind == "mesh":
         nv = tokens.count("mesh vertex count", obstacle)
         nt = tokens.count("mesh triangle count", obstacle)
-        v = [tokens.number("mesh vertex coordinate", obstacle) for _ in range(3 * nv)]
+        v = [tokens.number("mesh vertex coordinate", obstacle, MAX_SIZE, "m") for _ in range(3 * nv)]
         t = [tokens.count("mesh triangle vertex index", obstacle) for _ in range(3 * nt)]
         return inline_mesh(v, t, where, obstacle, line)
     if kind in ("plane", "octree"):
         raise where.error("%s shapes are not supported (only bounded shapes can be obstacles)" % kind,
                           obstacle, line)
-    raise where.error("unknown shape type %r (expected box, sphere, cylinder, cone, mesh)" % kind, obstacle, line)
+    raise where.error("unknown shape type %s (expected box, sphere, cylinder, cone, mesh)" % show(kind),
+                      obstacle, line)
 
 
 def parse_scene_text(text: str, where: Where) -> tuple[Obstacle, ...]:
@@ -133,7 +148,7 @@ def parse_scene_text(text: str, where: Where) -> tuple[Obstacle, ...]:
         if kind == "eof":
             raise where.error("the file ends before the closing '.' line", line=line)
         if kind == "tok":
-            raise where.error("expected '* <object name>' or '.', found %r" % value, line=line)
+            raise where.error("expected '* <object name>' or '.', found %s" % show(value), line=line)
         tokens.i += 1
         name = value
         if not name:
@@ -187,13 +202,15 @@ def find_collision_objects(doc: dict):
     return None
 
 
-def _xyz(value, keys, what, where, obstacle, line) -> np.ndarray:
+def _xyz(value, keys, what, where, obstacle, line, bound, unit="m") -> np.ndarray:
+    """(len(keys),) float from a mapping ``{x: .., y: ..}`` or a list, each within +-bound."""
     if isinstance(value, dict):
+        line = line_of(value) or line
         missing = [k for k in keys if k not in value]
         if missing:
-            raise where.error("%s lacks %s" % (what, ", ".join(missing)), obstacle, line_of(value) or line)
+            raise where.error("%s lacks %s" % (what, ", ".join(missing)), obstacle, line)
         value = [value[k] for k in keys]
-    return to_vector(value, len(keys), what, where, obstacle, line)
+    return to_vector(value, len(keys), what, where, obstacle, line, bound=bound, unit=unit)
 
 
 def _pose_msg(value, where: Where, obstacle, line) -> np.ndarray:
@@ -202,14 +219,15 @@ def _pose_msg(value, where: Where, obstacle, line) -> np.ndarray:
         return np.eye(4)
     line = line_of(value) or line
     if not isinstance(value, dict):
-        raise where.error("a pose must be a mapping with position and orientation, got %r" % (value,),
+        raise where.error("a pose must be a mapping with position and orientation, got %s" % show(value),
                           obstacle, line)
     pos = value.get("position")
-    xyz = np.zeros(3) if pos is None else _xyz(pos, "xyz", "pose position", where, obstacle, line)
+    xyz = np.zeros(3) if pos is None else _xyz(pos, "xyz", "pose position", where, obstacle, line,
+                                               MAX_POSITION)
     ori = value.get("orientation")
     if ori is None:
         return transform(None, xyz)
-    q = _xyz(ori, "xyzw", "pose orientation", where, obstacle, line)
+    q = _xyz(ori, "xyzw", "pose orientation", where, obstacle, line, MAX_QUAT, "")
     if not np.any(q):  # MoveIt takes an all-zero quaternion (an unset message) as identity
         log.warning("%s: obstacle '%s': empty quaternion taken as identity", where.path, obstacle)
         return transform(None, xyz)
@@ -220,21 +238,22 @@ def _primitive(spec, where: Where, obstacle, line) -> Shape:
     line = line_of(spec) or line
     if not isinstance(spec, dict):
         raise where.error("a primitive must be a mapping with type and dimensions", obstacle, line)
-    kind = spec.get("type")
-    if isinstance(kind, str) and kind.strip().isdigit():
-        kind = int(kind)
-    if isinstance(kind, int) and not isinstance(kind, bool):
-        kind = _PRIMITIVES.get(kind, kind)
-    kind = kind.lower() if isinstance(kind, str) else kind
+    raw = spec.get("type")
+    kind = None
+    if isinstance(raw, str):
+        number = _small_int(raw)
+        kind = _PRIMITIVES.get(number) if number is not None else raw.strip().lower()
+    elif isinstance(raw, int) and not isinstance(raw, bool):
+        kind = _PRIMITIVES.get(raw)
     if kind == "prism":
         raise where.error("PRISM primitives are not supported", obstacle, line)
     need = {"box": 3, "sphere": 1, "cylinder": 2, "cone": 2}.get(kind)
     if need is None:
-        raise where.error("unknown primitive type %r (expected 1=BOX, 2=SPHERE, 3=CYLINDER, 4=CONE)" % (kind,),
+        raise where.error("unknown primitive type %s (expected 1=BOX, 2=SPHERE, 3=CYLINDER, 4=CONE)" % show(raw),
                           obstacle, line)
     dims = spec.get("dimensions")
     if not isinstance(dims, (list, tuple)) or len(dims) < need:
-        raise where.error("%s needs %d dimensions, got %r" % (kind, need, dims), obstacle, line)
+        raise where.error("%s needs %d dimensions, got %s" % (kind, need, show(dims)), obstacle, line)
     if len(dims) > need:
         log.warning("%s:%s: obstacle '%s': %s has %d dimensions; extra ones ignored",
                     where.path, line, obstacle, kind, len(dims))
@@ -255,42 +274,55 @@ def _mesh_msg(spec, where: Where, obstacle, line) -> Shape:
     if "resource" in spec:  # robowflex: a mesh file and a scale
         res = spec["resource"]
         if not isinstance(res, str) or not res:
-            raise where.error("mesh resource must be a file path, got %r" % (res,), obstacle, line)
+            raise where.error("mesh resource must be a file path, got %s" % show(res), obstacle, line)
         if res.startswith("package://"):
             raise where.error("cannot resolve %s (ROS packages are not available); give a file path" % res,
                               obstacle, line)
         res = res[len("file://"):] if res.startswith("file://") else res
-        scale = to_vector(spec.get("dimensions", [1, 1, 1]), 3, "mesh dimensions (scale)", where, obstacle, line)
-        if np.any(scale <= 0):
-            raise where.error("mesh scale must be positive, got %s" % list(scale), obstacle, line)
+        scale = spec.get("dimensions", [1, 1, 1])
+        if not isinstance(scale, (list, tuple)) or len(scale) != 3:
+            raise where.error("mesh dimensions (scale) must be a list of 3 numbers, got %s" % show(scale),
+                              obstacle, line)
+        scale = [positive(v, "mesh dimensions (scale)", where, obstacle, line, bound=MAX_SCALE, unit="")
+                 for v in scale]
         return load_mesh((where.path.parent / res).absolute(), scale, where, obstacle, line)
     tris = spec.get("triangles")
     verts = spec.get("vertices")
     if not isinstance(tris, list) or not isinstance(verts, list):
         raise where.error("a mesh needs lists 'triangles' and 'vertices'", obstacle, line)
-    v = [_xyz(p, "xyz", "mesh vertex", where, obstacle, line) for p in verts]
+    v = [_xyz(p, "xyz", "mesh vertex", where, obstacle, line, MAX_SIZE) for p in verts]
     t = []
     for tri in tris:
         idx = tri.get("vertex_indices") if isinstance(tri, dict) else tri
-        vec = to_vector(idx, 3, "mesh triangle vertex_indices", where, obstacle, line_of(tri) or line)
-        if np.any(vec != np.round(vec)):
-            raise where.error("mesh triangle indices must be integers, got %s" % list(vec), obstacle, line)
-        t.append(vec.astype(np.int64))
+        tline = line_of(tri) or line
+        if not isinstance(idx, (list, tuple)) or len(idx) != 3:
+            raise where.error("mesh triangle vertex_indices must be a list of 3 integers, got %s" % show(idx),
+                              obstacle, tline)
+        tri_idx = []
+        for i in idx:
+            value = i if isinstance(i, int) and not isinstance(i, bool) else \
+                int(i) if isinstance(i, float) and i.is_integer() else \
+                _small_int(i) if isinstance(i, str) else None
+            if value is None or not 0 <= value < len(v):
+                raise where.error("mesh triangle vertex index must be an integer in 0..%d, got %s"
+                                  % (len(v) - 1, show(i)), obstacle, tline)
+            tri_idx.append(value)
+        t.append(tri_idx)
     return inline_mesh(v, t, where, obstacle, line)
 
 
 def _operation(value, where, obstacle, line) -> str:
     if value is None:
         return "add"
-    if isinstance(value, str) and not value.strip().isdigit():
-        op = value.strip().lower()
-        if op in _OPERATIONS.values():
-            return op
-    elif isinstance(value, (int, str)) and not isinstance(value, bool):
-        op = _OPERATIONS.get(int(value))
-        if op:
-            return op
-    raise where.error("unknown operation %r (expected ADD=0, REMOVE=1, APPEND=2, MOVE=3)" % (value,),
+    op = None
+    if isinstance(value, str):
+        number = _small_int(value)
+        op = _OPERATIONS.get(number) if number is not None else value.strip().lower()
+    elif isinstance(value, int) and not isinstance(value, bool):
+        op = _OPERATIONS.get(value)
+    if op in _OPERATIONS.values():
+        return op
+    raise where.error("unknown operation %s (expected ADD=0, REMOVE=1, APPEND=2, MOVE=3)" % show(value),
                       obstacle, line)
 
 
@@ -313,7 +345,7 @@ def _object_shapes(co, oid, where, line):
 def parse_collision_objects(objects, doc: dict, where: Where) -> tuple[Obstacle, ...]:
     """Obstacles of a list of ``moveit_msgs/CollisionObject`` mappings, applying their operations."""
     if not isinstance(objects, list):
-        raise where.error("collision_objects must be a list", line=line_of(objects))
+        raise where.error("collision_objects must be a list, got %s" % show(objects), line=line_of(objects))
     state = (doc.get("robot_state") or {}) if isinstance(doc.get("robot_state"), dict) else {}
     if state.get("attached_collision_objects"):
         log.warning("%s: attached collision objects are ignored (only world objects are obstacles)", where.path)
@@ -322,8 +354,10 @@ def parse_collision_objects(objects, doc: dict, where: Where) -> tuple[Obstacle,
     for i, co in enumerate(objects):
         line = line_of(co)
         if not isinstance(co, dict):
-            raise where.error("collision object %d must be a mapping" % i, line=line)
+            raise where.error("collision object %d must be a mapping, got %s" % (i, show(co)), line=line)
         oid = co.get("id")
+        if oid is not None and (isinstance(oid, bool) or not isinstance(oid, (str, int))):
+            raise where.error("collision object %d: id must be a string, got %s" % (i, show(oid)), line=line)
         oid = str(oid) if oid not in (None, "") else "object_%d" % i
         op = _operation(co.get("operation"), where, oid, line)
         header = co.get("header") if isinstance(co.get("header"), dict) else {}

@@ -600,7 +600,7 @@ queries:
   - name: q3
     start: [0, x]
     goal: [1, 1]
-"""), r":5: query 'q3' start must be a number, got 'x'"),
+"""), r":6: query 'q3' start must be a number, got 'x'"),
     ("top-level typo", "obstacle:\n  - name: a\n    sphere: {radius: 1}\n",
      r": no 'obstacles:' and no MoveIt 'collision_objects:' found"),
     ("empty file", "", r": expected a YAML mapping"),
@@ -742,3 +742,369 @@ def test_scene_rejects_duplicate_names():
     ob = Obstacle("a", Shape.sphere(1.0), np.eye(4))
     with pytest.raises(SceneError, match="two obstacle entries are named 'a'"):
         Scene((ob, ob))
+
+
+# -- untrusted input: every bad value is one SceneError naming file, obstacle/query, field --
+#
+# python-fcl crashes the process on non-finite or huge numbers, so every number is
+# checked where a file gives it: dimensions in (0, 1e3] m, positions within 1e4 m,
+# rpy within 1e3 rad, quaternion components within 1e3 and not zero, mesh scales in
+# (0, 1e3], joint values within 1e3. Each case below raised another exception type
+# (or was accepted) before these checks.
+
+def ascii_stl(path: Path, triangles) -> Path:
+    """An ASCII STL written by hand (so that NaN and degenerate facets get through)."""
+    lines = ["solid t"]
+    for tri in triangles:
+        lines += ["facet normal 0 0 0", "outer loop"] + ["vertex %s %s %s" % tuple(v) for v in tri]
+        lines += ["endloop", "endfacet"]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("\n".join(lines + ["endsolid t"]) + "\n")
+    return path
+
+
+def ps_object(body: str, pose: str = "") -> str:
+    return collision_object(pose + textwrap.dedent(body))
+
+
+UNTRUSTED_YAML = [
+    # (case, file text, message fragment after the file name)
+    ("box size 1e200", obstacle_yaml("  - name: huge\n    box: {size: [1e200, 1, 1]}\n"),
+     r":5: obstacle 'huge': box size must be positive and at most 1000 m, got '?1e\+?200"),
+    ("sphere radius 1e20", obstacle_yaml("  - name: huge\n    sphere: {radius: 1.0e+20}\n"),
+     r":5: obstacle 'huge': sphere radius must be positive and at most 1000 m"),
+    ("cone length nan", obstacle_yaml("  - name: c\n    cone: {radius: 0.1, length: .nan}\n"),
+     r":5: obstacle 'c': cone length must be finite, got nan"),
+    ("xyz 1e200", obstacle_yaml("  - name: far\n    sphere: {radius: 0.1}\n    pose: {xyz: [1e200, 0, 0]}\n"),
+     r":6: obstacle 'far': pose xyz must be finite and within \+-10000 m, got '?1e\+?200"),
+    ("xyz 2**63", obstacle_yaml("  - name: far\n    sphere: {radius: 0.1}\n    pose: {xyz: [0, 9223372036854775808, 0]}\n"),
+     r":6: obstacle 'far': pose xyz must be finite and within \+-10000 m"),
+    ("xyz int beyond float", obstacle_yaml("  - name: far\n    sphere: {radius: 0.1}\n    pose: {xyz: [%s, 0, 0]}\n"
+                                           % ("9" * 400)),
+     r":6: obstacle 'far': pose xyz must be finite and within \+-10000 m, got 9999"),
+    ("xyz on its own line", obstacle_yaml("  - name: far\n    sphere: {radius: 0.1}\n    pose:\n      rpy: [0, 0, 0]\n"
+                                          "      xyz: [0, 0, .inf]\n"),
+     r":8: obstacle 'far': pose xyz must be finite and within \+-10000 m, got inf"),
+    ("rpy 1e300", obstacle_yaml("  - name: spin\n    sphere: {radius: 0.1}\n    pose: {rpy: [0, 1e300, 0]}\n"),
+     r":6: obstacle 'spin': pose rpy must be finite and within \+-1000 rad"),
+    ("rpy nan", obstacle_yaml("  - name: spin\n    sphere: {radius: 0.1}\n    pose: {rpy: [0, .nan, 0]}\n"),
+     r":6: obstacle 'spin': pose rpy must be finite"),
+    ("quat tiny", obstacle_yaml("  - name: q\n    box: {size: [1, 1, 1]}\n    pose: {quat: [1e-300, 0, 0, 0]}\n"),
+     r":6: obstacle 'q': quaternion is zero"),
+    ("quat zero", obstacle_yaml("  - name: q\n    box: {size: [1, 1, 1]}\n    pose: {quat: [0, 0, 0, 0]}\n"),
+     r":6: obstacle 'q': quaternion is zero"),
+    ("quat huge", obstacle_yaml("  - name: q\n    box: {size: [1, 1, 1]}\n    pose: {quat: [1e300, 0, 0, 1]}\n"),
+     r":6: obstacle 'q': pose quat \[x, y, z, w\] must be finite and within \+-1000, got '?1e\+?300"),
+    ("mesh scale 1e200", obstacle_yaml("  - name: m\n    mesh: {file: part.stl, scale: [1e200, 1, 1]}\n"),
+     r":5: obstacle 'm': mesh scale must be positive and at most 1000, got '?1e\+?200"),
+    ("mesh scale nan", obstacle_yaml("  - name: m\n    mesh: {file: part.stl, scale: .nan}\n"),
+     r":5: obstacle 'm': mesh scale must be finite, got nan"),
+    ("mesh scale bool", obstacle_yaml("  - name: m\n    mesh: {file: part.stl, scale: [1, true, 1]}\n"),
+     r":5: obstacle 'm': mesh scale must be a number, got True"),
+    ("mesh scaled beyond 1e3 m", obstacle_yaml("  - name: m\n    mesh: {file: big.stl, scale: 999}\n"),
+     r":5: obstacle 'm': mesh file .*big\.stl \(scale \[999, 999, 999\]\): mesh reaches 2e\+03 m "
+     r"from its frame \(more than 1000 m\)"),
+    ("mesh file with a NaN vertex", obstacle_yaml("  - name: m\n    mesh: {file: nan.stl}\n"),
+     r":5: obstacle 'm': mesh file .*nan\.stl has non-finite vertex coordinates"),
+    ("mesh file of flat triangles", obstacle_yaml("  - name: m\n    mesh: {file: flat.stl}\n"),
+     r":5: obstacle 'm': mesh file .*flat\.stl.*no triangle of non-zero area"),
+    ("mesh file of garbage", obstacle_yaml("  - name: m\n    mesh: {file: garbage.stl}\n"),
+     r":5: obstacle 'm': (cannot read mesh file|mesh file .*garbage\.stl has no triangles)"),
+    ("mesh file empty", obstacle_yaml("  - name: m\n    mesh: {file: empty.stl}\n"),
+     r":5: obstacle 'm': (cannot read mesh file|mesh file .*empty\.stl has no triangles)"),
+    ("mesh file not a mesh", obstacle_yaml("  - name: m\n    mesh: {file: words.obj}\n"),
+     r":5: obstacle 'm': (cannot read mesh file|mesh file .*words\.obj has no triangles)"),
+    ("mesh file is a folder", obstacle_yaml("  - name: m\n    mesh: {file: folder}\n"),
+     r":5: obstacle 'm': mesh file .*folder not found"),
+    ("mesh file name too long", obstacle_yaml("  - name: m\n    mesh: {file: %s.stl}\n" % ("x" * 5000)),
+     r":5: obstacle 'm': mesh file .*xxx\.stl not found"),
+    ("list for a mapping", obstacle_yaml("  - name: l\n    box: [1, 1, 1]\n"),
+     r":5: obstacle 'l': box must be a mapping of its dimensions, got \[1, 1, 1\]"),
+    ("None size", obstacle_yaml("  - name: n\n    box: {size: null}\n"),
+     r":5: obstacle 'n': box size must be a list of 3 numbers, got None"),
+    ("date for a number", obstacle_yaml("  - name: d\n    sphere: {radius: 2001-12-14}\n"),
+     r":5: obstacle 'd': sphere radius must be a number, got datetime\.date"),
+    ("bytes for a number", obstacle_yaml("  - name: b\n    sphere: {radius: !!binary AAAA}\n"),
+     r":5: obstacle 'b': sphere radius must be a number, got b"),
+    ("integer of 5000 digits", obstacle_yaml("  - name: big\n    sphere: {radius: %s}\n" % ("1" * 5000)),
+     r":? YAML does not parse: .*(digits|limit)"),
+    ("nested too deeply", "obstacles: " + "[" * 5000 + "]" * 5000 + "\n", r": YAML does not parse: nested too deeply"),
+    ("NUL bytes", "obstacles: []\n\x00\x00\n", r": not a text file \(it holds NUL bytes\)"),
+    ("query start 1e4", obstacle_yaml("queries:\n  - name: q\n    start: [0, 1.0e+4]\n    goal: [0, 0]\n"),
+     r":6: query 'q' start must be finite and within \+-1000 \(rad or m\), got 10000"),
+    ("query goal huge int", obstacle_yaml("queries:\n  - name: q\n    start: [0, 0]\n    goal: [0, %s]\n" % ("9" * 400)),
+     r":7: query 'q' goal must be finite and within \+-1000 \(rad or m\), got 9999"),
+    ("query fixed nan", obstacle_yaml("queries:\n  - name: q\n    start: [0]\n    goal: [1]\n    fixed:\n      elbow: .nan\n"),
+     r":9: query 'q' fixed elbow must be finite and within \+-1000 \(rad or m\), got nan"),
+    ("query fixed key not a name", obstacle_yaml("queries:\n  - name: q\n    start: [0]\n    goal: [1]\n    fixed: {yes: 0}\n"),
+     r":8: query 'q': fixed: joint names must be strings, got True"),
+    ("query start a mapping", obstacle_yaml("queries:\n  - name: q\n    start: {a: 1}\n    goal: [1]\n"),
+     r":6: query 'q': start must be a non-empty list of joint values, got \{'a': 1\}"),
+    ("include list of mappings", "include: [{a: 1}]\n",
+     r":1: include: expected a file name or a list of file names, got \[\{'a': 1\}\]"),
+    ("include missing file", "obstacles: []\ninclude: nowhere.yaml\n", r":2: include: .*nowhere\.yaml: scene file not found"),
+]
+
+
+@pytest.fixture
+def untrusted_folder(tmp_path):
+    make_box_stl(tmp_path / "part.stl", [0.1, 0.2, 0.3])
+    make_box_stl(tmp_path / "big.stl", [4, 4, 4])
+    # one good facet and one with a NaN vertex (trimesh's processing would drop the second silently)
+    tri = np.array([[[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 0, 0], [1, 0, 0], [np.nan, 1, 0]]], dtype="<f4")
+    body = b"".join(np.zeros(3, "<f4").tobytes() + t.tobytes() + b"\0\0" for t in tri)
+    (tmp_path / "nan.stl").write_bytes(b"\0" * 80 + np.uint32(len(tri)).tobytes() + body)
+    ascii_stl(tmp_path / "flat.stl", [[(0, 0, 0), (1, 0, 0), (2, 0, 0)], [(0, 0, 0), (0, 0, 0), (3, 0, 0)]])
+    (tmp_path / "garbage.stl").write_bytes(bytes(range(256)) * 3)
+    (tmp_path / "empty.stl").write_bytes(b"")
+    (tmp_path / "words.obj").write_text("this is not a mesh\n")
+    (tmp_path / "folder").mkdir()
+    return tmp_path
+
+
+def assert_scene_error(path: Path, fragment: str):
+    with pytest.raises(SceneError) as info:
+        load_scene(path)
+    msg = str(info.value)
+    assert msg.startswith(str(path)), msg
+    assert re.search(fragment, msg), msg
+    assert "\n" not in msg, msg
+
+
+@pytest.mark.parametrize("case,text,fragment", UNTRUSTED_YAML, ids=[c[0] for c in UNTRUSTED_YAML])
+def test_untrusted_project_yaml(untrusted_folder, case, text, fragment):
+    path = untrusted_folder / "scene.yaml"
+    path.write_text(text)
+    assert_scene_error(path, fragment)
+
+
+UNTRUSTED_PS = [
+    ("primitive type [1]", ps_object("primitives:\n  - type: [1]\n    dimensions: [1, 1, 1]\n"
+                                     "primitive_poses:\n  - position: [0, 0, 0]\n"),
+     r":5: obstacle 'thing': unknown primitive type \[1\]"),
+    ("primitive type a mapping", ps_object("primitives:\n  - type: {box: 1}\n    dimensions: [1, 1, 1]\n"
+                                           "primitive_poses:\n  - position: [0, 0, 0]\n"),
+     r":5: obstacle 'thing': unknown primitive type \{'box': 1\}"),
+    ("primitive type superscript digit", ps_object("primitives:\n  - type: '\u00b2'\n    dimensions: [1]\n"
+                                                   "primitive_poses:\n  - position: [0, 0, 0]\n"),
+     r":5: obstacle 'thing': unknown primitive type '\u00b2'"),
+    ("operation superscript digit", ps_object("primitives: []\noperation: '\u00b9'\n"),
+     r":3: obstacle 'thing': unknown operation '\u00b9'"),
+    ("operation a list", ps_object("primitives: []\noperation: [0]\n"), r":3: obstacle 'thing': unknown operation \[0\]"),
+    ("id a list", "world:\n  collision_objects:\n    - id: [1, 2]\n      primitives: []\n",
+     r":3: collision object 0: id must be a string, got \[1, 2\]"),
+    ("box dimension 1e20", ps_object("primitives:\n  - type: 1\n    dimensions: [1.0e+20, 1, 1]\n"
+                                     "primitive_poses:\n  - position: [0, 0, 0]\n"),
+     r":5: obstacle 'thing': box dimension must be positive and at most 1000 m, got 1e\+20"),
+    ("position 1e200", ps_object("primitives:\n  - type: 2\n    dimensions: [0.1]\n"
+                                 "primitive_poses:\n  - position: {x: 1e200, y: 0, z: 0}\n"),
+     r":8: obstacle 'thing': pose position must be finite and within \+-10000 m, got '?1e\+?200"),
+    ("orientation tiny", ps_object("primitives:\n  - type: 2\n    dimensions: [0.1]\n"
+                                   "primitive_poses:\n  - orientation: [1e-300, 0, 0, 0]\n"),
+     r":8: obstacle 'thing': quaternion is zero"),
+    ("object pose beyond with shape pose", ps_object(
+        "pose: {position: [9000, 0, 0]}\nprimitives:\n  - type: 2\n    dimensions: [0.1]\n"
+        "primitive_poses:\n  - position: [9000, 0, 0]\n"),
+     r": obstacle 'thing': position 18000 0 0 is beyond 10000 m of the world origin"),
+    ("mesh vertex 1e200", ps_object("meshes:\n  - triangles: [[0, 1, 2]]\n    vertices: [[0, 0, 0], [1e200, 0, 0], [0, 1, 0]]\n"
+                                    "mesh_poses:\n  - position: [0, 0, 0]\n"),
+     r":5: obstacle 'thing': mesh vertex must be finite and within \+-1000 m, got '?1e\+?200"),
+    ("mesh index 1e300", ps_object("meshes:\n  - triangles: [[0, 1, 1e300]]\n    vertices: [[0, 0, 0], [1, 0, 0], [0, 1, 0]]\n"
+                                   "mesh_poses:\n  - position: [0, 0, 0]\n"),
+     r":5: obstacle 'thing': mesh triangle vertex index must be an integer in 0..2, got '?1e\+?300"),
+    ("mesh vertices coincide", ps_object("meshes:\n  - triangles: [[0, 1, 2]]\n    vertices: [[1, 1, 1], [1, 1, 1], [1, 1, 1]]\n"
+                                         "mesh_poses:\n  - position: [0, 0, 0]\n"),
+     r":5: obstacle 'thing': mesh has zero size"),
+    ("mesh resource scale 1e200", ps_object("meshes:\n  - resource: part.stl\n    dimensions: [1e200, 1, 1]\n"
+                                            "mesh_poses:\n  - position: [0, 0, 0]\n"),
+     r":5: obstacle 'thing': mesh dimensions \(scale\) must be positive and at most 1000, got '?1e\+?200"),
+    ("collision objects a mapping", "world:\n  collision_objects: {a: 1}\n",
+     r":2: collision_objects must be a list, got \{'a': 1\}"),
+]
+
+
+@pytest.mark.parametrize("case,text,fragment", UNTRUSTED_PS, ids=[c[0] for c in UNTRUSTED_PS])
+def test_untrusted_planning_scene_yaml(untrusted_folder, case, text, fragment):
+    path = untrusted_folder / "ps.yaml"
+    path.write_text(text)
+    assert_scene_error(path, fragment)
+
+
+def text_object(shape_lines: str, pose: str = "0 0 0\n0 0 0 1\n") -> str:
+    return "s\n* thing\n" + pose + "1\n" + shape_lines + "0 0 0\n0 0 0 1\n0 0 0 1\n0\n.\n"
+
+
+UNTRUSTED_TEXT = [
+    ("box size 1e200", text_object("box\n1e200 1 1\n"), r":7: obstacle 'thing': box size must be positive and at most 1000 m"),
+    ("sphere radius 20 digits", text_object("sphere\n99999999999999999999\n"),
+     r":7: obstacle 'thing': sphere radius must be positive and at most 1000 m, got '99999999999999999999'"),
+    ("position 1e20", text_object("sphere\n1\n", pose="0 1e20 0\n0 0 0 1\n"),
+     r":3: obstacle 'thing': object pose position must be finite and within \+-10000 m"),
+    ("position nan", text_object("sphere\n1\n", pose="0 nan 0\n0 0 0 1\n"),
+     r":3: obstacle 'thing': object pose position must be finite"),
+    ("quaternion tiny", text_object("sphere\n1\n", pose="0 0 0\n1e-300 0 0 0\n"),
+     r":3: obstacle 'thing': quaternion is zero \(norm 0, below 1e-06\), got \[1e-300, 0, 0, 0\]"),
+    ("quaternion huge", text_object("sphere\n1\n", pose="0 0 0\n0 0 1e300 1\n"),
+     r":4: obstacle 'thing': object pose quaternion must be finite and within \+-1000"),
+    ("count superscript digit", "s\n* thing\n0 0 0\n0 0 0 1\n\u00b2\n.\n",
+     r":5: obstacle 'thing': shape count must be an integer from 0 to 1000000000, got '\u00b2'"),
+    ("count of 5000 digits", "s\n* thing\n0 0 0\n0 0 0 1\n%s\n.\n" % ("1" * 5000),
+     r":5: obstacle 'thing': shape count must be an integer from 0 to 1000000000, got '1111"),
+    ("mesh index beyond int64", text_object("mesh\n3 1\n0 0 0\n1 0 0\n0 1 0\n0 1 99999999999999999999\n"),
+     r":11: obstacle 'thing': mesh triangle vertex index must be an integer from 0 to 1000000000"),
+    ("mesh vertex 1e200", text_object("mesh\n3 1\n0 0 0\n1e200 0 0\n0 1 0\n0 1 2\n"),
+     r":9: obstacle 'thing': mesh vertex coordinate must be finite and within \+-1000 m"),
+    ("mesh of one point", text_object("mesh\n3 1\n1 1 1\n1 1 1\n1 1 1\n0 1 2\n"),
+     r":6: obstacle 'thing': mesh has zero size"),
+    ("mesh of no triangles", text_object("mesh\n3 0\n0 0 0\n1 0 0\n0 1 0\n"),
+     r":6: obstacle 'thing': mesh has no vertices or no triangles"),
+    ("control characters", "s\n* thing\n\x01\x02 \x7f\n.\n",
+     r":3: obstacle 'thing': object pose position must be a number, got '\\x01\\x02'"),
+]
+
+
+@pytest.mark.parametrize("case,text,fragment", UNTRUSTED_TEXT, ids=[c[0] for c in UNTRUSTED_TEXT])
+def test_untrusted_scene_text(tmp_path, case, text, fragment):
+    path = tmp_path / "bad.scene"
+    path.write_text(text)
+    assert_scene_error(path, fragment)
+
+
+def test_scene_text_truncated_anywhere(tmp_path):
+    """Every prefix of a MoveIt .scene file (cut at any line, or mid-line) is one SceneError."""
+    text = (Path(__file__).parents[1] / "scenes" / "tabletop.scene").read_text()
+    lines = text.splitlines(keepends=True)
+    path = tmp_path / "cut.scene"
+    cuts = [sum(len(ln) for ln in lines[:k]) for k in range(len(lines))]
+    cuts += [c + len(lines[k]) // 2 for k, c in enumerate(cuts)]
+    for cut in sorted(set(cuts) - {len(text) - 1}):  # text[:-1] is complete: it ends with '.'
+        path.write_text(text[:cut])
+        with pytest.raises(SceneError, match=r"^%s" % re.escape(str(path))):
+            load_scene(path)
+
+
+def test_binary_garbage_scene_files(tmp_path):
+    rng = np.random.default_rng(15)
+    for ext in (".yaml", ".scene", ".txt", ""):
+        for k in range(20):
+            path = tmp_path / ("garbage%d%s" % (k, ext))
+            path.write_bytes(rng.integers(0, 256, int(rng.integers(0, 400))).astype(np.uint8).tobytes())
+            try:
+                load_scene(path)
+            except SceneError as exc:
+                assert str(exc).startswith(str(path))
+
+
+def test_include_cycle_through_parent_folder(tmp_path):
+    """A scene that includes itself as ``../<folder>/<itself>`` (was a RecursionError)."""
+    path = write(tmp_path, "scenes/loop.yaml", "obstacles: []\ninclude: ../scenes/loop.yaml\n")
+    with pytest.raises(SceneError, match=r"loop\.yaml:2: include: \.\./scenes/loop\.yaml includes itself"):
+        load_scene(path)
+
+
+def test_include_cycle_of_two_files_and_a_link(tmp_path):
+    write(tmp_path, "a/one.yaml", "include: ../b/two.yaml\n")
+    write(tmp_path, "b/two.yaml", "include: ../link/one.yaml\n")
+    (tmp_path / "link").symlink_to(tmp_path / "a")
+    with pytest.raises(SceneError, match=r"two\.yaml:1: include: \.\./link/one\.yaml includes itself "
+                                         r"\(.*one\.yaml -> .*two\.yaml -> .*one\.yaml\)"):
+        load_scene(tmp_path / "a/one.yaml")
+
+
+def test_include_depth_is_bounded(tmp_path):
+    from cspace_planner.scene import MAX_INCLUDE_DEPTH
+    n = MAX_INCLUDE_DEPTH + 3
+    for k in range(n):
+        write(tmp_path, "s%02d.yaml" % k, "obstacles:\n  - name: b%d\n    sphere: {radius: 0.1}\ninclude: s%02d.yaml\n"
+              % (k, k + 1))
+    write(tmp_path, "s%02d.yaml" % n, "obstacles: []\n")
+    with pytest.raises(SceneError, match=r"include: s\d\d\.yaml is nested more than %d files deep" % MAX_INCLUDE_DEPTH):
+        load_scene(tmp_path / "s00.yaml")
+    # a chain within the bound loads: every file's obstacle, in order
+    scene = load_scene(tmp_path / ("s%02d.yaml" % (n - MAX_INCLUDE_DEPTH)))
+    assert [o.name for o in scene.obstacles] == ["b%d" % k for k in range(n - MAX_INCLUDE_DEPTH, n)]
+
+
+def test_include_the_same_file_twice_is_a_duplicate_not_a_cycle(tmp_path):
+    write(tmp_path, "part.yaml", "obstacles:\n  - name: p\n    sphere: {radius: 0.1}\n")
+    path = write(tmp_path, "top.yaml", "include: [part.yaml, ./part.yaml]\n")
+    with pytest.raises(SceneError, match=r"top\.yaml:1: include: obstacle 'p' of .*part\.yaml is defined twice"):
+        load_scene(path)
+
+
+def test_recursive_yaml_value(tmp_path):
+    """YAML anchors can make a value that holds itself; a message quoting it stays finite."""
+    path = write(tmp_path, "loop.yaml", "obstacles: &a [*a]\n")
+    with pytest.raises(SceneError, match=r"loop\.yaml: obstacle 0 must be a mapping, got \[+\.\.\.\]+$"):
+        load_scene(path)
+
+
+def test_exponential_anchor_value_is_not_expanded_in_the_message(tmp_path):
+    """Seven levels of ten aliases: a value of 10**7 numbers from a 500-byte file; the message
+    quoting it stays short (it used to hold the whole expansion, ~30 MB)."""
+    defs = ["&a0 [0, 0, 0, 0, 0, 0, 0, 0, 0, 0]"] + ["&a%d [%s]" % (k, ", ".join(["*a%d" % (k - 1)] * 10))
+                                                     for k in range(1, 8)]
+    path = tmp_path / "bomb.yaml"
+    path.write_text("obstacles:\n  - name: b\n    sphere: {radius: 0.1}\n    pose:\n      xyz: [%s]\n"
+                    % ", ".join(defs))
+    assert path.stat().st_size < 600
+    with pytest.raises(SceneError, match=r"bomb\.yaml:5: obstacle 'b': pose xyz must be a list of 3 numbers") as info:
+        load_scene(path)
+    assert len(str(info.value)) < len(str(path)) + 300, len(str(info.value))
+
+
+def test_scene_path_too_long_or_odd(tmp_path):
+    with pytest.raises(SceneError, match=r"scene file not found"):
+        load_scene(tmp_path / ("x" * 5000 + ".yaml"))
+    with pytest.raises(SceneError, match=r"not a file"):
+        load_scene(tmp_path)
+
+
+def test_utf8_byte_order_mark_is_accepted(tmp_path):
+    path = tmp_path / "bom.yaml"
+    path.write_bytes(b"\xef\xbb\xbfobstacles:\n  - name: a\n    sphere: {radius: 0.1}\n")
+    assert [o.name for o in load_scene(path).obstacles] == ["a"]
+
+
+def test_bounds_are_inclusive(untrusted_folder):
+    """The largest accepted values load, with the numbers given."""
+    path = untrusted_folder / "edge.yaml"
+    path.write_text("obstacles:\n  - name: big\n    box: {size: [1000, 1000, 1000]}\n"
+                    "    pose: {xyz: [10000, -10000, 0], rpy: [1000, 0, -1000]}\n"
+                    "  - name: scaled\n    mesh: {file: part.stl, scale: [1000, 1, 1]}\n"
+                    "queries:\n  - name: q\n    start: [1000]\n    goal: [-1000]\n")
+    scene = load_scene(path)
+    big, scaled = scene.obstacles
+    assert big.shape.size == (1000.0, 1000.0, 1000.0)
+    np.testing.assert_array_equal(big.pose[:3, 3], [10000, -10000, 0])
+    np.testing.assert_allclose(big.pose[:3, :3], Rotation.from_euler("xyz", [1000, 0, -1000]).as_matrix(), atol=1e-9)
+    np.testing.assert_allclose(scaled.shape.vertices[:, 0].max(), 1000 * 0.05)
+    assert scene.queries[0].start == (1000.0,) and scene.queries[0].goal == (-1000.0,)
+
+
+def test_obstacle_and_query_built_in_code_are_checked():
+    """A Scene built in Python meets the same ranges as a file (nothing unchecked reaches FCL)."""
+    with pytest.raises(SceneError, match=r"obstacle 'b': box size must be positive and at most 1000 m"):
+        Obstacle("b", Shape.box([1e200, 1, 1]), np.eye(4))
+    with pytest.raises(SceneError, match=r"obstacle 'b': sphere radius must be positive"):
+        Obstacle("b", Shape.sphere(float("nan")), np.eye(4))
+    far = np.eye(4)
+    far[0, 3] = 1e5
+    with pytest.raises(SceneError, match=r"obstacle 'b': position 100000 0 0 is beyond 10000 m"):
+        Obstacle("b", Shape.sphere(0.1), far)
+    with pytest.raises(SceneError, match=r"obstacle 'b': mesh has non-finite vertex"):
+        Obstacle("b", Shape.mesh([[0, 0, 0], [1, 0, 0], [0, np.inf, 0]], [[0, 1, 2]]), np.eye(4))
+    with pytest.raises(SceneError, match=r"obstacle 'b': mesh has no triangle of non-zero area"):
+        Obstacle("b", Shape.mesh([[0, 0, 0], [1, 0, 0], [2, 0, 0]], [[0, 1, 2]]), np.eye(4))
+    with pytest.raises(SceneError, match=r"obstacle 'b': shape must be a Shape"):
+        Obstacle("b", "a box", np.eye(4))
+    with pytest.raises(SceneError, match=r"obstacle name must be a non-empty string"):
+        Obstacle("", Shape.sphere(0.1), np.eye(4))
+    with pytest.raises(SceneError, match=r"query 'q': start value 2 must be finite and within \+-1000"):
+        Query("q", None, (0.0, float("nan")), (0.0, 0.0))
+    with pytest.raises(SceneError, match=r"query 'q': goal value 1 must be a number, got '1'"):
+        Query("q", None, (0.0,), ("1",))
+    with pytest.raises(SceneError, match=r"query 'q': fixed joint 'j' must be finite"):
+        Query("q", None, (0.0,), (1.0,), fixed={"j": float("inf")})
+    # numpy scalars are numbers
+    assert Query("q", None, (np.float32(0.5),), (np.int64(1),)).start == (np.float32(0.5),)
