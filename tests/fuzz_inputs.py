@@ -12,6 +12,7 @@ of killing the test run; ``run_subprocess`` runs ``python -m cspace_planner.cli`
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
 import logging
@@ -84,19 +85,35 @@ def _leaf_paths(node, prefix=()):
     return out
 
 
-def _rewrite_header(data: bytes, edit) -> bytes:
+_DIGEST = 32  # format 2 and later end with a SHA-256 of everything before it
+
+
+def _version(data: bytes) -> int:
+    return struct.unpack("<I", data[len(MAGIC):len(MAGIC) + 4])[0]
+
+
+def _rewrite_header(data: bytes, edit, *, reseal: bool) -> bytes:
+    """The map with ``edit`` applied to its JSON header and the length field kept consistent;
+    with ``reseal``, the trailing SHA-256 recomputed (a well-formed file with other values)."""
     a, b = split_map(data)
-    header = json.loads(data[a:b].decode())
+    sealed = _version(data) >= 2
+    body, trailer = (data[:-_DIGEST], data[-_DIGEST:]) if sealed else (data, b"")
+    header = json.loads(body[a:b].decode())
     edit(header)
     head = json.dumps(header, sort_keys=True).encode()
-    return data[:len(MAGIC) + 4] + struct.pack("<Q", len(head)) + head + data[b:]
+    body = body[:len(MAGIC) + 4] + struct.pack("<Q", len(head)) + head + body[b:]
+    if sealed and reseal:
+        trailer = hashlib.sha256(body).digest()
+    return body + trailer
 
 
 @st.composite
 def map_mutation(draw, data: bytes) -> tuple[str, bytes]:
-    """(description, mutated bytes) of a map file's bytes."""
+    """(description, mutated bytes) of a map file's bytes. Descriptions of well-formed files with
+    other header values (the checksum recomputed) start with 'resealed'."""
     a, b = split_map(data)
-    kind = draw(st.sampled_from(["flip", "header_flip", "header_digit", "header_field", "truncate", "append"]))
+    kind = draw(st.sampled_from(["flip", "header_flip", "header_digit", "header_field", "resealed", "resealed",
+                                 "truncate", "append"]))
     if kind == "truncate":
         n = draw(st.integers(0, len(data) - 1))
         return "truncate at %d" % n, data[:n]
@@ -117,16 +134,13 @@ def map_mutation(draw, data: bytes) -> tuple[str, bytes]:
         out = bytearray(data)
         out[pos] = new
         return "header digit at %d %r -> %r" % (pos, chr(data[pos]), chr(new)), bytes(out)
-    # header_field: a field of the JSON header set to another value, the length field kept consistent
+    # a field of the JSON header set to another value, the length field kept consistent
     header = json.loads(data[a:b].decode())
     paths = [p for p in _leaf_paths(header) if p[:2] != ("meta", "stats")]
     path = draw(st.sampled_from(paths))
     value = draw(st.one_of(st.sampled_from(ODD_YAML), st.floats(-10, 10), st.integers(-300, 300)))
-    try:
-        out = _rewrite_header(data, lambda h: _set_in(h, path, value))
-    except ValueError:  # nan/inf are written as NaN/Infinity by json; still valid input to try
-        out = data
-    return "header field %s = %r" % ("/".join(map(str, path)), value), out
+    out = _rewrite_header(data, lambda h: _set_in(h, path, value), reseal=kind == "resealed")
+    return "%s header field %s = %r" % (kind, "/".join(map(str, path)), value), out
 
 
 # -- scenes ----------------------------------------------------------------------
@@ -183,8 +197,8 @@ def yaml_doc_mutation(draw, doc) -> tuple[str, object]:
         elif op == "duplicate" and isinstance(parent, list):
             parent.insert(path[-1], copy.deepcopy(parent[path[-1]]))
         else:
-            value = draw(st.one_of(st.sampled_from(ODD_YAML), st.floats(), st.text(max_size=5)))
-            parent[path[-1]] = value
+            value = copy.deepcopy(draw(st.one_of(st.sampled_from(ODD_YAML), st.floats(), st.text(max_size=5))))
+            parent[path[-1]] = value  # a copy: later steps may change it in place
             op = "set %r" % (value,)
         steps.append("%s %s" % ("/".join(map(str, path)), op))
     return "; ".join(steps), doc
@@ -213,7 +227,7 @@ def text_mutation(draw, text: str) -> tuple[str, str]:
     elif op == "truncate":
         j = draw(st.integers(0, len(text)))
         return "truncate at %d" % j, text[:j]
-    return "line %d %s" % (i, op), "\n".join(lines) + "\n"
+    return "line %d %s" % (i + 1, op), "\n".join(lines) + "\n"
 
 
 @st.composite

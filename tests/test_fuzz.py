@@ -187,7 +187,9 @@ def test_map_load_raises_only_map_error(world, data):
     except Exception as exc:  # noqa: BLE001
         violation("map load", what, ["%s: %s" % (type(exc).__name__, exc)], fz_traceback())
         return
-    diff = _map_differences(cmap, world["cmap"]) if mutated != world["map_bytes"] else []
+    # a resealed file is well formed (its checksum recomputed): it may load as another valid map
+    diff = [] if mutated == world["map_bytes"] or what.startswith("resealed") else \
+        _map_differences(cmap, world["cmap"])
     if diff:
         violation("changed map loads", what, ["CSpaceMap.load accepted a changed file as a map with other %s "
                                               "(shape %s, lower %s, upper %s, wrap %s)"
@@ -216,7 +218,12 @@ def test_map_cli(world, maze_exact, data):
     else:
         argv = ["info", f]
     out = fz.run_main(argv)
-    violation("map cli", what, out.problems() + certified_problems(out, out_file, chain, exact), out.report())
+    # a resealed file is a well-formed map with other values (a forged map: its checksum
+    # recomputed), which no integrity check can tell from a real one; it must fail cleanly or
+    # be refused by validation, but its cells are taken on trust
+    forged = what.startswith("resealed")
+    violation("map cli", what, out.problems() + ([] if forged else certified_problems(out, out_file, chain, exact)),
+              out.report())
 
 
 # -- scenes ------------------------------------------------------------------------------
@@ -406,6 +413,7 @@ def test_subprocess_never_signals(world, maze_exact, data):
         f = world["work"] / "subprocess.cspace"
         f.write_bytes(mutated)
         argv = plan_argv(world, world["urdf"], world["scene"], out_file, "--map", f)
+        check = None if what.startswith("resealed") else check
     out = fz.run_subprocess(argv, timeout=120)
-    violation("subprocess " + kind, what, out.problems() + certified_problems(out, out_file, *check),
+    violation("subprocess " + kind, what, out.problems() + (certified_problems(out, out_file, *check) if check else []),
               out.report())
