@@ -14,6 +14,7 @@ within 1 mm of contact; such configurations are classified with ``distance``.
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -363,3 +364,134 @@ def test_batch_matches_single_calls_across_chunks():
     assert batch.dtype == bool and batch.shape == (2100,)
     assert batch.tolist() == [ex.in_collision(q) for q in Q]
     assert 0.1 < batch.mean() < 0.9
+
+
+# -- nothing non-finite reaches python-fcl (issue #15) --------------------------------------------
+
+BAD_Q = [(0, np.nan, "is not finite"), (1, np.inf, "is not finite"), (0, -np.inf, "is not finite"),
+         (1, 1e300, "is beyond +-1e+06")]
+
+
+@pytest.mark.parametrize("method", ["in_collision", "distance", "colliding_pairs", "in_collision_batch"])
+@pytest.mark.parametrize("k, value, why", BAD_Q)
+def test_non_finite_joint_values_are_refused_naming_the_joint(planar_2r, method, k, value, why):
+    scene = Scene((ball("ball", [0.5, 0.5, 0.3], 0.05),))
+    ex = ExactChecker(planar_2r, scene)
+    q = np.zeros(2)
+    q[k] = value
+    arg = np.array([np.zeros(2), np.zeros(2), q]) if method == "in_collision_batch" else q
+    with pytest.raises(PlanningError) as info:
+        getattr(ex, method)(arg)
+    msg = str(info.value)
+    assert "joint '%s'" % planar_2r.joint_names[k] in msg and why in msg, msg
+    if method == "in_collision_batch":
+        assert msg.startswith("configuration 2: ")
+    # the checker still answers for good values afterwards (nothing was moved)
+    assert getattr(ex, method)(np.zeros((1, 2)) if method == "in_collision_batch" else np.zeros(2)) is not None
+
+
+@pytest.mark.parametrize("q", [[0.0], [0.0, 0.0, 0.0], [[0.0, 0.0]], "ab", [{}, 0.0]])
+def test_wrong_joint_value_shapes_are_planning_errors(planar_2r, q):
+    ex = ExactChecker(planar_2r, Scene(()))
+    for method in (ex.in_collision, ex.distance, ex.colliding_pairs):
+        with pytest.raises(PlanningError, match="joint values must be 2 numbers"):
+            method(q)
+    for Q in (np.zeros((3, 3)), np.zeros(2), [["a", "b"]]):
+        with pytest.raises(PlanningError, match=r"Q must be"):
+            ex.in_collision_batch(Q)
+    with pytest.raises(PlanningError, match="joint 'joint_1' = nan is not finite"):  # None becomes NaN
+        ex.in_collision([None, 0.0])
+
+
+@pytest.mark.parametrize("padding", [np.nan, np.inf, -0.01, "0.1", None, 1e300])
+def test_bad_padding_is_a_planning_error(planar_2r, padding):
+    with pytest.raises(PlanningError, match="padding"):
+        ExactChecker(planar_2r, Scene(()), padding=padding)
+
+
+def test_missing_python_fcl_is_a_planning_error(planar_2r, monkeypatch):
+    import sys
+    monkeypatch.setitem(sys.modules, "fcl", None)  # import fcl now raises ImportError
+    with pytest.raises(PlanningError, match="python-fcl"):
+        ExactChecker(planar_2r, Scene(()))
+
+
+def _duck_scene(shape, pose):
+    """A scene-like object that skips the Scene/Obstacle constructors' own checks."""
+    from types import SimpleNamespace
+    return SimpleNamespace(obstacles=[SimpleNamespace(name="bad", shape=shape, pose=pose)], source=None)
+
+
+@pytest.mark.parametrize("change, error, fragment", [
+    (lambda c: replace(c, base=np.full((4, 4), np.nan)), RobotModelError, "base transform: pose has non-finite"),
+    (lambda c: replace(c, dh=replace(c.dh, d=np.array([np.inf, 0.0]))), RobotModelError, "DH table's d"),
+    (lambda c: _with_geometry(c, shape=Shape.box((1e200, 1.0, 1.0))), RobotModelError,
+     "link 'link_1' collision geometry: box size must be positive and at most 1e+09"),
+    (lambda c: _with_geometry(c, pose=np.full((4, 4), np.nan)), RobotModelError,
+     "link 'link_1' collision geometry: pose has non-finite"),
+    (lambda c: _with_geometry(c, shape=Shape.mesh(np.array([[np.nan, 0, 0], [1, 0, 0], [0, 1, 0]]), [[0, 1, 2]])),
+     RobotModelError, "non-finite vertex"),
+    (lambda c: _with_geometry(c, shape=Shape.mesh(np.eye(3), [[0, 1, 5]])), RobotModelError, "out of range"),
+])
+def test_hand_made_chains_are_checked_before_fcl(planar_2r, change, error, fragment):
+    with pytest.raises(error) as info:
+        ExactChecker(change(planar_2r), Scene(()))
+    assert fragment in str(info.value) and "planar_2r.urdf" in str(info.value), str(info.value)
+
+
+@pytest.mark.parametrize("shape, pose, fragment", [
+    (Shape.box((1e200, 1.0, 1.0)), np.eye(4), "box size must be positive"),
+    (Shape.sphere(np.nan), np.eye(4), "sphere radius"),
+    (Shape.sphere(0.1), np.full((4, 4), np.inf), "pose has non-finite"),
+    (Shape.sphere(0.1), pose_from_xyz_rpy((1e12, 0, 0)), "beyond 1e+09 m"),
+])
+def test_hand_made_obstacles_are_checked_before_fcl(planar_2r, shape, pose, fragment):
+    from cspace_planner.errors import SceneError
+    with pytest.raises(SceneError, match="obstacle 'bad'") as info:
+        ExactChecker(planar_2r, _duck_scene(shape, pose))
+    assert fragment in str(info.value)
+
+
+def _with_geometry(chain, *, shape=None, pose=None):
+    """``chain`` with the first collision geometry of body 1 given another shape or pose."""
+    body = chain.bodies[1]
+    g = body.collisions[0]
+    g = replace(g, shape=shape if shape is not None else g.shape, pose=pose if pose is not None else g.pose)
+    bodies = list(chain.bodies)
+    bodies[1] = replace(body, collisions=(g,) + body.collisions[1:])
+    return replace(chain, bodies=tuple(bodies))
+
+
+# What crashed the process before (SIGSEGV inside python-fcl, no Python exception): a NaN base
+# transform, and a prismatic joint value of 1e200 (a SCARA's quill sent 1e200 m away). Only a real
+# subprocess shows a signal.
+SUBPROCESS_CASES = {
+    "nan_base": "ExactChecker(replace(load_robot(R / 'paper_arm.urdf'), base=np.full((4, 4), np.nan)), scene)",
+    "prismatic_1e200": "ExactChecker(load_robot(R / 'scara.urdf'), scene).in_collision([0.0, 0.0, 1e200, 0.0])",
+    "nan_q": "ExactChecker(load_robot(R / 'paper_arm.urdf'), scene).distance([np.nan, 0.0, 0.0])",
+    "inf_batch": "ExactChecker(load_robot(R / 'paper_arm.urdf'), scene).in_collision_batch(np.full((4, 3), np.inf))",
+}
+
+
+@pytest.mark.parametrize("case", sorted(SUBPROCESS_CASES))
+def test_crash_classes_in_a_subprocess(case):
+    import subprocess
+    import sys
+    script = "\n".join([
+        "import numpy as np",
+        "from dataclasses import replace",
+        "from pathlib import Path",
+        "from cspace_planner import load_robot, load_scene",
+        "from cspace_planner.errors import CSpaceError",
+        "from cspace_planner.exact import ExactChecker",
+        "R = Path(%r)" % str(ROBOTS),
+        "scene = load_scene(%r)" % str(SCENES / "paper_case.yaml"),
+        "try:",
+        "    %s" % SUBPROCESS_CASES[case],
+        "except CSpaceError as exc:",
+        "    print(type(exc).__name__, exc)",
+    ])
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, (proc.returncode, proc.stderr[-2000:])
+    assert proc.stdout.startswith(("PlanningError", "RobotModelError")), proc.stdout
+    assert proc.stderr == ""

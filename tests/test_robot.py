@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 import yourdfpy
@@ -10,7 +12,7 @@ from conftest import ROBOTS, example_robot_data, in_ci
 from cspace_planner import JointKind, RobotModelError, load_robot
 from cspace_planner.cli import main
 from cspace_planner.geometry import rotation_angle
-from urdf_factory import joint_xml, link_xml, random_chain, robot_xml
+from urdf_factory import joint_xml, link_xml, mutate, random_chain, robot_xml, two_joint_robot
 
 TOL = 1e-9
 
@@ -357,3 +359,278 @@ def test_cli_limit_option(capsys):
         assert main(["robot", "planar_3r", "--limit", bad]) == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and err.startswith("error: ") and "Traceback" not in err
+
+
+# -- numbers and structure checked where the URDF is read (issue #15) --------------------------
+
+J1_ORIGIN = 'xyz="0.0 0.0 0.1" rpy="0.0 0.0 0.0"'
+J1_AXIS = '<axis xyz="0.0 0.0 1.0"/>'
+J1_LIMIT = 'lower="-2.5" upper="2.5"'
+L0_COLLISION = '<collision><origin xyz="0 0 0.1" rpy="0 0 0"/><geometry><box size="0.05 0.05 0.2"/></geometry>'
+L0_BOX = '<box size="0.05 0.05 0.2"/>'  # the first one is l0's visual
+L0_RGBA = 'rgba="0.5 0.5 0.8 1"'
+
+# (text replaced, replacement, what the message must say besides the file)
+BAD_NUMBERS = {
+    "joint_rpy_nan": (J1_ORIGIN, 'xyz="0 0 0.1" rpy="0 nan 0"', ["joint 'j1' <origin rpy> (line", "non-finite"]),
+    "joint_xyz_inf": (J1_ORIGIN, 'xyz="inf 0 0"', ["joint 'j1' <origin xyz>", "non-finite"]),
+    "joint_xyz_1e400": (J1_ORIGIN, 'xyz="1e400 0 0"', ["joint 'j1' <origin xyz>", "non-finite"]),
+    "joint_xyz_1e308": (J1_ORIGIN, 'xyz="1e308 1e308 0"', ["joint 'j1' <origin xyz>", "beyond 1000 m"]),
+    "joint_xyz_two_values": (J1_ORIGIN, 'xyz="0 0"', ["joint 'j1' <origin xyz>", "expected 3 numbers, got 2"]),
+    "joint_xyz_list": (J1_ORIGIN, 'xyz="[0, 0, 0.1]"', ["joint 'j1' <origin xyz>", "not a list of numbers"]),
+    "joint_rpy_empty": (J1_ORIGIN, 'rpy=""', ["joint 'j1' <origin rpy>", "expected 3 numbers, got 0"]),
+    "joint_rpy_huge": (J1_ORIGIN, 'rpy="0 0 1e20"', ["joint 'j1' <origin rpy>", "beyond 1000 rad"]),
+    "axis_nan": (J1_AXIS, '<axis xyz="nan 0 1"/>', ["joint 'j1' <axis xyz>", "non-finite"]),
+    "axis_zero": (J1_AXIS, '<axis xyz="0 0 0"/>', ["joint 'j1' (line", "zero <axis"]),
+    "axis_empty": (J1_AXIS, '<axis xyz=""/>', ["joint 'j1' <axis xyz>", "expected 3 numbers, got 0"]),
+    "limit_nan": (J1_LIMIT, 'lower="nan" upper="2.5"', ["joint 'j1' <limit lower>", "non-finite"]),
+    "limit_inf": (J1_LIMIT, 'lower="-2.5" upper="inf"', ["joint 'j1' <limit upper>", "non-finite"]),
+    "limit_text": (J1_LIMIT, 'lower="abc" upper="2.5"', ["joint 'j1' <limit lower>", "'abc' is not a number"]),
+    "limit_reversed": (J1_LIMIT, 'lower="1" upper="-1"', ["joint 'j1' <limit> (line", "lower 1 is above upper -1"]),
+    "limit_equal": (J1_LIMIT, 'lower="0.5" upper="0.5"', ["joint 'j1' has lower == upper == 0.5",
+                                                          "--fix j1=0.5", "fixed={'j1': 0.5}"]),
+    "limit_huge_active": (J1_LIMIT, 'lower="-1e16" upper="1e16"', ["active joint 'j1'", "beyond +-1000 rad",
+                                                                  "--limit j1=LO:HI"]),
+    "collision_xyz_nan": (L0_COLLISION, L0_COLLISION.replace('xyz="0 0 0.1"', 'xyz="nan 0 0"'),
+                          ["link 'l0' collision <origin xyz>", "non-finite"]),
+    "collision_rpy_nan": (L0_COLLISION, L0_COLLISION.replace('rpy="0 0 0"', 'rpy="0 nan 0"'),
+                          ["link 'l0' collision <origin rpy>", "non-finite"]),
+    "box_nan": (L0_BOX, '<box size="nan 1 1"/>', ["link 'l0' visual <box size>", "non-finite"]),
+    "box_1e200": (L0_BOX, '<box size="1e200 1 1"/>', ["link 'l0' visual <box size>", "at most 1000 m"]),
+    "box_zero": (L0_BOX, '<box size="0 1 1"/>', ["link 'l0' visual <box size>", "must be positive"]),
+    "box_two_values": (L0_BOX, '<box size="1 1"/>', ["<box size>", "expected 3 numbers, got 2"]),
+    "box_no_size": (L0_BOX, '<box/>', ["link 'l0' visual <box size>", "attribute is missing"]),
+    "cylinder_no_radius": (L0_BOX, '<cylinder length="1"/>', ["<cylinder radius>", "attribute is missing"]),
+    "cylinder_negative": (L0_BOX, '<cylinder radius="0.1" length="-1"/>', ["<cylinder length>", "positive"]),
+    "sphere_inf": (L0_BOX, '<sphere radius="inf"/>', ["link 'l0' visual <sphere radius>", "non-finite"]),
+    "mesh_scale_nan": (L0_BOX, '<mesh filename="m.obj" scale="nan 1 1"/>', ["<mesh scale>", "non-finite"]),
+    "mesh_scale_zero": (L0_BOX, '<mesh filename="m.obj" scale="0 0 0"/>', ["<mesh scale>", "zero factor"]),
+    "mesh_scale_two": (L0_BOX, '<mesh filename="m.obj" scale="1 1"/>', ["<mesh scale>", "expected 1 or 3 numbers"]),
+    "mesh_no_filename": (L0_BOX, '<mesh/>', ["link 'l0' visual <mesh> (line", "no filename"]),
+    "geometry_empty": (L0_BOX, '', ["link 'l0' visual <geometry>", "it holds nothing"]),
+    "geometry_two_shapes": (L0_BOX, L0_BOX + '<sphere radius="1"/>', ["<geometry>", "exactly one"]),
+    "geometry_unknown": (L0_BOX, '<capsule radius="1" length="1"/>', ["unsupported shape <capsule>"]),
+    "visual_without_geometry": ('<visual><geometry>' + L0_BOX + '</geometry>', '<visual>',
+                                ["link 'l0' visual (line", "has no <geometry>"]),
+    "rgba_nan": (L0_RGBA, 'rgba="nan 0 0 1"', ["link 'l0' visual material <color rgba>", "non-finite"]),
+    "rgba_three": (L0_RGBA, 'rgba="1 0 0"', ["<color rgba>", "expected 4 numbers"]),
+    "mass_text": ('<link name="l1">', '<link name="l1"><inertial><mass value="heavy"/></inertial>',
+                  ["link 'l1' inertial <mass value>", "'heavy' is not a number"]),
+    "mimic_nan": ('</joint>\n</robot>', '<mimic joint="j1" multiplier="nan"/></joint>\n</robot>',
+                  ["joint 'j2' <mimic multiplier>", "non-finite"]),
+    "robot_without_name": ('<robot name="test_robot">', '<robot>', ["<robot> (line 2) has no name"]),
+    "joint_without_type": (' type="revolute"', '', ["joint 'j1' (line", "has no type"]),
+    "joint_unknown_type": ('type="revolute"', 'type="hinge"', ["joint 'j1'", "unknown type 'hinge'"]),
+    "link_twice": ('<link name="l2">', '<link name="l1">', ["link 'l1' is defined twice (lines 4 and 5)"]),
+    "joint_cycle": ('<parent link="l0"/>', '<parent link="l2"/>', ["form a cycle through links l1, l2"]),
+    "joint_self_loop": ('<parent link="l0"/><child link="l1"/>', '<parent link="l1"/><child link="l1"/>',
+                        ["form a cycle through links l1"]),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_NUMBERS))
+def test_bad_urdf_numbers_and_structure_name_file_and_element(case, tmp_path, capsys):
+    old, new, fragments = BAD_NUMBERS[case]
+    path = write(tmp_path, mutate(two_joint_robot(), old, new))
+    with pytest.raises(RobotModelError) as info:
+        load_robot(path)
+    msg = str(info.value)
+    assert msg.startswith(str(path) + ": ")
+    for fragment in fragments:
+        assert fragment in msg, (fragment, msg)
+    capsys.readouterr()
+    assert main(["robot", str(path)]) == 2
+    out, err = capsys.readouterr()
+    assert out == "" and err.count("\n") == 1 and err.startswith("error: ") and "Traceback" not in err
+
+
+def test_the_unmutated_robot_loads():
+    """The base of the cases above is a valid robot (so each case tests only its own change)."""
+    import tempfile
+    from pathlib import Path
+    with tempfile.TemporaryDirectory() as d:
+        chain = load_robot(write(Path(d), two_joint_robot()))
+    assert chain.joint_names == ("j1", "j2") and chain.n == 2
+
+
+def test_overflowing_axis_components_still_give_the_direction(tmp_path):
+    """An axis "1e308 1e308 0" has an overflowing norm but a direction: (1, 1, 0) / sqrt 2."""
+    path = write(tmp_path, mutate(two_joint_robot(), J1_AXIS, '<axis xyz="1e308 1e308 0"/>'))
+    chain = load_robot(path)
+    z1 = chain.fk(np.zeros(2))[0][:3, 2]  # F_0's z axis is joint 1's axis
+    np.testing.assert_allclose(np.abs(z1), [2 ** -0.5, 2 ** -0.5, 0.0], atol=1e-15)
+
+
+def test_large_urdf_limits_of_a_locked_joint_are_fine_and_narrowing_an_active_one_works(tmp_path):
+    """Real URDFs write +-1e16 for "unbounded"; only an active joint needs a sane range."""
+    path = write(tmp_path, mutate(two_joint_robot(), J1_LIMIT, 'lower="-1e16" upper="1e16"'))
+    locked = load_robot(path, joints=["j2"])
+    assert locked.locked == {"j1": 0.0}
+    narrowed = load_robot(path, limits={"j1": (-1.0, 2.0)})
+    np.testing.assert_allclose(narrowed.lower, [-1.0, -2.5])
+    np.testing.assert_allclose(narrowed.upper, [2.0, 2.5])
+
+
+def test_equal_limits_are_fine_for_a_locked_joint(tmp_path):
+    path = write(tmp_path, mutate(two_joint_robot(), J1_LIMIT, 'lower="0.5" upper="0.5"'))
+    chain = load_robot(path, joints=["j2"])
+    assert chain.locked == {"j1": 0.5}
+    np.testing.assert_allclose(chain.link_pose([0.0], "l1")[:3, 0], [np.cos(0.5), np.sin(0.5), 0.0], atol=1e-12)
+
+
+MESH_FILES = {
+    "empty": (b"", "has no triangles"),
+    "text": (b"hello world\n", "has no triangles"),
+    "no_faces": (b"v 0 0 0\nv 1 0 0\nv 0 1 0\n", "has no triangles"),
+    "nan_vertex": (b"v nan 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n", "has no triangles"),
+    "huge_vertex": (b"v 1e308 0 0\nv -1e308 0 0\nv 0 1 0\nf 1 2 3\n", "reaches 1e+308 m"),
+    "bad_face_index": (b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n", "cannot read mesh"),
+    "one_point": (b"v 1 1 1\nv 1 1 1\nv 1 1 1\nf 1 2 3\n", None),
+}
+
+
+@pytest.mark.parametrize("case", sorted(MESH_FILES))
+def test_bad_mesh_files(case, tmp_path, capsys):
+    data, fragment = MESH_FILES[case]
+    (tmp_path / "m.obj").write_bytes(data)
+    path = write(tmp_path, mutate(two_joint_robot(), L0_COLLISION,
+                                  L0_COLLISION.replace(L0_BOX, '<mesh filename="m.obj"/>')))
+    with pytest.raises(RobotModelError) as info:
+        load_robot(path)
+    msg = str(info.value)
+    assert msg.startswith(str(path) + ": link 'l0' collision: ") and "m.obj" in msg
+    # trimesh merges coincident vertices: a mesh of one point has no triangle left, or zero size
+    assert (fragment in msg) if fragment else ("no triangles" in msg or "zero size" in msg), msg
+    capsys.readouterr()
+    assert main(["robot", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("error: ") and "Warning" not in err
+
+
+def test_mesh_scale_that_overflows_the_vertices(tmp_path):
+    (tmp_path / "m.obj").write_bytes(b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
+    good = mutate(two_joint_robot(), L0_COLLISION, L0_COLLISION.replace(L0_BOX, '<mesh filename="m.obj" scale="2 3 1"/>'))
+    chain = load_robot(write(tmp_path, good))
+    shape = chain.bodies[0].collisions[0].shape
+    np.testing.assert_allclose(sorted(map(tuple, shape.vertices)), [(0, 0, 0), (0, 3, 0), (2, 0, 0)])
+    (tmp_path / "m10.obj").write_bytes(b"v 0 0 0\nv 10 0 0\nv 0 10 0\nf 1 2 3\n")
+    for mesh, scale, fragment in (("m.obj", "1e300 1 1", "reaches 1e+300 m"),
+                                  ("m10.obj", "1e308 1e308 1", "non-finite vertex")):  # 10 * 1e308 = inf
+        bad = good.replace('m.obj" scale="2 3 1"', '%s" scale="%s"' % (mesh, scale))
+        with pytest.raises(RobotModelError, match="link 'l0' collision: mesh .*%s" % mesh) as info:
+            load_robot(write(tmp_path, bad, "bad.urdf"))
+        assert fragment in str(info.value)
+
+
+def test_mesh_that_is_not_a_mesh_or_not_a_file(tmp_path):
+    (tmp_path / "m.dae").write_bytes(b"\x89PNG\r\n\x1a\n0000")
+    (tmp_path / "d.stl").mkdir()
+    text = two_joint_robot()
+    for uri, fragment in (("m.dae", "cannot read mesh"), ("d.stl", "mesh 'd.stl' not found")):
+        path = write(tmp_path, mutate(text, L0_COLLISION, L0_COLLISION.replace(L0_BOX, '<mesh filename="%s"/>' % uri)))
+        with pytest.raises(RobotModelError, match="link 'l0' collision") as info:
+            load_robot(path)
+        assert fragment in str(info.value) and str(path) in str(info.value)
+
+
+@pytest.mark.parametrize("kwargs, fragment", [
+    ({"fixed": {"j2": float("nan")}}, "locked value of joint 'j2' must be finite"),
+    ({"fixed": {"j2": float("inf")}}, "locked value of joint 'j2' must be finite"),
+    ({"fixed": {"j2": "abc"}}, "locked value of joint 'j2' is not a number"),
+    ({"fixed": {"j2": [0.1]}}, "locked value of joint 'j2' is not a number"),
+    ({"fixed": {"j2": 3.0}}, "locked value 3 of joint 'j2' is outside its limits [-2.5, 2.5]"),
+    ({"fixed": [("j2", 0.0, 1.0)]}, "fixed must map joint names to values"),
+    ({"fixed": {2: 0.0}}, "fixed must map joint names to values, got key 2"),
+    ({"limits": {"j1": (float("nan"), 1.0)}}, "limits of joint 'j1' must be finite"),
+    ({"limits": {"j1": "01"}}, "limits of joint 'j1' must be (lower, upper)"),
+    ({"limits": {"j1": (-1.0, 1.0, 2.0)}}, "limits of joint 'j1' must be (lower, upper)"),
+    ({"limits": {"j1": (0.5, 0.5)}}, "lower < upper"),
+    ({"limits": {"j1": (-3.0, 1.0)}}, "wider than the URDF's [-2.5, 2.5]"),
+    ({"limits": 5}, "limits must map joint names to values"),
+    ({"tip_link": ["l2"]}, "tip_link must be a link name"),
+    ({"joints": [1]}, "joints must be joint names"),
+])
+def test_api_values_are_checked(kwargs, fragment, tmp_path):
+    path = write(tmp_path, two_joint_robot())
+    args = dict(kwargs)
+    if "fixed" in args and isinstance(args["fixed"], dict) and "j2" in args["fixed"]:
+        args["joints"] = ["j1"]
+    with pytest.raises(RobotModelError) as info:
+        load_robot(path, **args)
+    assert str(path) in str(info.value) and fragment in str(info.value), str(info.value)
+
+
+def test_continuous_locked_and_mimic_values_stay_in_range(tmp_path):
+    text = mutate(two_joint_robot(), 'name="j2" type="revolute"', 'name="j2" type="continuous"')
+    path = write(tmp_path, text)
+    assert load_robot(path, joints=["j1"], fixed={"j2": 7.0}).locked == {"j2": 7.0}  # no limits, any turn
+    with pytest.raises(RobotModelError, match=r"locked value 1e\+06 of joint 'j2' is beyond \+-1000 rad"):
+        load_robot(path, joints=["j1"], fixed={"j2": 1e6})
+    with pytest.raises(RobotModelError, match="locked value of joint 'j2' must be finite"):
+        load_robot(path, joints=["j1"], fixed={"j2": float("-inf")})
+    # a mimic joint whose value overflows the sane range
+    links = [link_xml(n) for n in ("l0", "l1", "l2", "l3")]
+    joints = [joint_xml("j1", "revolute", "l0", "l1"), joint_xml("j2", "revolute", "l1", "l2"),
+              joint_xml("j3", "revolute", "l2", "l3", mimic=("j2", 1e300, 0.0))]
+    path = write(tmp_path, robot_xml(links, joints), "mimic.urdf")
+    assert load_robot(path, joints=["j1"]).locked == {"j2": 0.0, "j3": 0.0}
+    with pytest.raises(RobotModelError, match="mimic joint 'j3' .*comes to 1e\\+300"):
+        load_robot(path, joints=["j1"], fixed={"j2": 1.0})
+
+
+def test_mimic_of_a_fixed_joint(tmp_path):
+    links = [link_xml(n) for n in ("l0", "l1", "l2", "l3")]
+    joints = [joint_xml("j1", "revolute", "l0", "l1"), joint_xml("f", "fixed", "l1", "l2"),
+              joint_xml("j3", "revolute", "l2", "l3", mimic=("f", 1.0, 0.0))]
+    with pytest.raises(RobotModelError, match="joint 'j3' .*mimics 'f', a fixed joint"):
+        load_robot(write(tmp_path, robot_xml(links, joints)))
+
+
+def test_deep_trees_and_mimic_chains_need_no_recursion(tmp_path):
+    """Longer than Python's recursion limit: a revolute joint then 1100 fixed links, and 1100
+    mimic joints in a row."""
+    import sys
+    n = sys.getrecursionlimit() + 100
+    links = [link_xml("l%d" % k, '<sphere radius="0.01"/>') for k in range(n + 2)]
+    joints = [joint_xml("j0", "revolute", "l0", "l1")]
+    joints += [joint_xml("f%d" % k, "fixed", "l%d" % k, "l%d" % (k + 1), (0.001, 0, 0)) for k in range(1, n + 1)]
+    chain = load_robot(write(tmp_path, robot_xml(links, joints)))
+    assert chain.joint_names == ("j0",) and chain.tip_link == "l%d" % (n + 1)
+    np.testing.assert_allclose(chain.link_pose([np.pi / 2], "l%d" % (n + 1))[:3, 3], [0, n * 0.001, 0], atol=1e-9)
+    links = [link_xml("l%d" % k, '<sphere radius="0.01"/>') for k in range(n + 3)]
+    joints = [joint_xml("j0", "revolute", "l0", "l1"), joint_xml("m0", "revolute", "l1", "l2")]
+    joints += [joint_xml("m%d" % k, "revolute", "l%d" % (k + 1), "l%d" % (k + 2), mimic=("m%d" % (k - 1), 1.0, 0.001))
+               for k in range(1, n + 1)]
+    chain = load_robot(write(tmp_path, robot_xml(links, joints), "mimic.urdf"), joints=["j0"], fixed={"m0": 0.1})
+    assert chain.locked["m%d" % n] == pytest.approx(0.1 + n * 0.001)
+
+
+# The classes that crashed the process (SIGSEGV in python-fcl on a NaN collision origin or an
+# infinite radius) or ended in a traceback (AssertionError in the DH conversion, ValueError on a
+# mesh scale, ZeroDivision/ValueError on a joint with lower == upper): a real subprocess, where a
+# signal shows as a negative return code.
+CRASHERS = ["collision_xyz_nan", "collision_rpy_nan", "sphere_inf", "box_1e200", "joint_rpy_nan",
+            "joint_xyz_inf", "limit_equal", "mesh_scale_nan"]
+
+
+@pytest.mark.parametrize("case", CRASHERS)
+def test_crash_classes_in_a_subprocess(case, tmp_path):
+    import subprocess
+    import sys
+    old, new, fragments = BAD_NUMBERS[case]
+    text = mutate(two_joint_robot(), old, new)
+    if case == "mesh_scale_nan":  # on the collision geometry, with a real mesh behind it
+        (tmp_path / "m.obj").write_bytes(b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
+        text = mutate(two_joint_robot(), L0_COLLISION,
+                      L0_COLLISION.replace(L0_BOX, '<mesh filename="m.obj" scale="nan 1 1"/>'))
+        fragments = ["link 'l0' collision <mesh scale>", "non-finite"]
+    path = write(tmp_path, text)
+    scene = tmp_path / "scene.yaml"
+    scene.write_text("obstacles:\n  - name: block\n    box: {size: [0.2, 0.2, 0.2]}\n    pose: {xyz: [0.4, 0.0, 0.1]}\n")
+    for argv in (["check", str(path), "--scene", str(scene), "--q", "0.1 0.2", "--no-cache"], ["robot", str(path)]):
+        proc = subprocess.run([sys.executable, "-m", "cspace_planner.cli", *argv], capture_output=True, text=True,
+                              timeout=300, cwd=str(tmp_path), env=dict(os.environ, XDG_CACHE_HOME=str(tmp_path)))
+        assert proc.returncode == 2, (argv, proc.returncode, proc.stderr[-2000:])
+        assert proc.stdout == "" and proc.stderr.count("\n") == 1 and proc.stderr.startswith("error: " + str(path))
+        for fragment in fragments:
+            assert fragment in proc.stderr

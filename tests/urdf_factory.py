@@ -64,3 +64,18 @@ def random_chain(rng: np.random.Generator, kinds, *, style="skew", shuffle=False
         order = rng.permutation(len(links))
         links = [links[i] for i in order]
     return robot_xml(links, joints)
+
+
+def two_joint_robot() -> str:
+    """l0 -j1-> l1 -j2-> l2, both revolute about z with limits [-2.5, 2.5]; every link a box
+    (visual and collision). The text :func:`mutate` edits in the bad-input tests."""
+    links = [link_xml("l0"), link_xml("l1"), link_xml("l2")]
+    joints = [joint_xml("j1", "revolute", "l0", "l1", (0, 0, 0.1)), joint_xml("j2", "revolute", "l1", "l2", (0.3, 0, 0))]
+    return robot_xml(links, joints)
+
+
+def mutate(text: str, old: str, new: str, count: int = 1) -> str:
+    """``text`` with the first ``count`` occurrences of ``old`` replaced; AssertionError when
+    ``old`` occurs fewer times (so a test never runs on an unchanged robot)."""
+    assert text.count(old) >= count, "%r occurs %d times, expected %d" % (old, text.count(old), count)
+    return text.replace(old, new, count)
