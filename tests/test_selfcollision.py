@@ -194,3 +194,27 @@ def test_digest():
     fewer = SelfCollisionRules(chain, allowed_pairs=[("link_1", "gripper_base")])
     assert fewer.digest() != plain.digest()
     assert len(fewer.checked_geometry_pairs()) == len(plain.checked_geometry_pairs()) - 2
+
+
+@pytest.mark.parametrize("pairs, fragment", [
+    ([(["link_1"], "link_3")], "must be two link names"),
+    ([("link_1", 3)], "must be two link names"),
+    ([("link_1",)], "must be two link names"),
+    (5, "allowed_pairs must be a list of (link, link) pairs"),
+])
+def test_allowed_pairs_of_the_wrong_type_are_errors(planar_3r, pairs, fragment):
+    with pytest.raises(RobotModelError) as info:
+        SelfCollisionRules(planar_3r, allowed_pairs=pairs)
+    assert fragment in str(info.value) and "planar_3r.urdf" in str(info.value)
+
+
+def test_allowed_with_a_non_string_link_is_an_error(planar_3r):
+    rules = SelfCollisionRules(planar_3r)
+    with pytest.raises(RobotModelError, match="unknown link"):
+        rules.allowed(["link_1"], "link_3")
+    assert SelfCollisionRules(planar_3r, allowed_pairs=None).listed == frozenset()
+
+
+def test_srdf_path_of_the_wrong_type(tmp_path):
+    with pytest.raises(RobotModelError, match="an SRDF must be given as a path"):
+        parse_srdf(5)
