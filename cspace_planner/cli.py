@@ -118,6 +118,14 @@ def join_negative_values(argv) -> list:
     return out
 
 
+def parse_value(text: str, *, what: str) -> float:
+    """One joint value from ``text`` (as parse_values reads it); UsageError for none or several."""
+    values = parse_values(text, what=what)
+    if len(values) != 1:
+        raise UsageError("%s: expected one value, got %d in %r" % (what, len(values), text))
+    return float(values[0])
+
+
 def parse_fixed(items) -> dict:
     """{name: value} from ``["wrist=0.5", "j6=90deg"]``."""
     fixed = {}
@@ -125,10 +133,9 @@ def parse_fixed(items) -> dict:
         name, sep, value = item.partition("=")
         if not sep or not name.strip():
             raise UsageError("--fix expects name=value, got %r" % item)
-        (v,) = parse_values(value, what="--fix %s" % name) if value.strip() else (None,)
-        if v is None:
+        if not value.strip():
             raise UsageError("--fix %s: no value" % name)
-        fixed[name.strip()] = float(v)
+        fixed[name.strip()] = parse_value(value, what="--fix %s" % name)
     return fixed
 
 
@@ -140,9 +147,8 @@ def parse_limits(items) -> dict:
         lo_text, colon, hi_text = value.partition(":")
         if not sep or not name.strip() or not colon or not lo_text.strip() or not hi_text.strip():
             raise UsageError("--limit expects name=lower:upper, got %r" % item)
-        (lo,) = parse_values(lo_text, what="--limit %s lower" % name)
-        (hi,) = parse_values(hi_text, what="--limit %s upper" % name)
-        limits[name.strip()] = (float(lo), float(hi))
+        limits[name.strip()] = (parse_value(lo_text, what="--limit %s lower" % name),
+                                parse_value(hi_text, what="--limit %s upper" % name))
     return limits
 
 

@@ -437,6 +437,17 @@ def test_negative_values_in_fix_limit_start_goal(capsys):
     assert code == 2 and "start [-0.5  0.8] is in collision" in err, err  # parsed, then refused on its merits
 
 
+@pytest.mark.parametrize("option, words", [
+    ("--limit=joint_1=1,2:0.5", "--limit joint_1 lower: expected one value, got 2"),
+    ("--limit=joint_1=0:0.5 1", "--limit joint_1 upper: expected one value, got 2"),
+    ("--fix=joint_2=1,2", "--fix joint_2: expected one value, got 2"),
+])
+def test_one_value_options_refuse_several(option, words, capsys):
+    code, out, err = run(["robot", PLANAR, option], capsys)
+    assert code == 2 and words in err and out == "", err
+    one_error_line(err)
+
+
 @pytest.mark.parametrize("argv, words", [
     (["check", PLANAR, "--scene", "planar_maze", "--no-map", "--q", "1e400 0"], "--q: '1e400'"),
     (["check", str(ROBOTS / "arm6.urdf"), "--scene", "shelf", "--no-map", "--joints", "joint_1,joint_2",
