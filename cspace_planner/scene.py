@@ -95,8 +95,8 @@ def obstacle_problem(shape, pose) -> str | None:
     if pose.shape != (4, 4) or not np.all(np.isfinite(pose)):
         return "pose must be a finite (4, 4) transform, got shape %s" % (pose.shape,)
     rot = pose[:3, :3]
-    if not np.allclose(rot @ rot.T, np.eye(3), atol=1e-6) or np.linalg.det(rot) < 0 or \
-            not np.allclose(pose[3], [0, 0, 0, 1]):
+    if np.abs(rot @ rot.T - np.eye(3)).max() > 1e-6 or np.linalg.det(rot) < 0 or \
+            np.abs(pose[3] - (0.0, 0.0, 0.0, 1.0)).max() > 1e-9:
         return "pose rotation is not a proper rotation"
     far = np.abs(pose[:3, 3]).max()
     if far > MAX_POSITION:
@@ -545,10 +545,10 @@ def unique_names(named: list[tuple[str, Shape, np.ndarray]], where: Where) -> tu
         if name in seen:
             raise where.error("the name is used twice", name)
         seen.add(name)
-        problem = obstacle_problem(shape, pose)
-        if problem is not None:
-            raise where.error(problem, name)
-        out.append(Obstacle(name, shape, pose))
+        try:
+            out.append(Obstacle(name, shape, pose))  # its checks: obstacle_problem
+        except SceneError as exc:
+            raise SceneError("%s: %s" % (where.path, exc)) from None
     return tuple(out)
 
 
@@ -559,8 +559,9 @@ class _LineDict(dict):
     key_lines: dict | None = None
 
 
-class _LineLoader(yaml.SafeLoader):
-    pass
+class _LineLoader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):
+    """The safe loader (libyaml's when installed: 10x faster, and it refuses nesting deeper
+    than 1000 levels) with mappings that keep their lines."""
 
 
 def _construct_map(loader, node):

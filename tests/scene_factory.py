@@ -1,6 +1,9 @@
-"""Random obstacle scenes for tests, generated from a seed (independent of the bundled scenes)."""
+"""Scenes for tests: random obstacle scenes generated from a seed (independent of the bundled
+scenes), and garbage values for mutating scene files (see :func:`with_value`)."""
 
 from __future__ import annotations
+
+import copy
 
 import numpy as np
 
@@ -29,3 +32,58 @@ def random_scene(rng: np.random.Generator, *, n: int = 8, reach: float = 1.0, ke
         xyz = (r * np.cos(a), r * np.sin(a), rng.uniform(*z_range))
         obstacles.append(Obstacle("random_%d" % len(obstacles), shape, pose_from_xyz_rpy(xyz, rng.uniform(-np.pi, np.pi, 3))))
     return Scene(obstacles=tuple(obstacles), queries=(), source=None)
+
+
+# -- mutating scene files ------------------------------------------------------------
+
+DELETE = object()  # with_value: remove the key or item
+# values put in place of any YAML node, and tokens put in place of any .scene token
+GARBAGE = [None, True, [1], {"a": 1}, "abc", "", 10 ** 400, 2 ** 63, float("nan"), -float("inf"), 1e200, -1, 0,
+           [[0, 0, 0]], "../scenes/fuzz.yaml"]
+SCENE_TEXT_GARBAGE = ["nan", "-inf", "1e200", "-1", "0", "abc", "\u00b2", "9" * 30, "*", ".", "mesh", "1 2"]
+
+
+def assert_sane(scene: Scene):
+    """Independent of the loader's own checks: the numbers every consumer (FCL, the engine)
+    receives are finite and within the documented ranges."""
+    for ob in scene.obstacles:
+        pose, s = ob.pose, ob.shape
+        assert np.all(np.isfinite(pose)) and np.abs(pose[:3, 3]).max() <= 1e4, ob.name
+        np.testing.assert_allclose(pose[:3, :3] @ pose[:3, :3].T, np.eye(3), atol=1e-6)
+        dims = [v for v in (s.size or ()) + (s.radius, s.length) if v is not None]
+        assert all(np.isfinite(d) and 0 < d <= 1e3 for d in dims), (ob.name, dims)
+        if s.vertices is not None:
+            assert len(s.faces) > 0 and np.all(np.isfinite(s.vertices)) and np.abs(s.vertices).max() <= 1e3
+            assert s.faces.min() >= 0 and s.faces.max() < len(s.vertices)
+    for q in scene.queries:
+        values = list(q.start) + list(q.goal) + list((q.fixed or {}).values())
+        assert all(isinstance(v, float) and np.isfinite(v) and abs(v) <= 1e3 for v in values), q.name
+
+
+def value_paths(doc, path=()):
+    """The paths (tuples of keys and indices) of every node of a parsed YAML document, root first."""
+    yield path
+    items = doc.items() if isinstance(doc, dict) else enumerate(doc) if isinstance(doc, list) else ()
+    for k, v in items:
+        yield from value_paths(v, path + (k,))
+
+
+def with_value(doc, path, value):
+    """A deep copy of ``doc`` with the node at ``path`` (keys and indices) set to ``value``,
+    or deleted for DELETE."""
+    doc = copy.deepcopy(doc)
+    if not path:
+        return value
+    node = doc
+    for k in path[:-1]:
+        node = node[k]
+    if value is DELETE:
+        del node[path[-1]]
+    else:
+        node[path[-1]] = value
+    return doc
+
+
+def some(values, i: int, full: bool, k: int = 4) -> list:
+    """All of ``values``, or (a quick run) ``k`` of them, a different ``k`` for each ``i``."""
+    return list(values) if full else [values[(i * k + j) % len(values)] for j in range(k)]

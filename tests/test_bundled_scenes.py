@@ -25,7 +25,9 @@ from conftest import ROBOTS, SCENES
 from cspace_planner import cli
 from cspace_planner.exact import ExactChecker
 from cspace_planner.robot import load_robot
+from cspace_planner.errors import SceneError
 from cspace_planner.scene import Scene, load_scene
+from scene_factory import DELETE, GARBAGE, SCENE_TEXT_GARBAGE, assert_sane, some, value_paths, with_value
 
 CLEARANCE = 0.05  # m, at start and goal
 STEP = 0.002  # rad or m: largest joint step of the straight-line interpolation
@@ -319,3 +321,92 @@ def test_query_plans_certified_at_auto_resolution(scene_name, query_name, map_ca
     span = np.where(chain.wrap, 2 * np.pi, chain.upper - chain.lower)
     dense = dense_path(path, np.minimum(STEP, 0.005 * span))
     assert not checker.in_collision_batch(dense).any()
+
+
+# -- every value of every bundled scene replaced by garbage: one SceneError, or sane numbers --
+
+def _small(doc):
+    """The first obstacle of each shape kind and the first query: every kind of field, few loads."""
+    if not isinstance(doc, dict) or "obstacles" not in doc:
+        return doc
+    out, kinds = dict(doc), set()
+    out["obstacles"] = []
+    for ob in doc.get("obstacles") or []:
+        kind = next(k for k in ("box", "sphere", "cylinder", "cone", "mesh") if k in ob)
+        if kind not in kinds:
+            kinds.add(kind)
+            out["obstacles"].append(ob)
+    if doc.get("queries"):
+        out["queries"] = doc["queries"][:1]
+    return out
+
+
+@pytest.fixture(scope="module")
+def scene_copy(tmp_path_factory):
+    import shutil
+
+    base = tmp_path_factory.mktemp("garbage")
+    shutil.copytree(SCENES, base / "scenes")
+    shutil.copytree(ROBOTS, base / "robots")
+    return base / "scenes"
+
+
+FULL = [False, pytest.param(True, marks=pytest.mark.slow, id="full")]
+
+
+@pytest.mark.parametrize("full", FULL)
+@pytest.mark.parametrize("name", [n for n in SCENE_FILES if n.endswith(".yaml")])
+def test_every_yaml_value_replaced_by_garbage(name, full, scene_copy):
+    """Each value (and each key deleted) of a bundled YAML scene replaced by GARBAGE values (all
+    of them in the slow run, four per value by default), the include path included: load_scene
+    raises only SceneError, or gives sane numbers."""
+    import yaml
+
+    doc = _small(yaml.safe_load((SCENES / name).read_text()))
+    out = scene_copy / "fuzz.yaml"
+    loads = errors = 0
+    for i, path in enumerate(value_paths(doc)):
+        for value in some(GARBAGE, i, full) + ([DELETE] if path else []):
+            try:
+                text = yaml.safe_dump(with_value(doc, path, value))
+            except ValueError:  # an int too long for str()
+                continue
+            out.write_text(text)
+            loads += 1
+            try:
+                scene = load_scene(out)
+            except SceneError as exc:
+                errors += 1
+                assert str(exc).startswith(str(out)) and "\n" not in str(exc), str(exc)
+            else:
+                assert_sane(scene)
+    assert loads > 50 and errors > loads // 3, (loads, errors)
+
+
+@pytest.mark.parametrize("full", FULL)
+def test_every_scene_text_token_replaced_by_garbage(full, scene_copy):
+    """Each token of tabletop.scene replaced by SCENE_TEXT_GARBAGE tokens (all of them in the
+    slow run, two per token by default), and each line deleted: load_scene raises only
+    SceneError, or gives sane numbers."""
+    lines = (SCENES / "tabletop.scene").read_text().splitlines()
+    out = scene_copy / "fuzz.scene"
+    variants = ["\n".join(lines[:i] + lines[i + 1:]) + "\n" for i in range(len(lines))]
+    n = 0
+    for i, line in enumerate(lines):
+        toks = line.split()
+        for j in range(len(toks)):
+            n += 1
+            for bad in some(SCENE_TEXT_GARBAGE, n, full, 2):
+                new = " ".join(toks[:j] + [bad] + toks[j + 1:])
+                variants.append("\n".join(lines[:i] + [new] + lines[i + 1:]) + "\n")
+    errors = 0
+    for text in variants:
+        out.write_text(text)
+        try:
+            scene = load_scene(out)
+        except SceneError as exc:
+            errors += 1
+            assert str(exc).startswith(str(out)) and "\n" not in str(exc), str(exc)
+        else:
+            assert_sane(scene)
+    assert errors > len(variants) // 2, (errors, len(variants))

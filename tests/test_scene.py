@@ -828,7 +828,7 @@ UNTRUSTED_YAML = [
      r":5: obstacle 'b': sphere radius must be a number, got b"),
     ("integer of 5000 digits", obstacle_yaml("  - name: big\n    sphere: {radius: %s}\n" % ("1" * 5000)),
      r":? YAML does not parse: .*(digits|limit)"),
-    ("nested too deeply", "obstacles: " + "[" * 5000 + "]" * 5000 + "\n", r": YAML does not parse: nested too deeply"),
+    ("nested too deeply", "obstacles: " + "[" * 5000 + "]" * 5000 + "\n", r": YAML does not parse: (nested too deeply|.*maximum nesting depth)"),
     ("NUL bytes", "obstacles: []\n\x00\x00\n", r": not a text file \(it holds NUL bytes\)"),
     ("query start 1e4", obstacle_yaml("queries:\n  - name: q\n    start: [0, 1.0e+4]\n    goal: [0, 0]\n"),
      r":6: query 'q' start must be finite and within \+-1000 \(rad or m\), got 10000"),
@@ -1108,3 +1108,33 @@ def test_obstacle_and_query_built_in_code_are_checked():
         Query("q", None, (0.0,), (1.0,), fixed={"j": float("inf")})
     # numpy scalars are numbers
     assert Query("q", None, (np.float32(0.5),), (np.int64(1),)).start == (np.float32(0.5),)
+
+
+@pytest.mark.parametrize("full", [False, pytest.param(True, marks=pytest.mark.slow, id="full")])
+@pytest.mark.parametrize("text", [MBM_YAML, ROS_YAML], ids=["motionbenchmaker", "ros"])
+def test_every_planning_scene_value_replaced_by_garbage(tmp_path, text, full):
+    """Each value (and each key deleted) of the PlanningScene documents above replaced by
+    GARBAGE values: load_scene raises only SceneError, or gives sane numbers."""
+    import yaml
+
+    from scene_factory import DELETE, GARBAGE, assert_sane, some, value_paths, with_value
+
+    make_box_stl(tmp_path / "meshes" / "bin.stl", [0.2, 0.1, 0.3])
+    doc = yaml.safe_load(textwrap.dedent(text))
+    out = tmp_path / "fuzz.yaml"
+    loads = errors = 0
+    for i, path in enumerate(value_paths(doc)):
+        for value in some(GARBAGE + [[1], "1", 7, {"x": 1e200, "y": 0, "z": 0}], i, full) + ([DELETE] if path else []):
+            try:
+                out.write_text(yaml.safe_dump(with_value(doc, path, value)))
+            except ValueError:  # an int too long for str()
+                continue
+            loads += 1
+            try:
+                scene = load_scene(out)
+            except SceneError as exc:
+                errors += 1
+                assert str(exc).startswith(str(out)) and "\n" not in str(exc), str(exc)
+            else:
+                assert_sane(scene)
+    assert loads > 100 and errors > loads // 4, (loads, errors)
