@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import RobotModelError
+from .urdf_io import is_file
 
 log = logging.getLogger(__name__)
 
@@ -42,7 +43,7 @@ def parse_srdf(path) -> frozenset:
         path = Path(path)
     except TypeError:
         raise RobotModelError("an SRDF must be given as a path, got %r" % (path,)) from None
-    if not path.is_file():
+    if not is_file(path):
         raise RobotModelError("%s: SRDF file not found" % path)
     try:
         data = path.read_bytes()

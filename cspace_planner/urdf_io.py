@@ -345,6 +345,13 @@ def _source_lines(path: Path, text: bytes) -> dict:
     return lines
 
 
+def _is_dir(path: Path) -> bool:
+    try:
+        return path.is_dir()
+    except (OSError, ValueError):
+        return False
+
+
 def read_urdf(urdf) -> UrdfModel:
     """Read and check a URDF file (no meshes loaded)."""
     import yourdfpy
@@ -353,8 +360,9 @@ def read_urdf(urdf) -> UrdfModel:
         path = Path(urdf).expanduser()
     except TypeError:
         raise RobotModelError("a URDF must be given as a path, got %r" % (urdf,)) from None
-    if not path.is_file():
-        raise RobotModelError("%s: no such URDF file" % path)
+    if not is_file(path):
+        raise RobotModelError("%s: %s" % (path, "is a directory, not a URDF file" if _is_dir(path)
+                                          else "no such URDF file"))
     path = path.resolve()
     try:
         text = path.read_bytes()
@@ -369,6 +377,15 @@ def read_urdf(urdf) -> UrdfModel:
     except Exception as exc:  # yourdfpy raises assorted errors for odd content
         raise RobotModelError("%s: cannot parse URDF: %s: %s" % (path, type(exc).__name__, exc)) from None
     return UrdfModel(path, urdf_obj.robot, lines)
+
+
+def is_file(path: Path) -> bool:
+    """``path.is_file()``, False (not an exception) for a name the system refuses: too long,
+    or holding a NUL byte."""
+    try:
+        return path.is_file()
+    except (OSError, ValueError):
+        return False
 
 
 # -- meshes ---------------------------------------------------------------------
@@ -390,11 +407,11 @@ class MeshResolver:
             pkg, _, rel = rest.partition("/")
             for base in self.package_paths + self.ros_paths:
                 for cand in (base / pkg / rel, base / rel if base.name == pkg else None):
-                    if cand is not None and cand.is_file():
+                    if cand is not None and is_file(cand):
                         return cand.resolve()
             for d in [self.urdf_dir, *self.urdf_dir.parents]:
                 for cand in (d / rel if d.name == pkg else None, d / pkg / rel):
-                    if cand is not None and cand.is_file():
+                    if cand is not None and is_file(cand):
                         return cand.resolve()
             return None
         if uri.startswith("file://"):
@@ -403,7 +420,7 @@ class MeshResolver:
             p = Path(uri)
         if not p.is_absolute():
             p = self.urdf_dir / p
-        return p.resolve() if p.is_file() else None
+        return p.resolve() if is_file(p) else None
 
 
 def _scale3(scale, what: str = "mesh") -> tuple[float, float, float]:

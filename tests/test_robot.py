@@ -634,3 +634,20 @@ def test_crash_classes_in_a_subprocess(case, tmp_path):
         assert proc.stdout == "" and proc.stderr.count("\n") == 1 and proc.stderr.startswith("error: " + str(path))
         for fragment in fragments:
             assert fragment in proc.stderr
+
+
+def test_file_names_the_system_refuses(tmp_path):
+    """Too long for the file system, or a directory: one RobotModelError, no OSError."""
+    with pytest.raises(RobotModelError, match="no such URDF file"):
+        load_robot(tmp_path / ("x" * 5000 + ".urdf"))
+    with pytest.raises(RobotModelError, match="is a directory, not a URDF file"):
+        load_robot(tmp_path)
+    long = "y" * 5000
+    for uri in (long + ".stl", "package://%s/m.stl" % long, "file://" + long):
+        path = write(tmp_path, mutate(two_joint_robot(), L0_COLLISION, L0_COLLISION.replace(L0_BOX, '<mesh filename="%s"/>' % uri)))
+        with pytest.raises(RobotModelError, match="link 'l0' collision: mesh '.*' not found"):
+            load_robot(path)
+    path = write(tmp_path, mutate(two_joint_robot(), L0_COLLISION,
+                                  L0_COLLISION.replace(L0_BOX, '<mesh filename="package://p/m.stl"/>')))
+    with pytest.raises(RobotModelError, match="mesh 'package://p/m.stl' not found"):
+        load_robot(path, package_paths=[tmp_path / long])

@@ -218,3 +218,8 @@ def test_allowed_with_a_non_string_link_is_an_error(planar_3r):
 def test_srdf_path_of_the_wrong_type(tmp_path):
     with pytest.raises(RobotModelError, match="an SRDF must be given as a path"):
         parse_srdf(5)
+
+
+def test_srdf_name_too_long(tmp_path):
+    with pytest.raises(RobotModelError, match="SRDF file not found"):
+        parse_srdf(tmp_path / ("s" * 5000))
