@@ -295,6 +295,9 @@ def load_robot(urdf, *, joints=None, fixed=None, tip_link=None, package_paths=()
 # Joint values (locked values, limits of active joints) beyond this many rad or m
 # are not a robot's: they only make cells absurdly wide or overflow later products.
 MAX_JOINT_VALUE = 1e3
+# An active joint whose range is narrower than this (rad or m) does not move: its
+# cells would be narrower than the engine can resolve.
+MIN_JOINT_RANGE = 1e-6
 
 
 def _mapping(path, what: str, value) -> dict:
@@ -312,16 +315,19 @@ def _mapping(path, what: str, value) -> dict:
 
 
 def _check_active_range(model, name, lo, hi, narrowed: bool) -> None:
-    """An active joint must be able to move, within a sane range."""
+    """An active joint must be able to move (a range of at least MIN_JOINT_RANGE), within
+    +-MAX_JOINT_VALUE."""
     j = model.joints[name]
     src = "given" if narrowed else "URDF (line %s)" % j.line
-    if not hi > lo:
-        raise RobotModelError("%s: joint '%s' has lower == upper == %g in its %s limits, so it cannot move; "
-                              "lock it with --fix %s=%g (load_robot(fixed={'%s': %g})), choose other active "
+    unit = "m" if j.type == "prismatic" else "rad"
+    if not hi - lo >= MIN_JOINT_RANGE:
+        what = "lower == upper == %g" % lo if hi == lo else "a range [%g, %g] narrower than %g %s" % (
+            lo, hi, MIN_JOINT_RANGE, unit)
+        raise RobotModelError("%s: joint '%s' has %s in its %s limits, so it cannot move; "
+                              "lock it with --fix %s=%r (load_robot(fixed={'%s': %r})), choose other active "
                               "joints with --joints, or give it a range in the URDF's <limit>"
-                              % (model.path, name, lo, src, name, lo, name, lo))
+                              % (model.path, name, what, src, name, float(lo), name, float(lo)))
     if max(abs(lo), abs(hi)) > MAX_JOINT_VALUE:
-        unit = "m" if j.type == "prismatic" else "rad"
         raise RobotModelError("%s: active joint '%s' has %s limits [%g, %g] beyond +-%g %s; give the range the "
                               "task needs with --limit %s=LO:HI (load_robot(limits={'%s': (lo, hi)}))"
                               % (model.path, name, src, lo, hi, MAX_JOINT_VALUE, unit, name, name))

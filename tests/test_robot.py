@@ -388,7 +388,9 @@ BAD_NUMBERS = {
     "limit_text": (J1_LIMIT, 'lower="abc" upper="2.5"', ["joint 'j1' <limit lower>", "'abc' is not a number"]),
     "limit_reversed": (J1_LIMIT, 'lower="1" upper="-1"', ["joint 'j1' <limit> (line", "lower 1 is above upper -1"]),
     "limit_equal": (J1_LIMIT, 'lower="0.5" upper="0.5"', ["joint 'j1' has lower == upper == 0.5",
-                                                          "--fix j1=0.5", "fixed={'j1': 0.5}"]),
+                                                          "--fix j1=0.5 ", "fixed={'j1': 0.5}"]),
+    "limit_tiny_range": (J1_LIMIT, 'lower="0" upper="1e-300"', ["joint 'j1' has a range [0, 1e-300] narrower than "
+                                                               "1e-06 rad", "--fix j1=0.0 "]),
     "limit_huge_active": (J1_LIMIT, 'lower="-1e16" upper="1e16"', ["active joint 'j1'", "beyond +-1000 rad",
                                                                   "--limit j1=LO:HI"]),
     "collision_xyz_nan": (L0_COLLISION, L0_COLLISION.replace('xyz="0 0 0.1"', 'xyz="nan 0 0"'),
@@ -545,6 +547,7 @@ def test_mesh_that_is_not_a_mesh_or_not_a_file(tmp_path):
     ({"limits": {"j1": "01"}}, "limits of joint 'j1' must be (lower, upper)"),
     ({"limits": {"j1": (-1.0, 1.0, 2.0)}}, "limits of joint 'j1' must be (lower, upper)"),
     ({"limits": {"j1": (0.5, 0.5)}}, "lower < upper"),
+    ({"limits": {"j1": (0.5, 0.5 + 1e-9)}}, "narrower than 1e-06 rad in its given limits"),
     ({"limits": {"j1": (-3.0, 1.0)}}, "wider than the URDF's [-2.5, 2.5]"),
     ({"limits": 5}, "limits must map joint names to values"),
     ({"tip_link": ["l2"]}, "tip_link must be a link name"),
