@@ -1138,3 +1138,22 @@ def test_every_planning_scene_value_replaced_by_garbage(tmp_path, text, full):
             else:
                 assert_sane(scene)
     assert loads > 100 and errors > loads // 4, (loads, errors)
+
+
+def test_cli_refuses_a_huge_box_in_one_line_without_crashing(tmp_path):
+    """Issue #15's reproducer: a scene box of size 1e200 crashed python-fcl (SIGSEGV). A real
+    subprocess (a signal only shows there): exit 2, one 'error:' line naming file, line,
+    obstacle and field."""
+    import subprocess
+    import sys
+
+    scene = write(tmp_path, "huge.yaml", "obstacles:\n  - name: slab\n    box: {size: [1.0e+200, 1, 1]}\n")
+    robot = Path(__file__).parents[1] / "robots" / "paper_arm.urdf"
+    for extra in (["--no-map"], ["--no-cache", "--resolution", "16"]):
+        res = subprocess.run([sys.executable, "-m", "cspace_planner.cli", "check", str(robot), "--scene", str(scene),
+                              "--q", "0 0 0", *extra], capture_output=True, text=True, timeout=300)
+        assert res.returncode == 2, (res.returncode, res.stderr)
+        lines = res.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0] == ("error: %s:3: obstacle 'slab': box size must be positive and at most "
+                                                "1000 m, got 1e+200" % scene), res.stderr
+        assert res.stdout == ""
