@@ -146,7 +146,8 @@ def _joint_value_problem(value) -> str | None:
 def _query_problem(start, goal, joints, fixed) -> str | None:
     """Why start/goal/joints/fixed do not fit together, or None."""
     for key, values in (("start", start), ("goal", goal)):
-        if isinstance(values, (str, bytes)) or not isinstance(values, Sequence) or not values:
+        if not (isinstance(values, Sequence) and not isinstance(values, (str, bytes))
+                or isinstance(values, np.ndarray) and values.ndim == 1) or len(values) == 0:
             return "%s must be a non-empty sequence of joint values, got %s" % (key, show(values))
         for i, v in enumerate(values):
             problem = _joint_value_problem(v)

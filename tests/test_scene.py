@@ -1108,6 +1108,9 @@ def test_obstacle_and_query_built_in_code_are_checked():
         Query("q", None, (0.0,), (1.0,), fixed={"j": float("inf")})
     # numpy scalars are numbers
     assert Query("q", None, (np.float32(0.5),), (np.int64(1),)).start == (np.float32(0.5),)
+    assert Query("q", None, np.array([0.5, 1.0]), [1, 2]).goal == [1, 2]
+    with pytest.raises(SceneError, match=r"query 'q': start must be a non-empty sequence of joint values"):
+        Query("q", None, "0.5", "1")
 
 
 @pytest.mark.parametrize("full", [False, pytest.param(True, marks=pytest.mark.slow, id="full")])
