@@ -68,6 +68,16 @@ def key_text(key) -> str:
     return key if isinstance(key, str) and len(key) <= 60 else show(key)
 
 
+def _has_area(vertices: np.ndarray, faces: np.ndarray, chunk: int = 65536) -> bool:
+    """Whether some triangle has non-zero area (checked in chunks: a large mesh's first
+    chunk normally answers)."""
+    for k in range(0, len(faces), chunk):
+        tri = vertices[faces[k:k + chunk]]
+        if np.any(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]) != 0):
+            return True
+    return False
+
+
 def obstacle_problem(shape, pose) -> str | None:
     """Why (shape, pose) cannot be an obstacle, or None.
 
@@ -82,10 +92,8 @@ def obstacle_problem(shape, pose) -> str | None:
         problem = shape_problem(shape)
     except (TypeError, ValueError):
         problem = "%s dimensions are not numbers" % shape.kind.value
-    if problem is None and shape.kind is ShapeKind.MESH:
-        tri = shape.vertices[shape.faces]
-        if not np.any(np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1) > 0):
-            problem = "mesh has no triangle of non-zero area"
+    if problem is None and shape.kind is ShapeKind.MESH and not _has_area(shape.vertices, shape.faces):
+        problem = "mesh has no triangle of non-zero area"
     if problem is not None:
         return problem
     try:
@@ -138,8 +146,12 @@ class Obstacle:
 def _joint_value_problem(value) -> str | None:
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         return "must be a number, got %s" % show(value)
-    if not (math.isfinite(float(value)) and abs(float(value)) <= MAX_JOINT_VALUE):
-        return "must be finite and within +-%g, got %r" % (MAX_JOINT_VALUE, value)
+    try:
+        number = float(value)
+    except OverflowError:  # an integer beyond the float range
+        number = math.inf
+    if not (math.isfinite(number) and abs(number) <= MAX_JOINT_VALUE):
+        return "must be finite and within +-%g, got %s" % (MAX_JOINT_VALUE, show(value))
     return None
 
 

@@ -1104,6 +1104,8 @@ def test_obstacle_and_query_built_in_code_are_checked():
         Query("q", None, (0.0, float("nan")), (0.0, 0.0))
     with pytest.raises(SceneError, match=r"query 'q': goal value 1 must be a number, got '1'"):
         Query("q", None, (0.0,), ("1",))
+    with pytest.raises(SceneError, match=r"query 'q': start value 1 must be finite and within \+-1000, got 1000"):
+        Query("q", None, (10 ** 400,), (0.0,))
     with pytest.raises(SceneError, match=r"query 'q': fixed joint 'j' must be finite"):
         Query("q", None, (0.0,), (1.0,), fixed={"j": float("inf")})
     # numpy scalars are numbers
