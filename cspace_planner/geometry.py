@@ -21,6 +21,9 @@ import numpy as np
 # in radians (URDF rpy), where sin and cos still keep full precision.
 MAX_LENGTH = 1e3
 MAX_ANGLE = 1e3
+# The smallest dimension a robot's shape may have, m (a nanometre): below it the
+# surface samples of a shape underflow.
+MIN_LENGTH = 1e-9
 # Frames derived from the model (DH frames, shape poses in them) may sit farther
 # out than any input offset: the common normal of two nearly parallel joint axes
 # is long. They stay finite and within this bound, far inside what FCL handles.

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import RobotModelError
-from .geometry import MAX_ANGLE, MAX_LENGTH, Shape, shape_problem, transform
+from .geometry import MAX_ANGLE, MAX_LENGTH, MIN_LENGTH, Shape, shape_problem, transform
 
 log = logging.getLogger(__name__)
 
@@ -187,7 +187,7 @@ class UrdfModel:
 # (attribute, counts, kind, required): counts are the allowed numbers of values;
 # kind says which values are sane:
 #   "length"  finite, |v| <= MAX_LENGTH (m)       "angle"  finite, |v| <= MAX_ANGLE (rad)
-#   "size"    finite, 0 < v <= MAX_LENGTH (m)     "finite" finite
+#   "size"    MIN_LENGTH <= v <= MAX_LENGTH (m)   "finite" finite
 #   "scale"   finite and non-zero                 "number" any float (an attribute the
 #                                                  planner never uses; only parsed)
 # Lists split on whitespace, as yourdfpy does; box sizes and mesh scales on commas too.
@@ -241,8 +241,8 @@ def _check_attribute(el, attr, counts, kind, required, what) -> None:
         raise RobotModelError("%s: %r is beyond %g m" % (where, raw, MAX_LENGTH))
     if kind == "angle" and np.abs(v).max() > MAX_ANGLE:
         raise RobotModelError("%s: %r is beyond %g rad" % (where, raw, MAX_ANGLE))
-    if kind == "size" and not np.all((v > 0) & (v <= MAX_LENGTH)):
-        raise RobotModelError("%s: %r must be positive and at most %g m" % (where, raw, MAX_LENGTH))
+    if kind == "size" and not np.all((v >= MIN_LENGTH) & (v <= MAX_LENGTH)):
+        raise RobotModelError("%s: %r must be positive, from %g to %g m" % (where, raw, MIN_LENGTH, MAX_LENGTH))
     if kind == "scale" and not np.all(v != 0):
         raise RobotModelError("%s: %r has a zero factor (a mesh without volume)" % (where, raw))
 
@@ -458,6 +458,8 @@ def load_mesh_file(file: Path, scale, *, what: str) -> Shape:
         vertices = np.asarray(mesh.vertices, dtype=float) * np.asarray(s)
     shape = Shape.mesh(vertices, mesh.faces, source=str(file), scale=s)
     problem = shape_problem(shape)
+    if problem is None and not np.any(np.ptp(vertices, axis=0) >= MIN_LENGTH):
+        problem = "mesh is smaller than %g m on every axis" % MIN_LENGTH
     if problem is not None:
         raise RobotModelError("%s: mesh %s (scale %s): %s" % (what, file, " ".join("%g" % v for v in s), problem))
     return shape

@@ -398,8 +398,9 @@ BAD_NUMBERS = {
     "collision_rpy_nan": (L0_COLLISION, L0_COLLISION.replace('rpy="0 0 0"', 'rpy="0 nan 0"'),
                           ["link 'l0' collision <origin rpy>", "non-finite"]),
     "box_nan": (L0_BOX, '<box size="nan 1 1"/>', ["link 'l0' visual <box size>", "non-finite"]),
-    "box_1e200": (L0_BOX, '<box size="1e200 1 1"/>', ["link 'l0' visual <box size>", "at most 1000 m"]),
+    "box_1e200": (L0_BOX, '<box size="1e200 1 1"/>', ["link 'l0' visual <box size>", "from 1e-09 to 1000 m"]),
     "box_zero": (L0_BOX, '<box size="0 1 1"/>', ["link 'l0' visual <box size>", "must be positive"]),
+    "sphere_tiny": (L0_BOX, '<sphere radius="1e-300"/>', ["<sphere radius>", "from 1e-09 to 1000 m"]),
     "box_two_values": (L0_BOX, '<box size="1 1"/>', ["<box size>", "expected 3 numbers, got 2"]),
     "box_no_size": (L0_BOX, '<box/>', ["link 'l0' visual <box size>", "attribute is missing"]),
     "cylinder_no_radius": (L0_BOX, '<cylinder length="1"/>', ["<cylinder radius>", "attribute is missing"]),
@@ -517,6 +518,7 @@ def test_mesh_scale_that_overflows_the_vertices(tmp_path):
     np.testing.assert_allclose(sorted(map(tuple, shape.vertices)), [(0, 0, 0), (0, 3, 0), (2, 0, 0)])
     (tmp_path / "m10.obj").write_bytes(b"v 0 0 0\nv 10 0 0\nv 0 10 0\nf 1 2 3\n")
     for mesh, scale, fragment in (("m.obj", "1e300 1 1", "reaches 1e+300 m"),
+                                  ("m.obj", "1e-300 1e-300 1e-300", "smaller than 1e-09 m on every axis"),
                                   ("m10.obj", "1e308 1e308 1", "non-finite vertex")):  # 10 * 1e308 = inf
         bad = good.replace('m.obj" scale="2 3 1"', '%s" scale="%s"' % (mesh, scale))
         with pytest.raises(RobotModelError, match="link 'l0' collision: mesh .*%s" % mesh) as info:
