@@ -205,7 +205,10 @@ def load_robot(urdf, *, joints=None, fixed=None, tip_link=None, package_paths=()
         revolute joint. A map's cells tile the limits, so a UR-style ±2π joint that only
         needs one turn gets cells half as wide for the same memory.
 
-    Raises RobotModelError naming the file and the joint or link.
+    Raises RobotModelError naming the file and the joint or link. Every number of the
+    URDF is checked where it is read (see ``urdf_io``); an active joint must be able to
+    move (a range of at least MIN_JOINT_RANGE) within +-MAX_JOINT_VALUE, and locked
+    values must be finite, inside their joint's limits and within +-MAX_JOINT_VALUE.
     """
     model = urdf_io.read_urdf(urdf)
     path = model.path
