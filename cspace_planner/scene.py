@@ -33,7 +33,7 @@ import numpy as np
 import yaml
 
 from .errors import SceneError
-from .geometry import (MAX_ANGLE, MAX_LENGTH, Shape, ShapeKind, matrix_to_rpy, pose_from_xyz_rpy,
+from .geometry import (MAX_ANGLE, MAX_LENGTH, MIN_LENGTH, Shape, ShapeKind, matrix_to_rpy, pose_from_xyz_rpy,
                        quaternion_to_matrix, shape_problem, transform)
 
 log = logging.getLogger(__name__)
@@ -42,6 +42,7 @@ __all__ = ["Obstacle", "Query", "Scene", "load_scene"]
 
 # -- the sane ranges of scene numbers --------------------------------------------
 MAX_SIZE = MAX_LENGTH  # m: box extents, radii, lengths, a mesh's reach from its own frame
+MIN_SIZE = MIN_LENGTH  # m: the least box extent, radius, length, mesh width (the engine underflows below)
 MAX_POSITION = 1e4  # m: each coordinate of an obstacle's position (and of a pose in a file)
 MAX_RPY = MAX_ANGLE  # rad: each roll, pitch, yaw
 MAX_QUAT = 1e3  # each quaternion component (quaternions are normalised)
@@ -81,10 +82,11 @@ def _has_area(vertices: np.ndarray, faces: np.ndarray, chunk: int = 65536) -> bo
 def obstacle_problem(shape, pose) -> str | None:
     """Why (shape, pose) cannot be an obstacle, or None.
 
-    The shape: a Shape whose dimensions are finite, positive and at most MAX_SIZE m
-    (a mesh: triangles, finite vertices within MAX_SIZE m of its frame, in-range
-    indices, not all triangles of zero area). The pose: a finite (4, 4) proper rigid
-    transform whose position is within MAX_POSITION m on each axis.
+    The shape: a Shape whose dimensions are finite, from MIN_SIZE to MAX_SIZE m (a
+    mesh: triangles, finite vertices within MAX_SIZE m of its frame, at least
+    MIN_SIZE m across, in-range indices, not all triangles of zero area). The pose:
+    a finite (4, 4) proper rigid transform whose position is within MAX_POSITION m on
+    each axis.
     """
     if not isinstance(shape, Shape):
         return "shape must be a Shape, got %s" % show(shape)
@@ -92,8 +94,17 @@ def obstacle_problem(shape, pose) -> str | None:
         problem = shape_problem(shape)
     except (TypeError, ValueError):
         problem = "%s dimensions are not numbers" % shape.kind.value
-    if problem is None and shape.kind is ShapeKind.MESH and not _has_area(shape.vertices, shape.faces):
-        problem = "mesh has no triangle of non-zero area"
+    if problem is None and shape.kind is ShapeKind.MESH:
+        width = float((shape.vertices.max(axis=0) - shape.vertices.min(axis=0)).max())
+        if width < MIN_SIZE:
+            problem = "mesh is %.3g m across, less than %g m" % (width, MIN_SIZE)
+        elif not _has_area(shape.vertices, shape.faces):
+            problem = "mesh has no triangle of non-zero area"
+    elif problem is None:
+        dims = [v for v in (shape.size or ()) + (shape.radius, shape.length) if v is not None]
+        if min(dims, default=MIN_SIZE) < MIN_SIZE:
+            problem = "%s dimensions must be at least %g m, got %s" % (
+                shape.kind.value, MIN_SIZE, " ".join("%g" % v for v in dims))
     if problem is not None:
         return problem
     try:
@@ -443,12 +454,13 @@ def to_vector(value, n: int, what: str, where: Where, obstacle=None, line=None, 
     return np.array([to_float(v, what, where, obstacle, line, bound=bound, unit=unit) for v in value])
 
 
-def positive(value, what: str, where: Where, obstacle=None, line=None, *, bound=MAX_SIZE, unit="m") -> float:
-    """A finite float in (0, bound] (a dimension: at most MAX_SIZE m unless told)."""
+def positive(value, what: str, where: Where, obstacle=None, line=None, *, bound=MAX_SIZE, least=MIN_SIZE,
+             unit="m") -> float:
+    """A finite float in [least, bound] (a dimension: from MIN_SIZE to MAX_SIZE m unless told)."""
     out = to_float(value, what, where, obstacle, line)
-    if not 0.0 < out <= bound:
-        raise where.error("%s must be positive and at most %g%s, got %s"
-                          % (what, bound, " " + unit if unit else "", show(value)), obstacle, line)
+    if not least <= out <= bound:
+        raise where.error("%s must be positive, from %g to %g%s, got %s"
+                          % (what, least, bound, " " + unit if unit else "", show(value)), obstacle, line)
     return out
 
 
@@ -502,9 +514,9 @@ def load_mesh(file: Path, scale, where: Where, obstacle=None, line=None) -> Shap
     The scaled mesh must be a valid obstacle shape (:func:`obstacle_problem`).
     """
     scale = np.asarray(scale, dtype=float)
-    if not np.all((scale > 0) & (scale <= MAX_SCALE)):
-        raise where.error("mesh scale must be positive and at most %g, got %s" % (MAX_SCALE, list(scale)),
-                          obstacle, line)
+    if not np.all((scale >= 1e-9) & (scale <= MAX_SCALE)):
+        raise where.error("mesh scale must be positive, from 1e-09 to %g, got [%s]"
+                          % (MAX_SCALE, ", ".join("%g" % v for v in scale)), obstacle, line)
     if not is_file(file):
         raise where.error("mesh file %s not found" % file, obstacle, line)
     try:
@@ -669,7 +681,7 @@ def _parse_shape(kind: str, spec, where: Where, name: str, line, folder: Path) -
         scale = [scale] * 3
     if len(scale) != 3:
         raise where.error("mesh scale must be a number or a list of 3 numbers, got %s" % show(scale), name, line)
-    scale = [positive(v, "mesh scale", where, name, line, bound=MAX_SCALE, unit="") for v in scale]
+    scale = [positive(v, "mesh scale", where, name, line, bound=MAX_SCALE, least=1e-9, unit="") for v in scale]
     if not isinstance(spec["file"], str) or not spec["file"]:
         raise where.error("mesh file must be a path, got %s" % show(spec["file"]), name, line)
     file = spec["file"][len("file://"):] if spec["file"].startswith("file://") else spec["file"]

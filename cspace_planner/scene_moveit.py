@@ -283,8 +283,8 @@ def _mesh_msg(spec, where: Where, obstacle, line) -> Shape:
         if not isinstance(scale, (list, tuple)) or len(scale) != 3:
             raise where.error("mesh dimensions (scale) must be a list of 3 numbers, got %s" % show(scale),
                               obstacle, line)
-        scale = [positive(v, "mesh dimensions (scale)", where, obstacle, line, bound=MAX_SCALE, unit="")
-                 for v in scale]
+        scale = [positive(v, "mesh dimensions (scale)", where, obstacle, line, bound=MAX_SCALE, least=1e-9,
+                          unit="") for v in scale]
         return load_mesh((where.path.parent / res).absolute(), scale, where, obstacle, line)
     tris = spec.get("triangles")
     verts = spec.get("vertices")

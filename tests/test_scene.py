@@ -770,9 +770,15 @@ def ps_object(body: str, pose: str = "") -> str:
 UNTRUSTED_YAML = [
     # (case, file text, message fragment after the file name)
     ("box size 1e200", obstacle_yaml("  - name: huge\n    box: {size: [1e200, 1, 1]}\n"),
-     r":5: obstacle 'huge': box size must be positive and at most 1000 m, got '?1e\+?200"),
+     r":5: obstacle 'huge': box size must be positive, from 1e-09 to 1000 m, got '?1e\+?200"),
     ("sphere radius 1e20", obstacle_yaml("  - name: huge\n    sphere: {radius: 1.0e+20}\n"),
-     r":5: obstacle 'huge': sphere radius must be positive and at most 1000 m"),
+     r":5: obstacle 'huge': sphere radius must be positive, from 1e-09 to 1000 m"),
+    ("sphere radius 1e-300", obstacle_yaml("  - name: tiny\n    sphere: {radius: 1.0e-300}\n"),
+     r":5: obstacle 'tiny': sphere radius must be positive, from 1e-09 to 1000 m, got 1e-300"),
+    ("mesh scale 1e-300", obstacle_yaml("  - name: m\n    mesh: {file: part.stl, scale: 1.0e-300}\n"),
+     r":5: obstacle 'm': mesh scale must be positive, from 1e-09 to 1000, got 1e-300"),
+    ("mesh scaled below 1e-9 m", obstacle_yaml("  - name: m\n    mesh: {file: part.stl, scale: 2.0e-9}\n"),
+     r":5: obstacle 'm': mesh file .*part\.stl \(scale \[2e-09, 2e-09, 2e-09\]\): mesh is 6e-10 m across"),
     ("cone length nan", obstacle_yaml("  - name: c\n    cone: {radius: 0.1, length: .nan}\n"),
      r":5: obstacle 'c': cone length must be finite, got nan"),
     ("xyz 1e200", obstacle_yaml("  - name: far\n    sphere: {radius: 0.1}\n    pose: {xyz: [1e200, 0, 0]}\n"),
@@ -796,7 +802,7 @@ UNTRUSTED_YAML = [
     ("quat huge", obstacle_yaml("  - name: q\n    box: {size: [1, 1, 1]}\n    pose: {quat: [1e300, 0, 0, 1]}\n"),
      r":6: obstacle 'q': pose quat \[x, y, z, w\] must be finite and within \+-1000, got '?1e\+?300"),
     ("mesh scale 1e200", obstacle_yaml("  - name: m\n    mesh: {file: part.stl, scale: [1e200, 1, 1]}\n"),
-     r":5: obstacle 'm': mesh scale must be positive and at most 1000, got '?1e\+?200"),
+     r":5: obstacle 'm': mesh scale must be positive, from 1e-09 to 1000, got '?1e\+?200"),
     ("mesh scale nan", obstacle_yaml("  - name: m\n    mesh: {file: part.stl, scale: .nan}\n"),
      r":5: obstacle 'm': mesh scale must be finite, got nan"),
     ("mesh scale bool", obstacle_yaml("  - name: m\n    mesh: {file: part.stl, scale: [1, true, 1]}\n"),
@@ -895,7 +901,7 @@ UNTRUSTED_PS = [
      r":3: collision object 0: id must be a string, got \[1, 2\]"),
     ("box dimension 1e20", ps_object("primitives:\n  - type: 1\n    dimensions: [1.0e+20, 1, 1]\n"
                                      "primitive_poses:\n  - position: [0, 0, 0]\n"),
-     r":5: obstacle 'thing': box dimension must be positive and at most 1000 m, got 1e\+20"),
+     r":5: obstacle 'thing': box dimension must be positive, from 1e-09 to 1000 m, got 1e\+20"),
     ("position 1e200", ps_object("primitives:\n  - type: 2\n    dimensions: [0.1]\n"
                                  "primitive_poses:\n  - position: {x: 1e200, y: 0, z: 0}\n"),
      r":8: obstacle 'thing': pose position must be finite and within \+-10000 m, got '?1e\+?200"),
@@ -917,7 +923,7 @@ UNTRUSTED_PS = [
      r":5: obstacle 'thing': mesh has zero size"),
     ("mesh resource scale 1e200", ps_object("meshes:\n  - resource: part.stl\n    dimensions: [1e200, 1, 1]\n"
                                             "mesh_poses:\n  - position: [0, 0, 0]\n"),
-     r":5: obstacle 'thing': mesh dimensions \(scale\) must be positive and at most 1000, got '?1e\+?200"),
+     r":5: obstacle 'thing': mesh dimensions \(scale\) must be positive, from 1e-09 to 1000, got '?1e\+?200"),
     ("collision objects a mapping", "world:\n  collision_objects: {a: 1}\n",
      r":2: collision_objects must be a list, got \{'a': 1\}"),
 ]
@@ -935,9 +941,9 @@ def text_object(shape_lines: str, pose: str = "0 0 0\n0 0 0 1\n") -> str:
 
 
 UNTRUSTED_TEXT = [
-    ("box size 1e200", text_object("box\n1e200 1 1\n"), r":7: obstacle 'thing': box size must be positive and at most 1000 m"),
+    ("box size 1e200", text_object("box\n1e200 1 1\n"), r":7: obstacle 'thing': box size must be positive, from 1e-09 to 1000 m"),
     ("sphere radius 20 digits", text_object("sphere\n99999999999999999999\n"),
-     r":7: obstacle 'thing': sphere radius must be positive and at most 1000 m, got '99999999999999999999'"),
+     r":7: obstacle 'thing': sphere radius must be positive, from 1e-09 to 1000 m, got '99999999999999999999'"),
     ("position 1e20", text_object("sphere\n1\n", pose="0 1e20 0\n0 0 0 1\n"),
      r":3: obstacle 'thing': object pose position must be finite and within \+-10000 m"),
     ("position nan", text_object("sphere\n1\n", pose="0 nan 0\n0 0 0 1\n"),
@@ -1094,6 +1100,10 @@ def test_obstacle_and_query_built_in_code_are_checked():
         Obstacle("b", Shape.sphere(0.1), far)
     with pytest.raises(SceneError, match=r"obstacle 'b': mesh has non-finite vertex"):
         Obstacle("b", Shape.mesh([[0, 0, 0], [1, 0, 0], [0, np.inf, 0]], [[0, 1, 2]]), np.eye(4))
+    with pytest.raises(SceneError, match=r"obstacle 'b': box dimensions must be at least 1e-09 m, got 1 1e-300 1"):
+        Obstacle("b", Shape.box([1, 1e-300, 1]), np.eye(4))
+    with pytest.raises(SceneError, match=r"obstacle 'b': mesh is 3e-10 m across, less than 1e-09 m"):
+        Obstacle("b", Shape.mesh(np.eye(3) * 3e-10, [[0, 1, 2]]), np.eye(4))
     with pytest.raises(SceneError, match=r"obstacle 'b': mesh has no triangle of non-zero area"):
         Obstacle("b", Shape.mesh([[0, 0, 0], [1, 0, 0], [2, 0, 0]], [[0, 1, 2]]), np.eye(4))
     with pytest.raises(SceneError, match=r"obstacle 'b': shape must be a Shape"):
@@ -1159,6 +1169,6 @@ def test_cli_refuses_a_huge_box_in_one_line_without_crashing(tmp_path):
                               "--q", "0 0 0", *extra], capture_output=True, text=True, timeout=300)
         assert res.returncode == 2, (res.returncode, res.stderr)
         lines = res.stderr.strip().splitlines()
-        assert len(lines) == 1 and lines[0] == ("error: %s:3: obstacle 'slab': box size must be positive and at most "
-                                                "1000 m, got 1e+200" % scene), res.stderr
+        assert len(lines) == 1 and lines[0] == ("error: %s:3: obstacle 'slab': box size must be positive, from 1e-09 "
+                                                "to 1000 m, got 1e+200" % scene), res.stderr
         assert res.stdout == ""
