@@ -8,6 +8,8 @@ configurations drawn inside the free cells that touch the C-obstacle boundary
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -551,3 +553,21 @@ def test_build_arguments_are_validated():
     ok = build_cspace(chain, empty, resolution=np.array([8, 6], np.uint8), margin=np.float64(0.01),
                       self_collision=np.bool_(True), allowed_pairs=[["base_link", "link_2"]])
     assert ok.shape == (8, 6) and ok.free.all()
+
+
+
+def test_cells_wider_than_a_turn(tmp_path, rng):
+    """A revolute joint whose cells each span more than a full turn (±100 rad in 16 or 32 cells):
+    its link's sweep over one cell is the whole circle; the map is built (it raised ValueError) and
+    certified, and a finer grid of the same joint frees cells."""
+    text = (ROBOTS / "planar_2r.urdf").read_text()
+    head, sep, tail = text.partition('<joint name="joint_2"')
+    tail = re.sub(r'lower="[^"]*" upper="[^"]*"', 'lower="-100" upper="100"', tail, count=1)
+    (tmp_path / "wide.urdf").write_text(head + sep + tail)
+    chain = load_robot(tmp_path / "wide.urdf")
+    box = Obstacle("box", Shape.box([0.1, 0.1, 0.1]), pose_from_xyz_rpy((0.75, 0.0, 0.3), (0, 0, 0)))
+    scene = Scene(obstacles=(box,), queries=(), source=None)
+    for res in ((48, 16), (48, 32), (48, 512)):
+        cmap = build_cspace(chain, scene, resolution=res, self_collision=False)
+        assert_certified(chain, scene, cmap, rng, n_uniform=2000, n_boundary=2000, self_collision=False)
+    assert 0.0 < cmap.free_fraction < 1.0
