@@ -155,6 +155,7 @@ def build_cspace(chain, scene, *, resolution=64, margin=0.0, self_collision=True
     returns CSpaceMap whose free cells are collision-free for every configuration inside
     """
     from .auto import resolve
+    from .exact import check_geometry
     from .selfcollision import SelfCollisionRules
 
     t_start = time.perf_counter()
@@ -170,8 +171,12 @@ def build_cspace(chain, scene, *, resolution=64, margin=0.0, self_collision=True
     allowed_pairs = _pairs_of(allowed_pairs)
     if progress is not None and not callable(progress):
         raise BuildError("progress must be a callable (level, done, total) or None, got %r" % (progress,))
+    check_geometry(chain, scene)  # a Chain or Scene built or changed in code: what FCL and the rows will see
     rules = SelfCollisionRules(chain, allowed_pairs=allowed_pairs, srdf=srdf) if self_collision else None
     lower, upper = chain.lower.astype(float), chain.upper.astype(float)
+    for name, lo, hi in zip(chain.joint_names, lower, upper):
+        if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
+            raise BuildError("joint %s: the limits [%r, %r] must be finite with lower < upper" % (name, float(lo), float(hi)))
     n = chain.n
     stats = {"levels": [], "engine_version": ENGINE_VERSION, "resolution": res.tolist(),
              "margin": float(margin), "self_collision": bool(self_collision), "obstacles": len(scene.obstacles),

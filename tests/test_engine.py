@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from conftest import ROBOTS, SCENES, example_robot_data, in_ci
-from cspace_planner import BuildError, EngineOptions, load_robot, load_scene
+from cspace_planner import BuildError, EngineOptions, RobotModelError, load_robot, load_scene
 from cspace_planner.cache import cached_map
 from cspace_planner.engine import build_cspace
 from cspace_planner.exact import ExactChecker
@@ -571,3 +571,17 @@ def test_cells_wider_than_a_turn(tmp_path, rng):
         cmap = build_cspace(chain, scene, resolution=res, self_collision=False)
         assert_certified(chain, scene, cmap, rng, n_uniform=2000, n_boundary=2000, self_collision=False)
     assert 0.0 < cmap.free_fraction < 1.0
+
+
+def test_a_chain_changed_in_code_is_checked_before_the_build():
+    """build_cspace refuses non-finite geometry and limits of a Chain changed after loading (the
+    loaders check files; the rows would hand these numbers to FCL)."""
+    scene = load_scene(SCENES / "planar_maze.yaml")
+    chain = load_robot(ROBOTS / "planar_2r.urdf")
+    chain.bodies[1].collisions[0].pose[0, 3] = np.nan
+    with pytest.raises(RobotModelError, match="link 'link_1' collision geometry: pose has non-finite"):
+        build_cspace(chain, scene, resolution=16)
+    chain = load_robot(ROBOTS / "planar_2r.urdf")
+    chain.upper[0] = np.inf
+    with pytest.raises(BuildError, match=r"joint joint_1: the limits \[-2.9, inf\]"):
+        build_cspace(chain, scene, resolution=16)
