@@ -427,14 +427,9 @@ def check_outputs(args, *targets):
     return out
 
 
-def _writes_through(target) -> bool:
-    """True for standard output, and for an existing file that is not a regular one (a device,
-    a FIFO, /dev/stdout): written in place; a regular file is replaced atomically."""
-    return target is STDOUT or (target.exists() and not target.is_file())
-
-
 def write_output(target, data: bytes, what: str) -> None:
-    """Write ``data`` to an output of check_output; OutputError naming it when that fails."""
+    """Write ``data`` to an output of check_output (standard output, or a path written by
+    cmap.atomic_write); OutputError naming it when that fails."""
     from .cmap import atomic_write
 
     try:
@@ -446,9 +441,6 @@ def write_output(target, data: bytes, what: str) -> None:
             else:
                 stream.write(data)
                 stream.flush()
-        elif _writes_through(target):
-            with open(target, "wb") as fh:
-                fh.write(data)
         else:
             atomic_write(target, data)
     except BrokenPipeError:
@@ -460,32 +452,14 @@ def write_output(target, data: bytes, what: str) -> None:
 
 def save_map(cmap, target) -> None:
     """Write the map file to an output of check_output (OutputError when that fails)."""
-    if not _writes_through(target):
-        try:
-            cmap.save(target)
-        except OSError as exc:
-            raise OutputError("cannot write output map %s: %s" % (target, exc.strerror or exc)) from None
-        return
-    import tempfile
-
-    try:
-        with tempfile.TemporaryDirectory() as tmp:  # the file's bytes, as CSpaceMap.save writes them
-            cmap.save(Path(tmp) / "map.cspace")
-            data = (Path(tmp) / "map.cspace").read_bytes()
-    except OSError as exc:
-        raise OutputError("cannot write output map: %s" % (exc.strerror or exc)) from None
-    write_output(target, data, "output map")
+    write_output(target, cmap.to_bytes(), "output map")
 
 
 def save_html(target, chain, scene, path, *, cmap=None, cspace=False) -> None:
     """Write the replay page to an output of check_output."""
-    from .viewer import replay_html, save_replay_html
+    from .viewer import replay_html
 
-    if _writes_through(target):
-        write_output(target, replay_html(chain, scene, path, cmap=cmap, cspace=cspace).encode("utf-8"),
-                     "replay file")
-    else:
-        save_replay_html(target, chain, scene, path, cmap=cmap, cspace=cspace)
+    write_output(target, replay_html(chain, scene, path, cmap=cmap, cspace=cspace).encode("utf-8"), "replay file")
 
 
 def message_stream(out, *targets):

@@ -203,10 +203,9 @@ class CSpaceMap:
         return out
 
     # -- files ------------------------------------------------------------
-    def save(self, path) -> Path:
-        """Write the map (bits packed, labels compressed, metadata, a SHA-256 of the whole file)
-        to ``path`` with :func:`atomic_write`."""
-        path = Path(path)
+    def to_bytes(self) -> bytes:
+        """The map file's bytes (format version 2): magic, version, header length, the JSON
+        header, the packed bits, the compressed labels, and a SHA-256 of all of it."""
         bits = np.packbits(self.free.reshape(-1)).tobytes()
         labels = b"" if self.level is None else zlib.compress(np.ascontiguousarray(self.level).tobytes(), 6)
         header = {
@@ -218,7 +217,12 @@ class CSpaceMap:
         }
         head = json.dumps(header, sort_keys=True).encode()
         body = MAGIC + struct.pack("<IQ", FORMAT_VERSION, len(head)) + head + bits + labels
-        atomic_write(path, body + hashlib.sha256(body).digest())
+        return body + hashlib.sha256(body).digest()
+
+    def save(self, path) -> Path:
+        """Write :meth:`to_bytes` to ``path`` with :func:`atomic_write`; returns the Path."""
+        path = Path(path)
+        atomic_write(path, self.to_bytes())
         return path
 
     @classmethod

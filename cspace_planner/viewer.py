@@ -28,10 +28,8 @@ import contextlib
 import html
 import io
 import logging
-import os
 import signal
 import subprocess
-import tempfile
 import threading
 import time
 from functools import lru_cache
@@ -342,30 +340,19 @@ def _caption(title, chain, cmap, info) -> str:
 
 
 def save_replay_html(file, chain, scene, path, **kwargs) -> Path:
-    """Write :func:`replay_html` to ``file`` atomically (temporary file + rename); returns the Path.
+    """Write :func:`replay_html` to ``file`` (as :func:`cspace_planner.cmap.atomic_write` writes:
+    atomically for a regular file, through a symlink, directly into a device); returns the Path.
 
-    Nothing is written when drawing fails; a failed write leaves no partial file.
+    Nothing is written when drawing fails; a failed write leaves no partial file (ViewerError).
     """
+    from .cmap import atomic_write
+
     page = replay_html(chain, scene, path, **kwargs)
     file = Path(file)
-    tmp = None
     try:
-        fd, tmp = tempfile.mkstemp(prefix="." + file.name + ".", suffix=".tmp", dir=file.parent)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the page the usual mode
-        with os.fdopen(fd, "w", encoding="utf-8") as out:
-            out.write(page)
-            out.flush()
-            os.fsync(out.fileno())
-        os.replace(tmp, file)
-        tmp = None
+        atomic_write(file, page.encode("utf-8"))
     except OSError as exc:
         raise ViewerError("cannot write replay %s: %s" % (file, exc.strerror or exc)) from exc
-    finally:
-        if tmp is not None:
-            with contextlib.suppress(OSError):
-                os.unlink(tmp)
     log.info("wrote replay %s (%d kB)", file, len(page) // 1024)
     return file
 

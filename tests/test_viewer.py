@@ -496,6 +496,28 @@ def test_save_is_atomic(arm, tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["replay.html"]  # no temporary left
 
 
+
+def test_save_writes_through_links_and_into_devices(arm, tmp_path):
+    target = tmp_path / "pages" / "replay.html"
+    target.parent.mkdir()
+    target.write_text("old")
+    os.chmod(target, 0o640)
+    link = tmp_path / "latest.html"
+    link.symlink_to(target)
+    viewer.save_replay_html(link, arm, SCENE, PATH)
+    assert link.is_symlink() and target.read_text(encoding="utf-8").startswith("<!DOCTYPE html>")
+    assert target.stat().st_mode & 0o777 == 0o640  # a replaced file keeps its mode
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    got = []
+    reader = threading.Thread(target=lambda: got.append(fifo.read_bytes()))
+    reader.start()
+    viewer.save_replay_html(fifo, arm, SCENE, PATH)  # written into the pipe, not renamed over it
+    reader.join(10)
+    assert fifo.is_fifo() and got and got[0].decode("utf-8").rstrip().endswith("</html>")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["latest.html", "pages", "pipe"]  # no temporary
+
+
 def test_serve_answers_http_and_closes(arm):
     v = viewer.serve(arm, SCENE, PATH)
     proc = v.vis.window.server_proc
