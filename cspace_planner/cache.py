@@ -19,8 +19,10 @@ import stat
 import time
 from pathlib import Path
 
+import numpy as np
+
 from .cmap import FORMAT_VERSION, TEMP_SUFFIX, CSpaceMap
-from .errors import MapError
+from .errors import BuildError, MapError
 
 log = logging.getLogger(__name__)
 
@@ -88,11 +90,15 @@ def cached_map(chain, scene, *, resolution=64, margin=0.0, self_collision=True, 
     Returns ``(cmap, reused, path)``; ``path`` is the cache file (None with ``use_cache=False``).
     """
     from .auto import resolve
-    from .engine import build_cspace, resolution_of
+    from .engine import build_cspace, margin_of, resolution_of
     from .selfcollision import SelfCollisionRules
 
     resolution, options = resolve(chain, resolution, options)
     res = resolution_of(chain, resolution)
+    margin = margin_of(margin)  # checked before it enters the key
+    if not isinstance(self_collision, (bool, np.bool_)):
+        raise BuildError("self_collision must be True or False, got %r" % (self_collision,))
+    self_collision = bool(self_collision)
     rules = SelfCollisionRules(chain, allowed_pairs=allowed_pairs, srdf=srdf) if self_collision else None
     key = build_key(chain, scene, resolution=res, margin=margin, self_collision=self_collision,
                     rules_digest=rules.digest() if rules is not None else None, options=options)

@@ -83,7 +83,7 @@ def resolution_of(chain, resolution) -> np.ndarray:
     return res.astype(np.int64)
 
 
-def _margin_of(margin) -> float:
+def margin_of(margin) -> float:
     """The margin as a float; BuildError unless a finite number of metres in [0, MAX_MARGIN]."""
     try:
         m = float("nan") if isinstance(margin, (bool, np.bool_, str, bytes)) else float(margin)
@@ -165,7 +165,7 @@ def build_cspace(chain, scene, *, resolution=64, margin=0.0, self_collision=True
     options = options or EngineOptions()
     res = resolution_of(chain, resolution)
     _check_size(chain, res)
-    margin = _margin_of(margin)
+    margin = margin_of(margin)
     if not isinstance(self_collision, (bool, np.bool_)):
         raise BuildError("self_collision must be True or False, got %r" % (self_collision,))
     allowed_pairs = _pairs_of(allowed_pairs)

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from conftest import ROBOTS, SCENES
-from cspace_planner import load_robot, load_scene
+from cspace_planner import BuildError, load_robot, load_scene
 from cspace_planner.cache import STALE_TEMP_AGE, cached_map, remove_stale_temporaries
 from cspace_planner.cmap import MAGIC, CSpaceMap
 
@@ -136,3 +136,14 @@ def test_no_cleanup_without_the_cache(robot, tmp_path):
     age(stale, STALE_TEMP_AGE * 2)
     _, _, path = cached_map(chain, scene, resolution=RES, folder=tmp_path, use_cache=False)
     assert path is None and stale.exists()
+
+
+@pytest.mark.parametrize("margin", ["abc", float("nan"), None, -0.1, [0.1]])
+def test_cached_map_checks_its_margin_before_the_key(margin, tmp_path):
+    chain = load_robot(ROBOTS / "planar_2r.urdf")
+    scene = load_scene(SCENES / "planar_maze.yaml")
+    with pytest.raises(BuildError, match="margin must be a finite non-negative distance"):
+        cached_map(chain, scene, margin=margin, resolution=16, folder=tmp_path)
+    with pytest.raises(BuildError, match="self_collision must be True or False"):
+        cached_map(chain, scene, self_collision="no", resolution=16, folder=tmp_path)
+    assert list(tmp_path.iterdir()) == []
