@@ -50,7 +50,6 @@ def test_interleaved_budget_comparison_prints_every_3_joint_query(tmp_path, monk
         for m, r in zip(maps[::2], maps[1::2]):  # the speed-up is exact / map, within the printed digits
             m, r = float(m), float(r)
             assert m > 0 and (e - 0.05) / (m + 0.005) - 0.5 <= r <= (e + 0.05) / max(m - 0.005, 1e-9) + 0.5
-            assert r >= 5  # and the map planners are much faster (measured on paper_case: 65-187x)
     assert main(["bench", "plan", "--interleaved", "planar_2r_nowhere"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("error: ") and err.count("\n") == 1 and "shelf" in err

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from conftest import ROBOTS, SCENES
-from cspace_planner import load_robot, load_scene
+from cspace_planner import PlanningError, load_robot, load_scene
 from cspace_planner.engine import build_cspace
 from cspace_planner.exact import ExactChecker
 from cspace_planner.planning import PLANNERS, plan
@@ -58,8 +58,9 @@ def test_attached_endpoints_are_exactly_collision_free(problem):
     for start in lonely[:6]:
         try:
             r = plan(cmap, start, goal, time_limit=5.0, seed=1, exact=exact)
-        except Exception:
-            continue  # no certified cell reachable from this one: an error, never a wrong path
+        except PlanningError as exc:  # no certified cell reachable from this one: an error, never a wrong path
+            assert "start" in str(exc), exc
+            continue
         if r.status == "exact":
             assert "start" in r.meta["attached"] and r.certified
             assert not exact.in_collision_batch(dense(r.path, chain)).any()

@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import re
 
+import numpy as np
+
 from conftest import ROOT
+from cspace_planner.exact import ExactChecker
 
 
 def code_blocks(lang):
@@ -21,10 +24,21 @@ def test_ci_runs_the_readme_test_command():
 
 
 def test_user_side_ompl_example_runs(monkeypatch, capsys):
+    """The example as written prints a path; its solve() gives a path from start to goal that an
+    exact check, dense along every segment, finds collision-free."""
     example = next(b for b in code_blocks("python") if "SimpleSetup" in b)
     monkeypatch.chdir(ROOT)
     namespace = {}
     exec(compile(example, "README.md", "exec"), namespace)
-    out = capsys.readouterr().out
-    assert "array" in out or "[" in out  # a path was printed, not None
-    assert "None" not in out.splitlines()[-1]
+    assert capsys.readouterr().out.startswith("[array([")  # the printed path, not None
+    start, goal = re.search(r"print\(solve\((\[[^]]*\]), (\[[^]]*\])\)\)", example).groups()
+    start, goal = np.array(eval(start)), np.array(eval(goal))
+    path = np.array(namespace["solve"](start, goal))
+    np.testing.assert_allclose(path[0], start, atol=1e-9)
+    np.testing.assert_allclose(path[-1], goal, atol=1e-9)
+    chain, scene = namespace["chain"], namespace["scene"]
+    exact = ExactChecker(chain, scene)
+    span = chain.upper - chain.lower
+    for a, b in zip(path[:-1], path[1:]):
+        steps = int(np.ceil(np.max(np.abs(b - a) / (0.002 * span)))) + 1
+        assert not exact.in_collision_batch(a + np.linspace(0, 1, steps)[:, None] * (b - a)).any()
