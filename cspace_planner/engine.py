@@ -344,16 +344,16 @@ def _samples(classes, scene, level, cache) -> list:
     return out
 
 
-def _reach_window(chain, level) -> tuple:
+def _reach_window(chain, level, margin) -> tuple:
     """(centre (3,), radius): a world ball holding body k, and everything within its
-    dilation, at every configuration — through the URDF joint origins P_1 … P_k."""
+    dilation and the margin, at every configuration — through the URDF joint origins P_1 … P_k."""
     frames = chain.fk(np.zeros(chain.n))
     pts = [(frames[i] @ np.append(chain.axis_points[i], 1.0))[:3] for i in range(chain.n)]
     travel = np.maximum(np.abs(chain.lower), np.abs(chain.upper))
     radius = level.reach
     for i in range(level.k - 1):
         radius += float(np.linalg.norm(pts[i + 1] - pts[i])) + (travel[i] if chain.prismatic[i] else 0.0)
-    pad = level.bound_c + level.bound_d * level.reach + level.size + level.cover
+    pad = level.bound_c + level.bound_d * level.reach + level.size + level.cover + margin
     return pts[0], radius + pad + 2.0 * level.size
 
 
@@ -374,7 +374,7 @@ def _choose_bins(chain, scene, level, classes, free_red, reps, lower, res, margi
     cover_t = max(options.min_size, options.cover_scale * inherent)
     size_t = max(options.min_size, options.bin_scale * inherent)
     set_bins(level, size_t, cover_t, margin)
-    level.window = _reach_window(chain, level)
+    level.window = _reach_window(chain, level, margin)
     samples = _samples(classes, scene, level, cache)
     per_row = estimate_row_points(chain, level, samples, free_red, reps, lower, res)
     cells = float(np.prod(res.astype(float)))
@@ -389,5 +389,5 @@ def _choose_bins(chain, scene, level, classes, free_red, reps, lower, res, margi
     while profile_work(level, options) > options.grid_max:
         size *= 1.25
         set_bins(level, size, cover, margin)
-    level.window = _reach_window(chain, level)
+    level.window = _reach_window(chain, level, margin)
     level.budget = {"pairs": budget, "points_per_row": per_row, "scale": scale}

@@ -30,6 +30,13 @@ class JointKind(Enum):
         return self is not JointKind.PRISMATIC
 
 
+def readonly(values, dtype=float) -> np.ndarray:
+    """A read-only copy of ``values`` as an array of ``dtype``."""
+    out = np.array(values, dtype=dtype)
+    out.flags.writeable = False
+    return out
+
+
 @dataclass(frozen=True)
 class DHTable:
     """Standard DH parameters of n joints, each an (n,) float array.
@@ -46,6 +53,10 @@ class DHTable:
     theta: np.ndarray
     sign: np.ndarray
     prismatic: np.ndarray
+
+    def __post_init__(self):  # read-only copies: a chain's content hash holds for its lifetime
+        for name in ("a", "alpha", "d", "theta", "sign", "prismatic"):
+            object.__setattr__(self, name, readonly(getattr(self, name), bool if name == "prismatic" else float))
 
     @property
     def n(self) -> int:

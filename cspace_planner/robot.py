@@ -17,7 +17,7 @@ import numpy as np
 
 from .errors import RobotModelError
 from .geometry import Shape, invert, pose_problem
-from .kinematics import DHTable, JointKind, dh_from_axes, forward
+from .kinematics import DHTable, JointKind, dh_from_axes, forward, readonly
 from . import urdf_io
 
 log = logging.getLogger(__name__)
@@ -36,6 +36,9 @@ class Geometry:
     shape: Shape
     pose: np.ndarray
 
+    def __post_init__(self):
+        object.__setattr__(self, "pose", readonly(self.pose))
+
 
 @dataclass(frozen=True, eq=False)
 class Visual:
@@ -52,6 +55,9 @@ class Visual:
     rgba: tuple[float, float, float, float] | None = None
     mesh_file: Path | None = None
     scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
+
+    def __post_init__(self):
+        object.__setattr__(self, "pose", readonly(self.pose))
 
 
 @dataclass(frozen=True, eq=False)
@@ -100,7 +106,11 @@ class Chain:
     source: Path | None = None
     root_link: str = ""
     tip_link: str = ""
-    model_digest: str = ""
+
+    def __post_init__(self):  # read-only copies: the content hash holds for the chain's lifetime
+        for name in ("lower", "upper", "base", "axis_points"):
+            object.__setattr__(self, name, readonly(getattr(self, name)))
+        object.__setattr__(self, "locked", dict(self.locked))
 
     @property
     def n(self) -> int:
@@ -149,8 +159,14 @@ class Chain:
         return rng.uniform(self.lower, self.upper, size=(m, self.n))
 
     def digest(self) -> str:
-        """Content hash of the model: joints, limits, DH table, base, and every body's geometry."""
-        return self.model_digest
+        """Content hash of the model: joints, limits, DH table, base, and every body's geometry
+        (computed once per chain: its arrays are read-only; ``dataclasses.replace`` makes a new
+        chain, with its own hash)."""
+        known = self.__dict__.get("_content_digest")
+        if known is None:
+            known = _digest(self)
+            object.__setattr__(self, "_content_digest", known)
+        return known
 
     def describe(self) -> str:
         """Multi-line text: active joints, DH table, locked joints, base transform."""
@@ -292,7 +308,8 @@ def load_robot(urdf, *, joints=None, fixed=None, tip_link=None, package_paths=()
         dh=table, base=base, bodies=tuple(bodies), axis_points=axis_points,
         locked={nm: values[nm] for nm in model.movable_order if nm not in active},
         source=path, root_link=model.root, tip_link=tip)
-    return replace(chain, model_digest=_digest(chain))
+    chain.digest()  # hashed once, at load
+    return chain
 
 
 # Joint values (locked values, limits of active joints) beyond this many rad or m

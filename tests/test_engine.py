@@ -574,14 +574,33 @@ def test_cells_wider_than_a_turn(tmp_path, rng):
 
 
 def test_a_chain_changed_in_code_is_checked_before_the_build():
-    """build_cspace refuses non-finite geometry and limits of a Chain changed after loading (the
-    loaders check files; the rows would hand these numbers to FCL)."""
+    """build_cspace refuses non-finite geometry and limits of a Chain made in code (the loaders
+    check files; the rows would hand these numbers to FCL)."""
+    from dataclasses import replace
+
     scene = load_scene(SCENES / "planar_maze.yaml")
     chain = load_robot(ROBOTS / "planar_2r.urdf")
-    chain.bodies[1].collisions[0].pose[0, 3] = np.nan
+    body = chain.bodies[1]
+    pose = body.collisions[0].pose.copy()
+    pose[0, 3] = np.nan
+    body = replace(body, collisions=(replace(body.collisions[0], pose=pose),) + body.collisions[1:])
+    broken = replace(chain, bodies=(chain.bodies[0], body) + chain.bodies[2:])
     with pytest.raises(RobotModelError, match="link 'link_1' collision geometry: pose has non-finite"):
-        build_cspace(chain, scene, resolution=16)
-    chain = load_robot(ROBOTS / "planar_2r.urdf")
-    chain.upper[0] = np.inf
+        build_cspace(broken, scene, resolution=16)
     with pytest.raises(BuildError, match=r"joint joint_1: the limits \[-2.9, inf\]"):
-        build_cspace(chain, scene, resolution=16)
+        build_cspace(replace(chain, upper=np.array([np.inf, 2.9])), scene, resolution=16)
+
+
+def test_a_margin_keeps_obstacles_beyond_the_robots_reach(rng):
+    """An obstacle out of the arm's reach but within the margin of it collides (margin 0.6 m: the
+    sphere at 1.33 m lies 0.05 m past the reach window the samples were drawn from; the map marked
+    339 of 20 000 such configurations free)."""
+    chain = load_robot(ROBOTS / "paper_arm.urdf")
+    ball = Obstacle("ball", Shape.sphere(0.02), pose_from_xyz_rpy((1.33, 0.0, 0.0), (0, 0, 0)))
+    scene = Scene(obstacles=(ball,), queries=(), source=None)
+    cmap = build_cspace(chain, scene, resolution=64, margin=0.6, self_collision=False)
+    exact = ExactChecker(chain, scene, padding=0.6, self_collision=False)
+    Q = chain.sample(20000, rng)
+    colliding = exact.in_collision_batch(Q)
+    assert colliding.sum() > 100  # the margin reaches the ball from part of the space
+    assert not (cmap.is_free_batch(Q) & colliding).any()

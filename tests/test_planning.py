@@ -199,9 +199,11 @@ def test_an_exact_checker_for_other_settings_is_refused(small):
     refused(ExactChecker(locked, scene), "does not match the map: joints: the map's joint_1, joint_2, joint_3, "
             "the checker's joint_1, joint_2$")
     # the same joints and limits, another model (the map's recorded robot hash differs)
-    moved = replace(chain, model_digest="f" * 64)
+    base = chain.base.copy()
+    base[2, 3] += 0.01
+    moved = replace(chain, base=base)
     refused(ExactChecker(moved, scene), r"robot model \(robot_digest\): the map's %s\.\.\., the checker's "
-            r"ffffffffffffffff\.\.\." % chain.digest()[:16])
+            r"%s\.\.\." % (chain.digest()[:16], moved.digest()[:16]))
     # maps that record other settings than the checker's
     def variant(**meta):
         return CSpaceMap(cmap.free, cmap.joint_names, cmap.lower, cmap.upper, wrap=cmap.wrap,

@@ -656,3 +656,21 @@ def test_file_names_the_system_refuses(tmp_path):
                                   L0_COLLISION.replace(L0_BOX, '<mesh filename="package://p/m.stl"/>')))
     with pytest.raises(RobotModelError, match="mesh 'package://p/m.stl' not found"):
         load_robot(path, package_paths=[tmp_path / long])
+
+
+def test_a_chains_arrays_are_read_only_and_its_hash_follows_its_content():
+    """The content hash names the map a chain builds (cache keys, map checks): it must not go
+    stale. A chain's arrays cannot be changed in place, and a chain made by
+    dataclasses.replace hashes its own content."""
+    from dataclasses import replace
+
+    chain = load_robot(ROBOTS / "planar_2r.urdf")
+    for arr in (chain.lower, chain.upper, chain.base, chain.axis_points, chain.dh.a, chain.dh.theta,
+                chain.bodies[1].collisions[0].pose):
+        with pytest.raises(ValueError, match="read-only"):
+            arr[0] = 1.0
+    narrow = replace(chain, upper=np.array([1.0, 2.9]))
+    assert narrow.digest() != chain.digest()
+    assert replace(narrow, upper=chain.upper).digest() == chain.digest()
+    again = load_robot(ROBOTS / "planar_2r.urdf")
+    assert again.digest() == chain.digest()
