@@ -8,7 +8,7 @@ motion inside a cell can move a point of the link, and the link's conservative
 occupancy of the bins, swept over one cell of q_k, grouped into distinct rows
 whose conjugate spectra the row evaluation multiplies with.
 
-Certification (DESIGN.md §7): a bin is marked occupied by the link when some
+Certification (docs/design.md, section 6): a bin is marked occupied by the link when some
 point of it lies within ``t`` of the link swept over the cell's interval, with
 ``t = e + s (+ margin)``: ``e`` bounds the prefix motion, ``s`` the cover radius
 of the obstacle samples. The test is evaluated on sub-cell centres with the
@@ -81,7 +81,7 @@ class Level:
 
 
 def prefix_bound(chain, k: int, widths: np.ndarray) -> tuple[float, float, np.ndarray]:
-    """``(C, D, R)`` with ``e(x) <= C + D |x - P_k|`` for every point x of body k (DESIGN §7a).
+    """``(C, D, R)`` with ``e(x) <= C + D |x - P_k|`` for every point x of body k (docs/design.md, section 6.2).
 
     When the prefix joints move within their cells (half-widths ``widths / 2``), a
     point at distance r from revolute axis j moves at most (Δ_j / 2) r, and a

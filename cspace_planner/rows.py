@@ -51,7 +51,7 @@ def _apply(t: np.ndarray, pts: np.ndarray) -> np.ndarray:
 class LevelRows:
     """Evaluates every free row of one level.
 
-    chain : Chain; scene : Scene; level : Level (levels.build_level)
+    chain : Chain; scene : Scene; level : Level (levels.plan_level)
     classes : obstacle point classes (engine._Class), in the order the level's profiles were built
     samples : per class, ``(points (m, 3), owner (m,))`` — world points (owner -1) or points in
         body ``owner``'s frame
