@@ -2,12 +2,13 @@
 
 ``build_cspace`` runs the paper's method level by level (docs/design.md): level k
 evaluates body k in frame F_{k-1} for every prefix cell (q_1 … q_{k-1}) still free
-after the earlier levels (pruning). For one prefix the whole row over q_k is a circular cross-correlation along phi (linear along z for
-a prismatic joint) of the obstacle occupancy of the bins with the link's swept
-occupancy, summed over the cross-section bins: batches of FFTs. Obstacle points
-are culled per parent prefix to the region link k can reach (the disk of
-interest), earlier non-adjacent bodies join as obstacles, and every error source
-is covered by dilation (levels.py), so a cell marked free is free throughout.
+after the earlier levels (pruning). For one prefix the whole row over q_k is a
+circular cross-correlation along phi (linear along z for a prismatic joint) of the
+obstacle occupancy of the bins with the link's swept occupancy, summed over the
+cross-section bins: batches of FFTs. Obstacle points are culled per parent prefix to
+the region link k can reach (the disk of interest), earlier non-adjacent bodies join
+as obstacles, and every error source is covered by dilation (levels.py), so a cell
+marked free is free throughout.
 """
 
 from __future__ import annotations
