@@ -419,10 +419,11 @@ def _mesh_surface(vertices: np.ndarray, faces: np.ndarray, cover: float, window=
 
 
 def _where(shape: Shape, pose: np.ndarray, cover: float, window) -> str:
-    s = "%s at (%.6g, %.6g, %.6g)" % ((shape.describe(),) + tuple(pose[:3, 3]))
+    """The surface a sample budget is spent on, for BuildError messages."""
+    s = "the surface of %s at (%.6g, %.6g, %.6g)" % ((shape.describe(),) + tuple(pose[:3, 3]))
     if window is not None:
-        s += " within %.6g m of (%.6g, %.6g, %.6g)" % ((window[1],) + tuple(window[0]))
-    return s + " sampled every %.3g m" % cover
+        s += " within %.6g m of (%.6g, %.6g, %.6g)" % ((float(window[1]),) + tuple(window[0]))
+    return s + ", sampled every %.3g m," % cover
 
 
 def surface_samples(shape: Shape, pose: np.ndarray, cover: float, window=None) -> np.ndarray:

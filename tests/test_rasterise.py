@@ -76,6 +76,8 @@ def true_surface_in_window(shape, pose, centre, radius, rng, m=30000) -> np.ndar
     of random points of a slightly larger ball and of the shape's bounding ball, plus the
     mesh's own surface samples, kept when inside the window."""
     c_local = (centre - pose[:3, 3]) @ pose[:3, :3]
+    if shape.kind is ShapeKind.MESH:  # trimesh's nearest points are slow: fewer, plus its own samples
+        m //= 6
     d = rng.normal(size=(m, 3))
     d /= np.linalg.norm(d, axis=1, keepdims=True)
     ball = c_local + d * (1.2 * radius * rng.random(m) ** (1 / 3))[:, None]
@@ -84,7 +86,7 @@ def true_surface_in_window(shape, pose, centre, radius, rng, m=30000) -> np.ndar
     pts = closest_surface_point(shape, np.vstack([ball, whole]))
     if shape.kind is ShapeKind.MESH:
         mesh = trimesh.Trimesh(shape.vertices, shape.faces, process=False)
-        pts = np.vstack([pts, trimesh.sample.sample_surface(mesh, m, seed=int(rng.integers(1 << 30)))[0],
+        pts = np.vstack([pts, trimesh.sample.sample_surface(mesh, 40 * m, seed=int(rng.integers(1 << 30)))[0],
                          shape.vertices])
     pts = pts[np.linalg.norm(pts - c_local, axis=1) <= radius]
     return pts @ pose[:3, :3].T + pose[:3, 3]
@@ -258,3 +260,28 @@ def test_bundled_map_stays_certified(rng):
     cmap = build_cspace(chain, scene, resolution=32)
     assert 0.1 < cmap.free_fraction < 0.5
     assert assert_certified(chain, scene, cmap, rng, n_uniform=4000, n_boundary=4000) > 0
+
+
+@pytest.mark.parametrize("shape", [Shape.sphere(1000.0), Shape.cylinder(1000.0, 100.0), Shape.cone(1000.0, 1000.0)],
+                         ids=lambda s: s.kind.value)
+def test_a_map_beside_a_1000_m_obstacle(shape, rng):
+    """A map build with a huge obstacle whose surface passes 0.45 m from the robot's base
+    completes quickly and is certified."""
+    from test_engine import assert_certified, setup
+
+    from cspace_planner.engine import build_cspace
+    from cspace_planner.geometry import pose_from_xyz_rpy
+    from cspace_planner.scene import Obstacle, Scene
+
+    chain, _ = setup("paper_arm-paper_case")
+    # the shape's surface point nearest the base (its +x side, or the cone's slant) at x = -0.45
+    if shape.kind is ShapeKind.CONE:
+        pose = pose_from_xyz_rpy((-0.45 - 250.0 * np.sqrt(2.0), 0.0, 0.0), (0.0, np.pi / 4, 0.0))
+    else:
+        pose = pose_from_xyz_rpy((-0.45 - 1000.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    scene = Scene(obstacles=(Obstacle("huge", shape, pose),))
+    t0 = time.perf_counter()
+    cmap = build_cspace(chain, scene, resolution=24)
+    assert time.perf_counter() - t0 < 20.0
+    assert 0.05 < cmap.free_fraction < 0.95
+    assert assert_certified(chain, scene, cmap, rng, n_uniform=2000, n_boundary=2000) > 0
