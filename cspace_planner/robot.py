@@ -11,6 +11,7 @@ from __future__ import annotations
 import hashlib
 import logging
 from dataclasses import dataclass, field, replace
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -205,26 +206,97 @@ class Chain:
 
 # -- loading -------------------------------------------------------------------
 
-def load_robot(urdf, *, joints=None, fixed=None, tip_link=None, package_paths=(), limits=None) -> Chain:
+def load_robot(urdf: str | Path, *, joints: str | Sequence[str] | None = None,
+               fixed: Mapping[str, float] | None = None, tip_link: str | None = None,
+               package_paths: str | Path | Iterable[str | Path] = (),
+               limits: Mapping[str, tuple[float, float]] | None = None) -> Chain:
     """Load a URDF as a serial DH chain.
 
-    urdf : str or Path — the URDF file
-    joints : sequence of str, optional — the active joints, in chain order (default:
-        every actuated joint on the path from the root link to ``tip_link``)
-    fixed : {joint name: value}, optional — joints to lock (rad or m); any other
-        non-active joint is locked at 0 clamped into its limits
-    tip_link : str, optional — end of the chain (default: the end of the single
-        longest serial path; an error lists the candidates when that is ambiguous)
-    package_paths : folders that hold package folders, for ``package://`` URIs
-    limits : {joint name: (lower, upper)}, optional — narrower limits for active joints
-        (rad or m), inside the URDF's; a continuous joint given limits becomes a bounded
-        revolute joint. A map's cells tile the limits, so a UR-style ±2π joint that only
-        needs one turn gets cells half as wide for the same memory.
+    The URDF is read through yourdfpy; the active joints are picked, locked, fixed and
+    mimic joints (and links hanging off the chain, such as gripper fingers) are folded
+    into rigid bodies, and every body's collision and visual geometry is expressed in
+    its DH frame.
 
-    Raises RobotModelError naming the file and the joint or link. Every number of the
-    URDF is checked where it is read (see ``urdf_io``); an active joint must be able to
-    move (a range of at least MIN_JOINT_RANGE) within +-MAX_JOINT_VALUE, and locked
-    values must be finite, inside their joint's limits and within +-MAX_JOINT_VALUE.
+    Parameters
+    ----------
+    urdf : str or Path
+        The URDF file (``~`` is expanded).
+    joints : str or sequence of str, optional
+        The active joints, in chain order (a single name may be given as a str).
+        Default: every actuated (revolute, continuous or prismatic, not mimic) joint on
+        the path from the root link to ``tip_link``.
+    fixed : mapping of str to float, optional
+        Joints to lock, joint name -> value (rad or m). Every other movable joint that
+        is not active is locked at 0 clamped into its limits; mimic joints follow
+        their leader.
+    tip_link : str, optional
+        End of the chain. Default: the end of the single longest serial path from the
+        root (branches with at most one movable joint, such as fingers, hang off it),
+        or, when ``joints`` is given and not on that path, the child link of the last
+        of ``joints``.
+    package_paths : str, Path or iterable of them, optional
+        Folders that hold package folders, for ``package://`` mesh URIs.
+    limits : mapping of str to (float, float), optional
+        Narrower limits ``(lower, upper)`` for active joints (rad or m), inside the
+        URDF's. A continuous joint given limits becomes a bounded revolute joint. A
+        map's cells tile the limits, so a UR-style ±2π joint that only needs one turn
+        gets cells half as wide for the same memory.
+
+    Returns
+    -------
+    Chain
+        ``joint_names`` (n str, chain order), ``kinds`` (n JointKind), ``lower`` and
+        ``upper`` ((n,) float, read-only, rad or m; continuous joints [-π, π]), the DH
+        table, ``base`` ((4, 4) float, the pose of F_0 in the world = root link frame),
+        ``bodies`` (n + 1: body 0 fixed to the world, body k carried by joint k) and
+        ``locked`` (every other movable joint -> its value). Its content hash
+        (``digest()``) is computed here, once.
+
+    Raises
+    ------
+    RobotModelError
+        Naming the file and the joint or link: the file is missing, unreadable or not a
+        URDF; a number of the URDF is out of its sane range (checked where it is read,
+        see ``urdf_io``); ``joints`` names an unknown joint, one off the chain to the
+        tip, a fixed or mimic joint, lists a joint twice or out of chain order;
+        ``tip_link`` is unknown, or the default tip is ambiguous (the message lists the
+        candidates); the chain has no actuated joint or holds a floating or planar
+        joint; a ``fixed`` value is not a finite number, lies outside its joint's
+        limits or beyond ±MAX_JOINT_VALUE, or names an active, fixed or mimic joint; a
+        mimic joint follows an active joint, forms a cycle, or comes to a value beyond
+        ±MAX_JOINT_VALUE; ``limits`` names a joint that is not active, is not
+        ``(lower, upper)`` with finite lower < upper, or is wider than the URDF's; an
+        active joint's range is narrower than MIN_JOINT_RANGE or reaches beyond
+        ±MAX_JOINT_VALUE; ``fixed`` or ``limits`` is not a mapping keyed by joint
+        names; the DH model derived from the URDF is not finite.
+
+    Examples
+    --------
+    >>> from cspace_planner import load_robot
+    >>> from cspace_planner.data import data_dir
+    >>> chain = load_robot(data_dir("robots") / "planar_2r.urdf")
+    >>> chain.joint_names, chain.root_link, chain.tip_link
+    (('joint_1', 'joint_2'), 'base_link', 'tool0')
+    >>> chain.lower.tolist(), chain.upper.tolist()
+    ([-2.9, -2.9], [2.9, 2.9])
+    >>> chain.fk([0.0, 0.0]).shape  # DH frames F_0 ... F_n in the world
+    (3, 4, 4)
+
+    Three joints of the 6-joint arm; the wrist and the gripper are locked at 0:
+
+    >>> arm = load_robot(data_dir("robots") / "arm6.urdf", joints=["joint_1", "joint_2", "joint_3"])
+    >>> arm.n, sorted(arm.locked)
+    (3, ['finger_left_joint', 'finger_right_joint', 'joint_4', 'joint_5', 'joint_6'])
+
+    A continuous joint given limits is revolute:
+
+    >>> arm3 = load_robot(data_dir("robots") / "planar_3r.urdf", limits={"joint_3": (-1.0, 1.0)})
+    >>> [kind.value for kind in arm3.kinds]
+    ['revolute', 'revolute', 'revolute']
+    >>> load_robot(data_dir("robots") / "planar_2r.urdf", joints=["elbow"])
+    Traceback (most recent call last):
+    ...
+    cspace_planner.errors.RobotModelError: .../planar_2r.urdf: unknown joint 'elbow' in joints (joints: ...)
     """
     model = urdf_io.read_urdf(urdf)
     path = model.path
