@@ -823,17 +823,71 @@ def _looks_like_scene_text(text: str) -> bool:
     return len(lines) >= 1 and lines[-1] == "." and (len(lines) == 2 or any(ln.startswith("*") for ln in lines))
 
 
-def load_scene(path, *, _seen=()) -> Scene:
+def load_scene(path: str | os.PathLike, *, _seen: tuple[Path, ...] = ()) -> Scene:
     """Load a scene file; the format is chosen by extension and content.
 
-    path : str or Path — the project's YAML (``obstacles:``), a MoveIt ``.scene``
-        text file, or a MoveIt PlanningScene YAML (``world: collision_objects:``,
-        as MotionBenchMaker writes it). Relative mesh and robot paths are taken
-        relative to the file's folder. A project YAML may ``include:`` other scene
-        files (any of the three formats) whose obstacles it adds to its own — so
-        queries can be written for a MoveIt scene.
+    A ``.scene`` file (or a file with another extension than ``.yaml``/``.yml`` whose
+    text looks like one) is read as a MoveIt ``.scene`` text file; any other file as
+    YAML: the project's format when it has an ``obstacles:``, ``queries:`` or
+    ``include:`` key, else a MoveIt PlanningScene (``collision_objects:``).
 
-    Raises SceneError naming the file (and obstacle and line) for bad input.
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The project's YAML (``obstacles:``, ``queries:``, ``include:``), a MoveIt
+        ``.scene`` text file, or a MoveIt PlanningScene YAML (``world:
+        collision_objects:``, as MotionBenchMaker writes it). Relative mesh and robot
+        paths are taken relative to the file's folder. A project YAML may ``include:``
+        other scene files (any of the three formats, nested up to MAX_INCLUDE_DEPTH
+        files deep) whose obstacles it adds to its own, so queries can be written for
+        a MoveIt scene.
+    _seen : tuple of Path
+        Internal: the real paths of the files that include this one, outermost first.
+
+    Returns
+    -------
+    Scene
+        ``obstacles`` (each a Shape with a (4, 4) float pose of its frame in the world
+        frame, m; the world frame is the URDF root link's), ``queries`` (named start /
+        goal joint values, rad or m; empty for the MoveIt formats) and ``source`` (the
+        absolute path of the file).
+
+    Raises
+    ------
+    SceneError
+        Naming the file (and the line, obstacle or query and field where the format
+        has them): ``path`` is not a path, is missing, is not a file, cannot be read
+        as UTF-8 text or holds NUL bytes; the YAML is malformed or not a mapping, or
+        has neither ``obstacles:`` nor ``collision_objects:``; an unknown key; a number
+        that is not finite or out of its sane range (MAX_SIZE, MAX_POSITION, ...); a
+        degenerate shape or quaternion; a mesh file that is missing or unreadable; two
+        obstacles or queries of the same name (included files too); an ``include:``
+        that is missing, includes itself, or nests too deep; a query whose start, goal,
+        joints and fixed values do not fit together. A query's robot file that does
+        not exist is only logged (warning).
+
+    Examples
+    --------
+    >>> from cspace_planner import load_scene
+    >>> from cspace_planner.data import data_dir
+    >>> scene = load_scene(data_dir("scenes") / "planar_maze.yaml")
+    >>> len(scene.obstacles), scene.obstacles[0].name, scene.obstacles[0].shape.kind.value
+    (8, 'wall_east', 'box')
+    >>> scene.obstacles[0].pose.shape
+    (4, 4)
+    >>> query = scene.query("2r_south_to_west")
+    >>> query.robot.name, len(query.start)
+    ('planar_2r.urdf', 2)
+
+    A MoveIt ``.scene`` text file holds obstacles only:
+
+    >>> moveit = load_scene(data_dir("scenes") / "tabletop.scene")
+    >>> len(moveit.obstacles), moveit.queries
+    (11, ())
+    >>> load_scene(data_dir("scenes") / "missing.yaml")
+    Traceback (most recent call last):
+    ...
+    cspace_planner.errors.SceneError: .../missing.yaml: scene file not found
     """
     from . import scene_moveit
 
