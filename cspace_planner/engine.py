@@ -16,16 +16,23 @@ from __future__ import annotations
 import logging
 import os
 import time
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import asdict, dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from . import rasterise
 from .cmap import CSpaceMap
 from .errors import BuildError
+from .geometry import TWO_PI
 from .levels import build_profiles, plan_level, profile_work, set_bins
 from .options import EngineOptions
 from .rows import LevelRows, estimate_row_points
+
+if TYPE_CHECKING:  # for the annotations only
+    from .robot import Chain
+    from .scene import Scene
 
 log = logging.getLogger(__name__)
 
@@ -43,7 +50,6 @@ def memory_budget() -> int:
         return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")) // 2
     except (ValueError, OSError, AttributeError):
         return 8 << 30
-TWO_PI = 2.0 * np.pi
 
 
 @dataclass
@@ -138,21 +144,93 @@ def _canonical(chain, j, n_cells):
     return canon, np.arange(min(m, n_cells))
 
 
-def build_cspace(chain, scene, *, resolution=64, margin=0.0, self_collision=True, allowed_pairs=(), srdf=None,
-                 progress=None, options: EngineOptions | None = None) -> CSpaceMap:
+def build_cspace(chain: Chain, scene: Scene, *, resolution: int | Sequence[int] | np.ndarray | str = 64,
+                 margin: float = 0.0, self_collision: bool = True,
+                 allowed_pairs: Iterable[tuple[str, str]] = (), srdf: str | os.PathLike | None = None,
+                 progress: Callable[[int, int, int], object] | None = None,
+                 options: EngineOptions | None = None) -> CSpaceMap:
     """Build the certified C-space bitmap of ``chain`` among ``scene``'s obstacles.
 
-    chain : Chain with at most 4 active joints
-    scene : Scene (``.obstacles`` with ``.shape`` and world ``.pose``)
-    resolution : int, or (n,) ints — cells per joint; cells tile each joint's limits; or "auto":
-        the cells balanced by lever arm and, unless ``options`` are given, the bin budget that
-        goes with them (auto.py; what the command line builds by default)
-    margin : float — extra clearance around every obstacle, m
-    self_collision : bool — check non-adjacent bodies against each other
-    allowed_pairs : iterable of (link, link) — URDF link pairs whose contact is allowed
-    srdf : path of a MoveIt SRDF whose ``disable_collisions`` pairs are allowed too
-    progress : callable ``(level, done, total)``, optional
-    returns CSpaceMap whose free cells are collision-free for every configuration inside
+    Level k (k = 1 … n) evaluates body k for every prefix cell (q_1 … q_{k-1}) still free
+    after the earlier levels; a cell left free is collision-free for every configuration
+    inside it, closed box included (docs/design.md).
+
+    Parameters
+    ----------
+    chain : Chain
+        The robot, at most MAX_JOINTS (4) active joints; its limits (finite, lower <
+        upper) are tiled by the cells.
+    scene : Scene
+        The obstacles, poses in the world frame (the URDF root link's), m.
+    resolution : int, sequence of n int, (n,) int array, or "auto"
+        Cells per joint (2 to MAX_AXIS_CELLS each; one int for every joint). "auto" (any
+        case): the cells balanced by lever arm and, unless ``options`` are given, the
+        bin budget that goes with them (auto.py; what the command line builds by
+        default).
+    margin : float
+        Extra clearance around every obstacle of the scene, m, in [0, MAX_MARGIN]
+        (self-collision pairs are checked without it).
+    self_collision : bool
+        Check non-adjacent bodies against each other.
+    allowed_pairs : iterable of (str, str)
+        URDF link pairs whose contact is allowed.
+    srdf : str or os.PathLike, optional
+        A MoveIt SRDF whose ``disable_collisions`` pairs are allowed too.
+    progress : callable, optional
+        Called as ``progress(level, rows_done, rows_total)`` while a level's rows are
+        evaluated.
+    options : EngineOptions, optional
+        The engine's knobs (default ``EngineOptions()``, or the auto budget with
+        ``resolution="auto"``).
+
+    Returns
+    -------
+    CSpaceMap
+        ``free`` ((N_1, …, N_n) bool): True where every configuration of the cell is
+        collision-free; ``level`` ((N_1, …, N_n) uint8): 0 where free, else the first
+        body found in collision (255: the fixed base touches an obstacle, and every
+        cell collides); ``meta``: the build settings, content hashes of chain, scene
+        and self-collision rules, and per-level statistics (``stats``).
+
+    Raises
+    ------
+    BuildError
+        ``resolution`` is not "auto", one int or n ints, or gives fewer than 2 or more
+        than MAX_AXIS_CELLS cells on an axis; the chain has more than MAX_JOINTS active
+        joints; the grid needs more memory than half of this machine's; ``margin`` is
+        not a finite number in [0, MAX_MARGIN]; ``self_collision`` is not a bool;
+        ``allowed_pairs`` are not pairs of str; ``progress`` is not callable;
+        ``options`` is not an EngineOptions; a joint's limits are not finite with lower
+        < upper; an obstacle needs more surface samples than the engine allows.
+    RobotModelError
+        A chain geometry, DH value or base pose FCL cannot take (a Chain changed in
+        code), an SRDF that is missing or malformed, an allowed pair naming an unknown
+        link.
+    SceneError
+        An obstacle shape or pose FCL cannot take (a Scene changed in code).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from cspace_planner import ExactChecker, build_cspace, load_robot, load_scene
+    >>> from cspace_planner.data import data_dir
+    >>> chain = load_robot(data_dir("robots") / "planar_2r.urdf")
+    >>> scene = load_scene(data_dir("scenes") / "planar_maze.yaml")
+    >>> cmap = build_cspace(chain, scene, resolution=32)
+    >>> cmap.shape, cmap.joint_names, cmap.free.dtype
+    ((32, 32), ('joint_1', 'joint_2'), dtype('bool'))
+    >>> bool(cmap.free.any()), cmap.meta["margin"], cmap.meta["self_collision"]
+    (True, 0.0, True)
+
+    Every free cell is free throughout; its centre, for one, passes the exact check:
+
+    >>> centres = np.array([cmap.cell_center(i) for i in np.argwhere(cmap.free)])
+    >>> bool(ExactChecker(chain, scene).in_collision_batch(centres).any())
+    False
+    >>> build_cspace(chain, scene, resolution=1)
+    Traceback (most recent call last):
+    ...
+    cspace_planner.errors.BuildError: resolution must be at least 2 cells per joint, got [1, 1]
     """
     from .auto import resolve
     from .exact import check_geometry
