@@ -16,8 +16,10 @@ import threading
 import time
 from dataclasses import dataclass, field
 from itertools import product
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 from ompl import base as ob, geometric as og, util as ou
 from scipy import ndimage, sparse
 from scipy.sparse import csgraph
@@ -27,6 +29,10 @@ from .ompl_adapter import (
     TWO_PI, CSpaceMotionValidator, _slots, finite_joint_values, joint_info, map_cached, path_is_certified,
     q_to_state, segment_is_free, state_space, state_to_q, validity_function,
 )
+
+if TYPE_CHECKING:  # for the annotations only
+    from .cmap import CSpaceMap
+    from .exact import ExactChecker
 
 log = logging.getLogger(__name__)
 
@@ -409,55 +415,111 @@ def _path_array(space, path) -> np.ndarray:
 
 # -- plan ---------------------------------------------------------------------
 
-def plan(cmap, start, goal, *, planner: str = "RRTConnect", time_limit: float = 5.0, seed: int | None = None,
-         simplify: bool = True, improve: bool = False, exact=None) -> PlanResult:
+def plan(cmap: CSpaceMap, start: ArrayLike, goal: ArrayLike, *, planner: str = "RRTConnect",
+         time_limit: float = 5.0, seed: int | None = None, simplify: bool = True, improve: bool = False,
+         exact: ExactChecker | None = None) -> PlanResult:
     """Plan a certified path on a ``CSpaceMap`` with an OMPL geometric planner.
 
+    Parameters
+    ----------
     cmap : CSpaceMap
-    start, goal : (n,) float — URDF joint values, rad or m (finite; continuous joints within
-        +-1e6 rad, the others within their limits)
-    planner : one of ``PLANNERS``, case-insensitive
-    time_limit : planning budget, s, finite in (0, 1e6] (simplification gets the same budget again)
-    seed : int, optional — seeds OMPL's random numbers (as ``seed mod (2**32-1) + 1``); see
-        "Reproducibility" below
-    simplify : run OMPL's path simplifier; the simplified path is kept only if every
-        segment still passes the exact motion check, else the planner's path is returned
-    improve : let anytime (optimising) planners use the whole budget; by default every
-        planner stops at its first exact solution
+        The map; its free cells are the valid states, and a motion is valid when it
+        lies in free closed cells (exact voxel traversal).
+    start, goal : (n,) float
+        URDF joint values of ``cmap.joint_names``, rad or m: finite; continuous joints
+        within ±1e6 rad, the others within their limits.
+    planner : str
+        One of ``PLANNERS``, case-insensitive.
+    time_limit : float
+        Planning budget, s, finite in (0, 1e6] (simplification gets the same budget
+        again).
+    seed : int, optional
+        Seeds OMPL's random numbers (as ``seed mod (2**32-1) + 1``); see Notes.
+    simplify : bool
+        Run OMPL's path simplifier; the simplified path is kept only if every segment
+        still passes the exact motion check, else the planner's path is returned.
+    improve : bool
+        Let anytime (optimising) planners use the whole budget; by default every
+        planner stops at its first exact solution.
+    exact : ExactChecker, optional
+        For a start or goal that is collision-free but not in a certified-free cell
+        (too close to an obstacle for the map's resolution): it is joined to a nearby
+        certified-free cell by a straight motion certified with exact clearance bubbles
+        (attach.py), and the path begins or ends with that motion (``meta["attached"]``
+        names the endpoints). Without it such an endpoint is an error. The checker must
+        answer the map's own question (:func:`check_exact`): same joints and limits,
+        locked joint values, robot model, scene, self-collision setting and pairs
+        (allowed pairs / SRDF), and padding equal to the map's margin.
 
-    Start and goal are checked first (PlanningError). When they lie in different
-    components of the free cells the result is "infeasible" at once. Planners whose
-    sampler needs a RealVector space (InformedRRTstar, SORRTstar, BITstar, AORRTC)
-    plan, when the map has continuous joints, in the covering space that unrolls them
-    K turns each way (K the smallest in 1..3 for which the components reach a lift of
-    the goal), towards every reachable lift of the goal (AORRTC: the one nearest the
-    start, as it accepts a single goal state). That is equivalent to planning on the
-    circle for every path that winds at most K turns; beyond 3 turns: PlanningError.
-    AORRTC is not run when the straight start-goal motion is certified (the wheel's
-    AORRTC fails on exactly that case); the straight path is returned.
+    Returns
+    -------
+    PlanResult
+        ``status`` "exact", "approximate", "failed" or "infeasible"; ``path`` (m, n)
+        float, rad or m, from the start (to the goal when exact), empty (0, n) when
+        failed or infeasible; ``certified`` True when every segment of ``path`` lies in
+        free closed cells (checked again on the returned rows).
 
-    exact : ExactChecker, optional — for a start or goal that is collision-free but not in
-        a certified-free cell (too close to an obstacle for the map's resolution): it is
-        joined to a nearby certified-free cell by a straight motion certified with exact
-        clearance bubbles (attach.py), and the path begins or ends with that motion
-        (``meta["attached"]`` names the endpoints). Without it such an endpoint is an error.
-        The checker must answer the map's own question (:func:`check_exact`): same joints and
-        limits, locked joint values, robot model, scene, self-collision setting and pairs
-        (allowed pairs / SRDF), and padding equal to the map's margin; else PlanningError naming
-        the setting and both values.
+    Raises
+    ------
+    PlanningError
+        ``planner`` is unknown; ``time_limit`` is not a finite number in (0, 1e6] or
+        ``seed`` not an integer; the map's recorded margin is unusable; start or goal
+        has the wrong length, a non-finite value, a joint outside its limits (a
+        continuous joint beyond ±1e6 rad), or (without ``exact``) lies outside the
+        certified-free cells; with ``exact``: the checker does not match the map
+        (naming the setting and both values), the endpoint collides or is within the
+        margin, or no certified-free cell nearby can be reached; a RealVector-only
+        planner on a map with continuous joints whose free cells join start and goal
+        only with more than 3 turns of winding.
+
+    Notes
+    -----
+    Start and goal are checked first. When they lie in different face-connected
+    components of the free cells the result is "infeasible" at once, without OMPL.
+    Planners whose sampler needs a RealVector space (InformedRRTstar, SORRTstar,
+    BITstar, AORRTC) plan, when the map has continuous joints, in the covering space
+    that unrolls them K turns each way (K the smallest in 1..3 for which the components
+    reach a lift of the goal), towards every reachable lift of the goal (AORRTC: the one
+    nearest the start, as it accepts a single goal state). That is equivalent to
+    planning on the circle for every path that winds at most K turns. AORRTC is not run
+    when the straight start-goal motion is certified (the wheel's AORRTC fails on
+    exactly that case); the straight path is returned.
 
     Reproducibility. OMPL draws the seed of every random generator it creates (planner,
-    samplers, path simplifier) from one process-wide generator, which ``seed`` resets. Every
-    plan() holds a process-wide lock from that reset (or, unseeded, from its first OMPL object)
-    to the end of simplification, so plans from several threads never interleave their draws:
-    a seeded plan gives the same path in any thread, alongside any other plan() calls, as it
-    does alone (tested with 4 threads). Plans from threads run one solve at a time; that costs
-    no throughput, as the OMPL binding holds the GIL through ``solve()`` (measured). Not
-    reproducible, seeded or not: a result reached by hitting ``time_limit`` (anytime planners
-    with ``improve=True``, a timeout, a simplification cut short) depends on the machine's
-    speed; PRM and PRMstar search their roadmap for a solution in a second thread while it
-    grows, so where they stop depends on thread timing; OMPL objects created outside plan()
-    by other code in the process while a plan runs draw from the same generator.
+    samplers, path simplifier) from one process-wide generator, which ``seed`` resets.
+    Every plan() holds a process-wide lock from that reset (or, unseeded, from its first
+    OMPL object) to the end of simplification, so plans from several threads never
+    interleave their draws: a seeded plan gives the same path in any thread, alongside
+    any other plan() calls, as it does alone (tested with 4 threads). Plans from threads
+    run one solve at a time; that costs no throughput, as the OMPL binding holds the GIL
+    through ``solve()`` (measured). Not reproducible, seeded or not: a result reached by
+    hitting ``time_limit`` (anytime planners with ``improve=True``, a timeout, a
+    simplification cut short) depends on the machine's speed; PRM and PRMstar search
+    their roadmap for a solution in a second thread while it grows, so where they stop
+    depends on thread timing; OMPL objects created outside plan() by other code in the
+    process while a plan runs draw from the same generator.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from cspace_planner import build_cspace, load_robot, load_scene, plan
+    >>> from cspace_planner.data import data_dir
+    >>> chain = load_robot(data_dir("robots") / "planar_2r.urdf")
+    >>> scene = load_scene(data_dir("scenes") / "planar_maze.yaml")
+    >>> cmap = build_cspace(chain, scene, resolution=128)
+    >>> query = scene.query("2r_south_to_west")
+    >>> result = plan(cmap, query.start, query.goal, seed=1)
+    >>> result.status, result.certified, result.planner, result.path.shape[1]
+    ('exact', True, 'RRTConnect', 2)
+    >>> bool(np.allclose(result.path[0], query.start)), bool(np.allclose(result.path[-1], query.goal))
+    (True, True)
+
+    A start outside the joint limits:
+
+    >>> plan(cmap, [5.0, 0.0], query.goal)
+    Traceback (most recent call last):
+    ...
+    cspace_planner.errors.PlanningError: start: joint 'joint_1' = 5 is outside its limits [-2.9, 2.9]
     """
     t_call = time.perf_counter()
     name = planner_name(planner)
