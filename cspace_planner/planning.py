@@ -62,23 +62,35 @@ _OMPL_LOCK = threading.Lock()
 class PlanResult:
     """The outcome of :func:`plan`.
 
-    path : (m, n) float — URDF joint values, rad or m; row 0 is the start and, for an
-        exact result, the last row is the goal. Continuous joints are unwrapped:
-        consecutive rows differ by less than π on them, so linear interpolation of the
-        rows in R^n is the motion OMPL validated (the short way round), and the last
-        row equals the goal modulo 2π. Empty ((0, n)) when failed or infeasible.
-    status : "exact", "approximate" (the path ends short of the goal), "failed" or
-        "infeasible" (start and goal in different components of the free cells)
-    planner : str — the OMPL planner's name
-    solve_time_s : float — time in the planner's solve, s
-    certified : bool — every segment of ``path``, linearly interpolated, lies in free
-        closed cells (checked again on the returned rows by exact traversal)
-    reason : str — why it failed, is approximate or infeasible ("" otherwise)
-    simplify_time_s, total_time_s : float — path simplification time and the whole call, s
-    formulation : str — "real_vector", "so2" or "cover(K)" (continuous joints unrolled
-        K turns each way for a planner whose sampler needs a RealVector space)
-    meta : dict — ``attached``: the endpoints joined to the certified cells by a
-        clearance-certified motion (see ``plan(exact=...)``)
+    Attributes
+    ----------
+    path : (m, n) float
+        URDF joint values, rad or m; row 0 is the start and, for an exact result, the
+        last row is the goal. Continuous joints are unwrapped: consecutive rows differ
+        by less than π on them, so linear interpolation of the rows in R^n is the motion
+        OMPL validated (the short way round), and the last row equals the goal modulo
+        2π. Empty ((0, n)) when failed or infeasible.
+    status : str
+        "exact", "approximate" (the path ends short of the goal), "failed" or
+        "infeasible" (start and goal in different components of the free cells).
+    planner : str
+        The OMPL planner's canonical name.
+    solve_time_s : float
+        Time in the planner's solve, s (0 when OMPL was not run).
+    certified : bool
+        Every segment of ``path``, linearly interpolated, lies in free closed cells
+        (checked again on the returned rows by exact traversal); False for an empty path.
+    reason : str
+        Why it failed, is approximate or infeasible ("" otherwise).
+    simplify_time_s, total_time_s : float
+        Path simplification time and the whole call, s.
+    formulation : str
+        "real_vector", "so2", "cover(K)" (continuous joints unrolled K turns each way
+        for a planner whose sampler needs a RealVector space), or "none" (infeasible:
+        OMPL not run).
+    meta : dict
+        ``attached``: the endpoints joined to the certified cells by a
+        clearance-certified motion (see ``plan(exact=...)``).
     """
 
     path: np.ndarray
