@@ -14,6 +14,7 @@ import math
 import numbers
 import threading
 import time
+import weakref
 from dataclasses import dataclass, field
 from itertools import product
 from typing import TYPE_CHECKING
@@ -24,10 +25,10 @@ from ompl import base as ob, geometric as og, util as ou
 from scipy import ndimage, sparse
 from scipy.sparse import csgraph
 
-from .errors import PlanningError
+from .errors import MapError, PlanningError
 from .ompl_adapter import (
-    TWO_PI, CSpaceMotionValidator, _slots, finite_joint_values, joint_info, map_cached, path_is_certified,
-    q_to_state, segment_is_free, state_space, state_to_q, validity_function,
+    TWO_PI, CSpaceMotionValidator, finite_joint_values, joint_info, map_cached, path_is_certified,
+    q_to_state, segment_is_free, state_slots, state_space, state_to_q, validity_function,
 )
 
 if TYPE_CHECKING:  # for the annotations only
@@ -381,7 +382,8 @@ class _JointProjection(ob.ProjectionEvaluator):
             out[i] = state[j] if c is None else (state[c].value if so2 else state[c][j])
 
 
-def _seed(seed) -> None:
+def seed_ompl(seed) -> None:
+    """Quiet OMPL's log to warnings and, unless ``seed`` is None, seed its random numbers."""
     global _log_quiet
     if not _log_quiet:
         ou.setLogLevel(ou.LOG_WARN)
@@ -421,7 +423,8 @@ def _split_long(path: np.ndarray, wrap: np.ndarray) -> np.ndarray:
     return np.array(rows)
 
 
-def _path_array(space, path) -> np.ndarray:
+def path_array(space, path) -> np.ndarray:
+    """The joint values (m, n) of the states of an OMPL path."""
     return np.array([state_to_q(space, path.getState(i)) for i in range(path.getStateCount())], dtype=float)
 
 
@@ -541,7 +544,7 @@ def plan(cmap: CSpaceMap, start: ArrayLike, goal: ArrayLike, *, planner: str = "
     margin = _map_margin(cmap)
     levers = None
     if exact is not None:
-        from .attach import joint_levers
+        from .kinematics import joint_levers
 
         check_exact(cmap, exact)
         levers = joint_levers(exact.chain)
@@ -565,7 +568,7 @@ def plan(cmap: CSpaceMap, start: ArrayLike, goal: ArrayLike, *, planner: str = "
         inner.path = np.vstack(rows)
         inner.meta["attached"] = [w for w, a in (("start", att_start), ("goal", att_goal)) if a is not None]
         inner.total_time_s = time.perf_counter() - t_call
-        return inner
+        return _verified(cmap, inner, exact)
 
     comp = free_components(cmap)
     ls = int(comp.labels[cmap.cell_of(q_start)])
@@ -607,7 +610,7 @@ def plan(cmap: CSpaceMap, start: ArrayLike, goal: ArrayLike, *, planner: str = "
         raw, status, reason, t_solve, t_simp = np.array([start_plan, direct]), "exact", "", 0.0, 0.0
     else:
         with _OMPL_LOCK:  # the seeding and every random draw of this plan, undisturbed by other threads
-            _seed(seed)
+            seed_ompl(seed)
             raw, status, reason, t_solve, t_simp = _solve(cmap, name, start_plan, goals_plan, cover_turns,
                                                           time_limit, simplify, improve)
     if len(raw) == 1:  # a one-state solution (FMT when start == goal): list start and goal
@@ -625,8 +628,61 @@ def plan(cmap: CSpaceMap, start: ArrayLike, goal: ArrayLike, *, planner: str = "
         certified = path_is_certified(cmap, path, short_way=False)
     if len(raw) and not certified:
         reason = (reason + "; " if reason else "") + "a segment of the returned path failed the exact motion check"
-    return PlanResult(path, status, name, t_solve, certified, reason, simplify_time_s=t_simp,
-                      total_time_s=time.perf_counter() - t_call, formulation=formulation)
+    result = PlanResult(path, status, name, t_solve, certified, reason, simplify_time_s=t_simp,
+                        total_time_s=time.perf_counter() - t_call, formulation=formulation)
+    return result if exact is None else _verified(cmap, result, exact)
+
+
+VERIFY_STEP = 0.002  # dense re-check of a certified path: steps of at most this share of every joint range
+
+
+def first_collision(exact: ExactChecker, path, *, step: float = VERIFY_STEP) -> np.ndarray | None:
+    """The first configuration along ``path`` ((m, n) float, rows joined by straight lines)
+    that ``exact`` finds colliding, sampled at most ``step`` of every joint's range apart;
+    None when every sample is free. A dense check, not a proof: it is the independent
+    reference a certified path is held to."""
+    path = np.asarray(path, dtype=float)
+    span = exact.chain.upper - exact.chain.lower
+    for a, b in zip(path[:-1], path[1:]):
+        m = int(np.ceil(np.max(np.abs(b - a) / (step * span)))) + 1
+        Q = a + np.linspace(0.0, 1.0, m)[:, None] * (b - a)
+        hit = exact.in_collision_batch(Q)
+        if hit.any():
+            return Q[int(np.argmax(hit))]
+    if len(path) == 1 and exact.in_collision(path[0]):
+        return path[0]
+    return None
+
+
+_UNPADDED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()  # exact checker -> its unpadded twin
+
+
+def _verified(cmap, result: PlanResult, exact: ExactChecker) -> PlanResult:
+    """``result`` once its certified path passes a dense exact check (with ``exact``'s
+    robot, scene and pair rules, without its padding: the margin is the map's own business).
+
+    A map's file is protected against accidental change by its checksum, but a file whose
+    header or bits were edited and resealed on purpose reads as any other; a certified path
+    that collides exposes such a map (or one built for other inputs): MapError.
+    """
+    if not result.certified or not len(result.path):
+        return result
+    plain = exact
+    if exact.padding > 0.0:
+        plain = _UNPADDED.get(exact)
+        if plain is None:
+            from .exact import ExactChecker
+
+            plain = ExactChecker(exact.chain, exact.scene, self_collision=exact.self_collision,
+                                 allowed_pairs=[tuple(sorted(p)) for p in exact.rules.listed])
+            _UNPADDED[exact] = plain
+    bad = first_collision(plain, result.path)
+    if bad is not None:
+        raise MapError("%sthe map certifies a path that the exact checker finds colliding at %s: the map does not "
+                       "hold what its header describes (an edited or forged map file or cache entry, or one built "
+                       "for another robot or scene); rebuild it"
+                       % (_where(cmap), np.array2string(bad, precision=4, separator=", ")))
+    return result
 
 
 RANGE_CELLS = 8.0
@@ -645,8 +701,8 @@ def planner_range(cmap) -> float:
 def _solve(cmap, name, start, goals, cover_turns, time_limit, simplify, improve):
     """Run OMPL; returns (path rows as planned (m, n), status, reason, solve s, simplify s)."""
     space = state_space(cmap, cover_turns=cover_turns)
-    slots = _slots(space)
-    if name in _NEEDS_PROJECTION and slots[0][0] is not None:
+    slots = state_slots(space)
+    if name in _NEEDS_PROJECTION and slots[0].component is not None:
         space.registerDefaultProjection(_JointProjection(space, slots[:min(2, len(slots))]))
     ss = og.SimpleSetup(space)
     si = ss.getSpaceInformation()
@@ -684,12 +740,12 @@ def _solve(cmap, name, start, goals, cover_turns, time_limit, simplify, improve)
     else:
         return np.zeros((0, len(slots))), "failed", "%s: %s within %g s" % (name, status.asString(), time_limit), \
             t_solve, 0.0
-    raw = _path_array(space, ss.getSolutionPath())
+    raw = path_array(space, ss.getSolutionPath())
     t_simp = 0.0
     if simplify and len(raw) > 2:
         ss.simplifySolution(ob.timedPlannerTerminationCondition(float(time_limit)))
         t_simp = ss.getLastSimplificationTime()
-        cand = _path_array(space, ss.getSolutionPath())
+        cand = path_array(space, ss.getSolutionPath())
         # keep the certificate: every simplified segment must pass the exact check again
         if len(cand) >= 2 and np.array_equal(cand[0], raw[0]) and \
                 path_is_certified(cmap, cand, short_way=cover_turns is None):

@@ -265,3 +265,48 @@ def test_seeded_plans_are_reproducible_under_threads(small):
         together = dict(zip(mixed, pool.map(run, mixed)))
     differ = [job for job in jobs if not np.array_equal(together[job], alone[job])]
     assert not differ, "%d of %d seeded plans differ under threads: %s" % (len(differ), len(jobs), differ)
+
+
+def test_a_map_whose_bits_lie_is_caught_by_the_exact_checker(problem):
+    """A map that claims free cells the robot collides in (here: every cell of the real map's grid
+    marked free, its recorded robot and scene kept, as a resealed forged file would read) never
+    yields a certified path when plan() has the exact checker: the path is re-checked densely and
+    the map refused (MapError); the real map's path passes the same check."""
+    from cspace_planner import MapError
+    from cspace_planner.cmap import CSpaceMap
+    from cspace_planner.planning import first_collision
+
+    chain, scene, cmap, exact = problem
+    q = scene.query("around_the_pillar")
+    forged = CSpaceMap(np.ones(cmap.shape, bool), cmap.joint_names, cmap.lower, cmap.upper, wrap=cmap.wrap,
+                       meta=cmap.meta)
+    unchecked = plan(forged, q.start, q.goal, seed=1)  # without the checker the map's word is all there is
+    assert unchecked.certified and first_collision(exact, unchecked.path) is not None
+    with pytest.raises(MapError, match="certifies a path that the exact checker finds colliding"):
+        plan(forged, q.start, q.goal, seed=1, exact=exact)
+    padded = ExactChecker(chain, scene, padding=0.01)  # the dense check leaves the padding out
+    margin_map = CSpaceMap(cmap.free, cmap.joint_names, cmap.lower, cmap.upper, wrap=cmap.wrap,
+                           meta={**cmap.meta, "margin": 0.01})
+    for m, checker in ((cmap, exact), (margin_map, padded)):
+        r = plan(m, q.start, q.goal, seed=1, exact=checker)
+        assert r.certified and first_collision(exact, r.path) is None
+
+
+def test_plan_refuses_a_resealed_map_file_whose_bits_lie(problem, tmp_path, capsys, monkeypatch):
+    """The command line too: a map file written anew with every cell marked free (a well-formed
+    file: the checksum cannot tell a deliberate edit) exits 2 with one error line, never
+    `certified yes`."""
+    from cspace_planner.cli import main
+    from cspace_planner.cmap import CSpaceMap
+
+    chain, scene, cmap, exact = problem
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    forged = CSpaceMap(np.ones(cmap.shape, bool), cmap.joint_names, cmap.lower, cmap.upper, wrap=cmap.wrap,
+                       meta=cmap.meta)
+    forged.save(tmp_path / "forged.cspace")
+    code = main(["plan", str(ROBOTS / "paper_arm.urdf"), "--scene", str(SCENES / "paper_case.yaml"),
+                 "--query", "around_the_pillar", "--map", str(tmp_path / "forged.cspace"), "--seed", "1",
+                 "-o", str(tmp_path / "path.json")])
+    out, err = capsys.readouterr()
+    assert code == 2 and "certified yes" not in out and not (tmp_path / "path.json").exists()
+    assert err.startswith("error: map ") and "finds colliding" in err and err.count("\n") == 1, err
