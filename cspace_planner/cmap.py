@@ -34,9 +34,12 @@ import secrets
 import stat
 import struct
 import zlib
+from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .errors import MapError
 
@@ -49,21 +52,71 @@ MIN_CELL_WIDTH = 1e-9  # rad or m: narrower cells are below the resolution of th
 _CHUNK = 1 << 15  # states per block in is_free_batch: keeps the work arrays in cache
 
 
+if TYPE_CHECKING:  # for the annotations only
+    from .robot import Chain
+    from .scene import Scene
+
+
 class CSpaceMap:
     """Boolean grid of certified-free cells.
 
-    free : (N_1, ..., N_n) bool — True where every configuration in the cell is
-        collision-free
+    The cells tile the joint limits: cell ``i`` of joint j is the closed interval
+    ``[lower_j + i w_j, lower_j + (i + 1) w_j]``, ``w_j = (upper_j - lower_j) / N_j``.
+    A map never changes: ``free`` is a read-only copy (an array that is already owned
+    and read-only is adopted without one).
+
+    Parameters
+    ----------
+    free : (N_1, ..., N_n) bool
+        True where every configuration in the cell is collision-free (numbers that are
+        all 0 or 1 are accepted).
     joint_names : sequence of n str
-    lower, upper : (n,) float — the joint limits the cells tile, rad or m
-    wrap : (n,) bool — continuous joints (SO(2) topology: q is taken mod 2 pi
-        into [lower, lower + 2 pi), and the last cell neighbours the first)
-    level : (N_1, ..., N_n) uint8, optional — 0 where free, else the number k of
-        the first body found in collision (255: the fixed base), for display
-    meta : dict — build settings, hashes and statistics (JSON-serialisable)
+        Unique, non-empty.
+    lower, upper : (n,) float
+        The joint limits the cells tile, rad or m: finite, within ±LIMIT_MAX, lower <
+        upper, cells at least MIN_CELL_WIDTH wide.
+    wrap : (n,) bool, optional
+        Continuous joints (SO(2) topology: q is taken mod 2π into
+        ``[lower, lower + 2π)``, and the last cell neighbours the first); such a joint
+        must span exactly 2π. Default: none.
+    level : (N_1, ..., N_n) uint8, optional
+        0 where free, else the number k of the first body found in collision (255: the
+        fixed base), for display.
+    meta : dict, optional
+        Build settings, hashes and statistics (JSON-serialisable); the fields a map's
+        users read back (margin, self_collision, locked, allowed_pairs, the digests,
+        the typed fields of ``stats``) are checked.
+
+    Raises
+    ------
+    MapError
+        Naming the joint or field, for any argument that does not make a valid grid
+        (checked before anything is allocated), including a grid with more cells than
+        fit in this machine's memory.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from cspace_planner import CSpaceMap
+    >>> free = np.ones((4, 8), dtype=bool)
+    >>> free[0, :] = False
+    >>> cmap = CSpaceMap(free, ["a", "b"], [0.0, -np.pi], [1.0, np.pi], wrap=[False, True])
+    >>> cmap.shape, cmap.cell_size.tolist()
+    ((4, 8), [0.25, 0.7853981633974483])
+    >>> cmap.cell_of([0.1, 0.0]), cmap.is_free([0.1, 0.0]), cmap.is_free([0.6, 0.0])
+    ((0, 4), False, True)
+    >>> cmap.is_free([0.6, 2 * np.pi])  # b wraps
+    True
+    >>> cmap.is_free_batch(np.array([[0.6, 0.0], [2.0, 0.0], [np.nan, 0.0]])).tolist()
+    [True, False, False]
+    >>> CSpaceMap(free, ["a", "a"], [0.0, 0.0], [1.0, 1.0])
+    Traceback (most recent call last):
+    ...
+    cspace_planner.errors.MapError: CSpaceMap: joint_names lists a joint twice: a, a
     """
 
-    def __init__(self, free, joint_names, lower, upper, *, wrap=None, level=None, meta=None):
+    def __init__(self, free: ArrayLike, joint_names: Sequence[str], lower: ArrayLike, upper: ArrayLike, *,
+                 wrap: ArrayLike | None = None, level: ArrayLike | None = None, meta: dict | None = None) -> None:
         free = _bool_grid(free)
         names, self.lower, self.upper, self.wrap, self.meta = check_grid(
             joint_names, lower, upper, free.shape, wrap, meta)
@@ -99,10 +152,12 @@ class CSpaceMap:
 
     @property
     def shape(self) -> tuple[int, ...]:
+        """``(N_1, ..., N_n)`` — cells per joint."""
         return self.free.shape
 
     @property
     def ndim(self) -> int:
+        """n — the number of joints (axes of the grid)."""
         return self.free.ndim
 
     @property
@@ -112,6 +167,7 @@ class CSpaceMap:
 
     @property
     def free_fraction(self) -> float:
+        """The fraction of cells that are free, in [0, 1]."""
         return float(self.free.mean())
 
     @property
@@ -127,10 +183,23 @@ class CSpaceMap:
                 q[..., w] = self.lower[w] + np.mod(q[..., w] - self.lower[w], TWO_PI)
         return q
 
-    def cell_of(self, q) -> tuple[int, ...] | None:
-        """Cell index of configuration ``q`` ((n,) URDF joint values); None outside the limits.
+    def cell_of(self, q: ArrayLike) -> tuple[int, ...] | None:
+        """Cell index of configuration ``q``; None outside the limits (or not finite).
 
-        Cells are closed boxes: the upper limit belongs to the last cell.
+        Parameters
+        ----------
+        q : (n,) float
+            URDF joint values, rad or m (continuous joints taken mod 2π).
+
+        Returns
+        -------
+        tuple of n int, or None
+            Cells are closed boxes: the upper limit belongs to the last cell.
+
+        Raises
+        ------
+        ValueError
+            ``q`` does not hold n values.
         """
         q = self._wrapped(np.asarray(q, dtype=float).reshape(self.ndim))
         if not np.all(np.isfinite(q)) or np.any(q < self.lower) or np.any(q > self.upper):
@@ -138,25 +207,27 @@ class CSpaceMap:
         idx = np.minimum(np.floor((q - self.lower) * self._scale).astype(np.int64), self._shape - 1)
         return tuple(int(i) for i in np.maximum(idx, 0))
 
-    def cell_center(self, index) -> np.ndarray:
-        """(n,) float — configuration at the centre of cell ``index``."""
+    def cell_center(self, index: Sequence[int] | np.ndarray) -> np.ndarray:
+        """(n,) float — the configuration at the centre of cell ``index`` (n int), rad or m."""
         idx = np.asarray(index, dtype=float)
         return self.lower + (idx + 0.5) * self.cell_size
 
-    def cell_bounds(self, index) -> tuple[np.ndarray, np.ndarray]:
-        """``(lo, hi)`` (n,) float — the closed box of cell ``index``."""
+    def cell_bounds(self, index: Sequence[int] | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(lo, hi)``, each (n,) float, rad or m — the closed box of cell ``index`` (n int)."""
         idx = np.asarray(index, dtype=float)
         lo = self.lower + idx * self.cell_size
         return lo, lo + self.cell_size
 
     # -- queries ----------------------------------------------------------
-    def is_free(self, q) -> bool:
-        """True when ``q`` ((n,) URDF joint values) lies in a certified-free cell."""
+    def is_free(self, q: ArrayLike) -> bool:
+        """True when ``q`` ((n,) float, URDF joint values, rad or m) lies in a certified-free
+        cell; False outside the limits. ValueError when ``q`` does not hold n values."""
         idx = self.cell_of(q)
         return idx is not None and bool(self.free[idx])
 
-    def is_free_batch(self, Q) -> np.ndarray:
-        """(m,) bool for configurations ``Q`` of shape (m, n); outside the limits → False.
+    def is_free_batch(self, Q: ArrayLike) -> np.ndarray:
+        """(m,) bool for configurations ``Q`` ((m, n) float, rad or m); outside the limits,
+        NaN or inf → False. ValueError when ``Q`` is not of shape (m, n).
 
         Vectorised, one axis at a time over cache-sized blocks: a multiply-add into cell
         units, a clamp into the padded grid (its border cells are "not free", so no bounds
@@ -219,22 +290,37 @@ class CSpaceMap:
         body = MAGIC + struct.pack("<IQ", FORMAT_VERSION, len(head)) + head + bits + labels
         return body + hashlib.sha256(body).digest()
 
-    def save(self, path) -> Path:
+    def save(self, path: str | os.PathLike) -> Path:
         """Write :meth:`to_bytes` to ``path`` with :func:`atomic_write`; returns the Path."""
         path = Path(path)
         atomic_write(path, self.to_bytes())
         return path
 
     @classmethod
-    def load(cls, path, *, chain=None, scene=None) -> "CSpaceMap":
+    def load(cls, path: str | os.PathLike, *, chain: Chain | None = None,
+             scene: Scene | None = None) -> "CSpaceMap":
         """Read a map written by :meth:`save`.
 
-        chain, scene : optional — when given, the map's recorded content hashes must match
-            ``chain.digest()`` and ``scene.digest()``.
-        Raises MapError naming the file for a missing, truncated, padded, corrupted or foreign
-        file, another format version, header values that do not make a valid grid (checked
-        before the grid is allocated), labels that inflate beyond the grid, or hashes that do
-        not match.
+        Parameters
+        ----------
+        path : str or os.PathLike
+            The map file.
+        chain, scene : Chain, Scene, optional
+            When given, the map's recorded content hashes must match ``chain.digest()``
+            and ``scene.digest()`` (and its joints the chain's), see :meth:`check_matches`.
+
+        Returns
+        -------
+        CSpaceMap
+            With ``meta["file"]`` set to ``str(path)``.
+
+        Raises
+        ------
+        MapError
+            Naming the file: missing or unreadable, truncated, padded, corrupted or not a
+            map file, another format version, header values that do not make a valid grid
+            (checked before the grid is allocated), labels that inflate beyond the grid,
+            or hashes that do not match.
         """
         path = Path(path)
         try:
@@ -284,8 +370,9 @@ class CSpaceMap:
             cmap.check_matches(chain=chain, scene=scene, where=str(path))
         return cmap
 
-    def check_matches(self, *, chain=None, scene=None, where="map") -> None:
-        """MapError unless the map was built for this chain and scene (content hashes)."""
+    def check_matches(self, *, chain: Chain | None = None, scene: Scene | None = None, where: str = "map") -> None:
+        """MapError (prefixed by ``where``) unless the map was built for this chain (robot
+        content hash and joint names) and this scene (content hash); None is not checked."""
         if chain is not None:
             want = self.meta.get("robot_digest")
             if want != chain.digest():
