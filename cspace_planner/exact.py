@@ -35,12 +35,19 @@ from __future__ import annotations
 
 import logging
 import math
+import os
+from collections.abc import Iterable
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .errors import PlanningError, RobotModelError, SceneError
 from .geometry import MAX_OFFSET, ShapeKind, pose_problem, shape_problem
 from .selfcollision import SelfCollisionRules
+
+if TYPE_CHECKING:  # for the annotations only
+    from .robot import Chain
+    from .scene import Scene
 
 log = logging.getLogger(__name__)
 
@@ -147,20 +154,57 @@ class _Flag:
 class ExactChecker:
     """Exact collision checks of a chain in a scene (python-fcl).
 
-    chain : Chain; scene : Scene (its obstacles, world frame)
-    self_collision : bool — check the chain against itself (pairs chosen by
-        :class:`~cspace_planner.selfcollision.SelfCollisionRules`)
-    allowed_pairs : iterable of (link_a, link_b) — URDF link pairs never checked
-    srdf : str or Path, optional — a MoveIt SRDF whose ``disable_collisions`` pairs are allowed
-    padding : float — extra clearance, m: a configuration collides when a checked
-        pair is closer than this
+    Joint values are the URDF positions of ``chain.joint_names`` (rad or m). The checker
+    keeps FCL objects and moves them in place: one instance is not safe to share between
+    threads.
 
-    Joint values are the URDF positions of ``chain.joint_names`` (rad or m).
-    The checker keeps FCL objects and moves them in place: one instance is not
-    safe to share between threads.
+    Parameters
+    ----------
+    chain : Chain
+        The robot; its geometry is checked before FCL sees it.
+    scene : Scene
+        The obstacles, world frame.
+    self_collision : bool
+        Check the chain against itself (pairs chosen by
+        :class:`~cspace_planner.selfcollision.SelfCollisionRules`).
+    allowed_pairs : iterable of (str, str)
+        URDF link pairs never checked.
+    srdf : str or os.PathLike, optional
+        A MoveIt SRDF whose ``disable_collisions`` pairs are allowed.
+    padding : float
+        Extra clearance, m, in [0, MAX_OFFSET]: a configuration collides when a checked
+        pair (obstacle or self pair) is closer than this.
+
+    Raises
+    ------
+    PlanningError
+        python-fcl cannot be imported; ``padding`` is not a finite number in
+        [0, MAX_OFFSET]. The queries raise it for joint values that are not n finite
+        numbers within ±Q_BOUND (naming the joint).
+    RobotModelError
+        A chain geometry, DH value or base pose FCL cannot take; an SRDF that is
+        missing or malformed; an allowed pair naming an unknown link.
+    SceneError
+        An obstacle shape or pose FCL cannot take.
+
+    Examples
+    --------
+    >>> from cspace_planner import ExactChecker, load_robot, load_scene
+    >>> from cspace_planner.data import data_dir
+    >>> chain = load_robot(data_dir("robots") / "planar_2r.urdf")
+    >>> scene = load_scene(data_dir("scenes") / "planar_maze.yaml")
+    >>> exact = ExactChecker(chain, scene)
+    >>> exact.in_collision([0.0, 0.0]), exact.colliding_pairs([0.0, 0.0])
+    (True, [('link_2', 'wall_east')])
+    >>> exact.in_collision([-2.36, -2.17]), exact.distance([-2.36, -2.17]) > 0
+    (False, True)
+    >>> exact.in_collision_batch([[0.0, 0.0], [-2.36, -2.17]]).tolist()
+    [True, False]
     """
 
-    def __init__(self, chain, scene, *, self_collision=True, allowed_pairs=(), srdf=None, padding=0.0):
+    def __init__(self, chain: Chain, scene: Scene, *, self_collision: bool = True,
+                 allowed_pairs: Iterable[tuple[str, str]] = (), srdf: str | os.PathLike | None = None,
+                 padding: float = 0.0) -> None:
         fcl = _fcl()
         try:
             if isinstance(padding, (str, bytes)):
