@@ -254,14 +254,20 @@ class Scene:
     obstacles : tuple of Obstacle — unique names
     queries : tuple of Query — unique names
     source : Path or None — the file the scene was loaded from
+    files : tuple of Path — the scene files it was read from: ``source`` first, then
+    every file it includes (nested ones too); ``(source,)`` when not given. Mesh files
+    are recorded in their obstacles' ``shape.source``.
     """
 
     obstacles: tuple[Obstacle, ...] = ()
     queries: tuple[Query, ...] = ()
     source: Path | None = None
+    files: tuple[Path, ...] = ()
 
     def __post_init__(self):
         object.__setattr__(self, "obstacles", tuple(self.obstacles))
+        files = tuple(Path(f) for f in self.files) or ((Path(self.source),) if self.source else ())
+        object.__setattr__(self, "files", files)
         object.__setattr__(self, "queries", tuple(self.queries))
         for what, items in (("obstacle", self.obstacles), ("query", self.queries)):
             seen = set()
@@ -795,6 +801,7 @@ def _load_project_yaml(doc, where: Where, seen=()) -> Scene:
         raise where.error("include: expected a file name or a list of file names, got %s" % show(includes),
                           line=iline)
     chain = tuple(seen) + (real_path(where.path),)
+    files = [where.path]
     for name in includes:
         target = (folder / name).absolute()
         real = real_path(target)
@@ -807,13 +814,14 @@ def _load_project_yaml(doc, where: Where, seen=()) -> Scene:
         if not is_file(target):
             raise where.error("include: %s: scene file not found" % target, line=iline)
         other = load_scene(target, _seen=chain)
+        files.extend(other.files)
         taken = {ob.name for ob in obstacles}
         for ob in other.obstacles:
             if ob.name in taken:
                 raise where.error("include: obstacle '%s' of %s is defined twice" % (ob.name, target), line=iline)
             taken.add(ob.name)
             obstacles.append(ob)
-    return Scene(tuple(obstacles), _parse_queries(doc.get("queries"), where, folder), where.path)
+    return Scene(tuple(obstacles), _parse_queries(doc.get("queries"), where, folder), where.path, tuple(files))
 
 
 # -- choosing the format ----------------------------------------------------------
