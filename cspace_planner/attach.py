@@ -18,43 +18,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import PlanningError
+from .geometry import TWO_PI
+from .kinematics import joint_levers  # noqa: F401  (the R_j above; callers import it from here too)
 from .ompl_adapter import finite_joint_values
 
 log = logging.getLogger(__name__)
-
-TWO_PI = 2.0 * np.pi
-
-
-def joint_levers(chain) -> np.ndarray:
-    """(n,) float — R_j: the largest distance any point of bodies j … n can have from joint
-    j's axis at any configuration (m); 1 for a prismatic joint (its motion is a translation)."""
-    frames = chain.fk(np.zeros(chain.n))
-    pts = [(frames[i] @ np.append(chain.axis_points[i], 1.0))[:3] for i in range(chain.n)]
-    dirs = [frames[i][:3, 2] for i in range(chain.n)]
-    travel = np.maximum(np.abs(chain.lower), np.abs(chain.upper))
-    prism = chain.prismatic
-
-    def reach(b):  # largest distance of body b's geometry from P_b (b >= 1)
-        best = 0.0
-        for g in chain.bodies[b].collisions:
-            c = frames[b][:3, :3] @ g.pose[:3, 3] + frames[b][:3, 3]
-            best = max(best, float(np.linalg.norm(c - pts[b - 1])) + g.shape.bounding_radius())
-        return best
-
-    def link(i):  # |P_{i+1} - P_i| at worst over a prismatic joint i
-        return float(np.linalg.norm(pts[i + 1] - pts[i])) + (travel[i] if prism[i] else 0.0)
-
-    out = np.ones(chain.n)
-    for j in range(chain.n):
-        if prism[j]:
-            continue
-        best = reach(j + 1)  # body j+1 (1-based body of joint j): P_j is on the axis
-        for b in range(j + 2, chain.n + 1):
-            v = pts[j + 1] - pts[j]
-            radial = float(np.linalg.norm(v - np.dot(v, dirs[j]) * dirs[j]))
-            best = max(best, radial + sum(link(i) for i in range(j + 1, b - 1)) + reach(b))
-        out[j] = best
-    return out
 
 
 def _margin(margin) -> float:

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .attach import joint_levers
+from .kinematics import joint_levers
 from .options import EngineOptions
 
 # rows of the engine's last level that 'auto' resolution aims at, per number of active joints.

@@ -29,12 +29,12 @@ from pathlib import Path
 import numpy as np
 
 from .data import data_dir
+from .geometry import TWO_PI
 
 PLANNER = "RRTConnect"
 TIGHT_BIN_BUDGET = 48.0  # the second map column: 8x the engine's default bin budget, 2x the 3-joint auto one
 SEEDS = 15  # solve times are heavy-tailed: medians of 5 seeds moved 2x between seed sets (measured)
 CHECK_RESOLUTION = 0.005  # OMPL's discrete motion checks every 0.5 % of the space's extent
-TWO_PI = 2.0 * np.pi
 
 
 def plan_with_exact(chain, exact, start, goal, *, planner=PLANNER, time_limit=10.0, seed=None, step=None):

@@ -42,8 +42,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .errors import MapError
+from .geometry import TWO_PI
 
-TWO_PI = 2.0 * np.pi
 MAGIC = b"CSPACEMAP\n"
 FORMAT_VERSION = 2
 _DIGEST_LEN = 32  # the SHA-256 that ends the file

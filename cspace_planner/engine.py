@@ -26,6 +26,7 @@ from . import rasterise
 from .cmap import CSpaceMap
 from .errors import BuildError
 from .geometry import TWO_PI
+from .kinematics import joint_origins
 from .levels import build_profiles, plan_level, profile_work, set_bins
 from .options import EngineOptions
 from .rows import LevelRows, estimate_row_points
@@ -425,14 +426,10 @@ def _samples(classes, scene, level, cache) -> list:
 def _reach_window(chain, level, margin) -> tuple:
     """(centre (3,), radius): a world ball holding body k, and everything within its
     dilation and the margin, at every configuration — through the URDF joint origins P_1 … P_k."""
-    frames = chain.fk(np.zeros(chain.n))
-    pts = [(frames[i] @ np.append(chain.axis_points[i], 1.0))[:3] for i in range(chain.n)]
-    travel = np.maximum(np.abs(chain.lower), np.abs(chain.upper))
-    radius = level.reach
-    for i in range(level.k - 1):
-        radius += float(np.linalg.norm(pts[i + 1] - pts[i])) + (travel[i] if chain.prismatic[i] else 0.0)
+    origins = joint_origins(chain)
+    radius = origins.link_sum(0, level.k - 1, start=level.reach)
     pad = level.bound_c + level.bound_d * level.reach + level.size + level.cover + margin
-    return pts[0], radius + pad + 2.0 * level.size
+    return origins.points[0].copy(), radius + pad + 2.0 * level.size
 
 
 def _choose_bins(chain, scene, level, classes, free_red, reps, lower, res, margin, options, cache, rows_todo):

@@ -28,6 +28,8 @@ MIN_LENGTH = 1e-9
 # out than any input offset: the common normal of two nearly parallel joint axes
 # is long. They stay finite and within this bound, far inside what FCL handles.
 MAX_OFFSET = 1e9
+# One full turn, rad: the period of a continuous joint.
+TWO_PI = 2.0 * np.pi
 
 
 class ShapeKind(Enum):

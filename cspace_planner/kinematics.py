@@ -225,3 +225,86 @@ def dh_from_axes(points: np.ndarray, dirs: np.ndarray, prismatic: np.ndarray, *,
         frames[k, :3, 3] = origins[k]
     table = DHTable(a=a, alpha=alpha, d=d, theta=theta, sign=np.ones(n), prismatic=np.asarray(prismatic, bool))
     return frames[0].copy(), table, frames
+
+
+# -- lever geometry: distance bounds from joint axes, at every configuration ----
+
+@dataclass(frozen=True)
+class JointOrigins:
+    """A chain's URDF joint origins and the distance bounds between them that hold at
+    every configuration (docs/design.md, section 6.2). Joints are 0-based here.
+
+    points : (n, 3) float — joint j's origin P_j (on its axis) in the world at q = 0, m
+    links : (n - 1,) float — ``links[i] >= |P_{i+1} - P_i|`` at every configuration: both
+        origins are fixed in the body between joints i and i + 1 (P_i, on axis i, also in
+        the body before it), so the distance at q = 0 holds, plus joint i's largest
+        |travel| when it is prismatic (P_{i+1} then slides away from P_i)
+    offsets : (n - 1,) float — the distance of P_{j+1} from joint j's axis (fixed across a
+        revolute joint j: both lie in the body it turns)
+    """
+
+    points: np.ndarray
+    links: np.ndarray
+    offsets: np.ndarray
+
+    def link_sum(self, first: int, stop: int, start: float = 0.0) -> float:
+        """``start + links[first] + … + links[stop - 1]``, added left to right (``start``
+        when ``stop <= first``): a bound on the path P_first → P_stop through the origins."""
+        total = start
+        for i in range(first, stop):
+            total += self.links[i]
+        return total
+
+    def axis_to_origin(self, j: int, m: int) -> float:
+        """A bound on the distance of P_m from joint j's axis at every configuration, for
+        m >= j: 0 for m == j (P_j is on the axis), else
+        ``offsets[j] + (links[j + 1] + … + links[m - 1])``."""
+        if m == j:
+            return 0.0
+        return self.offsets[j] + self.link_sum(j + 1, m)
+
+
+def joint_origins(chain) -> JointOrigins:
+    """The :class:`JointOrigins` of a chain (a ``robot.Chain``: ``fk``, ``axis_points``,
+    ``lower``, ``upper``, ``prismatic``), measured at q = 0."""
+    frames = chain.fk(np.zeros(chain.n))
+    pts = [(frames[i] @ np.append(chain.axis_points[i], 1.0))[:3] for i in range(chain.n)]
+    dirs = [frames[i][:3, 2] for i in range(chain.n)]
+    travel = np.maximum(np.abs(chain.lower), np.abs(chain.upper))
+    prism = chain.prismatic
+    links, offsets = [], []
+    for i in range(chain.n - 1):
+        links.append(float(np.linalg.norm(pts[i + 1] - pts[i])) + (travel[i] if prism[i] else 0.0))
+        v = pts[i + 1] - pts[i]
+        offsets.append(float(np.linalg.norm(v - np.dot(v, dirs[i]) * dirs[i])))
+    points = np.array(pts, dtype=float).reshape(chain.n, 3)
+    return JointOrigins(points=readonly(points), links=readonly(links), offsets=readonly(offsets))
+
+
+def joint_levers(chain) -> np.ndarray:
+    """(n,) float — R_j: the largest distance any point of bodies j+1 … n (the bodies joint
+    j moves, 0-based j) can have from joint j's axis at any configuration, m; 1 for a
+    prismatic joint (its motion is a translation). A motion dq moves no point of the robot
+    farther than ``sum_j R_j |dq_j|``.
+
+    Body b's collision geometry lies within ``reach(b)`` of the origin of the joint that
+    carries it (its shapes' bounding spheres at q = 0, fixed in the body); its distance
+    from axis j is at most ``axis_to_origin(j, b - 1) + reach(b)`` (:class:`JointOrigins`).
+    """
+    frames = chain.fk(np.zeros(chain.n))
+    origins = joint_origins(chain)
+    pts = origins.points
+
+    def reach(b):  # largest distance of body b's geometry from its joint's origin (b >= 1)
+        best = 0.0
+        for g in chain.bodies[b].collisions:
+            c = frames[b][:3, :3] @ g.pose[:3, 3] + frames[b][:3, 3]
+            best = max(best, float(np.linalg.norm(c - pts[b - 1])) + g.shape.bounding_radius())
+        return best
+
+    out = np.ones(chain.n)
+    for j in range(chain.n):
+        if chain.prismatic[j]:
+            continue
+        out[j] = max(origins.axis_to_origin(j, b - 1) + reach(b) for b in range(j + 1, chain.n + 1))
+    return out

@@ -24,10 +24,9 @@ import scipy.fft
 
 from . import rasterise
 from .options import EngineOptions
-from .geometry import Shape
-from .kinematics import dh_matrix
+from .geometry import TWO_PI, Shape
+from .kinematics import dh_matrix, joint_origins
 
-TWO_PI = 2.0 * np.pi
 
 
 @dataclass
@@ -87,29 +86,19 @@ def prefix_bound(chain, k: int, widths: np.ndarray) -> tuple[float, float, np.nd
     point at distance r from revolute axis j moves at most (Δ_j / 2) r, and a
     prismatic joint moves it by Δ_j / 2. The distance of x to axis j is bounded
     through the URDF joint origins P_i (each fixed in the bodies on both sides of
-    its revolute joint): dist(P_{j+1}, axis_j) + Σ_{i=j+1}^{k-1} |P_{i+1} - P_i| + |x - P_k|.
+    its revolute joint): dist(P_{j+1}, axis_j) + Σ_{i=j+1}^{k-1} |P_{i+1} - P_i| + |x - P_k|
+    (``kinematics.JointOrigins.axis_to_origin``).
     R : (k - 1,) float — that bound without the |x - P_k| term, per prefix joint.
     """
     if k == 1:
         return 0.0, 0.0, np.zeros(0)
-    frames = chain.fk(np.zeros(chain.n))  # any configuration: the distances used are invariant
-    axis_pts = [(frames[i] @ np.append(chain.axis_points[i], 1.0))[:3] for i in range(chain.n)]
-    axis_dir = [frames[i][:3, 2] for i in range(chain.n)]
-    prism = chain.prismatic
-    travel = np.maximum(np.abs(chain.lower), np.abs(chain.upper))
-
-    def link_len(i):  # |P_{i+1} - P_i| (0-based joints i, i+1), worst case over a prismatic joint i
-        d = float(np.linalg.norm(axis_pts[i + 1] - axis_pts[i]))
-        return d + (travel[i] if prism[i] else 0.0)
-
+    origins = joint_origins(chain)
     c = d = 0.0
     bounds = np.zeros(k - 1)
     for j in range(k - 1):  # prefix joints, 0-based
         half = widths[j] / 2.0
-        v = axis_pts[j + 1] - axis_pts[j]
-        radial = float(np.linalg.norm(v - np.dot(v, axis_dir[j]) * axis_dir[j]))
-        bounds[j] = radial + sum(link_len(i) for i in range(j + 1, k - 1))
-        if prism[j]:
+        bounds[j] = origins.axis_to_origin(j, k - 1)
+        if chain.prismatic[j]:
             c += half
             continue
         c += half * bounds[j]

@@ -41,6 +41,7 @@ from ompl import base as ob
 
 from .cmap import CSpaceMap
 from .errors import PlanningError
+from .geometry import TWO_PI
 
 try:  # the compiled cell lookup (optional: built at install time when a C compiler is there)
     from ._gridcheck import Grid as _CGrid, Walker as _CWalker
@@ -49,7 +50,6 @@ except ImportError:  # pragma: no cover - depends on the install
 
 log = logging.getLogger(__name__)
 
-TWO_PI = 2.0 * math.pi
 _TIE_TOL = 1e-12  # crossings closer than this (in segment parameter) count as simultaneous
 _FAST_MAX_CROSSINGS = 2000  # above this many cell crossings the numpy traversal is faster (measured)
 _MAX_WALK = 10 ** 7  # cell crossings; longer motions (many turns of a continuous joint) are not certified

@@ -20,7 +20,7 @@ import numpy as np
 import scipy.fft
 
 from . import rasterise
-from .geometry import invert
+from .geometry import TWO_PI, invert
 from .kinematics import DHTable, dh_matrix, forward
 from .levels import Level, motion_bound, shape_widths
 
@@ -28,8 +28,6 @@ try:  # the compiled binning step (optional: built at install time when a C comp
     from ._rowbins import accumulate_spectra as _accumulate, bin_pairs as _bin_pairs
 except ImportError:  # pragma: no cover - depends on the install
     _accumulate = _bin_pairs = None
-
-TWO_PI = 2.0 * np.pi
 
 
 def sub_table(dh: DHTable, m: int) -> DHTable:
@@ -123,9 +121,6 @@ class LevelRows:
         widths = (chain.upper - chain.lower) / res
         batch = _Batch(self)
 
-        def centres(j, idx):
-            return lower[j] + (reps[j][idx] + 0.5) * widths[j]
-
         if k == 1:
             pts, cls = self._gather(chain.base[None], None)
             base = batch.register([()])
@@ -152,11 +147,7 @@ class LevelRows:
             part of ``hit``. Containment is tested last, on the cells still free."""
             batch = _Batch(self)
             local = {"rows_evaluated": 0, "points": 0}
-            if parents_shape:
-                idx = np.array(np.unravel_index(ids, parents_shape)).reshape(len(parents_shape), -1).T
-            else:
-                idx = np.zeros((len(ids), 0), dtype=np.int64)
-            qp = np.column_stack([centres(j, idx[:, j]) for j in range(k - 2)]) if k > 2 else np.zeros((len(ids), 0))
+            idx, qp = parent_cells(ids, parents_shape, reps, lower, widths)
             frames = forward(chain.base, sub, qp)  # (b, k - 1, 4, 4): F_0 … F_{k-2}
             later = []
             for b in range(len(ids)):
@@ -165,7 +156,8 @@ class LevelRows:
                 if len(rows) == 0:
                     continue
                 fr = frames[b]
-                value = dh.sign[jr] * centres(jr, rows) + (dh.d[jr] if self.row_prismatic else dh.theta[jr])
+                value = dh.sign[jr] * cell_centres(jr, rows, reps, lower, widths) \
+                    + (dh.d[jr] if self.row_prismatic else dh.theta[jr])
                 if self.cands:
                     later.append((pidx, fr, rows, value))
                 pts, cls = self._gather(fr, self.region)
@@ -724,6 +716,27 @@ def gather_points(grouped, frames, region):
     return np.concatenate(out), np.concatenate(cls_ids)
 
 
+def cell_centres(j: int, cells, reps, lower, widths) -> np.ndarray:
+    """Joint j's values at the centres of its reduced cells ``cells`` (indices into
+    ``reps[j]``, the grid cells the build keeps for joint j; ``lower``, ``widths``: the grid's
+    lower limits and cell widths per joint)."""
+    return lower[j] + (reps[j][cells] + 0.5) * widths[j]
+
+
+def parent_cells(ids, parents_shape, reps, lower, widths) -> tuple[np.ndarray, np.ndarray]:
+    """The parents of a level's rows: reduced cells of joints 1 … k - 2 given by their flat
+    indices ``ids`` into ``parents_shape``. Returns their (b, k - 2) int cell indices and the
+    (b, k - 2) float joint values at the cells' centres (:func:`cell_centres`)."""
+    m = len(parents_shape)
+    if m:
+        idx = np.array(np.unravel_index(ids, parents_shape)).reshape(m, -1).T
+    else:
+        idx = np.zeros((len(ids), 0), dtype=np.int64)
+    qp = np.column_stack([cell_centres(j, idx[:, j], reps, lower, widths) for j in range(m)]) if m \
+        else np.zeros((len(ids), 0))
+    return idx, qp
+
+
 def estimate_row_points(chain, level: Level, samples, free_red, reps, lower, res, *, n_parents: int = 8) -> float:
     """Mean number of obstacle points a row of this level sees after culling, from a few
     parents spread over the free ones (an upper bound: binning drops more)."""
@@ -739,12 +752,7 @@ def estimate_row_points(chain, level: Level, samples, free_red, reps, lower, res
         return 0.0
     ids = ids[np.linspace(0, len(ids) - 1, min(n_parents, len(ids))).astype(int)]
     widths = (chain.upper - chain.lower) / res
-    if parents_shape:
-        idx = np.array(np.unravel_index(ids, parents_shape)).reshape(len(parents_shape), -1).T
-    else:
-        idx = np.zeros((len(ids), 0), dtype=np.int64)
-    qp = np.column_stack([lower[j] + (reps[j][idx[:, j]] + 0.5) * widths[j] for j in range(k - 2)]) \
-        if k > 2 else np.zeros((len(ids), 0))
+    _, qp = parent_cells(ids, parents_shape, reps, lower, widths)
     frames = forward(chain.base, sub_table(chain.dh, k - 2), qp)
     return float(np.mean([len(gather_points(grouped, frames[b], region)[0]) for b in range(len(ids))]))
 
