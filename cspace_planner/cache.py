@@ -67,6 +67,33 @@ def remove_stale_temporaries(folder, *, max_age: float = STALE_TEMP_AGE) -> list
     return removed
 
 
+def _is_entry_file(path) -> bool:
+    """True when ``path`` is a regular file itself (not a symlink, not a device or folder)."""
+    try:
+        return stat.S_ISREG(os.lstat(path).st_mode)
+    except OSError:
+        return False
+
+
+def _make_room(path) -> None:
+    """Remove whatever is at ``path`` unless it is a regular file, so that the entry is written
+    as a regular file of the cache's own: cache entries are the cache's files, and a symlink
+    there (to /dev/null, to a file elsewhere) or a FIFO would swallow the map or write it
+    outside the cache. An empty folder is removed too; a folder with files in it is an
+    OSError (the entry is then not written, with a warning)."""
+    try:
+        st = os.lstat(path)
+    except FileNotFoundError:
+        return
+    if stat.S_ISREG(st.st_mode):
+        return
+    log.warning("%s: the cache entry is not a regular file; replacing it", path)
+    if stat.S_ISDIR(st.st_mode):
+        os.rmdir(path)
+    else:
+        os.unlink(path)
+
+
 def build_key(chain, scene, *, resolution, margin, self_collision, rules_digest, options=None) -> str:
     """Content hash naming the map these inputs build (``options``: EngineOptions, None = defaults)."""
     from .engine import ENGINE_VERSION
@@ -105,12 +132,16 @@ def cached_map(chain, scene, *, resolution=64, margin=0.0, self_collision=True, 
     path = Path(folder or cache_dir()) / ("%s.cspace" % key[:32])
     if use_cache:
         remove_stale_temporaries(path.parent)
-    if use_cache and path.is_file():
+    if use_cache and _is_entry_file(path):
         try:
             cmap = CSpaceMap.load(path, chain=chain, scene=scene)
-            if cmap.meta.get("cache_key") == key:
+            if cmap.meta.get("cache_key") != key:
+                log.warning("%s: cache entry does not match its key; rebuilding", path)
+            elif list(cmap.shape) != [int(r) for r in res]:
+                log.warning("%s: cache entry has a grid of %s cells, the cache was asked for %s; rebuilding",
+                            path, " x ".join(map(str, cmap.shape)), " x ".join(str(int(r)) for r in res))
+            else:
                 return cmap, True, path
-            log.warning("%s: cache entry does not match its key; rebuilding", path)
         except MapError as exc:
             log.warning("%s; rebuilding", exc)
     cmap = build_cspace(chain, scene, resolution=res, margin=margin, self_collision=self_collision,
@@ -120,6 +151,7 @@ def cached_map(chain, scene, *, resolution=64, margin=0.0, self_collision=True, 
         return cmap, False, None
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
+        _make_room(path)
         cmap.save(path)
     except OSError as exc:  # a read-only cache is not an error: the map is still good
         log.warning("cannot write the map cache %s: %s", path, exc)

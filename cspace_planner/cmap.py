@@ -17,8 +17,10 @@ File format (version 2), all little-endian::
 Every byte of the file is covered by the final SHA-256: a changed, missing or
 added byte anywhere is a MapError. The checksum guards against damage, not
 against a deliberate forger, so every header value is validated as well (the
-grid through the CSpaceMap constructor, before anything is allocated), and the
-labels are inflated only up to the size the grid implies. Version 1 files
+grid through the CSpaceMap constructor, before anything is allocated, and against
+the resolution and joints the meta records of the build). Only a regular file is
+read, and only when its size is within what its header's grid allows; the labels
+are inflated only up to the size the grid implies. Version 1 files
 had no checksum over the header; they are refused with a request to rebuild.
 """
 
@@ -283,10 +285,10 @@ class CSpaceMap:
             "joint_names": list(self.joint_names),
             "lower": self.lower.tolist(), "upper": self.upper.tolist(),
             "shape": list(self.shape), "wrap": self.wrap.tolist(),
-            "meta": _jsonable(self.meta),
+            "meta": _jsonable(self.meta, "CSpaceMap.to_bytes"),
             "payload": {"bits": len(bits), "labels": len(labels)},
         }
-        head = json.dumps(header, sort_keys=True).encode()
+        head = json.dumps(header, sort_keys=True, allow_nan=False).encode()
         body = MAGIC + struct.pack("<IQ", FORMAT_VERSION, len(head)) + head + bits + labels
         return body + hashlib.sha256(body).digest()
 
@@ -317,37 +319,15 @@ class CSpaceMap:
         Raises
         ------
         MapError
-            Naming the file: missing or unreadable, truncated, padded, corrupted or not a
-            map file, another format version, header values that do not make a valid grid
-            (checked before the grid is allocated), labels that inflate beyond the grid,
-            or hashes that do not match.
+            Naming the file: missing or unreadable, not a regular file, truncated, padded,
+            corrupted or not a map file, larger than its header's grid allows (refused
+            before it is read), another format version, header values that do not make a
+            valid grid (checked before the grid is allocated) or that disagree with the
+            build record in its meta, labels that inflate beyond the grid, or hashes that
+            do not match.
         """
         path = Path(path)
-        try:
-            data = path.read_bytes()
-        except OSError as exc:
-            raise MapError("%s: cannot read map file: %s" % (path, exc.strerror or exc)) from None
-        if not data.startswith(MAGIC):
-            raise MapError("%s: not a cspace-planner map file" % path)
-        fixed = len(MAGIC) + 12
-        if len(data) < fixed:
-            raise MapError("%s: truncated map file" % path)
-        version, head_len = struct.unpack("<IQ", data[len(MAGIC):fixed])
-        if version == 1:
-            raise MapError("%s: map format version 1, written by an older cspace-planner without header "
-                           "protection; rebuild the map" % path)
-        if version != FORMAT_VERSION:
-            raise MapError("%s: map format version %d, this cspace-planner reads version %d; rebuild the map"
-                           % (path, version, FORMAT_VERSION))
-        if len(data) < fixed + head_len + _DIGEST_LEN:
-            raise MapError("%s: truncated map file (header)" % path)
-        body = memoryview(data)[:-_DIGEST_LEN]  # slices of the file's bytes below are views, not copies
-        if hashlib.sha256(body).digest() != data[-_DIGEST_LEN:]:
-            raise MapError("%s: corrupted, truncated or padded map file (checksum mismatch)" % path)
-        try:
-            header = json.loads(bytes(body[fixed:fixed + head_len]).decode())
-        except (ValueError, UnicodeDecodeError, RecursionError):
-            raise MapError("%s: corrupted map header (not JSON)" % path) from None
+        header, body, start = _read_file(path)
         free_shape, sizes, meta = _header_grid(header, path)
         names, lower, upper, wrap, meta = check_grid(header["joint_names"], header["lower"], header["upper"],
                                                      free_shape, header["wrap"], meta, where=str(path))
@@ -355,7 +335,7 @@ class CSpaceMap:
         n_bits, n_labels = sizes
         if n_bits != (cells + 7) // 8:
             raise MapError("%s: corrupted map header (%d bytes of bits for %d cells)" % (path, n_bits, cells))
-        payload = body[fixed + head_len:]
+        payload = body[start:]
         if len(payload) != n_bits + n_labels:
             raise MapError("%s: corrupted map header (payload %d bytes, the header says %d)"
                            % (path, len(payload), n_bits + n_labels))
@@ -388,6 +368,112 @@ class CSpaceMap:
                                % (where, str(want)[:12], scene.digest()[:12]))
 
 
+
+
+MAX_HEADER = 64 << 20  # bytes: a map header is a few kB of JSON; a longer one is refused unread
+
+
+def _label_bound(cells: int) -> int:
+    """The most bytes a zlib stream of ``cells`` label bytes can take: zlib's worst case
+    (incompressible input, stored blocks) is n + 5 bytes per 16 kB block + 6 bytes; this
+    bound, n + n/1000 + 64, lies above it."""
+    return cells + cells // 1000 + 64
+
+
+def _file_kind(mode: int) -> str:
+    for test, kind in ((stat.S_ISDIR, "folder"), (stat.S_ISFIFO, "pipe (FIFO)"), (stat.S_ISCHR, "character device"),
+                       (stat.S_ISBLK, "block device"), (stat.S_ISSOCK, "socket")):
+        if test(mode):
+            return kind
+    return "special file"
+
+
+def _read_exact(fh, n: int) -> bytes:
+    """Up to ``n`` bytes from ``fh`` (fewer only at the end of the file)."""
+    parts, got = [], 0
+    while got < n:
+        part = fh.read(n - got)
+        if not part:
+            break
+        parts.append(part)
+        got += len(part)
+    return b"".join(parts)
+
+
+def _read_file(path):
+    """``(header, body, start)`` of the map file at ``path``: its JSON header (parsed, its grid
+    fields type-checked), the file's bytes before the trailing SHA-256 (which is checked), and
+    the offset of the payload in them.
+
+    Memory stays about the file's size, whatever the file: ``path`` must be a regular file
+    (opened without blocking, so a FIFO is refused rather than waited on); the fixed part and
+    the header (at most MAX_HEADER bytes) are read first; the file's size (``os.fstat``) must
+    not exceed what the header's grid shape allows (header, packed bits, the largest zlib
+    stream of the labels, the digest), and only then is the rest read, into one buffer of that
+    size. MapError names the file.
+    """
+    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0)
+    try:
+        fd = os.open(path, flags)
+    except OSError as exc:
+        raise MapError("%s: cannot read map file: %s" % (path, exc.strerror or exc)) from None
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            os.close(fd)
+            raise MapError("%s: not a regular file (a %s); a map file must be a regular file"
+                           % (path, _file_kind(st.st_mode)))
+        with open(fd, "rb", buffering=0) as fh:
+            size = st.st_size
+            fixed = len(MAGIC) + 12
+            lead = _read_exact(fh, fixed)
+            if not lead.startswith(MAGIC):
+                raise MapError("%s: not a cspace-planner map file" % path)
+            if len(lead) < fixed:
+                raise MapError("%s: truncated map file" % path)
+            version, head_len = struct.unpack("<IQ", lead[len(MAGIC):])
+            if version == 1:
+                raise MapError("%s: map format version 1, written by an older cspace-planner without header "
+                               "protection; rebuild the map" % path)
+            if version != FORMAT_VERSION:
+                raise MapError("%s: map format version %d, this cspace-planner reads version %d; rebuild the map"
+                               % (path, version, FORMAT_VERSION))
+            if head_len > MAX_HEADER:
+                raise MapError("%s: corrupted map file (a header of %d bytes; a map header has at most %d)"
+                               % (path, head_len, MAX_HEADER))
+            if size < fixed + head_len + _DIGEST_LEN:
+                raise MapError("%s: truncated map file (header)" % path)
+            text = _read_exact(fh, head_len)
+            if len(text) < head_len:
+                raise MapError("%s: truncated map file (header)" % path)
+            try:
+                header = json.loads(text.decode())
+            except (ValueError, UnicodeDecodeError, RecursionError):
+                raise MapError("%s: corrupted map header (not JSON)" % path) from None
+            shape = _check_shape(_header_grid(header, path)[0], str(path))
+            cells = math.prod(shape)
+            start = fixed + head_len
+            most = start + (cells + 7) // 8 + _label_bound(cells) + _DIGEST_LEN
+            if size > most:
+                raise MapError("%s: corrupted or padded map file (%d bytes; a map of %s cells with this header "
+                               "has at most %d)" % (path, size, " x ".join(map(str, shape)), most))
+            data = bytearray(size)
+            data[:fixed], data[fixed:start] = lead, text
+            view = memoryview(data)
+            got = start
+            while got < size:
+                n = fh.readinto(view[got:])
+                if not n:
+                    raise MapError("%s: truncated map file (it shrank while being read)" % path)
+                got += n
+            if fh.read(1):
+                raise MapError("%s: padded map file (it grew while being read)" % path)
+    except OSError as exc:
+        raise MapError("%s: cannot read map file: %s" % (path, exc.strerror or exc)) from None
+    body = view[:-_DIGEST_LEN]  # slices of the file's bytes below are views, not copies
+    if hashlib.sha256(body).digest() != view[-_DIGEST_LEN:]:
+        raise MapError("%s: corrupted, truncated or padded map file (checksum mismatch)" % path)
+    return header, body, start
 
 
 def _header_grid(header, path):
@@ -465,6 +551,22 @@ def _numbers(values, n, what, where) -> np.ndarray:
     return arr.astype(float).reshape(n)
 
 
+def _check_shape(shape, where) -> tuple[int, ...]:
+    """``shape`` as a tuple of int after checking it: n >= 1 axes of at least one cell each,
+    with no more cells (padded copy included) than fit in memory."""
+    shape = tuple(shape)
+    if len(shape) < 1 or not all(isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_))
+                                 for v in shape):
+        raise MapError("%s: the grid shape must be one or more cell counts, got %r" % (where, list(shape)))
+    if any(v < 1 for v in shape):
+        raise MapError("%s: the grid shape %s has an axis of fewer than one cell" % (where, list(map(int, shape))))
+    limit = max_cells()
+    if math.prod(int(v) for v in shape) > limit or math.prod(int(v) + 2 for v in shape) > limit:
+        raise MapError("%s: a grid of %s cells cannot fit in this machine's memory (%d cells at most)"
+                       % (where, " x ".join(str(int(v)) for v in shape), limit))
+    return tuple(int(v) for v in shape)
+
+
 def check_grid(joint_names, lower, upper, shape, wrap=None, meta=None, *, where="CSpaceMap"):
     """Validated ``(joint_names, lower, upper, wrap, meta)`` of a grid of ``shape`` cells.
 
@@ -477,16 +579,8 @@ def check_grid(joint_names, lower, upper, shape, wrap=None, meta=None, *, where=
     allowed pairs, content hashes, the typed fields of the build statistics). MapError names
     ``where`` and the joint or field.
     """
-    shape = tuple(shape)
+    shape = _check_shape(shape, where)
     n = len(shape)
-    if n < 1 or not all(isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_)) for v in shape):
-        raise MapError("%s: the grid shape must be one or more cell counts, got %r" % (where, list(shape)))
-    if any(v < 1 for v in shape):
-        raise MapError("%s: the grid shape %s has an axis of fewer than one cell" % (where, list(map(int, shape))))
-    limit = max_cells()
-    if math.prod(int(v) for v in shape) > limit or math.prod(int(v) + 2 for v in shape) > limit:
-        raise MapError("%s: a grid of %s cells cannot fit in this machine's memory (%d cells at most)"
-                       % (where, " x ".join(str(int(v)) for v in shape), limit))
     if isinstance(joint_names, (str, bytes)) or not hasattr(joint_names, "__iter__"):
         raise MapError("%s: joint_names must be a sequence of names, got %r" % (where, joint_names))
     names = tuple(joint_names)
@@ -522,15 +616,18 @@ def check_grid(joint_names, lower, upper, shape, wrap=None, meta=None, *, where=
         if wr[j] and abs((b - a) - TWO_PI) > 8 * np.finfo(float).eps * max(TWO_PI, abs(a), abs(b)):
             raise MapError("%s: joint '%s' is continuous (wrap) but its limits [%r, %r] span %r, not one turn (2 pi)"
                            % (where, name, a, b, b - a))
-    return names, lo, hi, wr, _check_meta(meta, names, where)
+    return names, lo, hi, wr, _check_meta(meta, names, shape, where)
 
 
-def _check_meta(meta, names, where) -> dict:
-    """A copy of ``meta`` after checking the build settings a map's users read from it."""
+def _check_meta(meta, names, shape, where) -> dict:
+    """A copy of ``meta`` after checking that it is JSON data (:func:`_jsonable`), the build
+    settings a map's users read from it, and that its record of the build agrees with the
+    grid (:func:`_check_build_record`)."""
     if meta is None:
         return {}
     if not isinstance(meta, dict):
         raise MapError("%s: meta must be a dict, got %r" % (where, type(meta).__name__))
+    _jsonable(meta, where)
     meta = dict(meta)
     margin = meta.get("margin", 0.0)
     if not (_real(margin) and math.isfinite(margin) and 0.0 <= margin <= LIMIT_MAX):
@@ -553,7 +650,35 @@ def _check_meta(meta, names, where) -> dict:
             isinstance(p, (list, tuple)) and len(p) == 2 and all(isinstance(x, str) for x in p) for p in pairs)):
         raise MapError("%s: meta field allowed_pairs must be a list of link-name pairs, got %.80r" % (where, pairs))
     _check_stats(meta.get("stats", {}), where)
+    _check_build_record(meta, names, shape, where)
     return meta
+
+
+def _check_build_record(meta, names, shape, where) -> None:
+    """MapError unless the grid is the one ``meta`` says was built: the resolution recorded
+    (``meta["resolution"]`` and ``meta["stats"]["resolution"]``, as build_cspace writes them)
+    equals the grid's shape, and each level of the build statistics names the grid's joint
+    of that level. Fields the meta does not record are not compared."""
+    stats = meta.get("stats", {})
+    for field, value in (("resolution", meta.get("resolution")), ("stats.resolution", stats.get("resolution"))):
+        if value is None:
+            continue
+        if isinstance(value, np.ndarray):
+            value = value.tolist()
+        if not (isinstance(value, (list, tuple)) and all(
+                isinstance(v, numbers.Integral) and not isinstance(v, (bool, np.bool_)) for v in value)):
+            raise MapError("%s: meta field %s must be one cell count per joint, got %.80r" % (where, field, value))
+        if [int(v) for v in value] != list(shape):
+            raise MapError("%s: the grid shape %s is not the resolution %s the map was built at (meta field %s)"
+                           % (where, list(shape), [int(v) for v in value], field))
+    for k, lv in enumerate(stats.get("levels", [])):
+        level = int(lv["level"])
+        if not 1 <= level <= len(names):
+            raise MapError("%s: meta field stats.levels[%d].level = %d, the grid has levels 1 to %d"
+                           % (where, k, level, len(names)))
+        if lv["joint"] != names[level - 1]:
+            raise MapError("%s: meta field stats.levels[%d]: level %d was built for joint '%s', the grid's "
+                           "axis %d is joint '%s'" % (where, k, level, lv["joint"], level, names[level - 1]))
 
 
 _LEVEL_FIELDS = {"level": int, "joint": str, "rows_total": int, "rows_evaluated": int, "rows_pruned": int,
@@ -700,13 +825,43 @@ def _names_an_open_file(path: str) -> bool:
     return False
 
 
-def _jsonable(obj):
+META_DEPTH = 32  # nesting levels of meta: build_cspace writes 4; a dict that contains itself is refused
+_INT_BOUND = 1 << 63  # |int| in meta: larger ones would not read back (Python's int-string limit)
+
+
+def _jsonable(obj, where, field="meta", depth=0):
+    """``obj`` (a map's meta or a value in it) as plain JSON data: dicts with string keys,
+    lists (from lists, tuples and numeric or bool numpy arrays), str, int (within +-2^63),
+    finite float, bool and None (numpy scalars become their Python values). Anything else, a
+    non-finite number, or nesting deeper than META_DEPTH (a dict or list that contains
+    itself) is a MapError naming ``where`` and the field."""
+    if depth > META_DEPTH:
+        raise MapError("%s: meta field %s nests more than %d levels deep (does it contain itself?)"
+                       % (where, field, META_DEPTH))
     if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
+        out = {}
+        for key, value in obj.items():
+            if not isinstance(key, str):
+                raise MapError("%s: meta field %s has a key %.80r that is not a string" % (where, field, key))
+            out[key] = _jsonable(value, where, key if depth == 0 else "%s.%s" % (field, key), depth + 1)
+        return out
     if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
+        return [_jsonable(v, where, "%s[%d]" % (field, k), depth + 1) for k, v in enumerate(obj)]
     if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, np.generic):
-        return obj.item()
-    return obj
+        if obj.dtype.kind not in "biuf" or obj.ndim > META_DEPTH - depth:
+            raise MapError("%s: meta field %s is an array of %s, not JSON data" % (where, field, obj.dtype))
+        return _jsonable(obj.tolist(), where, field, depth)
+    if isinstance(obj, np.generic) and obj.dtype.kind in "biuf":
+        obj = obj.item()
+    if obj is None or isinstance(obj, (str, bool)):
+        return obj
+    if isinstance(obj, int):
+        if abs(obj) >= _INT_BOUND:
+            raise MapError("%s: meta field %s: an integer of %d bits, beyond +-2^63" % (where, field, obj.bit_length()))
+        return obj
+    if isinstance(obj, float):
+        if not math.isfinite(obj):
+            raise MapError("%s: meta field %s = %r must be a finite number" % (where, field, obj))
+        return obj
+    raise MapError("%s: meta field %s holds a %s, not JSON data (dict, list, str, int, float, bool or None)"
+                   % (where, field, type(obj).__name__))

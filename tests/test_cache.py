@@ -6,6 +6,7 @@ import hashlib
 import json
 import logging
 import os
+import stat
 import struct
 import subprocess
 import sys
@@ -147,3 +148,79 @@ def test_cached_map_checks_its_margin_before_the_key(margin, tmp_path):
     with pytest.raises(BuildError, match="self_collision must be True or False"):
         cached_map(chain, scene, self_collision="no", resolution=16, folder=tmp_path)
     assert list(tmp_path.iterdir()) == []
+
+
+def reseal(path, change):
+    """Rewrite the entry at ``path`` with ``change`` applied to its header and a correct SHA-256
+    (the checksum is unkeyed: anyone who can write the file can recompute it)."""
+    data = path.read_bytes()
+    fixed = len(MAGIC) + 12
+    head_len = struct.unpack("<Q", data[len(MAGIC) + 4:fixed])[0]
+    header = json.loads(data[fixed:fixed + head_len])
+    change(header)
+    head = json.dumps(header).encode()
+    body = MAGIC + struct.pack("<IQ", 2, len(head)) + head + data[fixed + head_len:-32]
+    path.write_bytes(body + hashlib.sha256(body).digest())
+
+
+def test_an_entry_of_another_grid_shape_is_rebuilt_with_one_warning(robot, tmp_path, caplog):
+    """An entry whose grid (and recorded resolution) is not the one the cache was asked for,
+    under the right key, is rebuilt like a corrupt one."""
+    chain, scene = robot
+    first, _, path = cached_map(chain, scene, resolution=RES, folder=tmp_path)
+    assert first.shape == (RES, RES)
+
+    def reshape(h):  # the same number of cells, so the same bits and labels
+        h["shape"] = h["meta"]["resolution"] = h["meta"]["stats"]["resolution"] = [RES // 2, RES * 2]
+
+    reseal(path, reshape)
+    assert CSpaceMap.load(path).shape == (RES // 2, RES * 2)  # a consistent file in itself
+    caplog.set_level(logging.WARNING)
+    again, reused, _ = cached_map(chain, scene, resolution=RES, folder=tmp_path)
+    warned = warnings_of(caplog)
+    assert not reused and again.shape == (RES, RES) and np.array_equal(again.free, first.free)
+    assert len(warned) == 1 and "12 x 48 cells, the cache was asked for 24 x 24; rebuilding" in warned[0].getMessage()
+    assert CSpaceMap.load(path).shape == (RES, RES)
+
+
+@pytest.mark.parametrize("kind", ["symlink to /dev/null", "symlink to a file elsewhere", "dangling symlink",
+                                  "empty folder"])
+def test_an_entry_that_is_not_a_regular_file_is_replaced_by_one(robot, tmp_path, caplog, kind):
+    """Cache entries are the cache's own regular files: a symlink (or an empty folder) at an
+    entry's path is removed and the entry written there as a regular file, with one warning;
+    the link's target is left alone."""
+    chain, scene = robot
+    folder = tmp_path / "cache"
+    first, _, path = cached_map(chain, scene, resolution=RES, folder=folder)
+    path.unlink()
+    elsewhere = tmp_path / "mine.txt"
+    elsewhere.write_bytes(b"keep me")
+    if kind == "empty folder":
+        path.mkdir()
+    else:
+        path.symlink_to({"symlink to /dev/null": "/dev/null", "symlink to a file elsewhere": str(elsewhere),
+                         "dangling symlink": str(tmp_path / "missing" / "x")}[kind])
+    caplog.set_level(logging.WARNING)
+    cmap, reused, out = cached_map(chain, scene, resolution=RES, folder=folder)
+    warned = warnings_of(caplog)
+    assert out == path and not reused and len(warned) == 1 and "not a regular file" in warned[0].getMessage()
+    st = os.lstat(path)
+    assert stat.S_ISREG(st.st_mode) and CSpaceMap.load(path).meta["cache_key"] == cmap.meta["cache_key"]
+    assert np.array_equal(CSpaceMap.load(path).free, first.free)
+    assert elsewhere.read_bytes() == b"keep me" and not (tmp_path / "missing").exists()
+    caplog.clear()
+    _, reused, _ = cached_map(chain, scene, resolution=RES, folder=folder)
+    assert reused and not warnings_of(caplog)
+
+
+def test_an_entry_path_that_cannot_be_cleared_is_skipped_with_a_warning(robot, tmp_path, caplog):
+    chain, scene = robot
+    _, _, path = cached_map(chain, scene, resolution=RES, folder=tmp_path)
+    path.unlink()
+    path.mkdir()
+    (path / "user-file").write_bytes(b"x")  # a folder with something in it is not removed
+    caplog.set_level(logging.WARNING)
+    cmap, reused, out = cached_map(chain, scene, resolution=RES, folder=tmp_path)
+    assert out is None and not reused and cmap.shape == (RES, RES)
+    assert any("cannot write the map cache" in r.getMessage() for r in warnings_of(caplog))
+    assert (path / "user-file").read_bytes() == b"x"

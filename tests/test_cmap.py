@@ -66,14 +66,11 @@ def test_a_map_is_a_read_only_snapshot(rng, monkeypatch):
     owned = np.ones((4, 4), bool)
     owned.flags.writeable = False
     assert CSpaceMap(owned, ["a", "b"], [0, 0], [1, 1]).free is owned
-    # labels computed once for the map, not once per call
-    calls = []
-    real = pl._components
-    monkeypatch.setattr(pl, "_components", lambda m: calls.append(1) or real(m))
+    # labels computed once for the map (the same object on every call), not once per call
     first = pl.free_components(cmap)
-    assert pl.free_components(cmap) is first and len(calls) == 1
+    assert pl.free_components(cmap) is first
     other = CSpaceMap(free, ["a", "b", "c"], [-1.0, -1.0, 0.0], [2.0, 1.0, 0.3])
-    assert pl.free_components(other) is not first and len(calls) == 2  # another map: its own labels
+    assert pl.free_components(other) is not first  # another map: its own labels
 
 
 def test_cell_helpers(rng):
@@ -157,6 +154,7 @@ import hashlib
 import json
 import math
 import os
+import signal
 import stat
 import struct
 import subprocess
@@ -164,6 +162,7 @@ import sys
 import time
 import tracemalloc
 import zlib
+from pathlib import Path
 
 import cspace_planner.cmap as cmap_mod
 from cspace_planner.cmap import LIMIT_MAX, atomic_write
@@ -248,7 +247,9 @@ def test_header_edits_from_the_issue_are_refused(rng, tmp_path):
     for name, (old, new) in edits.items():
         assert old in text, name
         edited = text.replace(old, new, 1).encode("latin-1")
-        if len(edited) == len(data):  # the stated header length still fits
+        if name == "zero":  # a shape that is no grid bounds no file: refused before the rest is read
+            assert "shape [128, 0]" in load_error(tmp_path, edited, name + ".cspace")
+        elif len(edited) == len(data):  # the stated header length still fits
             assert "checksum" in load_error(tmp_path, edited, name + ".cspace"), name
         else:
             load_error(tmp_path, edited, name + ".cspace")
@@ -287,7 +288,7 @@ def test_resealed_headers_with_bad_values_are_refused(rng, tmp_path):
         "bool_shape": (setter("shape", True, 2), "shape"),
         "absurd_shape": (setter("shape", [2 ** 40, 2 ** 40, 2 ** 40]), "cannot fit"),
         "same_cells_other_bits": (setter("shape", [16, 12, 5]), "bits"),
-        "short_shape": (setter("shape", [16, 12]), "2-D"),
+        "short_shape": (setter("shape", [16, 12]), "a map of 16 x 12 cells"),  # fewer cells: file too large
         "wrap_flip": (setter("wrap", True, 0), "joint 'a'"),  # [-1, 2] is not one turn
         "wrap_unwrapped": (setter("lower", -3.0, 1), "joint 'b'"),  # a continuous joint of 6.14 rad
         "wrap_count": (setter("wrap", [False, True]), "wrap"),
@@ -371,26 +372,44 @@ def test_zlib_bomb_helper_makes_the_stream_it_claims():
     assert zlib.decompress(zlib_bomb(5 << 20)) == bytes(5 << 20)
 
 
-def test_labels_that_inflate_to_gigabytes_fail_fast_in_bounded_memory(tmp_path):
-    """A 4 MB file whose labels would inflate to 4 GiB for a grid of 64 x 64 cells."""
-    cmap = CSpaceMap(np.ones((64, 64), bool), ["a", "b"], [0.0, 0.0], [1.0, 1.0], level=np.zeros((64, 64), np.uint8))
+def bomb_file(tmp_path, shape, inflated: int, name: str):
+    """A sealed map file of ``shape`` whose labels stream inflates to ``inflated`` bytes."""
+    cmap = CSpaceMap(np.ones(shape, bool), ["a", "b"], [0.0, 0.0], [1.0, 1.0], level=np.zeros(shape, np.uint8))
     header, payload = split_file(cmap.save(tmp_path / "m.cspace").read_bytes())
-    bomb = zlib_bomb(4 << 30)
-    assert len(bomb) < 5 << 20
+    bomb = zlib_bomb(inflated)
     header["payload"]["labels"] = len(bomb)
-    path = tmp_path / "bomb.cspace"
+    path = tmp_path / name
     path.write_bytes(seal(header, payload[:header["payload"]["bits"]] + bomb))
+    return path, len(bomb)
+
+
+def load_traced(path, match):
+    """(MapError message, peak traced bytes, seconds) of loading ``path``."""
     tracemalloc.start()
     t0 = time.perf_counter()
     try:
-        with pytest.raises(MapError, match="inflate beyond") as info:
+        with pytest.raises(MapError, match=match) as info:
             CSpaceMap.load(path)
         peak = tracemalloc.get_traced_memory()[1]
     finally:
         tracemalloc.stop()
     assert str(path) in str(info.value)
-    assert time.perf_counter() - t0 < 2.0
-    assert peak < path.stat().st_size + (2 << 20)  # the file read once; nothing inflated
+    return str(info.value), peak, time.perf_counter() - t0
+
+
+def test_labels_that_inflate_to_gigabytes_fail_fast_in_bounded_memory(tmp_path):
+    """A 4 MB file whose labels would inflate to 4 GiB for a grid of 64 x 64 cells is larger than
+    such a grid's file can be: refused unread. A 0.5 MB stream that would inflate to 512 MiB
+    fits the size of a 1024 x 1024 grid's file: inflated only up to the grid's cells."""
+    path, size = bomb_file(tmp_path, (64, 64), 4 << 30, "bomb.cspace")
+    assert size < 5 << 20
+    msg, peak, seconds = load_traced(path, "has at most")
+    assert seconds < 2.0 and peak < 1 << 20  # not even the file was read
+    path, size = bomb_file(tmp_path, (1024, 1024), 512 << 20, "bomb2.cspace")
+    assert size < 1 << 20  # within the largest labels stream of 2^20 cells
+    msg, peak, seconds = load_traced(path, "inflate beyond")
+    assert seconds < 2.0
+    assert peak < path.stat().st_size + (1 << 20) + (4 << 20)  # the file read once, at most the grid's labels
 
 
 def test_the_constructor_refuses_bad_grids():
@@ -460,6 +479,150 @@ def test_every_map_built_from_a_loaded_file_is_validated(rng, tmp_path, monkeypa
     path = make_map(rng).save(tmp_path / "m.cspace")
     CSpaceMap.load(path)
     assert calls == [None, str(path), None]  # save's map, load's header, load's constructor
+
+
+def test_a_map_file_is_read_in_memory_bounded_by_its_header(rng, tmp_path):
+    """Only a regular file is read; its fixed part and header are read first, and a file larger
+    than its header's grid allows is refused before the rest is read: memory stays about the
+    size of a real map file, not of the file given."""
+    good = make_map(rng).save(tmp_path / "m.cspace")
+    cells = 16 * 12 * 10
+    before_payload = len(good.read_bytes()) - 32 - len(split_file(good.read_bytes())[1])  # fixed part, header
+    largest = before_payload + cells // 8 + cells + cells // 1000 + 64 + 32  # bits, zlib's worst case, digest
+    cases = {}
+    for name, size in (("huge", 256 << 20), ("just_over", largest + 1)):
+        path = tmp_path / (name + ".cspace")
+        path.write_bytes(good.read_bytes())
+        os.truncate(path, size)  # sparse: costs no disk
+        cases[name] = path
+    at_most = tmp_path / "at_most.cspace"  # a file exactly at the bound is read (then its checksum fails)
+    at_most.write_bytes(good.read_bytes())
+    os.truncate(at_most, largest)
+    for path in cases.values():
+        msg, peak, seconds = load_traced(path, "has at most %d" % largest)
+        assert peak < 1 << 20 and seconds < 2.0, (path, peak)
+    assert "checksum" in load_error(tmp_path, at_most.read_bytes(), "at_most2.cspace")
+    # a header length beyond MAX_HEADER is refused unread
+    data = good.read_bytes()
+    long_head = data[:len(MAGIC) + 4] + struct.pack("<Q", cmap_mod.MAX_HEADER + 1) + data[FIXED:]
+    assert "header of %d bytes" % (cmap_mod.MAX_HEADER + 1) in load_error(tmp_path, long_head, "long.cspace")
+
+
+@pytest.mark.parametrize("kind", ["folder", "fifo", "/dev/null", "/dev/zero", "symlink to /dev/zero"])
+def test_only_a_regular_file_is_read_as_a_map(tmp_path, kind):
+    path = tmp_path / "x.cspace"
+    if kind == "folder":
+        path.mkdir()
+    elif kind == "fifo":
+        os.mkfifo(path)
+    elif kind.startswith("symlink"):
+        path.symlink_to("/dev/zero")
+    else:
+        path = Path(kind)
+
+    def stuck(*_):
+        raise AssertionError("load waited on %s" % path)
+
+    old = signal.signal(signal.SIGALRM, stuck)
+    signal.alarm(10)  # a FIFO with no writer must not be waited on
+    try:
+        with pytest.raises(MapError, match="not a regular file") as info:
+            CSpaceMap.load(path)
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, old)
+    assert str(path) in str(info.value)
+
+
+def build_record_map(rng):
+    """A map whose meta records its build as build_cspace writes it (resolution twice, levels)."""
+    cmap = make_map(rng)
+    meta = dict(cmap.meta, resolution=[16, 12, 10])
+    levels = [dict(meta["stats"]["levels"][0], level=k + 1, joint=j) for k, j in enumerate("abc")]
+    meta["stats"] = {"levels": levels, "resolution": [16, 12, 10]}
+    return CSpaceMap(cmap.free, cmap.joint_names, cmap.lower, cmap.upper, wrap=cmap.wrap, level=cmap.level, meta=meta)
+
+
+def test_a_resealed_header_must_agree_with_the_build_record(rng, tmp_path):
+    """A forger can recompute the unkeyed SHA-256: a grid shape of the same cell count, or joints
+    in another order, must still disagree with the resolution and joints the meta records."""
+    data = build_record_map(rng).save(tmp_path / "m.cspace").read_bytes()
+    assert CSpaceMap.load(tmp_path / "m.cspace").shape == (16, 12, 10)
+
+    def reshape(h):
+        h["shape"] = [16, 6, 20]  # 1920 cells, the same bits
+
+    def drop(key):
+        def change(h):
+            reshape(h)
+            h["meta"].pop(key) if key != "stats.resolution" else h["meta"]["stats"].pop("resolution")
+        return change
+
+    msg = resealed_error(tmp_path, data, reshape, "reshaped")
+    assert "grid shape [16, 6, 20] is not the resolution [16, 12, 10]" in msg
+    assert "stats.resolution" in resealed_error(tmp_path, data, drop("resolution"), "reshaped2")
+    assert "(meta field resolution)" in resealed_error(tmp_path, data, drop("stats.resolution"), "reshaped3")
+
+    def swap(h):
+        h["joint_names"][:2] = ["b", "a"]  # the same limits and wrap flags, other names
+
+    msg = resealed_error(tmp_path, data, swap, "swapped")
+    assert "level 1 was built for joint 'a', the grid's axis 1 is joint 'b'" in msg
+    msg = resealed_error(tmp_path, data, lambda h: h["meta"]["stats"]["levels"][2].update(level=4), "level4")
+    assert "levels[2].level = 4" in msg
+    msg = resealed_error(tmp_path, data, lambda h: h["meta"].update(resolution=[16, "12", 10]), "res_type")
+    assert "meta field resolution must be one cell count per joint" in msg
+    # the constructor applies the same rule to what it is given
+    good = build_record_map(rng)
+    with pytest.raises(MapError, match=r"grid shape \[16, 12, 10\] is not the resolution \[12, 16, 10\]"):
+        CSpaceMap(good.free, good.joint_names, good.lower, good.upper, wrap=good.wrap,
+                  meta=dict(good.meta, resolution=[12, 16, 10]))
+    with pytest.raises(MapError, match="axis 2 is joint 'c'"):
+        CSpaceMap(good.free, ["a", "c", "b"], good.lower, good.upper, wrap=good.wrap, meta=good.meta)
+    # a meta without a record of the build is not compared
+    assert CSpaceMap(good.free, ["x", "y", "z"], good.lower, good.upper, wrap=good.wrap, meta={}).shape == good.shape
+
+
+def test_meta_must_be_json_data(rng, tmp_path):
+    """Construction refuses meta that a file cannot hold, naming the field; so does to_bytes
+    for values put into meta afterwards. No TypeError, no RecursionError."""
+    grid = dict(free=np.ones((4, 4), bool), joint_names=["a", "b"], lower=[0.0, 0.0], upper=[1.0, 1.0])
+    loop = {"k": 1}
+    loop["self"] = loop
+    chain_list = []
+    chain_list.append(chain_list)
+    bad = {
+        "object": ({"x": object()}, "field x holds a object"),
+        "nested object": ({"stats": {"extra": [1, {"y": {1, 2}}]}}, "field stats.extra[1].y holds a set"),
+        "self dict": ({"loop": loop}, "field loop.self.self"),
+        "self list": ({"l": chain_list}, "field l[0][0]"),
+        "nan": ({"stats": {"q": float("nan")}}, "field stats.q = nan must be a finite number"),
+        "numpy inf": ({"v": np.float32(np.inf)}, "field v = inf"),
+        "array nan": ({"a": np.array([1.0, np.nan])}, "field a[1] = nan"),
+        "int key": ({"d": {1: "x"}}, "field d has a key 1"),
+        "bytes": ({"b": b"x"}, "field b holds a bytes"),
+        "huge int": ({"n": 10 ** 5000}, "field n: an integer of 16610 bits"),
+        "string array": ({"s": np.array(["x"])}, "field s is an array"),
+    }
+    for name, (meta, needle) in bad.items():
+        with pytest.raises(MapError) as info:
+            CSpaceMap(**grid, meta=meta)
+        assert needle in str(info.value) and str(info.value).startswith("CSpaceMap: meta field"), (name, info.value)
+    # accepted: numpy scalars and arrays, tuples, nesting as build_cspace writes it; it round-trips
+    meta = {"stats": {"levels": [], "n": np.int64(3), "t": np.float32(0.5), "v": np.arange(3), "f": np.bool_(True),
+                      "pair": ("a", "b"), "deep": [[[{"x": None}]]]}}
+    m = CSpaceMap(**grid, meta=meta)
+    back = CSpaceMap.load(m.save(tmp_path / "ok.cspace")).meta["stats"]
+    assert back == {"levels": [], "n": 3, "t": 0.5, "v": [0, 1, 2], "f": True, "pair": ["a", "b"],
+                    "deep": [[[{"x": None}]]]}
+    # a value put into meta after construction: to_bytes names it
+    m.meta["later"] = {"z": object()}
+    with pytest.raises(MapError, match="CSpaceMap.to_bytes: meta field later.z holds a object"):
+        m.to_bytes()
+    m.meta["later"] = loop
+    with pytest.raises(MapError, match="nests more than"):
+        m.save(tmp_path / "loop.cspace")
+    assert not (tmp_path / "loop.cspace").exists()
 
 
 # -- atomic_write: Unix conventions -----------------------------------------------------------
