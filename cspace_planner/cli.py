@@ -4,8 +4,10 @@
 Exit codes: 0 success; 1 planning failed or infeasible; 2 bad input, reported
 as one ``error: ...`` line on stderr with no traceback (warnings logged by a
 command that then fails are dropped: the error line is the whole report); a
-closed standard output (``cspace-plan info MAP | head -1``) ends the command
-quietly with the status of a process killed by SIGPIPE, as Unix tools do.
+standard output whose reader has gone (``cspace-plan info MAP | head -1``) ends
+the command quietly with the status of a process killed by SIGPIPE, as Unix tools
+do; a standard output closed from the start (``>&-``) drops the messages and the
+command runs as with ``>/dev/null``, except that an output ``-`` is a usage error.
 """
 
 from __future__ import annotations
@@ -45,7 +47,9 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError("%s: %s" % (self.prog, message))
 
 
-_NUMBER = re.compile(r"^([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)(deg)?$")
+# ASCII digits only: float() also takes other scripts' digits ("\u0661" is 1) and "1_000"
+_NUMBER = re.compile(r"^([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)(deg)?$", re.ASCII)
+_INTEGER = re.compile(r"^[-+]?\d+$", re.ASCII)
 
 
 def parse_values(text: str, *, what: str = "joint values") -> np.ndarray:
@@ -78,10 +82,11 @@ def number_type(what: str, *, minimum=None, positive=False, maximum=None, intege
         bounds = ["> 0"] if positive else []
         bounds += [">= " + fmt % minimum] if minimum is not None else []
         bounds += ["<= " + fmt % maximum] if maximum is not None else []
-        try:
-            value = int(text) if integer else float(text)
-        except (TypeError, ValueError):
-            value = None
+        value = None
+        if isinstance(text, str):
+            m = (_INTEGER if integer else _NUMBER).match(text.strip())
+            if m and (integer or not m.group(2)) and len(text) <= 400:  # int() refuses 4300+ digits
+                value = int(m.group(0)) if integer else float(m.group(1))
         if value is None or not math.isfinite(value) or (positive and not value > 0) or \
                 (minimum is not None and value < minimum) or (maximum is not None and value > maximum):
             raise argparse.ArgumentTypeError("expected %s %s, got %r" % (kind, " and ".join(bounds), text))
@@ -257,10 +262,51 @@ def _quiet_stdout() -> None:
         pass
 
 
+class NullStream:
+    """A text stream that drops what is written: standard output or error when it is closed."""
+
+    closed = False
+
+    def write(self, text):
+        return len(text)
+
+    def flush(self):
+        pass
+
+    def isatty(self):
+        return False
+
+
+def stream_or_null(stream):
+    """``stream``, or a NullStream when it is None (``sys.stdout`` of a process started with
+    standard output closed, ``cspace-plan ... >&-``)."""
+    return NullStream() if stream is None else stream
+
+
+def _occupy_closed_descriptors() -> None:
+    """Open /dev/null on file descriptors 1 and 2 when they are closed, so that no file the
+    command opens gets one of them (and the messages of a library that writes to descriptor 1
+    land in it)."""
+    for fd in (1, 2):
+        try:
+            os.fstat(fd)
+        except OSError:
+            try:
+                null = os.open(os.devnull, os.O_WRONLY)
+                if null != fd:
+                    os.dup2(null, fd)
+                    os.close(null)
+            except OSError:
+                pass
+
+
 def main(argv=None) -> int:
-    """Run ``cspace-plan`` with ``argv`` (default: sys.argv[1:]); returns the exit code."""
+    """Run ``cspace-plan`` with ``argv`` (default: sys.argv[1:]); returns the exit code. A closed
+    standard output (or error) drops the messages written to it; an output ``-`` with standard
+    output closed is a usage error."""
     global _handler
-    out, err = sys.stdout, sys.stderr
+    _occupy_closed_descriptors()
+    out, err = stream_or_null(sys.stdout), stream_or_null(sys.stderr)
     try:
         parser = build_parser()
         args = parser.parse_args(join_negative_values(sys.argv[1:] if argv is None else argv))

@@ -9,8 +9,12 @@ A ``--map`` answers only the question it was built for: the settings it records
 resolution, bin budget) apply when the command line does not give them, and one it
 gives that differs is a MapError naming the setting and both values (see
 ``map_settings``). Output paths (``-o``, ``--html``, ``--arena``) are checked before
-any work (``check_output``); ``-`` is standard output, an input of the same command
-is never overwritten, and a device or FIFO (``/dev/stdout``) is written through.
+any work (``check_output``: symlinks followed to their target, whose folder must
+exist; an existing file must open for writing); ``-`` is standard output (a usage
+error when it is closed); a file the command reads is never overwritten (the files
+named on the command line, and once the robot and scene are loaded, before any map
+is built, their mesh files and the files a scene includes: ``protect_loaded_inputs``);
+a device or FIFO (``/dev/stdout``) is written through.
 """
 
 from __future__ import annotations
@@ -18,14 +22,15 @@ from __future__ import annotations
 import json
 import logging
 import os
+import stat
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-from .cli import (EXIT_FAILED, EXIT_OK, MAX_JOINT_VALUE, OutputError, UsageError, add_robot_options, bundled, load_chain, number_type,
-                  parse_values, release_warnings)
+from .cli import (EXIT_FAILED, EXIT_OK, MAX_JOINT_VALUE, OutputError, UsageError, add_robot_options, bundled,
+                  load_chain, number_type, parse_values, release_warnings, stream_or_null)
 from .auto import budget_text, is_auto
 from .errors import MapError
 from .options import EngineOptions
@@ -33,6 +38,7 @@ from .options import EngineOptions
 STDOUT = "-"  # an output path meaning standard output
 MAX_MARGIN = 1e3  # m: a clearance beyond this is a typo
 MAX_TIME_LIMIT = 1e6  # s: OMPL's timed termination overflows (and stops at once) for huge limits
+MAX_PATH_FILE = 64 * 2 ** 20  # bytes of a --path file: a path of a million 6-joint waypoints is about 100 MB less
 
 log = logging.getLogger(__name__)
 
@@ -81,6 +87,8 @@ def resolution_arg(text, chain) -> list | str:
     if is_auto(text):
         return "auto"
     try:
+        if not str(text).isascii() or "_" in str(text):  # int() takes other scripts' digits and 1_000
+            raise ValueError(text)
         values = [int(v) for v in str(text).replace(",", " ").split()]
     except ValueError:
         raise UsageError("--resolution expects N or N1,N2,... (integers) or 'auto', got %r" % text) from None
@@ -108,7 +116,7 @@ class Progress:
     """A progress bar on stderr (only when stderr is a terminal and not --quiet)."""
 
     def __init__(self, enabled: bool):
-        self.enabled = enabled and sys.stderr.isatty()
+        self.enabled = enabled and sys.stderr is not None and sys.stderr.isatty()
         self.last = 0.0
 
     def __call__(self, level, done, total):
@@ -158,6 +166,12 @@ def _same(a, b) -> bool:
     return abs(float(a) - float(b)) <= 1e-12 * max(1.0, abs(float(a)), abs(float(b)))
 
 
+def _both(a, b) -> tuple:
+    """Texts of two numbers for a message: %g, or repr when they differ and %g prints them alike."""
+    a, b = float(a), float(b)
+    return ("%g" % a, "%g" % b) if "%g" % a != "%g" % b or a == b else (repr(a), repr(b))
+
+
 def _map_pairs(cmap, where) -> list | None:
     """The allowed link pairs a map records (engine._meta), None when it records none."""
     pairs = cmap.meta.get("allowed_pairs")
@@ -192,8 +206,8 @@ def map_settings(args, chain, cmap=None, where="map") -> Settings:
 
     map_margin = float(meta.get("margin", 0.0)) if cmap is not None else 0.0
     if args.margin is not None and cmap is not None and not _same(args.margin, map_margin):
-        raise MapError("%s: built with margin %g m, asked for --margin %g m (rebuild the map, or leave --margin "
-                       "out to use the map's)" % (where, map_margin, args.margin))
+        raise MapError("%s: built with margin %s m, asked for --margin %s m (rebuild the map, or leave --margin "
+                       "out to use the map's)" % ((where,) + _both(map_margin, args.margin)))
     st.margin, source = pick(args.margin, map_margin, 0.0)
     st.items.append(("margin %g m" % st.margin, source))
 
@@ -249,7 +263,8 @@ def map_settings(args, chain, cmap=None, where="map") -> Settings:
             asked = engine_options_arg(args.bin_budget).pairs_per_cell
             recorded = ((meta.get("stats") or {}).get("options") or {}).get("pairs_per_cell")
             if recorded is not None and not _same(asked, recorded):
-                raise MapError("%s: built with bin budget %g, asked for --bin-budget %g" % (where, recorded, asked))
+                raise MapError("%s: built with bin budget %s, asked for --bin-budget %s"
+                               % ((where,) + _both(recorded, asked)))
     return st
 
 
@@ -276,6 +291,15 @@ def chain_for_map(args, cmap, where="map"):
     if not isinstance(locked, dict) or not all(isinstance(k, str) and isinstance(v, (int, float)) and
                                                not isinstance(v, bool) and np.isfinite(v) for k, v in locked.items()):
         raise MapError("%s: corrupted map header: locked must map joint names to finite numbers" % where)
+    if joints_from_map:
+        from .cli import parse_fixed
+
+        both = [name for name in parse_fixed(args.fix) if name in cmap.joint_names]
+        if both:
+            raise MapError("%s: built with joint %s active, asked to lock it (--fix %s); a map answers only for "
+                           "its active joints: leave %s out of --fix, or build a map with it locked (keep it in "
+                           "--fix and name the active joints with --joints)"
+                           % (where, both[0], both[0], both[0]))
     fixed = None
 
     def load(limits=None):
@@ -324,16 +348,17 @@ def chain_for_map(args, cmap, where="map"):
             raise MapError("%s: built with joint %s %s, asked for it %s" % (
                 where, name, "continuous" if w else "bounded", "continuous" if cw else "bounded (--limit)"))
         if not w and not (_same(lo, clo) and _same(hi, chi)):
-            raise MapError("%s: built for limits [%g, %g] of joint %s, asked for [%g, %g] (--limit)"
-                           % (where, lo, hi, name, clo, chi))
+            (lo_text, clo_text), (hi_text, chi_text) = _both(lo, clo), _both(hi, chi)
+            raise MapError("%s: built for limits [%s, %s] of joint %s, asked for [%s, %s] (--limit)"
+                           % (where, lo_text, hi_text, name, clo_text, chi_text))
     asked = dict(chain.locked)
     if set(asked) != set(locked):
         raise MapError("%s: built with locked joints %s, asked for %s" % (
             where, ", ".join(sorted(locked)) or "none", ", ".join(sorted(asked)) or "none"))
     for name, value in asked.items():
         if not _same(value, locked[name]):
-            raise MapError("%s: built with joint %s locked at %g, asked for %g (--fix)"
-                           % (where, name, locked[name], value))
+            raise MapError("%s: built with joint %s locked at %s, asked for %s (--fix)"
+                           % ((where, name) + _both(locked[name], value)))
     return chain, taken
 
 
@@ -363,6 +388,8 @@ def engine_options_arg(text):
     if text is None:
         return None
     try:
+        if not text.isascii() or "_" in text:  # float() takes other scripts' digits and 1_000
+            raise ValueError(text)
         value = float(text)
     except ValueError:
         raise UsageError("--bin-budget expects a positive number of pairs per map cell (e.g. %g or 48), got %r"
@@ -390,27 +417,94 @@ def _is_same_file(a: Path, b: Path) -> bool:
 
 def check_output(path, what, inputs=(), *, stdout_ok=True):
     """The output ``path`` checked before any work: STDOUT for ``-``, else the Path. UsageError
-    when it is a folder, its folder does not exist or is not writable, or it is one of
-    ``inputs`` ((option, path), symlinks and other names of the same file included)."""
+    when ``-`` is given and standard output is closed; when the path is a folder, or cannot be
+    looked up (a symlink loop, a component that is not a folder); when the file it names
+    (symlinks followed to their final target) does not exist and that target's folder does
+    not exist or is not writable; when it is an existing regular file that cannot be opened
+    for writing, or whose folder (the temporary file's) is not writable; or when it is one of
+    ``inputs`` ((option, path), symlinks and other names of the same file included). A FIFO
+    or device is not opened here (that may block): it is written through, and a full device
+    fails at the write (OutputError)."""
+    from .cmap import _names_an_open_file
+
     if path is None:
         return None
     if path == STDOUT:
         if not stdout_ok:
             raise UsageError("%s cannot be '-' (standard output)" % what)
+        if sys.stdout is None:
+            raise UsageError("%s '-': standard output is closed" % what)
         return STDOUT
     p = Path(path).expanduser()
-    folder = p.parent if str(p.parent) else Path(".")
-    if p.is_dir():
+    try:
+        st = os.stat(p)  # follows symlinks
+    except FileNotFoundError:
+        st = None
+    except (OSError, ValueError) as exc:  # ELOOP, ENOTDIR, ENAMETOOLONG, EACCES, a NUL byte
+        raise UsageError("%s %s: %s" % (what, p, getattr(exc, "strerror", None) or exc)) from None
+    target = Path(os.path.realpath(p))  # the end of any symlinks: where a new file is created
+    via = "" if target == p.absolute() else " (which resolves to %s)" % target
+    folder = target.parent
+    if st is None:
+        if not folder.is_dir():
+            raise UsageError("%s %s%s: folder %s does not exist" % (what, p, via, folder))
+        if not os.access(folder, os.W_OK | os.X_OK):
+            raise UsageError("%s %s%s: folder %s is not writable" % (what, p, via, folder))
+    elif stat.S_ISDIR(st.st_mode):
         raise UsageError("%s %s is a folder" % (what, p))
-    if not folder.is_dir():
-        raise UsageError("%s %s: folder %s does not exist" % (what, p, folder))
-    if not os.access(folder, os.W_OK) or (p.exists() and not os.access(p, os.W_OK)):
-        raise UsageError("%s %s is not writable" % (what, p))
+    elif stat.S_ISREG(st.st_mode):
+        try:  # opening for appending and writing no byte changes nothing, yet finds a file that refuses writes
+            fd = os.open(p, os.O_WRONLY | os.O_APPEND | getattr(os, "O_CLOEXEC", 0) | getattr(os, "O_NOCTTY", 0))
+            try:
+                os.write(fd, b"")
+            finally:
+                os.close(fd)
+        except OSError as exc:
+            raise UsageError("%s %s is not writable: %s" % (what, p, exc.strerror or exc)) from None
+        if not _names_an_open_file(str(p)) and not os.access(folder, os.W_OK | os.X_OK):
+            raise UsageError("%s %s%s: folder %s is not writable (the file is replaced through a temporary "
+                             "file there)" % (what, p, via, folder))
     for option, inp in inputs:
         if _is_same_file(p, inp):
             raise UsageError("%s %s is the file given as %s (%s); refusing to overwrite an input"
                              % (what, p, option, inp))
     return p
+
+
+def loaded_inputs(chain=None, scene=None) -> list:
+    """(what, path) of the files read with ``chain`` and ``scene`` beyond the files named on
+    the command line: the robot's collision and visual meshes, the scene files a scene
+    includes and its mesh files."""
+    out = []
+    if chain is not None:
+        for body in chain.bodies:
+            for g in body.collisions:
+                if g.shape.source:
+                    out.append(("a collision mesh of link %s" % g.link, Path(g.shape.source)))
+            for v in body.visuals:
+                for file in (v.mesh_file, getattr(v.shape, "source", None)):
+                    if file:
+                        out.append(("a visual mesh of link %s" % v.link, Path(file)))
+    if scene is not None:
+        for file in tuple(scene.files)[1:]:
+            out.append(("a file the scene includes", Path(file)))
+        for ob in scene.obstacles:
+            if ob.shape.source:
+                out.append(("the mesh of obstacle %s" % ob.name, Path(ob.shape.source)))
+    return out
+
+
+def protect_loaded_inputs(targets, chain=None, scene=None) -> None:
+    """UsageError when an output of check_outputs ((target, what); None and STDOUT pass) is a file
+    read with ``chain`` or ``scene`` (loaded_inputs): checked once they are loaded, before any
+    map is built or any output written."""
+    inputs = loaded_inputs(chain, scene)
+    for target, what in targets:
+        if target is None or target is STDOUT:
+            continue
+        for option, inp in inputs:
+            if _is_same_file(target, inp):
+                raise UsageError("%s %s is %s (%s); refusing to overwrite an input" % (what, target, option, inp))
 
 
 def check_outputs(args, *targets):
@@ -464,7 +558,7 @@ def save_html(target, chain, scene, path, *, cmap=None, cspace=False) -> None:
 
 def message_stream(out, *targets):
     """Where a command's messages go: stderr when one of its outputs is standard output."""
-    return sys.stderr if any(t is STDOUT for t in targets) else out
+    return stream_or_null(sys.stderr) if any(t is STDOUT for t in targets) else out
 
 
 def map_summary(cmap, out, *, reused=False, where=None) -> None:
@@ -544,6 +638,7 @@ def cmd_build(args, out) -> int:
     out = message_stream(out, target)
     chain = load_chain(args)
     scene = load_scene_arg(args)
+    protect_loaded_inputs([(target, "output map")], chain, scene)
     settings = map_settings(args, chain)
     cmap, reused, where = obtain_map(args, chain, scene, settings)
     if target is not None:
@@ -635,6 +730,7 @@ def cmd_plan(args, out) -> int:
     out = message_stream(out, path_out, html_out)
     cmap = read_map_arg(args)  # a --map for other inputs is refused before any other work
     chain, scene, start, goal, query, taken = _query_setup(args, cmap)
+    protect_loaded_inputs([(path_out, "path file"), (html_out, "replay file")], chain, scene)
     settings = map_settings(args, chain, cmap, str(args.map))
     if cmap is not None:
         cmap.check_matches(chain=chain, scene=scene, where=str(args.map))
@@ -653,7 +749,7 @@ def cmd_plan(args, out) -> int:
         % " and ".join(attached),
         "" if not result.reason else " (%s)" % result.reason), file=out)
     if result.status not in ("exact",):
-        print("planning %s: %s" % (result.status, result.reason or "no path found"), file=sys.stderr)
+        print("planning %s: %s" % (result.status, result.reason or "no path found"), file=stream_or_null(sys.stderr))
         return EXIT_FAILED
     doc = path_document(chain, scene, result, cmap, args)
     if query is not None:
@@ -666,11 +762,11 @@ def cmd_plan(args, out) -> int:
         print("replay written to %s%s" % ("standard output" if html_out is STDOUT else html_out,
                                          "" if html_out is STDOUT else " (open it in a browser)"), file=out)
     if args.view:
-        _serve(chain, scene, result.path, cmap if args.cspace else None, args.cspace, out)
+        serve_viewer(chain, scene, result.path, cmap if args.cspace else None, args.cspace, out)
     return EXIT_OK
 
 
-def _serve(chain, scene, path, cmap, cspace, out) -> None:
+def serve_viewer(chain, scene, path, cmap, cspace, out) -> None:
     from .viewer import serve, stop_on_termination, wait_forever
 
     with stop_on_termination():  # from the server's start: serve() stops it on any interruption
@@ -684,15 +780,47 @@ def _serve(chain, scene, path, cmap, cspace, out) -> None:
         wait_forever(viewer, announce=announce)
 
 
+def read_bounded(path: Path, limit: int, what: str) -> bytes:
+    """The bytes of the regular file ``path``; UsageError naming it when it cannot be read, is
+    not a regular file (opened without blocking, so a FIFO is refused, not waited on) or holds
+    more than ``limit`` bytes."""
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0) |
+                     getattr(os, "O_NOCTTY", 0))
+    except (OSError, ValueError) as exc:
+        raise UsageError("%s: cannot read %s: %s" % (path, what, getattr(exc, "strerror", None) or exc)) from None
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            raise UsageError("%s: cannot read %s: not a regular file" % (path, what))
+        if st.st_size > limit:
+            raise UsageError("%s: %s of %d bytes is larger than the limit of %d bytes (%d MiB)"
+                             % (path, what, st.st_size, limit, limit // 2 ** 20))
+        chunks, size = [], 0
+        while size <= limit:  # the file may grow after fstat: read at most one byte past the limit
+            chunk = os.read(fd, min(1 << 20, limit + 1 - size))
+            if not chunk:
+                break
+            chunks.append(chunk)
+            size += len(chunk)
+        if size > limit:
+            raise UsageError("%s: %s is larger than the limit of %d bytes (%d MiB)"
+                             % (path, what, limit, limit // 2 ** 20))
+        return b"".join(chunks)
+    except OSError as exc:
+        raise UsageError("%s: cannot read %s: %s" % (path, what, exc.strerror or exc)) from None
+    finally:
+        os.close(fd)
+
+
 def load_path_file(path, chain) -> np.ndarray:
     """(m, n) joint values of a path file written by ``plan -o``, for ``chain``. UsageError naming
     the file and the field (row, joint) for anything else: not JSON, joint_names not the
-    chain's list of names, rows not lists of n finite numbers, values outside the limits."""
+    chain's list of names, rows not lists of n finite numbers, values outside the limits; not
+    a regular file (a FIFO, a device such as /dev/zero), or larger than MAX_PATH_FILE bytes."""
     p = Path(path)
     try:
-        doc = json.loads(p.read_bytes().decode("utf-8"))
-    except OSError as exc:
-        raise UsageError("%s: cannot read path file: %s" % (p, exc.strerror or exc)) from None
+        doc = json.loads(read_bounded(p, MAX_PATH_FILE, "path file").decode("utf-8"))
     except (ValueError, RecursionError) as exc:  # UnicodeDecodeError is a ValueError
         raise UsageError("%s: not a JSON path file: %s" % (p, str(exc)[:200])) from None
     if not isinstance(doc, dict) or "path" not in doc or "joint_names" not in doc:
@@ -733,6 +861,7 @@ def cmd_view(args, out) -> int:
     settings = map_settings(args, chain, cmap, str(args.map))
     if cmap is not None:
         cmap.check_matches(chain=chain, scene=scene, where=str(args.map))
+    protect_loaded_inputs([(html_out, "replay file")], chain, scene)
     path = load_path_file(args.path, chain)
     if args.cspace:
         cmap, _, _ = obtain_map(args, chain, scene, settings, cmap)
@@ -742,7 +871,7 @@ def cmd_view(args, out) -> int:
         save_html(html_out, chain, scene, path, cmap=cmap if args.cspace else None, cspace=args.cspace)
         print("replay written to %s" % ("standard output" if html_out is STDOUT else html_out), file=out)
     else:
-        _serve(chain, scene, path, cmap if args.cspace else None, args.cspace, out)
+        serve_viewer(chain, scene, path, cmap if args.cspace else None, args.cspace, out)
     return EXIT_OK
 
 

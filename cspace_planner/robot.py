@@ -596,7 +596,9 @@ def _locked_values(model, active, fixed) -> dict:
                                   % (path, name, ", ".join(model.joint_order)))
         jt = model.joints[name]
         if name in active:
-            raise RobotModelError("%s: joint '%s' is both active and fixed" % (path, name))
+            raise RobotModelError("%s: joint '%s' is both active and fixed (to lock it, keep it in --fix and name "
+                                  "the active joints with --joints, load_robot(joints=...); else leave it out of "
+                                  "--fix)" % (path, name))
         if jt.type == "fixed":
             raise RobotModelError("%s: joint '%s' is a fixed joint and takes no value" % (path, name))
         if jt.mimic is not None:

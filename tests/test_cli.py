@@ -501,3 +501,202 @@ def test_build_dash_writes_the_map_bytes(tmp_path):
     (tmp_path / "m.cspace").write_bytes(res.stdout)
     cmap = CSpaceMap.load(tmp_path / "m.cspace")
     assert cmap.shape == (16, 16) and b"saved to standard output" in res.stderr
+
+
+# -- issue 15 review: outputs, closed stdout, numbers, path files ---------------------------------
+
+MESH_ROBOT = """<robot name="meshrobot">
+  <link name="base"/>
+  <link name="l1">
+    <collision><origin xyz="0.5 0 0"/><geometry><mesh filename="cube.stl" scale="0.001 0.001 0.001"/></geometry>
+    </collision>
+    <visual><geometry><mesh filename="vis.stl" scale="0.001 0.001 0.001"/></geometry></visual>
+  </link>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/><axis xyz="0 0 1"/>
+    <limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+</robot>
+"""
+
+
+def test_outputs_never_overwrite_the_files_the_inputs_read(tmp_path, capsys, private_cache):
+    """Mesh files of the robot (collision and visual) and of the scene, and the files a scene
+    includes, are inputs too: refused before any map is built, the file left as it was."""
+    import shutil
+
+    work = tmp_path / "w"
+    shutil.copytree(SCENES, work / "scenes")
+    robot = work / "robot.urdf"
+    robot.write_text(MESH_ROBOT)
+    for name in ("cube.stl", "vis.stl"):
+        shutil.copy(SCENES / "meshes" / "bracket.stl", work / name)
+    (work / "hopper_link.stl").symlink_to(work / "scenes" / "meshes" / "hopper.stl")
+    path_file = work / "p.json"
+    path_file.write_text(json.dumps({"joint_names": ["joint_1", "joint_2", "joint_3"], "path": [[0, 0, 0]]}))
+    mesh_scene = ["--scene", str(work / "scenes" / "workcell_mesh.yaml")]
+    tabletop = ["--scene", str(work / "scenes" / "tabletop_queries.yaml")]
+    cases = [
+        (["plan", PAPER, *mesh_scene, "--query", "hopper_to_belt", "--resolution", "16", "-o"],
+         work / "scenes" / "meshes" / "hopper.stl", "the mesh of obstacle hopper"),
+        (["plan", PAPER, *mesh_scene, "--query", "hopper_to_belt", "--resolution", "16", "--html"],
+         work / "hopper_link.stl", "the mesh of obstacle hopper"),
+        (["plan", PAPER, *tabletop, "--query", "bottle_gap_to_ball", "--resolution", "16", "-o"],
+         work / "scenes" / "tabletop.scene", "a file the scene includes"),
+        (["view", PAPER, *tabletop, "--path", str(path_file), "--html"],
+         work / "scenes" / "tabletop.scene", "a file the scene includes"),
+        (["build", str(robot), "--scene", "planar_maze", "--resolution", "16", "--quiet", "-o"],
+         work / "cube.stl", "a collision mesh of link l1"),
+        (["build", str(robot), "--scene", "planar_maze", "--resolution", "16", "--quiet", "-o"],
+         work / "vis.stl", "a visual mesh of link l1"),
+    ]
+    for argv, target, words in cases:
+        before = target.read_bytes()
+        code, out, err = run(argv + [str(target)], capsys)
+        assert code == 2 and words in err and "refusing to overwrite an input" in err, (argv, err)
+        one_error_line(err)
+        assert target.read_bytes() == before
+    assert (work / "hopper_link.stl").is_symlink()
+    assert not list(private_cache.glob("*.cspace"))  # refused before any map was built
+    # the same robot writes elsewhere
+    code, out, err = run(cases[-1][0] + [str(work / "m.cspace")], capsys)
+    assert code == 0 and CSpaceMap.load(work / "m.cspace").shape == (16,), err
+
+
+def closed_stdout(*args, env):
+    """cspace-plan run with its standard output closed (``>&-``)."""
+    return subprocess.run(["sh", "-c", 'exec "$0" "$@" >&-', sys.executable, "-m", "cspace_planner.cli", *args],
+                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, timeout=300)
+
+
+def test_a_closed_stdout_drops_the_messages_and_dash_is_refused(tmp_path):
+    env = dict(os.environ, XDG_CACHE_HOME=str(tmp_path / "cache"))
+    m = tmp_path / "m.cspace"
+    assert cli("build", PLANAR, "--scene", "planar_maze", "--resolution", "16", "--quiet", "-o", str(m),
+               env=env).returncode == 0
+    res = closed_stdout("info", str(m), env=env)
+    assert res.returncode == 0 and res.stderr == "" and res.stdout == "", res.stderr
+    path = tmp_path / "p.json"
+    res = closed_stdout(*PLANAR_QUERY, "--seed", "1", "-o", str(path), env=env)
+    assert res.returncode == 0 and "error" not in res.stderr, res.stderr
+    doc = json.loads(path.read_text())
+    assert doc["certified"] and doc["joint_names"] == ["joint_1", "joint_2"]
+    n_maps = len(list((tmp_path / "cache").rglob("*.cspace")))
+    for argv in (PLANAR_QUERY + ["--resolution", "128", "-o", "-"],
+                 PLANAR_QUERY + ["--resolution", "128", "--html", "-"],
+                 ["build", PLANAR, "--scene", "planar_maze", "--resolution", "128", "-o", "-"]):
+        res = closed_stdout(*argv, env=env)
+        assert res.returncode == 2 and "standard output is closed" in res.stderr, res.stderr
+        assert res.stderr.startswith("error: ") and res.stderr.count("\n") == 1, res.stderr
+    assert len(list((tmp_path / "cache").rglob("*.cspace"))) == n_maps  # refused before any map was built
+
+
+def test_a_closed_stdout_through_main(tmp_path, capsys, monkeypatch):
+    m = tmp_path / "m.cspace"
+    assert run(["build", PLANAR, "--scene", "planar_maze", "--resolution", "16", "--quiet", "-o", str(m)],
+               capsys)[0] == 0
+    monkeypatch.setattr(sys, "stdout", None)
+    assert main(["info", str(m)]) == 0
+    assert main(["build", PLANAR, "--scene", "planar_maze", "--resolution", "16", "-o", "-"]) == 2
+    monkeypatch.undo()
+    assert "standard output is closed" in capsys.readouterr().err
+
+
+def test_output_paths_are_resolved_before_any_work(tmp_path, capsys, private_cache):
+    """A symlink is followed to its final target, whose folder must exist; an existing file must
+    open for writing (/proc/version does not, even as root); a symlink loop is refused."""
+    dangling = tmp_path / "dangling"
+    dangling.symlink_to(tmp_path / "missing" / "x.json")
+    loop_a, loop_b = tmp_path / "loop_a", tmp_path / "loop_b"
+    loop_a.symlink_to(loop_b)
+    loop_b.symlink_to(loop_a)
+    build = ["build", PLANAR, "--scene", "planar_maze", "--resolution", "16", "--quiet"]
+    cases = [(PLANAR_QUERY + ["-o", str(dangling)], "does not exist"),
+             (PLANAR_QUERY + ["--html", str(dangling)], "does not exist"),
+             (build + ["-o", str(dangling)], str(tmp_path / "missing")),
+             (PLANAR_QUERY + ["-o", "/proc/version"], "/proc/version is not writable"),
+             (build + ["-o", "/proc/version"], "/proc/version is not writable"),
+             (build + ["-o", str(loop_a)], "symbolic links")]
+    for argv, words in cases:
+        code, out, err = run(argv, capsys)
+        assert code == 2 and words in err, (argv, err)
+        one_error_line(err)
+    assert not list(private_cache.glob("*.cspace"))  # no map was built
+    assert dangling.is_symlink() and not (tmp_path / "missing").exists()
+    # a symlink whose target's folder exists is written through
+    (tmp_path / "real").mkdir()
+    link = tmp_path / "link.cspace"
+    link.symlink_to(tmp_path / "real" / "m.cspace")
+    assert run(build + ["-o", str(link)], capsys)[0] == 0
+    assert link.is_symlink() and CSpaceMap.load(tmp_path / "real" / "m.cspace").shape == (16, 16)
+
+
+def test_two_values_that_print_alike_are_told_apart(tmp_path, capsys):
+    m = tmp_path / "m.cspace"
+    assert run(["build", PLANAR, "--scene", "planar_maze", "--resolution", "16", "--margin", "0.02", "--quiet",
+                "-o", str(m)], capsys)[0] == 0
+    code, out, err = run(["check", PLANAR, "--scene", "planar_maze", "--q", "0 0", "--map", str(m),
+                          "--margin", "0.0200000001"], capsys)
+    assert code == 2 and "margin 0.02 m, asked for --margin 0.0200000001 m" in err, err
+    arm6 = str(ROBOTS / "arm6.urdf")
+    m6 = tmp_path / "arm6.cspace"
+    assert run(["build", arm6, "--scene", "shelf", "--joints", "joint_1,joint_2,joint_3", "--fix", "joint_4=0.5",
+                "--limit", "joint_2=-1:1", "--resolution", "16", "-o", str(m6), "--quiet"], capsys)[0] == 0
+    base = ["check", arm6, "--scene", "shelf", "--q", "0 0.2 0", "--map", str(m6)]
+    code, out, err = run(base + ["--fix", "joint_4=0.5000001"], capsys)
+    assert code == 2 and "locked at 0.5, asked for 0.5000001 (--fix)" in err, err
+    code, out, err = run(base + ["--limit", "joint_2=-1:1.0000001"], capsys)
+    assert code == 2 and "[-1, 1.0] of joint joint_2, asked for [-1, 1.0000001]" in err, err
+
+
+def test_a_joint_both_active_and_fixed_says_how_to_lock_it(tmp_path, capsys):
+    m = tmp_path / "m.cspace"
+    assert run(["build", PLANAR, "--scene", "planar_maze", "--resolution", "16", "--quiet", "-o", str(m)],
+               capsys)[0] == 0
+    for argv in (["check", PLANAR, "--scene", "planar_maze", "--q", "0", "--map", str(m), "--fix", "joint_1=0"],
+                 ["robot", "paper_arm", "--fix", "joint_1=4"]):
+        code, out, err = run(argv, capsys)
+        assert code == 2 and "joint_1" in err and "--joints" in err and "out of --fix" in err, err
+        one_error_line(err)
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["check", PLANAR, "--scene", "planar_maze", "--no-map", "--q", "\u0661 0"], "--q"),  # ARABIC-INDIC DIGIT ONE
+    (["check", PLANAR, "--scene", "planar_maze", "--no-map", "--joints", "joint_1", "--q", "0", "--fix",
+      "joint_2=\u0661"], "--fix joint_2"),
+    (["check", PLANAR, "--scene", "planar_maze", "--no-map", "--q", "0 \uff11"], "--q"),  # FULLWIDTH DIGIT ONE
+    (["check", PLANAR, "--scene", "planar_maze", "--no-map", "--q", "0 0", "--margin", "\u0661"], "--margin"),
+    (["plan", PLANAR, "--scene", "planar_maze", "--start", "0 0", "--goal", "0 0", "--seed", "\u0661"], "--seed"),
+    (["build", PLANAR, "--scene", "planar_maze", "--resolution", "\u0661\u0666"], "--resolution"),
+    (["build", PLANAR, "--scene", "planar_maze", "--resolution", "16", "--bin-budget", "\u0664\u0668"],
+     "--bin-budget"),
+    (["build", PLANAR, "--scene", "planar_maze", "--margin", "1_0"], "--margin"),
+])
+def test_numbers_take_ascii_digits_only(argv, words, capsys, private_cache):
+    code, out, err = run(argv, capsys)
+    assert code == 2 and words in err, err
+    one_error_line(err)
+    assert not list(private_cache.glob("*.cspace"))
+
+
+def test_a_path_file_must_be_a_bounded_regular_file(tmp_path, capsys):
+    big = tmp_path / "big.json"
+    with open(big, "wb") as fh:  # sparse: no disk space taken
+        fh.truncate(64 * 2 ** 20 + 1)  # one byte over the limit
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    html = tmp_path / "v.html"
+    code, out, err = run(["view", PLANAR, "--scene", "planar_maze", "--path", str(big), "--html", str(html)], capsys)
+    assert code == 2 and str(big) in err and "64 MiB" in err, err
+    one_error_line(err)
+
+    def limited():  # an unbounded read fails here instead of taking the machine's memory
+        import resource
+
+        resource.setrlimit(resource.RLIMIT_AS, (3 * 2 ** 30, 3 * 2 ** 30))
+
+    for source in ("/dev/zero", str(fifo)):  # a FIFO without a writer: refused, not waited on
+        res = subprocess.run([sys.executable, "-m", "cspace_planner.cli", "view", PLANAR, "--scene", "planar_maze",
+                              "--path", source, "--html", str(html)], capture_output=True, text=True, timeout=120,
+                             preexec_fn=limited, env=dict(os.environ, XDG_CACHE_HOME=str(tmp_path)))
+        assert res.returncode == 2 and source in res.stderr and "not a regular file" in res.stderr, res.stderr
+        assert res.stderr.count("\n") == 1
+    assert not html.exists()
