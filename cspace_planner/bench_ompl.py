@@ -15,7 +15,7 @@ import numpy as np
 from ompl import base as ob
 
 from .ompl_adapter import (
-    CSpaceMotionValidator, CSpaceValidityChecker, _slots, joint_info, q_to_state, state_space, validity_function,
+    CSpaceMotionValidator, CSpaceValidityChecker, joint_info, q_to_state, state_slots, state_space, validity_function,
 )
 
 
@@ -100,7 +100,7 @@ def bench_validity(cmap, n_calls: int = 1_000_000, *, validity_fn=None, n_calls_
     if validity_fn is not None and hasattr(validity_fn, "in_collision"):  # e.g. an ExactChecker
         exact = validity_fn
         validity_fn = lambda q: not exact.in_collision(q)  # noqa: E731
-    fn_checker = None if validity_fn is None else _array_checker(_slots(space), validity_fn)
+    fn_checker = None if validity_fn is None else _array_checker(state_slots(space), validity_fn)
     si.setStateValidityChecker(empty)
     si.setup()
     states = [q_to_state(space, q) for q in Q]

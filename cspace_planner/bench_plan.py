@@ -44,7 +44,7 @@ def plan_with_exact(chain, exact, start, goal, *, planner=PLANNER, time_limit=10
     from ompl import base as ob, geometric as og
 
     from .ompl_adapter import q_to_state, state_space, state_to_q
-    from .planning import _path_array, _seed
+    from .planning import path_array, seed_ompl
 
     space = state_space(chain)
     ss = og.SimpleSetup(space)
@@ -63,12 +63,12 @@ def plan_with_exact(chain, exact, start, goal, *, planner=PLANNER, time_limit=10
     if step is not None and hasattr(p, "setRange"):
         p.setRange(step)
     ss.setPlanner(p)
-    _seed(seed)
+    seed_ompl(seed)
     ss.setup()
     status = ss.solve(ob.timedPlannerTerminationCondition(float(time_limit)))
     t = ss.getLastPlanComputationTime()
     exact_sol = status.getStatus() == ob.PlannerStatus.EXACT_SOLUTION
-    path = _path_array(space, ss.getSolutionPath()) if exact_sol else np.zeros((0, chain.n))
+    path = path_array(space, ss.getSolutionPath()) if exact_sol else np.zeros((0, chain.n))
     return ("exact" if exact_sol else "failed"), t, path
 
 

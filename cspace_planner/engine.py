@@ -309,7 +309,7 @@ def build_cspace(chain: Chain, scene: Scene, *, resolution: int | Sequence[int] 
             "rows_total": rows_total, "rows_pruned": rows_total - free_full_count,
             "rows_reused": free_full_count - lstats.get("rows_evaluated", 0),
             "fft_length": level.n_fft, "groups": level.n_groups, "bins": [level.n_a, level.n_b],
-            "work_budget": getattr(level, "budget", None),
+            "work_budget": level.budget,
             "bin_size_m": level.size, "cover_m": level.cover, "sweep": level.sweep,
             "prefix_bound": [level.bound_c, level.bound_d], "time_s": time.perf_counter() - t0,
         })
@@ -399,7 +399,7 @@ def _samples(classes, scene, level, cache) -> list:
     configuration (``level.window``), at the level's cover radius.
     """
     out = []
-    window = getattr(level, "window", None)
+    window = level.window
     wkey = None if window is None else (tuple(np.round(window[0], 9)), round(window[1], 9))
     for cls in classes:
         pts, owner = [], []

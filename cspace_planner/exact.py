@@ -33,6 +33,7 @@ Conventions and limits
 
 from __future__ import annotations
 
+import enum
 import logging
 import math
 import os
@@ -61,7 +62,16 @@ _CHUNK = 2048  # configurations per vectorised FK block in in_collision_batch
 Q_BOUND = 1e6
 
 
-def _fcl():
+class _Task(enum.Enum):
+    """How a self-collision task of the broadphase is run: which sides are managers."""
+
+    MANAGERS = "manager vs manager"  # two bodies checked in full
+    OBJECT_MANAGER = "object vs manager"  # one element of a body against a whole body
+    OBJECTS = "object vs object"  # two elements
+
+
+def import_fcl():
+    """The ``fcl`` module (python-fcl); PlanningError when it cannot be imported."""
     try:
         import fcl
     except ImportError:
@@ -79,7 +89,7 @@ def fcl_geometry(shape):
     problem = shape_problem(shape, max_length=MAX_OFFSET)
     if problem is not None:
         raise ValueError(problem)
-    fcl = _fcl()
+    fcl = import_fcl()
     k = shape.kind
     if k is ShapeKind.BOX:
         return fcl.Box(*shape.size)
@@ -205,7 +215,7 @@ class ExactChecker:
     def __init__(self, chain: Chain, scene: Scene, *, self_collision: bool = True,
                  allowed_pairs: Iterable[tuple[str, str]] = (), srdf: str | os.PathLike | None = None,
                  padding: float = 0.0) -> None:
-        fcl = _fcl()
+        fcl = import_fcl()
         try:
             if isinstance(padding, (str, bytes)):
                 raise TypeError(padding)
@@ -280,8 +290,7 @@ class ExactChecker:
                         scene.source or "<scene>", ", ".join(sorted({n for _, n in self._base_pairs})))
 
     def _self_tasks(self, fcl, pairs, index):
-        """Broadphase work covering the self pairs: (kind, a, b) with kind 0 = manager vs
-        manager (bodies checked in full), 1 = object vs manager, 2 = object vs object."""
+        """Broadphase work covering the self pairs: ``(kind, a, b)`` with kind a :class:`_Task`."""
         bodies = self.chain.bodies
         by_body_pair: dict = {}
         for (j, gi), (k, gk) in pairs:
@@ -297,7 +306,7 @@ class ExactChecker:
         for (j, k), gpairs in sorted(by_body_pair.items()):
             nj, nk = len(bodies[j].collisions), len(bodies[k].collisions)
             if len(gpairs) == nj * nk and nj * nk > 1:
-                tasks.append((0, body_mgr(j), body_mgr(k)))
+                tasks.append((_Task.MANAGERS, body_mgr(j), body_mgr(k)))
                 continue
             per = {}
             for gi, gk in gpairs:
@@ -305,9 +314,9 @@ class ExactChecker:
             for gi, gks in sorted(per.items()):
                 a = self._objs[index[(j, gi)]]
                 if len(gks) == nk and nk > 1:
-                    tasks.append((1, a, body_mgr(k)))
+                    tasks.append((_Task.OBJECT_MANAGER, a, body_mgr(k)))
                 else:
-                    tasks.extend((2, a, self._objs[index[(k, gk)]]) for gk in gks)
+                    tasks.extend((_Task.OBJECTS, a, self._objs[index[(k, gk)]]) for gk in gks)
         moving = [m for b, m in sorted(mgrs.items()) if b > 0]
         return tasks, moving
 
@@ -471,24 +480,25 @@ class ExactChecker:
             return False
         for m in self._task_mgrs:
             m.update()
+        objects, managers = _Task.OBJECTS, _Task.MANAGERS
         if padded:
             cb, pad, dist = self._padded_cb, self.padding, self._pair_distance
             for kind, a, b in self._tasks:
-                if kind == 2:
+                if kind is objects:
                     if dist(a, b) < pad:
                         return True
                 else:
-                    a.distance(b, flag, cb) if kind == 0 else b.distance(a, flag, cb)
+                    a.distance(b, flag, cb) if kind is managers else b.distance(a, flag, cb)
                     if flag.hit:
                         return True
             return False
         cb, collide, creq = self._collide_cb, self._fcl.collide, self._creq
         for kind, a, b in self._tasks:
-            if kind == 2:
+            if kind is objects:
                 if collide(a, b, creq):
                     return True
             else:
-                a.collide(b, flag, cb) if kind == 0 else b.collide(a, flag, cb)
+                a.collide(b, flag, cb) if kind is managers else b.collide(a, flag, cb)
                 if flag.hit:
                     return True
         return False

@@ -73,6 +73,9 @@ class Level:
     n_groups: int = 0
     spectra: np.ndarray | None = None  # (G_total, n_fft // 2 + 1) complex, all sets concatenated
     empty: bool = False  # body k has no collision geometry
+    # set by the engine when it plans the level:
+    window: tuple | None = None  # (centre (3,), radius): the world ball of obstacle points body k can meet
+    budget: dict | None = None  # the pair budget: {"pairs", "points_per_row", "scale"}
 
     @property
     def n_bins(self) -> int:

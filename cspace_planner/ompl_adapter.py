@@ -4,8 +4,9 @@ This module owns the correspondence between URDF joint values and OMPL states
 (``state_space``, ``state_to_q``, ``q_to_state``), the O(1) bitmap
 ``CSpaceValidityChecker`` (and its plain-function form ``validity_function``), the exact voxel-traversal ``CSpaceMotionValidator``,
 and the pure traversal functions they rest on (``cells_on_segment``,
-``segment_is_free``). ``plan`` and ``PlanResult`` live in ``planning.py`` and
-are re-exported here. OMPL is imported only in these two modules.
+``segment_is_free``). ``plan`` and ``PlanResult`` live in ``planning.py``.
+OMPL is imported only in these two modules. Whether the compiled lookup and walk
+(``_gridcheck``) or their Python forms are used is chosen by :mod:`cspace_planner.backend`.
 
 Conventions. ``t = (q - lower) * scale`` is a joint value in cell units
 (``scale = N / (upper - lower)``); cell ``i`` of an axis is the closed interval
@@ -35,18 +36,16 @@ import math
 import struct
 import weakref
 from itertools import product
+from typing import NamedTuple
 
 import numpy as np
 from ompl import base as ob
 
+from . import backend
 from .cmap import CSpaceMap
 from .errors import PlanningError
 from .geometry import TWO_PI
 
-try:  # the compiled cell lookup (optional: built at install time when a C compiler is there)
-    from ._gridcheck import Grid as _CGrid, Walker as _CWalker
-except ImportError:  # pragma: no cover - depends on the install
-    _CGrid = _CWalker = None
 
 log = logging.getLogger(__name__)
 
@@ -161,21 +160,26 @@ def state_space(joints, *, cover_turns: int | None = None) -> ob.StateSpace:
     return space
 
 
-def _slots(space) -> tuple[tuple[int | None, int, bool], ...]:
-    """Where each joint lives in a state of ``space``: ``(component, index, is_so2)``.
+class StateSlot(NamedTuple):
+    """Where one joint lives in an OMPL state."""
 
-    component is None for a plain RealVector space (then index is the dimension).
-    """
+    component: int | None  # subspace of a compound space; None for a plain RealVector space
+    index: int  # dimension within the component (or within the RealVector space)
+    so2: bool  # the component is an SO2 space (its value is ``state[component].value``)
+
+
+def state_slots(space) -> tuple[StateSlot, ...]:
+    """Where each joint lives in a state of ``space``, one :class:`StateSlot` per joint."""
     if isinstance(space, ob.RealVectorStateSpace):
-        return tuple((None, k, False) for k in range(space.getDimension()))
+        return tuple(StateSlot(None, k, False) for k in range(space.getDimension()))
     if not isinstance(space, ob.CompoundStateSpace):
         raise PlanningError("unsupported OMPL state space %s: expected RealVector or Compound" % space.getName())
     out = []
     for c, sub in enumerate(space.getSubspaces()):
         if isinstance(sub, ob.SO2StateSpace):
-            out.append((c, 0, True))
+            out.append(StateSlot(c, 0, True))
         elif isinstance(sub, ob.RealVectorStateSpace):
-            out.extend((c, i, False) for i in range(sub.getDimension()))
+            out.extend(StateSlot(c, i, False) for i in range(sub.getDimension()))
         else:
             raise PlanningError("unsupported subspace %s in state space %s" % (sub.getName(), space.getName()))
     return tuple(out)
@@ -187,7 +191,7 @@ def state_to_q(space, state, joints=None) -> np.ndarray:
     joints : optional ``Chain``/``CSpaceMap``; when given, continuous joints are reported
         in ``[lower, lower + 2π)`` instead of OMPL's SO2 range [-π, π).
     """
-    q = np.array([_read_slot(state, slot) for slot in _slots(space)], dtype=float)
+    q = np.array([_read_slot(state, slot) for slot in state_slots(space)], dtype=float)
     if joints is not None:
         _, lower, _, wrap = joint_info(joints)
         q[wrap] = lower[wrap] + np.mod(q[wrap] - lower[wrap], TWO_PI)
@@ -230,7 +234,7 @@ def q_to_state(space, q, state=None, *, check: bool = True):
     A non-finite value is a PlanningError naming the joint; ``check=False`` writes the values
     as they are (for testing how the checkers treat such states: they are never valid).
     """
-    slots = _slots(space)
+    slots = state_slots(space)
     q = np.asarray(q, dtype=float).reshape(-1)
     if len(q) != len(slots):
         raise PlanningError("%d joint values for a %d-D state space" % (len(q), len(slots)))
@@ -301,7 +305,7 @@ def _twin_reader(space, slots):
     """How the compiled objects' state twins read a state of ``space`` (``Grid.on_states``):
     None (``state[k]``, a RealVector state), ``(serialize, capsule, buffer)`` (a compound state),
     or False when they cannot (serialisation unavailable: a generated function reads it)."""
-    if slots[0][0] is None:
+    if slots[0].component is None:
         return None
     return _serializer(space, slots) or False
 
@@ -310,7 +314,7 @@ def _reader_source(space, slots, ns: dict, state: str = "s", var: str = "q") -> 
     """Source lines that set ``{var}0 .. {var}{n-1}`` from the state ``state`` (entries added to ``ns``)."""
     n = len(slots)
     names = ", ".join("%s%d" % (var, k) for k in range(n)) + ("," if n == 1 else "")
-    compound = slots[0][0] is not None
+    compound = slots[0].component is not None
     ser = _serializer(space, slots) if (compound or n > 4) else None
     if ser is not None:
         ns["_ser"], ns["_cap"], ns["_buf"] = ser
@@ -412,8 +416,9 @@ def _make_is_valid(space, slots, grid: _Grid):
     Anything unusual (outside the limits, exactly on the upper limit, NaN) raises and
     goes to the exact scalar path.
     """
-    if _CGrid is not None and grid.n <= 8:
-        compiled = map_cached(grid.cmap, "compiled_grid", lambda: _CGrid(
+    ext = backend.active("gridcheck")
+    if ext is not None and grid.n <= 8:
+        compiled = map_cached(grid.cmap, "compiled_grid", lambda: ext.Grid(
             grid.lower, grid.upper, grid.shape, grid.wrap, bytes(grid.flat.view(np.uint8))))
         reader = _twin_reader(space, slots)
         if reader is not False:  # the compiled lookup reads the state itself
@@ -432,7 +437,7 @@ def _make_is_valid(space, slots, grid: _Grid):
     for k in range(grid.n):
         ns["_d%d" % k] = {i: i * grid.strides[k] for i in range(grid.shape[k])}
         lo, sc = repr(grid.lower[k]), repr(grid.scale[k])
-        if grid.wrap[k] and not (slots[k][2] and grid.lower[k] == -math.pi):
+        if grid.wrap[k] and not (slots[k].so2 and grid.lower[k] == -math.pi):
             # the same float operations as CSpaceMap._wrapped and cell_of
             terms.append("_d%d[floor(((q%d - %s) %% %r + %s - %s) * %s)]" % (k, k, lo, TWO_PI, lo, lo, sc))
         else:
@@ -453,7 +458,7 @@ def _make_is_valid(space, slots, grid: _Grid):
 def _space_and_grid(si, cmap):
     """``(space, slots, grid)`` of a space information and a map, checked to match."""
     space = si.getStateSpace()
-    slots = _slots(space)
+    slots = state_slots(space)
     grid = _Grid(cmap)
     if len(slots) != grid.n:
         raise PlanningError("state space has %d dimensions, the map %d joints" % (len(slots), grid.n))
@@ -696,9 +701,10 @@ def path_is_certified(cmap, path, *, short_way: bool = True) -> bool:
 def _compiled_walker(grid: _Grid, short_way: bool):
     """The compiled cell walk of the map (``_gridcheck.Walker``, one per map and interpolation),
     or None without the extension or beyond 8 joints."""
-    if _CWalker is None or grid.n > 8:
+    ext = backend.active("gridcheck")
+    if ext is None or grid.n > 8:
         return None
-    return map_cached(grid.cmap, "compiled_walker_%d" % short_way, lambda: _CWalker(
+    return map_cached(grid.cmap, "compiled_walker_%d" % short_way, lambda: ext.Walker(
         grid.lower, grid.upper, grid.shape, grid.wrap, bytes(grid.flat.view(np.uint8)),
         short_way, _TIE_TOL, _MAX_WALK))
 
@@ -831,7 +837,7 @@ class CSpaceMotionValidator(ob.MotionValidator):
     def __init__(self, si, cmap):
         super().__init__(si)
         space, slots, grid = _space_and_grid(si, cmap)
-        short_way = any(so2 for _, _, so2 in slots)
+        short_way = any(slot.so2 for slot in slots)
         fast = _make_check_motion(space, slots, grid, short_way)
         self._check = fast
         self.checkMotion = fast
@@ -839,9 +845,3 @@ class CSpaceMotionValidator(ob.MotionValidator):
     def checkMotion(self, s1, s2) -> bool:  # noqa: D102 (documented on the class)
         return self._check(s1, s2)
 
-
-def __getattr__(name):
-    if name in ("plan", "PlanResult"):
-        from . import planning
-        return getattr(planning, name)
-    raise AttributeError("module %r has no attribute %r" % (__name__, name))

@@ -8,26 +8,37 @@ k can reach for any value of joint k-1 (the disk of interest; with parallel axes
 a thin slab). Each row then only turns those points about, or slides them along,
 axis k-1 into F_{k-1}, bins them, and the batch is correlated with the link's
 spectra by FFT. The binning and the product-and-sum of the spectra run compiled
-(``_rowbins``) when it is built, else in numpy; both give the same map.
+(``_rowbins``) when it is built and switched on (:mod:`cspace_planner.backend`), else in
+numpy; both give the same map.
 """
 
 from __future__ import annotations
 
 import threading
 from concurrent.futures import ThreadPoolExecutor
+from enum import IntEnum
 
 import numpy as np
 import scipy.fft
 
-from . import rasterise
+from . import backend, rasterise
 from .geometry import TWO_PI, invert
 from .kinematics import DHTable, dh_matrix, forward
 from .levels import Level, motion_bound, shape_widths
 
-try:  # the compiled binning step (optional: built at install time when a C compiler is there)
-    from ._rowbins import accumulate_spectra as _accumulate, bin_pairs as _bin_pairs
-except ImportError:  # pragma: no cover - depends on the install
-    _accumulate = _bin_pairs = None
+
+
+class BinInt(IntEnum):
+    """The entries of the int64 parameter array of the compiled ``bin_pairs`` (``_rowbins.c``)."""
+
+    PRISMATIC = 0  # 1 for a prismatic level
+    N_A = 1
+    N_B = 2
+    N_ZB = 3
+    N_FFT = 4
+    STRIDE = 5  # bins per (class, motion level) in the group table
+    N_GROUPS = 6
+    ROW_BASE = 7  # batch slot of the block's first row
 
 
 def sub_table(dh: DHTable, m: int) -> DHTable:
@@ -58,6 +69,7 @@ class LevelRows:
     def __init__(self, chain, scene, level: Level, classes, samples, options):
         self.chain, self.level, self.options = chain, level, options
         self.classes = classes
+        self.rowbins = backend.active("rowbins")  # the compiled binning, or None: numpy
         self.grouped = by_owner(samples)
         self.k = level.k
         dh = chain.dh
@@ -86,8 +98,11 @@ class LevelRows:
             self.region = cull_region(chain, level)
             self._bin_geom = np.concatenate([self.inv_const[:3, :3].reshape(-1), self.inv_const[:3, 3],
                                              [level.size, level.lo_a, level.lo_b, level.lo_z, level.pitch]])
-            self._bin_ints = np.array([level.prismatic, level.n_a, level.n_b, level.n_zb, level.n_fft,
-                                       max(1, level.n_bins), level.n_groups, 0], dtype=np.int64)
+            self._bin_ints = np.zeros(len(BinInt), dtype=np.int64)
+            for key, value in ((BinInt.PRISMATIC, level.prismatic), (BinInt.N_A, level.n_a),
+                               (BinInt.N_B, level.n_b), (BinInt.N_ZB, level.n_zb), (BinInt.N_FFT, level.n_fft),
+                               (BinInt.STRIDE, max(1, level.n_bins)), (BinInt.N_GROUPS, level.n_groups)):
+                self._bin_ints[key] = value
         else:
             self.row_prismatic, self.inv_const, self.region = False, None, None
 
@@ -138,7 +153,7 @@ class LevelRows:
         total_rows = int(free_red.sum())
         budget = self.options.pair_budget
         # the numpy binning holds a dozen float64 temporaries per pair: half the block for it
-        block_pairs = budget if _bin_pairs is not None else budget // 2
+        block_pairs = budget if self.rowbins is not None else budget // 2
         lock = threading.Lock()
         done = [0]
 
@@ -320,12 +335,12 @@ class LevelRows:
         number of pairs. Compiled (``_rowbins``, double precision) when it is built, else numpy."""
         pid, count, start, order = block
         total = int(count.sum())
-        if _bin_pairs is not None:
+        if self.rowbins is not None:
             ints = self._bin_ints.copy()
-            ints[7] = base
+            ints[BinInt.ROW_BASE] = base
             out_bin = np.empty(total, np.int64)
             out_slot = np.empty(total, np.int64)
-            kept = _bin_pairs(pts, cls, pid, count, start, order, turn[0], turn[1], turn[2], self._bin_geom, ints,
+            kept = self.rowbins.bin_pairs(pts, cls, pid, count, start, order, turn[0], turn[1], turn[2], self._bin_geom, ints,
                               self.table, out_bin, out_slot)
             batch.extend(out_bin[:kept], out_slot[:kept], total)
             return total
@@ -543,9 +558,9 @@ class _Batch:
             prow = pair_ids // G
             starts = np.flatnonzero(np.r_[True, prow[1:] != prow[:-1]])
             spec = scipy.fft.rfft(occ, axis=1)
-            if _accumulate is not None:  # compiled: no gathered (slots, P/2 + 1) temporary
+            if rows_obj.rowbins is not None:  # compiled: no gathered (slots, P/2 + 1) temporary
                 acc = np.empty((len(starts), spec.shape[1]), np.complex64)
-                _accumulate(spec, rows_obj.spectra32, groups, starts, acc)
+                rows_obj.rowbins.accumulate_spectra(spec, rows_obj.spectra32, groups, starts, acc)
             else:
                 spec *= rows_obj.spectra32[groups]
                 acc = np.add.reduceat(spec, starts, axis=0)
@@ -614,9 +629,9 @@ def cull_region(chain, level: Level):
 def _components(geoms, idx) -> list:
     """Connected parts of body k's geometry: the elements ``idx`` grouped by overlap (exact FCL
     test in the body frame). Meshes, which may hold several parts, stay on their own."""
-    from .exact import fcl_geometry, _fcl
+    from .exact import fcl_geometry, import_fcl
 
-    fcl = _fcl()
+    fcl = import_fcl()
     prims = [i for i in idx if geoms[i].shape.kind.value != "mesh"]
     objs = {i: fcl.CollisionObject(fcl_geometry(geoms[i].shape),
                                    fcl.Transform(geoms[i].pose[:3, :3], geoms[i].pose[:3, 3])) for i in prims}

@@ -111,7 +111,8 @@ def interpolate_path(path, *, fps: float = FPS, speed: float = SPEED,
     return out
 
 
-def _with_holds(frames: np.ndarray, fps: float = FPS) -> np.ndarray:
+def with_holds(frames: np.ndarray, fps: float = FPS) -> np.ndarray:
+    """``frames`` with the first repeated for HOLD_START s and the last for HOLD_END s at ``fps``."""
     head = np.repeat(frames[:1], int(round(HOLD_START * fps)), axis=0)
     tail = np.repeat(frames[-1:], int(round(HOLD_END * fps)), axis=0)
     return np.concatenate([head, frames, tail])
@@ -242,7 +243,7 @@ def _check(chain, path, cmap, cspace):
 def _draw(vis, chain, scene, path, cmap, cspace):
     """Draw everything into ``vis`` (a Visualizer at /meshcat); returns a dict for the caption."""
     waypoints, columns = _check(chain, path, cmap, cspace)
-    q = _with_holds(interpolate_path(waypoints))
+    q = with_holds(interpolate_path(waypoints))
     frames = chain.fk(q)
     tool = chain.link_pose(q, chain.tip_link)[:, :3, 3]
 

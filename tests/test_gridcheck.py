@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import cspace_planner.ompl_adapter as oa
+from cspace_planner import backend
 from conftest import in_ci
 from cspace_planner.cmap import CSpaceMap
 
@@ -43,45 +44,40 @@ def verdicts(cmap, Q):
 
 @pytest.mark.parametrize("compiled", [True, False])
 def test_validity_matches_is_free(compiled, rng, monkeypatch):
-    if compiled and oa._CGrid is None:
+    if compiled and backend.extension("gridcheck") is None:
         if in_ci() or os.environ.get("CSPACE_REQUIRE_COMPILED"):
             pytest.fail("the compiled lookup cspace_planner._gridcheck was not built")
         pytest.skip("the compiled lookup is not built here")
-    if not compiled:
-        monkeypatch.setattr(oa, "_CGrid", None)
     for cmap in maps(rng):
         Q = states(cmap, rng)
-        got, stored = verdicts(cmap, Q)
+        with backend.compiled(compiled, "gridcheck"):
+            got, stored = verdicts(cmap, Q)
         # states as OMPL stores them (SO2 values wrapped into [-pi, pi)) decide the reference
         want = np.array([cmap.is_free(q) for q in stored])
         assert np.array_equal(got, want)
 
 
 def test_compiled_grid_rejects_bad_input():
-    if oa._CGrid is None:
+    if backend.extension("gridcheck") is None:
         pytest.skip("the compiled lookup is not built here")
-    g = oa._CGrid([0.0, 0.0], [1.0, 1.0], [2, 2], [False, False], bytes([1, 0, 0, 1]))
+    g = backend.extension("gridcheck").Grid([0.0, 0.0], [1.0, 1.0], [2, 2], [False, False], bytes([1, 0, 0, 1]))
     assert g(0.25, 0.25) is True and g(0.75, 0.25) is False and g(1.0, 1.0) is True
     assert g(float("nan"), 0.5) is False and g(-0.01, 0.5) is False
     with pytest.raises(TypeError):
         g(0.5)
     with pytest.raises(ValueError):
-        oa._CGrid([0.0], [1.0], [3], [False], bytes(2))
+        backend.extension("gridcheck").Grid([0.0], [1.0], [3], [False], bytes(2))
 
 
-def _motion_checkers(cmap, cover_turns, monkeypatch):
+def _motion_checkers(cmap, cover_turns):
     """checkMotion of the same map and space, compiled walk and Python walk."""
     from ompl import base as ob
 
     space = oa.state_space(cmap, cover_turns=cover_turns)
     si = ob.SpaceInformation(space)
-    slots = oa._slots(space)
-    grid = oa._Grid(cmap)
-    short_way = any(so2 for _, _, so2 in slots)
-    compiled = oa._make_check_motion(space, slots, grid, short_way)
-    with monkeypatch.context() as m:
-        m.setattr(oa, "_CWalker", None)
-        python = oa._make_check_motion(space, slots, grid, short_way)
+    compiled = oa.CSpaceMotionValidator(si, cmap).checkMotion
+    with backend.compiled(False, "gridcheck"):
+        python = oa.CSpaceMotionValidator(si, cmap).checkMotion
     return space, si, compiled, python
 
 
@@ -89,7 +85,7 @@ def _motion_checkers(cmap, cover_turns, monkeypatch):
 def test_compiled_walk_matches_python_walk(cover_turns, rng, monkeypatch):
     """Random, grid-aligned (tied), long, out-of-limit and non-finite motions: same verdicts,
     and both equal to the numpy traversal ``segment_is_free``."""
-    if oa._CWalker is None:
+    if backend.extension("gridcheck") is None:
         if in_ci() or os.environ.get("CSPACE_REQUIRE_COMPILED"):
             pytest.fail("the compiled walk cspace_planner._gridcheck.Walker was not built")
         pytest.skip("the compiled walk is not built here")
@@ -97,7 +93,7 @@ def test_compiled_walk_matches_python_walk(cover_turns, rng, monkeypatch):
     for cmap in maps(rng):
         cmap = CSpaceMap(np.where(rng.random(cmap.shape) < 0.9, True, cmap.free), cmap.joint_names,
                          cmap.lower, cmap.upper, wrap=cmap.wrap)
-        space, si, compiled, python = _motion_checkers(cmap, cover_turns, monkeypatch)
+        space, si, compiled, python = _motion_checkers(cmap, cover_turns)
         span = cmap.upper - cmap.lower
         for i in range(1500):
             q0 = rng.uniform(cmap.lower - 0.05 * span, cmap.upper + 0.05 * span)
@@ -127,15 +123,15 @@ def test_compiled_walk_matches_python_walk(cover_turns, rng, monkeypatch):
 
 
 def test_compiled_walk_defers_ties_and_rejects_bad_input():
-    if oa._CWalker is None:
+    if backend.extension("gridcheck") is None:
         pytest.skip("the compiled walk is not built here")
-    w = oa._CWalker([0.0, 0.0], [4.0, 4.0], [4, 4], [False, False], bytes([1] * 16), False, 1e-12, 100)
+    w = backend.extension("gridcheck").Walker([0.0, 0.0], [4.0, 4.0], [4, 4], [False, False], bytes([1] * 16), False, 1e-12, 100)
     assert w(0.5, 0.5, 3.5, 0.7) is True
     assert w(1.5, 1.5, 2.5, 2.5) is None  # through a corner: the exact slow path decides
     assert w(0.5, 2.0, 3.5, 2.0) is None  # at rest on a face
     assert w(3.9, 0.5, 4.1, 0.5) is False  # leaves the limits
     assert w(0.5, float("nan"), 0.5, 0.5) is False
-    w = oa._CWalker([0.0], [4.0], [4], [False], bytes([1, 1, 0, 1]), False, 1e-12, 100)
+    w = backend.extension("gridcheck").Walker([0.0], [4.0], [4], [False], bytes([1, 1, 0, 1]), False, 1e-12, 100)
     assert w(0.5, 1.9) is True and w(0.5, 2.1) is False and w(3.5, 2.9) is False
     with pytest.raises(TypeError):
         w(0.5)
@@ -144,9 +140,9 @@ def test_compiled_walk_defers_ties_and_rejects_bad_input():
 def test_state_twins_read_states_and_hand_the_slow_path_back():
     """The twins OMPL calls on RealVector spaces read ``state[k]`` themselves (any sequence
     here); the walker's twin returns the fallback's verdict where the walk leaves the motion."""
-    if oa._CWalker is None:
+    if backend.extension("gridcheck") is None:
         pytest.skip("the compiled walk is not built here")
-    g = oa._CGrid([0.0, 0.0], [1.0, 1.0], [2, 2], [False, False], bytes([1, 0, 0, 1]))
+    g = backend.extension("gridcheck").Grid([0.0, 0.0], [1.0, 1.0], [2, 2], [False, False], bytes([1, 0, 0, 1]))
     gs = g.on_states()
     del g  # the twin keeps the packed table alive
     assert gs([0.25, 0.25]) is True and gs([0.75, 0.25]) is False and gs([float("nan"), 0.5]) is False
@@ -154,7 +150,7 @@ def test_state_twins_read_states_and_hand_the_slow_path_back():
         gs(0.25, 0.25)  # joint values, not a state
     with pytest.raises(IndexError):
         gs([0.25])  # a state with too few values
-    w = oa._CWalker([0.0, 0.0], [4.0, 4.0], [4, 4], [False, False], bytes([1] * 16), False, 1e-12, 100)
+    w = backend.extension("gridcheck").Walker([0.0, 0.0], [4.0, 4.0], [4, 4], [False, False], bytes([1] * 16), False, 1e-12, 100)
     calls = []
 
     def slow(s1, s2):
@@ -184,19 +180,16 @@ def test_state_twins_read_states_and_hand_the_slow_path_back():
 def test_state_twins_read_compound_states_through_serialize(rng):
     """On compound spaces (SO2 joints) the twins read a state with one ``serialize`` call into
     a buffer: the verdicts of CSpaceMap.is_free on the values the state holds."""
-    if oa._CWalker is None:
+    if backend.extension("gridcheck") is None:
         pytest.skip("the compiled walk is not built here")
     from ompl import base as ob
 
     cmap = list(maps(rng))[1]  # a continuous third joint: a compound state
     space = oa.state_space(cmap)
-    slots = oa._slots(space)
-    assert slots[0][0] is not None
-    reader = oa._serializer(space, slots)
-    assert reader is not None, "the ompl wheel's serialize() no longer behaves as expected"
-    g = oa._CGrid(cmap.lower, cmap.upper, cmap.shape, cmap.wrap, bytes(cmap.free.reshape(-1).view(np.uint8)))
-    twin = g.on_states(reader)
+    assert oa.state_slots(space)[0].component is not None
+    twin = oa.validity_function(ob.SpaceInformation(space), cmap)
+    # the compiled lookup itself, reading the state (else serialize() no longer behaves as expected)
+    assert isinstance(twin, backend.extension("gridcheck").Grid)
     for q in states(cmap, rng, 500):
         s = oa.q_to_state(space, q)
         assert twin(s) is cmap.is_free(oa.state_to_q(space, s))
-    assert isinstance(oa.validity_function(ob.SpaceInformation(space), cmap), type(g))

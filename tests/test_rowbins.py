@@ -13,7 +13,7 @@ import os
 import numpy as np
 import pytest
 
-import cspace_planner.rows as rows
+from cspace_planner import backend
 from conftest import in_ci
 from cspace_planner.bench import load
 from cspace_planner.engine import build_cspace
@@ -21,11 +21,12 @@ from cspace_planner.engine import build_cspace
 
 @pytest.fixture
 def compiled():
-    if rows._bin_pairs is None:
+    ext = backend.extension("rowbins")
+    if ext is None:
         if in_ci() or os.environ.get("CSPACE_REQUIRE_COMPILED"):
             pytest.fail("cspace_planner._rowbins is not built (a C compiler was expected)")
         pytest.skip("the compiled binning is not built here")
-    return rows._bin_pairs, rows._accumulate
+    return ext.bin_pairs, ext.accumulate_spectra
 
 
 # revolute rows and levels (paper_arm, arm6 with a twisted chain), a prismatic level and a
@@ -36,12 +37,11 @@ CASES = [("paper_arm.urdf", {}, "paper_case.yaml", 64), ("arm6.urdf", {"joints":
 
 
 @pytest.mark.parametrize("robot,kwargs,scene,res", CASES)
-def test_compiled_map_equals_numpy_map(compiled, monkeypatch, robot, kwargs, scene, res):
+def test_compiled_map_equals_numpy_map(compiled, robot, kwargs, scene, res):
     chain, sc = load(robot, kwargs, scene)
     fast = build_cspace(chain, sc, resolution=res)
-    monkeypatch.setattr(rows, "_bin_pairs", None)
-    monkeypatch.setattr(rows, "_accumulate", None)
-    slow = build_cspace(chain, sc, resolution=res)
+    with backend.compiled(False, "rowbins"):
+        slow = build_cspace(chain, sc, resolution=res)
     assert 0.0 < fast.free_fraction < 1.0
     # the same double-precision operations in the same order; only numpy's own (vectorised)
     # arctan2 may differ from libm's in the last bit, which can move a point that sits on a
@@ -54,7 +54,7 @@ def test_compiled_map_equals_numpy_map(compiled, monkeypatch, robot, kwargs, sce
 
 def _one_row(pts, n_fft, n_a=8, n_b=8, size=0.5, lo_b=-2.0):
     """bin_pairs on points (m, 3) already in F_{k-1}: one row, identity turn and frame."""
-    bin_pairs, _ = rows._bin_pairs, rows._accumulate
+    bin_pairs = backend.extension("rowbins").bin_pairs
     m = len(pts)
     geom = np.r_[np.eye(3).ravel(), np.zeros(3), size, 0.0, lo_b, 0.0, 2 * np.pi / n_fft]
     ints = np.array([0, n_a, n_b, 0, n_fft, n_a * n_b, n_a * n_b, 0], np.int64)

@@ -638,7 +638,7 @@ def test_ctrl_c_right_after_the_url_still_stops_the_server(monkeypatch):
     out = InterruptedAfterPrinting()
     escaped = False
     try:
-        cli_commands._serve(None, None, None, None, False, out)
+        cli_commands.serve_viewer(None, None, None, None, False, out)
     except KeyboardInterrupt:  # the command line would exit 130; the server is what matters
         escaped = True
     assert fake.closed >= 1 and fake.url in out.getvalue()
@@ -718,7 +718,7 @@ def colour_mask(img, kind):
 def shots(arm, chromium, tmp_path_factory):
     tmp = tmp_path_factory.mktemp("shots")
     html = viewer.save_replay_html(tmp / "replay.html", arm, SCENE, PATH, title="test arm")
-    loop = len(viewer._with_holds(viewer.interpolate_path(PATH))) / viewer.FPS  # s
+    loop = len(viewer.with_holds(viewer.interpolate_path(PATH))) / viewer.FPS  # s
     times = {"early": 400, "loop2": int(2500 * loop), "loop2b": int(2500 * loop) + 1000}
     out, t0 = {}, time.monotonic()
     for name, ms in times.items():
