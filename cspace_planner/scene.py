@@ -24,7 +24,6 @@ import numbers
 import os
 import re
 import reprlib
-import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
@@ -33,8 +32,8 @@ import numpy as np
 import yaml
 
 from .errors import SceneError
-from .geometry import (MAX_ANGLE, MAX_LENGTH, MIN_LENGTH, Shape, ShapeKind, matrix_to_rpy, pose_from_xyz_rpy,
-                       quaternion_to_matrix, shape_problem, transform)
+from .geometry import (MAX_ANGLE, MAX_LENGTH, MIN_LENGTH, MeshFileError, Shape, ShapeKind, matrix_to_rpy,
+                       pose_from_xyz_rpy, quaternion_to_matrix, read_mesh_file, shape_problem, transform)
 
 log = logging.getLogger(__name__)
 
@@ -514,7 +513,8 @@ def checked_shape(shape: Shape, where: Where, obstacle=None, line=None, what: st
 
 
 def load_mesh(file: Path, scale, where: Where, obstacle=None, line=None) -> Shape:
-    """A mesh Shape from a file (STL/OBJ/DAE/... via trimesh), vertices scaled.
+    """A mesh Shape from a file (STL/OBJ/DAE/... via trimesh), vertices scaled
+    (:func:`geometry.read_mesh_file`: checked finite, then merged as one mesh).
 
     file : absolute path; scale : (3,) float, each in (0, MAX_SCALE]
     The scaled mesh must be a valid obstacle shape (:func:`obstacle_problem`).
@@ -526,30 +526,12 @@ def load_mesh(file: Path, scale, where: Where, obstacle=None, line=None) -> Shap
     if not is_file(file):
         raise where.error("mesh file %s not found" % file, obstacle, line)
     try:
-        import trimesh
-    except ImportError as exc:  # pragma: no cover - trimesh comes with yourdfpy
-        raise where.error("reading mesh files needs the 'trimesh' package", obstacle, line) from exc
-    try:
-        with warnings.catch_warnings(), np.errstate(all="ignore"):
-            warnings.simplefilter("ignore")
-            # unprocessed first: processing would silently drop the faces of NaN vertices
-            mesh = trimesh.load(str(file), force="mesh", process=False)
-            raw = np.asarray(getattr(mesh, "vertices", np.zeros((0, 3))), dtype=float)
-            if raw.size and not np.all(np.isfinite(raw)):
-                raise where.error("mesh file %s has non-finite vertex coordinates" % file, obstacle, line)
-            if hasattr(mesh, "process"):
-                mesh.process()  # what trimesh.load does by default: merge duplicate vertices
-            vertices = np.asarray(getattr(mesh, "vertices", np.zeros((0, 3))), dtype=float).reshape(-1, 3)
-            faces = np.asarray(getattr(mesh, "faces", np.zeros((0, 3))), dtype=np.int64).reshape(-1, 3)
-    except SceneError:
-        raise
-    except Exception as exc:  # trimesh raises many kinds for bad files
-        raise where.error("cannot read mesh file %s: %s" % (file, show(str(exc))), obstacle, line) from None
-    if faces.size == 0:
-        raise where.error("mesh file %s has no triangles" % file, obstacle, line)
-    with np.errstate(over="ignore", invalid="ignore"):
-        scaled = vertices * scale
-    shape = Shape.mesh(scaled, faces, source=str(file), scale=scale)
+        shape = read_mesh_file(file, scale, merge="whole")
+    except MeshFileError as exc:
+        problem = {"non-finite": "has non-finite vertex coordinates", "no triangles": "has no triangles"}
+        if exc.reason in problem:
+            raise where.error("mesh file %s %s" % (file, problem[exc.reason]), obstacle, line) from None
+        raise where.error("cannot read mesh file %s: %s" % (file, show(exc.detail)), obstacle, line) from None
     return checked_shape(shape, where, obstacle, line, "mesh file %s (scale [%s]): " % (file, ", ".join("%g" % v for v in scale)))
 
 

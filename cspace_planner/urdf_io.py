@@ -17,7 +17,8 @@ from pathlib import Path
 import numpy as np
 
 from .errors import RobotModelError
-from .geometry import MAX_ANGLE, MAX_LENGTH, MIN_LENGTH, Shape, shape_problem, transform
+from .geometry import (MAX_ANGLE, MAX_LENGTH, MIN_LENGTH, MeshFileError, Shape, read_mesh_file, shape_problem,
+                       transform)
 
 log = logging.getLogger(__name__)
 
@@ -434,31 +435,23 @@ def _scale3(scale, what: str = "mesh") -> tuple[float, float, float]:
 
 
 def load_mesh_file(file: Path, scale, *, what: str) -> Shape:
-    """A mesh Shape from a file (STL, OBJ, DAE, ... through trimesh), scale applied.
+    """A mesh Shape from a file (STL, OBJ, DAE, ... through trimesh), scale applied
+    (:func:`geometry.read_mesh_file`, each part merged as trimesh loads it).
 
     RobotModelError (naming ``what`` and the file) for a file trimesh cannot read
     as a mesh, a mesh without triangles, a bad scale, or scaled vertices that are
     not finite or reach beyond MAX_LENGTH.
     """
-    import warnings
-
-    import trimesh
-
     s = _scale3(scale, what)
     try:
-        # trimesh warns (RuntimeWarning) on overflowing vertex values: the checks below report them
-        with warnings.catch_warnings(), np.errstate(all="ignore"):
-            warnings.simplefilter("ignore")
-            mesh = trimesh.load(str(file), force="mesh")
-    except Exception as exc:
-        raise RobotModelError("%s: cannot read mesh %s: %s" % (what, file, exc)) from None
-    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
-        raise RobotModelError("%s: mesh %s has no triangles (not a mesh file, or an empty one)" % (what, file))
-    with np.errstate(all="ignore"):
-        vertices = np.asarray(mesh.vertices, dtype=float) * np.asarray(s)
-    shape = Shape.mesh(vertices, mesh.faces, source=str(file), scale=s)
+        shape = read_mesh_file(file, s, merge="parts")
+    except MeshFileError as exc:
+        if exc.reason == "no triangles":
+            raise RobotModelError("%s: mesh %s has no triangles (not a mesh file, or an empty one)"
+                                  % (what, file)) from None
+        raise RobotModelError("%s: cannot read mesh %s: %s" % (what, file, exc.detail)) from None
     problem = shape_problem(shape)
-    if problem is None and not np.any(np.ptp(vertices, axis=0) >= MIN_LENGTH):
+    if problem is None and not np.any(np.ptp(shape.vertices, axis=0) >= MIN_LENGTH):
         problem = "mesh is smaller than %g m on every axis" % MIN_LENGTH
     if problem is not None:
         raise RobotModelError("%s: mesh %s (scale %s): %s" % (what, file, " ".join("%g" % v for v in s), problem))
