@@ -486,6 +486,12 @@ def plan(cmap: CSpaceMap, start: ArrayLike, goal: ArrayLike, *, planner: str = "
         margin, or no certified-free cell nearby can be reached; a RealVector-only
         planner on a map with continuous joints whose free cells join start and goal
         only with more than 3 turns of winding.
+    MapError
+        With ``exact``: the certified path collides at some configuration of a dense
+        re-check (:func:`first_collision`, steps of at most ``VERIFY_STEP`` of every
+        joint's range, the checker's rules without its padding): the map's bits do not
+        hold what its header says (an edited and resealed file, or a map made in code
+        for other inputs). A path certified by a genuine map always passes.
 
     Notes
     -----
