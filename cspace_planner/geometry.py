@@ -221,9 +221,10 @@ def read_mesh_file(file, scale=(1.0, 1.0, 1.0), *, merge: str = "parts") -> Shap
 
     file : path; scale : 3 floats (applied as given: the caller checks them and the result)
     merge : "parts" — trimesh's own reading: each part's vertices merged as it is loaded
-        (vertices on texture or normal seams stay apart); a vertex that is not finite is
-        dropped with its triangles. "whole" — read unmerged, MeshFileError("non-finite")
-        for any vertex that is not finite, then merged as one mesh.
+        (vertices on texture or normal seams stay apart). "whole" — read unmerged, then
+        merged as one mesh. Either way a vertex that is not finite is MeshFileError
+        ("non-finite"), checked on the file's unmerged vertices (trimesh's merging would
+        silently drop it with its triangles).
 
     MeshFileError for a file trimesh cannot read, or that holds no triangles.
     """
@@ -240,14 +241,17 @@ def read_mesh_file(file, scale=(1.0, 1.0, 1.0), *, merge: str = "parts") -> Shap
         # trimesh warns (RuntimeWarning) on overflowing vertex values: the callers' checks report them
         with warnings.catch_warnings(), np.errstate(all="ignore"):
             warnings.simplefilter("ignore")
-            mesh = trimesh.load(str(file), force="mesh", process=not whole)
+            raw = trimesh.load(str(file), force="mesh", process=False)
+            # checked unmerged: merging would silently drop the triangles of non-finite vertices
+            vertices = np.asarray(getattr(raw, "vertices", np.zeros((0, 3))), dtype=float)
+            if vertices.size and not np.all(np.isfinite(vertices)):
+                raise MeshFileError("non-finite")
             if whole:
-                # checked unmerged: merging would silently drop the triangles of non-finite vertices
-                raw = np.asarray(getattr(mesh, "vertices", np.zeros((0, 3))), dtype=float)
-                if raw.size and not np.all(np.isfinite(raw)):
-                    raise MeshFileError("non-finite")
+                mesh = raw
                 if hasattr(mesh, "process"):
                     mesh.process()  # what trimesh.load does by default: merge duplicate vertices
+            else:
+                mesh = trimesh.load(str(file), force="mesh")  # each part merged as it is read
             if not isinstance(mesh, trimesh.Trimesh):
                 raise MeshFileError("no triangles")
             vertices = np.asarray(mesh.vertices, dtype=float).reshape(-1, 3)

@@ -449,6 +449,8 @@ def load_mesh_file(file: Path, scale, *, what: str) -> Shape:
         if exc.reason == "no triangles":
             raise RobotModelError("%s: mesh %s has no triangles (not a mesh file, or an empty one)"
                                   % (what, file)) from None
+        if exc.reason == "non-finite":
+            raise RobotModelError("%s: mesh %s has non-finite vertex coordinates" % (what, file)) from None
         raise RobotModelError("%s: cannot read mesh %s: %s" % (what, file, exc.detail)) from None
     problem = shape_problem(shape)
     if problem is None and not np.any(np.ptp(shape.vertices, axis=0) >= MIN_LENGTH):

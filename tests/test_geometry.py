@@ -45,12 +45,13 @@ def test_read_mesh_file_reads_merges_and_scales(tmp_path, merge):
 
 
 def test_read_mesh_file_non_finite_vertices(tmp_path):
-    """'whole' refuses a NaN vertex; 'parts' (trimesh's own reading) drops its triangle."""
+    """Both modes refuse a NaN vertex (trimesh's merging would drop its triangle silently)."""
     f = write_stl(tmp_path / "nan.stl", TETRA + [((float("nan"), 0, 0), (0.1, 0.1, 0.1), (0.2, 0, 0))])
-    with pytest.raises(MeshFileError) as err:
-        read_mesh_file(f, merge="whole")
-    assert err.value.reason == "non-finite"
-    assert read_mesh_file(f, merge="parts").faces.shape == (4, 3)
+    for merge in ("whole", "parts"):
+        with pytest.raises(MeshFileError) as err:
+            read_mesh_file(f, merge=merge)
+        assert err.value.reason == "non-finite"
+    assert read_mesh_file(write_stl(tmp_path / "ok.stl", TETRA), merge="parts").faces.shape == (4, 3)
 
 
 def test_read_mesh_file_errors(tmp_path):

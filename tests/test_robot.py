@@ -485,7 +485,7 @@ MESH_FILES = {
     "empty": (b"", "has no triangles"),
     "text": (b"hello world\n", "has no triangles"),
     "no_faces": (b"v 0 0 0\nv 1 0 0\nv 0 1 0\n", "has no triangles"),
-    "nan_vertex": (b"v nan 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n", "has no triangles"),
+    "nan_vertex": (b"v nan 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n", "has non-finite vertex coordinates"),
     "huge_vertex": (b"v 1e308 0 0\nv -1e308 0 0\nv 0 1 0\nf 1 2 3\n", "reaches 1e+308 m"),
     "bad_face_index": (b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n", "cannot read mesh"),
     "one_point": (b"v 1 1 1\nv 1 1 1\nv 1 1 1\nf 1 2 3\n", None),
@@ -674,3 +674,22 @@ def test_a_chains_arrays_are_read_only_and_its_hash_follows_its_content():
     assert replace(narrow, upper=chain.upper).digest() == chain.digest()
     again = load_robot(ROBOTS / "planar_2r.urdf")
     assert again.digest() == chain.digest()
+
+
+def test_a_collision_mesh_with_a_non_finite_vertex_is_refused(tmp_path):
+    """trimesh's reading drops a triangle with a NaN vertex without a word; the robot loader
+    checks the file's unmerged vertices first (binary STL here)."""
+    import struct
+
+    import trimesh
+
+    data = bytearray(trimesh.creation.box((0.1, 0.1, 0.1)).export(file_type="stl"))
+    data[96:100] = struct.pack("<f", float("nan"))  # the first vertex of the first triangle
+    (tmp_path / "cube.stl").write_bytes(bytes(data))
+    text = (ROBOTS / "planar_2r.urdf").read_text()
+    box = '<geometry><box size="0.5 0.06 0.06"/></geometry>'
+    at = text.index(box, text.index(box) + 1)  # the collision box of link_1 (the first is its visual)
+    (tmp_path / "r.urdf").write_text(text[:at] + '<geometry><mesh filename="cube.stl"/></geometry>' +
+                                     text[at + len(box):])
+    with pytest.raises(RobotModelError, match=r"link 'link_1' collision: mesh .*cube.stl has non-finite vertex"):
+        load_robot(tmp_path / "r.urdf")
