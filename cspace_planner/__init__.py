@@ -18,7 +18,7 @@ from .cmap import CSpaceMap
 __version__ = "0.1.0"
 
 _LAZY = {
-    "load_scene": "scene", "Scene": "scene", "Obstacle": "scene", "Query": "scene",
+    "load_scene": "scene_files", "Scene": "scene", "Obstacle": "scene", "Query": "scene",
     "ExactChecker": "exact",
     "build_cspace": "engine", "EngineOptions": "options",
     "state_space": "ompl_adapter", "CSpaceValidityChecker": "ompl_adapter",

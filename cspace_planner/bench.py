@@ -44,7 +44,7 @@ BUILDS = [
 
 def load(robot, kwargs, scene):
     from .robot import load_robot
-    from .scene import load_scene
+    from .scene_files import load_scene
 
     return load_robot(data_dir("robots") / robot, **kwargs), load_scene(data_dir("scenes") / scene)
 

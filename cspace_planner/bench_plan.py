@@ -93,7 +93,7 @@ def collides_between_checks(chain, exact, path, frac=DENSE_FRACTION) -> bool:
 def bundled_queries(max_joints=4):
     """(scene file, query) of every bundled query with at most ``max_joints`` active joints."""
     from .robot import load_robot
-    from .scene import load_scene
+    from .scene_files import load_scene
 
     out = []
     for f in sorted(data_dir("scenes").glob("*.yaml")):
@@ -118,7 +118,7 @@ def print_plan(out, repeats, quick, arena) -> None:
     from .cache import cached_map
     from .exact import ExactChecker
     from .planning import plan, planner_range
-    from .scene import load_scene
+    from .scene_files import load_scene
 
     # 1. per-check cost, on the paper arm's 3-joint map
     scene_file = data_dir("scenes") / "paper_case.yaml"
@@ -243,12 +243,12 @@ def print_interleaved(out, scene_name, n_seeds=40) -> None:
     seed lets the VM's drifts in speed fall on all three alike. Medians and speed-ups."""
     from .auto import AUTO_BIN_BUDGET
     from .cache import cached_map
-    from .cli import UsageError
+    from .cli_common import UsageError
     from .data import resolve
     from .exact import ExactChecker
     from .options import EngineOptions
     from .planning import plan, planner_range
-    from .scene import load_scene
+    from .scene_files import load_scene
 
     scene_file = resolve(scene_name, "scenes").resolve()
     three = [(f, q, chain) for f, q, chain in ((f, q, _load(q)) for f, q in bundled_queries(3)) if chain.n == 3]
@@ -286,7 +286,7 @@ import json, sys
 from ompl import base as ob, geometric as og, tools as ot
 from cspace_planner.data import data_dir
 from cspace_planner.robot import load_robot
-from cspace_planner.scene import load_scene
+from cspace_planner.scene_files import load_scene
 from cspace_planner.cache import cached_map
 from cspace_planner.ompl_adapter import CSpaceMotionValidator, q_to_state, state_space, validity_function
 spec = json.loads(sys.argv[1])

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .cli import (EXIT_FAILED, EXIT_OK, MAX_JOINT_VALUE, OutputError, UsageError, add_robot_options, bundled,
+from .cli_common import (EXIT_FAILED, EXIT_OK, MAX_JOINT_VALUE, OutputError, UsageError, add_robot_options, bundled,
                   load_chain, number_type, parse_values, release_warnings, stream_or_null)
 from .auto import budget_text, is_auto
 from .errors import MapError
@@ -77,7 +77,7 @@ def add_build_options(p):
 
 
 def load_scene_arg(args):
-    from .scene import load_scene
+    from .scene_files import load_scene
 
     return load_scene(bundled(args.scene, "scenes"))
 
@@ -292,7 +292,7 @@ def chain_for_map(args, cmap, where="map"):
                                                not isinstance(v, bool) and np.isfinite(v) for k, v in locked.items()):
         raise MapError("%s: corrupted map header: locked must map joint names to finite numbers" % where)
     if joints_from_map:
-        from .cli import parse_fixed
+        from .cli_common import parse_fixed
 
         both = [name for name in parse_fixed(args.fix) if name in cmap.joint_names]
         if both:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import hashlib
 from dataclasses import dataclass, field
+from pathlib import Path
 from enum import Enum
 
 import numpy as np
@@ -266,6 +267,33 @@ def read_mesh_file(file, scale=(1.0, 1.0, 1.0), *, merge: str = "parts") -> Shap
     with np.errstate(all="ignore"):
         scaled = vertices * s
     return Shape.mesh(scaled, faces, source=str(file), scale=s)
+
+
+def readonly(values, dtype=float) -> np.ndarray:
+    """A read-only copy of ``values`` as an array of ``dtype``."""
+    out = np.array(values, dtype=dtype)
+    out.flags.writeable = False
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class Visual:
+    """One visual element of a body (for the viewer).
+
+    link : str; shape : Shape or None (None for a mesh, which the viewer loads
+    from ``mesh_file`` scaled by ``scale``); pose : (4, 4) in the body's DH frame;
+    rgba : (4,) float in [0, 1] or None when the URDF gives no colour
+    """
+
+    link: str
+    shape: Shape | None
+    pose: np.ndarray
+    rgba: tuple[float, float, float, float] | None = None
+    mesh_file: Path | None = None
+    scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
+
+    def __post_init__(self):
+        object.__setattr__(self, "pose", readonly(self.pose))
 
 
 # -- transforms -------------------------------------------------------------

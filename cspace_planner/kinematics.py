@@ -14,6 +14,8 @@ from enum import Enum
 
 import numpy as np
 
+from .geometry import readonly
+
 # Two lines count as parallel when the sine of their angle is below this, and
 # as intersecting when their common normal is shorter than LENGTH_TOL metres.
 ANGLE_TOL = 1e-9
@@ -28,13 +30,6 @@ class JointKind(Enum):
     @property
     def is_revolute(self) -> bool:
         return self is not JointKind.PRISMATIC
-
-
-def readonly(values, dtype=float) -> np.ndarray:
-    """A read-only copy of ``values`` as an array of ``dtype``."""
-    out = np.array(values, dtype=dtype)
-    out.flags.writeable = False
-    return out
 
 
 @dataclass(frozen=True)

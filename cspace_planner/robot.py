@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 
 from .errors import RobotModelError
-from .geometry import Shape, invert, pose_problem
-from .kinematics import DHTable, JointKind, dh_from_axes, forward, readonly
+from .geometry import Shape, Visual, invert, pose_problem, readonly
+from .kinematics import DHTable, JointKind, dh_from_axes, forward
 from . import urdf_io
 
 log = logging.getLogger(__name__)
@@ -36,26 +36,6 @@ class Geometry:
     link: str
     shape: Shape
     pose: np.ndarray
-
-    def __post_init__(self):
-        object.__setattr__(self, "pose", readonly(self.pose))
-
-
-@dataclass(frozen=True, eq=False)
-class Visual:
-    """One visual element of a body (for the viewer).
-
-    link : str; shape : Shape or None (None for a mesh, which the viewer loads
-    from ``mesh_file`` scaled by ``scale``); pose : (4, 4) in the body's DH frame;
-    rgba : (4,) float in [0, 1] or None when the URDF gives no colour
-    """
-
-    link: str
-    shape: Shape | None
-    pose: np.ndarray
-    rgba: tuple[float, float, float, float] | None = None
-    mesh_file: Path | None = None
-    scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
 
     def __post_init__(self):
         object.__setattr__(self, "pose", readonly(self.pose))

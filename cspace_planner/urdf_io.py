@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 
 from .errors import RobotModelError
-from .geometry import (MAX_ANGLE, MAX_LENGTH, MIN_LENGTH, MeshFileError, Shape, read_mesh_file, shape_problem,
-                       transform)
+from .geometry import (MAX_ANGLE, MAX_LENGTH, MIN_LENGTH, MeshFileError, Shape, Visual, read_mesh_file,
+                       shape_problem, transform)
 
 log = logging.getLogger(__name__)
 
@@ -491,9 +491,7 @@ def load_shape(geometry, resolver: MeshResolver, path: Path, link: str, role: st
 
 
 def load_visual(elem, resolver: MeshResolver, path: Path, link: str, link_frame: np.ndarray, model: UrdfModel):
-    """A robot.Visual for a yourdfpy Visual; meshes are resolved but not loaded."""
-    from .robot import Visual
-
+    """A geometry.Visual for a yourdfpy Visual; meshes are resolved but not loaded."""
     origin = np.eye(4) if elem.origin is None else np.asarray(elem.origin, dtype=float)
     rgba = None
     mat = elem.material

@@ -36,7 +36,7 @@ def test_interleaved_budget_comparison_prints_every_3_joint_query(tmp_path, monk
 
     from cspace_planner.cli import main
     from cspace_planner.data import data_dir
-    from cspace_planner.scene import load_scene
+    from cspace_planner.scene_files import load_scene
 
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
     assert main(["bench", "plan", "--interleaved", "paper_case", "--seeds", "2"]) == 0

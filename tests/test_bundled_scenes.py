@@ -26,7 +26,8 @@ from cspace_planner import cli
 from cspace_planner.exact import ExactChecker
 from cspace_planner.robot import load_robot
 from cspace_planner.errors import SceneError
-from cspace_planner.scene import Scene, load_scene
+from cspace_planner.scene import Scene
+from cspace_planner.scene_files import load_scene
 from scene_factory import DELETE, GARBAGE, SCENE_TEXT_GARBAGE, assert_sane, some, value_paths, with_value
 
 CLEARANCE = 0.05  # m, at start and goal

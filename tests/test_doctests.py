@@ -13,9 +13,9 @@ import importlib
 import pytest
 
 # the modules of the public API (cspace_planner/__init__.py)
-PUBLIC_MODULES = ("robot", "scene", "engine", "cmap", "exact", "planning", "ompl_adapter", "options", "errors")
+PUBLIC_MODULES = ("robot", "scene", "scene_files", "engine", "cmap", "exact", "planning", "ompl_adapter", "options", "errors")
 # the functions whose docstrings must hold a working example
-MUST_HAVE_EXAMPLES = {"robot": ["load_robot"], "scene": ["load_scene"], "engine": ["build_cspace"],
+MUST_HAVE_EXAMPLES = {"robot": ["load_robot"], "scene_files": ["load_scene"], "engine": ["build_cspace"],
                       "planning": ["plan"]}
 
 

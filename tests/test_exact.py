@@ -27,7 +27,8 @@ from cspace_planner.errors import PlanningError, RobotModelError
 from cspace_planner.exact import ExactChecker, quaternions_wxyz
 from cspace_planner.geometry import Shape, pose_from_xyz_rpy
 from cspace_planner.robot import load_robot
-from cspace_planner.scene import Obstacle, Scene, load_scene
+from cspace_planner.scene import Obstacle, Scene
+from cspace_planner.scene_files import load_scene
 
 WRIST_LOCKED = dict(joints=["joint_1", "joint_2", "joint_3"], fixed={"joint_4": 0.0, "joint_5": 0.0, "joint_6": 0.0})
 

@@ -122,7 +122,7 @@ def world(tmp_path_factory):
 def maze_exact(world):
     from cspace_planner.exact import ExactChecker
     from cspace_planner.robot import load_robot
-    from cspace_planner.scene import load_scene
+    from cspace_planner.scene_files import load_scene
 
     chain = load_robot(world["urdf"])
     return chain, ExactChecker(chain, load_scene(world["scene"]))
@@ -257,7 +257,7 @@ def scene_case(world, data) -> tuple[str, Path]:
 
 @twin(60, 3000)
 def test_load_scene_raises_only_scene_error(world, data):
-    from cspace_planner.scene import load_scene
+    from cspace_planner.scene_files import load_scene
 
     what, f = scene_case(world, data)
     try:
@@ -272,7 +272,7 @@ def test_load_scene_raises_only_scene_error(world, data):
 def test_scene_cli(world, data):
     from cspace_planner.exact import ExactChecker
     from cspace_planner.robot import load_robot
-    from cspace_planner.scene import load_scene
+    from cspace_planner.scene_files import load_scene
 
     what, f = scene_case(world, data)
     out_file = world["work"] / "scene_cli.json"
@@ -325,7 +325,7 @@ def test_load_robot_raises_only_robot_model_error(world, data):
 def test_urdf_cli(world, data):
     from cspace_planner.exact import ExactChecker
     from cspace_planner.robot import load_robot
-    from cspace_planner.scene import load_scene
+    from cspace_planner.scene_files import load_scene
 
     command = data.draw(st.sampled_from(["plan", "robot", "check"]), label="command")
     what, name, f = urdf_case(world, data, ("planar_2r.urdf",) if command == "plan" else tuple(_URDF_CASES))

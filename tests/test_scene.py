@@ -20,7 +20,8 @@ from scipy.spatial.transform import Rotation
 
 from cspace_planner.errors import SceneError
 from cspace_planner.geometry import Shape, ShapeKind
-from cspace_planner.scene import Obstacle, Query, Scene, load_scene
+from cspace_planner.scene import Obstacle, Query, Scene
+from cspace_planner.scene_files import load_scene
 
 
 def write(folder: Path, name: str, text: str) -> Path:
