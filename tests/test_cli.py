@@ -361,17 +361,19 @@ def test_a_full_disk_is_one_error_line_and_devices_are_written_through(tmp_path,
 def test_inputs_are_never_overwritten(tmp_path, capsys):
     robot = tmp_path / "robot.urdf"
     robot.write_bytes(open(PLANAR, "rb").read())
+    scene = tmp_path / "maze.yaml"  # copies: a failure must not write over the checkout's files
+    scene.write_bytes((SCENES / "planar_maze.yaml").read_bytes())
     link = tmp_path / "link.yaml"
-    link.symlink_to(SCENES / "planar_maze.yaml")
-    before = robot.read_bytes()
-    argv = ["plan", str(robot), "--scene", "planar_maze", "--query", "2r_elbow_flip_under_wall_north"]
+    link.symlink_to(scene)
+    before = robot.read_bytes(), scene.read_bytes()
+    argv = ["plan", str(robot), "--scene", str(scene), "--query", "2r_elbow_flip_under_wall_north"]
     for extra, words in ((["-o", str(robot)], "the robot"), (["--html", str(link)], "--scene"),
                          (["-o", str(tmp_path / "p.json"), "--html", str(tmp_path / "." / "p.json")], "same file"),
                          (["-o", "-", "--html", "-"], "standard output")):
         code, out, err = run(argv + extra, capsys)
         assert code == 2 and words in err and out == "", err
         one_error_line(err)
-    assert robot.read_bytes() == before and link.is_symlink()
+    assert (robot.read_bytes(), scene.read_bytes()) == before and link.is_symlink()
     assert not (tmp_path / "p.json").exists()
 
 
