@@ -8,7 +8,9 @@ import copy
 import numpy as np
 
 from cspace_planner.geometry import Shape, pose_from_xyz_rpy
+from cspace_planner.errors import SceneError
 from cspace_planner.scene import Obstacle, Scene
+from cspace_planner.scene_files import load_scene
 
 
 def random_scene(rng: np.random.Generator, *, n: int = 8, reach: float = 1.0, keep_clear: float = 0.25,
@@ -58,6 +60,19 @@ def assert_sane(scene: Scene):
     for q in scene.queries:
         values = list(q.start) + list(q.goal) + list((q.fixed or {}).values())
         assert all(isinstance(v, float) and np.isfinite(v) and abs(v) <= 1e3 for v in values), q.name
+
+
+def refused(path) -> bool:
+    """Load the scene file ``path``: True when it is refused with a one-line SceneError naming
+    the file, False when it loads numbers that :func:`assert_sane` accepts; any other
+    exception (or an insane number) fails the caller's test."""
+    try:
+        scene = load_scene(path)
+    except SceneError as exc:
+        assert str(exc).startswith(str(path)) and "\n" not in str(exc), str(exc)
+        return True
+    assert_sane(scene)
+    return False
 
 
 def value_paths(doc, path=()):

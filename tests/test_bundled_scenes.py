@@ -25,10 +25,9 @@ from conftest import ROBOTS, SCENES
 from cspace_planner import cli
 from cspace_planner.exact import ExactChecker
 from cspace_planner.robot import load_robot
-from cspace_planner.errors import SceneError
 from cspace_planner.scene import Scene
 from cspace_planner.scene_files import load_scene
-from scene_factory import DELETE, GARBAGE, SCENE_TEXT_GARBAGE, assert_sane, some, value_paths, with_value
+from scene_factory import DELETE, GARBAGE, SCENE_TEXT_GARBAGE, refused, some, value_paths, with_value
 
 CLEARANCE = 0.05  # m, at start and goal
 STEP = 0.002  # rad or m: largest joint step of the straight-line interpolation
@@ -374,13 +373,7 @@ def test_every_yaml_value_replaced_by_garbage(name, full, scene_copy):
                 continue
             out.write_text(text)
             loads += 1
-            try:
-                scene = load_scene(out)
-            except SceneError as exc:
-                errors += 1
-                assert str(exc).startswith(str(out)) and "\n" not in str(exc), str(exc)
-            else:
-                assert_sane(scene)
+            errors += refused(out)
     assert loads > 50 and errors > loads // 3, (loads, errors)
 
 
@@ -403,11 +396,5 @@ def test_every_scene_text_token_replaced_by_garbage(full, scene_copy):
     errors = 0
     for text in variants:
         out.write_text(text)
-        try:
-            scene = load_scene(out)
-        except SceneError as exc:
-            errors += 1
-            assert str(exc).startswith(str(out)) and "\n" not in str(exc), str(exc)
-        else:
-            assert_sane(scene)
+        errors += refused(out)
     assert errors > len(variants) // 2, (errors, len(variants))

@@ -1133,7 +1133,7 @@ def test_every_planning_scene_value_replaced_by_garbage(tmp_path, text, full):
     GARBAGE values: load_scene raises only SceneError, or gives sane numbers."""
     import yaml
 
-    from scene_factory import DELETE, GARBAGE, assert_sane, some, value_paths, with_value
+    from scene_factory import DELETE, GARBAGE, refused, some, value_paths, with_value
 
     make_box_stl(tmp_path / "meshes" / "bin.stl", [0.2, 0.1, 0.3])
     doc = yaml.safe_load(textwrap.dedent(text))
@@ -1146,13 +1146,7 @@ def test_every_planning_scene_value_replaced_by_garbage(tmp_path, text, full):
             except ValueError:  # an int too long for str()
                 continue
             loads += 1
-            try:
-                scene = load_scene(out)
-            except SceneError as exc:
-                errors += 1
-                assert str(exc).startswith(str(out)) and "\n" not in str(exc), str(exc)
-            else:
-                assert_sane(scene)
+            errors += refused(out)
     assert loads > 100 and errors > loads // 4, (loads, errors)
 
 
