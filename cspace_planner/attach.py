@@ -19,7 +19,6 @@ import numpy as np
 
 from .errors import PlanningError
 from .geometry import TWO_PI
-from .kinematics import joint_levers  # noqa: F401  (the R_j above; callers import it from here too)
 from .ompl_adapter import finite_joint_values
 
 log = logging.getLogger(__name__)

@@ -33,11 +33,9 @@ from .cli_common import (EXIT_FAILED, EXIT_OK, MAX_JOINT_VALUE, OutputError, Usa
                   load_chain, number_type, parse_values, release_warnings, stream_or_null)
 from .auto import budget_text, is_auto
 from .errors import MapError
-from .options import EngineOptions
+from .options import MAX_MARGIN, MAX_TIME_LIMIT, EngineOptions
 
 STDOUT = "-"  # an output path meaning standard output
-MAX_MARGIN = 1e3  # m: a clearance beyond this is a typo
-MAX_TIME_LIMIT = 1e6  # s: OMPL's timed termination overflows (and stops at once) for huge limits
 MAX_PATH_FILE = 64 * 2 ** 20  # bytes of a --path file: a path of a million 6-joint waypoints is about 100 MB less
 
 log = logging.getLogger(__name__)

@@ -420,9 +420,12 @@ def _read_file(path):
     try:
         st = os.fstat(fd)
         if not stat.S_ISREG(st.st_mode):
-            os.close(fd)
             raise MapError("%s: not a regular file (a %s); a map file must be a regular file"
                            % (path, _file_kind(st.st_mode)))
+    except BaseException:
+        os.close(fd)
+        raise
+    try:
         with open(fd, "rb", buffering=0) as fh:
             size = st.st_size
             fixed = len(MAGIC) + 12
@@ -527,13 +530,19 @@ def _inflate(blob, cells: int, path) -> bytes:
     return bytes(raw)
 
 
-def max_cells() -> int:
-    """The most cells a map may have: a map holds about two bytes per cell (its bits and a
-    padded copy), so more than half of this machine's physical memory cannot fit."""
+def memory_budget() -> int:
+    """Bytes one map or one build may take: half of this machine's physical memory (8 GiB
+    when it is unknown)."""
     try:
         return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")) // 2
     except (ValueError, OSError, AttributeError):
-        return 1 << 34
+        return 8 << 30
+
+
+def max_cells() -> int:
+    """The most cells a map may have: a map holds about two bytes per cell (its bits and a
+    padded copy), so no more than ``memory_budget()`` of them."""
+    return memory_budget()
 
 
 def _real(v) -> bool:

@@ -23,12 +23,12 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from . import rasterise
-from .cmap import CSpaceMap
+from .cmap import CSpaceMap, memory_budget
 from .errors import BuildError
 from .geometry import TWO_PI
 from .kinematics import joint_origins
 from .levels import build_profiles, plan_level, profile_work, set_bins
-from .options import EngineOptions
+from .options import MAX_MARGIN, EngineOptions
 from .rows import LevelRows, estimate_row_points
 
 if TYPE_CHECKING:  # for the annotations only
@@ -40,17 +40,8 @@ log = logging.getLogger(__name__)
 ENGINE_VERSION = "1.1"  # 1.1: the vector (anisotropic) prefix-motion bound, 8 dilation classes
 MAX_JOINTS = 4
 MAX_AXIS_CELLS = 1 << 20  # cells on one joint (the memory check bounds the grid as a whole)
-MAX_MARGIN = 1e3  # m: a larger clearance is a mistake, not a robot's
 BYTES_PER_CELL = 24  # measured peak of a build, per cell (256^3: 0.4 GiB above the interpreter's own)
 BASE_BYTES = 256 << 20  # rows, samples and link profiles that do not grow with the grid
-
-
-def memory_budget() -> int:
-    """Bytes a build may take: half of this machine's physical memory (8 GiB if unknown)."""
-    try:
-        return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")) // 2
-    except (ValueError, OSError, AttributeError):
-        return 8 << 30
 
 
 @dataclass

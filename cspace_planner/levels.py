@@ -483,11 +483,11 @@ def _swept_distance(level, shapes, poses, reach_d, options, indices) -> np.ndarr
         if level.prismatic:
             pad_l = np.full((len(cols), A), np.inf, np.float32)
             pad_r = np.full((len(cols), A + K), np.inf, np.float32)
-        else:
-            pad_l, pad_r = f[:, n_along - A:], f[:, :A + K]
-        if not level.prismatic and A >= n_along:  # a cell's sweep spans the whole turn: every window is all of it
+        elif A >= n_along:  # a cell's sweep spans the whole turn: every window is all of it
             wmin[ia, cols] = f.min(axis=1)[:, None]
             continue
+        else:
+            pad_l, pad_r = f[:, n_along - A:], f[:, :A + K]
         padded = np.concatenate([pad_l, f, pad_r], axis=1)
         view = np.lib.stride_tricks.sliding_window_view(padded, win, axis=1)[:, ::K][:, :n_out]
         wmin[ia, cols] = view.min(axis=-1)

@@ -1,5 +1,5 @@
-"""The engine's knobs (a module of its own: the command line reads the defaults without
-importing the engine)."""
+"""The engine's knobs and the bounds of the settings a user gives (a module of its own: the
+command line reads the defaults and bounds without importing the engine or OMPL)."""
 
 from __future__ import annotations
 
@@ -8,6 +8,9 @@ import numbers
 from dataclasses import asdict, dataclass, fields
 
 from .errors import BuildError
+
+MAX_MARGIN = 1e3  # m: a larger clearance is a mistake, not a robot's
+MAX_TIME_LIMIT = 1e6  # s: OMPL's timed termination wraps around past ~9.2e9 s (int64 nanoseconds)
 
 # options that only schedule the work: the map is the same whatever their values (tested)
 SCHEDULING = ("threads", "pair_budget", "flush_rows")

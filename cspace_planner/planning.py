@@ -26,6 +26,7 @@ from scipy import ndimage, sparse
 from scipy.sparse import csgraph
 
 from .errors import MapError, PlanningError
+from .options import MAX_TIME_LIMIT
 from .ompl_adapter import (
     TWO_PI, CSpaceMotionValidator, finite_joint_values, joint_info, map_cached, path_is_certified,
     q_to_state, segment_is_free, state_slots, state_space, state_to_q, validity_function,
@@ -50,7 +51,6 @@ _SINGLE_GOAL = frozenset({"AORRTC", "PRM"})
 _DIRECT_FIRST = frozenset({"AORRTC"})
 _MAX_COVER_TURNS = 3
 _INFEASIBLE = "no certified path at this resolution"
-_MAX_TIME_LIMIT = 1e6  # s; OMPL's timed termination wraps around past ~9.2e9 s (int64 nanoseconds)
 _MAX_TURN_VALUE = 1e6  # rad: a continuous joint's value beyond this loses the precision of a cell
 _log_quiet = False
 # OMPL seeds every random generator it creates from one process-wide generator (ou.RNG.setSeed
@@ -253,9 +253,9 @@ def _check_budget(time_limit, seed) -> tuple[float, int | None]:
         t = math.nan if isinstance(time_limit, bool) or not isinstance(time_limit, numbers.Real) else float(time_limit)
     except OverflowError:
         t = math.inf
-    if not 0.0 < t <= _MAX_TIME_LIMIT:
+    if not 0.0 < t <= MAX_TIME_LIMIT:
         raise PlanningError("time_limit must be a finite number of seconds in (0, %g], got %r"
-                            % (_MAX_TIME_LIMIT, time_limit))
+                            % (MAX_TIME_LIMIT, time_limit))
     if seed is not None and (isinstance(seed, bool) or not isinstance(seed, numbers.Integral)):
         raise PlanningError("seed must be an integer or None, got %r" % (seed,))
     return t, None if seed is None else int(seed)

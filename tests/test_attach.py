@@ -7,7 +7,8 @@ import pytest
 
 from conftest import ROBOTS, SCENES
 from cspace_planner import PlanningError, load_robot, load_scene
-from cspace_planner.attach import attach, joint_levers, segment_clear
+from cspace_planner.attach import attach, segment_clear
+from cspace_planner.kinematics import joint_levers
 from cspace_planner.cmap import CSpaceMap
 from cspace_planner.engine import build_cspace
 from cspace_planner.exact import ExactChecker
