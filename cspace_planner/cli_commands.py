@@ -361,11 +361,11 @@ def chain_for_map(args, cmap, where="map"):
 
 
 def obtain_map(args, chain, scene, settings, cmap=None):
-    """The map for these inputs: ``cmap`` (the --map, matched to robot and scene), else cached or built."""
+    """The map for these inputs: ``cmap`` (the --map, which the caller has matched to robot and scene
+    with check_matches), else cached or built."""
     from .cache import cached_map
 
     if cmap is not None:
-        cmap.check_matches(chain=chain, scene=scene, where=str(args.map))
         return cmap, True, Path(args.map)
     res = resolution_arg(args.resolution, chain)
     return cached_map(chain, scene, resolution=res, margin=settings.margin, self_collision=settings.self_collision,
