@@ -239,12 +239,7 @@ def _primitive(spec, where: Where, obstacle, line) -> Shape:
     if not isinstance(spec, dict):
         raise where.error("a primitive must be a mapping with type and dimensions", obstacle, line)
     raw = spec.get("type")
-    kind = None
-    if isinstance(raw, str):
-        number = _small_int(raw)
-        kind = _PRIMITIVES.get(number) if number is not None else raw.strip().lower()
-    elif isinstance(raw, int) and not isinstance(raw, bool):
-        kind = _PRIMITIVES.get(raw)
+    kind = _enum_name(raw, _PRIMITIVES)
     if kind == "prism":
         raise where.error("PRISM primitives are not supported", obstacle, line)
     need = {"box": 3, "sphere": 1, "cylinder": 2, "cone": 2}.get(kind)
@@ -311,15 +306,21 @@ def _mesh_msg(spec, where: Where, obstacle, line) -> Shape:
     return inline_mesh(v, t, where, obstacle, line)
 
 
+def _enum_name(value, names: dict) -> str | None:
+    """The lower-case name a MoveIt enum field gives, as its number (an int, or a string of
+    ASCII digits) looked up in ``names``, or as a name; None for any other value."""
+    if isinstance(value, str):
+        number = _small_int(value)
+        return names.get(number) if number is not None else value.strip().lower()
+    if isinstance(value, int) and not isinstance(value, bool):
+        return names.get(value)
+    return None
+
+
 def _operation(value, where, obstacle, line) -> str:
     if value is None:
         return "add"
-    op = None
-    if isinstance(value, str):
-        number = _small_int(value)
-        op = _OPERATIONS.get(number) if number is not None else value.strip().lower()
-    elif isinstance(value, int) and not isinstance(value, bool):
-        op = _OPERATIONS.get(value)
+    op = _enum_name(value, _OPERATIONS)
     if op in _OPERATIONS.values():
         return op
     raise where.error("unknown operation %s (expected ADD=0, REMOVE=1, APPEND=2, MOVE=3)" % show(value),
