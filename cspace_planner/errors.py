@@ -31,5 +31,9 @@ class PlanningError(CSpaceError):
     """A planning request is malformed (bad start/goal, unknown planner, ...)."""
 
 
+class PathFileError(CSpaceError):
+    """A path file (``cspace-plan plan -o``) cannot be read for this robot."""
+
+
 class ViewerError(CSpaceError, ValueError):
     """The replay cannot be drawn (bad path shape, a map that does not fit the view, ...)."""

@@ -363,7 +363,7 @@ def run_main(argv, *, timeout: float = 120.0) -> Outcome:
                 root = logging.getLogger()
                 for h in list(root.handlers):
                     root.removeHandler(h)
-                from cspace_planner.cli import main
+                from cspace_planner.cli.main import main
 
                 try:
                     code = main(argv)

@@ -7,10 +7,10 @@ import copy
 
 import numpy as np
 
-from cspace_planner.geometry import Shape, pose_from_xyz_rpy
+from cspace_planner.model.geometry import Shape, pose_from_xyz_rpy
 from cspace_planner.errors import SceneError
-from cspace_planner.scene import Obstacle, Scene
-from cspace_planner.scene_files import load_scene
+from cspace_planner.model.scene import Obstacle, Scene
+from cspace_planner.io.scene_files import load_scene
 
 
 def random_scene(rng: np.random.Generator, *, n: int = 8, reach: float = 1.0, keep_clear: float = 0.25,

@@ -7,13 +7,13 @@ import pytest
 
 from conftest import ROBOTS, SCENES
 from cspace_planner import PlanningError, load_robot, load_scene
-from cspace_planner.attach import attach, segment_clear
-from cspace_planner.kinematics import joint_levers
-from cspace_planner.cmap import CSpaceMap
-from cspace_planner.engine import build_cspace
-from cspace_planner.exact import ExactChecker
-from cspace_planner.planning import check_clear
-from cspace_planner.scene import Scene
+from cspace_planner.planning.attach import attach, segment_clear
+from cspace_planner.model.kinematics import joint_levers
+from cspace_planner.engine.cmap import CSpaceMap
+from cspace_planner.engine.build import build_cspace
+from cspace_planner.collision.exact import ExactChecker
+from cspace_planner.planning.planner import check_clear
+from cspace_planner.model.scene import Scene
 
 
 def test_levers_bound_the_motion_of_every_robot_point(rng):

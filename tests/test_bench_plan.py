@@ -6,10 +6,10 @@ import numpy as np
 
 from conftest import ROBOTS
 from cspace_planner import load_robot
-from cspace_planner.bench_plan import collides_between_checks
-from cspace_planner.exact import ExactChecker
-from cspace_planner.geometry import Shape, pose_from_xyz_rpy
-from cspace_planner.scene import Obstacle, Scene
+from cspace_planner.bench.plan import collides_between_checks
+from cspace_planner.collision.exact import ExactChecker
+from cspace_planner.model.geometry import Shape, pose_from_xyz_rpy
+from cspace_planner.model.scene import Obstacle, Scene
 
 
 def test_a_path_through_a_thin_post_is_caught_only_by_a_fine_recheck():
@@ -34,9 +34,9 @@ def test_interleaved_budget_comparison_prints_every_3_joint_query(tmp_path, monk
     is a usage error (exit 2, one line)."""
     import re
 
-    from cspace_planner.cli import main
-    from cspace_planner.data import data_dir
-    from cspace_planner.scene_files import load_scene
+    from cspace_planner.cli.main import main
+    from cspace_planner.io.bundled import data_dir
+    from cspace_planner.io.scene_files import load_scene
 
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
     assert main(["bench", "plan", "--interleaved", "paper_case", "--seeds", "2"]) == 0

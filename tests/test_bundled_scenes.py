@@ -22,11 +22,11 @@ import numpy as np
 import pytest
 
 from conftest import ROBOTS, SCENES
-from cspace_planner import cli
-from cspace_planner.exact import ExactChecker
-from cspace_planner.robot import load_robot
-from cspace_planner.scene import Scene
-from cspace_planner.scene_files import load_scene
+from cspace_planner.cli import main as cli
+from cspace_planner.collision.exact import ExactChecker
+from cspace_planner.io.robot import load_robot
+from cspace_planner.model.scene import Scene
+from cspace_planner.io.scene_files import load_scene
 from scene_factory import DELETE, GARBAGE, SCENE_TEXT_GARBAGE, refused, some, value_paths, with_value
 
 CLEARANCE = 0.05  # m, at start and goal

@@ -18,8 +18,9 @@ import pytest
 
 from conftest import ROBOTS, SCENES
 from cspace_planner import BuildError, load_robot, load_scene
-from cspace_planner.cache import STALE_TEMP_AGE, cached_map, remove_stale_temporaries
-from cspace_planner.cmap import MAGIC, CSpaceMap
+from cspace_planner.engine.cache import STALE_TEMP_AGE, cached_map, remove_stale_temporaries
+from cspace_planner.io.mapfile import MAGIC
+from cspace_planner.engine.cmap import CSpaceMap
 
 RES = 24
 
@@ -114,7 +115,7 @@ def test_the_temporary_of_a_killed_cache_write_is_cleaned(robot, tmp_path):
     code = """if True:
         import os, sys
         import numpy as np
-        import cspace_planner.cmap as cm
+        import cspace_planner.engine.cmap as cm
         cm.os.replace = lambda src, dst: os.kill(os.getpid(), 9)  # killed just before the rename
         m = cm.CSpaceMap(np.ones((8, 8), bool), ["a", "b"], [0, 0], [1, 1])
         m.save(os.path.join(sys.argv[1], "%s.cspace" % ("ab" * 16)))

@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 from conftest import ROBOTS, SCENES
-from cspace_planner.cli import main, parse_values
-from cspace_planner.exact import ExactChecker
-from cspace_planner.cmap import CSpaceMap
+from cspace_planner.cli.main import main, parse_values
+from cspace_planner.collision.exact import ExactChecker
+from cspace_planner.engine.cmap import CSpaceMap
 from cspace_planner import load_robot, load_scene
 
 PAPER = str(ROBOTS / "paper_arm.urdf")
@@ -126,8 +126,8 @@ def test_bin_budget_option(tmp_path, capsys, private_cache):
 def test_auto_maps_take_the_auto_bin_budget(capsys, private_cache):
     """--resolution auto (the default) builds a 3-joint map with the auto bin budget, a 2-joint
     one with the engine's default; --bin-budget and a fixed resolution keep theirs."""
-    from cspace_planner.auto import AUTO_BIN_BUDGET, auto_resolution
-    from cspace_planner.options import EngineOptions
+    from cspace_planner.engine.auto import AUTO_BIN_BUDGET, auto_resolution
+    from cspace_planner.engine.options import EngineOptions
 
     three = ["build", PAPER, "--scene", "paper_case", "--quiet"]
     code, out, err = run(three, capsys)

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from cspace_planner import MapError
-from cspace_planner.cmap import FORMAT_VERSION, MAGIC, CSpaceMap
+from cspace_planner.io.mapfile import FORMAT_VERSION, MAGIC
+from cspace_planner.engine.cmap import CSpaceMap
 
 
 def make_map(rng, shape=(16, 12, 10), wrap=(False, True, False)):
@@ -50,7 +51,7 @@ def test_lookups_match_the_definition(rng):
 def test_a_map_is_a_read_only_snapshot(rng, monkeypatch):
     """The map copies the caller's array and never changes: its lookups, compiled tables and
     component labels are computed once per map (plan() on the same map reuses them)."""
-    import cspace_planner.planning as pl
+    import cspace_planner.planning.components as pl
 
     free = rng.random((16, 12, 10)) > 0.4
     cmap = CSpaceMap(free, ["a", "b", "c"], [-1.0, -1.0, 0.0], [2.0, 1.0, 0.3])
@@ -135,7 +136,7 @@ def test_save_is_atomic(rng, tmp_path, monkeypatch):
     cmap = make_map(rng)
     path = cmap.save(tmp_path / "m.cspace")
     before = path.read_bytes()
-    import cspace_planner.cmap as mod
+    import cspace_planner.io.atomic as mod
 
     def boom(*a, **k):
         raise KeyboardInterrupt
@@ -164,8 +165,9 @@ import tracemalloc
 import zlib
 from pathlib import Path
 
-import cspace_planner.cmap as cmap_mod
-from cspace_planner.cmap import LIMIT_MAX, atomic_write
+import cspace_planner.io.mapfile as mapfile_mod
+from cspace_planner.engine.cmap import LIMIT_MAX
+from cspace_planner.io.atomic import atomic_write
 
 FIXED = len(MAGIC) + 12  # magic, uint32 version, uint64 header length
 
@@ -474,6 +476,7 @@ def test_the_constructor_refuses_bad_grids():
 def test_every_map_built_from_a_loaded_file_is_validated(rng, tmp_path, monkeypatch):
     """load goes through check_grid before allocating, and through the constructor itself."""
     calls = []
+    import cspace_planner.engine.cmap as cmap_mod
     real = cmap_mod.check_grid
     monkeypatch.setattr(cmap_mod, "check_grid", lambda *a, **k: calls.append(k.get("where")) or real(*a, **k))
     path = make_map(rng).save(tmp_path / "m.cspace")
@@ -504,8 +507,8 @@ def test_a_map_file_is_read_in_memory_bounded_by_its_header(rng, tmp_path):
     assert "checksum" in load_error(tmp_path, at_most.read_bytes(), "at_most2.cspace")
     # a header length beyond MAX_HEADER is refused unread
     data = good.read_bytes()
-    long_head = data[:len(MAGIC) + 4] + struct.pack("<Q", cmap_mod.MAX_HEADER + 1) + data[FIXED:]
-    assert "header of %d bytes" % (cmap_mod.MAX_HEADER + 1) in load_error(tmp_path, long_head, "long.cspace")
+    long_head = data[:len(MAGIC) + 4] + struct.pack("<Q", mapfile_mod.MAX_HEADER + 1) + data[FIXED:]
+    assert "header of %d bytes" % (mapfile_mod.MAX_HEADER + 1) in load_error(tmp_path, long_head, "long.cspace")
 
 
 @pytest.mark.parametrize("kind", ["folder", "fifo", "/dev/null", "/dev/zero", "symlink to /dev/zero"])
@@ -758,7 +761,7 @@ def test_dev_stdout_reaches_the_pipe(tmp_path, name):
     code = ("import os\n"
             "def refuse(*a, **k): raise PermissionError('test guard: rename %%r' %% (a,))\n"
             "os.replace = os.rename = refuse\n"
-            "from cspace_planner.cmap import atomic_write\n"
+            "from cspace_planner.io.atomic import atomic_write\n"
             "atomic_write(%r, b'to stdout')\n" % where)
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, timeout=60)
     assert run.returncode == 0 and run.stdout == b"to stdout", run.stderr
@@ -784,7 +787,7 @@ def test_a_full_disk_leaves_nothing_half_written(tmp_path, monkeypatch, renames_
             raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
         return real_write(fd, bytes(data[:len(data) // 2]))
 
-    monkeypatch.setattr(cmap_mod.os, "write", filling)
+    monkeypatch.setattr(mapfile_mod.os, "write", filling)
     with pytest.raises(OSError) as info:
         atomic_write(path, b"y" * 100_000)
     monkeypatch.undo()
@@ -794,7 +797,7 @@ def test_a_full_disk_leaves_nothing_half_written(tmp_path, monkeypatch, renames_
     def no_sync(fd):
         raise OSError(errno.EIO, os.strerror(errno.EIO))
 
-    monkeypatch.setattr(cmap_mod.os, "fsync", no_sync)
+    monkeypatch.setattr(mapfile_mod.os, "fsync", no_sync)
     with pytest.raises(OSError):
         CSpaceMap(np.ones((3, 3), bool), ["a", "b"], [0, 0], [1, 1]).save(tmp_path / "new.cspace")
     assert only(tmp_path) == ["full", "out.json"]

@@ -2,7 +2,7 @@
 
 They run against the installed package (``import cspace_planner...``), so
 ``pytest -q`` from the checkout runs them as CI does; each module's examples
-read the bundled robots and scenes through ``cspace_planner.data.data_dir``.
+read the bundled robots and scenes through ``cspace_planner.io.bundled.data_dir``.
 """
 
 from __future__ import annotations
@@ -13,10 +13,11 @@ import importlib
 import pytest
 
 # the modules of the public API (cspace_planner/__init__.py)
-PUBLIC_MODULES = ("robot", "scene", "scene_files", "engine", "cmap", "exact", "planning", "ompl_adapter", "options", "errors")
+PUBLIC_MODULES = ("io.robot", "model.chain", "model.scene", "io.scene_files", "io.scene_yaml", "engine.build", "engine.cmap",
+                  "collision.exact", "planning.planner", "planning.ompl_adapter", "engine.options", "errors")
 # the functions whose docstrings must hold a working example
-MUST_HAVE_EXAMPLES = {"robot": ["load_robot"], "scene_files": ["load_scene"], "engine": ["build_cspace"],
-                      "planning": ["plan"]}
+MUST_HAVE_EXAMPLES = {"io.robot": ["load_robot"], "io.scene_files": ["load_scene"], "engine.build": ["build_cspace"],
+                      "planning.planner": ["plan"]}
 
 
 def _tests(module):

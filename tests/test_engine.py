@@ -15,11 +15,11 @@ import pytest
 
 from conftest import ROBOTS, SCENES, example_robot_data, in_ci
 from cspace_planner import BuildError, EngineOptions, RobotModelError, load_robot, load_scene
-from cspace_planner.cache import cached_map
-from cspace_planner.engine import build_cspace
-from cspace_planner.exact import ExactChecker
-from cspace_planner.geometry import Shape, pose_from_xyz_rpy
-from cspace_planner.scene import Obstacle, Scene
+from cspace_planner.engine.cache import cached_map
+from cspace_planner.engine.build import build_cspace
+from cspace_planner.collision.exact import ExactChecker
+from cspace_planner.model.geometry import Shape, pose_from_xyz_rpy
+from cspace_planner.model.scene import Obstacle, Scene
 from scene_factory import random_scene
 
 # (robot file, load_robot keyword arguments, scene file) — every bundled robot with at most
@@ -115,7 +115,7 @@ def test_no_missed_collisions_exhaustive(case):
 def test_no_missed_collisions_on_the_auto_maps(case):
     """The maps the command line builds by default (resolution "auto": its cells and, for 3
     joints, its larger bin budget: finer link bins and a denser obstacle cover)."""
-    from cspace_planner.auto import AUTO_BIN_BUDGET, auto_resolution
+    from cspace_planner.engine.auto import AUTO_BIN_BUDGET, auto_resolution
 
     chain, scene = setup(case)
     rng = np.random.default_rng(sum(map(ord, case)) + 7)
@@ -172,7 +172,7 @@ def test_real_mesh_robots_quick(name, rng):
 
 @pytest.mark.skipif(example_robot_data() is None and not in_ci(), reason="example-robot-data not installed")
 def test_all_colliding_map_says_why(capsys, tmp_path, monkeypatch):
-    from cspace_planner.cli import main
+    from cspace_planner.cli.main import main
 
     chain, srdf = mesh_robot("ur5")
     cmap = build_cspace(chain, Scene([]), resolution=48)  # no SRDF: base and upper arm "collide" everywhere
@@ -393,7 +393,7 @@ def test_containment_decided_once_per_run_is_the_per_cell_test(tmp_path, monkeyp
     part cannot pass into or out of an obstacle without touching its surface). Reference: the
     test at the centre of every such cell. The maps are the same, and containment decides
     cells here (without it they would be free)."""
-    from cspace_planner.rows import LevelRows
+    from cspace_planner.engine.rows import LevelRows
 
     chain, scene = hanging_sphere_in_vault(tmp_path)
     by_run = build_cspace(chain, scene, resolution=res)
@@ -419,7 +419,7 @@ def test_containment_prefilter_keeps_every_target_the_ring_test_keeps(monkeypatc
     reference circle (segment, prismatic) in every live row. No (target, row) that test keeps
     is dropped, many targets are, and the map is the one with every target tested in every
     live row."""
-    from cspace_planner.rows import LevelRows
+    from cspace_planner.engine.rows import LevelRows
 
     chain = load_robot(ROBOTS / robot, joints=joints, fixed=fixed)
     scene = load_scene(SCENES / scene_name)

@@ -1,4 +1,4 @@
-"""Tests of cspace_planner.exact (and bench_exact) against an independent reference.
+"""Tests of cspace_planner.collision.exact (and bench_exact) against an independent reference.
 
 The reference shares no code with the checker: forward kinematics by yourdfpy
 (``URDF.update_cfg`` / ``get_transform``, not ``Chain.fk``), the robot's
@@ -22,13 +22,13 @@ import trimesh
 import yourdfpy
 
 from conftest import ROBOTS, SCENES
-from cspace_planner.bench_exact import bench_exact
+from cspace_planner.bench.exact import bench_exact
 from cspace_planner.errors import PlanningError, RobotModelError
-from cspace_planner.exact import ExactChecker, quaternions_wxyz
-from cspace_planner.geometry import Shape, pose_from_xyz_rpy
-from cspace_planner.robot import load_robot
-from cspace_planner.scene import Obstacle, Scene
-from cspace_planner.scene_files import load_scene
+from cspace_planner.collision.exact import ExactChecker, quaternions_wxyz
+from cspace_planner.model.geometry import Shape, pose_from_xyz_rpy
+from cspace_planner.io.robot import load_robot
+from cspace_planner.model.scene import Obstacle, Scene
+from cspace_planner.io.scene_files import load_scene
 
 WRIST_LOCKED = dict(joints=["joint_1", "joint_2", "joint_3"], fixed={"joint_4": 0.0, "joint_5": 0.0, "joint_6": 0.0})
 
@@ -484,7 +484,7 @@ def test_crash_classes_in_a_subprocess(case):
         "from pathlib import Path",
         "from cspace_planner import load_robot, load_scene",
         "from cspace_planner.errors import CSpaceError",
-        "from cspace_planner.exact import ExactChecker",
+        "from cspace_planner.collision.exact import ExactChecker",
         "R = Path(%r)" % str(ROBOTS),
         "scene = load_scene(%r)" % str(SCENES / "paper_case.yaml"),
         "try:",

@@ -91,7 +91,7 @@ def world(tmp_path_factory):
     32 x 32 cells with a start and goal in its largest face-connected free component."""
     from scipy import ndimage
 
-    from cspace_planner.cmap import CSpaceMap
+    from cspace_planner.engine.cmap import CSpaceMap
 
     base = tmp_path_factory.mktemp("fuzz")
     shutil.copytree(ROBOTS, base / "robots")
@@ -120,9 +120,9 @@ def world(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def maze_exact(world):
-    from cspace_planner.exact import ExactChecker
-    from cspace_planner.robot import load_robot
-    from cspace_planner.scene_files import load_scene
+    from cspace_planner.collision.exact import ExactChecker
+    from cspace_planner.io.robot import load_robot
+    from cspace_planner.io.scene_files import load_scene
 
     chain = load_robot(world["urdf"])
     return chain, ExactChecker(chain, load_scene(world["scene"]))
@@ -175,7 +175,7 @@ def _map_differences(a, b) -> list[str]:
 
 @twin(60, 3000)
 def test_map_load_raises_only_map_error(world, data):
-    from cspace_planner.cmap import CSpaceMap
+    from cspace_planner.engine.cmap import CSpaceMap
 
     what, mutated = data.draw(fz.map_mutation(world["map_bytes"]), label="mutation")
     f = world["work"] / "lib.cspace"
@@ -257,7 +257,7 @@ def scene_case(world, data) -> tuple[str, Path]:
 
 @twin(60, 3000)
 def test_load_scene_raises_only_scene_error(world, data):
-    from cspace_planner.scene_files import load_scene
+    from cspace_planner.io.scene_files import load_scene
 
     what, f = scene_case(world, data)
     try:
@@ -270,9 +270,9 @@ def test_load_scene_raises_only_scene_error(world, data):
 
 @twin(12, 300)
 def test_scene_cli(world, data):
-    from cspace_planner.exact import ExactChecker
-    from cspace_planner.robot import load_robot
-    from cspace_planner.scene_files import load_scene
+    from cspace_planner.collision.exact import ExactChecker
+    from cspace_planner.io.robot import load_robot
+    from cspace_planner.io.scene_files import load_scene
 
     what, f = scene_case(world, data)
     out_file = world["work"] / "scene_cli.json"
@@ -309,7 +309,7 @@ def urdf_case(world, data, names=tuple(_URDF_CASES)) -> tuple[str, str, Path]:
 
 @twin(60, 3000)
 def test_load_robot_raises_only_robot_model_error(world, data):
-    from cspace_planner.robot import load_robot
+    from cspace_planner.io.robot import load_robot
 
     what, _, f = urdf_case(world, data)
     try:
@@ -323,9 +323,9 @@ def test_load_robot_raises_only_robot_model_error(world, data):
 
 @twin(15, 400)
 def test_urdf_cli(world, data):
-    from cspace_planner.exact import ExactChecker
-    from cspace_planner.robot import load_robot
-    from cspace_planner.scene_files import load_scene
+    from cspace_planner.collision.exact import ExactChecker
+    from cspace_planner.io.robot import load_robot
+    from cspace_planner.io.scene_files import load_scene
 
     command = data.draw(st.sampled_from(["plan", "robot", "check"]), label="command")
     what, name, f = urdf_case(world, data, ("planar_2r.urdf",) if command == "plan" else tuple(_URDF_CASES))

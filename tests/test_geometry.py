@@ -12,7 +12,8 @@ import pytest
 from conftest import ROOT
 from cspace_planner import load_robot, load_scene
 from cspace_planner.errors import RobotModelError, SceneError
-from cspace_planner.geometry import TWO_PI, MeshFileError, read_mesh_file
+from cspace_planner.model.geometry import TWO_PI
+from cspace_planner.io.meshes import MeshFileError, read_mesh_file
 
 TETRA = [((0, 0, 0), (0.1, 0, 0), (0, 0.1, 0)), ((0, 0, 0), (0, 0.1, 0), (0, 0, 0.1)),
          ((0, 0, 0), (0, 0, 0.1), (0.1, 0, 0)), ((0.1, 0, 0), (0, 0.1, 0), (0, 0, 0.1))]
@@ -27,9 +28,9 @@ def write_stl(path: Path, triangles) -> Path:
 
 
 def test_two_pi_is_defined_once():
-    defs = [str(p.relative_to(ROOT)) for p in sorted((ROOT / "cspace_planner").glob("*.py"))
+    defs = [str(p.relative_to(ROOT)) for p in sorted((ROOT / "cspace_planner").rglob("*.py"))
             if re.search(r"^TWO_PI\s*=", p.read_text(), re.M)]
-    assert defs == ["cspace_planner/geometry.py"]
+    assert defs == ["cspace_planner/model/geometry.py"]
     assert TWO_PI == 2 * np.pi
 
 

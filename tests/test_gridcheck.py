@@ -8,10 +8,10 @@ import os
 import numpy as np
 import pytest
 
-import cspace_planner.ompl_adapter as oa
+import cspace_planner.planning.ompl_adapter as oa
 from cspace_planner import backend
 from conftest import in_ci
-from cspace_planner.cmap import CSpaceMap
+from cspace_planner.engine.cmap import CSpaceMap
 
 
 def maps(rng):

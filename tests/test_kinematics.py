@@ -7,7 +7,7 @@ import pytest
 
 from conftest import ROBOTS
 from cspace_planner import load_robot
-from cspace_planner.kinematics import JointOrigins, joint_levers, joint_origins
+from cspace_planner.model.kinematics import JointOrigins, joint_levers, joint_origins
 from urdf_factory import random_chain
 
 
@@ -48,7 +48,7 @@ def test_joint_origin_bounds_hold_at_every_configuration(tmp_path, rng):
 
 def test_joint_levers_bound_every_collision_point_distance_from_the_axes(tmp_path, rng):
     """R_j >= the distance from joint j's axis of every corner of the boxes of bodies j+1 ... n."""
-    from cspace_planner.geometry import ShapeKind
+    from cspace_planner.model.geometry import ShapeKind
 
     checked = 0
     for chain in _chains(tmp_path, rng, count=6):
@@ -86,7 +86,7 @@ def test_link_sum_adds_left_to_right_from_start():
 
 @pytest.mark.parametrize("name", ["paper_arm.urdf", "arm6.urdf"])
 def test_prefix_bound_and_levers_share_the_axis_bounds(name):
-    from cspace_planner.levels import prefix_bound
+    from cspace_planner.engine.levels import prefix_bound
 
     chain = load_robot(ROBOTS / name)
     origins = joint_origins(chain)

@@ -9,10 +9,10 @@ configurations inside it, not the bound's own algebra.
 import numpy as np
 import pytest
 
-from cspace_planner.data import data_dir
-from cspace_planner.levels import motion_bound, plan_level
-from cspace_planner.options import EngineOptions
-from cspace_planner.robot import load_robot
+from cspace_planner.io.bundled import data_dir
+from cspace_planner.engine.levels import motion_bound, plan_level
+from cspace_planner.engine.options import EngineOptions
+from cspace_planner.io.robot import load_robot
 
 
 def _axes(chain, k, frames):

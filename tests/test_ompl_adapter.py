@@ -23,11 +23,12 @@ import pytest
 from ompl import base as ob
 
 from cspace_planner import PlanningError, backend
-from cspace_planner.cmap import CSpaceMap
-from cspace_planner.kinematics import JointKind
-from cspace_planner import ompl_adapter as oa
-from cspace_planner import planning as pl
-from cspace_planner import bench_ompl
+from cspace_planner.engine.cmap import CSpaceMap
+from cspace_planner.model.kinematics import JointKind
+from cspace_planner.planning import ompl_adapter as oa
+from cspace_planner.planning import planner as pl
+from cspace_planner.bench import ompl as bench_ompl
+from cspace_planner.planning.components import free_components
 
 ROOT = Path(__file__).resolve().parents[1]
 PI = math.pi
@@ -468,7 +469,7 @@ def test_cells_on_segment_matches_slab_reference(rng):
 def test_components_match_bfs(rng):
     for shape, wrap in [((15, 12), (False, False)), ((14, 10), (True, False)), ((8, 7, 6), (True, False, True))]:
         cmap = random_map(rng, shape, wrap, p=0.55)
-        comp = pl.free_components(cmap)
+        comp = free_components(cmap)
         got = np.where(cmap.free, comp.merged[comp.labels], -1)
         ref = bfs_components(cmap)
         # the same partition of the free cells
@@ -618,8 +619,8 @@ def test_cover_without_seam_crossings():
 def test_no_nanobind_leak_at_exit():
     code = textwrap.dedent("""
         import numpy as np
-        from cspace_planner.cmap import CSpaceMap
-        from cspace_planner import planning, ompl_adapter
+        from cspace_planner.engine.cmap import CSpaceMap
+        from cspace_planner.planning import planner as planning, ompl_adapter
         from ompl import base as ob
         free = np.ones((20, 20), bool); free[9:11, :15] = False
         m = CSpaceMap(free, ["a", "b"], [-1, -1], [1, 1])

@@ -14,9 +14,9 @@ import pytest
 
 from conftest import ROBOTS, SCENES
 from cspace_planner import PlanningError, load_robot, load_scene
-from cspace_planner.engine import build_cspace
-from cspace_planner.exact import ExactChecker
-from cspace_planner.planning import PLANNERS, plan
+from cspace_planner.engine.build import build_cspace
+from cspace_planner.collision.exact import ExactChecker
+from cspace_planner.planning.planner import PLANNERS, plan
 
 
 def dense(path, chain, frac=0.005):
@@ -158,7 +158,7 @@ def small():
 
 def _free_pair(cmap):
     """Two certified-free cell centres in the largest face-connected component, far apart."""
-    from cspace_planner.planning import free_components
+    from cspace_planner.planning.components import free_components
 
     comp = free_components(cmap)
     labels = comp.merged[comp.labels]
@@ -172,8 +172,8 @@ def test_an_exact_checker_for_other_settings_is_refused(small):
     from dataclasses import replace
 
     from cspace_planner import PlanningError
-    from cspace_planner.cmap import CSpaceMap
-    from cspace_planner.scene import Scene
+    from cspace_planner.engine.cmap import CSpaceMap
+    from cspace_planner.model.scene import Scene
 
     chain, scene, cmap = small
     start, goal = _free_pair(cmap)
@@ -273,8 +273,8 @@ def test_a_map_whose_bits_lie_is_caught_by_the_exact_checker(problem):
     yields a certified path when plan() has the exact checker: the path is re-checked densely and
     the map refused (MapError); the real map's path passes the same check."""
     from cspace_planner import MapError
-    from cspace_planner.cmap import CSpaceMap
-    from cspace_planner.planning import first_collision
+    from cspace_planner.engine.cmap import CSpaceMap
+    from cspace_planner.planning.planner import first_collision
 
     chain, scene, cmap, exact = problem
     q = scene.query("around_the_pillar")
@@ -296,8 +296,8 @@ def test_plan_refuses_a_resealed_map_file_whose_bits_lie(problem, tmp_path, caps
     """The command line too: a map file written anew with every cell marked free (a well-formed
     file: the checksum cannot tell a deliberate edit) exits 2 with one error line, never
     `certified yes`."""
-    from cspace_planner.cli import main
-    from cspace_planner.cmap import CSpaceMap
+    from cspace_planner.cli.main import main
+    from cspace_planner.engine.cmap import CSpaceMap
 
     chain, scene, cmap, exact = problem
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))

@@ -11,8 +11,9 @@ import pytest
 import trimesh
 from scipy.spatial import cKDTree
 
-from cspace_planner import BuildError, rasterise
-from cspace_planner.geometry import Shape, ShapeKind
+from cspace_planner import BuildError
+from cspace_planner.engine import rasterise
+from cspace_planner.model.geometry import Shape, ShapeKind
 
 
 def random_pose(rng, offset=1.0) -> np.ndarray:
@@ -254,7 +255,7 @@ def test_too_much_mesh_surface_is_a_build_error():
 def test_bundled_map_stays_certified(rng):
     from test_engine import assert_certified, setup
 
-    from cspace_planner.engine import build_cspace
+    from cspace_planner.engine.build import build_cspace
 
     chain, scene = setup("paper_arm-paper_case")
     cmap = build_cspace(chain, scene, resolution=32)
@@ -269,9 +270,9 @@ def test_a_map_beside_a_1000_m_obstacle(shape, rng):
     completes quickly and is certified."""
     from test_engine import assert_certified, setup
 
-    from cspace_planner.engine import build_cspace
-    from cspace_planner.geometry import pose_from_xyz_rpy
-    from cspace_planner.scene import Obstacle, Scene
+    from cspace_planner.engine.build import build_cspace
+    from cspace_planner.model.geometry import pose_from_xyz_rpy
+    from cspace_planner.model.scene import Obstacle, Scene
 
     chain, _ = setup("paper_arm-paper_case")
     # the shape's surface point nearest the base (its +x side, or the cone's slant) at x = -0.45

@@ -7,7 +7,7 @@ import re
 import numpy as np
 
 from conftest import ROOT
-from cspace_planner.exact import ExactChecker
+from cspace_planner.collision.exact import ExactChecker
 
 
 def code_blocks(lang):

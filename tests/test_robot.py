@@ -10,8 +10,8 @@ import yourdfpy
 
 from conftest import ROBOTS, example_robot_data, in_ci
 from cspace_planner import JointKind, RobotModelError, load_robot
-from cspace_planner.cli import main
-from cspace_planner.geometry import rotation_angle
+from cspace_planner.cli.main import main
+from cspace_planner.model.geometry import rotation_angle
 from urdf_factory import joint_xml, link_xml, mutate, random_chain, robot_xml, two_joint_robot
 
 TOL = 1e-9
@@ -329,7 +329,7 @@ def test_user_limits_narrow_the_chain(rng):
     et, er = max_fk_error(chain, ROBOTS / "planar_3r.urdf", 100, rng)
     assert et < TOL and er < TOL
     from ompl import base as ob
-    from cspace_planner.ompl_adapter import state_space
+    from cspace_planner.planning.ompl_adapter import state_space
     assert isinstance(state_space(full), ob.CompoundStateSpace)  # the URDF's continuous joint: an SO2 part
     space = state_space(chain)  # all bounded now: one RealVector space with the narrowed bounds
     assert isinstance(space, ob.RealVectorStateSpace)

@@ -15,8 +15,8 @@ import pytest
 
 from cspace_planner import backend
 from conftest import in_ci
-from cspace_planner.bench import load
-from cspace_planner.engine import build_cspace
+from cspace_planner.bench.suite import load
+from cspace_planner.engine.build import build_cspace
 
 
 @pytest.fixture

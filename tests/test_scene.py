@@ -1,4 +1,4 @@
-"""Tests of cspace_planner.scene and cspace_planner.scene_moveit.
+"""Tests of cspace_planner.model.scene and cspace_planner.scene_moveit.
 
 References are independent of the code under test: scipy's Rotation for rpy and
 quaternions, corner/rim enumeration for bounds, the extents the test meshes
@@ -19,9 +19,10 @@ import trimesh
 from scipy.spatial.transform import Rotation
 
 from cspace_planner.errors import SceneError
-from cspace_planner.geometry import Shape, ShapeKind
-from cspace_planner.scene import Obstacle, Query, Scene
-from cspace_planner.scene_files import load_scene
+from cspace_planner.model.geometry import Shape, ShapeKind
+from cspace_planner.model.scene import Obstacle, Query, Scene
+from cspace_planner.io.scene_files import load_scene
+from cspace_planner.io.scene_yaml import save_scene
 
 
 def write(folder: Path, name: str, text: str) -> Path:
@@ -193,7 +194,7 @@ def assert_same_obstacles(a: Scene, b: Scene, *, mesh_atol=0.0):
 def test_round_trip_project_yaml(project, tmp_path):
     scene = load_scene(project)
     for out in (tmp_path / "scenes" / "copy.yaml", tmp_path / "elsewhere" / "deep" / "copy.yaml"):
-        back = load_scene(scene.save(out))
+        back = load_scene(save_scene(scene, out))
         assert_same_obstacles(scene, back)
         np.testing.assert_array_equal(back.obstacles[3].shape.vertices, scene.obstacles[3].shape.vertices)
         assert back.obstacles[3].shape.scale == (2.0, 1.0, 0.5)
@@ -210,7 +211,7 @@ def test_round_trip_inline_mesh_written_as_stl(tmp_path):
     scene = Scene((Obstacle("tet ra", Shape.mesh(verts, tris), pose),
                    Obstacle("gimbal", Shape.box([1, 2, 3]),
                             ref_pose([0, 0, 0], Rotation.from_euler("xyz", [0.2, np.pi / 2, -0.4])))))
-    path = scene.save(tmp_path / "out" / "inline.yaml")
+    path = save_scene(scene, tmp_path / "out" / "inline.yaml")
     stl = tmp_path / "out" / "inline_tet_ra.stl"
     assert stl.is_file()
     back = load_scene(path)
@@ -344,7 +345,7 @@ def test_scene_text_new_format(tmp_path):
     np.testing.assert_array_equal(wedge.faces, [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
     np.testing.assert_allclose(by["wedge"].pose[:3, 3], [0, 0.3, 0.3])
     assert scene.queries == ()
-    back = load_scene(scene.save(tmp_path / "pick.yaml"))
+    back = load_scene(save_scene(scene, tmp_path / "pick.yaml"))
     assert_same_obstacles(scene, back, mesh_atol=1e-6)
 
 
@@ -468,12 +469,12 @@ def test_planning_scene_yaml_motionbenchmaker(tmp_path):
     v = by["bin"].shape.vertices
     np.testing.assert_allclose(v.max(axis=0) - v.min(axis=0), [0.2, 0.2, 0.3], atol=1e-12)
     np.testing.assert_allclose(by["bin"].pose[:3, 3], [0.2, 0.2, 0.2])
-    back = load_scene(scene.save(tmp_path / "copy.yaml"))
+    back = load_scene(save_scene(scene, tmp_path / "copy.yaml"))
     assert_same_obstacles(scene, back)
 
 
 def test_planning_scene_yaml_ros_style(tmp_path, caplog):
-    with caplog.at_level(logging.WARNING, logger="cspace_planner.scene_moveit"):
+    with caplog.at_level(logging.WARNING, logger="cspace_planner.io.scene_moveit"):
         scene = load_scene(write(tmp_path, "ros.yaml", ROS_YAML))
     assert "REMOVE" in caplog.text and "gone" in caplog.text
     by = {o.name: o for o in scene.obstacles}
@@ -1019,7 +1020,7 @@ def test_include_cycle_of_two_files_and_a_link(tmp_path):
 
 
 def test_include_depth_is_bounded(tmp_path):
-    from cspace_planner.scene import MAX_INCLUDE_DEPTH
+    from cspace_planner.model.scene import MAX_INCLUDE_DEPTH
     n = MAX_INCLUDE_DEPTH + 3
     for k in range(n):
         write(tmp_path, "s%02d.yaml" % k, "obstacles:\n  - name: b%d\n    sphere: {radius: 0.1}\ninclude: s%02d.yaml\n"

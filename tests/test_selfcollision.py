@@ -1,4 +1,4 @@
-"""Tests of cspace_planner.selfcollision: SRDF parsing and the checked-pair rules.
+"""Tests of cspace_planner.collision.selfcollision: SRDF parsing and the checked-pair rules.
 
 References: the pairs are derived by hand from the bundled URDFs (which link rides
 on which joint, and so which bodies are adjacent), and SRDF pairs are read
@@ -16,8 +16,8 @@ import pytest
 
 from conftest import ROBOTS
 from cspace_planner.errors import RobotModelError
-from cspace_planner.robot import load_robot
-from cspace_planner.selfcollision import SelfCollisionRules, parse_srdf
+from cspace_planner.io.robot import load_robot
+from cspace_planner.collision.selfcollision import SelfCollisionRules, parse_srdf
 
 
 @pytest.fixture(scope="module")

@@ -25,13 +25,13 @@ import numpy as np
 import pytest
 import umsgpack
 
-from cspace_planner import viewer
-from cspace_planner import viewer_cspace as vc
-from cspace_planner import viewer_scene as sc
-from cspace_planner.cmap import CSpaceMap
+from cspace_planner.viewer import replay as viewer
+from cspace_planner.viewer import cspace as vc
+from cspace_planner.viewer import scene as sc
+from cspace_planner.engine.cmap import CSpaceMap
 from cspace_planner.errors import CSpaceError
-from cspace_planner.geometry import Shape, pose_from_xyz_rpy
-from cspace_planner.robot import load_robot
+from cspace_planner.model.geometry import Shape, pose_from_xyz_rpy
+from cspace_planner.io.robot import load_robot
 
 # A 3-joint arm: base (grey box), link_1 (blue box + hub), link_2 with no visual
 # (drawn from its collision box in the default grey), link_3 a green mesh visual.
@@ -621,7 +621,7 @@ def test_ctrl_c_right_after_the_url_still_stops_the_server(monkeypatch):
     or a test reacting to the URL at once) must stop the server too, not orphan it."""
     import io
 
-    from cspace_planner import cli_commands
+    from cspace_planner.cli import commands as cli_commands
 
     class Fake:
         url, closed, running = "http://127.0.0.1:7000/static/", 0, True

@@ -1,0 +1,75 @@
+"""The 'auto' map of a chain: cells per joint balanced by lever arm, and the bin budget that
+goes with them. What ``--resolution auto`` (the command line's default) and
+``build_cspace(..., resolution="auto")`` build."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..model.kinematics import joint_levers
+from .options import EngineOptions
+
+# rows of the engine's last level that 'auto' resolution aims at, per number of active joints.
+# 3 joints: every margin of the map (prefix motion, link sweep, bins, obstacle cover) scales with
+# the cell width, so a finer grid frees narrow passages that a larger bin budget frees only at a
+# higher build cost. Measured on the bundled 3-joint queries: 26 000 rows (16 384 before; 1.26x the
+# cells per axis) made RRTConnect on the shelf's narrowest query 2.1x faster (median of 15 seeds) for
+# a 1.2-2.3x longer build; --bin-budget 48 on the old grid bought 2.3x for a 3.2x longer build.
+ROW_BUDGET = {2: 1024, 3: 26_000, 4: 150_000}
+
+# the bin budget (EngineOptions.pairs_per_cell) of 'auto' maps without --bin-budget, per number of
+# active joints; others get the engine's default (6). 3 joints: the default leaves the last level's
+# bins and obstacle cover coarse (arm6 x shelf: 3.2 and 2.25 cm, against 2.5 and 1.1 cm at 24), and
+# RRTConnect through the shelf's compartments was 1.2-1.5x faster on the tighter map (medians of 40
+# seeds, interleaved with the old map, two runs) for a 1.4-2.3x longer build, paid once per robot and
+# scene (cached). A fixed --resolution keeps the engine's default, which bench build measures.
+AUTO_BIN_BUDGET = {3: 24.0}
+
+
+def auto_resolution(chain) -> list:
+    """Cells per joint balanced by lever arm: every cell of a prefix joint moves the robot's
+    farthest point by about the same distance, within a budget of rows for the engine's
+    last level; the last joint (whose row costs one FFT whatever its length) gets cells
+    half that size. Joints spanning more than a turn keep the per-turn density."""
+    levers = joint_levers(chain)
+    span = np.asarray(chain.upper - chain.lower, dtype=float)
+    per_turn = np.where(chain.prismatic, span, np.minimum(span, 2 * np.pi))
+    motion = per_turn * levers  # workspace motion of the farthest point over the joint's (one-turn) range
+    n = chain.n
+    if n == 1:
+        eps = motion[0] / 2048
+    else:
+        eps = (float(np.prod(motion[:-1])) / ROW_BUDGET.get(n, 250_000)) ** (1.0 / (n - 1))
+    cells = motion / eps
+    cells[-1] *= 2.0
+    out = []
+    for k in range(n):
+        turns = span[k] / per_turn[k] if not chain.prismatic[k] else 1.0
+        c = int(np.clip(np.round(cells[k]), 8, 1024))
+        out.append(int(2 * round(c * turns / 2)) if turns > 1 else c)
+    return out
+
+
+def auto_options(chain) -> EngineOptions | None:
+    """The engine options of an 'auto' map without ``--bin-budget`` (AUTO_BIN_BUDGET), or None
+    for the engine's defaults."""
+    budget = AUTO_BIN_BUDGET.get(chain.n)
+    return None if budget is None else EngineOptions(pairs_per_cell=budget)
+
+
+def budget_text() -> str:
+    """The auto bin budgets in words, for help texts and tables: "24 for 3 joints"."""
+    return ", ".join("%g for %d joints" % (b, n) for n, b in sorted(AUTO_BIN_BUDGET.items()))
+
+
+def is_auto(resolution) -> bool:
+    """True for the resolution 'auto' (any case; None, the command line's unset value, too)."""
+    return resolution is None or (isinstance(resolution, str) and resolution.strip().lower() == "auto")
+
+
+def resolve(chain, resolution, options):
+    """``(resolution, options)`` with 'auto' replaced by its cells and, unless options are
+    given, its bin budget; anything else is returned as it is."""
+    if resolution is not None and is_auto(resolution):
+        return auto_resolution(chain), options if options is not None else auto_options(chain)
+    return resolution, options

@@ -1,0 +1,459 @@
+"""The deconstruction engine: certified C-obstacle bitmaps by per-link FFT correlation.
+
+``build_cspace`` runs the paper's method level by level (docs/design.md): level k
+evaluates body k in frame F_{k-1} for every prefix cell (q_1 … q_{k-1}) still free
+after the earlier levels (pruning). For one prefix the whole row over q_k is a
+circular cross-correlation along phi (linear along z for a prismatic joint) of the
+obstacle occupancy of the bins with the link's swept occupancy, summed over the
+cross-section bins: batches of FFTs. Obstacle points are culled per parent prefix to
+the region link k can reach (the disk of interest), earlier non-adjacent bodies join
+as obstacles, and every error source is covered by dilation (levels.py), so a cell
+marked free is free throughout.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import time
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import asdict, dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from . import rasterise
+from .cmap import CSpaceMap, memory_budget
+from ..errors import BuildError
+from ..model.geometry import TWO_PI
+from ..model.kinematics import joint_origins
+from .levels import build_profiles, plan_level, profile_work, set_bins
+from .options import MAX_MARGIN, EngineOptions
+from .rows import LevelRows, estimate_row_points
+
+if TYPE_CHECKING:  # for the annotations only
+    from ..model.chain import Chain
+    from ..model.scene import Scene
+
+log = logging.getLogger(__name__)
+
+ENGINE_VERSION = "1.1"  # 1.1: the vector (anisotropic) prefix-motion bound, 8 dilation classes
+MAX_JOINTS = 4
+MAX_AXIS_CELLS = 1 << 20  # cells on one joint (the memory check bounds the grid as a whole)
+BYTES_PER_CELL = 24  # measured peak of a build, per cell (256^3: 0.4 GiB above the interpreter's own)
+BASE_BYTES = 256 << 20  # rows, samples and link profiles that do not grow with the grid
+
+
+@dataclass
+class _Class:
+    """A class of obstacle points: the subset of body k's geometry they are checked against."""
+
+    key: str
+    mask: np.ndarray
+    extra: float  # margin added to the dilation
+    sources: list  # [(j or None, shape, pose in body j's frame / world)]
+
+
+def resolution_of(chain, resolution) -> np.ndarray:
+    """(n,) int cell counts from one int or one per joint ('auto' is resolved before, by
+    auto.resolve); BuildError when unusable (not integers, bool, fewer than 2 or more than
+    MAX_AXIS_CELLS cells on an axis)."""
+    items = resolution if isinstance(resolution, (list, tuple)) else [resolution]
+    if any(isinstance(v, (bool, np.bool_)) for v in items) or (isinstance(resolution, np.ndarray)
+                                                               and resolution.dtype.kind == "b"):
+        raise BuildError("resolution must be 'auto', one integer or %d integers (one per joint: %s), got %r"
+                         % (chain.n, ", ".join(chain.joint_names), resolution))
+    try:
+        res = np.atleast_1d(np.asarray(resolution))
+    except (TypeError, ValueError):
+        res = np.zeros(0)
+    if res.size == 1:
+        res = np.repeat(res.reshape(1), chain.n)
+    with np.errstate(invalid="ignore"):
+        integral = res.dtype.kind in "iuf" and bool(np.all(np.equal(np.mod(res, 1), 0)))
+    if res.ndim != 1 or res.size != chain.n or not integral:
+        raise BuildError("resolution must be 'auto', one integer or %d integers (one per joint: %s), got %s"
+                         % (chain.n, ", ".join(chain.joint_names), resolution))
+    if np.any(res < 2):
+        raise BuildError("resolution must be at least 2 cells per joint, got %s" % res.tolist())
+    if np.any(res > MAX_AXIS_CELLS):
+        raise BuildError("resolution must be at most %d cells per joint, got %s" % (MAX_AXIS_CELLS, res.tolist()))
+    return res.astype(np.int64)
+
+
+def margin_of(margin) -> float:
+    """The margin as a float; BuildError unless a finite number of metres in [0, MAX_MARGIN]."""
+    try:
+        m = float("nan") if isinstance(margin, (bool, np.bool_, str, bytes)) else float(margin)
+    except (TypeError, ValueError, OverflowError):
+        m = float("nan")
+    if not (np.isfinite(m) and 0.0 <= m <= MAX_MARGIN):
+        raise BuildError("margin must be a finite non-negative distance in metres (at most %g), got %r"
+                         % (MAX_MARGIN, margin))
+    return m
+
+
+def _pairs_of(allowed_pairs) -> tuple:
+    """``allowed_pairs`` as a tuple of (link, link) string pairs; BuildError otherwise."""
+    try:
+        pairs = tuple(tuple(p) for p in allowed_pairs)
+    except TypeError:
+        pairs = None
+    if isinstance(allowed_pairs, (str, bytes)) or pairs is None or \
+            any(len(p) != 2 or not all(isinstance(x, str) for x in p) for p in pairs):
+        raise BuildError("allowed_pairs must be pairs of link names, got %r" % (allowed_pairs,))
+    return pairs
+
+
+def _check_size(chain, res) -> None:
+    if chain.n > MAX_JOINTS:
+        raise BuildError(
+            "the dense C-space map supports up to %d active joints; %s has %d (%s). Lock joints with "
+            "fixed={name: value} (CLI: --fix name=value) or choose joints=[...] (--joints a,b,c)"
+            % (MAX_JOINTS, chain.source.name if chain.source else "the chain", chain.n,
+               ", ".join(chain.joint_names)))
+    cells = int(np.prod(res.astype(object)))
+    need = cells * BYTES_PER_CELL + BASE_BYTES
+    budget = memory_budget()
+    if need > budget:
+        raise BuildError("a %s grid has %d cells and needs about %.1f GiB of memory (limit %.0f GiB); "
+                         "lower the resolution" % ("x".join(map(str, res)), cells, need / 2**30,
+                                                   budget / 2**30))
+
+
+def _canonical(chain, j, n_cells):
+    """Cells of joint j that repeat an earlier cell mod 2 pi: (canon (N,), reps (U,))."""
+    width = (chain.upper[j] - chain.lower[j]) / n_cells
+    if chain.prismatic[j] or chain.upper[j] - chain.lower[j] <= TWO_PI + 1e-9:
+        idx = np.arange(n_cells)
+        return idx, idx
+    per_turn = TWO_PI / width
+    if abs(per_turn - round(per_turn)) > 1e-6 * per_turn:
+        idx = np.arange(n_cells)  # cells are not aligned with the turn: no two are the same interval
+        return idx, idx
+    m = int(round(per_turn))
+    canon = np.arange(n_cells) % m
+    return canon, np.arange(min(m, n_cells))
+
+
+def build_cspace(chain: Chain, scene: Scene, *, resolution: int | Sequence[int] | np.ndarray | str = 64,
+                 margin: float = 0.0, self_collision: bool = True,
+                 allowed_pairs: Iterable[tuple[str, str]] = (), srdf: str | os.PathLike | None = None,
+                 progress: Callable[[int, int, int], object] | None = None,
+                 options: EngineOptions | None = None) -> CSpaceMap:
+    """Build the certified C-space bitmap of ``chain`` among ``scene``'s obstacles.
+
+    Level k (k = 1 … n) evaluates body k for every prefix cell (q_1 … q_{k-1}) still free
+    after the earlier levels; a cell left free is collision-free for every configuration
+    inside it, closed box included (docs/design.md).
+
+    Parameters
+    ----------
+    chain : Chain
+        The robot, at most MAX_JOINTS (4) active joints; its limits (finite, lower <
+        upper) are tiled by the cells.
+    scene : Scene
+        The obstacles, poses in the world frame (the URDF root link's), m.
+    resolution : int, sequence of n int, (n,) int array, or "auto"
+        Cells per joint (2 to MAX_AXIS_CELLS each; one int for every joint). "auto" (any
+        case): the cells balanced by lever arm and, unless ``options`` are given, the
+        bin budget that goes with them (auto.py; what the command line builds by
+        default).
+    margin : float
+        Extra clearance around every obstacle of the scene, m, in [0, MAX_MARGIN]
+        (self-collision pairs are checked without it).
+    self_collision : bool
+        Check non-adjacent bodies against each other.
+    allowed_pairs : iterable of (str, str)
+        URDF link pairs whose contact is allowed.
+    srdf : str or os.PathLike, optional
+        A MoveIt SRDF whose ``disable_collisions`` pairs are allowed too.
+    progress : callable, optional
+        Called as ``progress(level, rows_done, rows_total)`` while a level's rows are
+        evaluated.
+    options : EngineOptions, optional
+        The engine's knobs (default ``EngineOptions()``, or the auto budget with
+        ``resolution="auto"``).
+
+    Returns
+    -------
+    CSpaceMap
+        ``free`` ((N_1, …, N_n) bool): True where every configuration of the cell is
+        collision-free; ``level`` ((N_1, …, N_n) uint8): 0 where free, else the first
+        body found in collision (255: the fixed base touches an obstacle, and every
+        cell collides); ``meta``: the build settings, content hashes of chain, scene
+        and self-collision rules, and per-level statistics (``stats``).
+
+    Raises
+    ------
+    BuildError
+        ``resolution`` is not "auto", one int or n ints, or gives fewer than 2 or more
+        than MAX_AXIS_CELLS cells on an axis; the chain has more than MAX_JOINTS active
+        joints; the grid needs more memory than half of this machine's; ``margin`` is
+        not a finite number in [0, MAX_MARGIN]; ``self_collision`` is not a bool;
+        ``allowed_pairs`` are not pairs of str; ``progress`` is not callable;
+        ``options`` is not an EngineOptions; a joint's limits are not finite with lower
+        < upper; an obstacle needs more surface samples than the engine allows.
+    RobotModelError
+        A chain geometry, DH value or base pose FCL cannot take (a Chain changed in
+        code), an SRDF that is missing or malformed, an allowed pair naming an unknown
+        link.
+    SceneError
+        An obstacle shape or pose FCL cannot take (a Scene changed in code).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from cspace_planner import ExactChecker, build_cspace, load_robot, load_scene
+    >>> from cspace_planner.io.bundled import data_dir
+    >>> chain = load_robot(data_dir("robots") / "planar_2r.urdf")
+    >>> scene = load_scene(data_dir("scenes") / "planar_maze.yaml")
+    >>> cmap = build_cspace(chain, scene, resolution=32)
+    >>> cmap.shape, cmap.joint_names, cmap.free.dtype
+    ((32, 32), ('joint_1', 'joint_2'), dtype('bool'))
+    >>> bool(cmap.free.any()), cmap.meta["margin"], cmap.meta["self_collision"]
+    (True, 0.0, True)
+
+    Every free cell is free throughout; its centre, for one, passes the exact check:
+
+    >>> centres = np.array([cmap.cell_center(i) for i in np.argwhere(cmap.free)])
+    >>> bool(ExactChecker(chain, scene).in_collision_batch(centres).any())
+    False
+    >>> build_cspace(chain, scene, resolution=1)
+    Traceback (most recent call last):
+    ...
+    cspace_planner.errors.BuildError: resolution must be at least 2 cells per joint, got [1, 1]
+    """
+    from .auto import resolve
+    from ..collision.exact import check_geometry
+    from ..collision.selfcollision import SelfCollisionRules
+
+    t_start = time.perf_counter()
+    if options is not None and not isinstance(options, EngineOptions):
+        raise BuildError("options must be an EngineOptions or None, got %r" % (options,))
+    resolution, options = resolve(chain, resolution, options)
+    options = options or EngineOptions()
+    res = resolution_of(chain, resolution)
+    _check_size(chain, res)
+    margin = margin_of(margin)
+    if not isinstance(self_collision, (bool, np.bool_)):
+        raise BuildError("self_collision must be True or False, got %r" % (self_collision,))
+    allowed_pairs = _pairs_of(allowed_pairs)
+    if progress is not None and not callable(progress):
+        raise BuildError("progress must be a callable (level, done, total) or None, got %r" % (progress,))
+    check_geometry(chain, scene)  # a Chain or Scene built or changed in code: what FCL and the rows will see
+    rules = SelfCollisionRules(chain, allowed_pairs=allowed_pairs, srdf=srdf) if self_collision else None
+    lower, upper = chain.lower.astype(float), chain.upper.astype(float)
+    for name, lo, hi in zip(chain.joint_names, lower, upper):
+        if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
+            raise BuildError("joint %s: the limits [%r, %r] must be finite with lower < upper" % (name, float(lo), float(hi)))
+    n = chain.n
+    stats = {"levels": [], "engine_version": ENGINE_VERSION, "resolution": res.tolist(),
+             "margin": float(margin), "self_collision": bool(self_collision), "obstacles": len(scene.obstacles),
+             "options": asdict(options)}
+
+    base_hits = _base_collisions(chain, scene, margin)
+    if base_hits:
+        stats["base_in_collision"] = [list(p) for p in base_hits]
+        stats["time_s"] = time.perf_counter() - t_start
+        log.warning("the robot's base touches %s: every configuration collides",
+                    ", ".join(sorted({b for _, b in base_hits})))
+        free = np.zeros(tuple(res), dtype=bool)
+        level_map = np.full(tuple(res), 255, dtype=np.uint8)
+        return CSpaceMap(free, chain.joint_names, lower, upper, wrap=chain.wrap, level=level_map,
+                         meta=_meta(chain, scene, rules, stats))
+
+    canon, reps = zip(*(_canonical(chain, j, int(res[j])) for j in range(n)))
+    free_red = np.ones((), dtype=bool)  # free prefix cells on the reduced grid
+    collided = []  # per level: (reduced prefix..., N_k) bool, newly colliding at that level
+    sample_cache = {}
+    for k in range(1, n + 1):
+        t0 = time.perf_counter()
+        classes = _point_classes(chain, k, rules, margin)
+        rows_todo = int(free_red.sum())
+        level = plan_level(chain, k, lower, upper, res, options)
+        rows_total = int(np.prod(res[:k - 1])) if k > 1 else 1
+        free_full_count = int(free_red.astype(np.int64)[np.ix_(*canon[:k - 1])].sum()) if k > 1 else 1
+        if level.empty:
+            hit = np.zeros(free_red.shape + (int(res[k - 1]),), dtype=bool)
+            lstats = {"rows_evaluated": 0, "points": 0}
+        else:
+            masks = [(c.key, c.mask, c.extra) for c in classes]
+            _choose_bins(chain, scene, level, classes, free_red, reps, lower, res, margin, options,
+                         sample_cache, rows_todo)
+            samples = _samples(classes, scene, level, sample_cache)
+            if sum(len(p) for p, _ in samples) == 0:
+                # no obstacle surface anywhere body k can reach: free, unless the whole reach
+                # ball lies inside an obstacle (then nothing of it is on a surface either)
+                inside = any(rasterise.contains(ob.shape, ob.pose, level.window[0][None])[0]
+                             for ob in scene.obstacles if rasterise.can_enclose(ob.shape))
+                hit = np.full(free_red.shape + (int(res[k - 1]),), inside, dtype=bool)
+                lstats = {"rows_evaluated": 0, "points": 0, "no_obstacle_in_reach": True}
+            else:
+                build_profiles(level, chain, masks, options)
+                rows = LevelRows(chain, scene, level, classes, samples, options)
+                hit, lstats = rows.evaluate(free_red, reps, lower, res, progress)
+        new_free = free_red[..., None] & ~hit
+        collided.append(hit & free_red[..., None])
+        lstats.update({
+            "level": k, "joint": chain.joint_names[k - 1], "body": chain.bodies[k].name,
+            "rows_total": rows_total, "rows_pruned": rows_total - free_full_count,
+            "rows_reused": free_full_count - lstats.get("rows_evaluated", 0),
+            "fft_length": level.n_fft, "groups": level.n_groups, "bins": [level.n_a, level.n_b],
+            "work_budget": level.budget,
+            "bin_size_m": level.size, "cover_m": level.cover, "sweep": level.sweep,
+            "prefix_bound": [level.bound_c, level.bound_d], "time_s": time.perf_counter() - t0,
+        })
+        stats["levels"].append(lstats)
+        log.info("level %d (%s): %s", k, chain.joint_names[k - 1], lstats)
+        if free_red.any() and not new_free.any():
+            _note_all_colliding(stats, chain, k, any(c.key != "world" for c in classes))
+        free_red = new_free if k == n else new_free[..., reps[k - 1]]
+
+    # expand the reduced prefix axes back to the full grid
+    free = free_red[np.ix_(*canon[:n - 1], np.arange(int(res[n - 1])))] if n > 1 else free_red
+    level_map = np.zeros(tuple(res), dtype=np.uint8)
+    for k, hit in enumerate(collided, start=1):
+        full = hit[np.ix_(*canon[:k - 1], np.arange(int(res[k - 1])))] if k > 1 else hit
+        full = full.reshape(full.shape + (1,) * (n - k))
+        level_map[np.broadcast_to(full, level_map.shape) & (level_map == 0)] = k
+    stats["time_s"] = time.perf_counter() - t_start
+    stats["free_fraction"] = float(free.mean())
+    free.flags.writeable = False  # handed over: the map adopts an array it owns without a copy
+    return CSpaceMap(free, chain.joint_names, lower, upper, wrap=chain.wrap, level=level_map,
+                     meta=_meta(chain, scene, rules, stats))
+
+
+def _note_all_colliding(stats, chain, k, self_checked) -> None:
+    """Level k left no free cell: say so, with what usually causes it."""
+    body = chain.bodies[k].name
+    hint = ("if parts of the robot sit this close by design (a UR5's upper arm passes within 6-17 mm of its "
+            "base), pass the robot's SRDF (--srdf) or allowed pairs; otherwise raise the resolution"
+            if self_checked else "raise the resolution, or check the scene")
+    msg = "every cell still free before level %d (%s, body %s) collides there: the map has no free cell; %s" % (
+        k, chain.joint_names[k - 1], body, hint)
+    stats.setdefault("warnings", []).append(msg)
+    log.warning("%s", msg)
+
+
+def _meta(chain, scene, rules, stats) -> dict:
+    """What a map file records about how it was built (hashes checked when it is reused)."""
+    return {
+        "engine_version": ENGINE_VERSION,
+        "robot": str(chain.source) if chain.source else None,
+        "robot_digest": chain.digest(),
+        "scene": str(scene.source) if getattr(scene, "source", None) else None,
+        "scene_digest": scene.digest(),
+        "resolution": stats["resolution"],
+        "margin": stats["margin"],
+        "self_collision": stats["self_collision"],
+        "rules_digest": rules.digest() if rules is not None else None,
+        # the allowed link pairs themselves (rules_digest is their hash): a map used without
+        # --srdf/--allow applies its own (cli_commands.map_settings)
+        "allowed_pairs": sorted(sorted(p) for p in rules.listed) if rules is not None else [],
+        "locked": dict(chain.locked),
+        "stats": stats,
+    }
+
+
+def _base_collisions(chain, scene, margin) -> list:
+    """Obstacles the fixed base (body 0) touches: every configuration collides then."""
+    if not chain.bodies[0].collisions or not scene.obstacles:
+        return []
+    from ..collision.exact import ExactChecker
+
+    checker = ExactChecker(chain, scene, self_collision=False, padding=margin)
+    base_links = set(chain.bodies[0].links)
+    q = np.clip(np.zeros(chain.n), chain.lower, chain.upper)
+    return [p for p in checker.colliding_pairs(q) if p[0] in base_links or p[1] in base_links]
+
+
+def _point_classes(chain, k, rules, margin) -> list:
+    """Obstacle point classes of level k: the world (with margin) and earlier bodies."""
+    body = chain.bodies[k]
+    nk = len(body.collisions)
+    world = _Class("world", np.ones(nk, dtype=bool), float(margin), [])
+    classes = {"world": world}
+    if rules is not None:
+        for j, gi, mask in rules.obstacle_geometries_for(k):
+            key = "self:" + "".join("1" if m else "0" for m in mask)
+            cls = classes.setdefault(key, _Class(key, np.asarray(mask, bool), 0.0, []))
+            g = chain.bodies[j].collisions[gi]
+            cls.sources.append((j, g.shape, g.pose))
+    return list(classes.values())
+
+
+def _samples(classes, scene, level, cache) -> list:
+    """Per class: (points (m, 3), body index per point or -1 for the world).
+
+    World obstacles are sampled only inside the ball body k can reach at any
+    configuration (``level.window``), at the level's cover radius.
+    """
+    out = []
+    window = level.window
+    wkey = None if window is None else (tuple(np.round(window[0], 9)), round(window[1], 9))
+    for cls in classes:
+        pts, owner = [], []
+        if cls.key == "world":
+            for ob in scene.obstacles:
+                key = (id(ob), level.cover, wkey)
+                if key not in cache:
+                    cache[key] = rasterise.surface_samples(ob.shape, ob.pose, level.cover, window)
+                pts.append(cache[key])
+                owner.append(np.full(len(cache[key]), -1))
+        for j, shape, pose in cls.sources:
+            key = (id(shape), id(pose), level.cover)
+            if key not in cache:
+                cache[key] = rasterise.surface_samples(shape, pose, level.cover)
+            pts.append(cache[key])
+            owner.append(np.full(len(cache[key]), j))
+        if pts:
+            out.append((np.concatenate(pts), np.concatenate(owner)))
+        else:
+            out.append((np.zeros((0, 3)), np.zeros(0, dtype=np.int64)))
+    return out
+
+
+def _reach_window(chain, level, margin) -> tuple:
+    """(centre (3,), radius): a world ball holding body k, and everything within its
+    dilation and the margin, at every configuration — through the URDF joint origins P_1 … P_k."""
+    origins = joint_origins(chain)
+    radius = origins.link_sum(0, level.k - 1, start=level.reach)
+    pad = level.bound_c + level.bound_d * level.reach + level.size + level.cover + margin
+    return origins.points[0].copy(), radius + pad + 2.0 * level.size
+
+
+def _choose_bins(chain, scene, level, classes, free_red, reps, lower, res, margin, options, cache, rows_todo):
+    """Bin size and obstacle-sample cover for a level, as fine as its work budget allows.
+
+    The defaults are fractions of the level's inherent slack (prefix motion plus the
+    link's own cell sweep). The obstacle points one row sees are counted on a few
+    sample rows at the default cover; bins and cover then scale by
+    sqrt(rows * points / budget), within [finest, coarsest] of the defaults. Finer
+    bins and denser samples only tighten the map: certification holds at any size.
+    A bin budget r times the default's (r > 1) lifts the limits with it: pairs_max times r,
+    finest over sqrt(r) (the work grows as 1 / scale²). grid_max, the cap on one link
+    occupancy's distance evaluations, is not lifted: on mesh links those evaluations cost far
+    more, and a lifted cap took a UR5's build at 8x from 15 s to 163 s (measured).
+    """
+    inherent = max(level.inherent, options.min_size)
+    cover_t = max(options.min_size, options.cover_scale * inherent)
+    size_t = max(options.min_size, options.bin_scale * inherent)
+    set_bins(level, size_t, cover_t, margin)
+    level.window = _reach_window(chain, level, margin)
+    samples = _samples(classes, scene, level, cache)
+    per_row = estimate_row_points(chain, level, samples, free_red, reps, lower, res)
+    cells = float(np.prod(res.astype(float)))
+    raised = options.budget_ratio()  # a larger bin budget also lifts the limits of the work
+    finest = options.finest / np.sqrt(raised)
+    budget = float(np.clip(options.pairs_per_cell * cells, options.pairs_min, options.pairs_max * raised))
+    scale = np.sqrt(max(rows_todo, 1) * per_row / budget) if per_row > 0 else finest
+    scale = float(np.clip(scale, finest, options.coarsest))
+    cover = max(options.min_size, cover_t * scale)
+    size = max(options.min_size, size_t * scale)
+    set_bins(level, size, cover, margin)
+    while profile_work(level, options) > options.grid_max:
+        size *= 1.25
+        set_bins(level, size, cover, margin)
+    level.window = _reach_window(chain, level, margin)
+    level.budget = {"pairs": budget, "points_per_row": per_row, "scale": scale}

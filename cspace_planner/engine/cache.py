@@ -1,0 +1,161 @@
+"""The map cache: built maps kept under the user cache folder, keyed by content.
+
+The key is a hash of everything the map depends on: the robot model (DH chain and
+every body's geometry, meshes included), the scene's obstacles, the build options
+(resolution, margin, self-collision rules) and the engine and file-format
+versions. A stale or corrupt entry is rebuilt, never used; writes are atomic, and the
+temporary files of writes that never finished (a killed process) are removed once they
+are older than ``STALE_TEMP_AGE``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import os
+import re
+import stat
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..io.mapfile import FORMAT_VERSION
+from ..io.atomic import TEMP_SUFFIX
+from .cmap import CSpaceMap
+from ..errors import BuildError, MapError
+
+log = logging.getLogger(__name__)
+
+STALE_TEMP_AGE = 3600.0  # s: a live write renews its temporary's mtime within seconds
+_ENTRY_TEMP = re.compile(r"\.[0-9a-f]{32}\.cspace\.\w+%s\Z" % re.escape(TEMP_SUFFIX))
+
+
+def cache_dir() -> Path:
+    """``$XDG_CACHE_HOME/cspace-planner``, default ``~/.cache/cspace-planner``."""
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base).expanduser() / "cspace-planner"
+
+
+def remove_stale_temporaries(folder, *, max_age: float = STALE_TEMP_AGE) -> list[Path]:
+    """Remove the temporaries of cache writes that never finished (``.KEY.cspace.XXXX.tmp``,
+    left by a process killed while writing) from ``folder``; returns the removed paths.
+
+    Only regular files named like a cache entry's temporary that were last modified more
+    than ``max_age`` seconds ago are removed: a concurrent writer's live temporary is younger
+    (it is written in one go right after it is created, then renamed). Errors (a file already gone, a read-only
+    folder) are ignored: the cache works without the cleanup.
+    """
+    removed = []
+    now = time.time()
+    try:
+        names = os.listdir(folder)
+    except OSError:
+        return removed
+    for name in names:
+        if not _ENTRY_TEMP.match(name):
+            continue
+        path = Path(folder) / name
+        try:
+            st = path.lstat()
+            if stat.S_ISREG(st.st_mode) and now - st.st_mtime > max_age:
+                path.unlink()
+                removed.append(path)
+        except OSError:
+            continue
+    if removed:
+        log.info("removed %d stale temporary file(s) from the map cache %s", len(removed), folder)
+    return removed
+
+
+def _is_entry_file(path) -> bool:
+    """True when ``path`` is a regular file itself (not a symlink, not a device or folder)."""
+    try:
+        return stat.S_ISREG(os.lstat(path).st_mode)
+    except OSError:
+        return False
+
+
+def _make_room(path) -> None:
+    """Remove whatever is at ``path`` unless it is a regular file, so that the entry is written
+    as a regular file of the cache's own: cache entries are the cache's files, and a symlink
+    there (to /dev/null, to a file elsewhere) or a FIFO would swallow the map or write it
+    outside the cache. An empty folder is removed too; a folder with files in it is an
+    OSError (the entry is then not written, with a warning)."""
+    try:
+        st = os.lstat(path)
+    except FileNotFoundError:
+        return
+    if stat.S_ISREG(st.st_mode):
+        return
+    log.warning("%s: the cache entry is not a regular file; replacing it", path)
+    if stat.S_ISDIR(st.st_mode):
+        os.rmdir(path)
+    else:
+        os.unlink(path)
+
+
+def build_key(chain, scene, *, resolution, margin, self_collision, rules_digest, options=None) -> str:
+    """Content hash naming the map these inputs build (``options``: EngineOptions, None = defaults)."""
+    from .build import ENGINE_VERSION
+    from .options import EngineOptions
+
+    spec = {
+        "robot": chain.digest(), "scene": scene.digest(), "resolution": [int(r) for r in resolution],
+        "margin": float(margin), "self_collision": bool(self_collision), "rules": rules_digest,
+        "engine": ENGINE_VERSION, "format": FORMAT_VERSION,
+        "options": (options or EngineOptions()).map_settings(),
+    }
+    return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()
+
+
+def cached_map(chain, scene, *, resolution=64, margin=0.0, self_collision=True, allowed_pairs=(), srdf=None,
+               use_cache=True, progress=None, folder=None, options=None) -> tuple[CSpaceMap, bool, Path | None]:
+    """The map of these inputs: from the cache when a valid entry exists, else built (and cached).
+    ``resolution`` as build_cspace takes it ("auto" too); ``options``: the engine's EngineOptions
+    (None: the defaults, or the auto map's); they are part of the cache key.
+
+    Returns ``(cmap, reused, path)``; ``path`` is the cache file (None with ``use_cache=False``).
+    """
+    from .auto import resolve
+    from .build import build_cspace, margin_of, resolution_of
+    from ..collision.selfcollision import SelfCollisionRules
+
+    resolution, options = resolve(chain, resolution, options)
+    res = resolution_of(chain, resolution)
+    margin = margin_of(margin)  # checked before it enters the key
+    if not isinstance(self_collision, (bool, np.bool_)):
+        raise BuildError("self_collision must be True or False, got %r" % (self_collision,))
+    self_collision = bool(self_collision)
+    rules = SelfCollisionRules(chain, allowed_pairs=allowed_pairs, srdf=srdf) if self_collision else None
+    key = build_key(chain, scene, resolution=res, margin=margin, self_collision=self_collision,
+                    rules_digest=rules.digest() if rules is not None else None, options=options)
+    path = Path(folder or cache_dir()) / ("%s.cspace" % key[:32])
+    if use_cache:
+        remove_stale_temporaries(path.parent)
+    if use_cache and _is_entry_file(path):
+        try:
+            cmap = CSpaceMap.load(path, chain=chain, scene=scene)
+            if cmap.meta.get("cache_key") != key:
+                log.warning("%s: cache entry does not match its key; rebuilding", path)
+            elif list(cmap.shape) != [int(r) for r in res]:
+                log.warning("%s: cache entry has a grid of %s cells, the cache was asked for %s; rebuilding",
+                            path, " x ".join(map(str, cmap.shape)), " x ".join(str(int(r)) for r in res))
+            else:
+                return cmap, True, path
+        except MapError as exc:
+            log.warning("%s; rebuilding", exc)
+    cmap = build_cspace(chain, scene, resolution=res, margin=margin, self_collision=self_collision,
+                        allowed_pairs=allowed_pairs, srdf=srdf, progress=progress, options=options)
+    cmap.meta["cache_key"] = key
+    if not use_cache:
+        return cmap, False, None
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        _make_room(path)
+        cmap.save(path)
+    except OSError as exc:  # a read-only cache is not an error: the map is still good
+        log.warning("cannot write the map cache %s: %s", path, exc)
+        return cmap, False, None
+    return cmap, False, path

@@ -1,0 +1,799 @@
+"""Row evaluation of one level: obstacle points → bins → FFT correlation with the link.
+
+A row is one prefix cell (q_1 … q_{k-1}); its result is the colliding set over
+every cell of q_k. Rows are grouped by their parent prefix (q_1 … q_{k-2}): the
+parent fixes frame F_{k-2}, where the obstacle points (world obstacles and the
+earlier non-adjacent bodies) are transformed once and culled to the region link
+k can reach for any value of joint k-1 (the disk of interest; with parallel axes
+a thin slab). Each row then only turns those points about, or slides them along,
+axis k-1 into F_{k-1}, bins them, and the batch is correlated with the link's
+spectra by FFT. The binning and the product-and-sum of the spectra run compiled
+(``_rowbins``) when it is built and switched on (:mod:`cspace_planner.backend`), else in
+numpy; both give the same map.
+"""
+
+from __future__ import annotations
+
+import threading
+from concurrent.futures import ThreadPoolExecutor
+from enum import IntEnum
+
+import numpy as np
+import scipy.fft
+
+from .. import backend
+from . import rasterise
+from ..model.geometry import TWO_PI, invert
+from ..model.kinematics import DHTable, dh_matrix, forward
+from .levels import Level, motion_bound, shape_widths
+
+
+
+class BinInt(IntEnum):
+    """The entries of the int64 parameter array of the compiled ``bin_pairs`` (``_rowbins.c``)."""
+
+    PRISMATIC = 0  # 1 for a prismatic level
+    N_A = 1
+    N_B = 2
+    N_ZB = 3
+    N_FFT = 4
+    STRIDE = 5  # bins per (class, motion level) in the group table
+    N_GROUPS = 6
+    ROW_BASE = 7  # batch slot of the block's first row
+
+
+def sub_table(dh: DHTable, m: int) -> DHTable:
+    """The DH table of the first m joints."""
+    return DHTable(a=dh.a[:m], alpha=dh.alpha[:m], d=dh.d[:m], theta=dh.theta[:m], sign=dh.sign[:m],
+                   prismatic=dh.prismatic[:m])
+
+
+def _apply(t: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """(r, m, 3) — rigid transforms t (r, 4, 4) applied to points (m, 3), per component
+    (a batched 3 x 3 matmul is far slower in numpy)."""
+    x, y, z = pts[:, 0][None], pts[:, 1][None], pts[:, 2][None]
+    out = np.empty((len(t), len(pts), 3))
+    for i in range(3):
+        out[..., i] = t[:, i, 0, None] * x + t[:, i, 1, None] * y + t[:, i, 2, None] * z + t[:, i, 3, None]
+    return out
+
+
+class LevelRows:
+    """Evaluates every free row of one level.
+
+    chain : Chain; scene : Scene; level : Level (levels.plan_level)
+    classes : obstacle point classes (engine._Class), in the order the level's profiles were built
+    samples : per class, ``(points (m, 3), owner (m,))`` — world points (owner -1) or points in
+        body ``owner``'s frame
+    """
+
+    def __init__(self, chain, scene, level: Level, classes, samples, options):
+        self.chain, self.level, self.options = chain, level, options
+        self.classes = classes
+        self.rowbins = backend.active("rowbins")  # the compiled binning, or None: numpy
+        self.grouped = by_owner(samples)
+        self.k = level.k
+        dh = chain.dh
+        # one table (class, motion level, bin) → global group index, -1 where the link never reaches
+        self.n_levels = len(level.motion_levels)
+        table = np.full((len(classes), self.n_levels, max(1, level.n_bins)), -1, dtype=np.int64)
+        for ci, cls in enumerate(classes):
+            for li in range(self.n_levels):
+                g = level.profiles.get((cls.key, li))
+                if g is not None:
+                    table[ci, li] = g
+        self.table = table.reshape(-1)
+        self.spectra32 = level.spectra.astype(np.complex64)
+        rows = level.group_rows if level.group_rows is not None else np.zeros((0, 1))
+        self.group_norms = np.sqrt(rows.sum(axis=1)).astype(np.float64)
+        self.cands = containment_candidates(chain, scene, level, classes)
+        self.cand_targets = _group_candidates(self.cands, chain, level)
+        self._index_targets()
+        if self.k >= 2:
+            jr = self.k - 2
+            self.row_prismatic = bool(dh.prismatic[jr])
+            # the part of T_{k-2,k-1} after the joint's own motion: Tz(d) Tx(a) Rx(alpha) for a
+            # revolute joint, Tx(a) Rx(alpha) for a prismatic one (its d is the motion)
+            t_const = dh_matrix(dh.a[jr], dh.alpha[jr], 0.0 if self.row_prismatic else dh.d[jr], 0.0)
+            self.inv_const = invert(t_const)
+            self.region = cull_region(chain, level)
+            self._bin_geom = np.concatenate([self.inv_const[:3, :3].reshape(-1), self.inv_const[:3, 3],
+                                             [level.size, level.lo_a, level.lo_b, level.lo_z, level.pitch]])
+            self._bin_ints = np.zeros(len(BinInt), dtype=np.int64)
+            for key, value in ((BinInt.PRISMATIC, level.prismatic), (BinInt.N_A, level.n_a),
+                               (BinInt.N_B, level.n_b), (BinInt.N_ZB, level.n_zb), (BinInt.N_FFT, level.n_fft),
+                               (BinInt.STRIDE, max(1, level.n_bins)), (BinInt.N_GROUPS, level.n_groups)):
+                self._bin_ints[key] = value
+        else:
+            self.row_prismatic, self.inv_const, self.region = False, None, None
+
+    def _index_targets(self):
+        """Arrays of the containment targets for :meth:`_near_targets`: each obstacle's centre
+        (world, or in the frame of the body carrying it), its bounding radius, and the box that
+        bounds its parts' reference circles about axis k (rho, z; x, y, z for a prismatic joint)."""
+        targets = self.cand_targets
+        n = len(targets)
+        self._cand_centre = np.array([t[2][:, 3] for t in targets]).reshape(n, 4)
+        self._cand_radius = np.array([t[3] for t in targets], dtype=float)
+        self._cand_box = np.zeros((n, 3, 2))
+        attached: dict = {}
+        for i, (j, _, _, _, _, rings) in enumerate(targets):
+            if j is not None:
+                attached.setdefault(j, []).append(i)
+            if self.level.prismatic:  # rings: x, y, z_lo, z_hi
+                self._cand_box[i] = [[rings[:, 0].min(), rings[:, 0].max()], [rings[:, 1].min(), rings[:, 1].max()],
+                                     [rings[:, 2].min(), rings[:, 3].max()]]
+            else:  # rings: rho, z
+                self._cand_box[i, :2] = [[rings[:, 0].min(), rings[:, 0].max()], [rings[:, 1].min(), rings[:, 1].max()]]
+        self._cand_attached = {j: np.array(idx) for j, idx in attached.items()}
+
+    # -- the whole level --------------------------------------------------------
+    def evaluate(self, free_red, reps, lower, res, progress=None):
+        """(reduced prefix..., N_k) bool colliding, and statistics."""
+        chain, level, k = self.chain, self.level, self.k
+        dh = chain.dh
+        hit = np.zeros(free_red.shape + (level.n_cells,), dtype=bool)
+        stats = {"rows_evaluated": 0, "points": 0, "containment_pairs": len(self.cands)}
+        widths = (chain.upper - chain.lower) / res
+        batch = _Batch(self)
+
+        if k == 1:
+            pts, cls = self._gather(chain.base[None], None)
+            base = batch.register([()])
+            batch.add(pts[:, 0], pts[:, 1], pts[:, 2], cls, np.full(len(pts), base, np.int64))
+            batch.flush_into(hit)
+            hit |= self._contained(chain.base[None], None, ~hit[None])[0]
+            stats["rows_evaluated"], stats["points"] = 1, int(len(pts))
+            return hit, stats
+
+        parents_shape = free_red.shape[:-1]
+        any_free = free_red.reshape(-1, free_red.shape[-1]).any(axis=1)
+        parent_ids = np.flatnonzero(any_free)
+        sub = sub_table(dh, k - 2)
+        jr = k - 2
+        total_rows = int(free_red.sum())
+        budget = self.options.pair_budget
+        # the numpy binning holds a dozen float64 temporaries per pair: half the block for it
+        block_pairs = budget if self.rowbins is not None else budget // 2
+        lock = threading.Lock()
+        done = [0]
+
+        def run(ids, part=0, parts=1):
+            """Rows of these parents (every ``parts``-th from ``part``); each row writes its own
+            part of ``hit``. Containment is tested last, on the cells still free."""
+            batch = _Batch(self)
+            local = {"rows_evaluated": 0, "points": 0}
+            idx, qp = parent_cells(ids, parents_shape, reps, lower, widths)
+            frames = forward(chain.base, sub, qp)  # (b, k - 1, 4, 4): F_0 … F_{k-2}
+            later = []
+            for b in range(len(ids)):
+                pidx = tuple(int(i) for i in idx[b])
+                rows = np.flatnonzero(free_red[pidx])[part::parts]
+                if len(rows) == 0:
+                    continue
+                fr = frames[b]
+                value = dh.sign[jr] * cell_centres(jr, rows, reps, lower, widths) \
+                    + (dh.d[jr] if self.row_prismatic else dh.theta[jr])
+                if self.cands:
+                    later.append((pidx, fr, rows, value))
+                pts, cls = self._gather(fr, self.region)
+                local["rows_evaluated"] += len(rows)
+                if len(pts) == 0:
+                    continue
+                # only the (point, row) pairs where the point can reach the row's bins
+                indices = [pidx + (int(r),) for r in rows]
+                base = batch.register(indices)
+                turn = self._row_turns(value)
+                for pid, count, start, order in self._pair_blocks(pts, value, block_pairs):
+                    if base is None:  # the batch was flushed part-way through this parent
+                        base = batch.register(indices)
+                    local["points"] += self._bin_block(batch, pts, cls, (pid, count, start, order), turn, base)
+                    if batch.pairs >= budget or batch.n_rows >= self.options.flush_rows:
+                        batch.flush_into(hit)
+                        base = None
+            batch.flush_into(hit)
+            for pidx, fr, rows, value in later:
+                view = hit[pidx]
+                still = ~view[rows]
+                if still.any():
+                    view[rows] |= self._contained(fr, value, still)
+            with lock:
+                stats["rows_evaluated"] += local["rows_evaluated"]
+                stats["points"] += local["points"]
+                done[0] += local["rows_evaluated"]
+                if progress is not None:
+                    progress(k, done[0], total_rows)
+
+        workers = max(1, int(self.options.threads))
+        blocks = [(parent_ids[i:i + 64], 0, 1) for i in range(0, len(parent_ids), 64)]
+        if len(parent_ids) < 2 * workers:  # few parents (level 2): split their rows instead
+            blocks = [(parent_ids, p, 2 * workers) for p in range(2 * workers)]
+        if workers == 1 or len(blocks) < 2:
+            for block in blocks:
+                run(*block)
+        else:  # numpy and scipy.fft release the GIL in the heavy loops: two cores, two threads
+            with ThreadPoolExecutor(max_workers=workers) as pool:
+                for f in [pool.submit(run, *block) for block in blocks]:
+                    f.result()
+        return hit, stats
+
+    # -- pieces -------------------------------------------------------------------
+    def _gather(self, frames, region):
+        """All obstacle points in the parent frame F_{k-2} (= frames[-1]), culled to ``region``;
+        at level 1 the points are returned in F_0.
+
+        Returns (points (m, 3), class id (m,)): class index * motion levels + the level of the
+        prefix motion each point needs covered (levels.motion_bound).
+        """
+        pts, ci = gather_points(self.grouped, frames, region)
+        cls = ci * self.n_levels
+        if self.n_levels > 1 and len(pts):
+            cls += self._motion_level(pts, frames, invert(frames[-1]))
+        # C-contiguous float64 / int64, as the compiled binning reads them
+        return np.ascontiguousarray(pts, dtype=np.float64), np.ascontiguousarray(cls, dtype=np.int64)
+
+    def _motion_level(self, pts, frames, inv):
+        """(m,) int — the motion level each point (in F_{k-2}) needs: distances to the prefix
+        axes are the same in every row of the parent (the rows turn about axis k-1)."""
+        axes = []
+        for jj in range(self.k - 1):
+            t = inv @ frames[jj]  # F_jj in F_{k-2}
+            axes.append((t[:3, :3] @ self.chain.axis_points[jj] + t[:3, 3], t[:3, 2]))
+        m = motion_bound(self.level, pts, axes)
+        return np.minimum(np.searchsorted(self.level.motion_levels, m, side="left"), self.n_levels - 1)
+
+    def _windows(self, pts):
+        """Per point, the interval of the row joint's DH variable over which the point lies in
+        the bounding ball of level k's bins: (lo (m,), hi (m,), always (m,) bool, never (m,) bool)."""
+        lv, dh, jr = self.level, self.chain.dh, self.k - 2
+        if lv.prismatic:
+            lo_c = np.array([lv.lo_a, lv.lo_b, lv.lo_z])
+            hi_c = np.array([lv.lo_a + lv.n_a * lv.size, lv.lo_b + lv.n_b * lv.size, lv.lo_z + lv.n_zb * lv.pitch])
+            centre, radius = (lo_c + hi_c) / 2, float(np.linalg.norm(hi_c - lo_c)) / 2
+        else:
+            z0, z1 = lv.lo_b, lv.lo_b + lv.n_b * lv.size
+            centre = np.array([0.0, 0.0, (z0 + z1) / 2])
+            radius = float(np.hypot(lv.n_a * lv.size, (z1 - z0) / 2))
+        radius += 1e-9
+        if self.row_prismatic:
+            t = dh_matrix(dh.a[jr], dh.alpha[jr], 0.0, dh.theta[jr])
+            c = t[:3, :3] @ centre + t[:3, 3]
+            dxy2 = (pts[:, 0] - c[0]) ** 2 + (pts[:, 1] - c[1]) ** 2
+            never = dxy2 > radius ** 2
+            h = np.sqrt(np.maximum(radius ** 2 - dxy2, 0.0))
+            mid = pts[:, 2] - c[2]
+            return mid - h, mid + h, np.zeros(len(pts), bool), never
+        t = dh_matrix(dh.a[jr], dh.alpha[jr], dh.d[jr], 0.0)
+        c = t[:3, :3] @ centre + t[:3, 3]
+        rho_c, phi_c = float(np.hypot(c[0], c[1])), float(np.arctan2(c[1], c[0]))
+        rho_p = np.hypot(pts[:, 0], pts[:, 1])
+        phi_p = np.arctan2(pts[:, 1], pts[:, 0])
+        base = rho_c ** 2 + rho_p ** 2 + (c[2] - pts[:, 2]) ** 2 - radius ** 2
+        den = 2.0 * rho_c * rho_p
+        with np.errstate(divide="ignore", invalid="ignore"):
+            kk = np.where(den > 1e-12, base / np.where(den > 1e-12, den, 1.0), np.where(base <= 0, -2.0, 2.0))
+        never = kk > 1.0
+        always = kk <= -1.0
+        half = np.arccos(np.clip(kk, -1.0, 1.0))
+        mid = phi_p - phi_c
+        return mid - half, mid + half, always, never
+
+    def _pair_blocks(self, pts, values, budget):
+        """Yield (points (u,), counts (u,), first ranks (u,), order (r,)) for the pairs whose point
+        lies in the bounding ball of the row's bins at the row's centre (the disk of interest,
+        along the row joint), in blocks of about ``budget`` pairs: point ``points[i]`` meets the
+        ``counts[i]`` rows ``order[first[i]:first[i] + counts[i]]`` (rows sorted by value)."""
+        lo, hi, always, never = self._windows(pts)
+        n_rows = len(values)
+        order = np.argsort(values, kind="stable")
+        v = values[order]
+        pids, starts, counts = [], [], []
+        keep = ~never & ~always
+        idx = np.flatnonzero(keep)
+        if self.row_prismatic:
+            shifts = [0.0]
+        else:  # windows repeat every turn: every turn that can meet the rows' values
+            span_lo = v[0] - float(hi[idx].max(initial=0.0))
+            span_hi = v[-1] - float(lo[idx].min(initial=0.0))
+            shifts = [TWO_PI * i for i in range(int(np.floor(span_lo / TWO_PI)) - 1, int(np.ceil(span_hi / TWO_PI)) + 2)]
+        for sh in shifts:
+            a = np.searchsorted(v, lo[idx] + sh, side="left")
+            b = np.searchsorted(v, hi[idx] + sh, side="right")
+            ok = b > a
+            pids.append(idx[ok])
+            starts.append(a[ok])
+            counts.append((b - a)[ok])
+        full = np.flatnonzero(always)
+        pids.append(full)
+        starts.append(np.zeros(len(full), np.int64))
+        counts.append(np.full(len(full), n_rows, np.int64))
+        pid = np.concatenate(pids)
+        start = np.concatenate(starts)
+        count = np.concatenate(counts)
+        o = np.argsort(pid, kind="stable")  # group pairs by point
+        pid, start, count = pid[o], start[o], count[o]
+        ends = np.cumsum(count)
+        first = 0
+        while first < len(pid):
+            last = int(np.searchsorted(ends, ends[first] - count[first] + budget, side="right"))
+            last = max(last, first + 1)
+            c = count[first:last]
+            if c.any():
+                yield pid[first:last], c, start[first:last], order
+            first = last
+
+    def _row_turns(self, values):
+        """Per row, (cos (r,), sin (r,), dz (r,)) float64 of the joint motion that takes a point of
+        F_{k-2} to the row: x' = c x + s y, y' = c y - s x, z' = z - dz (then ``inv_const``)."""
+        if self.row_prismatic:
+            th = self.chain.dh.theta[self.k - 2]
+            n = len(values)
+            return np.full(n, np.cos(th)), np.full(n, np.sin(th)), np.ascontiguousarray(values, dtype=np.float64)
+        return np.cos(values), np.sin(values), np.zeros(len(values))
+
+    def _bin_block(self, batch, pts, cls, block, turn, base) -> int:
+        """Bin one block of (point, row) pairs (see _pair_blocks) into ``batch``; returns the
+        number of pairs. Compiled (``_rowbins``, double precision) when it is built, else numpy."""
+        pid, count, start, order = block
+        total = int(count.sum())
+        if self.rowbins is not None:
+            ints = self._bin_ints.copy()
+            ints[BinInt.ROW_BASE] = base
+            out_bin = np.empty(total, np.int64)
+            out_slot = np.empty(total, np.int64)
+            kept = self.rowbins.bin_pairs(pts, cls, pid, count, start, order, turn[0], turn[1], turn[2], self._bin_geom, ints,
+                              self.table, out_bin, out_slot)
+            batch.extend(out_bin[:kept], out_slot[:kept], total)
+            return total
+        within = np.arange(total) - np.repeat(np.cumsum(count) - count, count)
+        r_idx = order[np.repeat(start, count) + within]
+        x, y, z = self._pair_frames(pts, pid, count, turn, r_idx)
+        batch.add(x, y, z, np.repeat(cls[pid], count), r_idx + base)
+        return total
+
+    def _pair_frames(self, pts, pid, count, turn, r_idx):
+        """x, y, z (pairs,) float64 — each pair's point (of F_{k-2}) in the F_{k-1} of its row
+        (the numpy twin of the compiled ``bin_pairs``: the same operations in the same order)."""
+        g = self._bin_geom
+        p = pts[pid]
+        x, y, z = (np.repeat(p[:, i], count) for i in range(3))
+        c, s, dz = (a[r_idx] for a in turn)
+        x1, y1, z1 = c * x + s * y, c * y - s * x, z - dz
+        return tuple(g[3 * i] * x1 + g[3 * i + 1] * y1 + g[3 * i + 2] * z1 + g[9 + i] for i in range(3))
+
+    def _contained(self, frames, row_values, still):
+        """(r, N_k) bool — the cells of the rows where a part of body k is wholly inside an
+        obstacle (see containment_candidates); only the cells where ``still`` (r, N_k) is True
+        (no surface touched: the FFT found them free) are decided.
+
+        Along a row, a run of consecutive such cells is a connected set of configurations on
+        which no part meets a surface, so each part is inside an obstacle on the whole run or
+        nowhere on it: one cell per run is tested (a reference point at its centre) and the run
+        takes its answer.
+        """
+        first = still.copy()
+        first[:, 1:] &= ~still[:, :-1]  # the first cell of every run
+        verdict = self._contained_at(frames, row_values, first)[first]  # one per run, in order
+        run = np.cumsum(first) - 1  # each cell's run, numbered over all rows (C order)
+        out = np.zeros_like(still)
+        out[still] = verdict[run.reshape(still.shape)[still]]
+        return out
+
+    def _contained_at(self, frames, row_values, still):
+        """(r, N_k) bool — the cells (of those where ``still``) whose centre puts a reference point
+        of a part of body k inside an obstacle it is a containment candidate of."""
+        level, dh, k = self.level, self.chain.dh, self.k
+        n_rows = 1 if row_values is None else len(row_values)
+        out = np.zeros((n_rows, level.n_cells), dtype=bool)
+        live = still.any(axis=1)
+        if not self.cand_targets or not live.any():
+            return out
+        g_inv = invert(frames[-1])
+        if row_values is None:
+            to_row = np.eye(4)[None]
+        elif self.row_prismatic:
+            to_row = dh_matrix(dh.a[k - 2], dh.alpha[k - 2], row_values, dh.theta[k - 2])
+        else:
+            to_row = dh_matrix(dh.a[k - 2], dh.alpha[k - 2], dh.d[k - 2], row_values)
+        targets, rows_of = self._near_targets(frames, g_inv, to_row, live)
+        for ti, rows in zip(targets, rows_of):
+            j, shape, pose, radius, refs, rings = self.cand_targets[ti]
+            n_e = refs.shape[0] // level.n_cells
+            refs_by_cell = refs.reshape(level.n_cells, n_e, 3)
+            t_obj = g_inv @ (pose if j is None else frames[j] @ pose)
+            to_obj = invert(t_obj) @ to_row[rows]  # F_{k-1} of each such row → the obstacle's frame
+            # the obstacle's centre in each row's F_{k-1}; a reference point can only be inside
+            # when its circle about axis k (its segment along it, prismatic) meets the bounding ball
+            c = -np.einsum("rji,rj->ri", to_obj[:, :3, :3], to_obj[:, :3, 3])
+            if level.prismatic:
+                dxy = np.hypot(c[:, None, 0] - rings[None, :, 0], c[:, None, 1] - rings[None, :, 1])
+                dz = np.maximum(0.0, np.maximum(rings[None, :, 2] - c[:, None, 2],
+                                                c[:, None, 2] - rings[None, :, 3]))
+                gap = np.hypot(dxy, dz)
+            else:
+                gap = np.hypot(np.hypot(c[:, 0], c[:, 1])[:, None] - rings[None, :, 0],
+                               c[:, None, 2] - rings[None, :, 1])
+            close = np.flatnonzero((gap <= radius).any(axis=1))  # of ``rows``
+            if len(close) == 0:
+                continue
+            near = rows[close]
+            # the cells to decide in the near rows, and their reference points inside the bounding ball
+            rows_c, cells_c = np.nonzero(still[near])
+            diff = refs_by_cell[cells_c] - c[close[rows_c]][:, None, :]  # (pairs, e, 3)
+            pair, elem = np.nonzero(np.einsum("pei,pei->pe", diff, diff) <= radius * radius)
+            if len(pair) == 0:
+                continue
+            rr, pp = rows_c[pair], cells_c[pair] * n_e + elem
+            m = to_obj[close, :3, :].reshape(len(close), 12)[rr]  # each pair's row: R | t
+            q = refs[pp]
+            local = np.empty_like(q)
+            for i in range(3):
+                local[:, i] = m[:, 4 * i] * q[:, 0] + m[:, 4 * i + 1] * q[:, 1] + m[:, 4 * i + 2] * q[:, 2] + m[:, 4 * i + 3]
+            inside = rasterise.contains(shape, None, local)
+            out[near[rr[inside]], pp[inside] // n_e] = True
+        return out
+
+    def _near_targets(self, frames, g_inv, to_row, live):
+        """``(targets, rows)``: the containment targets that can hold a reference point in some
+        live row, and for each the (ascending) indices of those rows. All targets at once, by
+        the distance from the obstacle's centre (in each row's F_{k-1}) to the box (rho, z about
+        axis k; x, y, z prismatic) that bounds the parts' reference circles (segments) — a lower
+        bound of the distance to every one of them."""
+        origins = self._cand_centre.copy()
+        for j, idx in self._cand_attached.items():  # obstacles carried by a robot body
+            origins[idx] = origins[idx] @ frames[j].T
+        o = origins[:, :3] @ g_inv[:3, :3].T + g_inv[:3, 3]  # (T, 3) in F_{k-2}
+        rows = np.flatnonzero(live)
+        rot, pos = to_row[rows, :3, :3], to_row[rows, :3, 3]
+        c = np.einsum("rji,trj->tri", rot, o[:, None, :] - pos[None])  # (T, r, 3) in each row's F_{k-1}
+        lo, hi = self._cand_box[:, None, :, 0], self._cand_box[:, None, :, 1]  # (T, 1, 3)
+        if self.level.prismatic:
+            gap = np.maximum(0.0, np.maximum(lo - c, c - hi))
+        else:
+            rz = np.stack([np.hypot(c[..., 0], c[..., 1]), c[..., 2]], axis=-1)
+            gap = np.maximum(0.0, np.maximum(lo[..., :2] - rz, rz - hi[..., :2]))
+        reach = np.einsum("tri,tri->tr", gap, gap)
+        slack = self._cand_radius * (1.0 + 1e-9) + 1e-12  # the exact test follows: err towards keeping
+        hit = reach <= (slack * slack)[:, None]
+        targets = np.flatnonzero(hit.any(axis=1))
+        return targets, [rows[hit[t]] for t in targets]
+
+
+class _Batch:
+    """Rows waiting for one FFT batch: each binned pair as its (row, group) slot
+    (batch row * groups + group) and its phi bin."""
+
+    def __init__(self, rows: LevelRows):
+        self.rows = rows
+        self.index, self.phi_bins, self.row_groups = [], [], []
+        self.pairs = 0
+        self._registered = set()  # row index tuples of this batch: each at most once
+
+    @property
+    def n_rows(self) -> int:
+        return len(self.index)
+
+    def register(self, indices) -> int:
+        """Add rows (their index tuples) to the batch; returns the batch index of the first."""
+        base = len(self.index)
+        if not self._registered.isdisjoint(indices):  # flush_into ORs rows by fancy indexing
+            raise RuntimeError("a row was registered twice in one FFT batch")
+        self._registered.update(indices)
+        self.index.extend(indices)
+        return base
+
+    def add(self, x, y, z, cls, row) -> None:
+        """Bin pairs: x, y, z (p,) point coordinates in F_{k-1} of their row, cls (p,) class id,
+        row (p,) batch index of each pair's row (see register)."""
+        lv = self.rows.level
+        inv = 1.0 / lv.size
+        if lv.prismatic:
+            ia = np.floor((x - lv.lo_a) * inv)
+            ib = np.floor((y - lv.lo_b) * inv)
+            m = np.floor((z - lv.lo_z) / lv.pitch)
+            ok = (ia >= 0) & (ia < lv.n_a) & (ib >= 0) & (ib < lv.n_b) & (m >= 0) & (m < lv.n_zb)
+            sel = np.flatnonzero(ok)
+            ia, ib, m = ia[sel].astype(np.int64), ib[sel].astype(np.int64), m[sel].astype(np.int64)
+        else:
+            ib = np.floor((z - lv.lo_b) * inv)
+            rho2 = x * x + y * y
+            ok = (rho2 < (lv.n_a * lv.size) ** 2) & (ib >= 0) & (ib < lv.n_b)
+            sel = np.flatnonzero(ok)
+            xs, ys = x[sel], y[sel]
+            ia = np.minimum(np.sqrt(rho2[sel]) * inv, lv.n_a - 1).astype(np.int64)
+            ib = ib[sel].astype(np.int64)
+            phi = np.arctan2(ys, xs)
+            phi[phi < 0] += TWO_PI
+            m = np.minimum((phi * (1.0 / lv.pitch)).astype(np.int64), lv.n_fft - 1)
+        g = self.rows.table[cls[sel] * max(1, lv.n_bins) + ia * lv.n_b + ib]  # cls = class * levels + level
+        good = np.flatnonzero(g >= 0)
+        self.phi_bins.append(m[good])
+        self.row_groups.append(row[sel[good]] * lv.n_groups + g[good])
+        self.pairs += len(x)
+
+    def extend(self, phi_bin, slot, pairs) -> None:
+        """Add pairs binned elsewhere (the compiled ``bin_pairs``): their phi bins, (row, group)
+        slots, and the number of pairs they came from."""
+        self.phi_bins.append(phi_bin)
+        self.row_groups.append(slot)
+        self.pairs += pairs
+
+    def flush_into(self, hit) -> None:
+        """Flush the batch: OR each accumulated row's colliding cells into ``hit`` (the level's
+        (prefix..., N_k) bool array; the batch's row index tuples index its leading axes)."""
+        index, colliding = self.flush()
+        if colliding is None:
+            return
+        if hit.ndim == 1:  # level 1: the one row, index ()
+            hit |= colliding.any(axis=0)
+            return
+        idx = tuple(np.array(index, dtype=np.intp).reshape(len(index), hit.ndim - 1).T)
+        hit[idx] |= colliding  # rows are distinct within a batch (register)
+
+    def flush(self):
+        """``(row index tuples, (rows, N_k) bool colliding)`` of the accumulated rows, and
+        the batch emptied; ``([], None)`` when it holds no rows.
+
+        Only the (row, group) pairs that hold obstacle points are transformed: a group's
+        obstacle occupancy is binary, its spectrum is multiplied by the group's conjugate
+        link spectrum, the products are summed per row, and one inverse FFT per row gives
+        the correlation at every shift of q_k.
+        """
+        rows_obj = self.rows
+        lv = rows_obj.level
+        if not self.index:
+            return [], None
+        n_rows = len(self.index)
+        G, P = lv.n_groups, lv.n_fft
+        colliding = np.zeros((n_rows, lv.n_cells), dtype=bool)
+        phi_bin = np.concatenate(self.phi_bins) if self.phi_bins else np.zeros(0, np.int64)
+        if len(phi_bin):
+            rg = np.concatenate(self.row_groups)
+            present = np.zeros(n_rows * G, dtype=bool)
+            present[rg] = True
+            pair_ids = np.flatnonzero(present)
+            slot = np.cumsum(present) - 1
+            occ = np.zeros((len(pair_ids), P), dtype=np.float32)
+            occ.reshape(-1)[slot[rg] * P + phi_bin] = 1.0
+            groups = pair_ids % G
+            prow = pair_ids // G
+            starts = np.flatnonzero(np.r_[True, prow[1:] != prow[:-1]])
+            spec = scipy.fft.rfft(occ, axis=1)
+            if rows_obj.rowbins is not None:  # compiled: no gathered (slots, P/2 + 1) temporary
+                acc = np.empty((len(starts), spec.shape[1]), np.complex64)
+                rows_obj.rowbins.accumulate_spectra(spec, rows_obj.spectra32, groups, starts, acc)
+            else:
+                spec *= rows_obj.spectra32[groups]
+                acc = np.add.reduceat(spec, starts, axis=0)
+            corr = scipy.fft.irfft(acc, n=P, axis=1)
+            if _fft_error_bound(occ, rows_obj.group_norms[groups], starts, P) >= 0.25:
+                # float32 round-off could blur the threshold: redo in float64
+                spec = scipy.fft.rfft(occ.astype(np.float64), axis=1) * lv.spectra[groups]
+                corr = scipy.fft.irfft(np.add.reduceat(spec, starts, axis=0), n=P, axis=1)
+            colliding[prow[starts]] = corr[:, lv.shifts] > 0.5
+        index = self.index
+        self.index, self.phi_bins, self.row_groups, self.pairs = [], [], [], 0
+        self._registered = set()
+        return index, colliding
+
+
+def _fft_error_bound(occ, norms, starts, n_fft) -> float:
+    """An upper bound of the float32 FFT correlation's round-off for binary inputs:
+    c * eps * (log2(P) + s) * sum_g ||B_g|| ||L_g|| per row, with a generous constant; the
+    transforms contribute log2(P), the sum over a row's s group products (in sequence) s."""
+    eps = float(np.finfo(np.float32).eps)
+    if not len(starts):
+        return 0.0
+    per_row = np.add.reduceat(np.sqrt(occ.sum(axis=1)) * norms, starts)
+    terms = int(np.diff(np.r_[starts, len(occ)]).max())
+    return float(8.0 * eps * (np.log2(max(2, n_fft)) + terms) * per_row.max())
+
+
+def cull_region(chain, level: Level):
+    """``(rho_lo, rho_hi, z_lo, z_hi)`` about axis k-1 (z of F_{k-2}): bounds of every point
+    that can fall in level k's bins for any value of joint k - 1 (a region of revolution)."""
+    k = level.k
+    j = k - 2
+    dh = chain.dh
+    if level.prismatic:
+        xs = level.lo_a + np.array([0.0, level.n_a * level.size])
+        ys = level.lo_b + np.array([0.0, level.n_b * level.size])
+        zs = level.lo_z + np.array([0.0, level.n_zb * level.pitch])
+        seg = np.array(np.meshgrid(xs, ys, zs, indexing="ij")).reshape(3, -1).T
+        radius = 0.0
+    else:
+        zs = level.lo_b + np.array([0.0, level.n_b * level.size])
+        seg = np.array([[0.0, 0.0, zs[0]], [0.0, 0.0, zs[1]]])
+        radius = level.n_a * level.size
+    if dh.prismatic[j]:
+        ds = dh.sign[j] * np.array([chain.lower[j], chain.upper[j]]) + dh.d[j]
+        t = dh_matrix(dh.a[j], dh.alpha[j], 0.0, dh.theta[j])
+    else:
+        ds = np.array([dh.d[j], dh.d[j]])
+        t = dh_matrix(dh.a[j], dh.alpha[j], 0.0, 0.0)
+    p = seg @ t[:3, :3].T + t[:3, 3]
+    axis = t[:3, 2]
+    spread = radius * np.sqrt(max(0.0, 1.0 - axis[2] ** 2))
+    z_lo = p[:, 2].min() - spread + ds.min()
+    z_hi = p[:, 2].max() + spread + ds.max()
+    rho_hi = float(np.hypot(p[:, 0], p[:, 1]).max()) + radius
+    if dh.prismatic[j] or level.prismatic:
+        return 0.0, rho_hi, z_lo, z_hi  # keep the whole disc: no revolution to exploit
+    a, b = p[0, :2], p[1, :2]
+    ab = b - a
+    denom = float(np.dot(ab, ab))
+    tt = 0.0 if denom == 0 else float(np.clip(-np.dot(a, ab) / denom, 0.0, 1.0))
+    rho_lo = max(0.0, float(np.linalg.norm(a + tt * ab)) - radius)
+    return rho_lo, rho_hi, z_lo, z_hi
+
+
+def _components(geoms, idx) -> list:
+    """Connected parts of body k's geometry: the elements ``idx`` grouped by overlap (exact FCL
+    test in the body frame). Meshes, which may hold several parts, stay on their own."""
+    from ..collision.exact import fcl_geometry, import_fcl
+
+    fcl = import_fcl()
+    prims = [i for i in idx if geoms[i].shape.kind.value != "mesh"]
+    objs = {i: fcl.CollisionObject(fcl_geometry(geoms[i].shape),
+                                   fcl.Transform(geoms[i].pose[:3, :3], geoms[i].pose[:3, 3])) for i in prims}
+    parent = {i: i for i in idx}
+
+    def root(i):
+        while parent[i] != i:
+            i = parent[i]
+        return i
+
+    for a in range(len(prims)):
+        for b in range(a + 1, len(prims)):
+            i, j = prims[a], prims[b]
+            if root(i) != root(j) and fcl.collide(objs[i], objs[j], fcl.CollisionRequest(), fcl.CollisionResult()):
+                parent[root(j)] = root(i)
+    groups: dict = {}
+    for i in idx:
+        groups.setdefault(root(i), []).append(i)
+    return list(groups.values())
+
+
+def containment_candidates(chain, scene, level: Level, classes) -> list:
+    """(part, obstacle) pairs where a connected part of body k could sit wholly inside the obstacle.
+
+    The FFT rows see obstacle surfaces only. If the part meets no surface anywhere in a
+    cell, it is inside the obstacle for the whole cell or for none of it (it is connected,
+    and so is the cell), so one reference point of it at the cell centre decides. Parts are
+    the connected unions of body k's elements checked against that obstacle (a part partly
+    outside would cross the surface, which the rows see). Only pairs whose sizes allow it
+    are kept: the part's widest element's smallest width and the part's diameter must not
+    exceed the obstacle's.
+    """
+    geoms = chain.bodies[level.k].collisions
+    refs_of = [(g.pose[:3, :3] @ rasterise.reference_points(g.shape).T + g.pose[:3, 3:4]).T for g in geoms]
+    targets = [((None, ob.shape, ob.pose), np.ones(len(geoms), bool)) for ob in scene.obstacles]
+    for cls in classes:
+        if cls.key != "world":
+            targets.extend((src, cls.mask) for src in cls.sources)
+    parts_of: dict = {}
+    out = []
+    for (j, shape, pose), mask in targets:
+        if not rasterise.can_enclose(shape):
+            continue
+        key = tuple(np.flatnonzero(mask))
+        if key not in parts_of:
+            parts_of[key] = _components(geoms, list(key))
+        o_width, o_radius = shape_widths(shape)[1], shape.bounding_radius()
+        for part in parts_of[key]:
+            refs = np.concatenate([refs_of[i] for i in part])
+            width = max(shape_widths(geoms[i].shape)[0] for i in part)
+            span = max(max(shape_widths(geoms[i].shape)[2] for i in part),
+                       float(np.max(np.linalg.norm(refs[:, None] - refs[None], axis=2))))
+            if width <= o_width + 1e-12 and span <= 2.0 * o_radius + 1e-12:
+                single = refs if any(geoms[i].shape.kind.value == "mesh" for i in part) else refs[:1]
+                out.append((part[0], single, j, shape, pose, o_radius))
+    return out
+
+
+def by_owner(samples) -> list:
+    """The samples of every class split by owner, once: per class, a list of (owner, points)."""
+    out = []
+    for pts, owner in samples:
+        if len(pts) == 0:
+            out.append([])
+            continue
+        order = np.argsort(owner, kind="stable")
+        owners, starts = np.unique(owner[order], return_index=True)
+        ends = np.r_[starts[1:], len(order)]
+        out.append([(int(j), np.ascontiguousarray(pts[order[a:b]])) for j, a, b in zip(owners, starts, ends)])
+    return out
+
+
+def gather_points(grouped, frames, region):
+    """Obstacle points of every class in the frame ``frames[-1]`` (F_{k-2}), culled to ``region``.
+
+    grouped : per class, a list of (owner, points (m, 3)) (see :func:`by_owner`): world points
+        (owner -1) or points in body ``owner``'s frame, placed with ``frames[owner]``
+    region : (rho_lo, rho_hi, z_lo, z_hi) about the frame's z axis, or None
+    returns (points (p, 3), class index (p,))
+    """
+    inv = invert(frames[-1])
+    if region is not None:
+        rho_lo, rho_hi, z_lo, z_hi = region
+    out, cls_ids = [], []
+    for ci, parts in enumerate(grouped):
+        for j, pts in parts:
+            t = inv if j < 0 else inv @ frames[j]
+            local = pts @ t[:3, :3].T + t[:3, 3]
+            if region is not None:
+                rho2 = local[:, 0] ** 2 + local[:, 1] ** 2
+                keep = (local[:, 2] >= z_lo) & (local[:, 2] <= z_hi) & (rho2 <= rho_hi ** 2) & (rho2 >= rho_lo ** 2)
+                local = local[keep]
+            out.append(local)
+            cls_ids.append(np.full(len(local), ci, dtype=np.int64))
+    if not out:
+        return np.zeros((0, 3)), np.zeros(0, np.int64)
+    return np.concatenate(out), np.concatenate(cls_ids)
+
+
+def cell_centres(j: int, cells, reps, lower, widths) -> np.ndarray:
+    """Joint j's values at the centres of its reduced cells ``cells`` (indices into
+    ``reps[j]``, the grid cells the build keeps for joint j; ``lower``, ``widths``: the grid's
+    lower limits and cell widths per joint)."""
+    return lower[j] + (reps[j][cells] + 0.5) * widths[j]
+
+
+def parent_cells(ids, parents_shape, reps, lower, widths) -> tuple[np.ndarray, np.ndarray]:
+    """The parents of a level's rows: reduced cells of joints 1 … k - 2 given by their flat
+    indices ``ids`` into ``parents_shape``. Returns their (b, k - 2) int cell indices and the
+    (b, k - 2) float joint values at the cells' centres (:func:`cell_centres`)."""
+    m = len(parents_shape)
+    if m:
+        idx = np.array(np.unravel_index(ids, parents_shape)).reshape(m, -1).T
+    else:
+        idx = np.zeros((len(ids), 0), dtype=np.int64)
+    qp = np.column_stack([cell_centres(j, idx[:, j], reps, lower, widths) for j in range(m)]) if m \
+        else np.zeros((len(ids), 0))
+    return idx, qp
+
+
+def estimate_row_points(chain, level: Level, samples, free_red, reps, lower, res, *, n_parents: int = 8) -> float:
+    """Mean number of obstacle points a row of this level sees after culling, from a few
+    parents spread over the free ones (an upper bound: binning drops more)."""
+    k = level.k
+    grouped = by_owner(samples)
+    if k == 1:
+        return float(len(gather_points(grouped, chain.base[None], None)[0]))
+    region = cull_region(chain, level)
+    parents_shape = free_red.shape[:-1]
+    any_free = free_red.reshape(-1, free_red.shape[-1]).any(axis=1)
+    ids = np.flatnonzero(any_free)
+    if len(ids) == 0:
+        return 0.0
+    ids = ids[np.linspace(0, len(ids) - 1, min(n_parents, len(ids))).astype(int)]
+    widths = (chain.upper - chain.lower) / res
+    _, qp = parent_cells(ids, parents_shape, reps, lower, widths)
+    frames = forward(chain.base, sub_table(chain.dh, k - 2), qp)
+    return float(np.mean([len(gather_points(grouped, frames[b], region)[0]) for b in range(len(ids))]))
+
+
+def _group_candidates(cands, chain, level: Level) -> list:
+    """Containment candidates grouped by obstacle: (j, shape, pose, bounding radius, refs)
+    with refs (N_k * e, 3) — every candidate element's reference points, in F_{k-1}, at the
+    centre of every cell of joint k (cell-major)."""
+    if not cands:
+        return []
+    dh, jk = chain.dh, level.k - 1
+    if level.prismatic:
+        tk = dh_matrix(dh.a[jk], dh.alpha[jk], level.variable, dh.theta[jk])
+    else:
+        tk = dh_matrix(dh.a[jk], dh.alpha[jk], dh.d[jk], level.variable)
+    groups: dict = {}
+    for gi, refs, j, shape, pose, radius in cands:
+        groups.setdefault((j, id(shape), id(pose)), (j, shape, pose, radius, []))[4].append(refs)
+    out = []
+    for j, shape, pose, radius, refs in groups.values():
+        r = np.concatenate(refs)
+        pk = np.einsum("nij,rj->nri", tk[:, :3, :3], r) + tk[:, None, :3, 3]  # (N_k, e, 3)
+        if level.prismatic:  # x, y and the z range each reference point sweeps
+            rings = np.stack([pk[0, :, 0], pk[0, :, 1], pk[:, :, 2].min(0), pk[:, :, 2].max(0)], axis=1)
+        else:  # radius and height of each reference point's circle about axis k
+            rings = np.stack([np.hypot(pk[0, :, 0], pk[0, :, 1]), pk[0, :, 2]], axis=1)
+        out.append((j, shape, pose, radius, pk.reshape(-1, 3), rings))
+    return out

@@ -1,0 +1,672 @@
+"""Planning on a ``CSpaceMap`` with OMPL: ``plan`` and its ``PlanResult``.
+
+Owns the planner registry (every geometric planner of the OMPL wheel, by name),
+the start/goal checks, the millisecond infeasibility test (connected components
+of the free cells), the covering-space formulation for planners that need a
+RealVector space, and the certification of the returned path. The state space,
+validity checker and motion validator come from ``ompl_adapter``.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import numbers
+import threading
+import time
+import weakref
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import ArrayLike
+from ompl import base as ob, geometric as og, util as ou
+
+from ..errors import MapError, PlanningError
+from ..engine.options import MAX_TIME_LIMIT
+from .components import MAX_COVER_TURNS, cover_lifts, free_components
+from .ompl_adapter import (TWO_PI, CSpaceMotionValidator, finite_joint_values, joint_info, path_is_certified, q_to_state, segment_is_free, state_slots, state_space, state_to_q, validity_function)
+
+if TYPE_CHECKING:  # for the annotations only
+    from ..engine.cmap import CSpaceMap
+    from ..collision.exact import ExactChecker
+
+log = logging.getLogger(__name__)
+
+PLANNERS = ("PRM", "PRMstar", "RRT", "RRTConnect", "RRTstar", "InformedRRTstar", "SORRTstar", "AORRTC",
+            "BITstar", "FMT", "BFMT", "KPIECE1", "BKPIECE1", "LBKPIECE1")
+_BY_LOWER = {name.lower(): name for name in PLANNERS}
+# informed samplers support RealVector spaces only: planned in the covering space
+_NEEDS_REAL_VECTOR = frozenset({"InformedRRTstar", "SORRTstar", "AORRTC", "BITstar"})
+_NEEDS_PROJECTION = frozenset({"KPIECE1", "BKPIECE1", "LBKPIECE1"})
+# with several goal states (wheel 2.0.1) AORRTC fails and PRM hangs in solve() (a Python validity
+# checker; measured: blocked after 20 s of a 1 s budget). Only the cover formulation makes several.
+_SINGLE_GOAL = frozenset({"AORRTC", "PRM"})
+# AORRTC (wheel 2.0.1) reports "Invalid goal" when the straight start-goal motion is valid
+_DIRECT_FIRST = frozenset({"AORRTC"})
+_INFEASIBLE = "no certified path at this resolution"
+_MAX_TURN_VALUE = 1e6  # rad: a continuous joint's value beyond this loses the precision of a cell
+_log_quiet = False
+# OMPL seeds every random generator it creates from one process-wide generator (ou.RNG.setSeed
+# reseeds it): the seeding and every use of OMPL that may create generators (planner, samplers,
+# simplifier) happen under this lock, so concurrent plan() calls cannot interleave their draws.
+_OMPL_LOCK = threading.Lock()
+
+
+@dataclass
+class PlanResult:
+    """The outcome of :func:`plan`.
+
+    Attributes
+    ----------
+    path : (m, n) float
+        URDF joint values, rad or m; row 0 is the start and, for an exact result, the
+        last row is the goal. Continuous joints are unwrapped: consecutive rows differ
+        by less than π on them, so linear interpolation of the rows in R^n is the motion
+        OMPL validated (the short way round), and the last row equals the goal modulo
+        2π. Empty ((0, n)) when failed or infeasible.
+    status : str
+        "exact", "approximate" (the path ends short of the goal), "failed" or
+        "infeasible" (start and goal in different components of the free cells).
+    planner : str
+        The OMPL planner's canonical name.
+    solve_time_s : float
+        Time in the planner's solve, s (0 when OMPL was not run).
+    certified : bool
+        Every segment of ``path``, linearly interpolated, lies in free closed cells
+        (checked again on the returned rows by exact traversal); False for an empty path.
+    reason : str
+        Why it failed, is approximate or infeasible ("" otherwise).
+    simplify_time_s, total_time_s : float
+        Path simplification time and the whole call, s.
+    formulation : str
+        "real_vector", "so2", "cover(K)" (continuous joints unrolled K turns each way
+        for a planner whose sampler needs a RealVector space), or "none" (infeasible:
+        OMPL not run).
+    meta : dict
+        ``attached``: the endpoints joined to the certified cells by a
+        clearance-certified motion (see ``plan(exact=...)``).
+    """
+
+    path: np.ndarray
+    status: str
+    planner: str
+    solve_time_s: float
+    certified: bool
+    reason: str = ""
+    simplify_time_s: float = 0.0
+    total_time_s: float = 0.0
+    formulation: str = ""
+    meta: dict = field(default_factory=dict)
+
+
+def planner_name(name: str) -> str:
+    """The canonical OMPL name of planner ``name`` (case-insensitive); PlanningError if unknown."""
+    canonical = _BY_LOWER.get(str(name).strip().lower())
+    if canonical is None:
+        raise PlanningError("unknown planner %r; available: %s" % (name, ", ".join(PLANNERS)))
+    return canonical
+
+
+# -- start / goal --------------------------------------------------------------
+
+def _where(cmap) -> str:
+    src = cmap.meta.get("file") if isinstance(getattr(cmap, "meta", None), dict) else None
+    return "map %s: " % src if src else ""
+
+
+def check_limits(joints, q, what: str, *, where: str = "") -> np.ndarray:
+    """(n,) float — ``q`` as an array after checking it against a ``Chain`` or ``CSpaceMap``.
+
+    PlanningError naming ``what`` ("start"/"goal"), prefixed by ``where``, for a wrong
+    length, a non-finite value or a joint outside its limits (continuous joints have none,
+    but their values must lie within +-1e6 rad, where a cell is still resolved).
+    """
+    names, lower, upper, wrap = joint_info(joints)
+    try:
+        arr = np.asarray(q, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise PlanningError("%s%s is not a vector of joint values: %r" % (where, what, q)) from None
+    if arr.size != len(names):
+        raise PlanningError("%s%s has %d values; the %s has %d joints (%s)"
+                            % (where, what, arr.size, "map" if hasattr(joints, "cell_of") else "chain", len(names),
+                               ", ".join(names)))
+    for k, v in enumerate(arr.tolist()):
+        if not math.isfinite(v):
+            raise PlanningError("%s%s: joint %r = %r is not finite" % (where, what, names[k], v))
+        if wrap[k] and abs(v) > _MAX_TURN_VALUE:
+            raise PlanningError("%s%s: continuous joint %r = %.6g is beyond +-%g rad (take it mod 2 pi)"
+                                % (where, what, names[k], v, _MAX_TURN_VALUE))
+        if not wrap[k] and not (lower[k] <= v <= upper[k]):
+            raise PlanningError("%s%s: joint %r = %.6g is outside its limits [%.6g, %.6g]"
+                                % (where, what, names[k], v, lower[k], upper[k]))
+    return arr
+
+
+def check_clear(exact, q, what: str, margin: float, *, where: str = "") -> float:
+    """The exact clearance of ``q``; PlanningError when it collides or is within ``margin``, or when
+    ``q`` is not a vector of finite values of the checker's joints."""
+    q = finite_joint_values(q, tuple(exact.chain.joint_names), "%s%s" % (where, what))
+    pairs = exact.colliding_pairs(q) if hasattr(exact, "colliding_pairs") else []
+    clearance = exact.distance(q)
+    if pairs or clearance <= margin:
+        what_hits = ", ".join("%s-%s" % p for p in pairs[:4]) or "clearance %.4f m <= margin %g m" % (clearance, margin)
+        raise PlanningError("%s%s %s is in collision (%s)" % (where, what, np.array2string(q, precision=4), what_hits))
+    return clearance
+
+
+def check_state(cmap, q, what: str, *, require_free: bool = True) -> np.ndarray:
+    """(n,) float — ``q`` after :func:`check_limits` against the map and, with
+    ``require_free``, PlanningError when its cell is not certified free."""
+    arr = check_limits(cmap, q, what, where=_where(cmap))
+    cell = cmap.cell_of(arr)
+    if require_free and (cell is None or not cmap.free[cell]):
+        raise PlanningError("%s%s %s is not in a certified-free cell (cell %s): it collides, or is too close "
+                            "to an obstacle for this resolution (pass exact= to attach it, or raise the resolution)"
+                            % (_where(cmap), what, np.array2string(arr, precision=4), cell))
+    return arr
+
+
+def _short(v) -> str:
+    return v[:16] + "..." if isinstance(v, str) and len(v) > 16 else repr(v)
+
+
+def check_exact(cmap, exact) -> None:
+    """PlanningError unless ``exact`` (an ExactChecker) answers the question the map was built for.
+
+    Compared, each when the map records it (``cmap.meta``; joints and limits always): the joint
+    names, the joint limits, the locked joint values, the robot model (``robot_digest``), the
+    scene (``scene_digest``), self-collision on/off, the checked self-collision pairs
+    (``rules_digest``: allowed pairs and SRDF rules) and the checker's padding against the map's
+    margin (0 when the map records none). The message names the setting and both values.
+    """
+    where = _where(cmap)
+    meta = cmap.meta if isinstance(getattr(cmap, "meta", None), dict) else {}
+
+    def differ(setting, map_value, exact_value):
+        raise PlanningError("%sthe exact checker does not match the map: %s: the map's %s, the checker's %s"
+                            % (where, setting, map_value, exact_value))
+
+    chain = getattr(exact, "chain", None)
+    if chain is None or not hasattr(exact, "distance"):
+        raise PlanningError("%sexact= must be an ExactChecker (with .chain and .distance), got %r" % (where, exact))
+    names, lower, upper, _ = joint_info(cmap)
+    if tuple(chain.joint_names) != tuple(names):
+        differ("joints", ", ".join(names), ", ".join(chain.joint_names))
+    for k, name in enumerate(names):
+        lo, hi = float(chain.lower[k]), float(chain.upper[k])
+        if abs(lo - lower[k]) > 1e-12 or abs(hi - upper[k]) > 1e-12:
+            differ("limits of joint %r" % name, "[%r, %r]" % (float(lower[k]), float(upper[k])), "[%r, %r]" % (lo, hi))
+    locked = meta.get("locked")
+    if isinstance(locked, dict):
+        mine = dict(getattr(chain, "locked", {}) or {})
+        for name in sorted(set(locked) | set(mine)):
+            a, b = locked.get(name), mine.get(name)
+            if a is None or b is None or not abs(float(a) - float(b)) <= 1e-12:
+                differ("locked joint %r" % name, "none" if a is None else repr(a), "none" if b is None else repr(b))
+    if meta.get("robot_digest") is not None and meta["robot_digest"] != chain.digest():
+        differ("robot model (robot_digest)", _short(meta["robot_digest"]), _short(chain.digest()))
+    if meta.get("scene_digest") is not None:
+        scene = getattr(exact, "scene", None)
+        got = scene.digest() if scene is not None else None
+        if meta["scene_digest"] != got:
+            differ("scene (scene_digest)", _short(meta["scene_digest"]), _short(got))
+    if "self_collision" in meta:
+        mine = getattr(exact, "self_collision", None)
+        if bool(meta["self_collision"]) is not mine:
+            differ("self-collision", "on" if meta["self_collision"] else "off",
+                   {True: "on", False: "off"}.get(mine, repr(mine)))
+        if meta["self_collision"] and meta.get("rules_digest") is not None:
+            rules = getattr(exact, "rules", None)
+            got = rules.digest() if rules is not None else None
+            if meta["rules_digest"] != got:
+                differ("self-collision pairs (allowed pairs / SRDF, rules_digest)", _short(meta["rules_digest"]),
+                       _short(got))
+    margin = _map_margin(cmap)
+    padding = getattr(exact, "padding", None)
+    if not isinstance(padding, numbers.Real) or abs(float(padding) - margin) > 1e-12:
+        differ("margin (the checker's padding)", "%r m" % margin, "%r m" % (padding,))
+
+
+def _map_margin(cmap) -> float:
+    """The map's margin (m, 0 when it records none); PlanningError when recorded but unusable."""
+    meta = cmap.meta if isinstance(getattr(cmap, "meta", None), dict) else {}
+    value = meta.get("margin", 0.0)
+    try:
+        margin = float(value)
+    except (TypeError, ValueError):
+        margin = math.nan
+    if not (math.isfinite(margin) and margin >= 0.0) or isinstance(value, bool):
+        raise PlanningError("%sthe map's margin %r is not a finite distance >= 0 m" % (_where(cmap), value))
+    return margin
+
+
+def _check_budget(time_limit, seed) -> tuple[float, int | None]:
+    """``(time_limit, seed)`` checked: a finite time in (0, 1e6] s, an integer seed or None."""
+    try:
+        t = math.nan if isinstance(time_limit, bool) or not isinstance(time_limit, numbers.Real) else float(time_limit)
+    except OverflowError:
+        t = math.inf
+    if not 0.0 < t <= MAX_TIME_LIMIT:
+        raise PlanningError("time_limit must be a finite number of seconds in (0, %g], got %r"
+                            % (MAX_TIME_LIMIT, time_limit))
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, numbers.Integral)):
+        raise PlanningError("seed must be an integer or None, got %r" % (seed,))
+    return t, None if seed is None else int(seed)
+
+
+def _endpoint(cmap, q, what, exact, levers, margin):
+    """``(q_plan, attachment or None)``: q itself when its cell is certified free, else the
+    certified-free cell centre it is joined to by a bubble-certified motion (attach.py)."""
+    from .attach import attach
+
+    q = check_state(cmap, q, what, require_free=exact is None)
+    cell = cmap.cell_of(q)
+    if cell is not None and cmap.free[cell]:
+        return q, None
+    clearance = check_clear(exact, q, what, margin, where=_where(cmap))
+    a = attach(cmap, exact, levers, q, margin=margin)
+    if a is None:
+        raise PlanningError("%s%s %s is collision-free (clearance %.3f m) but no certified-free cell nearby can be "
+                            "reached by a certified straight motion; raise the resolution"
+                            % (_where(cmap), what, np.array2string(q, precision=4), clearance))
+    return a.to, a
+
+
+# -- OMPL setup helpers ----------------------------------------------------
+
+class _JointProjection(ob.ProjectionEvaluator):
+    """KPIECE projection onto the first joints' values (SO2 angles as they are)."""
+
+    def __init__(self, space, slots):
+        super().__init__(space)
+        self._slots = tuple(slots)
+
+    def getDimension(self):
+        return len(self._slots)
+
+    def defaultCellSizes(self):
+        pass  # OMPL infers cell sizes by sampling the projection
+
+    def project(self, state, out):
+        for i, (c, j, so2) in enumerate(self._slots):
+            out[i] = state[j] if c is None else (state[c].value if so2 else state[c][j])
+
+
+def seed_ompl(seed) -> None:
+    """Quiet OMPL's log to warnings and, unless ``seed`` is None, seed its random numbers."""
+    global _log_quiet
+    if not _log_quiet:
+        ou.setLogLevel(ou.LOG_WARN)
+        _log_quiet = True
+    if seed is None:
+        return
+    ou.noOutputHandler()  # silences "random number generation already started" (it still reseeds)
+    try:
+        ou.RNG.setSeed(int(seed) % 0xFFFFFFFF + 1)  # OMPL ignores 0
+    finally:
+        ou.restorePreviousOutputHandler()
+
+
+def _unwrapped_rows(raw: np.ndarray, start: np.ndarray, wrap: np.ndarray) -> np.ndarray:
+    """Rows of an SO2-space path made continuous from ``start`` on continuous joints."""
+    out = raw.copy()
+    out[0] = start
+    if wrap.any():
+        delta = np.diff(raw[:, wrap], axis=0)
+        # as OMPL's SO2 interpolation: keep |Δ| <= π, else go round the short way
+        delta = np.where(delta > math.pi, delta - TWO_PI, np.where(delta < -math.pi, delta + TWO_PI, delta))
+        out[1:, wrap] = start[wrap] + np.cumsum(delta, axis=0)
+    return _split_long(out, wrap)
+
+
+def _split_long(path: np.ndarray, wrap: np.ndarray) -> np.ndarray:
+    """Insert points on segments that move a continuous joint by π or more (same line)."""
+    if not wrap.any() or len(path) < 2:
+        return path
+    rows = [path[0]]
+    for a, b in zip(path[:-1], path[1:]):
+        m = float(np.max(np.abs(b[wrap] - a[wrap])))
+        k = int(math.ceil(m / (0.9 * math.pi))) if m >= 0.99 * math.pi else 1
+        for i in range(1, k):
+            rows.append(a + (b - a) * (i / k))
+        rows.append(b)
+    return np.array(rows)
+
+
+def path_array(space, path) -> np.ndarray:
+    """The joint values (m, n) of the states of an OMPL path."""
+    return np.array([state_to_q(space, path.getState(i)) for i in range(path.getStateCount())], dtype=float)
+
+
+# -- plan ---------------------------------------------------------------------
+
+def plan(cmap: CSpaceMap, start: ArrayLike, goal: ArrayLike, *, planner: str = "RRTConnect",
+         time_limit: float = 5.0, seed: int | None = None, simplify: bool = True, improve: bool = False,
+         exact: ExactChecker | None = None) -> PlanResult:
+    """Plan a certified path on a ``CSpaceMap`` with an OMPL geometric planner.
+
+    Parameters
+    ----------
+    cmap : CSpaceMap
+        The map; its free cells are the valid states, and a motion is valid when it
+        lies in free closed cells (exact voxel traversal).
+    start, goal : (n,) float
+        URDF joint values of ``cmap.joint_names``, rad or m: finite; continuous joints
+        within ±1e6 rad, the others within their limits.
+    planner : str
+        One of ``PLANNERS``, case-insensitive.
+    time_limit : float
+        Planning budget, s, finite in (0, 1e6] (simplification gets the same budget
+        again).
+    seed : int, optional
+        Seeds OMPL's random numbers (as ``seed mod (2**32-1) + 1``); see Notes.
+    simplify : bool
+        Run OMPL's path simplifier; the simplified path is kept only if every segment
+        still passes the exact motion check, else the planner's path is returned.
+    improve : bool
+        Let anytime (optimising) planners use the whole budget; by default every
+        planner stops at its first exact solution.
+    exact : ExactChecker, optional
+        For a start or goal that is collision-free but not in a certified-free cell
+        (too close to an obstacle for the map's resolution): it is joined to a nearby
+        certified-free cell by a straight motion certified with exact clearance bubbles
+        (attach.py), and the path begins or ends with that motion (``meta["attached"]``
+        names the endpoints). Without it such an endpoint is an error. The checker must
+        answer the map's own question (:func:`check_exact`): same joints and limits,
+        locked joint values, robot model, scene, self-collision setting and pairs
+        (allowed pairs / SRDF), and padding equal to the map's margin.
+
+    Returns
+    -------
+    PlanResult
+        ``status`` "exact", "approximate", "failed" or "infeasible"; ``path`` (m, n)
+        float, rad or m, from the start (to the goal when exact), empty (0, n) when
+        failed or infeasible; ``certified`` True when every segment of ``path`` lies in
+        free closed cells (checked again on the returned rows).
+
+    Raises
+    ------
+    PlanningError
+        ``planner`` is unknown; ``time_limit`` is not a finite number in (0, 1e6] or
+        ``seed`` not an integer; the map's recorded margin is unusable; start or goal
+        has the wrong length, a non-finite value, a joint outside its limits (a
+        continuous joint beyond ±1e6 rad), or (without ``exact``) lies outside the
+        certified-free cells; with ``exact``: the checker does not match the map
+        (naming the setting and both values), the endpoint collides or is within the
+        margin, or no certified-free cell nearby can be reached; a RealVector-only
+        planner on a map with continuous joints whose free cells join start and goal
+        only with more than 3 turns of winding.
+    MapError
+        With ``exact``: the certified path collides at some configuration of a dense
+        re-check (:func:`first_collision`, steps of at most ``VERIFY_STEP`` of every
+        joint's range, the checker's rules without its padding): the map's bits do not
+        hold what its header says (an edited and resealed file, or a map made in code
+        for other inputs). A path certified by a genuine map always passes.
+
+    Notes
+    -----
+    Start and goal are checked first. When they lie in different face-connected
+    components of the free cells the result is "infeasible" at once, without OMPL.
+    Planners whose sampler needs a RealVector space (InformedRRTstar, SORRTstar,
+    BITstar, AORRTC) plan, when the map has continuous joints, in the covering space
+    that unrolls them K turns each way (K the smallest in 1..3 for which the components
+    reach a lift of the goal), towards every reachable lift of the goal (AORRTC: the one
+    nearest the start, as it accepts a single goal state). That is equivalent to
+    planning on the circle for every path that winds at most K turns. AORRTC is not run
+    when the straight start-goal motion is certified (the wheel's AORRTC fails on
+    exactly that case); the straight path is returned.
+
+    Reproducibility. OMPL draws the seed of every random generator it creates (planner,
+    samplers, path simplifier) from one process-wide generator, which ``seed`` resets.
+    Every plan() holds a process-wide lock from that reset (or, unseeded, from its first
+    OMPL object) to the end of simplification, so plans from several threads never
+    interleave their draws: a seeded plan gives the same path in any thread, alongside
+    any other plan() calls, as it does alone (tested with 4 threads). Plans from threads
+    run one solve at a time; that costs no throughput, as the OMPL binding holds the GIL
+    through ``solve()`` (measured). Not reproducible, seeded or not: a result reached by
+    hitting ``time_limit`` (anytime planners with ``improve=True``, a timeout, a
+    simplification cut short) depends on the machine's speed; PRM and PRMstar search
+    their roadmap for a solution in a second thread while it grows, so where they stop
+    depends on thread timing; OMPL objects created outside plan() by other code in the
+    process while a plan runs draw from the same generator.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from cspace_planner import build_cspace, load_robot, load_scene, plan
+    >>> from cspace_planner.io.bundled import data_dir
+    >>> chain = load_robot(data_dir("robots") / "planar_2r.urdf")
+    >>> scene = load_scene(data_dir("scenes") / "planar_maze.yaml")
+    >>> cmap = build_cspace(chain, scene, resolution=128)
+    >>> query = scene.query("2r_south_to_west")
+    >>> result = plan(cmap, query.start, query.goal, seed=1)
+    >>> result.status, result.certified, result.planner, result.path.shape[1]
+    ('exact', True, 'RRTConnect', 2)
+    >>> bool(np.allclose(result.path[0], query.start)), bool(np.allclose(result.path[-1], query.goal))
+    (True, True)
+
+    A start outside the joint limits:
+
+    >>> plan(cmap, [5.0, 0.0], query.goal)
+    Traceback (most recent call last):
+    ...
+    cspace_planner.errors.PlanningError: start: joint 'joint_1' = 5 is outside its limits [-2.9, 2.9]
+    """
+    t_call = time.perf_counter()
+    name = planner_name(planner)
+    names, lower, upper, wrap = joint_info(cmap)
+    n = len(names)
+    time_limit, seed = _check_budget(time_limit, seed)
+    margin = _map_margin(cmap)
+    levers = None
+    if exact is not None:
+        from ..model.kinematics import joint_levers
+
+        check_exact(cmap, exact)
+        levers = joint_levers(exact.chain)
+    q_start_user = check_state(cmap, start, "start", require_free=False)
+    q_goal_user = check_state(cmap, goal, "goal", require_free=False)
+    q_start, att_start = _endpoint(cmap, q_start_user, "start", exact, levers, margin)
+    q_goal, att_goal = _endpoint(cmap, q_goal_user, "goal", exact, levers, margin)
+    if att_start is not None or att_goal is not None:
+        inner = plan(cmap, q_start, q_goal, planner=planner, time_limit=time_limit, seed=seed, simplify=simplify,
+                     improve=improve)
+        rows = [inner.path]
+        if len(inner.path):
+            if att_start is not None:
+                rows.insert(0, q_start_user[None])
+            if att_goal is not None:
+                goal_row = q_goal_user.copy()
+                if wrap.any():  # the goal on the same turn as the path's last row
+                    last = inner.path[-1]
+                    goal_row[wrap] = last[wrap] + np.mod(q_goal_user[wrap] - last[wrap] + np.pi, TWO_PI) - np.pi
+                rows.append(goal_row[None])
+        inner.path = np.vstack(rows)
+        inner.meta["attached"] = [w for w, a in (("start", att_start), ("goal", att_goal)) if a is not None]
+        inner.total_time_s = time.perf_counter() - t_call
+        return _verified(cmap, inner, exact)
+
+    comp = free_components(cmap)
+    ls = int(comp.labels[cmap.cell_of(q_start)])
+    lg = int(comp.labels[cmap.cell_of(q_goal)])
+    empty = np.zeros((0, n))
+    if comp.merged[ls] != comp.merged[lg]:
+        return PlanResult(empty, "infeasible", name, 0.0, False,
+                          _INFEASIBLE + ": start and goal lie in different face-connected components of the "
+                          "free cells", total_time_s=time.perf_counter() - t_call, formulation="none")
+
+    formulation = "so2" if wrap.any() else "real_vector"
+    start_plan, goals_plan = q_start.copy(), [q_goal.copy()]
+    cover_turns = None
+    if wrap.any() and name in _NEEDS_REAL_VECTOR:
+        K, lifts = cover_lifts(comp, ls, lg, int(wrap.sum()))
+        if not lifts:
+            raise PlanningError("%splanner %s needs a RealVector space; with continuous joints it plans with them "
+                                "unrolled up to %d turns, but the free cells join start and goal only with more "
+                                "winding; use another planner (e.g. RRTConnect)" % (_where(cmap), name,
+                                                                                   MAX_COVER_TURNS))
+        cover_turns = K
+        formulation = "cover(%d)" % K
+        start_plan[wrap] = lower[wrap] + np.mod(q_start[wrap] - lower[wrap], TWO_PI)
+        base_goal = q_goal.copy()
+        base_goal[wrap] = lower[wrap] + np.mod(q_goal[wrap] - lower[wrap], TWO_PI)
+        goals_plan = []
+        for w in lifts:
+            g = base_goal.copy()
+            g[wrap] += TWO_PI * np.asarray(w, dtype=float)
+            goals_plan.append(g)
+        if name in _SINGLE_GOAL:
+            goals_plan = [min(goals_plan, key=lambda g: float(np.linalg.norm(g - start_plan)))]
+
+    direct = None
+    if name in _DIRECT_FIRST:
+        direct = next((g for g in goals_plan if segment_is_free(cmap, start_plan, g, short_way=cover_turns is None)),
+                      None)
+    if direct is not None:  # the straight motion is certified (and optimal): the planner is not needed
+        raw, status, reason, t_solve, t_simp = np.array([start_plan, direct]), "exact", "", 0.0, 0.0
+    else:
+        with _OMPL_LOCK:  # the seeding and every random draw of this plan, undisturbed by other threads
+            seed_ompl(seed)
+            raw, status, reason, t_solve, t_simp = _solve(cmap, name, start_plan, goals_plan, cover_turns,
+                                                          time_limit, simplify, improve)
+    if len(raw) == 1:  # a one-state solution (FMT when start == goal): list start and goal
+        raw = np.vstack([raw, raw])
+    if len(raw) == 0:
+        path, certified = empty, False
+    elif cover_turns is None:
+        path = _unwrapped_rows(raw, q_start, wrap)
+        certified = path_is_certified(cmap, path, short_way=False)
+    else:  # rows are continuous in the cover already: move them to the start's turn
+        path = raw.copy()
+        path[:, wrap] += q_start[wrap] - start_plan[wrap]
+        path[0] = q_start
+        path = _split_long(path, wrap)
+        certified = path_is_certified(cmap, path, short_way=False)
+    if len(raw) and not certified:
+        reason = (reason + "; " if reason else "") + "a segment of the returned path failed the exact motion check"
+    result = PlanResult(path, status, name, t_solve, certified, reason, simplify_time_s=t_simp,
+                        total_time_s=time.perf_counter() - t_call, formulation=formulation)
+    return result if exact is None else _verified(cmap, result, exact)
+
+
+VERIFY_STEP = 0.002  # dense re-check of a certified path: steps of at most this share of every joint range
+
+
+def first_collision(exact: ExactChecker, path, *, step: float = VERIFY_STEP) -> np.ndarray | None:
+    """The first configuration along ``path`` ((m, n) float, rows joined by straight lines)
+    that ``exact`` finds colliding, sampled at most ``step`` of every joint's range apart;
+    None when every sample is free. A dense check, not a proof: it is the independent
+    reference a certified path is held to."""
+    path = np.asarray(path, dtype=float)
+    span = exact.chain.upper - exact.chain.lower
+    for a, b in zip(path[:-1], path[1:]):
+        m = int(np.ceil(np.max(np.abs(b - a) / (step * span)))) + 1
+        Q = a + np.linspace(0.0, 1.0, m)[:, None] * (b - a)
+        hit = exact.in_collision_batch(Q)
+        if hit.any():
+            return Q[int(np.argmax(hit))]
+    if len(path) == 1 and exact.in_collision(path[0]):
+        return path[0]
+    return None
+
+
+_UNPADDED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()  # exact checker -> its unpadded twin
+
+
+def _verified(cmap, result: PlanResult, exact: ExactChecker) -> PlanResult:
+    """``result`` once its certified path passes a dense exact check (with ``exact``'s
+    robot, scene and pair rules, without its padding: the margin is the map's own business).
+
+    A map's file is protected against accidental change by its checksum, but a file whose
+    header or bits were edited and resealed on purpose reads as any other; a certified path
+    that collides exposes such a map (or one built for other inputs): MapError.
+    """
+    if not result.certified or not len(result.path):
+        return result
+    plain = exact
+    if exact.padding > 0.0:
+        plain = _UNPADDED.get(exact)
+        if plain is None:
+            from ..collision.exact import ExactChecker
+
+            plain = ExactChecker(exact.chain, exact.scene, self_collision=exact.self_collision,
+                                 allowed_pairs=[tuple(sorted(p)) for p in exact.rules.listed])
+            _UNPADDED[exact] = plain
+    bad = first_collision(plain, result.path)
+    if bad is not None:
+        raise MapError("%sthe map certifies a path that the exact checker finds colliding at %s: the map does not "
+                       "hold what its header describes (an edited or forged map file or cache entry, or one built "
+                       "for another robot or scene); rebuild it"
+                       % (_where(cmap), np.array2string(bad, precision=4, separator=", ")))
+    return result
+
+
+RANGE_CELLS = 8.0
+
+
+def planner_range(cmap) -> float:
+    """Longest extension step for planners that take one: RANGE_CELLS cell diagonals.
+
+    OMPL's default (a fifth of the space's extent) is far longer than the certified
+    straight motions that fit between C-obstacles, so extensions mostly fail; measured on
+    the bundled queries, 8 cell diagonals is never much slower and up to 30x faster.
+    """
+    return RANGE_CELLS * float(np.linalg.norm(cmap.cell_size))
+
+
+def _solve(cmap, name, start, goals, cover_turns, time_limit, simplify, improve):
+    """Run OMPL; returns (path rows as planned (m, n), status, reason, solve s, simplify s)."""
+    space = state_space(cmap, cover_turns=cover_turns)
+    slots = state_slots(space)
+    if name in _NEEDS_PROJECTION and slots[0].component is not None:
+        space.registerDefaultProjection(_JointProjection(space, slots[:min(2, len(slots))]))
+    ss = og.SimpleSetup(space)
+    si = ss.getSpaceInformation()
+    ss.setStateValidityChecker(validity_function(si, cmap))  # = CSpaceValidityChecker, minus the trampoline
+    si.setMotionValidator(CSpaceMotionValidator(si, cmap))
+    s0 = q_to_state(space, start)
+    if len(goals) == 1:
+        ss.setStartAndGoalStates(s0, q_to_state(space, goals[0]))
+    else:
+        ss.addStartState(s0)
+        gs = ob.GoalStates(si)
+        for g in goals:
+            gs.addState(q_to_state(space, g))
+        ss.setGoal(gs)
+    obj = ob.PathLengthOptimizationObjective(si)
+    if not improve:
+        obj.setCostThreshold(obj.infiniteCost())  # the first solution satisfies it
+    ss.setOptimizationObjective(obj)
+    planner = getattr(og, name)(si)
+    if hasattr(planner, "setRange"):
+        planner.setRange(planner_range(cmap))
+    ss.setPlanner(planner)
+    ss.setup()
+    ptc = ob.timedPlannerTerminationCondition(float(time_limit))
+    if not improve:  # also stops planners that ignore the cost threshold (AORRTC)
+        ptc = ob.plannerOrTerminationCondition(ptc, ob.exactSolnPlannerTerminationCondition(ss.getProblemDefinition()))
+    status = ss.solve(ptc)
+    t_solve = ss.getLastPlanComputationTime()
+    kind = status.getStatus()
+    if kind == ob.PlannerStatus.EXACT_SOLUTION:
+        label, reason = "exact", ""
+    elif kind == ob.PlannerStatus.APPROXIMATE_SOLUTION:
+        label = "approximate"
+        reason = "approximate solution: the path ends %.4g from the goal" % ss.getProblemDefinition().getSolutionDifference()
+    else:
+        return np.zeros((0, len(slots))), "failed", "%s: %s within %g s" % (name, status.asString(), time_limit), \
+            t_solve, 0.0
+    raw = path_array(space, ss.getSolutionPath())
+    t_simp = 0.0
+    if simplify and len(raw) > 2:
+        ss.simplifySolution(ob.timedPlannerTerminationCondition(float(time_limit)))
+        t_simp = ss.getLastSimplificationTime()
+        cand = path_array(space, ss.getSolutionPath())
+        # keep the certificate: every simplified segment must pass the exact check again
+        if len(cand) >= 2 and np.array_equal(cand[0], raw[0]) and \
+                path_is_certified(cmap, cand, short_way=cover_turns is None):
+            raw = cand
+        else:
+            log.warning("%s: simplified path failed the exact motion check; keeping the planner's path", name)
+    return raw, label, reason, t_solve, t_simp

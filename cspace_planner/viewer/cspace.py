@@ -1,0 +1,290 @@
+"""The joint-space view of a 2- or 3-joint C-space map, for the browser replay.
+
+This module owns how a ``CSpaceMap`` is drawn beside the robot: a box about
+1 m wide in which joint i runs from its lower limit (0) to its upper limit (1);
+the C-obstacle cells coloured by the body found colliding (``CSpaceMap.level``);
+the path as a line; and a marker at the current configuration, moved by the
+replay's animation. To keep the page light, 2 joints are drawn as one flat
+layer of quads (a quad per run of colliding cells along a row) and 3 joints as
+the faces between colliding and free cells only (translucent, with the faces
+where C-obstacles meet the joint limits drawn fainter still); maps finer than
+``MAX_CELLS_2D`` / ``MAX_CELLS_3D`` cells per joint are reduced by blocks.
+
+The grid geometry is pure numpy (``quads_2d``, ``exposed_faces_3d``, ...,
+each returning ``(vertices (V, 3) float, faces (F, 3) int, colors (V, 3) float
+in [0, 1])``); :func:`draw_cspace` turns it into meshcat objects.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import meshcat.geometry as mg
+
+from . import shapes as vs
+
+# Largest number of cells drawn along one joint; finer maps are reduced by
+# blocks (a block is drawn colliding when any of its cells collides).
+MAX_CELLS_2D = 128
+MAX_CELLS_3D = 64
+
+# Colours of the bodies found colliding (level 1, 2, ...): no red, which the
+# replay keeps for the obstacles.
+PALETTE = np.array([
+    (0.12, 0.47, 0.71), (1.00, 0.50, 0.05), (0.17, 0.63, 0.17), (0.58, 0.40, 0.74),
+    (0.55, 0.34, 0.29), (0.89, 0.47, 0.76), (0.74, 0.74, 0.13), (0.09, 0.75, 0.81),
+])
+BASE_COLOR = np.array((0.35, 0.35, 0.38))    # level 255: the fixed base
+UNKNOWN_COLOR = np.array((0.42, 0.48, 0.60))  # a map without levels
+
+
+def level_table(body_rgb=None) -> np.ndarray:
+    """(256, 3) float — display colour of every level (0 = unknown, k = body k, 255 = the base).
+
+    body_rgb : optional sequence, entry k the (r, g, b) of body k or None (entry 0, the
+        base, unused). Bodies with a colour keep it, so that a C-obstacle has the colour
+        of the link that hits; the others take ``PALETTE``'s; if two bodies would then look
+        alike, every body takes ``PALETTE``'s.
+    """
+    table = np.tile(UNKNOWN_COLOR, (256, 1))
+    k = np.arange(1, 255)
+    table[1:255] = PALETTE[(k - 1) % len(PALETTE)]
+    table[255] = BASE_COLOR
+    n = 0 if body_rgb is None else min(len(body_rgb) - 1, 254)
+    if n > 0:
+        own = table[1:n + 1].copy()
+        for i, c in enumerate(body_rgb[1:n + 1]):
+            if c is not None:
+                own[i] = tuple(c)[:3]
+        gaps = np.linalg.norm(own[:, None] - own[None], axis=-1) + 10.0 * np.eye(n)
+        if gaps.min() > 0.2:
+            table[1:n + 1] = own
+    return table
+
+
+def level_colors(level, table=None) -> np.ndarray:
+    """(k, 3) float — colour of each level in ``level`` ((k,) int; 0 = no level known)."""
+    table = level_table() if table is None else np.asarray(table, dtype=float)
+    return table[np.clip(np.asarray(level).astype(np.int64).reshape(-1), 0, 255)]
+
+
+def coarsen(occupied, level=None, limit: int = MAX_CELLS_3D):
+    """Reduce a grid by blocks so that no axis has more than ``limit`` cells.
+
+    occupied : (N_1, ..., N_d) bool — colliding cells
+    level : same shape, uint8, optional — first body colliding (0 free, 255 base)
+    Returns ``(occupied, level)`` of shape (ceil(N_i / f_i), ...) with integer factors
+    f_i = ceil(N_i / limit): a block collides when any of its cells does, and its
+    level is the smallest level found in it (255, the base, counts last).
+    """
+    occ = np.asarray(occupied, dtype=bool)
+    factors = [max(1, -(-n // limit)) for n in occ.shape]
+    if all(f == 1 for f in factors):
+        return occ, (None if level is None else np.asarray(level))
+    pad = [(0, (-n) % f) for n, f in zip(occ.shape, factors)]
+    blocks = []
+    for n, f in zip(np.pad(occ, pad).shape, factors):
+        blocks += [n // f, f]
+    inner = tuple(range(1, 2 * occ.ndim, 2))
+    occ_c = np.pad(occ, pad).reshape(blocks).any(axis=inner)
+    if level is None:
+        return occ_c, None
+    key = np.where(occ, np.asarray(level, dtype=np.int64), 256)
+    key = np.pad(key, pad, constant_values=256).reshape(blocks).min(axis=inner)
+    return occ_c, np.where(key == 256, 0, key).astype(np.uint8)
+
+
+def _cell_levels(occ, level):
+    return np.zeros(occ.shape, np.int64) if level is None else np.asarray(level, dtype=np.int64)
+
+
+def quads_2d(occupied, level=None, table=None):
+    """The colliding cells of a 2-D grid as flat quads in the unit square (z = 0).
+
+    occupied : (N_1, N_2) bool; level : (N_1, N_2) uint8 or None; table : see :func:`level_colors`
+    Joint 1 runs along x, joint 2 along y. Cells of one row (fixed joint-1 cell)
+    with the same level are merged into one quad.
+    Returns ``(vertices (4r, 3), faces (2r, 3), colors (4r, 3))``.
+    """
+    occ = np.asarray(occupied, dtype=bool)
+    if occ.ndim != 2:
+        raise ValueError("quads_2d needs a 2-D grid, got shape %s" % (occ.shape,))
+    n1, n2 = occ.shape
+    label = np.where(occ, _cell_levels(occ, level) + 1, 0)  # 0 free, >= 1 colliding
+    edge = np.full((n1, 1), -1)
+    padded = np.hstack([edge, label, edge])
+    change = padded[:, 1:] != padded[:, :-1]  # (n1, n2 + 1): a run boundary before column j
+    rows, cols = np.nonzero(change)
+    # consecutive boundaries of the same row delimit one run
+    same_row = rows[1:] == rows[:-1]
+    i = rows[:-1][same_row]
+    j0 = cols[:-1][same_row]
+    j1 = cols[1:][same_row]
+    keep = label[i, j0] > 0
+    i, j0, j1 = i[keep], j0[keep], j1[keep]
+    lev = label[i, j0] - 1
+    x0, x1 = i / n1, (i + 1) / n1
+    y0, y1 = j0 / n2, j1 / n2
+    zero = np.zeros_like(x0)
+    verts = np.stack([np.stack([x0, y0, zero], -1), np.stack([x1, y0, zero], -1),
+                      np.stack([x1, y1, zero], -1), np.stack([x0, y1, zero], -1)], axis=1).reshape(-1, 3)
+    base = 4 * np.arange(len(i))[:, None]
+    faces = np.concatenate([base + [0, 1, 2], base + [0, 2, 3]], axis=1).reshape(-1, 3)
+    colors = np.repeat(level_colors(lev if level is not None else np.zeros(len(i)), table), 4, axis=0)
+    return verts, faces.astype(np.int64), colors
+
+
+def exposed_faces_3d(occupied, level=None, table=None, *, border: bool = False):
+    """The surface of the colliding cells of a 3-D grid, in the unit cube.
+
+    occupied : (N_1, N_2, N_3) bool; level : same shape, uint8, or None; table : see
+    :func:`level_colors`
+    border : False — the faces between a colliding cell and a free cell of the grid;
+        True — the faces where a colliding cell meets the outside of the grid
+    Faces are wound counter-clockwise seen from the free (or outer) side.
+    Returns ``(vertices (4k, 3), faces (2k, 3), colors (4k, 3))``.
+    """
+    occ = np.asarray(occupied, dtype=bool)
+    if occ.ndim != 3:
+        raise ValueError("exposed_faces_3d needs a 3-D grid, got shape %s" % (occ.shape,))
+    shape = np.array(occ.shape, dtype=float)
+    levels = _cell_levels(occ, level)
+    # the outside counts as colliding (no face) for interfaces, as the only "free" for the border
+    padded = np.pad(np.ones_like(occ) if border else occ, 1, constant_values=not border)
+    verts, colors = [], []
+    eye = np.eye(3)
+    for a in range(3):
+        b, c = (a + 1) % 3, (a + 2) % 3
+        for side in (0, 1):
+            shift = [slice(1, -1)] * 3
+            shift[a] = slice(2, None) if side else slice(0, -2)
+            exposed = occ & ~padded[tuple(shift)]
+            idx = np.argwhere(exposed)
+            if not len(idx):
+                continue
+            p0 = idx.astype(float)
+            p0[:, a] += side
+            eb, ec = eye[b], eye[c]
+            quad = [p0, p0 + eb, p0 + eb + ec, p0 + ec]
+            if not side:
+                quad = quad[::-1]  # outward normal -e_a
+            verts.append(np.stack(quad, axis=1).reshape(-1, 3) / shape)
+            lev = levels[tuple(idx.T)] if level is not None else np.zeros(len(idx))
+            colors.append(np.repeat(level_colors(lev, table), 4, axis=0))
+    if not verts:
+        return np.zeros((0, 3)), np.zeros((0, 3), np.int64), np.zeros((0, 3))
+    verts = np.concatenate(verts)
+    base = 4 * np.arange(len(verts) // 4)[:, None]
+    faces = np.concatenate([base + [0, 1, 2], base + [0, 2, 3]], axis=1).reshape(-1, 3)
+    return verts, faces.astype(np.int64), np.concatenate(colors)
+
+
+def unit_coordinates(q, lower, upper, wrap):
+    """Joint values in the unit box of the map view.
+
+    q : (m, d) float — URDF joint values, rad or m; lower, upper : (d,) float;
+    wrap : (d,) bool — continuous joints, taken modulo 2 pi into [lower, lower + 2 pi)
+    Returns ``(u, joined)``: u (m, d) float in [0, 1]; joined (m - 1,) bool, False
+    where a continuous joint crosses the seam between two rows (draw no line there).
+    """
+    q = np.asarray(q, dtype=float)
+    lower = np.asarray(lower, dtype=float)
+    upper = np.asarray(upper, dtype=float)
+    wrap = np.asarray(wrap, dtype=bool)
+    q = np.where(wrap, lower + np.mod(q - lower, 2.0 * np.pi), q)
+    u = np.clip((q - lower) / (upper - lower), 0.0, 1.0)
+    jump = np.abs(np.diff(u, axis=0)) > 0.5
+    joined = ~np.any(jump & wrap, axis=1)
+    return u, joined
+
+
+# Local frame of the view → world: 2 joints as a panel square to the camera
+# (joint 1 to the right, joint 2 up, w towards the camera); 3 joints as an
+# upright box (joint 1 along +y, joint 2 along -x, joint 3 up; the camera is at +x).
+_ROT_3D = np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]])
+# label orientations in the view's frame (columns: text right, text up, normal)
+_LABEL_ROTS_2D = [np.eye(3), np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]])]
+_LABEL_ROTS_3D = [np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]]),   # front face, along joint 1
+                  np.array([[0.0, 0, -1], [-1, 0, 0], [0, 1, 0]]),   # left face, along joint 2
+                  np.array([[0.0, -1, 0], [0, 0, -1], [1, 0, 0]])]   # right of the front, along joint 3
+FRAME_RGB = (0.25, 0.25, 0.28)
+FREE_RGB = (0.99, 0.99, 0.99)
+
+
+def _facing_rotation(towards) -> np.ndarray:
+    """(3, 3) rotation whose z column points ``towards`` (3,), its x column horizontal."""
+    d = np.asarray(towards, dtype=float)
+    d = d / np.linalg.norm(d)
+    right = np.cross(-d, [0.0, 0.0, 1.0])
+    right = right / np.linalg.norm(right) if np.linalg.norm(right) > 1e-9 else np.array([0.0, 1.0, 0.0])
+    return np.column_stack([right, np.cross(d, right), d])
+
+
+def draw_cspace(node, cmap, q, lo, hi, *, labels, table, path_rgb, start_rgb, marker_rgb,
+                facing=(1.0, 0.0, 0.0), size: float = 1.0):
+    """Draw ``cmap`` in joint space at ``node``, beside the robot scene's +y side.
+
+    node : meshcat Visualizer at the view's root
+    cmap : CSpaceMap of 2 or 3 joints (checked by the caller)
+    q : (f, d) float — the replay's animation frames, the map's joints only, rad or m
+    lo, hi : (3,) float — world bounds of the robot scene, m
+    labels : d str — axis captions; table : (256, 3) level colours (:func:`level_table`)
+    facing : (3,) float — direction towards the camera: a 2-joint view is turned square to it
+    Returns ``(marker, view_lo, view_hi)``: marker (f, 3) float, the marker's position
+    in the view's frame at every frame (for the animation); the view's world bounds.
+    """
+    d = cmap.free.ndim
+    occ = ~np.asarray(cmap.free, dtype=bool)
+    u, joined = unit_coordinates(q, cmap.lower, cmap.upper, cmap.wrap)
+    gap = 0.25 * size
+    pose = np.eye(4)
+    if d == 2:
+        pose[:3, :3] = _facing_rotation(facing)
+        pose[:3, 3] = [0.5 * (lo[0] + hi[0]), hi[1] + gap, lo[2]]
+        occ, level = coarsen(occ, cmap.level, MAX_CELLS_2D)
+        verts, faces, colors = quads_2d(occ, level, table)
+        verts = verts * size + [0.0, 0.0, 0.002 * size]
+        square = np.array([[0.0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]]) * size
+        node["free"].set_object(vs.colored_mesh(square, [[0, 1, 2], [0, 2, 3]], np.tile(FREE_RGB, (4, 1)),
+                                                lit=False))
+        if len(faces):
+            node["obstacles"].set_object(vs.colored_mesh(verts, faces, colors, lit=False))
+        points = np.column_stack([u * size, np.full(len(u), 0.004 * size)])
+        marker = points + [0.0, 0.0, 0.01 * size]
+        node["frame"].set_object(vs.box_edges([0, 0, 0.003 * size], [size, size, 0.003 * size], FRAME_RGB))
+        label_at = [[0.5, -0.1, 0.003], [-0.1, 0.5, 0.003]]
+        label_rots = _LABEL_ROTS_2D
+    else:
+        pose[:3, :3] = _ROT_3D
+        pose[:3, 3] = [0.5 * (lo[0] + hi[0]) + 0.5 * size, hi[1] + gap, lo[2]]
+        occ, level = coarsen(occ, cmap.level, MAX_CELLS_3D)
+        verts, faces, colors = exposed_faces_3d(occ, level, table)
+        if len(faces):
+            node["obstacles"].set_object(vs.colored_mesh(verts * size, faces, colors, opacity=0.6))
+        # where C-obstacles meet the joint limits: faint, so that they do not hide the inside
+        verts, faces, colors = exposed_faces_3d(occ, level, table, border=True)
+        if len(faces):
+            node["limits"].set_object(vs.colored_mesh(verts * size, faces, colors, opacity=0.15))
+        points = u * size
+        marker = points
+        node["frame"].set_object(vs.box_edges([0, 0, 0], [size] * 3, FRAME_RGB))
+        label_at = [[0.5, 0.0, -0.1], [0.0, 0.5, -0.1], [1.1, 0.0, 0.5]]
+        label_rots = _LABEL_ROTS_3D
+    node.set_transform(pose)
+    vs.polyline(node["path"], points, path_rgb, 0.006 * size, joined)
+    node["start"].set_object(mg.Sphere(0.015 * size), vs.material(tuple(start_rgb) + (1.0,)))
+    node["start"].set_transform(vs.translation(points[0]))
+    node["marker"].set_object(mg.Sphere(0.03 * size), vs.material(tuple(marker_rgb) + (1.0,)))
+    node["marker"].set_transform(vs.translation(marker[0]))
+    for k, (text, at, rot) in enumerate(zip(labels, label_at, label_rots)):
+        t = np.eye(4)
+        t[:3, :3] = rot
+        t[:3, 3] = np.asarray(at) * size
+        node["label%d" % (k + 1)].set_object(vs.text_label(text, 0.8 * size))
+        node["label%d" % (k + 1)].set_transform(t)
+    # the box and its labels, for the framing
+    lo_box = np.array([-0.15, -0.15, 0.0 if d == 2 else -0.15]) * size
+    hi_box = np.array([1.15, 1.15, 0.01 if d == 2 else 1.15]) * size
+    box = np.array([[x, y, z] for x in (lo_box[0], hi_box[0]) for y in (lo_box[1], hi_box[1])
+                    for z in (lo_box[2], hi_box[2])])
+    world = box @ pose[:3, :3].T + pose[:3, 3]
+    return marker, world.min(axis=0), world.max(axis=0)
