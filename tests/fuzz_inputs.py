@@ -1,4 +1,4 @@
-"""Hypothesis strategies and runners for the fuzz suite (tests/test_fuzz.py).
+"""Hypothesis strategies and runners for the fuzz suite (tests/cli/test_fuzz.py).
 
 Every input is a valid bundled file changed by a drawn mutation: map bytes flipped,
 truncated or with a header field rewritten, scene YAML leaves replaced by odd values,

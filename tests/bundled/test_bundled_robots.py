@@ -9,7 +9,7 @@ links on fixed joints, and side branches such as gripper fingers, belong to the
 body they hang from.  Bodies k and k + 1 (and the base and body 1) are adjacent;
 any other pair of bodies that touches is a self-collision.
 
-Run as a script (``python tests/test_bundled_robots.py``) to print the
+Run as a script (``python tests/bundled/test_bundled_robots.py``) to print the
 self-collision fraction of 2,000 random configurations per robot.
 """
 
@@ -26,7 +26,7 @@ import pytest
 import trimesh
 import yourdfpy
 
-ROBOTS_DIR = Path(__file__).resolve().parents[1] / "robots"
+ROBOTS_DIR = Path(__file__).resolve().parents[2] / "robots"
 PI = 3.14159265358979
 TWO_PI = 6.28318530717959
 

@@ -980,7 +980,7 @@ def test_untrusted_scene_text(tmp_path, case, text, fragment):
 
 def test_scene_text_truncated_anywhere(tmp_path):
     """Every prefix of a MoveIt .scene file (cut at any line, or mid-line) is one SceneError."""
-    text = (Path(__file__).parents[1] / "scenes" / "tabletop.scene").read_text()
+    text = (Path(__file__).parents[2] / "scenes" / "tabletop.scene").read_text()
     lines = text.splitlines(keepends=True)
     path = tmp_path / "cut.scene"
     cuts = [sum(len(ln) for ln in lines[:k]) for k in range(len(lines))]
@@ -1159,7 +1159,7 @@ def test_cli_refuses_a_huge_box_in_one_line_without_crashing(tmp_path):
     import sys
 
     scene = write(tmp_path, "huge.yaml", "obstacles:\n  - name: slab\n    box: {size: [1.0e+200, 1, 1]}\n")
-    robot = Path(__file__).parents[1] / "robots" / "paper_arm.urdf"
+    robot = Path(__file__).parents[2] / "robots" / "paper_arm.urdf"
     for extra in (["--no-map"], ["--no-cache", "--resolution", "16"]):
         res = subprocess.run([sys.executable, "-m", "cspace_planner.cli", "check", str(robot), "--scene", str(scene),
                               "--q", "0 0 0", *extra], capture_output=True, text=True, timeout=300)

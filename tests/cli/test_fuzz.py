@@ -14,7 +14,7 @@ Properties:
   scene, finds colliding: each segment sampled at <= 0.5 % of every joint's range.
 
 The default run tries a few examples per property (seconds, deterministic: derandomized,
-no example database). The long run: ``pytest -m fuzz_long tests/test_fuzz.py`` (or
+no example database). The long run: ``pytest -m fuzz_long tests/cli/test_fuzz.py`` (or
 HYPOTHESIS_PROFILE=long). With FUZZ_LOG=FILE every contract violation is appended to FILE
 as a JSON line instead of failing the test, so that one run collects all of them.
 """

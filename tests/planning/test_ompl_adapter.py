@@ -30,7 +30,7 @@ from cspace_planner.planning import planner as pl
 from cspace_planner.bench import ompl as bench_ompl
 from cspace_planner.planning.components import free_components
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 PI = math.pi
 
 
