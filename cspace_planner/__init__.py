@@ -20,7 +20,7 @@ from .engine.cmap import CSpaceMap
 __version__ = "0.1.0"
 
 _LAZY = {
-    "load_scene": "io.scene_files", "save_scene": "io.scene_yaml",
+    "load_scene": "io.scene_files", "save_scene": "io.scene_yaml", "load_request": "io.moveit",
     "Scene": "model.scene", "Obstacle": "model.scene", "Query": "model.scene",
     "ExactChecker": "collision.exact",
     "build_cspace": "engine.build", "EngineOptions": "engine.options",
