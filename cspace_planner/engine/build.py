@@ -18,7 +18,7 @@ import os
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import asdict, dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -27,11 +27,12 @@ from .cmap import CSpaceMap, memory_budget
 from ..errors import BuildError
 from ..model.geometry import TWO_PI
 from ..model.kinematics import joint_origins
-from .levels import build_profiles, plan_level, profile_work, set_bins
+from .levels import Level, Window, build_profiles, plan_level, profile_work, set_bins
 from .options import MAX_MARGIN, EngineOptions
 from .rows import LevelRows, estimate_row_points
 
 if TYPE_CHECKING:  # for the annotations only
+    from ..collision.selfcollision import SelfCollisionRules
     from ..model.chain import Chain
     from ..model.scene import Scene
 
@@ -224,11 +225,40 @@ def build_cspace(chain: Chain, scene: Scene, *, resolution: int | Sequence[int] 
     ...
     cspace_planner.errors.BuildError: resolution must be at least 2 cells per joint, got [1, 1]
     """
+    t_start = time.perf_counter()
+    settings = _settings(chain, scene, resolution, margin, self_collision, allowed_pairs, srdf, progress, options)
+    stats = {"levels": [], "engine_version": ENGINE_VERSION, "resolution": settings.res.tolist(),
+             "margin": float(settings.margin), "self_collision": bool(self_collision),
+             "obstacles": len(scene.obstacles), "options": asdict(settings.options)}
+    base_hits = _base_collisions(chain, scene, settings.margin)
+    if base_hits:
+        return _base_in_collision(chain, scene, settings, stats, base_hits, t_start)
+    free, level_map = _run_levels(chain, scene, settings, stats, progress)
+    stats["time_s"] = time.perf_counter() - t_start
+    stats["free_fraction"] = float(free.mean())
+    free.flags.writeable = False  # handed over: the map adopts an array it owns without a copy
+    return CSpaceMap(free, chain.joint_names, settings.lower, settings.upper, wrap=chain.wrap, level=level_map,
+                     meta=_meta(chain, scene, settings.rules, stats))
+
+
+class _Settings(NamedTuple):
+    """The arguments of a build, checked and resolved (see :func:`_settings`)."""
+
+    res: np.ndarray  # (n,) int64 cells per joint
+    margin: float
+    options: EngineOptions
+    rules: SelfCollisionRules | None  # None: no self-collision checks
+    lower: np.ndarray  # (n,) float joint limits the cells tile
+    upper: np.ndarray
+
+
+def _settings(chain, scene, resolution, margin, self_collision, allowed_pairs, srdf, progress, options) -> _Settings:
+    """The arguments of :func:`build_cspace` checked (BuildError, in the order its docstring
+    lists them) and resolved: 'auto', the default options, the self-collision rules."""
     from .auto import resolve
     from ..collision.exact import check_geometry
     from ..collision.selfcollision import SelfCollisionRules
 
-    t_start = time.perf_counter()
     if options is not None and not isinstance(options, EngineOptions):
         raise BuildError("options must be an EngineOptions or None, got %r" % (options,))
     resolution, options = resolve(chain, resolution, options)
@@ -247,52 +277,40 @@ def build_cspace(chain: Chain, scene: Scene, *, resolution: int | Sequence[int] 
     for name, lo, hi in zip(chain.joint_names, lower, upper):
         if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
             raise BuildError("joint %s: the limits [%r, %r] must be finite with lower < upper" % (name, float(lo), float(hi)))
-    n = chain.n
-    stats = {"levels": [], "engine_version": ENGINE_VERSION, "resolution": res.tolist(),
-             "margin": float(margin), "self_collision": bool(self_collision), "obstacles": len(scene.obstacles),
-             "options": asdict(options)}
+    return _Settings(res=res, margin=margin, options=options, rules=rules, lower=lower, upper=upper)
 
-    base_hits = _base_collisions(chain, scene, margin)
-    if base_hits:
-        stats["base_in_collision"] = [list(p) for p in base_hits]
-        stats["time_s"] = time.perf_counter() - t_start
-        log.warning("the robot's base touches %s: every configuration collides",
-                    ", ".join(sorted({b for _, b in base_hits})))
-        free = np.zeros(tuple(res), dtype=bool)
-        level_map = np.full(tuple(res), 255, dtype=np.uint8)
-        return CSpaceMap(free, chain.joint_names, lower, upper, wrap=chain.wrap, level=level_map,
-                         meta=_meta(chain, scene, rules, stats))
 
+def _base_in_collision(chain, scene, settings: _Settings, stats, base_hits, t_start) -> CSpaceMap:
+    """The map of a robot whose fixed base touches an obstacle: every cell collides (label 255)."""
+    stats["base_in_collision"] = [list(p) for p in base_hits]
+    stats["time_s"] = time.perf_counter() - t_start
+    log.warning("the robot's base touches %s: every configuration collides",
+                ", ".join(sorted({b for _, b in base_hits})))
+    shape = tuple(settings.res)
+    free = np.zeros(shape, dtype=bool)
+    level_map = np.full(shape, 255, dtype=np.uint8)
+    return CSpaceMap(free, chain.joint_names, settings.lower, settings.upper, wrap=chain.wrap, level=level_map,
+                     meta=_meta(chain, scene, settings.rules, stats))
+
+
+def _run_levels(chain, scene, settings: _Settings, stats, progress) -> tuple[np.ndarray, np.ndarray]:
+    """Levels 1 … n in order, each on the prefix cells the earlier ones left free (pruning),
+    with their statistics appended to ``stats["levels"]``. Returns the full grid's ``free``
+    (bool) and ``level`` (uint8: the first colliding body, 0 where free)."""
+    n, res, lower = chain.n, settings.res, settings.lower
     canon, reps = zip(*(_canonical(chain, j, int(res[j])) for j in range(n)))
     free_red = np.ones((), dtype=bool)  # free prefix cells on the reduced grid
     collided = []  # per level: (reduced prefix..., N_k) bool, newly colliding at that level
     sample_cache = {}
     for k in range(1, n + 1):
         t0 = time.perf_counter()
-        classes = _point_classes(chain, k, rules, margin)
+        classes = _point_classes(chain, k, settings.rules, settings.margin)
         rows_todo = int(free_red.sum())
-        level = plan_level(chain, k, lower, upper, res, options)
+        level = plan_level(chain, k, lower, settings.upper, res, settings.options)
         rows_total = int(np.prod(res[:k - 1])) if k > 1 else 1
         free_full_count = int(free_red.astype(np.int64)[np.ix_(*canon[:k - 1])].sum()) if k > 1 else 1
-        if level.empty:
-            hit = np.zeros(free_red.shape + (int(res[k - 1]),), dtype=bool)
-            lstats = {"rows_evaluated": 0, "points": 0}
-        else:
-            masks = [(c.key, c.mask, c.extra) for c in classes]
-            _choose_bins(chain, scene, level, classes, free_red, reps, lower, res, margin, options,
-                         sample_cache, rows_todo)
-            samples = _samples(classes, scene, level, sample_cache)
-            if sum(len(p) for p, _ in samples) == 0:
-                # no obstacle surface anywhere body k can reach: free, unless the whole reach
-                # ball lies inside an obstacle (then nothing of it is on a surface either)
-                inside = any(rasterise.contains(ob.shape, ob.pose, level.window[0][None])[0]
-                             for ob in scene.obstacles if rasterise.can_enclose(ob.shape))
-                hit = np.full(free_red.shape + (int(res[k - 1]),), inside, dtype=bool)
-                lstats = {"rows_evaluated": 0, "points": 0, "no_obstacle_in_reach": True}
-            else:
-                build_profiles(level, chain, masks, options)
-                rows = LevelRows(chain, scene, level, classes, samples, options)
-                hit, lstats = rows.evaluate(free_red, reps, lower, res, progress)
+        hit, lstats = _evaluate_level(chain, scene, level, classes, free_red, reps, settings, sample_cache,
+                                      rows_todo, progress)
         new_free = free_red[..., None] & ~hit
         collided.append(hit & free_red[..., None])
         lstats.update({
@@ -309,19 +327,44 @@ def build_cspace(chain: Chain, scene: Scene, *, resolution: int | Sequence[int] 
         if free_red.any() and not new_free.any():
             _note_all_colliding(stats, chain, k, any(c.key != "world" for c in classes))
         free_red = new_free if k == n else new_free[..., reps[k - 1]]
+    return _expand(free_red, collided, canon, res)
 
-    # expand the reduced prefix axes back to the full grid
+
+def _evaluate_level(chain, scene, level, classes, free_red, reps, settings: _Settings, sample_cache, rows_todo,
+                    progress) -> tuple[np.ndarray, dict]:
+    """Level k on the free prefix cells: ``(hit (reduced prefix..., N_k) bool, statistics)``.
+    A body without geometry collides nowhere; with no obstacle surface in its reach window the
+    level is all free, or all colliding when the window's centre lies inside an obstacle."""
+    res, options = settings.res, settings.options
+    n_k = int(res[level.k - 1])
+    if level.empty:
+        return np.zeros(free_red.shape + (n_k,), dtype=bool), {"rows_evaluated": 0, "points": 0}
+    masks = [(c.key, c.mask, c.extra) for c in classes]
+    _choose_bins(chain, scene, level, classes, free_red, reps, settings, sample_cache, rows_todo)
+    samples = _samples(classes, scene, level, sample_cache)
+    if sum(len(p) for p, _ in samples) == 0:
+        # no obstacle surface anywhere body k can reach: free, unless the whole reach
+        # ball lies inside an obstacle (then nothing of it is on a surface either)
+        inside = any(rasterise.contains(ob.shape, ob.pose, level.window.centre[None])[0]
+                     for ob in scene.obstacles if rasterise.can_enclose(ob.shape))
+        hit = np.full(free_red.shape + (n_k,), inside, dtype=bool)
+        return hit, {"rows_evaluated": 0, "points": 0, "no_obstacle_in_reach": True}
+    build_profiles(level, chain, masks, options)
+    rows = LevelRows(chain, scene, level, classes, samples, options)
+    return rows.evaluate(free_red, reps, settings.lower, res, progress)
+
+
+def _expand(free_red, collided, canon, res) -> tuple[np.ndarray, np.ndarray]:
+    """The reduced prefix axes expanded back to the full grid: ``(free, level)``, ``level``
+    the first level each cell collides at (0 where free)."""
+    n = len(res)
     free = free_red[np.ix_(*canon[:n - 1], np.arange(int(res[n - 1])))] if n > 1 else free_red
     level_map = np.zeros(tuple(res), dtype=np.uint8)
     for k, hit in enumerate(collided, start=1):
         full = hit[np.ix_(*canon[:k - 1], np.arange(int(res[k - 1])))] if k > 1 else hit
         full = full.reshape(full.shape + (1,) * (n - k))
         level_map[np.broadcast_to(full, level_map.shape) & (level_map == 0)] = k
-    stats["time_s"] = time.perf_counter() - t_start
-    stats["free_fraction"] = float(free.mean())
-    free.flags.writeable = False  # handed over: the map adopts an array it owns without a copy
-    return CSpaceMap(free, chain.joint_names, lower, upper, wrap=chain.wrap, level=level_map,
-                     meta=_meta(chain, scene, rules, stats))
+    return free, level_map
 
 
 def _note_all_colliding(stats, chain, k, self_checked) -> None:
@@ -391,7 +434,7 @@ def _samples(classes, scene, level, cache) -> list:
     """
     out = []
     window = level.window
-    wkey = None if window is None else (tuple(np.round(window[0], 9)), round(window[1], 9))
+    wkey = None if window is None else (tuple(np.round(window.centre, 9)), round(window.radius, 9))
     for cls in classes:
         pts, owner = [], []
         if cls.key == "world":
@@ -414,16 +457,16 @@ def _samples(classes, scene, level, cache) -> list:
     return out
 
 
-def _reach_window(chain, level, margin) -> tuple:
-    """(centre (3,), radius): a world ball holding body k, and everything within its
-    dilation and the margin, at every configuration — through the URDF joint origins P_1 … P_k."""
+def _reach_window(chain, level: Level, margin: float) -> Window:
+    """A world ball holding body k, and everything within its dilation and the margin, at
+    every configuration — through the URDF joint origins P_1 … P_k."""
     origins = joint_origins(chain)
     radius = origins.link_sum(0, level.k - 1, start=level.reach)
     pad = level.bound_c + level.bound_d * level.reach + level.size + level.cover + margin
-    return origins.points[0].copy(), radius + pad + 2.0 * level.size
+    return Window(origins.points[0].copy(), radius + pad + 2.0 * level.size)
 
 
-def _choose_bins(chain, scene, level, classes, free_red, reps, lower, res, margin, options, cache, rows_todo):
+def _choose_bins(chain, scene, level: Level, classes, free_red, reps, settings: _Settings, cache, rows_todo) -> None:
     """Bin size and obstacle-sample cover for a level, as fine as its work budget allows.
 
     The defaults are fractions of the level's inherent slack (prefix motion plus the
@@ -433,9 +476,10 @@ def _choose_bins(chain, scene, level, classes, free_red, reps, lower, res, margi
     bins and denser samples only tighten the map: certification holds at any size.
     A bin budget r times the default's (r > 1) lifts the limits with it: pairs_max times r,
     finest over sqrt(r) (the work grows as 1 / scale²). grid_max, the cap on one link
-    occupancy's distance evaluations, is not lifted: on mesh links those evaluations cost far
-    more, and a lifted cap took a UR5's build at 8x from 15 s to 163 s (measured).
+    occupancy's distance evaluations, is not lifted: on mesh links those evaluations are costly.
+    Sets ``level``'s bins and cover (:func:`set_bins`), its ``window`` and its ``budget``.
     """
+    lower, res, margin, options = settings.lower, settings.res, settings.margin, settings.options
     inherent = max(level.inherent, options.min_size)
     cover_t = max(options.min_size, options.cover_scale * inherent)
     size_t = max(options.min_size, options.bin_scale * inherent)

@@ -32,7 +32,7 @@ import os
 import zlib
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -113,9 +113,9 @@ class CSpaceMap:
     def __init__(self, free: ArrayLike, joint_names: Sequence[str], lower: ArrayLike, upper: ArrayLike, *,
                  wrap: ArrayLike | None = None, level: ArrayLike | None = None, meta: dict | None = None) -> None:
         free = _bool_grid(free)
-        names, self.lower, self.upper, self.wrap, self.meta = check_grid(
-            joint_names, lower, upper, free.shape, wrap, meta)
-        self.joint_names = names
+        grid = check_grid(joint_names, lower, upper, free.shape, wrap, meta)
+        self.joint_names, self.lower, self.upper, self.wrap = grid.joint_names, grid.lower, grid.upper, grid.wrap
+        self.meta = grid.meta
         self.level = _labels(level, free.shape)
         if free.flags.writeable or not free.flags.owndata:
             free = free.copy()  # the map is a snapshot of the caller's array
@@ -319,8 +319,8 @@ class CSpaceMap:
         path = Path(path)
         header, body, start = read_map_file(path, _check_shape)
         free_shape, sizes, meta = header_grid(header, path)
-        names, lower, upper, wrap, meta = check_grid(header["joint_names"], header["lower"], header["upper"],
-                                                     free_shape, header["wrap"], meta, where=str(path))
+        grid = check_grid(header["joint_names"], header["lower"], header["upper"], free_shape, header["wrap"], meta,
+                          where=str(path))
         cells = math.prod(free_shape)
         n_bits, n_labels = sizes
         if n_bits != (cells + 7) // 8:
@@ -334,7 +334,8 @@ class CSpaceMap:
         level = None
         if n_labels:
             level = np.frombuffer(inflate(payload[n_bits:], cells, path), dtype=np.uint8).reshape(free_shape)
-        cmap = cls(free.reshape(free_shape), names, lower, upper, wrap=wrap, level=level, meta=meta)
+        cmap = cls(free.reshape(free_shape), grid.joint_names, grid.lower, grid.upper, wrap=grid.wrap, level=level,
+                   meta=grid.meta)
         cmap.meta["file"] = str(path)
         if chain is not None or scene is not None:
             cmap.check_matches(chain=chain, scene=scene, where=str(path))
@@ -402,8 +403,18 @@ def _check_shape(shape, where) -> tuple[int, ...]:
     return tuple(int(v) for v in shape)
 
 
-def check_grid(joint_names, lower, upper, shape, wrap=None, meta=None, *, where="CSpaceMap"):
-    """Validated ``(joint_names, lower, upper, wrap, meta)`` of a grid of ``shape`` cells.
+class Grid(NamedTuple):
+    """A grid's axes, checked (see :func:`check_grid`)."""
+
+    joint_names: tuple[str, ...]
+    lower: np.ndarray  # (n,) float
+    upper: np.ndarray  # (n,) float
+    wrap: np.ndarray  # (n,) bool
+    meta: dict  # a checked copy
+
+
+def check_grid(joint_names, lower, upper, shape, wrap=None, meta=None, *, where="CSpaceMap") -> Grid:
+    """The validated :class:`Grid` of ``shape`` cells with these axes.
 
     Checks, before anything is allocated: a shape of n >= 1 axes of at least one cell each,
     with no more cells (padded copy included) than fit in memory; n unique non-empty joint
@@ -451,7 +462,7 @@ def check_grid(joint_names, lower, upper, shape, wrap=None, meta=None, *, where=
         if wr[j] and abs((b - a) - TWO_PI) > 8 * np.finfo(float).eps * max(TWO_PI, abs(a), abs(b)):
             raise MapError("%s: joint '%s' is continuous (wrap) but its limits [%r, %r] span %r, not one turn (2 pi)"
                            % (where, name, a, b, b - a))
-    return names, lo, hi, wr, _check_meta(meta, names, shape, where)
+    return Grid(names, lo, hi, wr, _check_meta(meta, names, shape, where))
 
 
 def _check_meta(meta, names, shape, where) -> dict:

@@ -18,6 +18,7 @@ sub-cell half-diagonal added, so it errs only towards "occupied".
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 import scipy.fft
@@ -27,6 +28,14 @@ from .options import EngineOptions
 from ..model.geometry import TWO_PI, Shape
 from ..model.kinematics import dh_matrix, joint_origins
 
+
+
+class Window(NamedTuple):
+    """A ball in the world: the region of obstacle points a body can meet (see
+    ``build._reach_window``); ``rasterise.surface_samples`` takes it as its window."""
+
+    centre: np.ndarray  # (3,) float, m
+    radius: float  # m
 
 
 @dataclass
@@ -74,7 +83,7 @@ class Level:
     spectra: np.ndarray | None = None  # (G_total, n_fft // 2 + 1) complex, all sets concatenated
     empty: bool = False  # body k has no collision geometry
     # set by the engine when it plans the level:
-    window: tuple | None = None  # (centre (3,), radius): the world ball of obstacle points body k can meet
+    window: Window | None = None  # the world ball of obstacle points body k can meet
     budget: dict | None = None  # the pair budget: {"pairs", "points_per_row", "scale"}
 
     @property
@@ -82,8 +91,17 @@ class Level:
         return self.n_a * self.n_b
 
 
-def prefix_bound(chain, k: int, widths: np.ndarray) -> tuple[float, float, np.ndarray]:
-    """``(C, D, R)`` with ``e(x) <= C + D |x - P_k|`` for every point x of body k (docs/design.md, section 6.2).
+class PrefixBound(NamedTuple):
+    """``e(x) <= c + d |x - P_k|``: how far the prefix joints moving within their cells can move
+    a point x of body k (see :func:`prefix_bound`)."""
+
+    c: float  # m
+    d: float  # m per m
+    axis_bounds: np.ndarray  # (k - 1,) float: per prefix joint, the distance bound R_j of P_k from its axis
+
+
+def prefix_bound(chain, k: int, widths: np.ndarray) -> PrefixBound:
+    """The :class:`PrefixBound` of body k, for cells of ``widths`` (docs/design.md, section 6.2).
 
     When the prefix joints move within their cells (half-widths ``widths / 2``), a
     point at distance r from revolute axis j moves at most (Δ_j / 2) r, and a
@@ -91,10 +109,10 @@ def prefix_bound(chain, k: int, widths: np.ndarray) -> tuple[float, float, np.nd
     through the URDF joint origins P_i (each fixed in the bodies on both sides of
     its revolute joint): dist(P_{j+1}, axis_j) + Σ_{i=j+1}^{k-1} |P_{i+1} - P_i| + |x - P_k|
     (``kinematics.JointOrigins.axis_to_origin``).
-    R : (k - 1,) float — that bound without the |x - P_k| term, per prefix joint.
+    ``axis_bounds`` holds that bound without the |x - P_k| term, per prefix joint.
     """
     if k == 1:
-        return 0.0, 0.0, np.zeros(0)
+        return PrefixBound(0.0, 0.0, np.zeros(0))
     origins = joint_origins(chain)
     c = d = 0.0
     bounds = np.zeros(k - 1)
@@ -106,7 +124,7 @@ def prefix_bound(chain, k: int, widths: np.ndarray) -> tuple[float, float, np.nd
             continue
         c += half * bounds[j]
         d += half
-    return c, d, bounds
+    return PrefixBound(c, d, bounds)
 
 
 def _reference_and_shifts(variable: np.ndarray, pitch: float, circular: bool, n_fft: int):
@@ -120,18 +138,30 @@ def _reference_and_shifts(variable: np.ndarray, pitch: float, circular: bool, n_
     return ref, shifts, resid
 
 
+def cell_widths(lower, upper, resolution) -> np.ndarray:
+    """(n,) float — the cell widths of a grid of ``resolution`` cells per joint over
+    ``[lower, upper]``, rad or m."""
+    return (np.asarray(upper) - np.asarray(lower)) / np.asarray(resolution)
+
+
+def cell_centres(lower: float, width: float, cells) -> np.ndarray:
+    """One joint's values at the centres of its cells ``cells`` (int array): ``lower + (i + 1/2)
+    width``, for the joint's lower limit and cell width."""
+    return lower + (cells + 0.5) * width
+
+
 def plan_level(chain, k: int, grid_lower, grid_upper, resolution, options: EngineOptions) -> Level:
     """Level k (1-based) without bins: cells, DH values, bounds and the link's extent."""
     j = k - 1
     body = chain.bodies[k]
     n_cells = int(resolution[j])
-    width = float(grid_upper[j] - grid_lower[j]) / n_cells
-    q = grid_lower[j] + (np.arange(n_cells) + 0.5) * width
+    widths = cell_widths(grid_lower, grid_upper, resolution)
+    width = float(widths[j])
+    q = cell_centres(grid_lower[j], width, np.arange(n_cells))
     prismatic = bool(chain.prismatic[j])
     dh = chain.dh
     variable = dh.sign[j] * q + (dh.d[j] if prismatic else dh.theta[j])
-    widths = (np.asarray(grid_upper) - np.asarray(grid_lower)) / np.asarray(resolution)
-    bound_c, bound_d, r_bounds = prefix_bound(chain, k, widths)
+    bound_c, bound_d, _ = prefix_bound(chain, k, widths)
     level = Level(k=k, prismatic=prismatic, n_cells=n_cells, width=width, variable=variable, pitch=width,
                   n_fft=1, shifts=np.zeros(n_cells, np.int64), sweep=width / 2, ref=float(variable[0]),
                   bound_c=bound_c, bound_d=bound_d, center=np.asarray(chain.axis_points[j], dtype=float))
@@ -523,20 +553,27 @@ def _along_window(level, ua, ub, along, centre, radius):
     return sel if len(sel) else None
 
 
-def shape_widths(shape: Shape) -> tuple[float, float, float]:
-    """``(min width, lower bound; min width, upper bound; diameter, lower bound)`` of a shape,
-    m — for "could this element sit inside that obstacle?" (it can only if its smallest
-    width and its diameter do not exceed the obstacle's)."""
+class Widths(NamedTuple):
+    """Bounds of a shape's size, m (see :func:`shape_widths`)."""
+
+    min_lower: float  # a lower bound of its smallest width
+    min_upper: float  # an upper bound of its smallest width
+    diameter: float  # a lower bound of its diameter
+
+
+def shape_widths(shape: Shape) -> Widths:
+    """The :class:`Widths` of a shape — for "could this element sit inside that obstacle?" (it
+    can only if its smallest width and its diameter do not exceed the obstacle's)."""
     k = shape.kind.value
     if k == "box":
         w = float(min(shape.size))
-        return w, w, float(max(shape.size))
+        return Widths(w, w, float(max(shape.size)))
     if k == "sphere":
-        return 2.0 * shape.radius, 2.0 * shape.radius, 2.0 * shape.radius
+        return Widths(2.0 * shape.radius, 2.0 * shape.radius, 2.0 * shape.radius)
     if k in ("cylinder", "cone"):
         r, h = shape.radius, shape.length
         upper = float(min(2.0 * r, h))
         lower = upper if k == "cylinder" else 2.0 * r * h / (r + np.hypot(r, h))  # cone: inscribed ball
-        return lower, upper, float(max(2.0 * r, h))
+        return Widths(lower, upper, float(max(2.0 * r, h)))
     ext = np.ptp(shape.vertices, axis=0) if len(shape.vertices) else np.zeros(3)
-    return 0.0, float(ext.min()), float(ext.max())
+    return Widths(0.0, float(ext.min()), float(ext.max()))

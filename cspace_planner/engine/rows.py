@@ -15,17 +15,20 @@ numpy; both give the same map.
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
 from enum import IntEnum
+from typing import NamedTuple
 
 import numpy as np
 import scipy.fft
 
 from .. import backend
 from . import rasterise
-from ..model.geometry import TWO_PI, invert
+from ..model.geometry import TWO_PI, Shape, invert
 from ..model.kinematics import DHTable, dh_matrix, forward
-from .levels import Level, motion_bound, shape_widths
+from .levels import Level, cell_centres, cell_widths, motion_bound, shape_widths
 
 
 
@@ -40,6 +43,107 @@ class BinInt(IntEnum):
     STRIDE = 5  # bins per (class, motion level) in the group table
     N_GROUPS = 6
     ROW_BASE = 7  # batch slot of the block's first row
+
+
+class Region(NamedTuple):
+    """A region of revolution about the z axis of F_{k-2} (axis k-1): the points with
+    ``rho_lo <= rho <= rho_hi`` and ``z_lo <= z <= z_hi`` (see :func:`cull_region`)."""
+
+    rho_lo: float
+    rho_hi: float
+    z_lo: float
+    z_hi: float
+
+
+class Candidate(NamedTuple):
+    """A (part, obstacle) pair where a connected part of body k could sit wholly inside the
+    obstacle (see :func:`containment_candidates`)."""
+
+    element: int  # the part's first element (index into body k's collision geometry)
+    refs: np.ndarray  # (e, 3) the part's reference points in body k's frame F_k
+    owner: int | None  # the body carrying the obstacle, None for a world obstacle
+    shape: Shape  # the obstacle
+    pose: np.ndarray  # (4, 4) its pose: world, or in body ``owner``'s frame
+    radius: float  # its bounding radius about ``pose``'s origin, m
+
+
+class Target(NamedTuple):
+    """One obstacle's containment candidates, ready for every cell of joint k (see
+    :meth:`LevelRows.contained_at`)."""
+
+    owner: int | None  # the body carrying the obstacle, None for a world obstacle
+    shape: Shape
+    pose: np.ndarray  # (4, 4): world, or in body ``owner``'s frame
+    radius: float  # bounding radius, m
+    refs: np.ndarray  # (N_k * e, 3) the candidates' reference points in F_{k-1} at every cell centre, cell-major
+    # (e, 2) rho and z of each reference point's circle about axis k; prismatic level: (e, 4) x, y
+    # and the z range its segment along the axis sweeps
+    rings: np.ndarray
+
+
+class RowTurns(NamedTuple):
+    """Per row, the motion of joint k-1 that takes a point of F_{k-2} to the row:
+    ``x' = cos x + sin y, y' = cos y - sin x, z' = z - dz`` (then ``LevelRows.inv_const``)."""
+
+    cos: np.ndarray  # (r,) float64
+    sin: np.ndarray
+    dz: np.ndarray
+
+
+class RowWindows(NamedTuple):
+    """Per obstacle point (of F_{k-2}), the interval ``[lo, hi]`` of joint k-1's DH variable
+    over which it lies in the bounding ball of level k's bins (revolute: repeated every turn);
+    ``always``: at every value, ``never``: at none."""
+
+    lo: np.ndarray  # (m,) float
+    hi: np.ndarray  # (m,) float
+    always: np.ndarray  # (m,) bool
+    never: np.ndarray  # (m,) bool
+
+
+class PairBlock(NamedTuple):
+    """A block of (point, row) pairs (see :meth:`LevelRows._pair_blocks`): point
+    ``points[i]`` meets the ``counts[i]`` rows ``order[first[i]:first[i] + counts[i]]``."""
+
+    points: np.ndarray  # (u,) int, indices into the parent's points
+    counts: np.ndarray  # (u,) int
+    first: np.ndarray  # (u,) int, first rank in ``order``
+    order: np.ndarray  # (r,) int, the rows sorted by value
+
+
+class _Block(NamedTuple):
+    """One unit of a level's work: the parents ``ids`` (flat indices), and of each of their
+    free rows every ``parts``-th from ``part``."""
+
+    ids: np.ndarray
+    part: int
+    parts: int
+
+
+@dataclass
+class _Sweep:
+    """What the blocks of one :meth:`LevelRows.evaluate` call share: the reduced grid, the
+    result array each row writes its own part of, and the statistics and progress."""
+
+    free_red: np.ndarray
+    reps: tuple
+    lower: np.ndarray
+    widths: np.ndarray
+    hit: np.ndarray
+    stats: dict
+    total_rows: int
+    progress: Callable[[int, int, int], object] | None
+    done: int = 0
+    lock: threading.Lock = field(default_factory=threading.Lock)
+
+    def report(self, k: int, rows_evaluated: int, points: int) -> None:
+        """Add a finished block's counts to the statistics and call ``progress``."""
+        with self.lock:
+            self.stats["rows_evaluated"] += rows_evaluated
+            self.stats["points"] += points
+            self.done += rows_evaluated
+            if self.progress is not None:
+                self.progress(k, self.done, self.total_rows)
 
 
 def sub_table(dh: DHTable, m: int) -> DHTable:
@@ -89,8 +193,11 @@ class LevelRows:
         self.cands = containment_candidates(chain, scene, level, classes)
         self.cand_targets = _group_candidates(self.cands, chain, level)
         self._index_targets()
+        # the numpy binning holds a dozen float64 temporaries per pair: half the block for it
+        self.block_pairs = options.pair_budget if self.rowbins is not None else options.pair_budget // 2
         if self.k >= 2:
             jr = self.k - 2
+            self.parent_table = sub_table(dh, jr)  # joints 1 … k-2: the parent's frames
             self.row_prismatic = bool(dh.prismatic[jr])
             # the part of T_{k-2,k-1} after the joint's own motion: Tz(d) Tx(a) Rx(alpha) for a
             # revolute joint, Tx(a) Rx(alpha) for a prismatic one (its d is the motion)
@@ -105,21 +212,22 @@ class LevelRows:
                                (BinInt.STRIDE, max(1, level.n_bins)), (BinInt.N_GROUPS, level.n_groups)):
                 self._bin_ints[key] = value
         else:
-            self.row_prismatic, self.inv_const, self.region = False, None, None
+            self.parent_table, self.row_prismatic, self.inv_const, self.region = None, False, None, None
 
     def _index_targets(self):
-        """Arrays of the containment targets for :meth:`_near_targets`: each obstacle's centre
+        """Arrays of the containment targets for :meth:`near_targets`: each obstacle's centre
         (world, or in the frame of the body carrying it), its bounding radius, and the box that
         bounds its parts' reference circles about axis k (rho, z; x, y, z for a prismatic joint)."""
         targets = self.cand_targets
         n = len(targets)
-        self._cand_centre = np.array([t[2][:, 3] for t in targets]).reshape(n, 4)
-        self._cand_radius = np.array([t[3] for t in targets], dtype=float)
+        self._cand_centre = np.array([t.pose[:, 3] for t in targets]).reshape(n, 4)
+        self._cand_radius = np.array([t.radius for t in targets], dtype=float)
         self._cand_box = np.zeros((n, 3, 2))
         attached: dict = {}
-        for i, (j, _, _, _, _, rings) in enumerate(targets):
-            if j is not None:
-                attached.setdefault(j, []).append(i)
+        for i, target in enumerate(targets):
+            rings = target.rings
+            if target.owner is not None:
+                attached.setdefault(target.owner, []).append(i)
             if self.level.prismatic:  # rings: x, y, z_lo, z_hi
                 self._cand_box[i] = [[rings[:, 0].min(), rings[:, 0].max()], [rings[:, 1].min(), rings[:, 1].max()],
                                      [rings[:, 2].min(), rings[:, 3].max()]]
@@ -129,93 +237,124 @@ class LevelRows:
 
     # -- the whole level --------------------------------------------------------
     def evaluate(self, free_red, reps, lower, res, progress=None):
-        """(reduced prefix..., N_k) bool colliding, and statistics."""
+        """The colliding cells of every free row of the level.
+
+        Parameters
+        ----------
+        free_red : (reduced prefix...) bool
+            The prefix cells still free after levels 1 … k-1, on the reduced grid (``()`` at
+            level 1); only their rows are evaluated.
+        reps : sequence of int arrays
+            Per joint, the grid cells the build keeps (see :func:`reduced_centres`).
+        lower : (n,) float
+            The grid's lower limits.
+        res : (n,) int
+            Cells per joint.
+        progress : callable, optional
+            Called as ``progress(k, rows_done, rows_total)`` after each block of parents.
+
+        Returns
+        -------
+        hit : (reduced prefix..., N_k) bool
+            True where the cell of joint k collides in that row.
+        stats : dict
+            ``rows_evaluated``, ``points`` (obstacle point × row pairs binned) and
+            ``containment_pairs``.
+        """
         chain, level, k = self.chain, self.level, self.k
-        dh = chain.dh
         hit = np.zeros(free_red.shape + (level.n_cells,), dtype=bool)
         stats = {"rows_evaluated": 0, "points": 0, "containment_pairs": len(self.cands)}
-        widths = (chain.upper - chain.lower) / res
-        batch = _Batch(self)
-
         if k == 1:
-            pts, cls = self._gather(chain.base[None], None)
-            base = batch.register([()])
-            batch.add(pts[:, 0], pts[:, 1], pts[:, 2], cls, np.full(len(pts), base, np.int64))
-            batch.flush_into(hit)
-            hit |= self._contained(chain.base[None], None, ~hit[None])[0]
-            stats["rows_evaluated"], stats["points"] = 1, int(len(pts))
-            return hit, stats
-
-        parents_shape = free_red.shape[:-1]
+            return self._evaluate_base_row(hit, stats)
+        sweep = _Sweep(free_red=free_red, reps=reps, lower=lower, widths=cell_widths(chain.lower, chain.upper, res),
+                       hit=hit, stats=stats, total_rows=int(free_red.sum()), progress=progress)
         any_free = free_red.reshape(-1, free_red.shape[-1]).any(axis=1)
-        parent_ids = np.flatnonzero(any_free)
-        sub = sub_table(dh, k - 2)
-        jr = k - 2
-        total_rows = int(free_red.sum())
-        budget = self.options.pair_budget
-        # the numpy binning holds a dozen float64 temporaries per pair: half the block for it
-        block_pairs = budget if self.rowbins is not None else budget // 2
-        lock = threading.Lock()
-        done = [0]
-
-        def run(ids, part=0, parts=1):
-            """Rows of these parents (every ``parts``-th from ``part``); each row writes its own
-            part of ``hit``. Containment is tested last, on the cells still free."""
-            batch = _Batch(self)
-            local = {"rows_evaluated": 0, "points": 0}
-            idx, qp = parent_cells(ids, parents_shape, reps, lower, widths)
-            frames = forward(chain.base, sub, qp)  # (b, k - 1, 4, 4): F_0 … F_{k-2}
-            later = []
-            for b in range(len(ids)):
-                pidx = tuple(int(i) for i in idx[b])
-                rows = np.flatnonzero(free_red[pidx])[part::parts]
-                if len(rows) == 0:
-                    continue
-                fr = frames[b]
-                value = dh.sign[jr] * cell_centres(jr, rows, reps, lower, widths) \
-                    + (dh.d[jr] if self.row_prismatic else dh.theta[jr])
-                if self.cands:
-                    later.append((pidx, fr, rows, value))
-                pts, cls = self._gather(fr, self.region)
-                local["rows_evaluated"] += len(rows)
-                if len(pts) == 0:
-                    continue
-                # only the (point, row) pairs where the point can reach the row's bins
-                indices = [pidx + (int(r),) for r in rows]
-                base = batch.register(indices)
-                turn = self._row_turns(value)
-                for pid, count, start, order in self._pair_blocks(pts, value, block_pairs):
-                    if base is None:  # the batch was flushed part-way through this parent
-                        base = batch.register(indices)
-                    local["points"] += self._bin_block(batch, pts, cls, (pid, count, start, order), turn, base)
-                    if batch.pairs >= budget or batch.n_rows >= self.options.flush_rows:
-                        batch.flush_into(hit)
-                        base = None
-            batch.flush_into(hit)
-            for pidx, fr, rows, value in later:
-                view = hit[pidx]
-                still = ~view[rows]
-                if still.any():
-                    view[rows] |= self._contained(fr, value, still)
-            with lock:
-                stats["rows_evaluated"] += local["rows_evaluated"]
-                stats["points"] += local["points"]
-                done[0] += local["rows_evaluated"]
-                if progress is not None:
-                    progress(k, done[0], total_rows)
-
+        blocks = self._parent_blocks(np.flatnonzero(any_free))
         workers = max(1, int(self.options.threads))
-        blocks = [(parent_ids[i:i + 64], 0, 1) for i in range(0, len(parent_ids), 64)]
-        if len(parent_ids) < 2 * workers:  # few parents (level 2): split their rows instead
-            blocks = [(parent_ids, p, 2 * workers) for p in range(2 * workers)]
         if workers == 1 or len(blocks) < 2:
             for block in blocks:
-                run(*block)
+                self._run_block(sweep, block)
         else:  # numpy and scipy.fft release the GIL in the heavy loops: two cores, two threads
             with ThreadPoolExecutor(max_workers=workers) as pool:
-                for f in [pool.submit(run, *block) for block in blocks]:
+                for f in [pool.submit(self._run_block, sweep, block) for block in blocks]:
                     f.result()
         return hit, stats
+
+    def _evaluate_base_row(self, hit, stats):
+        """Level 1: its one row, with the points in F_0."""
+        chain = self.chain
+        batch = _Batch(self)
+        pts, cls = self._gather(chain.base[None], None)
+        base = batch.register([()])
+        batch.add(pts[:, 0], pts[:, 1], pts[:, 2], cls, np.full(len(pts), base, np.int64))
+        batch.flush_into(hit)
+        hit |= self.contained(chain.base[None], None, ~hit[None])[0]
+        stats["rows_evaluated"], stats["points"] = 1, int(len(pts))
+        return hit, stats
+
+    def _parent_blocks(self, parent_ids) -> list[_Block]:
+        """The work of a level in blocks: 64 parents each, or, with fewer parents than two per
+        worker thread (level 2), every parent's rows split into two parts per worker."""
+        workers = max(1, int(self.options.threads))
+        if len(parent_ids) < 2 * workers:
+            return [_Block(parent_ids, p, 2 * workers) for p in range(2 * workers)]
+        return [_Block(parent_ids[i:i + 64], 0, 1) for i in range(0, len(parent_ids), 64)]
+
+    def _run_block(self, sweep: _Sweep, block: _Block) -> None:
+        """The rows of one block of parents; each row writes its own part of ``sweep.hit``.
+        Containment is tested last, on the cells the FFT left free."""
+        batch = _Batch(self)
+        rows_evaluated = points = 0
+        later = []
+        for pidx, frames, rows, value in self._parent_rows(sweep, block):
+            if self.cands:
+                later.append((pidx, frames, rows, value))
+            rows_evaluated += len(rows)
+            points += self._bin_rows(batch, sweep.hit, pidx, frames, rows, value)
+        batch.flush_into(sweep.hit)
+        for pidx, frames, rows, value in later:
+            view = sweep.hit[pidx]
+            still = ~view[rows]
+            if still.any():
+                view[rows] |= self.contained(frames, value, still)
+        sweep.report(self.k, rows_evaluated, points)
+
+    def _parent_rows(self, sweep: _Sweep, block: _Block):
+        """Yield ``(parent index, frames F_0 … F_{k-2} (k - 1, 4, 4), rows (r,), values (r,))``
+        for each parent of the block with free rows in its part: the rows' reduced cells of
+        joint k - 1 and the DH variable at their centres."""
+        dh, jr = self.chain.dh, self.k - 2
+        parents_shape = sweep.free_red.shape[:-1]
+        idx, qp = parent_cells(block.ids, parents_shape, sweep.reps, sweep.lower, sweep.widths)
+        frames = forward(self.chain.base, self.parent_table, qp)  # (b, k - 1, 4, 4): F_0 … F_{k-2}
+        for b in range(len(block.ids)):
+            pidx = tuple(int(i) for i in idx[b])
+            rows = np.flatnonzero(sweep.free_red[pidx])[block.part::block.parts]
+            if len(rows) == 0:
+                continue
+            value = dh.sign[jr] * reduced_centres(jr, rows, sweep.reps, sweep.lower, sweep.widths) \
+                + (dh.d[jr] if self.row_prismatic else dh.theta[jr])
+            yield pidx, frames[b], rows, value
+
+    def _bin_rows(self, batch, hit, pidx, frames, rows, value) -> int:
+        """Bin the obstacle points of one parent into its rows, flushing ``batch`` into ``hit``
+        whenever it is full; returns the number of (point, row) pairs binned. Only the pairs
+        where the point can reach the row's bins are made (:meth:`_pair_blocks`)."""
+        pts, cls = self._gather(frames, self.region)
+        if len(pts) == 0:
+            return 0
+        indices = [pidx + (int(r),) for r in rows]
+        base = batch.register(indices)
+        turn = self._row_turns(value)
+        points = 0
+        for block in self._pair_blocks(pts, value, self.block_pairs):
+            if base is None:  # the batch was flushed part-way through this parent
+                base = batch.register(indices)
+            points += self._bin_block(batch, pts, cls, block, turn, base)
+            if batch.pairs >= self.options.pair_budget or batch.n_rows >= self.options.flush_rows:
+                batch.flush_into(hit)
+                base = None
+        return points
 
     # -- pieces -------------------------------------------------------------------
     def _gather(self, frames, region):
@@ -242,9 +381,9 @@ class LevelRows:
         m = motion_bound(self.level, pts, axes)
         return np.minimum(np.searchsorted(self.level.motion_levels, m, side="left"), self.n_levels - 1)
 
-    def _windows(self, pts):
+    def _windows(self, pts) -> RowWindows:
         """Per point, the interval of the row joint's DH variable over which the point lies in
-        the bounding ball of level k's bins: (lo (m,), hi (m,), always (m,) bool, never (m,) bool)."""
+        the bounding ball of level k's bins."""
         lv, dh, jr = self.level, self.chain.dh, self.k - 2
         if lv.prismatic:
             lo_c = np.array([lv.lo_a, lv.lo_b, lv.lo_z])
@@ -262,7 +401,7 @@ class LevelRows:
             never = dxy2 > radius ** 2
             h = np.sqrt(np.maximum(radius ** 2 - dxy2, 0.0))
             mid = pts[:, 2] - c[2]
-            return mid - h, mid + h, np.zeros(len(pts), bool), never
+            return RowWindows(mid - h, mid + h, np.zeros(len(pts), bool), never)
         t = dh_matrix(dh.a[jr], dh.alpha[jr], dh.d[jr], 0.0)
         c = t[:3, :3] @ centre + t[:3, 3]
         rho_c, phi_c = float(np.hypot(c[0], c[1])), float(np.arctan2(c[1], c[0]))
@@ -276,13 +415,12 @@ class LevelRows:
         always = kk <= -1.0
         half = np.arccos(np.clip(kk, -1.0, 1.0))
         mid = phi_p - phi_c
-        return mid - half, mid + half, always, never
+        return RowWindows(mid - half, mid + half, always, never)
 
     def _pair_blocks(self, pts, values, budget):
-        """Yield (points (u,), counts (u,), first ranks (u,), order (r,)) for the pairs whose point
+        """Yield :class:`PairBlock` s of about ``budget`` pairs: the (point, row) pairs whose point
         lies in the bounding ball of the row's bins at the row's centre (the disk of interest,
-        along the row joint), in blocks of about ``budget`` pairs: point ``points[i]`` meets the
-        ``counts[i]`` rows ``order[first[i]:first[i] + counts[i]]`` (rows sorted by value)."""
+        along the row joint)."""
         lo, hi, always, never = self._windows(pts)
         n_rows = len(values)
         order = np.argsort(values, kind="stable")
@@ -319,21 +457,20 @@ class LevelRows:
             last = max(last, first + 1)
             c = count[first:last]
             if c.any():
-                yield pid[first:last], c, start[first:last], order
+                yield PairBlock(pid[first:last], c, start[first:last], order)
             first = last
 
-    def _row_turns(self, values):
-        """Per row, (cos (r,), sin (r,), dz (r,)) float64 of the joint motion that takes a point of
-        F_{k-2} to the row: x' = c x + s y, y' = c y - s x, z' = z - dz (then ``inv_const``)."""
+    def _row_turns(self, values) -> RowTurns:
+        """The :class:`RowTurns` of rows whose joint k-1 is at DH variable ``values`` (r,)."""
         if self.row_prismatic:
             th = self.chain.dh.theta[self.k - 2]
             n = len(values)
-            return np.full(n, np.cos(th)), np.full(n, np.sin(th)), np.ascontiguousarray(values, dtype=np.float64)
-        return np.cos(values), np.sin(values), np.zeros(len(values))
+            return RowTurns(np.full(n, np.cos(th)), np.full(n, np.sin(th)), np.ascontiguousarray(values, dtype=np.float64))
+        return RowTurns(np.cos(values), np.sin(values), np.zeros(len(values)))
 
-    def _bin_block(self, batch, pts, cls, block, turn, base) -> int:
-        """Bin one block of (point, row) pairs (see _pair_blocks) into ``batch``; returns the
-        number of pairs. Compiled (``_rowbins``, double precision) when it is built, else numpy."""
+    def _bin_block(self, batch, pts, cls, block: PairBlock, turn: RowTurns, base) -> int:
+        """Bin one block of (point, row) pairs into ``batch``; returns the number of pairs.
+        Compiled (``_rowbins``, double precision) when it is built, else numpy."""
         pid, count, start, order = block
         total = int(count.sum())
         if self.rowbins is not None:
@@ -341,8 +478,8 @@ class LevelRows:
             ints[BinInt.ROW_BASE] = base
             out_bin = np.empty(total, np.int64)
             out_slot = np.empty(total, np.int64)
-            kept = self.rowbins.bin_pairs(pts, cls, pid, count, start, order, turn[0], turn[1], turn[2], self._bin_geom, ints,
-                              self.table, out_bin, out_slot)
+            kept = self.rowbins.bin_pairs(pts, cls, pid, count, start, order, turn.cos, turn.sin, turn.dz,
+                                          self._bin_geom, ints, self.table, out_bin, out_slot)
             batch.extend(out_bin[:kept], out_slot[:kept], total)
             return total
         within = np.arange(total) - np.repeat(np.cumsum(count) - count, count)
@@ -361,27 +498,41 @@ class LevelRows:
         x1, y1, z1 = c * x + s * y, c * y - s * x, z - dz
         return tuple(g[3 * i] * x1 + g[3 * i + 1] * y1 + g[3 * i + 2] * z1 + g[9 + i] for i in range(3))
 
-    def _contained(self, frames, row_values, still):
-        """(r, N_k) bool — the cells of the rows where a part of body k is wholly inside an
-        obstacle (see containment_candidates); only the cells where ``still`` (r, N_k) is True
-        (no surface touched: the FFT found them free) are decided.
+    # -- containment: the seam the tests replace (each method is called through ``self``) ----
+    def contained(self, frames, row_values, still):
+        """The cells of some rows where a part of body k is wholly inside an obstacle.
 
-        Along a row, a run of consecutive such cells is a connected set of configurations on
-        which no part meets a surface, so each part is inside an obstacle on the whole run or
-        nowhere on it: one cell per run is tested (a reference point at its centre) and the run
-        takes its answer.
+        Along a row, a run of consecutive cells where ``still`` holds is a connected set of
+        configurations on which no part meets a surface, so each part is inside an obstacle
+        on the whole run or nowhere on it: the first cell of each run is tested
+        (:meth:`contained_at`) and the run takes its answer.
+
+        Parameters
+        ----------
+        frames : (k - 1, 4, 4) float
+            F_0 … F_{k-2} in the world at the rows' parent (level 1: ``chain.base[None]``).
+        row_values : (r,) float or None
+            The DH variable of joint k-1 at each row's centre (None at level 1: one row).
+        still : (r, N_k) bool
+            The cells to decide: those where no surface was touched (the FFT found them free).
+
+        Returns
+        -------
+        (r, N_k) bool
+            True where a part is inside an obstacle; False wherever ``still`` is False.
         """
         first = still.copy()
         first[:, 1:] &= ~still[:, :-1]  # the first cell of every run
-        verdict = self._contained_at(frames, row_values, first)[first]  # one per run, in order
+        verdict = self.contained_at(frames, row_values, first)[first]  # one per run, in order
         run = np.cumsum(first) - 1  # each cell's run, numbered over all rows (C order)
         out = np.zeros_like(still)
         out[still] = verdict[run.reshape(still.shape)[still]]
         return out
 
-    def _contained_at(self, frames, row_values, still):
+    def contained_at(self, frames, row_values, still):
         """(r, N_k) bool — the cells (of those where ``still``) whose centre puts a reference point
-        of a part of body k inside an obstacle it is a containment candidate of."""
+        of a part of body k inside an obstacle it is a containment candidate of (arguments as
+        :meth:`contained`). Only the targets and rows :meth:`near_targets` keeps are tested."""
         level, dh, k = self.level, self.chain.dh, self.k
         n_rows = 1 if row_values is None else len(row_values)
         out = np.zeros((n_rows, level.n_cells), dtype=bool)
@@ -395,9 +546,11 @@ class LevelRows:
             to_row = dh_matrix(dh.a[k - 2], dh.alpha[k - 2], row_values, dh.theta[k - 2])
         else:
             to_row = dh_matrix(dh.a[k - 2], dh.alpha[k - 2], dh.d[k - 2], row_values)
-        targets, rows_of = self._near_targets(frames, g_inv, to_row, live)
+        targets, rows_of = self.near_targets(frames, g_inv, to_row, live)
         for ti, rows in zip(targets, rows_of):
-            j, shape, pose, radius, refs, rings = self.cand_targets[ti]
+            target = self.cand_targets[ti]
+            j, shape, pose, radius, refs, rings = (target.owner, target.shape, target.pose, target.radius,
+                                                   target.refs, target.rings)
             n_e = refs.shape[0] // level.n_cells
             refs_by_cell = refs.reshape(level.n_cells, n_e, 3)
             t_obj = g_inv @ (pose if j is None else frames[j] @ pose)
@@ -433,12 +586,32 @@ class LevelRows:
             out[near[rr[inside]], pp[inside] // n_e] = True
         return out
 
-    def _near_targets(self, frames, g_inv, to_row, live):
-        """``(targets, rows)``: the containment targets that can hold a reference point in some
-        live row, and for each the (ascending) indices of those rows. All targets at once, by
-        the distance from the obstacle's centre (in each row's F_{k-1}) to the box (rho, z about
-        axis k; x, y, z prismatic) that bounds the parts' reference circles (segments) — a lower
-        bound of the distance to every one of them."""
+    def near_targets(self, frames, g_inv, to_row, live):
+        """The containment targets worth testing in some rows, and in which.
+
+        All targets at once, by the distance from each obstacle's centre (in each row's
+        F_{k-1}) to the box (rho, z about axis k; x, y, z prismatic) that bounds its parts'
+        reference circles (segments): a lower bound of the distance to every one of them. A
+        (target, row) pair is kept unless that bound exceeds the target's bounding radius.
+
+        Parameters
+        ----------
+        frames : (k - 1, 4, 4) float
+            F_0 … F_{k-2} in the world at the rows' parent.
+        g_inv : (4, 4) float
+            The inverse of ``frames[-1]``: world → F_{k-2}.
+        to_row : (r, 4, 4) float
+            Each row's F_{k-1} in F_{k-2}.
+        live : (r,) bool
+            The rows with cells to decide.
+
+        Returns
+        -------
+        targets : (t,) int
+            Indices into ``cand_targets``, ascending.
+        rows : list of t int arrays
+            For each target, the (ascending) indices of the live rows to test it in.
+        """
         origins = self._cand_centre.copy()
         for j, idx in self._cand_attached.items():  # obstacles carried by a robot body
             origins[idx] = origins[idx] @ frames[j].T
@@ -589,9 +762,9 @@ def _fft_error_bound(occ, norms, starts, n_fft) -> float:
     return float(8.0 * eps * (np.log2(max(2, n_fft)) + terms) * per_row.max())
 
 
-def cull_region(chain, level: Level):
-    """``(rho_lo, rho_hi, z_lo, z_hi)`` about axis k-1 (z of F_{k-2}): bounds of every point
-    that can fall in level k's bins for any value of joint k - 1 (a region of revolution)."""
+def cull_region(chain, level: Level) -> Region:
+    """The :class:`Region` about axis k-1 (z of F_{k-2}) that holds every point that can fall
+    in level k's bins for any value of joint k - 1."""
     k = level.k
     j = k - 2
     dh = chain.dh
@@ -618,13 +791,13 @@ def cull_region(chain, level: Level):
     z_hi = p[:, 2].max() + spread + ds.max()
     rho_hi = float(np.hypot(p[:, 0], p[:, 1]).max()) + radius
     if dh.prismatic[j] or level.prismatic:
-        return 0.0, rho_hi, z_lo, z_hi  # keep the whole disc: no revolution to exploit
+        return Region(0.0, rho_hi, z_lo, z_hi)  # keep the whole disc: no revolution to exploit
     a, b = p[0, :2], p[1, :2]
     ab = b - a
     denom = float(np.dot(ab, ab))
     tt = 0.0 if denom == 0 else float(np.clip(-np.dot(a, ab) / denom, 0.0, 1.0))
     rho_lo = max(0.0, float(np.linalg.norm(a + tt * ab)) - radius)
-    return rho_lo, rho_hi, z_lo, z_hi
+    return Region(rho_lo, rho_hi, z_lo, z_hi)
 
 
 def _components(geoms, idx) -> list:
@@ -654,7 +827,7 @@ def _components(geoms, idx) -> list:
     return list(groups.values())
 
 
-def containment_candidates(chain, scene, level: Level, classes) -> list:
+def containment_candidates(chain, scene, level: Level, classes) -> list[Candidate]:
     """(part, obstacle) pairs where a connected part of body k could sit wholly inside the obstacle.
 
     The FFT rows see obstacle surfaces only. If the part meets no surface anywhere in a
@@ -679,15 +852,15 @@ def containment_candidates(chain, scene, level: Level, classes) -> list:
         key = tuple(np.flatnonzero(mask))
         if key not in parts_of:
             parts_of[key] = _components(geoms, list(key))
-        o_width, o_radius = shape_widths(shape)[1], shape.bounding_radius()
+        o_width, o_radius = shape_widths(shape).min_upper, shape.bounding_radius()
         for part in parts_of[key]:
             refs = np.concatenate([refs_of[i] for i in part])
-            width = max(shape_widths(geoms[i].shape)[0] for i in part)
-            span = max(max(shape_widths(geoms[i].shape)[2] for i in part),
+            width = max(shape_widths(geoms[i].shape).min_lower for i in part)
+            span = max(max(shape_widths(geoms[i].shape).diameter for i in part),
                        float(np.max(np.linalg.norm(refs[:, None] - refs[None], axis=2))))
             if width <= o_width + 1e-12 and span <= 2.0 * o_radius + 1e-12:
                 single = refs if any(geoms[i].shape.kind.value == "mesh" for i in part) else refs[:1]
-                out.append((part[0], single, j, shape, pose, o_radius))
+                out.append(Candidate(element=part[0], refs=single, owner=j, shape=shape, pose=pose, radius=o_radius))
     return out
 
 
@@ -710,7 +883,7 @@ def gather_points(grouped, frames, region):
 
     grouped : per class, a list of (owner, points (m, 3)) (see :func:`by_owner`): world points
         (owner -1) or points in body ``owner``'s frame, placed with ``frames[owner]``
-    region : (rho_lo, rho_hi, z_lo, z_hi) about the frame's z axis, or None
+    region : Region about the frame's z axis (:func:`cull_region`), or None
     returns (points (p, 3), class index (p,))
     """
     inv = invert(frames[-1])
@@ -732,23 +905,23 @@ def gather_points(grouped, frames, region):
     return np.concatenate(out), np.concatenate(cls_ids)
 
 
-def cell_centres(j: int, cells, reps, lower, widths) -> np.ndarray:
+def reduced_centres(j: int, cells, reps, lower, widths) -> np.ndarray:
     """Joint j's values at the centres of its reduced cells ``cells`` (indices into
     ``reps[j]``, the grid cells the build keeps for joint j; ``lower``, ``widths``: the grid's
-    lower limits and cell widths per joint)."""
-    return lower[j] + (reps[j][cells] + 0.5) * widths[j]
+    lower limits and cell widths per joint; :func:`levels.cell_centres`)."""
+    return cell_centres(lower[j], widths[j], reps[j][cells])
 
 
 def parent_cells(ids, parents_shape, reps, lower, widths) -> tuple[np.ndarray, np.ndarray]:
     """The parents of a level's rows: reduced cells of joints 1 … k - 2 given by their flat
     indices ``ids`` into ``parents_shape``. Returns their (b, k - 2) int cell indices and the
-    (b, k - 2) float joint values at the cells' centres (:func:`cell_centres`)."""
+    (b, k - 2) float joint values at the cells' centres (:func:`reduced_centres`)."""
     m = len(parents_shape)
     if m:
         idx = np.array(np.unravel_index(ids, parents_shape)).reshape(m, -1).T
     else:
         idx = np.zeros((len(ids), 0), dtype=np.int64)
-    qp = np.column_stack([cell_centres(j, idx[:, j], reps, lower, widths) for j in range(m)]) if m \
+    qp = np.column_stack([reduced_centres(j, idx[:, j], reps, lower, widths) for j in range(m)]) if m \
         else np.zeros((len(ids), 0))
     return idx, qp
 
@@ -767,16 +940,15 @@ def estimate_row_points(chain, level: Level, samples, free_red, reps, lower, res
     if len(ids) == 0:
         return 0.0
     ids = ids[np.linspace(0, len(ids) - 1, min(n_parents, len(ids))).astype(int)]
-    widths = (chain.upper - chain.lower) / res
+    widths = cell_widths(chain.lower, chain.upper, res)
     _, qp = parent_cells(ids, parents_shape, reps, lower, widths)
     frames = forward(chain.base, sub_table(chain.dh, k - 2), qp)
     return float(np.mean([len(gather_points(grouped, frames[b], region)[0]) for b in range(len(ids))]))
 
 
-def _group_candidates(cands, chain, level: Level) -> list:
-    """Containment candidates grouped by obstacle: (j, shape, pose, bounding radius, refs)
-    with refs (N_k * e, 3) — every candidate element's reference points, in F_{k-1}, at the
-    centre of every cell of joint k (cell-major)."""
+def _group_candidates(cands: list[Candidate], chain, level: Level) -> list[Target]:
+    """Containment candidates grouped by obstacle, one :class:`Target` each, in the order of
+    their obstacles' first candidates."""
     if not cands:
         return []
     dh, jk = chain.dh, level.k - 1
@@ -785,8 +957,9 @@ def _group_candidates(cands, chain, level: Level) -> list:
     else:
         tk = dh_matrix(dh.a[jk], dh.alpha[jk], dh.d[jk], level.variable)
     groups: dict = {}
-    for gi, refs, j, shape, pose, radius in cands:
-        groups.setdefault((j, id(shape), id(pose)), (j, shape, pose, radius, []))[4].append(refs)
+    for cand in cands:
+        key = (cand.owner, id(cand.shape), id(cand.pose))
+        groups.setdefault(key, (cand.owner, cand.shape, cand.pose, cand.radius, []))[4].append(cand.refs)
     out = []
     for j, shape, pose, radius, refs in groups.values():
         r = np.concatenate(refs)
@@ -795,5 +968,5 @@ def _group_candidates(cands, chain, level: Level) -> list:
             rings = np.stack([pk[0, :, 0], pk[0, :, 1], pk[:, :, 2].min(0), pk[:, :, 2].max(0)], axis=1)
         else:  # radius and height of each reference point's circle about axis k
             rings = np.stack([np.hypot(pk[0, :, 0], pk[0, :, 1]), pk[0, :, 2]], axis=1)
-        out.append((j, shape, pose, radius, pk.reshape(-1, 3), rings))
+        out.append(Target(owner=j, shape=shape, pose=pose, radius=radius, refs=pk.reshape(-1, 3), rings=rings))
     return out

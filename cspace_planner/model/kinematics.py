@@ -122,22 +122,42 @@ def _signed_angle(u: np.ndarray, v: np.ndarray, axis: np.ndarray) -> float:
     return float(np.arctan2(np.dot(np.cross(u, v), axis), np.dot(u, v)))
 
 
-def dh_from_axes(points: np.ndarray, dirs: np.ndarray, prismatic: np.ndarray, *, x0_hint=None):
+def dh_from_axes(points: np.ndarray, dirs: np.ndarray, prismatic: np.ndarray, *,
+                 x0_hint: np.ndarray | None = None) -> tuple[np.ndarray, DHTable, np.ndarray]:
     """Standard DH frames for a chain of joint axes given at the zero configuration.
-
-    points : (n, 3) float — a point on each joint axis (the URDF joint origin), world, m
-    dirs : (n, 3) float — unit axis directions the DH z axes take (already sign-chosen)
-    prismatic : (n,) bool
-    x0_hint : (3,) float, optional — preferred direction of x_0 when it is free
-
-    Returns ``(base, table, frames)``: base (4, 4) world → F_0; the DHTable; and
-    frames (n + 1, 4, 4), F_0 … F_n in the world at q = 0.
 
     Choices where DH leaves freedom: F_0 sits on axis 1 at the foot of its common
     normal with axis 2, with x_0 = x_1 (so theta0_1 = 0). Between parallel axes the
     common normal passes through the next joint's URDF origin, so d stays finite
-    and frames stay at the URDF origins. Between intersecting axes x_k = z_{k-1} × z_k.
-    F_n = F_{n-1} moved by joint n alone (a_n = alpha_n = 0).
+    and frames stay at the URDF origins. Between intersecting axes x_k = ±(z_{k-1} × z_k),
+    pointing at the next joint origin. F_n = F_{n-1} moved by joint n alone (a_n = alpha_n = 0).
+
+    Parameters
+    ----------
+    points : (n, 3) float
+        A point on each joint axis (the URDF joint origin), world, m.
+    dirs : (n, 3) float
+        The directions the DH z axes take (already sign-chosen; normalised here).
+    prismatic : (n,) bool
+    x0_hint : (3,) float, optional
+        Preferred direction of x_0 when it is free (default world x).
+
+    Returns
+    -------
+    base : (4, 4) float
+        World → F_0.
+    table : DHTable
+        With ``sign`` all +1.
+    frames : (n + 1, 4, 4) float
+        F_0 … F_n in the world at q = 0.
+
+    Examples
+    --------
+    Two parallel vertical axes 1 m apart: a = 1 m between them, no twist.
+
+    >>> base, table, frames = dh_from_axes([[0, 0, 0], [1, 0, 0]], [[0, 0, 1], [0, 0, 1]], [False, False])
+    >>> table.a.tolist(), table.alpha.tolist(), frames[2][:3, 3].tolist()
+    ([1.0, 0.0], [0.0, 0.0], [1.0, 0.0, 0.0])
     """
     points = np.asarray(points, dtype=float)
     dirs = np.asarray(dirs, dtype=float)
@@ -146,47 +166,10 @@ def dh_from_axes(points: np.ndarray, dirs: np.ndarray, prismatic: np.ndarray, *,
     origins = [None] * (n + 1)
     xs = [None] * (n + 1)
     feet = [None] * n  # foot of the common normal (k, k+1) on axis k
-    # common normals between consecutive axes: origin O_k on axis k+1 and x_k
-    for k in range(n - 1):
-        p, u, r, v = points[k], z[k], points[k + 1], z[k + 1]
-        cross = np.cross(u, v)
-        sin = np.linalg.norm(cross)
-        if sin > ANGLE_TOL:
-            # closest points p + t u and r + s v; the cross-product form stays
-            # accurate for nearly parallel axes (1 - (u.v)^2 would cancel)
-            w = r - p
-            c2 = sin * sin
-            t = np.dot(np.cross(w, v), cross) / c2
-            s = np.dot(np.cross(w, u), cross) / c2
-            foot, other = p + t * u, r + s * v
-            # the common normal of non-parallel lines is along u x v; taking its
-            # direction from the cross product (not from the foot points, which
-            # are far away for nearly parallel axes) keeps the frames accurate
-            x = cross / sin
-            gap = np.dot(other - foot, x)
-            if abs(gap) <= LENGTH_TOL:
-                other = foot
-                # intersecting axes leave the sign of x free: point it at the next joint's
-                # origin (so an arm stretched out at q = 0 has theta offsets of 0, not pi)
-                ahead = next((points[j] - foot for j in range(k + 2, n)
-                              if np.linalg.norm(points[j] - foot) > LENGTH_TOL), None)
-                if ahead is not None and np.dot(ahead, x) < -LENGTH_TOL:
-                    x = -x
-            elif gap < 0:
-                x = -x
-        else:
-            other = r
-            foot = p + np.dot(r - p, u) * u
-            gap = other - foot
-            x = _unit(gap) if np.linalg.norm(gap) > LENGTH_TOL else None
-        feet[k] = foot
-        origins[k + 1] = other
-        xs[k + 1] = x
+    for k in range(n - 1):  # origin O_k on axis k+1 and x_k, from the common normal of axes k, k+1
+        feet[k], origins[k + 1], xs[k + 1] = _common_normal(points, z, k)
     # F_0 on axis 1: at the foot of the first common normal; x_0 = x_1
-    if n >= 2:
-        origins[0] = feet[0]
-    else:
-        origins[0] = points[0]
+    origins[0] = feet[0] if n >= 2 else points[0]
     hint = np.asarray(x0_hint, dtype=float) if x0_hint is not None else np.array([1.0, 0.0, 0.0])
     x_first = xs[1] if n >= 2 else None
     xs[0] = x_first if x_first is not None else _perpendicular(z[0], hint)
@@ -198,7 +181,51 @@ def dh_from_axes(points: np.ndarray, dirs: np.ndarray, prismatic: np.ndarray, *,
     origins[n] = origins[n - 1]
     xs[n] = xs[n - 1]
     zf = z + [z[n - 1]]
+    table = _dh_table(origins, xs, zf, feet, prismatic)
+    frames = _frame_matrices(origins, xs, zf)
+    return frames[0].copy(), table, frames
 
+
+def _common_normal(points, z, k):
+    """``(foot on axis k, origin O_k on axis k+1, x_k or None)`` of consecutive axes k, k+1
+    (0-based): x_k along their common normal, None where it is free (coincident axes)."""
+    n = len(points)
+    p, u, r, v = points[k], z[k], points[k + 1], z[k + 1]
+    cross = np.cross(u, v)
+    sin = np.linalg.norm(cross)
+    if not sin > ANGLE_TOL:  # parallel: the normal through the next joint's origin
+        other = r
+        foot = p + np.dot(r - p, u) * u
+        gap = other - foot
+        return foot, other, (_unit(gap) if np.linalg.norm(gap) > LENGTH_TOL else None)
+    # closest points p + t u and r + s v; the cross-product form stays
+    # accurate for nearly parallel axes (1 - (u.v)^2 would cancel)
+    w = r - p
+    c2 = sin * sin
+    t = np.dot(np.cross(w, v), cross) / c2
+    s = np.dot(np.cross(w, u), cross) / c2
+    foot, other = p + t * u, r + s * v
+    # the common normal of non-parallel lines is along u x v; taking its
+    # direction from the cross product (not from the foot points, which
+    # are far away for nearly parallel axes) keeps the frames accurate
+    x = cross / sin
+    gap = np.dot(other - foot, x)
+    if abs(gap) <= LENGTH_TOL:
+        other = foot
+        # intersecting axes leave the sign of x free: point it at the next joint's
+        # origin (so an arm stretched out at q = 0 has theta offsets of 0, not pi)
+        ahead = next((points[j] - foot for j in range(k + 2, n)
+                      if np.linalg.norm(points[j] - foot) > LENGTH_TOL), None)
+        if ahead is not None and np.dot(ahead, x) < -LENGTH_TOL:
+            x = -x
+    elif gap < 0:
+        x = -x
+    return foot, other, x
+
+
+def _dh_table(origins, xs, zf, feet, prismatic) -> DHTable:
+    """The DH parameters between consecutive frames (origins, x and z axes of F_0 … F_n)."""
+    n = len(feet)
     a = np.zeros(n)
     alpha = np.zeros(n)
     d = np.zeros(n)
@@ -211,15 +238,19 @@ def dh_from_axes(points: np.ndarray, dirs: np.ndarray, prismatic: np.ndarray, *,
         a[k] = np.dot(origins[k + 1] - foot, xk1)
         alpha[k] = _signed_angle(zk, zk1, xk1)
         theta[k] = _signed_angle(xk, xk1, zk)
-    frames = np.empty((n + 1, 4, 4))
-    for k in range(n + 1):
+    return DHTable(a=a, alpha=alpha, d=d, theta=theta, sign=np.ones(n), prismatic=np.asarray(prismatic, bool))
+
+
+def _frame_matrices(origins, xs, zf) -> np.ndarray:
+    """(n + 1, 4, 4) — the frames with these origins and x, z axes (y = z × x)."""
+    frames = np.empty((len(origins), 4, 4))
+    for k in range(len(origins)):
         frames[k] = np.eye(4)
         frames[k, :3, 0] = xs[k]
         frames[k, :3, 2] = zf[k]
         frames[k, :3, 1] = np.cross(zf[k], xs[k])
         frames[k, :3, 3] = origins[k]
-    table = DHTable(a=a, alpha=alpha, d=d, theta=theta, sign=np.ones(n), prismatic=np.asarray(prismatic, bool))
-    return frames[0].copy(), table, frames
+    return frames
 
 
 # -- lever geometry: distance bounds from joint axes, at every configuration ----

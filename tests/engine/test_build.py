@@ -398,9 +398,9 @@ def test_containment_decided_once_per_run_is_the_per_cell_test(tmp_path, monkeyp
     chain, scene = hanging_sphere_in_vault(tmp_path)
     by_run = build_cspace(chain, scene, resolution=res)
 
-    monkeypatch.setattr(LevelRows, "_contained", LevelRows._contained_at)
+    monkeypatch.setattr(LevelRows, "contained", LevelRows.contained_at)
     per_cell = build_cspace(chain, scene, resolution=res)
-    monkeypatch.setattr(LevelRows, "_contained", lambda self, frames, values, still: np.zeros_like(still))
+    monkeypatch.setattr(LevelRows, "contained", lambda self, frames, values, still: np.zeros_like(still))
     without = build_cspace(chain, scene, resolution=res)
     assert np.array_equal(by_run.free, per_cell.free)
     assert (without.free & ~per_cell.free).sum() > res  # many cells, over several runs
@@ -423,13 +423,14 @@ def test_containment_prefilter_keeps_every_target_the_ring_test_keeps(monkeypatc
 
     chain = load_robot(ROBOTS / robot, joints=joints, fixed=fixed)
     scene = load_scene(SCENES / scene_name)
-    filtered = LevelRows._near_targets
+    filtered = LevelRows.near_targets
     seen = {"kept": 0, "needed": 0, "calls": 0}
 
     def checked(self, frames, g_inv, to_row, live):
         targets, rows_of = filtered(self, frames, g_inv, to_row, live)
         kept = {t: set(r.tolist()) for t, r in zip(targets.tolist(), rows_of)}
-        for ti, (j, _, pose, radius, _, rings) in enumerate(self.cand_targets):
+        for ti, target in enumerate(self.cand_targets):
+            j, pose, radius, rings = target.owner, target.pose, target.radius, target.rings
             t_obj = g_inv @ (pose if j is None else frames[j] @ pose)
             centre = np.linalg.solve(to_row, np.broadcast_to(t_obj[:, 3], (len(to_row), 4))[..., None])[:, :3, 0]
             if self.level.prismatic:
@@ -447,10 +448,10 @@ def test_containment_prefilter_keeps_every_target_the_ring_test_keeps(monkeypatc
         seen["calls"] += len(self.cand_targets)
         return targets, rows_of
 
-    monkeypatch.setattr(LevelRows, "_near_targets", checked)
+    monkeypatch.setattr(LevelRows, "near_targets", checked)
     filtered_map = build_cspace(chain, scene, resolution=res)
     assert seen["needed"] > 0 and seen["kept"] < 0.6 * seen["calls"], seen
-    monkeypatch.setattr(LevelRows, "_near_targets", lambda self, frames, g_inv, to_row, live: (
+    monkeypatch.setattr(LevelRows, "near_targets", lambda self, frames, g_inv, to_row, live: (
         np.arange(len(self.cand_targets)), [np.flatnonzero(live)] * len(self.cand_targets)))
     assert np.array_equal(build_cspace(chain, scene, resolution=res).free, filtered_map.free)
 
