@@ -25,6 +25,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -32,16 +33,29 @@ from ..errors import SceneError
 from ..io.bundled import data_dir
 from ..model.geometry import TWO_PI
 
+if TYPE_CHECKING:
+    from ..engine.cmap import CSpaceMap
+    from ..engine.options import EngineOptions
+
 PLANNER = "RRTConnect"
 TIGHT_BIN_BUDGET = 48.0  # the second map column: 8x the engine's default bin budget, 2x the 3-joint auto one
-SEEDS = 15  # solve times are heavy-tailed: medians of 5 seeds moved 2x between seed sets (measured)
+SEEDS = 15  # seeds per query: solve times are heavy-tailed, and their medians need many seeds
 CHECK_RESOLUTION = 0.005  # OMPL's discrete motion checks every 0.5 % of the space's extent
 
 
-def plan_with_exact(chain, exact, start, goal, *, planner=PLANNER, time_limit=10.0, seed=None, step=None):
+class ExactPlan(NamedTuple):
+    """The outcome of :func:`plan_with_exact`."""
+
+    status: str        # "exact" or "failed"
+    solve_s: float     # OMPL's planner time
+    path: np.ndarray   # (m, n) joint values; (0, n) when it failed
+
+
+def plan_with_exact(chain, exact, start, goal, *, planner=PLANNER, time_limit=10.0, seed=None,
+                    step=None) -> ExactPlan:
     """Plan with ExactChecker as the validity checker and OMPL's default discrete motion
     validator (a state every 0.5 % of the space extent); ``step``: the planner's range, as
-    the map planner's (planning.planner_range). Returns (status, solve s, path (m, n))."""
+    the map planner's (planning.planner_range)."""
     from ompl import base as ob, geometric as og
 
     from ..planning.ompl_adapter import q_to_state, state_space, state_to_q
@@ -70,7 +84,7 @@ def plan_with_exact(chain, exact, start, goal, *, planner=PLANNER, time_limit=10
     t = ss.getLastPlanComputationTime()
     exact_sol = status.getStatus() == ob.PlannerStatus.EXACT_SOLUTION
     path = path_array(space, ss.getSolutionPath()) if exact_sol else np.zeros((0, chain.n))
-    return ("exact" if exact_sol else "failed"), t, path
+    return ExactPlan("exact" if exact_sol else "failed", t, path)
 
 
 DENSE_FRACTION = 0.0005  # re-check of the exact planner's paths: a tenth of its validator's step
@@ -115,19 +129,34 @@ def _load(query):
 
 
 def print_plan(out, repeats, quick, arena) -> None:
-    from .ompl import bench_validity
+    """The tables of ``cspace-plan bench plan`` on ``out``: the cost per check, the batch
+    throughput, planning with the map against the exact planner on every bundled query and,
+    with ``arena`` (a database path), the Planner Arena run."""
     from ..engine.cache import cached_map
-    from ..collision.exact import ExactChecker
-    from ..planning.planner import plan, planner_range
+    from ..io.robot import load_robot
     from ..io.scene_files import load_scene
 
     # 1. per-check cost, on the paper arm's 3-joint map
-    scene_file = data_dir("scenes") / "paper_case.yaml"
-    scene = load_scene(scene_file)
-    from ..io.robot import load_robot
-
+    scene = load_scene(data_dir("scenes") / "paper_case.yaml")
     chain = load_robot(data_dir("robots") / "paper_arm.urdf")
     cmap, _, _ = cached_map(chain, scene, resolution="auto")
+    print_check_costs(out, chain, scene, cmap, repeats, quick)
+    # 2. batch throughput
+    print_batch_rate(out, cmap, repeats, quick)
+    # 3. planning, same planner and seeds; the map side on default maps and on tighter ones
+    print_planning(out, quick)
+    if arena:
+        res = arena_database(arena, quick=quick)
+        print("\nOMPL benchmark log %s and Planner Arena database %s (%s)" % (res["log"], arena, res["summary"]),
+              file=out)
+
+
+def print_check_costs(out, chain, scene, cmap, repeats, quick) -> None:
+    """The cost per check through ``si.isValid`` of the map's checkers and of ExactChecker,
+    against the empty Python checker (bench_validity), as a table."""
+    from ..collision.exact import ExactChecker
+    from .ompl import bench_validity
+
     exact = ExactChecker(chain, scene)
     v = bench_validity(cmap, 200_000 if quick else 1_000_000, validity_fn=exact, n_calls_fn=2_000 if quick else 10_000,
                        repeats=repeats)
@@ -143,7 +172,9 @@ def print_plan(out, repeats, quick, arena) -> None:
         if key + "_us" in v:
             print("| %s | %.3f | %.1fx |" % (label, v[key + "_us"], v[ratio] if ratio else 1.0), file=out)
 
-    # 2. batch throughput
+
+def print_batch_rate(out, cmap, repeats, quick) -> None:
+    """``CSpaceMap.is_free_batch`` throughput on uniform random states, median of ``repeats``."""
     rng = np.random.default_rng(0)
     Q = rng.uniform(cmap.lower, cmap.upper, size=(2_000_000 if not quick else 500_000, cmap.ndim))
     rates = []
@@ -154,87 +185,123 @@ def print_plan(out, repeats, quick, arena) -> None:
     print("\nis_free_batch: %.1f M states/s (3 joints, %d states, median of %d)"
           % (statistics.median(rates) / 1e6, len(Q), repeats), file=out)
 
-    # 3. planning, same planner and seeds; the map side on default maps and on tighter ones
+
+class Budget(NamedTuple):
+    """One map column of the planning table: its label and the engine options of its maps
+    (None: the auto map's own bin budget, auto.auto_options)."""
+
+    label: str
+    options: EngineOptions | None
+
+
+class MapColumn(NamedTuple):
+    """The map planner on one query with one bin budget."""
+
+    cmap: CSpaceMap
+    build_s: float
+    times: list[float]  # solve s of its successful seeds
+
+
+class QueryRow(NamedTuple):
+    """One row of the planning table: the exact planner's solves and each map column's."""
+
+    exact_times: list[float]  # solve s of the exact planner's successful seeds
+    tunnels: int              # of its paths, those colliding between the states its validator checked
+    maps: list[MapColumn]     # one per Budget
+    map_paths: int            # the map planner's exact solutions
+    certified: int            # of them, the certified ones
+
+
+def print_planning(out, quick) -> None:
+    """Planning with the map against the exact planner on every bundled query of at most 4
+    joints (the same planner, seeds and range), one row per query, then the totals."""
     from ..engine.auto import budget_text
     from ..engine.options import EngineOptions
 
-    budgets = (("auto bins", None),  # None: the auto map's own budget (auto.auto_options)
-               ("bin budget %g" % TIGHT_BIN_BUDGET, EngineOptions(pairs_per_cell=TIGHT_BIN_BUDGET)))
+    budgets = (Budget("auto bins", None),
+               Budget("bin budget %g" % TIGHT_BIN_BUDGET, EngineOptions(pairs_per_cell=TIGHT_BIN_BUDGET)))
     seeds = list(range(1, 1 + (3 if quick else SEEDS)))
     print("\nPlanning with %s, seeds %d-%d, the same range in both (8 map cell diagonals); solve time = OMPL's "
           "planner time; time limit 10 s; maps at the auto resolution, with the auto map's bin budget (%s, "
           "else %g) and with --bin-budget %g (finer link bins: a tighter map for a longer build)"
           % (PLANNER, seeds[0], seeds[-1], budget_text(), EngineOptions.pairs_per_cell, TIGHT_BIN_BUDGET), file=out)
     print("| robot | scene:query | map | exact: median ms (success), paths colliding between checks | " + " | ".join(
-        "%s: build s, median ms (success), speed-up" % label for label, _ in budgets) + " |", file=out)
+        "%s: build s, median ms (success), speed-up" % b.label for b in budgets) + " |", file=out)
     print("|---|---|---|---|" + "---|" * len(budgets), file=out)
     queries = bundled_queries()
     if quick:
         queries = queries[::4]
     maps = {}
-    ratios = {label: [] for label, _ in budgets}
+    ratios = {b.label: [] for b in budgets}
     total_tunnels = total_exact = 0
-    map_paths = [0, 0]  # map planner's paths, of them certified (every segment passed the cell walk)
+    map_paths = certified = 0  # the map planner's paths, and of them the certified ones
     for f, q in queries:
         chain = _load(q)
-        scene = load_scene(f)
-        ex = ExactChecker(chain, scene)
-        built = []  # (map, build s) per bin budget
-        for label, options in budgets:
-            key = (str(f), str(q.robot), tuple(chain.joint_names), tuple(sorted((q.fixed or {}).items())), label)
-            if key not in maps:
-                t = time.perf_counter()
-                cm, reused, _ = cached_map(chain, scene, resolution="auto", options=options)
-                maps[key] = (cm, cm.stats.get("time_s", time.perf_counter() - t))
-            built.append(maps[key])
-        times = {label: [] for label, _ in budgets}
-        wins = dict.fromkeys(times, 0)
-        et, es, tunnels = [], 0, 0
-        for seed in seeds:
-            for (label, _), (cm, _) in zip(budgets, built):
-                try:
-                    r = plan(cm, q.start, q.goal, planner=PLANNER, time_limit=10.0, seed=seed, exact=ex)
-                    if r.status == "exact":
-                        wins[label] += 1
-                        times[label].append(r.solve_time_s)
-                        map_paths[0] += 1
-                        map_paths[1] += bool(r.certified)
-                except Exception as exc:  # an endpoint the map cannot take counts as a failure
-                    print("  (map: %s)" % exc, file=sys.stderr)
-            # the exact planner takes the default map's range (both maps have the same cells)
-            status, t, path = plan_with_exact(chain, ex, q.start, q.goal, time_limit=10.0, seed=seed,
-                                              step=planner_range(built[0][0]))
-            if status == "exact":
-                es += 1
-                et.append(t)
-                tunnels += collides_between_checks(chain, ex, path)
-        e_med = statistics.median(et) if et else float("nan")
+        row = plan_query(f, q, chain, budgets, seeds, maps)
+        e_med = statistics.median(row.exact_times) if row.exact_times else float("nan")
         parts = []
-        for (label, _), (cm, build_s) in zip(budgets, built):
-            m_med = statistics.median(times[label]) if times[label] else float("nan")
-            ratio = e_med / m_med if times[label] and et and m_med > 0 else float("nan")
+        for b, col in zip(budgets, row.maps):
+            m_med = statistics.median(col.times) if col.times else float("nan")
+            ratio = e_med / m_med if col.times and row.exact_times and m_med > 0 else float("nan")
             if chain.n == 3:
-                ratios[label].append(ratio)
-            parts.append("%.2f, %.2f (%d/%d), %s" % (build_s, 1e3 * m_med, wins[label], len(seeds),
+                ratios[b.label].append(ratio)
+            parts.append("%.2f, %.2f (%d/%d), %s" % (col.build_s, 1e3 * m_med, len(col.times), len(seeds),
                                                     "%.0fx" % ratio if np.isfinite(ratio) else "-"))
         print("| %s | %s:%s | %s | %.1f (%d/%d), %d | %s |" % (
-            q.robot.stem, f.name, q.name, "x".join(map(str, built[0][0].shape)), 1e3 * e_med, es, len(seeds),
-            tunnels, " | ".join(parts)), file=out)
-        total_tunnels += tunnels
-        total_exact += es
+            q.robot.stem, f.name, q.name, "x".join(map(str, row.maps[0].cmap.shape)), 1e3 * e_med,
+            len(row.exact_times), len(seeds), row.tunnels, " | ".join(parts)), file=out)
+        total_tunnels += row.tunnels
+        total_exact += len(row.exact_times)
+        map_paths += row.map_paths
+        certified += row.certified
     print("exact planner: %d of its %d paths collide between the states its validator checked (re-checked at "
           "%g %% of every joint range); map planner: %d of its %d paths certified"
-          % (total_tunnels, total_exact, 100 * DENSE_FRACTION, map_paths[1], map_paths[0]), file=out)
+          % (total_tunnels, total_exact, 100 * DENSE_FRACTION, certified, map_paths), file=out)
     for label, values in ratios.items():
         ok = [v for v in values if np.isfinite(v)]
         if ok:
             print("3-joint problems, %s: speed-up >= 20x on %d of %d, median %.0fx"
                   % (label, sum(v >= 20 for v in ok), len(values), statistics.median(ok)), file=out)
 
-    if arena:
-        res = arena_database(arena, quick=quick)
-        print("\nOMPL benchmark log %s and Planner Arena database %s (%s)" % (res["log"], arena, res["summary"]),
-              file=out)
+
+def plan_query(scene_file, q, chain, budgets, seeds, maps) -> QueryRow:
+    """Plan query ``q`` for every seed with the map of each budget and with the exact planner
+    (the first map's range). ``maps`` caches (map, build s) by query and budget across calls."""
+    from ..collision.exact import ExactChecker
+    from ..engine.cache import cached_map
+    from ..io.scene_files import load_scene
+    from ..planning.planner import plan, planner_range
+
+    scene = load_scene(scene_file)
+    ex = ExactChecker(chain, scene)
+    built = []  # (map, build s) per bin budget
+    for b in budgets:
+        key = (str(scene_file), str(q.robot), tuple(chain.joint_names), tuple(sorted((q.fixed or {}).items())),
+               b.label)
+        if key not in maps:
+            t = time.perf_counter()
+            cm, _, _ = cached_map(chain, scene, resolution="auto", options=b.options)
+            maps[key] = (cm, cm.stats.get("time_s", time.perf_counter() - t))
+        built.append(maps[key])
+    times = [[] for _ in budgets]
+    exact_times, tunnels, map_paths, certified = [], 0, 0, 0
+    for seed in seeds:
+        for i, (cm, _) in enumerate(built):
+            try:
+                r = plan(cm, q.start, q.goal, planner=PLANNER, time_limit=10.0, seed=seed, exact=ex)
+                if r.status == "exact":
+                    times[i].append(r.solve_time_s)
+                    map_paths += 1
+                    certified += bool(r.certified)
+            except Exception as exc:  # an endpoint the map cannot take counts as a failure
+                print("  (map: %s)" % exc, file=sys.stderr)
+        # the exact planner takes the default map's range (both maps have the same cells)
+        run = plan_with_exact(chain, ex, q.start, q.goal, time_limit=10.0, seed=seed, step=planner_range(built[0][0]))
+        if run.status == "exact":
+            exact_times.append(run.solve_s)
+            tunnels += collides_between_checks(chain, ex, run.path)
+    columns = [MapColumn(cm, build_s, t) for (cm, build_s), t in zip(built, times)]
+    return QueryRow(exact_times, tunnels, columns, map_paths, certified)
 
 
 def print_interleaved(out, scene_name, n_seeds=40) -> None:

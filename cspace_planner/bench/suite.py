@@ -7,7 +7,7 @@ against a baseline measured in the same run (medians of repeats).
   paper arm at 64³, 128³, 256³ and a 4-joint case at 64⁴, against the brute-force
   alternative (ExactChecker at every cell centre, timed on a sample, extrapolated);
 - plan: validity-check cost through ``si.isValid``, batch lookup throughput, and
-  planning with the map versus ExactChecker on every bundled query (bench_plan.py).
+  planning with the map versus ExactChecker on every bundled query (:mod:`.plan`).
 """
 
 from __future__ import annotations

@@ -25,7 +25,9 @@ import os
 import stat
 import sys
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -34,6 +36,12 @@ from ..engine.auto import budget_text, is_auto
 from ..errors import MapError
 from ..io.pathfile import path_document, read_path_file
 from ..engine.options import MAX_MARGIN, MAX_TIME_LIMIT, EngineOptions
+from ..io.mapfile import BASE_LEVEL
+
+if TYPE_CHECKING:
+    from ..engine.cmap import CSpaceMap
+    from ..model.chain import Chain
+    from ..model.scene import Query, Scene
 
 STDOUT = "-"  # an output path meaning standard output
 
@@ -132,15 +140,26 @@ class Progress:
         sys.stderr.flush()
 
 
+class SettingItem(NamedTuple):
+    """One setting of the summary line: its text and where it came from ("given", "given, as
+    the map's", "from the map" or "default")."""
+
+    text: str
+    source: str
+
+
+@dataclass
 class Settings:
     """The build settings a command works with: margin, self-collision and allowed link pairs
     (``allowed_pairs`` and ``srdf`` as SelfCollisionRules takes them), with where each came
-    from ("given", "from the map" or "default") for the summary line."""
+    from for the summary line (``items``)."""
 
-    def __init__(self):
-        self.margin, self.self_collision, self.allowed_pairs, self.srdf = 0.0, True, [], None
-        self.n_allowed = 0
-        self.items = []  # (text, source)
+    margin: float = 0.0
+    self_collision: bool = True
+    allowed_pairs: list = field(default_factory=list)  # (link, link) pairs
+    srdf: str | None = None
+    n_allowed: int = 0  # the pairs the self-collision rules list (SRDF and allowed_pairs)
+    items: list[SettingItem] = field(default_factory=list)
 
     def exact_checker(self, chain, scene, *, padding=0.0):
         from ..collision.exact import ExactChecker
@@ -170,15 +189,11 @@ def _both(a, b) -> tuple:
     return ("%g" % a, "%g" % b) if "%g" % a != "%g" % b or a == b else (repr(a), repr(b))
 
 
-def _map_pairs(cmap, where) -> list | None:
-    """The allowed link pairs a map records (engine._meta), None when it records none."""
+def _map_pairs(cmap) -> list | None:
+    """The allowed link pairs a map records (a list of link-name pairs: CSpaceMap checks the
+    field when it loads), None when it records none."""
     pairs = cmap.meta.get("allowed_pairs")
-    if pairs is None:
-        return None
-    if not isinstance(pairs, list) or not all(isinstance(p, list) and len(p) == 2 and
-                                              all(isinstance(x, str) for x in p) for p in pairs):
-        raise MapError("%s: corrupted map header: allowed_pairs must be a list of link-name pairs" % where)
-    return [tuple(p) for p in pairs]
+    return None if pairs is None else [tuple(p) for p in pairs]
 
 
 def _pairs_text(pairs) -> str:
@@ -190,8 +205,6 @@ def map_settings(args, chain, cmap=None, where="map") -> Settings:
     """The settings of this command: each one the command line gives, else the map's (with a
     --map), else the default. With a map, MapError for a given setting the map was not built
     with, naming the setting and both values."""
-    from ..collision.selfcollision import SelfCollisionRules
-
     st = Settings()
     meta = cmap.meta if cmap is not None else {}
 
@@ -207,7 +220,7 @@ def map_settings(args, chain, cmap=None, where="map") -> Settings:
         raise MapError("%s: built with margin %s m, asked for --margin %s m (rebuild the map, or leave --margin "
                        "out to use the map's)" % ((where,) + _both(map_margin, args.margin)))
     st.margin, source = pick(args.margin, map_margin, 0.0)
-    st.items.append(("margin %g m" % st.margin, source))
+    st.items.append(SettingItem("margin %g m" % st.margin, source))
 
     map_self = bool(meta.get("self_collision", True))
     if args.self_collision is not None and cmap is not None and args.self_collision != map_self:
@@ -216,54 +229,67 @@ def map_settings(args, chain, cmap=None, where="map") -> Settings:
                                                                      "on" if args.self_collision else "off",
                                                                      "" if args.self_collision else "no-"))
     st.self_collision, source = pick(args.self_collision, map_self, True)
-    st.items.append(("self-collision %s" % ("on" if st.self_collision else "off"), source))
+    st.items.append(SettingItem("self-collision %s" % ("on" if st.self_collision else "off"), source))
 
-    given_rules = args.srdf is not None or bool(args.allow)
-    if given_rules:
+    if args.srdf is not None or args.allow:
         st.allowed_pairs, st.srdf = allowed_pairs_arg(args.allow), args.srdf
     if st.self_collision:
-        if given_rules:
-            rules = SelfCollisionRules(chain, allowed_pairs=st.allowed_pairs, srdf=st.srdf)
-            if cmap is not None and rules.digest() != meta.get("rules_digest"):
-                recorded = _map_pairs(cmap, where)
-                raise MapError("%s: built with other allowed link pairs (%s), asked for %s (--srdf/--allow)"
-                               % (where, _pairs_text(recorded) if recorded is not None else
-                                  "rules hash %s..." % str(meta.get("rules_digest"))[:12], _pairs_text(rules.listed)))
-            source = "given" if cmap is None else "given, as the map's"
-        elif cmap is not None:
-            recorded = _map_pairs(cmap, where)
-            rules = SelfCollisionRules(chain, allowed_pairs=recorded or ())
-            if rules.digest() != meta.get("rules_digest"):
-                raise MapError("%s: built with allowed link pairs %s; give the --srdf or --allow it was built with"
-                               % (where, "that it records only as a hash" if recorded is None else
-                                  "(%s) that do not give its self-collision rules" % _pairs_text(recorded)))
-            st.allowed_pairs = sorted(tuple(sorted(p)) for p in rules.listed)
-            source = "from the map"
-        else:
-            rules, source = None, "default"
-        st.n_allowed = len(rules.listed) if rules is not None else 0
-        st.items.append(("%d allowed link pair%s" % (st.n_allowed, "s" * (st.n_allowed > 1)) if st.n_allowed
-                          else "no allowed link pairs",
-                         source))
-
+        _pick_allowed_pairs(st, args, chain, cmap, where)
     if cmap is not None:
-        if args.resolution is not None:
-            from ..engine.auto import auto_resolution
-            from ..engine.build import resolution_of
-
-            res = resolution_arg(args.resolution, chain)
-            asked = list(auto_resolution(chain) if res == "auto" else resolution_of(chain, res))
-            if [int(r) for r in asked] != list(cmap.shape):
-                raise MapError("%s: built at resolution %s, asked for --resolution %s (%s)"
-                               % (where, "x".join(map(str, cmap.shape)), args.resolution,
-                                  "x".join(str(int(r)) for r in asked)))
-        if args.bin_budget is not None:
-            asked = engine_options_arg(args.bin_budget).pairs_per_cell
-            recorded = ((meta.get("stats") or {}).get("options") or {}).get("pairs_per_cell")
-            if recorded is not None and not _same(asked, recorded):
-                raise MapError("%s: built with bin budget %s, asked for --bin-budget %s"
-                               % ((where,) + _both(recorded, asked)))
+        _check_grid_settings(args, chain, cmap, where)
     return st
+
+
+def _pick_allowed_pairs(st, args, chain, cmap, where) -> None:
+    """Set ``st.allowed_pairs`` (with a map that records them and none given: the map's) and
+    ``st.n_allowed``, and add their item; MapError when the pairs given, or those the map
+    records, do not give the map's self-collision rules."""
+    from ..collision.selfcollision import SelfCollisionRules
+
+    meta = cmap.meta if cmap is not None else {}
+    if args.srdf is not None or args.allow:
+        rules = SelfCollisionRules(chain, allowed_pairs=st.allowed_pairs, srdf=st.srdf)
+        if cmap is not None and rules.digest() != meta.get("rules_digest"):
+            recorded = _map_pairs(cmap)
+            raise MapError("%s: built with other allowed link pairs (%s), asked for %s (--srdf/--allow)"
+                           % (where, _pairs_text(recorded) if recorded is not None else
+                              "rules hash %s..." % str(meta.get("rules_digest"))[:12], _pairs_text(rules.listed)))
+        source = "given" if cmap is None else "given, as the map's"
+    elif cmap is not None:
+        recorded = _map_pairs(cmap)
+        rules = SelfCollisionRules(chain, allowed_pairs=recorded or ())
+        if rules.digest() != meta.get("rules_digest"):
+            raise MapError("%s: built with allowed link pairs %s; give the --srdf or --allow it was built with"
+                           % (where, "that it records only as a hash" if recorded is None else
+                              "(%s) that do not give its self-collision rules" % _pairs_text(recorded)))
+        st.allowed_pairs = sorted(tuple(sorted(p)) for p in rules.listed)
+        source = "from the map"
+    else:
+        rules, source = None, "default"
+    st.n_allowed = len(rules.listed) if rules is not None else 0
+    st.items.append(SettingItem("%d allowed link pair%s" % (st.n_allowed, "s" * (st.n_allowed > 1))
+                                if st.n_allowed else "no allowed link pairs", source))
+
+
+def _check_grid_settings(args, chain, cmap, where) -> None:
+    """MapError when ``--resolution`` or ``--bin-budget`` asks for another grid or bin budget
+    than the map was built with."""
+    if args.resolution is not None:
+        from ..engine.auto import auto_resolution
+        from ..engine.build import resolution_of
+
+        res = resolution_arg(args.resolution, chain)
+        asked = list(auto_resolution(chain) if res == "auto" else resolution_of(chain, res))
+        if [int(r) for r in asked] != list(cmap.shape):
+            raise MapError("%s: built at resolution %s, asked for --resolution %s (%s)"
+                           % (where, "x".join(map(str, cmap.shape)), args.resolution,
+                              "x".join(str(int(r)) for r in asked)))
+    if args.bin_budget is not None:
+        asked = engine_options_arg(args.bin_budget).pairs_per_cell
+        recorded = ((cmap.meta.get("stats") or {}).get("options") or {}).get("pairs_per_cell")
+        if recorded is not None and not _same(asked, recorded):
+            raise MapError("%s: built with bin budget %s, asked for --bin-budget %s"
+                           % ((where,) + _both(recorded, asked)))
 
 
 def read_map_arg(args):
@@ -273,70 +299,100 @@ def read_map_arg(args):
     return CSpaceMap.load(args.map) if getattr(args, "map", None) else None
 
 
-def chain_for_map(args, cmap, where="map"):
+class MapChain(NamedTuple):
+    """What :func:`chain_for_map` returns."""
+
+    chain: Chain
+    taken: list[str]  # the settings taken from the map ("locked ...", "limits ..."), for the summary line
+
+
+def chain_for_map(args, cmap, where="map") -> MapChain:
     """The chain of the robot options; with a map, the map's joints, locked values and limits
     where the command line gives none. MapError (naming the joint and both values) when the
     chain and the map still differ in any of them."""
     if cmap is None:
-        return load_chain(args), []
+        return MapChain(load_chain(args), [])
     from ..errors import RobotModelError
 
     taken = []
     joints_from_map = args.joints is None
     if joints_from_map:
         args.joints = ",".join(cmap.joint_names)
-    locked = cmap.meta.get("locked") or {}
-    if not isinstance(locked, dict) or not all(isinstance(k, str) and isinstance(v, (int, float)) and
-                                               not isinstance(v, bool) and np.isfinite(v) for k, v in locked.items()):
-        raise MapError("%s: corrupted map header: locked must map joint names to finite numbers" % where)
-    if joints_from_map:
-        from .common import parse_fixed
-
-        both = [name for name in parse_fixed(args.fix) if name in cmap.joint_names]
-        if both:
-            raise MapError("%s: built with joint %s active, asked to lock it (--fix %s); a map answers only for "
-                           "its active joints: leave %s out of --fix, or build a map with it locked (keep it in "
-                           "--fix and name the active joints with --joints)"
-                           % (where, both[0], both[0], both[0]))
-    fixed = None
-
-    def load(limits=None):
-        return load_chain(args, fixed=fixed, limits=limits)
-
+        _refuse_locking_active_joints(args, cmap, where)
+    locked = cmap.meta.get("locked") or {}  # joint -> finite value (CSpaceMap checks the field when it loads)
     try:
-        chain = load()
+        chain = load_chain(args)
     except RobotModelError as exc:
         if not joints_from_map:
             raise
         raise MapError("%s: built for another robot model, with joints %s: %s"
                        % (where, ", ".join(cmap.joint_names), exc)) from None
+    fixed = None
     if not args.fix and locked:
-        # lock the joints whose default value differs from the map's, one at a time: a joint
-        # that mimics another cannot be locked, and follows once its master is
-        fixed, tried = {}, set()
-        while True:
-            differ = [k for k, v in locked.items() if k in chain.locked and k not in tried
-                      and not _same(chain.locked[k], v)]
-            if not differ:
-                break
-            tried.add(differ[0])
-            fixed[differ[0]] = float(locked[differ[0]])
-            try:
-                chain = load()
-            except RobotModelError:
-                del fixed[differ[0]]
+        chain, fixed = _lock_as_the_map(args, chain, locked)
         if fixed:
             taken.append("locked %s" % ", ".join("%s=%g" % kv for kv in fixed.items()))
     if not args.limit and tuple(chain.joint_names) == tuple(cmap.joint_names):
-        differ = {name: (float(lo), float(hi)) for name, lo, hi, w, clo, chi in
-                  zip(cmap.joint_names, cmap.lower, cmap.upper, cmap.wrap, chain.lower, chain.upper)
-                  if not w and not (_same(lo, clo) and _same(hi, chi))}
-        if differ:
-            try:
-                chain = load(limits=differ)
-            except RobotModelError as exc:
-                raise MapError("%s: the map's joint limits do not fit this robot: %s" % (where, exc)) from None
-            taken.append("limits %s" % ", ".join("%s=%g:%g" % (n, lo, hi) for n, (lo, hi) in differ.items()))
+        chain, limits = _limit_as_the_map(args, chain, cmap, fixed, where)
+        if limits:
+            taken.append("limits %s" % ", ".join("%s=%g:%g" % (n, lo, hi) for n, (lo, hi) in limits.items()))
+    _check_chain_fits_map(chain, cmap, locked, where)
+    return MapChain(chain, taken)
+
+
+def _refuse_locking_active_joints(args, cmap, where) -> None:
+    """MapError when ``--fix`` locks one of the map's active joints (which the chain takes)."""
+    from .common import parse_fixed
+
+    both = [name for name in parse_fixed(args.fix) if name in cmap.joint_names]
+    if both:
+        raise MapError("%s: built with joint %s active, asked to lock it (--fix %s); a map answers only for "
+                       "its active joints: leave %s out of --fix, or build a map with it locked (keep it in "
+                       "--fix and name the active joints with --joints)"
+                       % (where, both[0], both[0], both[0]))
+
+
+def _lock_as_the_map(args, chain, locked) -> tuple[Chain, dict]:
+    """The chain with each joint whose default value differs from the map's ``locked`` value
+    locked at it, and those values ({joint: value}). One joint at a time: a joint that mimics
+    another cannot be locked, and follows once its master is."""
+    from ..errors import RobotModelError
+
+    fixed, tried = {}, set()
+    while True:
+        differ = [k for k, v in locked.items() if k in chain.locked and k not in tried
+                  and not _same(chain.locked[k], v)]
+        if not differ:
+            break
+        tried.add(differ[0])
+        fixed[differ[0]] = float(locked[differ[0]])
+        try:
+            chain = load_chain(args, fixed=fixed)
+        except RobotModelError:
+            del fixed[differ[0]]
+    return chain, fixed
+
+
+def _limit_as_the_map(args, chain, cmap, fixed, where) -> tuple[Chain, dict]:
+    """The chain with the map's limits for each bounded joint whose limits differ from the
+    map's, and those limits ({joint: (lower, upper)}); ``fixed``: the locked values taken
+    from the map (None: the command line's). MapError when the robot refuses them."""
+    from ..errors import RobotModelError
+
+    differ = {name: (float(lo), float(hi)) for name, lo, hi, w, clo, chi in
+              zip(cmap.joint_names, cmap.lower, cmap.upper, cmap.wrap, chain.lower, chain.upper)
+              if not w and not (_same(lo, clo) and _same(hi, chi))}
+    if differ:
+        try:
+            chain = load_chain(args, fixed=fixed, limits=differ)
+        except RobotModelError as exc:
+            raise MapError("%s: the map's joint limits do not fit this robot: %s" % (where, exc)) from None
+    return chain, differ
+
+
+def _check_chain_fits_map(chain, cmap, locked, where) -> None:
+    """MapError naming the joint and both values unless ``chain`` has the map's active joints,
+    their kinds (continuous or bounded) and limits, and its ``locked`` joints and values."""
     if tuple(chain.joint_names) != tuple(cmap.joint_names):
         raise MapError("%s: built for joints %s, asked for %s" % (where, ", ".join(cmap.joint_names),
                                                                   ", ".join(chain.joint_names)))
@@ -357,20 +413,28 @@ def chain_for_map(args, cmap, where="map"):
         if not _same(value, locked[name]):
             raise MapError("%s: built with joint %s locked at %s, asked for %s (--fix)"
                            % ((where, name) + _both(locked[name], value)))
-    return chain, taken
 
 
-def obtain_map(args, chain, scene, settings, cmap=None):
+class ObtainedMap(NamedTuple):
+    """What :func:`obtain_map` returns."""
+
+    cmap: CSpaceMap
+    reused: bool         # the --map, or a cache entry; False: built now
+    where: Path | None   # the --map's path or the cache entry's; None when not cached
+
+
+def obtain_map(args, chain, scene, settings, cmap=None) -> ObtainedMap:
     """The map for these inputs: ``cmap`` (the --map, which the caller has matched to robot and scene
     with check_matches), else cached or built."""
     from ..engine.cache import cached_map
 
     if cmap is not None:
-        return cmap, True, Path(args.map)
+        return ObtainedMap(cmap, True, Path(args.map))
     res = resolution_arg(args.resolution, chain)
-    return cached_map(chain, scene, resolution=res, margin=settings.margin, self_collision=settings.self_collision,
-                      allowed_pairs=settings.allowed_pairs, srdf=settings.srdf, use_cache=not args.no_cache,
-                      progress=Progress(not args.quiet), options=engine_options_arg(args.bin_budget))
+    return ObtainedMap(*cached_map(chain, scene, resolution=res, margin=settings.margin,
+                                   self_collision=settings.self_collision, allowed_pairs=settings.allowed_pairs,
+                                   srdf=settings.srdf, use_cache=not args.no_cache,
+                                   progress=Progress(not args.quiet), options=engine_options_arg(args.bin_budget)))
 
 
 def settings_line(settings, taken) -> str:
@@ -624,7 +688,7 @@ def cmd_check(args, out) -> int:
             verdict = "free (certified: the whole cell %s is collision-free)" % (cell,)
         else:
             body = int(cmap.level[cell]) if cmap.level is not None else 0
-            name = "base" if body == 255 else (chain.bodies[body].name if 0 < body < len(chain.bodies) else "?")
+            name = "base" if body == BASE_LEVEL else (chain.bodies[body].name if 0 < body < len(chain.bodies) else "?")
             verdict = "not free (cell %s; first colliding body %s)" % (cell, name)
         print("map:   %s [%s map, %s]" % (verdict, "x".join(map(str, cmap.shape)), "reused" if reused else "built"),
               file=out)
@@ -663,8 +727,19 @@ def cmd_info(args, out) -> int:
     return EXIT_OK
 
 
-def _query_setup(args, cmap=None):
-    """Chain, scene, start, goal, the query (or None) and what chain_for_map took from ``cmap``, for plan."""
+class PlanSetup(NamedTuple):
+    """What :func:`_query_setup` reads for ``plan``."""
+
+    chain: Chain
+    scene: Scene
+    start: np.ndarray     # (n,) joint values
+    goal: np.ndarray      # (n,) joint values
+    query: Query | None   # the scene's query of --query, None with --start/--goal
+    taken: list[str]      # what chain_for_map took from the --map
+
+
+def _query_setup(args, cmap=None) -> PlanSetup:
+    """The chain, scene, start and goal of ``plan`` (``--query`` or ``--start``/``--goal``)."""
     scene = load_scene_arg(args)
     query = None
     if args.query:
@@ -686,7 +761,7 @@ def _query_setup(args, cmap=None):
         if len(q) != chain.n:
             raise UsageError("%s has %d values; the chain has %d active joints (%s)"
                              % (what, len(q), chain.n, ", ".join(chain.joint_names)))
-    return chain, scene, start, goal, query, taken
+    return PlanSetup(chain, scene, start, goal, query, taken)
 
 
 def _check_endpoints(chain, exact, start, goal, margin) -> None:
@@ -704,7 +779,8 @@ def cmd_plan(args, out) -> int:
     path_out, html_out = check_outputs(args, (args.output, "path file"), (args.html, "replay file"))
     out = message_stream(out, path_out, html_out)
     cmap = read_map_arg(args)  # a --map for other inputs is refused before any other work
-    chain, scene, start, goal, query, taken = _query_setup(args, cmap)
+    setup = _query_setup(args, cmap)
+    chain, scene, start, goal, query = setup.chain, setup.scene, setup.start, setup.goal, setup.query
     protect_loaded_inputs([(path_out, "path file"), (html_out, "replay file")], chain, scene)
     settings = map_settings(args, chain, cmap, str(args.map))
     if cmap is not None:
@@ -712,7 +788,7 @@ def cmd_plan(args, out) -> int:
     exact = settings.exact_checker(chain, scene, padding=settings.margin)  # as plan(exact=) requires
     _check_endpoints(chain, exact, start, goal, settings.margin)  # before any map is built
     cmap, reused, where = obtain_map(args, chain, scene, settings, cmap)
-    print(settings_line(settings, taken), file=out)
+    print(settings_line(settings, setup.taken), file=out)
     print("map: %s cells, free %.1f%% (%s)" % ("x".join(map(str, cmap.shape)), 100 * cmap.free_fraction,
                                               "reused from %s" % where if reused else
                                               "built in %.2f s" % cmap.stats.get("time_s", 0.0)), file=out)

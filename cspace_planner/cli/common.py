@@ -14,14 +14,23 @@ import signal
 import numpy as np
 
 from ..io.bundled import resolve as bundled
+from ..io.pathfile import MAX_PATH_VALUE
 from ..errors import CSpaceError
 
 log = logging.getLogger(__name__)
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 EXIT_BROKEN_PIPE = 128 + getattr(signal, "SIGPIPE", 13)  # what a shell reports for a tool SIGPIPE ended
+EXIT_INTERRUPTED = 128 + signal.SIGINT  # Ctrl-C: what a shell reports for a tool SIGINT ended
 
-MAX_JOINT_VALUE = 1e6  # |value| of any joint value from the command line, rad or m: beyond it is a typo
+# |value| of a joint value on the command line, rad or m (parse_values): the bound of a path's
+# values (io.pathfile.MAX_PATH_VALUE, 1e6), since --start, --goal and --q are a path's
+# configurations, and a continuous joint's value may be any number of turns within the
+# 1e6 rad that the planner and the exact checker take. It is wider than the model's
+# MAX_JOINT_VALUE (model.geometry, 1e3), which bounds locked values and joint limits: a
+# --fix or --limit value between the two parses here and load_robot refuses it, naming
+# the joint; a bounded joint's --start, --goal or --q value is held to its limits.
+MAX_COMMAND_LINE_VALUE = MAX_PATH_VALUE
 
 
 class UsageError(CSpaceError):
@@ -47,7 +56,7 @@ _INTEGER = re.compile(r"^[-+]?\d+$", re.ASCII)
 def parse_values(text: str, *, what: str = "joint values") -> np.ndarray:
     """(n,) float from ``"0 45deg 0.1"`` or ``"0,0.5,1"``: radians or metres, ``deg`` suffix allowed.
     UsageError (naming ``what``) for a token that is not a number, or not finite (``1e400``),
-    or beyond ±MAX_JOINT_VALUE."""
+    or beyond ±MAX_COMMAND_LINE_VALUE."""
     tokens = [t for t in re.split(r"[\s,]+", text.strip()) if t]
     if not tokens:
         raise UsageError("%s: no values in %r" % (what, text))
@@ -58,9 +67,9 @@ def parse_values(text: str, *, what: str = "joint values") -> np.ndarray:
             raise UsageError("%s: %r is not a number (use radians or metres, or a 'deg' suffix)" % (what, tok))
         v = float(m.group(1))
         v = math.radians(v) if m.group(2) else v
-        if not math.isfinite(v) or abs(v) > MAX_JOINT_VALUE:
+        if not math.isfinite(v) or abs(v) > MAX_COMMAND_LINE_VALUE:
             raise UsageError("%s: %r is not a joint value (finite, at most %g in magnitude)"
-                             % (what, tok, MAX_JOINT_VALUE))
+                             % (what, tok, MAX_COMMAND_LINE_VALUE))
         out.append(v)
     return np.array(out)
 

@@ -18,9 +18,11 @@ import os
 import sys
 import warnings
 
-from .common import (EXIT_BAD_INPUT, EXIT_BROKEN_PIPE, EXIT_OK, HeldWarnings, Parser, UsageError, add_robot_options, hold_warnings, join_negative_values, load_chain, stream_or_null)
-from .common import parse_values  # noqa: F401  (part of the command line's interface)
+from .common import (EXIT_BAD_INPUT, EXIT_BROKEN_PIPE, EXIT_INTERRUPTED, EXIT_OK, HeldWarnings, Parser, UsageError,
+                     add_robot_options, hold_warnings, join_negative_values, load_chain, parse_values, stream_or_null)
 from ..errors import CSpaceError
+
+__all__ = ["build_parser", "main", "parse_values"]  # parse_values: the command line's reading of joint values
 
 log = logging.getLogger(__name__)
 
@@ -113,7 +115,7 @@ def main(argv=None) -> int:
         return EXIT_BROKEN_PIPE
     except KeyboardInterrupt:
         print("interrupted", file=err)
-        return 130
+        return EXIT_INTERRUPTED
     except OSError as exc:  # a file operation no check foresaw: still one line
         print("error: %s%s" % ("%s: " % exc.filename if exc.filename else "", exc.strerror or exc), file=err)
         return EXIT_BAD_INPUT

@@ -24,6 +24,7 @@ import os
 import stat
 import struct
 import zlib
+from typing import NamedTuple
 
 import numpy as np
 
@@ -34,6 +35,25 @@ FORMAT_VERSION = 2
 _DIGEST_LEN = 32  # the SHA-256 that ends the file
 
 MAX_HEADER = 64 << 20  # bytes: a map header is a few kB of JSON; a longer one is refused unread
+# The label of a cell where the robot's fixed base (body 0) touches an obstacle: every
+# configuration collides. The labels of the other colliding cells are the body numbers 1 to n.
+BASE_LEVEL = 255
+
+
+class MapFileBytes(NamedTuple):
+    """What :func:`read_map_file` returns."""
+
+    header: dict         # the JSON header, its grid fields type-checked (header_grid)
+    body: memoryview     # the file's bytes before the trailing SHA-256 (checked)
+    start: int           # the offset of the payload (free bits, then labels) in ``body``
+
+
+class HeaderGrid(NamedTuple):
+    """What :func:`header_grid` returns: the fields of a map header the grid is made from."""
+
+    shape: tuple         # cells per joint (ints)
+    sizes: tuple         # (bytes of the packed free bits, bytes of the compressed labels)
+    meta: dict           # the build metadata
 
 
 def _label_bound(cells: int) -> int:
@@ -72,10 +92,11 @@ def map_bytes(header: dict, bits: bytes, labels: bytes) -> bytes:
     return body + hashlib.sha256(body).digest()
 
 
-def read_map_file(path, check_shape):
-    """``(header, body, start)`` of the map file at ``path``: its JSON header (parsed, its grid
-    fields type-checked), the file's bytes before the trailing SHA-256 (which is checked), and
-    the offset of the payload in them.
+def read_map_file(path, check_shape) -> MapFileBytes:
+    """The header, body and payload offset of the map file at ``path``: its JSON header (parsed,
+    its grid fields type-checked), the file's bytes before the trailing SHA-256 (which is
+    checked), and the offset of the payload in them. ``check_shape(shape, where)`` checks the
+    header's grid shape and returns it as a tuple of ints.
 
     Memory stays about the file's size, whatever the file: ``path`` must be a regular file
     (opened without blocking, so a FIFO is refused rather than waited on); the fixed part and
@@ -148,12 +169,13 @@ def read_map_file(path, check_shape):
     body = view[:-_DIGEST_LEN]  # slices of the file's bytes below are views, not copies
     if hashlib.sha256(body).digest() != view[-_DIGEST_LEN:]:
         raise MapError("%s: corrupted, truncated or padded map file (checksum mismatch)" % path)
-    return header, body, start
+    return MapFileBytes(header, body, start)
 
 
-def header_grid(header, path):
-    """``(shape, (bits bytes, label bytes), meta)`` from a map header after checking the JSON
-    types of every field the grid is made from (values are checked by :func:`check_grid`)."""
+def header_grid(header, path) -> HeaderGrid:
+    """The shape, payload sizes and meta of a map header, after checking the JSON types of
+    every field the grid is made from (values are checked by
+    :func:`cspace_planner.engine.cmap.check_grid`)."""
     def bad(field, value):
         return MapError("%s: corrupted map header: %s = %.80r" % (path, field, value))
 
@@ -176,7 +198,7 @@ def header_grid(header, path):
     meta = header.get("meta", {})
     if not isinstance(meta, dict):
         raise bad("meta", meta)
-    return tuple(header["shape"]), sizes, meta
+    return HeaderGrid(tuple(header["shape"]), sizes, meta)
 
 
 def inflate(blob, cells: int, path) -> bytes:

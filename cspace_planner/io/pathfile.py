@@ -15,8 +15,11 @@ import numpy as np
 
 from ..errors import PathFileError
 
-MAX_PATH_FILE = 64 * 2 ** 20  # bytes of a --path file: a path of a million 6-joint waypoints is about 100 MB less
-MAX_PATH_VALUE = 1e6  # |joint value| in a path file, rad or m (a continuous joint may turn far)
+MAX_PATH_FILE = 64 * 2 ** 20  # bytes of a --path file
+# |joint value| in a path (a path file, and the command line's --start, --goal and --q), rad or m:
+# a continuous joint may stand any number of turns out, as far as the planner and the exact
+# checker take (1e6 rad); a bounded joint's values are held to its limits.
+MAX_PATH_VALUE = 1e6
 
 
 def path_document(chain, scene, result, cmap) -> dict:

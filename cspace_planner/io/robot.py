@@ -12,6 +12,7 @@ import logging
 from dataclasses import replace
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -122,13 +123,7 @@ def load_robot(urdf: str | Path, *, joints: str | Sequence[str] | None = None,
     limits = _mapping(path, "limits", limits)
     if isinstance(package_paths, (str, Path)):
         package_paths = [package_paths]
-    if joints is not None:
-        if isinstance(joints, str):
-            joints = [joints]
-        joints = list(joints)
-        for name in joints:
-            if not isinstance(name, str):
-                raise RobotModelError("%s: joints must be joint names, got %r" % (path, name))
+    joints = _joint_names(path, joints)
     if tip_link is not None and not isinstance(tip_link, str):
         raise RobotModelError("%s: tip_link must be a link name, got %r" % (path, tip_link))
     tip = _choose_tip(model, tip_link, joints)
@@ -140,27 +135,66 @@ def load_robot(urdf: str | Path, *, joints: str | Sequence[str] | None = None,
     q0 = dict(values)
     q0.update({name: 0.0 for name in active})
     link_world = model.link_poses(q0)
-
-    # joint axes in the world at q = 0
-    points, dirs, signs = [], [], []
-    for name in active:
-        j = model.joints[name]
-        frame = link_world[j.parent] @ j.origin
-        axis = frame[:3, :3] @ j.axis
-        sign = _axis_sign(j.axis, dirs[-1] if dirs else None, axis)
-        points.append(frame[:3, 3])
-        dirs.append(sign * axis)
-        signs.append(sign)
+    axes = _joint_axes(model, active, link_world)
     if not active:
         raise RobotModelError("%s: the chain from '%s' to '%s' has no actuated joint"
                               % (path, model.root, tip))
     prismatic = np.array([model.joints[nm].type == "prismatic" for nm in active])
-    base, table, frames0 = dh_from_axes(np.array(points), np.array(dirs), prismatic)
-    table = replace(table, sign=np.array(signs, dtype=float))
+    base, table, frames0 = dh_from_axes(np.array(axes.points), np.array(axes.dirs), prismatic)
+    table = replace(table, sign=np.array(axes.signs, dtype=float))
+    bodies = _bodies(model, active, frames0, link_world, urdf_io.MeshResolver(path, package_paths))
+    kinds, lower, upper = _active_ranges(model, active, _user_limits(model, active, limits))
+    axis_points = np.array([(invert(frames0[k]) @ np.append(axes.points[k], 1.0))[:3] for k in range(len(active))])
+    _check_derived(path, base, table, frames0, bodies)
+    chain = Chain(
+        joint_names=tuple(active), kinds=tuple(kinds), lower=np.array(lower), upper=np.array(upper),
+        dh=table, base=base, bodies=tuple(bodies), axis_points=axis_points,
+        locked={nm: values[nm] for nm in model.movable_order if nm not in active},
+        source=path, root_link=model.root, tip_link=tip)
+    chain.digest()  # hashed once, at load
+    return chain
 
-    # bodies: which links ride on which active joint
+
+def _joint_names(path, joints) -> list[str] | None:
+    """``joints`` as a list of names (a single str is one name); RobotModelError for another item."""
+    if joints is None:
+        return None
+    if isinstance(joints, str):
+        joints = [joints]
+    joints = list(joints)
+    for name in joints:
+        if not isinstance(name, str):
+            raise RobotModelError("%s: joints must be joint names, got %r" % (path, name))
+    return joints
+
+
+class JointAxes(NamedTuple):
+    """The active joints' axes in the world at the zero configuration, in chain order."""
+
+    points: list[np.ndarray]  # (3,) a point of each axis (the joint's origin), m
+    dirs: list[np.ndarray]    # (3,) unit direction of each DH z axis (the URDF axis times its sign)
+    signs: list[float]        # +1 or -1: the DH z axis along or against the URDF axis (_axis_sign)
+
+
+def _joint_axes(model, active, link_world) -> JointAxes:
+    """The axes of the ``active`` joints, given the world poses of the links at q = 0."""
+    axes = JointAxes([], [], [])
+    for name in active:
+        j = model.joints[name]
+        frame = link_world[j.parent] @ j.origin
+        axis = frame[:3, :3] @ j.axis
+        sign = _axis_sign(j.axis, axes.dirs[-1] if axes.dirs else None, axis)
+        axes.points.append(frame[:3, 3])
+        axes.dirs.append(sign * axis)
+        axes.signs.append(sign)
+    return axes
+
+
+def _bodies(model, active, frames0, link_world, resolver) -> list[Body]:
+    """The rigid bodies, 0 (the base) to n: which links ride on which active joint, with
+    their collision and visual geometry expressed in the body's DH frame."""
+    path = model.path
     body_of_link = _assign_bodies(model, active)
-    resolver = urdf_io.MeshResolver(path, package_paths)
     bodies = []
     for k in range(len(active) + 1):
         frame_inv = invert(frames0[k])
@@ -176,8 +210,12 @@ def load_robot(urdf: str | Path, *, joints: str | Sequence[str] | None = None,
                 visuals.append(urdf_io.load_visual(elem, resolver, path, ln, link_frames[ln], model))
         bodies.append(Body(index=k, links=tuple(links), link_frames=link_frames,
                            collisions=tuple(collisions), visuals=tuple(v for v in visuals if v is not None)))
+    return bodies
 
-    user_limits = _user_limits(model, active, limits)
+
+def _active_ranges(model, active, user_limits) -> tuple[list[JointKind], list[float], list[float]]:
+    """Kind, lower and upper limit of every active joint: the URDF's, or the user's narrower
+    ones (a continuous joint so bounded becomes revolute); each range checked."""
     kinds, lower, upper = [], [], []
     for name in active:
         j = model.joints[name]
@@ -191,15 +229,7 @@ def load_robot(urdf: str | Path, *, joints: str | Sequence[str] | None = None,
         kinds.append(kind)
         lower.append(lo)
         upper.append(hi)
-    axis_points = np.array([(invert(frames0[k]) @ np.append(points[k], 1.0))[:3] for k in range(len(active))])
-    _check_derived(path, base, table, frames0, bodies)
-    chain = Chain(
-        joint_names=tuple(active), kinds=tuple(kinds), lower=np.array(lower), upper=np.array(upper),
-        dh=table, base=base, bodies=tuple(bodies), axis_points=axis_points,
-        locked={nm: values[nm] for nm in model.movable_order if nm not in active},
-        source=path, root_link=model.root, tip_link=tip)
-    chain.digest()  # hashed once, at load
-    return chain
+    return kinds, lower, upper
 
 
 def _mapping(path, what: str, value) -> dict:
@@ -400,6 +430,31 @@ def _choose_active(model, chain_path, joints, tip) -> list:
 def _locked_values(model, active, fixed) -> dict:
     """Value of every movable joint that is not active (locked, default or mimic)."""
     path = model.path
+    fixed = _checked_fixed(model, active, fixed)
+    values = {}
+    for name in model.movable_order:
+        if name in active:
+            continue
+        jt = model.joints[name]
+        if jt.mimic is None:
+            lo, hi = model.limits(name)
+            values[name] = fixed.get(name, float(np.clip(0.0, lo, hi)))
+    for name in model.movable_order:
+        if name not in active and model.joints[name].mimic is not None:
+            values[name] = _mimic_value(model, active, values, name)
+            if not abs(values[name]) <= MAX_JOINT_VALUE:
+                jt = model.joints[name]
+                raise RobotModelError("%s: mimic joint '%s' (line %s) comes to %g (= %g * '%s' + %g), beyond +-%g"
+                                      % (path, name, jt.line, values[name], jt.mimic.multiplier, jt.mimic.joint,
+                                         jt.mimic.offset, MAX_JOINT_VALUE))
+    return values
+
+
+def _checked_fixed(model, active, fixed) -> dict:
+    """``fixed`` (joint name -> value) with every value a float, after checking that each
+    names a movable joint that is not active and not a mimic, and that its value is a finite
+    number within the joint's limits and within +-MAX_JOINT_VALUE."""
+    path = model.path
     for name, value in fixed.items():
         if name not in model.joints:
             raise RobotModelError("%s: unknown joint '%s' in fixed (joints: %s)"
@@ -434,50 +489,36 @@ def _locked_values(model, active, fixed) -> dict:
             raise RobotModelError("%s: locked value %g of joint '%s' is beyond +-%g %s"
                                   % (path, value, name, MAX_JOINT_VALUE, "m" if jt.type == "prismatic" else "rad"))
         fixed[name] = value
-    values = {}
-    for name in model.movable_order:
-        if name in active:
-            continue
+    return fixed
+
+
+def _mimic_value(model, active, values, name) -> float:
+    """The value of mimic joint ``name``: its mimic links followed up to an independent joint
+    of ``values`` (a loop, not recursion: chains of any length), then applied back down."""
+    path = model.path
+    steps, seen = [], set()
+    while model.joints[name].mimic is not None:
         jt = model.joints[name]
-        if jt.mimic is None:
-            lo, hi = model.limits(name)
-            values[name] = fixed.get(name, float(np.clip(0.0, lo, hi)))
-
-    def mimic_value(name):
-        # follow the mimic links up to an independent joint (a loop, not recursion: chains of any length)
-        steps, seen = [], set()
-        while model.joints[name].mimic is not None:
-            jt = model.joints[name]
-            leader = jt.mimic.joint
-            if leader not in model.joints:
-                raise RobotModelError("%s: joint '%s' mimics unknown joint '%s'" % (path, name, leader))
-            if leader in active:
-                raise RobotModelError("%s: joint '%s' mimics active joint '%s'; coupled joints are not supported "
-                                      "(lock '%s' or choose other active joints)" % (path, name, leader, leader))
-            if leader in seen or leader == name:
-                raise RobotModelError("%s: mimic joints form a cycle through '%s'" % (path, name))
-            if model.joints[leader].type not in urdf_io.MOVABLE:
-                raise RobotModelError("%s: joint '%s' (line %s) mimics '%s', a %s joint; a mimic joint follows a "
-                                      "revolute, continuous or prismatic joint"
-                                      % (path, name, jt.line, leader, model.joints[leader].type))
-            seen.add(name)
-            steps.append(jt.mimic)
-            name = leader
-        value = values[name]
-        with np.errstate(all="ignore"):
-            for m in reversed(steps):
-                value = m.multiplier * value + m.offset
-        return float(value)
-
-    for name in model.movable_order:
-        if name not in active and model.joints[name].mimic is not None:
-            values[name] = mimic_value(name)
-            if not abs(values[name]) <= MAX_JOINT_VALUE:
-                jt = model.joints[name]
-                raise RobotModelError("%s: mimic joint '%s' (line %s) comes to %g (= %g * '%s' + %g), beyond +-%g"
-                                      % (path, name, jt.line, values[name], jt.mimic.multiplier, jt.mimic.joint,
-                                         jt.mimic.offset, MAX_JOINT_VALUE))
-    return values
+        leader = jt.mimic.joint
+        if leader not in model.joints:
+            raise RobotModelError("%s: joint '%s' mimics unknown joint '%s'" % (path, name, leader))
+        if leader in active:
+            raise RobotModelError("%s: joint '%s' mimics active joint '%s'; coupled joints are not supported "
+                                  "(lock '%s' or choose other active joints)" % (path, name, leader, leader))
+        if leader in seen or leader == name:
+            raise RobotModelError("%s: mimic joints form a cycle through '%s'" % (path, name))
+        if model.joints[leader].type not in urdf_io.MOVABLE:
+            raise RobotModelError("%s: joint '%s' (line %s) mimics '%s', a %s joint; a mimic joint follows a "
+                                  "revolute, continuous or prismatic joint"
+                                  % (path, name, jt.line, leader, model.joints[leader].type))
+        seen.add(name)
+        steps.append(jt.mimic)
+        name = leader
+    value = values[name]
+    with np.errstate(all="ignore"):
+        for m in reversed(steps):
+            value = m.multiplier * value + m.offset
+    return float(value)
 
 
 def _assign_bodies(model, active) -> dict:

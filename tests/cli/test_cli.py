@@ -401,18 +401,20 @@ def test_malformed_path_files_are_one_error_line(doc, words, tmp_path, capsys):
     assert not html.exists()
 
 
-def test_bench_checks_its_options_before_any_work(capsys):
-    import time
+def test_bench_checks_its_options_before_any_work(capsys, monkeypatch):
+    from cspace_planner.bench import suite
 
-    t = time.perf_counter()
+    ran = []
+    monkeypatch.setattr(suite, "run", lambda args, out: ran.append(args.what) or 0)  # cmd_bench's last step
     code, out, err = run(["bench", "plan", "--arena", "/nonexistent/dir/out.db"], capsys)
-    assert code == 2 and "/nonexistent/dir" in err and out == "" and time.perf_counter() - t < 5
+    assert code == 2 and "/nonexistent/dir" in err and out == "" and ran == []
     one_error_line(err)
     for argv in (["bench", "plan", "--repeats", "0"], ["bench", "exact", "--repeats", "-2"],
                  ["bench", "plan", "--interleaved", "paper_case", "--seeds", "0"], ["bench", "plan", "--arena", "-"]):
         code, out, err = run(argv, capsys)
-        assert code == 2 and out == "", (argv, err)
+        assert code == 2 and out == "" and ran == [], (argv, err)
         one_error_line(err)
+    assert run(["bench", "exact", "--repeats", "1"], capsys)[0] == 0 and ran == ["exact"]  # the stand-in runs
 
 
 # -- issue 15: numbers from the command line ------------------------------------------------------
@@ -469,6 +471,33 @@ def test_non_finite_and_absurd_numbers_exit_2_in_a_real_process(argv, words, tmp
     res = cli(*argv, env=dict(os.environ, XDG_CACHE_HOME=str(tmp_path)))
     assert res.returncode == 2 and words in res.stderr, res.stderr
     assert res.stderr.startswith("error: ") and res.stderr.count("\n") == 1, res.stderr
+
+
+def test_joint_values_take_the_path_bound_and_locked_values_and_limits_the_models(capsys):
+    """--q, --start and --goal are a path's configurations: a continuous joint's value may be
+    many turns out, up to the path bound (MAX_PATH_VALUE, as a path file); --fix and --limit
+    values beyond the model's MAX_JOINT_VALUE parse, and load_robot refuses them naming the joint."""
+    from cspace_planner.cli.common import MAX_COMMAND_LINE_VALUE
+    from cspace_planner.io.pathfile import MAX_PATH_VALUE
+    from cspace_planner.model.geometry import MAX_JOINT_VALUE
+
+    assert MAX_COMMAND_LINE_VALUE == MAX_PATH_VALUE > 2 * MAX_JOINT_VALUE
+    planar3 = str(ROBOTS / "planar_3r.urdf")  # joint_3 is continuous
+    assert load_robot(planar3).wrap.tolist() == [False, False, True]
+    far = 2 * MAX_JOINT_VALUE
+    code, out, err = run(["check", planar3, "--scene", "planar_maze", "--no-map", "--q", "0 0 %g" % far], capsys)
+    assert code == 0 and "joint_3=%g" % far in out and "outside the joint limits" not in out, err
+    code, out, err = run(["check", planar3, "--scene", "planar_maze", "--no-map", "--q",
+                          "0 0 %g" % (2 * MAX_COMMAND_LINE_VALUE)], capsys)
+    assert code == 2 and "--q: '2e+06' is not a joint value" in err and out == "", err
+    one_error_line(err)
+    for option, words in ((["--joints", "joint_1,joint_2", "--fix", "joint_3=%g" % far],
+                           "locked value 2000 of joint 'joint_3' is beyond +-1000 rad"),
+                          (["--limit", "joint_3=-%g:%g" % (far, far)],
+                           "active joint 'joint_3' has given limits [-2000, 2000] beyond +-1000 rad")):
+        code, out, err = run(["robot", planar3] + option, capsys)
+        assert code == 2 and words in err and out == "", err
+        one_error_line(err)
 
 
 def test_a_failing_command_prints_its_error_line_alone(tmp_path):

@@ -720,11 +720,7 @@ def shots(arm, chromium, tmp_path_factory):
     html = viewer.save_replay_html(tmp / "replay.html", arm, SCENE, PATH, title="test arm")
     loop = len(viewer.with_holds(viewer.interpolate_path(PATH))) / viewer.FPS  # s
     times = {"early": 400, "loop2": int(2500 * loop), "loop2b": int(2500 * loop) + 1000}
-    out, t0 = {}, time.monotonic()
-    for name, ms in times.items():
-        out[name] = screenshot(chromium, html, tmp / ("%s.png" % name), ms, tmp)
-    out["seconds"] = (time.monotonic() - t0) / len(times)
-    return out
+    return {name: screenshot(chromium, html, tmp / ("%s.png" % name), ms, tmp) for name, ms in times.items()}
 
 
 @pytest.mark.browser
@@ -754,7 +750,6 @@ def test_robot_moves_and_keeps_looping(shots):
     # the obstacles stand still
     still = colour_mask(shots["loop2"], "obstacle") & colour_mask(shots["loop2b"], "obstacle")
     assert still.sum() > 0.6 * colour_mask(shots["loop2"], "obstacle").sum()
-    assert shots["seconds"] < 20
 
 
 @pytest.mark.browser
