@@ -10,19 +10,15 @@ from ..model.kinematics import joint_levers
 from .options import EngineOptions
 
 # rows of the engine's last level that 'auto' resolution aims at, per number of active joints.
-# 3 joints: every margin of the map (prefix motion, link sweep, bins, obstacle cover) scales with
-# the cell width, so a finer grid frees narrow passages that a larger bin budget frees only at a
-# higher build cost. Measured on the bundled 3-joint queries: 26 000 rows (16 384 before; 1.26x the
-# cells per axis) made RRTConnect on the shelf's narrowest query 2.1x faster (median of 15 seeds) for
-# a 1.2-2.3x longer build; --bin-budget 48 on the old grid bought 2.3x for a 3.2x longer build.
+# Every margin of the map (prefix motion, link sweep, bins, obstacle cover) scales with the cell
+# width, so a finer grid frees narrow passages that a larger bin budget frees only at a higher
+# build cost.
 ROW_BUDGET = {2: 1024, 3: 26_000, 4: 150_000}
 
 # the bin budget (EngineOptions.pairs_per_cell) of 'auto' maps without --bin-budget, per number of
-# active joints; others get the engine's default (6). 3 joints: the default leaves the last level's
-# bins and obstacle cover coarse (arm6 x shelf: 3.2 and 2.25 cm, against 2.5 and 1.1 cm at 24), and
-# RRTConnect through the shelf's compartments was 1.2-1.5x faster on the tighter map (medians of 40
-# seeds, interleaved with the old map, two runs) for a 1.4-2.3x longer build, paid once per robot and
-# scene (cached). A fixed --resolution keeps the engine's default, which bench build measures.
+# active joints; others get the engine's default (6). With 3 joints the default leaves the last
+# level's bins and obstacle cover coarse; the tighter map costs a longer build, paid once per robot
+# and scene (cached). A fixed --resolution keeps the engine's default, which bench build measures.
 AUTO_BIN_BUDGET = {3: 24.0}
 
 

@@ -38,10 +38,10 @@ if TYPE_CHECKING:  # for the annotations only
 
 log = logging.getLogger(__name__)
 
-ENGINE_VERSION = "1.1"  # 1.1: the vector (anisotropic) prefix-motion bound, 8 dilation classes
+ENGINE_VERSION = "1.1"  # recorded in every map's meta
 MAX_JOINTS = 4
 MAX_AXIS_CELLS = 1 << 20  # cells on one joint (the memory check bounds the grid as a whole)
-BYTES_PER_CELL = 24  # measured peak of a build, per cell (256^3: 0.4 GiB above the interpreter's own)
+BYTES_PER_CELL = 24  # peak memory of a build per cell of the grid
 BASE_BYTES = 256 << 20  # rows, samples and link profiles that do not grow with the grid
 
 

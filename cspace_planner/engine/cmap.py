@@ -20,8 +20,8 @@ against a deliberate forger, so every header value is validated as well (the
 grid through the CSpaceMap constructor, before anything is allocated, and against
 the resolution and joints the meta records of the build). Only a regular file is
 read, and only when its size is within what its header's grid allows; the labels
-are inflated only up to the size the grid implies. Version 1 files
-had no checksum over the header; they are refused with a request to rebuild.
+are inflated only up to the size the grid implies. A file of format version 1 is
+refused with a request to rebuild the map.
 """
 
 from __future__ import annotations
@@ -203,27 +203,102 @@ class CSpaceMap:
         return tuple(int(i) for i in np.maximum(idx, 0))
 
     def cell_center(self, index: Sequence[int] | np.ndarray) -> np.ndarray:
-        """(n,) float — the configuration at the centre of cell ``index`` (n int), rad or m."""
+        """The configuration at the centre of a cell.
+
+        Parameters
+        ----------
+        index : n int
+            The cell.
+
+        Returns
+        -------
+        (n,) float
+            ``lower + (index + 1/2) * cell_size``, rad or m.
+
+        Examples
+        --------
+        >>> from cspace_planner import CSpaceMap
+        >>> CSpaceMap([[True, False]], ["a", "b"], [0.0, 0.0], [1.0, 2.0]).cell_center((0, 1)).tolist()
+        [0.5, 1.5]
+        """
         idx = np.asarray(index, dtype=float)
         return self.lower + (idx + 0.5) * self.cell_size
 
     def cell_bounds(self, index: Sequence[int] | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(lo, hi)``, each (n,) float, rad or m — the closed box of cell ``index`` (n int)."""
+        """The closed box of a cell.
+
+        Parameters
+        ----------
+        index : n int
+            The cell.
+
+        Returns
+        -------
+        lo, hi : (n,) float
+            Its lower and upper corners, rad or m.
+
+        Examples
+        --------
+        >>> from cspace_planner import CSpaceMap
+        >>> lo, hi = CSpaceMap([[True, False]], ["a", "b"], [0.0, 0.0], [1.0, 2.0]).cell_bounds((0, 1))
+        >>> lo.tolist(), hi.tolist()
+        ([0.0, 1.0], [1.0, 2.0])
+        """
         idx = np.asarray(index, dtype=float)
         lo = self.lower + idx * self.cell_size
         return lo, lo + self.cell_size
 
     # -- queries ----------------------------------------------------------
     def is_free(self, q: ArrayLike) -> bool:
-        """True when ``q`` ((n,) float, URDF joint values, rad or m) lies in a certified-free
-        cell; False outside the limits. ValueError when ``q`` does not hold n values."""
+        """Whether a configuration lies in a certified-free cell.
+
+        Parameters
+        ----------
+        q : (n,) float
+            URDF joint values, rad or m (continuous joints taken mod 2π).
+
+        Returns
+        -------
+        bool
+            True in a free cell; False in a colliding cell, outside the limits or when ``q``
+            is not finite.
+
+        Raises
+        ------
+        ValueError
+            ``q`` does not hold n values.
+
+        Examples
+        --------
+        >>> from cspace_planner import CSpaceMap
+        >>> cmap = CSpaceMap([[True, False]], ["a", "b"], [0.0, 0.0], [1.0, 2.0])
+        >>> cmap.is_free([0.5, 0.5]), cmap.is_free([0.5, 1.5]), cmap.is_free([0.5, 2.5])
+        (True, False, False)
+        """
         idx = self.cell_of(q)
         return idx is not None and bool(self.free[idx])
 
     def is_free_batch(self, Q: ArrayLike) -> np.ndarray:
-        """(m,) bool for configurations ``Q`` ((m, n) float, rad or m); outside the limits,
-        NaN or inf → False. ValueError when ``Q`` is not of shape (m, n).
+        """:meth:`is_free` of many configurations at once.
 
+        Parameters
+        ----------
+        Q : (m, n) float
+            URDF joint values, rad or m.
+
+        Returns
+        -------
+        (m,) bool
+            True where the configuration lies in a free cell; False outside the limits and
+            for NaN or inf.
+
+        Raises
+        ------
+        ValueError
+            ``Q`` is not of shape (m, n).
+
+        Notes
+        -----
         Vectorised, one axis at a time over cache-sized blocks: a multiply-add into cell
         units, a clamp into the padded grid (its border cells are "not free", so no bounds
         test is needed; NaN clamps to the border too), a truncation to the cell index, and
@@ -270,8 +345,20 @@ class CSpaceMap:
 
     # -- files ------------------------------------------------------------
     def to_bytes(self) -> bytes:
-        """The map file's bytes (format version 2): magic, version, header length, the JSON
-        header, the packed bits, the compressed labels, and a SHA-256 of all of it."""
+        """The map file's bytes.
+
+        Returns
+        -------
+        bytes
+            Format version 2 (see the module's docstring): magic, version, header length,
+            the JSON header, the packed bits, the compressed labels, and a SHA-256 of all
+            of it.
+
+        Raises
+        ------
+        MapError
+            ``meta`` holds something that is not JSON data.
+        """
         bits = np.packbits(self.free.reshape(-1)).tobytes()
         labels = b"" if self.level is None else zlib.compress(np.ascontiguousarray(self.level).tobytes(), 6)
         header = {
@@ -283,7 +370,36 @@ class CSpaceMap:
         return map_bytes(header, bits, labels)
 
     def save(self, path: str | os.PathLike) -> Path:
-        """Write :meth:`to_bytes` to ``path`` with :func:`atomic_write`; returns the Path."""
+        """Write the map file (:meth:`to_bytes`) to ``path``, atomically (a reader sees the old
+        file or the new one, never part of it).
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            The file to write (its folder must exist).
+
+        Returns
+        -------
+        Path
+            ``path``.
+
+        Raises
+        ------
+        MapError
+            ``meta`` holds something that is not JSON data.
+        OSError
+            The file cannot be written.
+
+        Examples
+        --------
+        >>> import tempfile, pathlib
+        >>> from cspace_planner import CSpaceMap
+        >>> cmap = CSpaceMap([[True, False]], ["a", "b"], [0.0, 0.0], [1.0, 2.0], meta={"margin": 0.01})
+        >>> with tempfile.TemporaryDirectory() as folder:
+        ...     back = CSpaceMap.load(cmap.save(pathlib.Path(folder) / "m.cspace"))
+        >>> back.free.tolist(), back.joint_names, back.meta["margin"]
+        ([[True, False]], ('a', 'b'), 0.01)
+        """
         path = Path(path)
         atomic_write(path, self.to_bytes())
         return path
@@ -342,8 +458,23 @@ class CSpaceMap:
         return cmap
 
     def check_matches(self, *, chain: Chain | None = None, scene: Scene | None = None, where: str = "map") -> None:
-        """MapError (prefixed by ``where``) unless the map was built for this chain (robot
-        content hash and joint names) and this scene (content hash); None is not checked."""
+        """Check that the map was built for this chain and this scene.
+
+        Parameters
+        ----------
+        chain : Chain, optional
+            Its content hash (``chain.digest()``) and joint names must be the map's; None is
+            not checked.
+        scene : Scene, optional
+            Its content hash (``scene.digest()``) must be the map's; None is not checked.
+        where : str
+            Prefix of the error message (the file, say).
+
+        Raises
+        ------
+        MapError
+            Built for another robot model, other joints, or another scene.
+        """
         if chain is not None:
             want = self.meta.get("robot_digest")
             if want != chain.digest():

@@ -20,31 +20,64 @@ SCHEDULING = ("threads", "pair_budget", "flush_rows")
 class EngineOptions:
     """Knobs of the engine (defaults are what the benchmarks and tests use).
 
-    oversample : bins per cell along the joint's own coordinate (phi or z)
-    bin_scale : radial/axial bin size as a fraction of the level's inherent slack
-    cover_scale : obstacle sample cover radius as a fraction of that slack
-    sub : sub-cells per bin and axis for the link occupancy test
-    min_size : smallest bin / cover size, m
-    pairs_per_cell, pairs_min, pairs_max : the work budget of a level in obstacle-point ×
-        row pairs (per cell of the whole grid, clipped): bins and cover shrink down to
-        ``finest`` of the defaults while the budget allows, and grow up to ``coarsest``.
-        A budget r times the default (r > 1, see budget_ratio) multiplies pairs_max by r
-        and divides finest by sqrt(r), so that it buys a tighter map
-    grid_max : distance evaluations allowed for one link occupancy (not lifted by the budget:
-        on mesh links they are costly)
-    dilation_levels : classes of obstacle points by the prefix motion they need covered
-        (more classes: each point's dilation closer to its own bound, a few more FFT groups)
-    threads : worker threads for the rows of a level (numpy releases the GIL; measured no gain on
-        this project's 2-vCPU machines, so 1 by default)
-    pair_budget : obstacle-point × row pairs per batch (memory bound)
-    flush_rows : rows per FFT batch (small batches keep the FFT work in cache)
-    merge_tolerance : a link-profile row may use a superset row with this fraction more bins
+    Only ``threads``, ``pair_budget`` and ``flush_rows`` (``SCHEDULING``) schedule the work;
+    every other field decides the map (:meth:`map_settings`).
 
-    Every field is checked when the options are made (BuildError naming the field): the
-    integer knobs are integers (not bool) within ``_INT_RANGES``, the others finite numbers
-    above their lower bound (``_POSITIVE``: > 0; merge_tolerance >= 0), and finest <= coarsest,
-    pairs_min <= pairs_max. Integers are stored as int, other numbers that are not a plain
-    int or float as float.
+    Parameters
+    ----------
+    oversample : int
+        Bins per cell along the joint's own coordinate (phi or z).
+    bin_scale : float
+        Radial/axial bin size as a fraction of the level's inherent slack.
+    cover_scale : float
+        Obstacle sample cover radius as a fraction of that slack.
+    sub : int
+        Sub-cells per bin and axis for the link occupancy test.
+    min_size : float
+        Smallest bin / cover size, m.
+    pairs_per_cell, pairs_min, pairs_max : float
+        The work budget of a level in obstacle-point × row pairs (per cell of the whole
+        grid, clipped): bins and cover shrink down to ``finest`` of the defaults while the
+        budget allows, and grow up to ``coarsest``. A budget r times the default (r > 1, see
+        :meth:`budget_ratio`) multiplies pairs_max by r and divides finest by sqrt(r), so
+        that it buys a tighter map.
+    finest, coarsest : float
+        The range of the bins' and cover's scale relative to their defaults.
+    grid_max : float
+        Distance evaluations allowed for one link occupancy (not lifted by the budget: on
+        mesh links they are costly).
+    pair_budget : int
+        Obstacle-point × row pairs per batch (a memory bound).
+    flush_rows : int
+        Rows per FFT batch (small batches keep the FFT work in cache).
+    merge_tolerance : float
+        A link-profile row may use a superset row with this fraction more bins.
+    dilation_levels : int
+        Classes of obstacle points by the prefix motion they need covered (more classes:
+        each point's dilation closer to its own bound, a few more FFT groups).
+    threads : int
+        Worker threads for the rows of a level (numpy releases the GIL; 1 by default).
+
+    Raises
+    ------
+    BuildError
+        Naming the field: an integer knob that is not an integer (bool included) within
+        ``_INT_RANGES``; another knob that is not a finite number above its lower bound
+        (> 0; merge_tolerance >= 0); finest > coarsest; pairs_min > pairs_max. Integers
+        are stored as int, other numbers that are not a plain int or float as float.
+
+    Examples
+    --------
+    >>> from cspace_planner import EngineOptions
+    >>> options = EngineOptions(pairs_per_cell=24)
+    >>> options.budget_ratio(), options.oversample
+    (4.0, 2)
+    >>> "threads" in options.map_settings(), "pairs_per_cell" in options.map_settings()
+    (False, True)
+    >>> EngineOptions(sub=0)
+    Traceback (most recent call last):
+    ...
+    cspace_planner.errors.BuildError: EngineOptions.sub must be an integer in [1, 64], got 0
     """
 
     oversample: int = 2

@@ -66,18 +66,17 @@ def _grid(lo: float, hi: float, step: float, keep=None) -> np.ndarray:
     return lo + (np.arange(first, last + 1) + 0.5) * w
 
 
-def _face_grid(u_len: float, v_len: float, cover: float, keep_u=None, keep_v=None,
-               budget=None) -> np.ndarray:
+def _face_grid(u_len: float, v_len: float, cover: float, keep_u=None, keep_v=None, *,
+               budget: _Budget) -> np.ndarray:
     """(m, 2) centres of a grid on a u_len × v_len rectangle centred at 0, half-diagonal ≤ cover."""
     step = cover * SQRT2
     u = _grid(-u_len / 2, u_len / 2, step, keep_u)
     v = _grid(-v_len / 2, v_len / 2, step, keep_v)
-    if budget is not None:
-        budget.take(len(u) * len(v))
+    budget.take(len(u) * len(v))
     return np.stack(np.meshgrid(u, v, indexing="ij"), axis=-1).reshape(-1, 2)
 
 
-def _box_surface(size, cover: float, window=None, budget=None) -> np.ndarray:
+def _box_surface(size, cover: float, window=None, *, budget: _Budget) -> np.ndarray:
     """Box faces; with ``window = (centre (3,), radius)`` in the box frame, only the grid
     cells that meet the window's bounding box."""
     out = []
@@ -94,7 +93,7 @@ def _box_surface(size, cover: float, window=None, budget=None) -> np.ndarray:
                 if keep_u[1] < -size[rest[0]] / 2 or keep_u[0] > size[rest[0]] / 2 or \
                         keep_v[1] < -size[rest[1]] / 2 or keep_v[0] > size[rest[1]] / 2:
                     continue
-            uv = _face_grid(size[rest[0]], size[rest[1]], cover, keep_u, keep_v, budget)
+            uv = _face_grid(size[rest[0]], size[rest[1]], cover, keep_u, keep_v, budget=budget)
             p = np.empty((len(uv), 3))
             p[:, rest[0]] = uv[:, 0]
             p[:, rest[1]] = uv[:, 1]
@@ -147,7 +146,7 @@ def _chart_cells(n: int, lo: float, w: float, image, centre, reach: float, budge
     return ii[order], jj[order]
 
 
-def _sphere_surface(radius: float, cover: float, window=None, budget=None) -> np.ndarray:
+def _sphere_surface(radius: float, cover: float, window=None, *, budget: _Budget) -> np.ndarray:
     # the radial projection of a cube of half-size r onto the sphere is 1-Lipschitz
     # and onto, so a cover of the cube's surface projects to a cover of the sphere
     if window is None:
@@ -220,22 +219,22 @@ def _ring_count(radius: float, cover: float) -> int:
     return max(3, int(np.ceil(np.pi * radius / (cover / SQRT2))))
 
 
-def _disc(radius: float, z: float, cover: float, window=None, budget=None) -> np.ndarray:
+def _disc(radius: float, z: float, cover: float, window=None, *, budget: _Budget) -> np.ndarray:
     keep_u = keep_v = None
     if window is not None:
         c, reach = window
         if abs(c[2] - z) > reach:
             return np.zeros((0, 3))
         keep_u, keep_v = (c[0] - reach, c[0] + reach), (c[1] - reach, c[1] + reach)
-    uv = _face_grid(2 * radius, 2 * radius, cover, keep_u, keep_v, budget)
+    uv = _face_grid(2 * radius, 2 * radius, cover, keep_u, keep_v, budget=budget)
     # keep the grid cells that meet the disc: centres within radius + half-diagonal
     keep = np.linalg.norm(uv, axis=1) <= radius + cover
     uv = uv[keep]
     return np.column_stack([uv, np.full(len(uv), z)])
 
 
-def _cylinder_surface(radius: float, length: float, cover: float, window=None,
-                      budget=None) -> np.ndarray:
+def _cylinder_surface(radius: float, length: float, cover: float, window=None, *,
+                      budget: _Budget) -> np.ndarray:
     # side: cells of height dz and arc ≤ radius * dphi; half-diagonal ≤ cover (chord ≤ arc)
     step = cover * SQRT2
     n = _ring_count(radius, cover)
@@ -251,18 +250,17 @@ def _cylinder_surface(radius: float, length: float, cover: float, window=None,
                                  _arc_halfwidth([radius], [radius], np.hypot(c[0], c[1]), reach))
         start, count = int(start[0]), int(count[0])
         window = (c, reach)
-    if budget is not None:
-        budget.take(len(z) * count)
+    budget.take(len(z) * count)
     cells = np.sort((start + np.arange(count)) % n)
     phi = (cells + 0.5) * 2 * np.pi / n
     zz, pp = np.meshgrid(z, phi, indexing="ij")
     side = np.stack([radius * np.cos(pp), radius * np.sin(pp), zz], axis=-1).reshape(-1, 3)
-    return np.concatenate([side, _disc(radius, -length / 2, cover, window, budget),
-                           _disc(radius, length / 2, cover, window, budget)])
+    return np.concatenate([side, _disc(radius, -length / 2, cover, window, budget=budget),
+                           _disc(radius, length / 2, cover, window, budget=budget)])
 
 
-def _cone_surface(radius: float, length: float, cover: float, window=None,
-                  budget=None) -> np.ndarray:
+def _cone_surface(radius: float, length: float, cover: float, window=None, *,
+                  budget: _Budget) -> np.ndarray:
     # side: rings at slant steps ds ≤ sqrt(2) cover; a ring's radius shrinks linearly to
     # the apex at +z. A side point at slant distance ≤ ds / 2 from ring i, radius ρ ≤ ρ_max
     # (the band's outer radius) and angle ≤ π / n_i from a ring sample of radius ρ_i lies
@@ -295,24 +293,22 @@ def _cone_surface(radius: float, length: float, cover: float, window=None,
             start, count = np.zeros(len(idx), dtype=np.int64), n
         else:
             start, count = _arc_runs(n, phi_c, _arc_halfwidth(rho_min, rho_max, rho_c, reach))
-        if budget is not None:
-            budget.take(count.sum())
+        budget.take(count.sum())
         ring = np.repeat(np.arange(len(idx)), count)
         k = np.arange(int(count.sum())) - np.repeat(np.cumsum(count) - count, count)
         phi = ((start[ring] + k) % n[ring] + 0.5) * 2 * np.pi / n[ring]
         side.append(np.column_stack([rho[ring] * np.cos(phi), rho[ring] * np.sin(phi), z[ring]]))
     side = np.concatenate(side) if side else np.zeros((0, 3))
-    return np.concatenate([_disc(radius, -length / 2, cover, base_window, budget), side,
+    return np.concatenate([_disc(radius, -length / 2, cover, base_window, budget=budget), side,
                            np.array([[0.0, 0.0, length / 2]])])
 
 
-def _lattice(tri: np.ndarray, n_sub: np.ndarray, budget=None) -> list:
+def _lattice(tri: np.ndarray, n_sub: np.ndarray, *, budget: _Budget) -> list:
     """Vertices of the subdivision of each triangle tri[t] (t, 3, 3) into n_sub[t]^2 similar
     triangles (those with n_sub > 1), grouped by n_sub in increasing order."""
     out = []
     levels = np.unique(n_sub)
-    if budget is not None:
-        budget.take(sum(int((n_sub == n).sum()) * (n + 1) * (n + 2) // 2 for n in levels if n > 1))
+    budget.take(sum(int((n_sub == n).sum()) * (n + 1) * (n + 2) // 2 for n in levels if n > 1))
     for n in levels:
         if n == 1:
             continue
@@ -385,8 +381,8 @@ def _clipped_triangle(tri: np.ndarray, cover: float, window, budget) -> np.ndarr
     return a + q[:, :1] * e1 + q[:, 1:] * e2
 
 
-def _mesh_surface(vertices: np.ndarray, faces: np.ndarray, cover: float, window=None,
-                  budget=None) -> np.ndarray:
+def _mesh_surface(vertices: np.ndarray, faces: np.ndarray, cover: float, window=None, *,
+                  budget: _Budget) -> np.ndarray:
     # subdivide each triangle into n^2 similar triangles with edges ≤ 1.5 cover; a
     # triangle is covered by its vertices to within (longest edge) / sqrt(3). With a
     # window ``(c, r)``: only triangles whose bounding ball meets the ball of radius
@@ -398,7 +394,7 @@ def _mesh_surface(vertices: np.ndarray, faces: np.ndarray, cover: float, window=
     if window is None:
         edges = np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2).max(axis=1)
         n_sub = np.maximum(1, np.ceil(edges / (1.5 * cover))).astype(int)
-        return np.concatenate(out + _lattice(tri, n_sub, budget))
+        return np.concatenate(out + _lattice(tri, n_sub, budget=budget))
     c, r = window
     reach = r + cover
     # bounding balls about the centroids, in chunks (bounded memory for large meshes)
@@ -413,7 +409,7 @@ def _mesh_surface(vertices: np.ndarray, faces: np.ndarray, cover: float, window=
     edges = np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2).max(axis=1)
     n_sub = np.maximum(1, np.ceil(edges / (1.5 * cover))).astype(int)
     small = n_sub <= _LATTICE_MAX
-    out += _lattice(tri[small], n_sub[small], budget)
+    out += _lattice(tri[small], n_sub[small], budget=budget)
     out += [_clipped_triangle(t, cover, (c, reach), budget) for t in tri[~small]]
     return np.concatenate(out)
 
@@ -450,15 +446,15 @@ def surface_samples(shape: Shape, pose: np.ndarray, cover: float, window=None) -
         local_window = (c_local, radius)
     budget = _Budget(lambda: _where(shape, pose, cover, window), MAX_SAMPLES)
     if k is ShapeKind.BOX:
-        local = _box_surface(shape.size, cover, local_window, budget)
+        local = _box_surface(shape.size, cover, local_window, budget=budget)
     elif k is ShapeKind.SPHERE:
-        local = _sphere_surface(shape.radius, cover, local_window, budget)
+        local = _sphere_surface(shape.radius, cover, local_window, budget=budget)
     elif k is ShapeKind.CYLINDER:
-        local = _cylinder_surface(shape.radius, shape.length, cover, local_window, budget)
+        local = _cylinder_surface(shape.radius, shape.length, cover, local_window, budget=budget)
     elif k is ShapeKind.CONE:
-        local = _cone_surface(shape.radius, shape.length, cover, local_window, budget)
+        local = _cone_surface(shape.radius, shape.length, cover, local_window, budget=budget)
     else:
-        local = _mesh_surface(shape.vertices, shape.faces, cover, local_window, budget)
+        local = _mesh_surface(shape.vertices, shape.faces, cover, local_window, budget=budget)
     if local_window is not None and k is not ShapeKind.BOX:
         c_local, radius = local_window
         local = local[np.linalg.norm(local - c_local, axis=1) <= radius + cover]

@@ -152,16 +152,6 @@ def sub_table(dh: DHTable, m: int) -> DHTable:
                    prismatic=dh.prismatic[:m])
 
 
-def _apply(t: np.ndarray, pts: np.ndarray) -> np.ndarray:
-    """(r, m, 3) — rigid transforms t (r, 4, 4) applied to points (m, 3), per component
-    (a batched 3 x 3 matmul is far slower in numpy)."""
-    x, y, z = pts[:, 0][None], pts[:, 1][None], pts[:, 2][None]
-    out = np.empty((len(t), len(pts), 3))
-    for i in range(3):
-        out[..., i] = t[:, i, 0, None] * x + t[:, i, 1, None] * y + t[:, i, 2, None] * z + t[:, i, 3, None]
-    return out
-
-
 class LevelRows:
     """Evaluates every free row of one level.
 
