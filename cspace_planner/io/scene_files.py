@@ -22,7 +22,7 @@ def _looks_like_scene_text(text: str) -> bool:
     return len(lines) >= 1 and lines[-1] == "." and (len(lines) == 2 or any(ln.startswith("*") for ln in lines))
 
 
-def load_scene(path: str | os.PathLike, *, _seen: tuple[Path, ...] = ()) -> Scene:
+def load_scene(path: str | os.PathLike) -> Scene:
     """Load a scene file; the format is chosen by extension and content.
 
     A ``.scene`` file (or a file with another extension than ``.yaml``/``.yml`` whose
@@ -40,8 +40,6 @@ def load_scene(path: str | os.PathLike, *, _seen: tuple[Path, ...] = ()) -> Scen
         other scene files (any of the three formats, nested up to MAX_INCLUDE_DEPTH
         files deep) whose obstacles it adds to its own, so queries can be written for
         a MoveIt scene.
-    _seen : tuple of Path
-        Internal: the real paths of the files that include this one, outermost first.
 
     Returns
     -------
@@ -88,6 +86,11 @@ def load_scene(path: str | os.PathLike, *, _seen: tuple[Path, ...] = ()) -> Scen
     ...
     cspace_planner.errors.SceneError: .../missing.yaml: scene file not found
     """
+    return _load_scene_file(path, ())
+
+
+def _load_scene_file(path, seen: tuple[Path, ...]) -> Scene:
+    """load_scene of ``path``, included by the files ``seen`` (their real paths, outermost first)."""
     try:
         path = Path(path).absolute()
     except (TypeError, ValueError, OSError) as exc:
@@ -113,7 +116,7 @@ def load_scene(path: str | os.PathLike, *, _seen: tuple[Path, ...] = ()) -> Scen
         raise where.error("expected a YAML mapping with 'obstacles:' (or MoveIt 'world: collision_objects:'), "
                           "got %s" % ("an empty file" if doc is None else type(doc).__name__))
     if "obstacles" in doc or "queries" in doc or "include" in doc:
-        return load_project_yaml(doc, where, _seen, lambda target, seen: load_scene(target, _seen=seen))
+        return load_project_yaml(doc, where, seen, _load_scene_file)
     objects = scene_moveit.find_collision_objects(doc)
     if objects is None:
         raise where.error("no 'obstacles:' and no MoveIt 'collision_objects:' found (top-level keys: %s)"

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import logging
 import re
+from typing import NamedTuple
 
 import numpy as np
 
@@ -50,20 +51,33 @@ log = logging.getLogger(__name__)
 
 # -- .scene text ------------------------------------------------------------------
 
-class _Tokens:
-    """Cursor over the tokens of a ``.scene`` file, each with its 1-based line."""
+class _Item(NamedTuple):
+    """One item of a ``.scene`` file: ``kind`` is TOKEN (``value`` a whitespace-separated
+    token), OBJECT (a ``* name`` line, ``value`` the name), END (the ``.`` line) or EOF (past
+    the last line); ``line`` is 1-based."""
 
-    def __init__(self, items, where: Where, last_line: int):
+    kind: str
+    value: str | None
+    line: int
+
+
+TOKEN, OBJECT, END, EOF = "tok", "obj", "end", "eof"
+
+
+class _Tokens:
+    """Cursor over the items of a ``.scene`` file."""
+
+    def __init__(self, items: list[_Item], where: Where, last_line: int):
         self.items, self.i, self.where, self.last_line = items, 0, where, last_line
 
-    def peek(self):
-        return self.items[self.i] if self.i < len(self.items) else ("eof", None, self.last_line)
+    def peek(self) -> _Item:
+        return self.items[self.i] if self.i < len(self.items) else _Item(EOF, None, self.last_line)
 
     def token(self, what: str, obstacle: str) -> tuple[str, int]:
         kind, value, line = self.peek()
-        if kind != "tok":
-            found = {"obj": "the next object '* %s'" % value, "end": "the end marker '.'",
-                     "eof": "the end of the file"}[kind]
+        if kind != TOKEN:
+            found = {OBJECT: "the next object '* %s'" % value, END: "the end marker '.'",
+                     EOF: "the end of the file"}[kind]
             raise self.where.error("expected %s, found %s" % (what, found), obstacle, line)
         self.i += 1
         return value, line
@@ -85,7 +99,7 @@ class _Tokens:
         return value
 
     def pose(self, what: str, obstacle: str) -> np.ndarray:
-        line = self.peek()[2]
+        line = self.peek().line
         xyz = [self.number(what + " position", obstacle, MAX_POSITION, "m") for _ in range(3)]
         q = [self.number(what + " quaternion", obstacle, MAX_QUAT) for _ in range(4)]
         return transform(quat_matrix(np.array(q), self.where, obstacle, line), xyz)
@@ -126,28 +140,28 @@ def parse_scene_text(text: str, where: Where) -> tuple[Obstacle, ...]:
         if not s:
             continue
         if s.startswith("*"):
-            items.append(("obj", s[1:].strip(), no))
+            items.append(_Item(OBJECT, s[1:].strip(), no))
         elif s == ".":
-            items.append(("end", None, no))
+            items.append(_Item(END, None, no))
         else:
-            items.extend(("tok", tok, no) for tok in s.split())
+            items.extend(_Item(TOKEN, tok, no) for tok in s.split())
     # MoveIt's own test: after the first '*' line, a pose line has spaces, a shape count has none
     new_format = False
     for k, item in enumerate(items):
-        if item[0] == "obj":
+        if item.kind == OBJECT:
             nxt = items[k + 1] if k + 1 < len(items) else None
-            new_format = nxt is not None and nxt[0] == "tok" and sum(
-                1 for it in items if it[0] == "tok" and it[2] == nxt[2]) > 1
+            new_format = nxt is not None and nxt.kind == TOKEN and sum(
+                1 for it in items if it.kind == TOKEN and it.line == nxt.line) > 1
             break
     tokens = _Tokens(items, where, len(lines))
     objects: dict[str, list[tuple[Shape, np.ndarray]]] = {}
     while True:
         kind, value, line = tokens.peek()
-        if kind == "end":
+        if kind == END:
             break
-        if kind == "eof":
+        if kind == EOF:
             raise where.error("the file ends before the closing '.' line", line=line)
-        if kind == "tok":
+        if kind == TOKEN:
             raise where.error("expected '* <object name>' or '.', found %s" % show(value), line=line)
         tokens.i += 1
         name = value

@@ -179,7 +179,7 @@ class _LineDict(dict):
 
 
 class _LineLoader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):
-    """The safe loader (libyaml's when installed: 10x faster, and it refuses nesting deeper
+    """The safe loader (libyaml's when installed: faster, and it refuses nesting deeper
     than 1000 levels) with mappings that keep their lines."""
 
 

@@ -223,13 +223,50 @@ def load_project_yaml(doc, where: Where, seen: tuple[Path, ...], load) -> Scene:
 
 # -- writing ------------------------------------------------------------------
 
-def save_scene(scene: Scene, path) -> Path:
-    """Write the scene as the project's YAML to ``path``; return the path.
+def save_scene(scene: Scene, path: str | os.PathLike) -> Path:
+    """Write a scene as the project's YAML.
 
-    Mesh obstacles refer to their original file (relative to the saved
-    file's folder); a mesh without a file (inline in a MoveIt scene) is
-    written next to the YAML as ``<stem>_<obstacle>.stl``. STL stores
-    float32, so such vertices round to about 1e-7 relative.
+    Every obstacle is written with its shape and its pose (``xyz`` and fixed-axis ``rpy``),
+    every query with its robot (relative to the file's folder), start, goal, joints and
+    fixed values; :func:`cspace_planner.io.scene_files.load_scene` reads the file back.
+
+    Parameters
+    ----------
+    scene : Scene
+        The scene, of any format it was read from.
+    path : str or os.PathLike
+        The YAML file to write (replaced if it exists); its folder is created if missing.
+        A mesh obstacle refers to its own mesh file, relative to this folder; a mesh
+        without a file (inline in a MoveIt scene) is written beside the YAML as
+        ``<stem>_<obstacle>.stl`` (STL stores float32: its vertices round to about 1e-7
+        relative).
+
+    Returns
+    -------
+    Path
+        The absolute path of the file written.
+
+    Raises
+    ------
+    SceneError
+        Naming the file (and the obstacle): the folder cannot be created, or the YAML or a
+        mesh file cannot be written.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from cspace_planner import load_scene
+    >>> from cspace_planner.io.bundled import data_dir
+    >>> from cspace_planner.io.scene_yaml import save_scene
+    >>> scene = load_scene(data_dir("scenes") / "planar_maze.yaml")
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     saved = save_scene(scene, Path(tmp) / "maze_copy.yaml")
+    ...     again = load_scene(saved)
+    >>> saved.name, len(again.obstacles), [q.name for q in again.queries] == [q.name for q in scene.queries]
+    ('maze_copy.yaml', 8, True)
+    >>> again.query("2r_south_to_west").robot.name
+    'planar_2r.urdf'
     """
     path = Path(path).absolute()
     folder = path.parent

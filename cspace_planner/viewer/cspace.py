@@ -21,6 +21,7 @@ import numpy as np
 import meshcat.geometry as mg
 
 from . import shapes as vs
+from ..io.mapfile import BASE_LEVEL
 
 # Largest number of cells drawn along one joint; finer maps are reduced by
 # blocks (a block is drawn colliding when any of its cells collides).
@@ -33,7 +34,7 @@ PALETTE = np.array([
     (0.12, 0.47, 0.71), (1.00, 0.50, 0.05), (0.17, 0.63, 0.17), (0.58, 0.40, 0.74),
     (0.55, 0.34, 0.29), (0.89, 0.47, 0.76), (0.74, 0.74, 0.13), (0.09, 0.75, 0.81),
 ])
-BASE_COLOR = np.array((0.35, 0.35, 0.38))    # level 255: the fixed base
+BASE_COLOR = np.array((0.35, 0.35, 0.38))    # level BASE_LEVEL (255): the fixed base
 UNKNOWN_COLOR = np.array((0.42, 0.48, 0.60))  # a map without levels
 
 
@@ -46,9 +47,9 @@ def level_table(body_rgb=None) -> np.ndarray:
         alike, every body takes ``PALETTE``'s.
     """
     table = np.tile(UNKNOWN_COLOR, (256, 1))
-    k = np.arange(1, 255)
-    table[1:255] = PALETTE[(k - 1) % len(PALETTE)]
-    table[255] = BASE_COLOR
+    k = np.arange(1, BASE_LEVEL)
+    table[1:BASE_LEVEL] = PALETTE[(k - 1) % len(PALETTE)]
+    table[BASE_LEVEL] = BASE_COLOR
     n = 0 if body_rgb is None else min(len(body_rgb) - 1, 254)
     if n > 0:
         own = table[1:n + 1].copy()

@@ -34,6 +34,7 @@ import threading
 import time
 from functools import lru_cache
 from pathlib import Path
+from typing import NamedTuple
 
 import warnings
 
@@ -50,6 +51,7 @@ from . import cspace as vc
 from . import scene as sc
 from . import shapes as vs
 from ..errors import ViewerError
+from ..io.mapfile import BASE_LEVEL
 from ..model.kinematics import JointKind
 
 log = logging.getLogger(__name__)
@@ -61,7 +63,7 @@ MAX_DURATION = 12.0     # s — longer paths are sped up to this
 HOLD_START, HOLD_END = 0.3, 0.8  # s — pauses at the start and the goal of every loop
 # three.js plays an action `repetitions` times. Infinity (three.js's own default,
 # sent by msgpack as a float) loops for good; meshcat's `repetitions=0` or 1 plays
-# once and stops at the goal (both checked in headless chromium).
+# once and stops at the goal.
 LOOP_FOREVER = float("inf")
 CSPACE_SIZE = 1.0       # m — edge of the joint box of the C-space view
 
@@ -240,8 +242,16 @@ def _check(chain, path, cmap, cspace):
     return waypoints, (_cspace_columns(chain, cmap) if cspace else None)
 
 
-def _draw(vis, chain, scene, path, cmap, cspace):
-    """Draw everything into ``vis`` (a Visualizer at /meshcat); returns a dict for the caption."""
+class Drawn(NamedTuple):
+    """What :func:`_draw` drew, for the caption."""
+
+    frames: int       # animation frames of one loop (holds included)
+    duration: float   # s of one loop
+    waypoints: int    # rows of the path
+
+
+def _draw(vis, chain, scene, path, cmap, cspace) -> Drawn:
+    """Draw everything into ``vis`` (a Visualizer at /meshcat)."""
     waypoints, columns = _check(chain, path, cmap, cspace)
     q = with_holds(interpolate_path(waypoints))
     frames = chain.fk(q)
@@ -281,7 +291,7 @@ def _draw(vis, chain, scene, path, cmap, cspace):
         if marker is not None:
             frame["cspace"]["marker"].set_transform(vs.translation(marker[f]))
     vis.set_animation(anim, play=True, repetitions=LOOP_FOREVER)
-    return {"frames": len(q), "duration": (len(q) - 1) / FPS, "waypoints": len(waypoints)}
+    return Drawn(len(q), (len(q) - 1) / FPS, len(waypoints))
 
 
 def _level_table(chain) -> np.ndarray:
@@ -325,14 +335,14 @@ def replay_html(chain, scene, path, *, cmap=None, cspace: bool = False, title: s
 
 def _caption(title, chain, cmap, info) -> str:
     text = "<b>%s</b><br>%d waypoints, %.1f s loop" % (
-        html.escape(title), info["waypoints"], info["duration"])
+        html.escape(title), info.waypoints, info.duration)
     if cmap is not None:
         text += "<br>C-space: %s" % html.escape(" × ".join(cmap.joint_names))
         if cmap.level is not None:
             present = np.unique(np.asarray(cmap.level)[~np.asarray(cmap.free)])
             for lev in present:
                 lev = int(lev)
-                name = "base" if lev == 255 else (chain.bodies[lev].name if lev < len(chain.bodies)
+                name = "base" if lev == BASE_LEVEL else (chain.bodies[lev].name if lev < len(chain.bodies)
                                                   else "body %d" % lev)
                 rgb = vc.level_colors([lev], _level_table(chain))[0]
                 text += '<span class="swatch" style="background:#%06x"></span>%s' % (

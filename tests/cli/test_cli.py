@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from conftest import ROBOTS, SCENES
+from cspace_planner.cli.common import UsageError
 from cspace_planner.cli.main import main, parse_values
 from cspace_planner.collision.exact import ExactChecker
 from cspace_planner.engine.cmap import CSpaceMap
@@ -42,7 +43,7 @@ def test_joint_values_accept_spaces_commas_and_degrees():
     np.testing.assert_allclose(parse_values("0 45deg 90deg"), [0, np.pi / 4, np.pi / 2])
     np.testing.assert_allclose(parse_values("0.1,-0.2, 3e-1"), [0.1, -0.2, 0.3])
     for bad in ("", "a b", "45 degrees", "1,,x"):
-        with pytest.raises(Exception, match="joint values|not a number|no values"):
+        with pytest.raises(UsageError, match="joint values|not a number|no values"):
             parse_values(bad)
 
 
@@ -273,7 +274,7 @@ def test_real_subprocess_success_and_errors(tmp_path):
     assert res.returncode == 2 and "Traceback" not in res.stderr
 
 
-# -- issue 15: a map answers only its own question ---------------------------------------------------
+# -- a map answers only its own question -------------------------------------------------------------
 
 SELF_HIT = "0.861 -1.446 -2.884"  # paper_arm folded onto itself: only robot-robot pairs collide
 
@@ -332,7 +333,7 @@ def test_a_maps_joints_locked_values_and_limits_apply(tmp_path, capsys):
     one_error_line(err)
 
 
-# -- issue 15: output files -----------------------------------------------------------------------
+# -- output files ---------------------------------------------------------------------------------
 
 PLANAR_QUERY = ["plan", PLANAR, "--scene", "planar_maze", "--query", "2r_elbow_flip_under_wall_north",
                 "--resolution", "256"]
@@ -417,7 +418,7 @@ def test_bench_checks_its_options_before_any_work(capsys, monkeypatch):
     assert run(["bench", "exact", "--repeats", "1"], capsys)[0] == 0 and ran == ["exact"]  # the stand-in runs
 
 
-# -- issue 15: numbers from the command line ------------------------------------------------------
+# -- numbers from the command line ----------------------------------------------------------------
 
 @pytest.mark.parametrize("argv, expect", [
     (["--q", "-0.5,0.3"], "joint_1=-0.5  joint_2=0.3"),
@@ -534,7 +535,7 @@ def test_build_dash_writes_the_map_bytes(tmp_path):
     assert cmap.shape == (16, 16) and b"saved to standard output" in res.stderr
 
 
-# -- issue 15 review: outputs, closed stdout, numbers, path files ---------------------------------
+# -- outputs, closed stdout, numbers, path files -------------------------------------------------
 
 MESH_ROBOT = """<robot name="meshrobot">
   <link name="base"/>

@@ -1,4 +1,4 @@
-"""Property-based fuzzing of everything that comes in (issue #15): map files, scene files
+"""Property-based fuzzing of everything that comes in: map files, scene files
 (project YAML, MoveIt .scene, PlanningScene YAML), URDFs and joint strings, each built
 from a valid bundled file by a drawn mutation (tests/fuzz_inputs.py).
 

@@ -361,7 +361,7 @@ def test_cli_limit_option(capsys):
         assert err.count("\n") == 1 and err.startswith("error: ") and "Traceback" not in err
 
 
-# -- numbers and structure checked where the URDF is read (issue #15) --------------------------
+# -- numbers and structure checked where the URDF is read -------------------------------------
 
 J1_ORIGIN = 'xyz="0.0 0.0 0.1" rpy="0.0 0.0 0.0"'
 J1_AXIS = '<axis xyz="0.0 0.0 1.0"/>'

@@ -1,4 +1,4 @@
-"""Tests of cspace_planner.model.scene and cspace_planner.scene_moveit.
+"""Tests of cspace_planner.model.scene and the scene readers of cspace_planner.io.
 
 References are independent of the code under test: scipy's Rotation for rpy and
 quaternions, corner/rim enumeration for bounds, the extents the test meshes
@@ -751,8 +751,7 @@ def test_scene_rejects_duplicate_names():
 # python-fcl crashes the process on non-finite or huge numbers, so every number is
 # checked where a file gives it: dimensions in (0, 1e3] m, positions within 1e4 m,
 # rpy within 1e3 rad, quaternion components within 1e3 and not zero, mesh scales in
-# (0, 1e3], joint values within 1e3. Each case below raised another exception type
-# (or was accepted) before these checks.
+# (0, 1e3], joint values within 1e3. Each case below must be refused with a SceneError.
 
 def ascii_stl(path: Path, triangles) -> Path:
     """An ASCII STL written by hand (so that NaN and degenerate facets get through)."""
@@ -1004,7 +1003,7 @@ def test_binary_garbage_scene_files(tmp_path):
 
 
 def test_include_cycle_through_parent_folder(tmp_path):
-    """A scene that includes itself as ``../<folder>/<itself>`` (was a RecursionError)."""
+    """A scene that includes itself as ``../<folder>/<itself>``: a SceneError naming the cycle, not a RecursionError."""
     path = write(tmp_path, "scenes/loop.yaml", "obstacles: []\ninclude: ../scenes/loop.yaml\n")
     with pytest.raises(SceneError, match=r"loop\.yaml:2: include: \.\./scenes/loop\.yaml includes itself"):
         load_scene(path)
@@ -1049,7 +1048,7 @@ def test_recursive_yaml_value(tmp_path):
 
 def test_exponential_anchor_value_is_not_expanded_in_the_message(tmp_path):
     """Seven levels of ten aliases: a value of 10**7 numbers from a 500-byte file; the message
-    quoting it stays short (it used to hold the whole expansion, ~30 MB)."""
+    quoting it stays short (not the whole expansion)."""
     defs = ["&a0 [0, 0, 0, 0, 0, 0, 0, 0, 0, 0]"] + ["&a%d [%s]" % (k, ", ".join(["*a%d" % (k - 1)] * 10))
                                                      for k in range(1, 8)]
     path = tmp_path / "bomb.yaml"
@@ -1152,8 +1151,8 @@ def test_every_planning_scene_value_replaced_by_garbage(tmp_path, text, full):
 
 
 def test_cli_refuses_a_huge_box_in_one_line_without_crashing(tmp_path):
-    """Issue #15's reproducer: a scene box of size 1e200 crashed python-fcl (SIGSEGV). A real
-    subprocess (a signal only shows there): exit 2, one 'error:' line naming file, line,
+    """A scene box of size 1e200 (python-fcl crashes with SIGSEGV on such a box) is refused. A
+    real subprocess (a signal only shows there): exit 2, one 'error:' line naming file, line,
     obstacle and field."""
     import subprocess
     import sys
