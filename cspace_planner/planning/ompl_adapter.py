@@ -2,11 +2,13 @@
 
 This module owns the correspondence between URDF joint values and OMPL states
 (``state_space``, ``state_to_q``, ``q_to_state``), the O(1) bitmap
-``CSpaceValidityChecker`` (and its plain-function form ``validity_function``), the exact voxel-traversal ``CSpaceMotionValidator``,
-and the pure traversal functions they rest on (``cells_on_segment``,
-``segment_is_free``). ``plan`` and ``PlanResult`` live in ``planning.py``.
-OMPL is imported only in these two modules. Whether the compiled lookup and walk
-(``_gridcheck``) or their Python forms are used is chosen by :mod:`cspace_planner.backend`.
+``CSpaceValidityChecker`` (and its plain-function form ``validity_function``), the
+exact voxel-traversal ``CSpaceMotionValidator``, and the pure traversal functions
+they rest on (``cells_on_segment``, ``segment_is_free``, ``path_is_certified``).
+``plan`` and ``PlanResult`` live in :mod:`cspace_planner.planning.planner`. Whether
+the compiled lookup and walk (``_gridcheck``) or their Python forms are used is
+chosen by :mod:`cspace_planner.backend`; the Python forms are ordinary closures,
+unrolled per joint count up to 4 joints.
 
 Conventions. ``t = (q - lower) * scale`` is a joint value in cell units
 (``scale = N / (upper - lower)``); cell ``i`` of an axis is the closed interval
@@ -33,10 +35,12 @@ import ctypes
 import hashlib
 import logging
 import math
+import operator
 import struct
 import weakref
+from collections.abc import Callable
 from itertools import product
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 from ompl import base as ob
@@ -46,6 +50,10 @@ from ..engine.cmap import CSpaceMap
 from ..errors import PlanningError
 from ..model.geometry import TWO_PI
 
+if TYPE_CHECKING:  # for the annotations only
+    from numpy.typing import ArrayLike
+
+    from ..model.chain import Chain
 
 log = logging.getLogger(__name__)
 
@@ -55,7 +63,7 @@ _MAX_WALK = 10 ** 7  # cell crossings; longer motions (many turns of a continuou
 _TUPLE_TABLE_MAX = 1 << 15  # cells; larger grids use a bytes table (1 byte per cell: fewer cache misses)
 
 
-_CACHE: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def map_cached(cmap, kind: str, build):
@@ -106,21 +114,50 @@ def joint_info(joints) -> tuple[tuple[str, ...], np.ndarray, np.ndarray, np.ndar
     return names, lower, upper, wrap
 
 
-def state_space(joints, *, cover_turns: int | None = None) -> ob.StateSpace:
+def state_space(joints: Chain | CSpaceMap, *, cover_turns: int | None = None) -> ob.StateSpace:
     """The OMPL state space of a chain or map, one dimension per joint in joint order.
 
-    joints : ``Chain`` or ``CSpaceMap`` (see :func:`joint_info`)
-    cover_turns : None, or K >= 0 to unroll every continuous joint into a RealVector
-        dimension over ``[lower - 2πK, upper + 2πK]`` (a covering space: straight
-        lines there are linear in the joint value, and a validity check takes the value
-        mod 2π). Used for planners whose samplers need a RealVector space.
+    Parameters
+    ----------
+    joints : Chain or CSpaceMap
+        Anything with ``joint_names``, ``lower``, ``upper`` and ``wrap`` or ``kinds``
+        (see :func:`joint_info`).
+    cover_turns : int, optional
+        K >= 0 unrolls every continuous joint into a RealVector dimension over
+        ``[lower - 2πK, upper + 2πK]`` (a covering space: straight lines there are
+        linear in the joint value, and a validity check takes the value mod 2π). For
+        planners whose samplers need a RealVector space.
 
-    Without wrapping joints (or with ``cover_turns``) this is a plain
-    ``RealVectorStateSpace`` with the joint limits as bounds, dimension k named after
-    joint k. Otherwise it is a ``CompoundStateSpace`` whose subspaces, in joint order,
-    are one ``RealVectorStateSpace`` per run of consecutive non-wrapping joints and
-    one ``SO2StateSpace`` per continuous joint (weights 1; OMPL sums the subspace
-    distances). SO2 values lie in [-π, π); use :func:`state_to_q` / :func:`q_to_state`.
+    Returns
+    -------
+    ompl.base.StateSpace
+        Without continuous joints (or with ``cover_turns``) a ``RealVectorStateSpace``
+        with the joint limits as bounds, dimension k named after joint k. Otherwise a
+        ``CompoundStateSpace`` whose subspaces, in joint order, are one
+        ``RealVectorStateSpace`` per run of consecutive non-wrapping joints and one
+        ``SO2StateSpace`` per continuous joint (weights 1; OMPL sums the subspace
+        distances). SO2 values lie in [-π, π); read and write states with
+        :func:`state_to_q` / :func:`q_to_state`.
+
+    Raises
+    ------
+    PlanningError
+        A continuous joint whose range does not span exactly 2π.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from cspace_planner import CSpaceMap
+    >>> from cspace_planner.planning.ompl_adapter import state_space
+    >>> arm = CSpaceMap(np.ones((4, 4), bool), ["a", "b"], [-1.0, 0.0], [1.0, 2.0])
+    >>> space = state_space(arm)
+    >>> type(space).__name__, space.getDimension(), space.getDimensionName(1)
+    ('RealVectorStateSpace', 2, 'b')
+    >>> turn = CSpaceMap(np.ones((4, 4), bool), ["th", "x"], [-np.pi, 0.0], [np.pi, 1.0], wrap=[True, False])
+    >>> [type(sub).__name__ for sub in state_space(turn).getSubspaces()]
+    ['SO2StateSpace', 'RealVectorStateSpace']
+    >>> state_space(turn, cover_turns=1).getBounds().high[0] == 3 * np.pi
+    True
     """
     names, lower, upper, wrap = joint_info(joints)
     n = len(names)
@@ -185,11 +222,41 @@ def state_slots(space) -> tuple[StateSlot, ...]:
     return tuple(out)
 
 
-def state_to_q(space, state, joints=None) -> np.ndarray:
-    """(n,) float — the joint values in an OMPL ``state`` of ``space``.
+def state_to_q(space: ob.StateSpace, state, joints: Chain | CSpaceMap | None = None) -> np.ndarray:
+    """The joint values held in an OMPL state.
 
-    joints : optional ``Chain``/``CSpaceMap``; when given, continuous joints are reported
-        in ``[lower, lower + 2π)`` instead of OMPL's SO2 range [-π, π).
+    Parameters
+    ----------
+    space : ompl.base.StateSpace
+        A space from :func:`state_space`.
+    state : ompl.base.State
+        A state of ``space``.
+    joints : Chain or CSpaceMap, optional
+        When given, continuous joints are reported in ``[lower, lower + 2π)`` instead of
+        OMPL's SO2 range [-π, π).
+
+    Returns
+    -------
+    (n,) float
+        The joint values, rad or m, in joint order.
+
+    Raises
+    ------
+    PlanningError
+        ``space`` is not a RealVector space or a compound of RealVector and SO2 spaces.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from cspace_planner import CSpaceMap
+    >>> from cspace_planner.planning.ompl_adapter import q_to_state, state_space, state_to_q
+    >>> turn = CSpaceMap(np.ones((4, 4), bool), ["th", "x"], [0.0, 0.0], [2 * np.pi, 1.0], wrap=[True, False])
+    >>> space = state_space(turn)
+    >>> state = q_to_state(space, [4.0, 0.5])
+    >>> state_to_q(space, state).round(4).tolist()  # SO2 values lie in [-pi, pi)
+    [-2.2832, 0.5]
+    >>> state_to_q(space, state, turn).round(4).tolist()  # in the joint's own range
+    [4.0, 0.5]
     """
     q = np.array([_read_slot(state, slot) for slot in state_slots(space)], dtype=float)
     if joints is not None:
@@ -226,13 +293,46 @@ def finite_joint_values(q, names, what: str = "joint values") -> np.ndarray:
     return arr
 
 
-def q_to_state(space, q, state=None, *, check: bool = True):
-    """Write joint values ``q`` ((n,) float, rad or m) into an OMPL state of ``space``.
+def q_to_state(space: ob.StateSpace, q: ArrayLike, state=None, *, check: bool = True):
+    """Write joint values into an OMPL state.
 
-    SO2 components receive ``q`` wrapped into [-π, π); RealVector ones receive ``q``
-    unchanged. Allocates a state (owned by Python) when ``state`` is None; returns it.
-    A non-finite value is a PlanningError naming the joint; ``check=False`` writes the values
-    as they are (for testing how the checkers treat such states: they are never valid).
+    Parameters
+    ----------
+    space : ompl.base.StateSpace
+        A space from :func:`state_space`.
+    q : (n,) float
+        Joint values, rad or m, in joint order. SO2 components receive them wrapped into
+        [-π, π); RealVector components receive them unchanged.
+    state : ompl.base.State, optional
+        The state to write into; by default a new state of ``space`` (owned by Python).
+    check : bool
+        Refuse non-finite values. ``check=False`` writes them as they are (for testing how
+        the checkers treat such states: they are never valid).
+
+    Returns
+    -------
+    ompl.base.State
+        ``state``, or the new state.
+
+    Raises
+    ------
+    PlanningError
+        ``q`` does not have one value per dimension of ``space``; with ``check``, a value
+        is not finite (naming the joint); ``space`` is not a space :func:`state_space` makes.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from cspace_planner import CSpaceMap
+    >>> from cspace_planner.planning.ompl_adapter import q_to_state, state_space
+    >>> space = state_space(CSpaceMap(np.ones((4, 4), bool), ["a", "b"], [-1.0, 0.0], [1.0, 2.0]))
+    >>> state = q_to_state(space, [0.25, 1.5])
+    >>> state[0], state[1]
+    (0.25, 1.5)
+    >>> q_to_state(space, [0.25, float("nan")])
+    Traceback (most recent call last):
+    ...
+    cspace_planner.errors.PlanningError: state values: joint 'b' = nan is not finite
     """
     slots = state_slots(space)
     q = np.asarray(q, dtype=float).reshape(-1)
@@ -304,49 +404,63 @@ def _serializer(space, slots):
 def _twin_reader(space, slots):
     """How the compiled objects' state twins read a state of ``space`` (``Grid.on_states``):
     None (``state[k]``, a RealVector state), ``(serialize, capsule, buffer)`` (a compound state),
-    or False when they cannot (serialisation unavailable: a generated function reads it)."""
+    or False when they cannot (serialisation unavailable: a Python function reads it)."""
     if slots[0].component is None:
         return None
     return _serializer(space, slots) or False
 
 
-def _reader_source(space, slots, ns: dict, state: str = "s", var: str = "q") -> list[str]:
-    """Source lines that set ``{var}0 .. {var}{n-1}`` from the state ``state`` (entries added to ``ns``)."""
+class _StateReader(NamedTuple):
+    """How the Python checkers read a state's joint values: ``values(state)`` when ``serialize``
+    is None, else ``serialize(cap, state)`` then ``values(buf)``; either gives an n-tuple."""
+
+    serialize: Callable | None  # the state space's serialize method, or None
+    cap: object  # the capsule around ``buf`` that ``serialize`` writes into (None without it)
+    buf: object  # the ctypes buffer of n doubles (None without ``serialize``)
+    values: Callable  # state (or buffer) -> the n joint values as stored (SO2 values in [-π, π))
+
+
+def _state_reader(space, slots) -> _StateReader:
+    """The fastest way to read a state of ``space``: compound states and states of more than 4
+    joints with one ``serialize`` call when the wheel supports it (:func:`_serializer`),
+    RealVector states by subscripts (one ``operator.itemgetter`` call), others joint by joint."""
     n = len(slots)
-    names = ", ".join("%s%d" % (var, k) for k in range(n)) + ("," if n == 1 else "")
     compound = slots[0].component is not None
     ser = _serializer(space, slots) if (compound or n > 4) else None
     if ser is not None:
-        ns["_ser"], ns["_cap"], ns["_buf"] = ser
-        if n <= 2:  # two memoryview subscripts beat one struct unpack; from three on, unpack wins
-            ns["_mv"] = memoryview(ser[2]).cast("B").cast("d")
-            return ["    _ser(_cap, %s)" % state] + ["    %s%d = _mv[%d]" % (var, k, k) for k in range(n)]
-        ns["_unpack"] = struct.Struct("<%dd" % n).unpack_from
-        return ["    _ser(_cap, %s)" % state, "    %s = _unpack(_buf)" % names]
-    lines = []
-    for k, (c, i, so2) in enumerate(slots):
-        if c is None:
-            lines.append("    %s%d = %s[%d]" % (var, k, state, i))
-        elif so2:
-            lines.append("    %s%d = %s[%d].value" % (var, k, state, c))
-        else:
-            lines.append("    %s%d = %s[%d][%d]" % (var, k, state, c, i))
-    return lines
+        return _StateReader(*ser, struct.Struct("<%dd" % n).unpack_from)
+    if compound:
+        return _StateReader(None, None, None, _compound_values(slots))
+    return _StateReader(None, None, None, operator.itemgetter(*range(n)) if n > 1 else lambda s: (s[0],))
 
 
-def _compile(src: str, ns: dict, name: str):
-    exec(compile(src, "<cspace_planner.planning.ompl_adapter:%s>" % name, "exec"), ns)
-    return ns.pop(name)  # the namespace must not keep the function alive (no cycle)
+def _compound_values(slots) -> Callable:
+    """``values(state)``: the joint values of a compound state, read slot by slot."""
+    slots = tuple(slots)
+
+    def values(s):
+        out = []
+        for c, i, so2 in slots:
+            out.append(s[c].value if so2 else s[c][i])
+        return out
+    return values
 
 
-def _make_reader(space, slots):
-    """A function ``read(state) -> tuple`` of the n joint values as stored (SO2 in [-π, π))."""
-    ns: dict = {}
-    n = len(slots)
-    body = _reader_source(space, slots, ns)
-    src = "def read(s):\n" + "\n".join(body) + "\n    return (%s)\n" % (
-        ", ".join("q%d" % k for k in range(n)) + ("," if n == 1 else ""))
-    return _compile(src, ns, "read")
+def _make_reader(space, slots) -> Callable:
+    """``read(state) -> tuple`` of the n joint values as stored (SO2 values in [-π, π))."""
+    return _make_reader_from(_state_reader(space, slots))
+
+
+def _make_reader_from(reader: _StateReader) -> Callable:
+    """``read(state) -> tuple`` that reads as ``reader`` says."""
+    serialize, cap, buf, values = reader
+    if serialize is None:
+        return values
+
+    def read(s):
+        serialize(cap, s)
+        return values(buf)
+    return read
 
 
 class _Grid:
@@ -378,11 +492,12 @@ class _Grid:
         self.flat = np.ascontiguousarray(cmap.free, dtype=bool).reshape(-1)
 
     def table(self):
-        """The free bits as a tuple of bools (fast to index) or, for big grids, bytes (cached)."""
+        """The free bits, indexed by flat cell index to a bool: a tuple (fast to index) or, for big
+        grids, a bool view of bytes (cached on the map)."""
         flat = self.flat
         if flat.size <= _TUPLE_TABLE_MAX:
             return map_cached(self.cmap, "tuple_table", lambda: tuple(flat.tolist()))
-        return map_cached(self.cmap, "bytes_table", lambda: bytes(flat.view(np.uint8)))
+        return map_cached(self.cmap, "bytes_table", lambda: memoryview(bytes(flat.view(np.uint8))).cast("?"))
 
     def cell_free_scalar(self, q) -> bool:
         """``CSpaceMap.is_free`` for one configuration, in plain Python."""
@@ -402,19 +517,13 @@ class _Grid:
 
 
 def _make_is_valid(space, slots, grid: _Grid):
-    """Compile ``isValid(state) -> bool`` specialised to this map and state layout.
+    """``isValid(state) -> bool`` for this map and state layout.
 
     With the compiled lookup (``cspace_planner._gridcheck``, built at install when a C
     compiler is there) the compiled lookup's state twin is returned itself: it reads the
     state in C (``state[k]``, or one ``serialize`` call on compound spaces), with no Python
-    frame per check; where serialisation is unavailable a generated function reads the
-    joint values and makes one call. Without the compiled lookup:
-
-    Fast path: read the values, then per joint one subtract, multiply, ``floor`` and a
-    dict lookup (joint cell index -> offset into the flat table; a missing key means
-    outside the grid, which raises, so there is no bounds test), one table read.
-    Anything unusual (outside the limits, exactly on the upper limit, NaN) raises and
-    goes to the exact scalar path.
+    frame per check; where serialisation is unavailable a Python function reads the joint
+    values and makes one call. Without the compiled lookup, :func:`_python_is_valid`.
     """
     ext = backend.active("gridcheck")
     if ext is not None and grid.n <= 8:
@@ -423,36 +532,49 @@ def _make_is_valid(space, slots, grid: _Grid):
         reader = _twin_reader(space, slots)
         if reader is not False:  # the compiled lookup reads the state itself
             return compiled.on_states(reader)
-        ns = {"_g": compiled}
-        body = _reader_source(space, slots, ns)
-        src = "def isValid(s):\n" + "\n".join(body) + "\n    return _g(%s)\n" % ", ".join(
-            "q%d" % k for k in range(grid.n))
-        return _compile(src, ns, "isValid")
+        read = _make_reader(space, slots)
+        return lambda s: compiled(*read(s))
+    return _python_is_valid(space, slots, grid)
+
+
+def _python_is_valid(space, slots, grid: _Grid):
+    """``isValid(state) -> bool`` in Python.
+
+    Fast path: read the values; take continuous joints mod 2π with the float operations of
+    ``CSpaceMap`` (except SO2 values of a joint whose range is [-π, π): they lie in it
+    already); then per joint one subtract, multiply, ``floor`` and a dict lookup (joint cell
+    index -> offset into the flat table; a missing key means outside the grid, which raises,
+    so there is no bounds test), one table read. Anything unusual (outside the limits,
+    exactly on the upper limit, NaN) raises and goes to the exact scalar path. Up to 4 joints
+    the test is unrolled (:func:`_valid_2` ...), beyond in :func:`_valid_n`.
+    """
+    reader = _state_reader(space, slots)
     read = _make_reader(space, slots)
-    ns = {"floor": math.floor, "_slow": lambda s: grid.cell_free_scalar(read(s))}
-    table = grid.table()
-    ns["_tab"] = table
-    body = _reader_source(space, slots, ns)
-    terms = []
-    for k in range(grid.n):
-        ns["_d%d" % k] = {i: i * grid.strides[k] for i in range(grid.shape[k])}
-        lo, sc = repr(grid.lower[k]), repr(grid.scale[k])
-        if grid.wrap[k] and not (slots[k].so2 and grid.lower[k] == -math.pi):
-            # the same float operations as CSpaceMap._wrapped and cell_of
-            terms.append("_d%d[floor(((q%d - %s) %% %r + %s - %s) * %s)]" % (k, k, lo, TWO_PI, lo, lo, sc))
-        else:
-            # SO2 values lie in [-pi, pi) = [lower, upper): no mod needed (others raise KeyError
-            # and take the exact path); equal to CSpaceMap's cell up to one rounding at a boundary
-            terms.append("_d%d[floor((q%d - %s) * %s)]" % (k, k, lo, sc))
-    look = " + ".join(terms)
-    if isinstance(table, bytes):
-        ns["_FT"] = (False, True)
-        expr = "_FT[_tab[%s]]" % look
-    else:
-        expr = "_tab[%s]" % look
-    src = ("def isValid(s):\n" + "\n".join(body) + "\n    try:\n        return " + expr +
-           "\n    except (KeyError, ValueError, OverflowError):\n        return _slow(s)\n")
-    return _compile(src, ns, "isValid")
+    turned = tuple(grid.wrap[k] and not (slots[k].so2 and grid.lower[k] == -math.pi) for k in range(grid.n))
+    offsets = tuple({i: i * grid.strides[k] for i in range(grid.shape[k])} for k in range(grid.n))
+
+    def slow(s):
+        return grid.cell_free_scalar(read(s))
+    make = _UNROLLED_VALID.get(grid.n, _valid_n)
+    return make(grid, reader, turned, offsets, slow)
+
+
+def _valid_n(grid: _Grid, reader: _StateReader, turned, offsets, slow):
+    """The test of :func:`_python_is_valid` for any number of joints (one pass per joint, in C)."""
+    lower, scale, tab = grid.lower, grid.scale, grid.table()
+    getitem, mul, sub, floor = operator.getitem, operator.mul, operator.sub, math.floor
+    read = _make_reader_from(reader)
+
+    def is_valid(s):
+        q = list(read(s))
+        for k, mod in enumerate(turned):
+            if mod:
+                q[k] = (q[k] - lower[k]) % TWO_PI + lower[k]
+        try:
+            return tab[sum(map(getitem, offsets, map(floor, map(mul, map(sub, q, lower), scale))))]
+        except (KeyError, ValueError, OverflowError):
+            return slow(s)
+    return is_valid
 
 
 def _space_and_grid(si, cmap):
@@ -468,16 +590,43 @@ def _space_and_grid(si, cmap):
 class CSpaceValidityChecker(ob.StateValidityChecker):
     """OMPL state validity from a ``CSpaceMap``: quantise the state, read one bit.
 
-    si : ob.SpaceInformation — its state space must be :func:`state_space` of the map
-        (RealVector, Compound with SO2 parts, or the RealVector cover)
-    cmap : CSpaceMap
     A state is valid iff ``cmap.is_free`` of its joint values (continuous joints mod
     2π; outside the limits, NaN or inf: invalid). O(1): no kinematics, no geometry.
     Holds no reference to ``si``; on compound spaces it holds the state space's
-    ``serialize`` method to read a state in one call.
+    ``serialize`` method to read a state in one call. :func:`validity_function` is the
+    same test as a plain function.
+
+    Parameters
+    ----------
+    si : ompl.base.SpaceInformation
+        Its state space must be :func:`state_space` of the map (RealVector, compound
+        with SO2 parts, or the RealVector cover).
+    cmap : CSpaceMap
+        The map whose free cells are the valid states.
+
+    Raises
+    ------
+    PlanningError
+        The state space's dimension differs from the map's joint count, or it is not a
+        space :func:`state_space` makes; a map axis that is not a usable grid (non-finite
+        limits, ``lower >= upper``).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from ompl import base as ob
+    >>> from cspace_planner import CSpaceMap
+    >>> from cspace_planner.planning.ompl_adapter import CSpaceValidityChecker, q_to_state, state_space
+    >>> free = np.ones((4, 4), bool)
+    >>> free[0, 0] = False  # the cell a in [-1, -0.5], b in [0, 0.5]
+    >>> cmap = CSpaceMap(free, ["a", "b"], [-1.0, 0.0], [1.0, 2.0])
+    >>> si = ob.SpaceInformation(state_space(cmap))
+    >>> si.setStateValidityChecker(CSpaceValidityChecker(si, cmap))
+    >>> si.isValid(q_to_state(si.getStateSpace(), [0.5, 1.0])), si.isValid(q_to_state(si.getStateSpace(), [-0.9, 0.1]))
+    (True, False)
     """
 
-    def __init__(self, si, cmap):
+    def __init__(self, si: ob.SpaceInformation, cmap: CSpaceMap) -> None:
         super().__init__(si)
         space, slots, grid = _space_and_grid(si, cmap)
         fast = _make_is_valid(space, slots, grid)
@@ -551,7 +700,7 @@ def _traverse(t0: np.ndarray, t1: np.ndarray) -> np.ndarray:
     d = t1 - t0
     fl = [_first_last(float(t0[k]), float(t1[k])) for k in range(n)]
     first = np.array([f for f, _ in fl], dtype=np.int64)
-    counts = np.array([abs(l - f) for f, l in fl], dtype=np.int64)
+    counts = np.array([abs(b - a) for a, b in fl], dtype=np.int64)
     m = int(counts.sum())
     if m == 0:
         return first[None, :]
@@ -710,131 +859,180 @@ def _compiled_walker(grid: _Grid, short_way: bool):
 
 
 def _make_check_motion(space, slots, grid: _Grid, short_way: bool):
-    """Compile ``checkMotion(s1, s2) -> bool``: the exact traversal, unrolled per joint.
+    """``checkMotion(s1, s2) -> bool``: the exact traversal of the motion between two states.
 
-    Per joint: the first and last cell, the direction, and the parameter of the next
-    boundary crossing (computed from its index, not accumulated). A motion that leaves
-    the limits is rejected before walking. The walk (Amanatides–Woo) takes the joint
-    with the smallest next crossing, steps its cell and the flat-table index, reads one
-    entry. Ties (crossings within ``_TIE_TOL``), a joint at rest exactly on a cell
-    boundary, and motions of more than ``_FAST_MAX_CROSSINGS`` crossings go to the
-    numpy traversal, which decides them exactly (ties conservatively). With the compiled
-    extension the same walk runs in C (``_gridcheck.Walker``), with the same fallbacks; its
-    state twin is returned itself (it reads the states in C, as the lookup's does, and calls
-    the numpy traversal for the motions it leaves).
+    With the compiled extension (``_gridcheck.Walker``) the walker's state twin is returned
+    itself: it reads the states in C, as the lookup's does, and calls the numpy traversal for
+    the motions it leaves; where serialisation is unavailable a Python function reads the
+    states and calls the walker. Without it, the walk runs in Python: unrolled up to 4 joints
+    (:func:`_walk_2` ...), beyond (and for 1 joint) in :func:`_walk_n`.
+
+    The walk (Amanatides–Woo), per joint: the first and last cell, the direction, and the
+    parameter of the next boundary crossing (computed from its index, not accumulated). A
+    motion that leaves the limits of a bounded joint is rejected before walking. It steps
+    the joint with the smallest next crossing, moves the flat-table index, reads one entry.
+    Ties (crossings within ``_TIE_TOL``), a joint at rest exactly on a cell boundary, and
+    (in Python) motions of more than ``_FAST_MAX_CROSSINGS`` crossings go to the numpy
+    traversal (:func:`_free_t`), which decides them exactly (ties conservatively).
     """
-    n = grid.n
-    ns = {"floor": math.floor, "ceil": math.ceil, "INF": float("inf"), "_tab": grid.table()}
-
     def slow(a, b):
         t0, t1 = _t_segment(grid, a, b, short_way)
         return _free_t(grid, t0, t1)
 
+    read = _make_reader(space, slots)
     walker = _compiled_walker(grid, short_way)
     if walker is not None:
         reader = _twin_reader(space, slots)
         if reader is not False:  # the walk reads the states itself; the slow path in Python
-            read = _make_reader(space, slots)
             return walker.on_states(lambda s1, s2: slow(read(s1), read(s2)), reader)
-    ns["_slow"] = slow
-    lines = ["def checkMotion(s1, s2):"]
-    lines += _reader_source(space, slots, ns, state="s1", var="a")
-    lines += _reader_source(space, slots, ns, state="s2", var="b")
-    A = "(%s,)" % ", ".join("a%d" % k for k in range(n))
-    B = "(%s,)" % ", ".join("b%d" % k for k in range(n))
-    slow_call = "return _slow(%s, %s)" % (A, B)
-    if walker is not None:
-        ns["_w"] = walker
-        lines += ["    r = _w(%s, %s)" % (A[1:-2], B[1:-2]),
-                  "    if r is None:", "        " + slow_call, "    return r"]
-        return _compile("\n".join(lines) + "\n", ns, "checkMotion")
-    lines.append("    try:")
-    for k in range(n):
-        lo, sc, N = repr(grid.lower[k]), repr(grid.scale[k]), grid.shape[k]
-        body = []
-        if grid.wrap[k]:
-            t0 = "((a{k} - {lo}) % {tp!r} + {lo} - {lo}) * {sc}".format(k=k, lo=lo, tp=TWO_PI, sc=sc)
-            body.append("t0_%d = %s" % (k, t0))
-            if short_way:
-                body += ["dl = b%d - a%d" % (k, k),
-                         "if dl > %r:" % math.pi, "    dl -= %r" % TWO_PI,
-                         "elif dl < %r:" % -math.pi, "    dl += %r" % TWO_PI,
-                         "t1_%d = t0_%d + dl * %s" % (k, k, sc)]
+
+        def check_compiled(s1, s2):
+            a, b = read(s1), read(s2)
+            verdict = walker(*a, *b)
+            return slow(a, b) if verdict is None else verdict
+        return check_compiled
+    make = _UNROLLED_WALKS.get(grid.n, _walk_n)
+    return make(grid, short_way, _state_reader(space, slots), slow)
+
+
+def _walk_n(grid: _Grid, short_way: bool, reader: _StateReader, slow):
+    """The Python walk of :func:`_make_check_motion` for any number of joints.
+
+    ``slow(a, b)`` (joint-value tuples) decides the motions the walk leaves. The per-joint
+    state of the joints that cross boundaries is kept in lists; with one such joint there
+    are no ties and the walk is a plain loop.
+    """
+    axes = tuple(zip(grid.lower, grid.scale, grid.shape, grid.strides, grid.wrap))
+    read = _make_reader_from(reader)
+
+    tab = grid.table()
+    def check_motion(s1, s2, tab=tab, read=read, slow=slow, short_way=short_way, inf=math.inf,
+                     pi=math.pi, two_pi=TWO_PI, tie=_TIE_TOL, max_cross=_FAST_MAX_CROSSINGS, floor=math.floor,
+                     ceil=math.ceil):
+        a, b = read(s1), read(s2)
+        lin = total = 0
+        moving = []  # per crossing joint: [next crossing, cell, crossings left, step, offset, t0, d, N, stride,
+        #             wraps, wrapped cell]
+        try:
+            for x, y, (lo, sc, N, S, wr) in zip(a, b, axes):
+                if wr:
+                    t0 = ((x - lo) % two_pi + lo - lo) * sc
+                    dl = y - x
+                    if short_way and not -pi <= dl <= pi:
+                        dl += -two_pi if dl > 0.0 else two_pi
+                    t1 = t0 + dl * sc
+                else:
+                    t0, t1 = (x - lo) * sc, (y - lo) * sc
+                d = t1 - t0
+                if d > 0.0:
+                    c, st, of = floor(t0), 1, 1
+                    r = ceil(t1) - 1 - c
+                elif d < 0.0:
+                    c, st, of = ceil(t0) - 1, -1, 0
+                    r = c - floor(t1)
+                elif d == 0.0:
+                    c = floor(t0)
+                    if c == t0:
+                        return slow(a, b)  # at rest on a cell boundary
+                    r = st = 0
+                else:
+                    return False  # NaN
+                if wr:
+                    w = c % N
+                elif c < 0 or c >= N or not 0 <= c + st * r < N:
+                    return False  # leaves the joint limits
+                else:
+                    w = c
+                lin += w * S
+                if r:
+                    total += r
+                    moving.append([(c + of - t0) / d, c, r, st, of, t0, d, N, S, wr, w])
+        except (ValueError, OverflowError):  # NaN or inf
+            return False
+        if total > max_cross:
+            return slow(a, b)
+        if not tab[lin]:
+            return False
+        if len(moving) == 1:  # one joint crosses boundaries: no ties
+            _, c, r, st, _, _, _, N, S, wr, w = moving[0]
+            for _ in range(r):
+                c += st
+                if wr:
+                    v = c % N
+                    lin += (v - w) * S
+                    w = v
+                else:
+                    lin += st * S
+                if not tab[lin]:
+                    return False
+            return True
+        while moving:
+            m = min(moving)  # the joint whose next crossing comes first (the first of equals)
+            u = m[0]
+            if u == inf:
+                return True
+            for o in moving:
+                if o is not m and o[0] - u <= tie:
+                    return slow(a, b)  # tied crossings: through an edge or corner
+            _, c, r, st, of, t0, d, N, S, wr, w = m
+            c += st
+            if wr:
+                v = c % N
+                lin += (v - w) * S
+                m[10] = v
             else:
-                body.append("t1_%d = t0_%d + (b%d - a%d) * %s" % (k, k, k, k, sc))
-        else:
-            body += ["t0_%d = (a%d - %s) * %s" % (k, k, lo, sc), "t1_%d = (b%d - %s) * %s" % (k, k, lo, sc)]
-        body += ["d%d = t1_%d - t0_%d" % (k, k, k),
-                 "if d%d > 0.0:" % k,
-                 "    c%d = floor(t0_%d)" % (k, k),
-                 "    r%d = ceil(t1_%d) - 1 - c%d" % (k, k, k),
-                 "    st%d = 1" % k, "    of%d = 1" % k,
-                 "elif d%d < 0.0:" % k,
-                 "    c%d = ceil(t0_%d) - 1" % (k, k),
-                 "    r%d = c%d - floor(t1_%d)" % (k, k, k),
-                 "    st%d = -1" % k, "    of%d = 0" % k,
-                 "elif d%d == 0.0:" % k,
-                 "    c%d = floor(t0_%d)" % (k, k),
-                 "    if c%d == t0_%d:" % (k, k), "        " + slow_call,
-                 "    r%d = 0" % k, "    st%d = 0" % k, "    of%d = 0" % k,
-                 "else:",
-                 "    return False  # NaN",
-                 "if r%d > 0:" % k,
-                 "    nx%d = (c%d + of%d - t0_%d) / d%d" % (k, k, k, k, k),
-                 "else:",
-                 "    r%d = 0" % k, "    nx%d = INF" % k]
-        if grid.wrap[k]:
-            body.append("w%d = c%d %% %d" % (k, k, N))
-        else:
-            body += ["if c%d < 0 or c%d >= %d or c%d + st%d * r%d < 0 or c%d + st%d * r%d >= %d:"
-                     % (k, k, N, k, k, k, k, k, k, N),
-                     "    return False  # leaves the joint limits"]
-        lines += ["        " + x for x in body]
-    lines += ["    except (ValueError, OverflowError):  # NaN or inf", "        return False"]
-    idx = ["%s * %d" % ("w%d" % k if grid.wrap[k] else "c%d" % k, grid.strides[k]) for k in range(n)]
-    lines += ["    if %s > %d:" % (" + ".join("r%d" % k for k in range(n)), _FAST_MAX_CROSSINGS),
-              "        " + slow_call,
-              "    lin = " + " + ".join(idx),
-              "    if not _tab[lin]:", "        return False",
-              "    while True:"]
-    for k in range(n):
-        cond = " and ".join("nx%d <= nx%d" % (k, j) for j in range(k + 1, n))
-        head = ("if %s:" % cond) if k == 0 and n > 1 else ("elif %s:" % cond if k < n - 1 else "else:")
-        if n == 1:
-            head = "if True:"
-        step = ["u = nx%d" % k, "if u == INF:", "    return True"]
-        others = [j for j in range(n) if j != k]
-        if others:
-            step += ["if %s:" % " or ".join("nx%d - u <= %r" % (j, _TIE_TOL) for j in others),
-                     "    " + slow_call]
-        step.append("c%d += st%d" % (k, k))
-        if grid.wrap[k]:
-            step += ["w = c%d %% %d" % (k, grid.shape[k]),
-                     "lin += (w - w%d) * %d" % (k, grid.strides[k]), "w%d = w" % k]
-        else:
-            step.append("lin += st%d * %d" % (k, grid.strides[k]))
-        step += ["if not _tab[lin]:", "    return False",
-                 "r%d -= 1" % k,
-                 "nx%d = (c%d + of%d - t0_%d) / d%d if r%d else INF" % (k, k, k, k, k, k)]
-        lines.append("        " + head)
-        lines += ["            " + x for x in step]
-    return _compile("\n".join(lines) + "\n", ns, "checkMotion")
+                lin += st * S
+            if not tab[lin]:
+                return False
+            m[1] = c
+            m[2] = r = r - 1
+            m[0] = (c + of - t0) / d if r else inf
+        return True
+    return check_motion
 
 
 class CSpaceMotionValidator(ob.MotionValidator):
     """OMPL motion validity from a ``CSpaceMap``, exact at the map's resolution.
 
-    si : ob.SpaceInformation — state space from :func:`state_space` of the map
-    cmap : CSpaceMap
     ``checkMotion(s1, s2)`` is True iff every point of the motion, interpolated as the
     space interpolates (continuous joints the short way round on SO2 axes, linearly in
     the RealVector cover), lies in a free closed cell: an exact voxel traversal, not
-    sampling. Motions of more than 10^7 cell crossings are refused (False). The
-    ``lastValid`` overload is not served by the bindings (planners get True/False
-    only). Holds no reference to ``si``.
+    sampling (see :func:`segment_is_free`). Motions of more than 10^7 cell crossings
+    are refused (False). The ``lastValid`` overload is not served by the bindings
+    (planners get True/False only). Holds no reference to ``si``.
+
+    Parameters
+    ----------
+    si : ompl.base.SpaceInformation
+        Its state space must be :func:`state_space` of the map (SO2 axes: motions go the
+        short way round; the RealVector cover: straight in the unrolled values).
+    cmap : CSpaceMap
+        The map whose free cells the motions must stay in.
+
+    Raises
+    ------
+    PlanningError
+        As :class:`CSpaceValidityChecker`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from ompl import base as ob
+    >>> from cspace_planner import CSpaceMap
+    >>> from cspace_planner.planning.ompl_adapter import CSpaceMotionValidator, q_to_state, state_space
+    >>> free = np.ones((4, 4), bool)
+    >>> free[1:3, 0:3] = False  # a wall across a, open for b in [1.5, 2]
+    >>> cmap = CSpaceMap(free, ["a", "b"], [-1.0, 0.0], [1.0, 2.0])
+    >>> space = state_space(cmap)
+    >>> si = ob.SpaceInformation(space)
+    >>> check = CSpaceMotionValidator(si, cmap).checkMotion
+    >>> check(q_to_state(space, [-0.9, 0.2]), q_to_state(space, [0.9, 0.2]))  # through the wall
+    False
+    >>> check(q_to_state(space, [-0.9, 1.8]), q_to_state(space, [0.9, 1.8]))  # through the opening
+    True
     """
 
-    def __init__(self, si, cmap):
+    def __init__(self, si: ob.SpaceInformation, cmap: CSpaceMap) -> None:
         super().__init__(si)
         space, slots, grid = _space_and_grid(si, cmap)
         short_way = any(slot.so2 for slot in slots)
@@ -845,3 +1043,603 @@ class CSpaceMotionValidator(ob.MotionValidator):
     def checkMotion(self, s1, s2) -> bool:  # noqa: D102 (documented on the class)
         return self._check(s1, s2)
 
+
+# -- the Python lookup and walk, unrolled per joint count -------------------------
+# The same tests as _valid_n and _walk_n, written out joint by joint for the maps the engine
+# builds (up to 4 joints): each check runs in one Python frame whose every quantity is a local
+# variable (the constants are default arguments), which costs about half the generic loop's time.
+
+def _valid_1(grid: _Grid, reader: _StateReader, turned, offsets, slow):
+    """:func:`_valid_n` for 1 joint, unrolled."""
+    (lo0,), (sc0,), (d0,), (m0,) = grid.lower, grid.scale, offsets, turned
+    serialize, cap, buf, values = reader
+
+    tab = grid.table()
+    def is_valid(s, tab=tab, lo0=lo0, sc0=sc0, d0=d0, m0=m0, serialize=serialize, cap=cap, buf=buf,
+                 values=values, slow=slow, two_pi=TWO_PI, floor=math.floor):
+        if serialize is None:
+            q0, = values(s)
+        else:
+            serialize(cap, s)
+            q0, = values(buf)
+        if m0:
+            q0 = (q0 - lo0) % two_pi + lo0
+        try:
+            return tab[d0[floor((q0 - lo0) * sc0)]]
+        except (KeyError, ValueError, OverflowError):
+            return slow(s)
+    return is_valid
+
+
+def _valid_2(grid: _Grid, reader: _StateReader, turned, offsets, slow):
+    """:func:`_valid_n` for 2 joints, unrolled."""
+    (lo0, lo1), (sc0, sc1), (d0, d1), (m0, m1) = grid.lower, grid.scale, offsets, turned
+    serialize, cap, buf, values = reader
+
+    tab = grid.table()
+    def is_valid(s, tab=tab, lo0=lo0, lo1=lo1, sc0=sc0, sc1=sc1, d0=d0, d1=d1, m0=m0, m1=m1,
+                 serialize=serialize, cap=cap, buf=buf, values=values, slow=slow, two_pi=TWO_PI, floor=math.floor):
+        if serialize is None:
+            q0, q1 = values(s)
+        else:
+            serialize(cap, s)
+            q0, q1 = values(buf)
+        if m0:
+            q0 = (q0 - lo0) % two_pi + lo0
+        if m1:
+            q1 = (q1 - lo1) % two_pi + lo1
+        try:
+            return tab[d0[floor((q0 - lo0) * sc0)] + d1[floor((q1 - lo1) * sc1)]]
+        except (KeyError, ValueError, OverflowError):
+            return slow(s)
+    return is_valid
+
+
+def _valid_3(grid: _Grid, reader: _StateReader, turned, offsets, slow):
+    """:func:`_valid_n` for 3 joints, unrolled."""
+    (lo0, lo1, lo2), (sc0, sc1, sc2), (d0, d1, d2), (m0, m1, m2) = grid.lower, grid.scale, offsets, turned
+    serialize, cap, buf, values = reader
+
+    tab = grid.table()
+    def is_valid(s, tab=tab, lo0=lo0, lo1=lo1, lo2=lo2, sc0=sc0, sc1=sc1, sc2=sc2, d0=d0, d1=d1, d2=d2,
+                 m0=m0, m1=m1, m2=m2, serialize=serialize, cap=cap, buf=buf, values=values, slow=slow, two_pi=TWO_PI,
+                 floor=math.floor):
+        if serialize is None:
+            q0, q1, q2 = values(s)
+        else:
+            serialize(cap, s)
+            q0, q1, q2 = values(buf)
+        if m0:
+            q0 = (q0 - lo0) % two_pi + lo0
+        if m1:
+            q1 = (q1 - lo1) % two_pi + lo1
+        if m2:
+            q2 = (q2 - lo2) % two_pi + lo2
+        try:
+            return tab[d0[floor((q0 - lo0) * sc0)] + d1[floor((q1 - lo1) * sc1)] + d2[floor((q2 - lo2) * sc2)]]
+        except (KeyError, ValueError, OverflowError):
+            return slow(s)
+    return is_valid
+
+
+def _valid_4(grid: _Grid, reader: _StateReader, turned, offsets, slow):
+    """:func:`_valid_n` for 4 joints, unrolled."""
+    (lo0, lo1, lo2, lo3), (sc0, sc1, sc2, sc3) = grid.lower, grid.scale
+    (d0, d1, d2, d3), (m0, m1, m2, m3) = offsets, turned
+    serialize, cap, buf, values = reader
+
+    tab = grid.table()
+    def is_valid(s, tab=tab, lo0=lo0, lo1=lo1, lo2=lo2, lo3=lo3, sc0=sc0, sc1=sc1, sc2=sc2, sc3=sc3, d0=d0,
+                 d1=d1, d2=d2, d3=d3, m0=m0, m1=m1, m2=m2, m3=m3, serialize=serialize, cap=cap, buf=buf,
+                 values=values, slow=slow, two_pi=TWO_PI, floor=math.floor):
+        if serialize is None:
+            q0, q1, q2, q3 = values(s)
+        else:
+            serialize(cap, s)
+            q0, q1, q2, q3 = values(buf)
+        if m0:
+            q0 = (q0 - lo0) % two_pi + lo0
+        if m1:
+            q1 = (q1 - lo1) % two_pi + lo1
+        if m2:
+            q2 = (q2 - lo2) % two_pi + lo2
+        if m3:
+            q3 = (q3 - lo3) % two_pi + lo3
+        try:
+            return tab[d0[floor((q0 - lo0) * sc0)] + d1[floor((q1 - lo1) * sc1)] + d2[floor((q2 - lo2) * sc2)]
+                       + d3[floor((q3 - lo3) * sc3)]]
+        except (KeyError, ValueError, OverflowError):
+            return slow(s)
+    return is_valid
+
+
+
+def _walk_2(grid: _Grid, short_way: bool, reader: _StateReader, slow):
+    """:func:`_walk_n` for 2 joints, unrolled: every per-joint quantity is a local variable."""
+    (lo0, lo1), (sc0, sc1), (N0, N1) = grid.lower, grid.scale, grid.shape
+    (S0, S1), (wr0, wr1) = grid.strides, grid.wrap
+    serialize, cap, buf, values = reader
+
+    tab = grid.table()
+    def check_motion(s1, s2, tab=tab, lo0=lo0, lo1=lo1, sc0=sc0, sc1=sc1, N0=N0, N1=N1, S0=S0, S1=S1,
+                     wr0=wr0, wr1=wr1, serialize=serialize, cap=cap, buf=buf, values=values, slow=slow,
+                     short_way=short_way, inf=math.inf, pi=math.pi, two_pi=TWO_PI, tie=_TIE_TOL,
+                     max_cross=_FAST_MAX_CROSSINGS, floor=math.floor, ceil=math.ceil):
+        if serialize is None:
+            a0, a1 = values(s1)
+            b0, b1 = values(s2)
+        else:
+            serialize(cap, s1)
+            a0, a1 = values(buf)
+            serialize(cap, s2)
+            b0, b1 = values(buf)
+        try:
+            if wr0:
+                t00 = ((a0 - lo0) % two_pi + lo0 - lo0) * sc0
+                dl = b0 - a0
+                if short_way and not -pi <= dl <= pi:
+                    dl += -two_pi if dl > 0.0 else two_pi
+                t1 = t00 + dl * sc0
+            else:
+                t00, t1 = (a0 - lo0) * sc0, (b0 - lo0) * sc0
+            d0 = t1 - t00
+            if d0 > 0.0:
+                c0, st0, of0 = floor(t00), 1, 1
+                r0 = ceil(t1) - 1 - c0
+            elif d0 < 0.0:
+                c0, st0, of0 = ceil(t00) - 1, -1, 0
+                r0 = c0 - floor(t1)
+            elif d0 == 0.0:
+                c0 = floor(t00)
+                if c0 == t00:
+                    return slow((a0, a1), (b0, b1))  # at rest on a cell boundary
+                r0 = st0 = of0 = 0
+            else:
+                return False  # NaN
+            nx0 = (c0 + of0 - t00) / d0 if r0 else inf
+            if wr0:
+                w0 = c0 % N0
+            elif c0 < 0 or c0 >= N0 or not 0 <= c0 + st0 * r0 < N0:
+                return False  # leaves the joint limits
+            else:
+                w0 = c0
+            if wr1:
+                t01 = ((a1 - lo1) % two_pi + lo1 - lo1) * sc1
+                dl = b1 - a1
+                if short_way and not -pi <= dl <= pi:
+                    dl += -two_pi if dl > 0.0 else two_pi
+                t1 = t01 + dl * sc1
+            else:
+                t01, t1 = (a1 - lo1) * sc1, (b1 - lo1) * sc1
+            d1 = t1 - t01
+            if d1 > 0.0:
+                c1, st1, of1 = floor(t01), 1, 1
+                r1 = ceil(t1) - 1 - c1
+            elif d1 < 0.0:
+                c1, st1, of1 = ceil(t01) - 1, -1, 0
+                r1 = c1 - floor(t1)
+            elif d1 == 0.0:
+                c1 = floor(t01)
+                if c1 == t01:
+                    return slow((a0, a1), (b0, b1))  # at rest on a cell boundary
+                r1 = st1 = of1 = 0
+            else:
+                return False  # NaN
+            nx1 = (c1 + of1 - t01) / d1 if r1 else inf
+            if wr1:
+                w1 = c1 % N1
+            elif c1 < 0 or c1 >= N1 or not 0 <= c1 + st1 * r1 < N1:
+                return False  # leaves the joint limits
+            else:
+                w1 = c1
+        except (ValueError, OverflowError):  # NaN or inf
+            return False
+        if r0 + r1 > max_cross:
+            return slow((a0, a1), (b0, b1))
+        lin = w0 * S0 + w1 * S1
+        if not tab[lin]:
+            return False
+        while True:  # step the joint whose next crossing comes first
+            if nx0 <= nx1:
+                if nx0 == inf:
+                    return True
+                if nx1 - nx0 <= tie:
+                    return slow((a0, a1), (b0, b1))  # tied crossings: through an edge or corner
+                c0 += st0
+                if wr0:
+                    w = c0 % N0
+                    lin += (w - w0) * S0
+                    w0 = w
+                else:
+                    lin += st0 * S0
+                if not tab[lin]:
+                    return False
+                r0 -= 1
+                nx0 = (c0 + of0 - t00) / d0 if r0 else inf
+            else:
+                if nx0 - nx1 <= tie:
+                    return slow((a0, a1), (b0, b1))  # tied crossings: through an edge or corner
+                c1 += st1
+                if wr1:
+                    w = c1 % N1
+                    lin += (w - w1) * S1
+                    w1 = w
+                else:
+                    lin += st1 * S1
+                if not tab[lin]:
+                    return False
+                r1 -= 1
+                nx1 = (c1 + of1 - t01) / d1 if r1 else inf
+    return check_motion
+
+
+def _walk_3(grid: _Grid, short_way: bool, reader: _StateReader, slow):
+    """:func:`_walk_n` for 3 joints, unrolled: every per-joint quantity is a local variable."""
+    (lo0, lo1, lo2), (sc0, sc1, sc2), (N0, N1, N2) = grid.lower, grid.scale, grid.shape
+    (S0, S1, S2), (wr0, wr1, wr2) = grid.strides, grid.wrap
+    serialize, cap, buf, values = reader
+
+    tab = grid.table()
+    def check_motion(s1, s2, tab=tab, lo0=lo0, lo1=lo1, lo2=lo2, sc0=sc0, sc1=sc1, sc2=sc2, N0=N0, N1=N1,
+                     N2=N2, S0=S0, S1=S1, S2=S2, wr0=wr0, wr1=wr1, wr2=wr2, serialize=serialize, cap=cap, buf=buf,
+                     values=values, slow=slow, short_way=short_way, inf=math.inf, pi=math.pi, two_pi=TWO_PI,
+                     tie=_TIE_TOL, max_cross=_FAST_MAX_CROSSINGS, floor=math.floor, ceil=math.ceil):
+        if serialize is None:
+            a0, a1, a2 = values(s1)
+            b0, b1, b2 = values(s2)
+        else:
+            serialize(cap, s1)
+            a0, a1, a2 = values(buf)
+            serialize(cap, s2)
+            b0, b1, b2 = values(buf)
+        try:
+            if wr0:
+                t00 = ((a0 - lo0) % two_pi + lo0 - lo0) * sc0
+                dl = b0 - a0
+                if short_way and not -pi <= dl <= pi:
+                    dl += -two_pi if dl > 0.0 else two_pi
+                t1 = t00 + dl * sc0
+            else:
+                t00, t1 = (a0 - lo0) * sc0, (b0 - lo0) * sc0
+            d0 = t1 - t00
+            if d0 > 0.0:
+                c0, st0, of0 = floor(t00), 1, 1
+                r0 = ceil(t1) - 1 - c0
+            elif d0 < 0.0:
+                c0, st0, of0 = ceil(t00) - 1, -1, 0
+                r0 = c0 - floor(t1)
+            elif d0 == 0.0:
+                c0 = floor(t00)
+                if c0 == t00:
+                    return slow((a0, a1, a2), (b0, b1, b2))  # at rest on a cell boundary
+                r0 = st0 = of0 = 0
+            else:
+                return False  # NaN
+            nx0 = (c0 + of0 - t00) / d0 if r0 else inf
+            if wr0:
+                w0 = c0 % N0
+            elif c0 < 0 or c0 >= N0 or not 0 <= c0 + st0 * r0 < N0:
+                return False  # leaves the joint limits
+            else:
+                w0 = c0
+            if wr1:
+                t01 = ((a1 - lo1) % two_pi + lo1 - lo1) * sc1
+                dl = b1 - a1
+                if short_way and not -pi <= dl <= pi:
+                    dl += -two_pi if dl > 0.0 else two_pi
+                t1 = t01 + dl * sc1
+            else:
+                t01, t1 = (a1 - lo1) * sc1, (b1 - lo1) * sc1
+            d1 = t1 - t01
+            if d1 > 0.0:
+                c1, st1, of1 = floor(t01), 1, 1
+                r1 = ceil(t1) - 1 - c1
+            elif d1 < 0.0:
+                c1, st1, of1 = ceil(t01) - 1, -1, 0
+                r1 = c1 - floor(t1)
+            elif d1 == 0.0:
+                c1 = floor(t01)
+                if c1 == t01:
+                    return slow((a0, a1, a2), (b0, b1, b2))  # at rest on a cell boundary
+                r1 = st1 = of1 = 0
+            else:
+                return False  # NaN
+            nx1 = (c1 + of1 - t01) / d1 if r1 else inf
+            if wr1:
+                w1 = c1 % N1
+            elif c1 < 0 or c1 >= N1 or not 0 <= c1 + st1 * r1 < N1:
+                return False  # leaves the joint limits
+            else:
+                w1 = c1
+            if wr2:
+                t02 = ((a2 - lo2) % two_pi + lo2 - lo2) * sc2
+                dl = b2 - a2
+                if short_way and not -pi <= dl <= pi:
+                    dl += -two_pi if dl > 0.0 else two_pi
+                t1 = t02 + dl * sc2
+            else:
+                t02, t1 = (a2 - lo2) * sc2, (b2 - lo2) * sc2
+            d2 = t1 - t02
+            if d2 > 0.0:
+                c2, st2, of2 = floor(t02), 1, 1
+                r2 = ceil(t1) - 1 - c2
+            elif d2 < 0.0:
+                c2, st2, of2 = ceil(t02) - 1, -1, 0
+                r2 = c2 - floor(t1)
+            elif d2 == 0.0:
+                c2 = floor(t02)
+                if c2 == t02:
+                    return slow((a0, a1, a2), (b0, b1, b2))  # at rest on a cell boundary
+                r2 = st2 = of2 = 0
+            else:
+                return False  # NaN
+            nx2 = (c2 + of2 - t02) / d2 if r2 else inf
+            if wr2:
+                w2 = c2 % N2
+            elif c2 < 0 or c2 >= N2 or not 0 <= c2 + st2 * r2 < N2:
+                return False  # leaves the joint limits
+            else:
+                w2 = c2
+        except (ValueError, OverflowError):  # NaN or inf
+            return False
+        if r0 + r1 + r2 > max_cross:
+            return slow((a0, a1, a2), (b0, b1, b2))
+        lin = w0 * S0 + w1 * S1 + w2 * S2
+        if not tab[lin]:
+            return False
+        while True:  # step the joint whose next crossing comes first
+            if nx0 <= nx1 and nx0 <= nx2:
+                if nx0 == inf:
+                    return True
+                if nx1 - nx0 <= tie or nx2 - nx0 <= tie:
+                    return slow((a0, a1, a2), (b0, b1, b2))  # tied crossings: through an edge or corner
+                c0 += st0
+                if wr0:
+                    w = c0 % N0
+                    lin += (w - w0) * S0
+                    w0 = w
+                else:
+                    lin += st0 * S0
+                if not tab[lin]:
+                    return False
+                r0 -= 1
+                nx0 = (c0 + of0 - t00) / d0 if r0 else inf
+            elif nx1 <= nx2:
+                if nx0 - nx1 <= tie or nx2 - nx1 <= tie:
+                    return slow((a0, a1, a2), (b0, b1, b2))  # tied crossings: through an edge or corner
+                c1 += st1
+                if wr1:
+                    w = c1 % N1
+                    lin += (w - w1) * S1
+                    w1 = w
+                else:
+                    lin += st1 * S1
+                if not tab[lin]:
+                    return False
+                r1 -= 1
+                nx1 = (c1 + of1 - t01) / d1 if r1 else inf
+            else:
+                if nx0 - nx2 <= tie or nx1 - nx2 <= tie:
+                    return slow((a0, a1, a2), (b0, b1, b2))  # tied crossings: through an edge or corner
+                c2 += st2
+                if wr2:
+                    w = c2 % N2
+                    lin += (w - w2) * S2
+                    w2 = w
+                else:
+                    lin += st2 * S2
+                if not tab[lin]:
+                    return False
+                r2 -= 1
+                nx2 = (c2 + of2 - t02) / d2 if r2 else inf
+    return check_motion
+
+
+def _walk_4(grid: _Grid, short_way: bool, reader: _StateReader, slow):
+    """:func:`_walk_n` for 4 joints, unrolled: every per-joint quantity is a local variable."""
+    (lo0, lo1, lo2, lo3), (sc0, sc1, sc2, sc3), (N0, N1, N2, N3) = grid.lower, grid.scale, grid.shape
+    (S0, S1, S2, S3), (wr0, wr1, wr2, wr3) = grid.strides, grid.wrap
+    serialize, cap, buf, values = reader
+
+    tab = grid.table()
+    def check_motion(s1, s2, tab=tab, lo0=lo0, lo1=lo1, lo2=lo2, lo3=lo3, sc0=sc0, sc1=sc1, sc2=sc2, sc3=sc3,
+                     N0=N0, N1=N1, N2=N2, N3=N3, S0=S0, S1=S1, S2=S2, S3=S3, wr0=wr0, wr1=wr1, wr2=wr2, wr3=wr3,
+                     serialize=serialize, cap=cap, buf=buf, values=values, slow=slow, short_way=short_way,
+                     inf=math.inf, pi=math.pi, two_pi=TWO_PI, tie=_TIE_TOL, max_cross=_FAST_MAX_CROSSINGS,
+                     floor=math.floor, ceil=math.ceil):
+        if serialize is None:
+            a0, a1, a2, a3 = values(s1)
+            b0, b1, b2, b3 = values(s2)
+        else:
+            serialize(cap, s1)
+            a0, a1, a2, a3 = values(buf)
+            serialize(cap, s2)
+            b0, b1, b2, b3 = values(buf)
+        try:
+            if wr0:
+                t00 = ((a0 - lo0) % two_pi + lo0 - lo0) * sc0
+                dl = b0 - a0
+                if short_way and not -pi <= dl <= pi:
+                    dl += -two_pi if dl > 0.0 else two_pi
+                t1 = t00 + dl * sc0
+            else:
+                t00, t1 = (a0 - lo0) * sc0, (b0 - lo0) * sc0
+            d0 = t1 - t00
+            if d0 > 0.0:
+                c0, st0, of0 = floor(t00), 1, 1
+                r0 = ceil(t1) - 1 - c0
+            elif d0 < 0.0:
+                c0, st0, of0 = ceil(t00) - 1, -1, 0
+                r0 = c0 - floor(t1)
+            elif d0 == 0.0:
+                c0 = floor(t00)
+                if c0 == t00:
+                    return slow((a0, a1, a2, a3), (b0, b1, b2, b3))  # at rest on a cell boundary
+                r0 = st0 = of0 = 0
+            else:
+                return False  # NaN
+            nx0 = (c0 + of0 - t00) / d0 if r0 else inf
+            if wr0:
+                w0 = c0 % N0
+            elif c0 < 0 or c0 >= N0 or not 0 <= c0 + st0 * r0 < N0:
+                return False  # leaves the joint limits
+            else:
+                w0 = c0
+            if wr1:
+                t01 = ((a1 - lo1) % two_pi + lo1 - lo1) * sc1
+                dl = b1 - a1
+                if short_way and not -pi <= dl <= pi:
+                    dl += -two_pi if dl > 0.0 else two_pi
+                t1 = t01 + dl * sc1
+            else:
+                t01, t1 = (a1 - lo1) * sc1, (b1 - lo1) * sc1
+            d1 = t1 - t01
+            if d1 > 0.0:
+                c1, st1, of1 = floor(t01), 1, 1
+                r1 = ceil(t1) - 1 - c1
+            elif d1 < 0.0:
+                c1, st1, of1 = ceil(t01) - 1, -1, 0
+                r1 = c1 - floor(t1)
+            elif d1 == 0.0:
+                c1 = floor(t01)
+                if c1 == t01:
+                    return slow((a0, a1, a2, a3), (b0, b1, b2, b3))  # at rest on a cell boundary
+                r1 = st1 = of1 = 0
+            else:
+                return False  # NaN
+            nx1 = (c1 + of1 - t01) / d1 if r1 else inf
+            if wr1:
+                w1 = c1 % N1
+            elif c1 < 0 or c1 >= N1 or not 0 <= c1 + st1 * r1 < N1:
+                return False  # leaves the joint limits
+            else:
+                w1 = c1
+            if wr2:
+                t02 = ((a2 - lo2) % two_pi + lo2 - lo2) * sc2
+                dl = b2 - a2
+                if short_way and not -pi <= dl <= pi:
+                    dl += -two_pi if dl > 0.0 else two_pi
+                t1 = t02 + dl * sc2
+            else:
+                t02, t1 = (a2 - lo2) * sc2, (b2 - lo2) * sc2
+            d2 = t1 - t02
+            if d2 > 0.0:
+                c2, st2, of2 = floor(t02), 1, 1
+                r2 = ceil(t1) - 1 - c2
+            elif d2 < 0.0:
+                c2, st2, of2 = ceil(t02) - 1, -1, 0
+                r2 = c2 - floor(t1)
+            elif d2 == 0.0:
+                c2 = floor(t02)
+                if c2 == t02:
+                    return slow((a0, a1, a2, a3), (b0, b1, b2, b3))  # at rest on a cell boundary
+                r2 = st2 = of2 = 0
+            else:
+                return False  # NaN
+            nx2 = (c2 + of2 - t02) / d2 if r2 else inf
+            if wr2:
+                w2 = c2 % N2
+            elif c2 < 0 or c2 >= N2 or not 0 <= c2 + st2 * r2 < N2:
+                return False  # leaves the joint limits
+            else:
+                w2 = c2
+            if wr3:
+                t03 = ((a3 - lo3) % two_pi + lo3 - lo3) * sc3
+                dl = b3 - a3
+                if short_way and not -pi <= dl <= pi:
+                    dl += -two_pi if dl > 0.0 else two_pi
+                t1 = t03 + dl * sc3
+            else:
+                t03, t1 = (a3 - lo3) * sc3, (b3 - lo3) * sc3
+            d3 = t1 - t03
+            if d3 > 0.0:
+                c3, st3, of3 = floor(t03), 1, 1
+                r3 = ceil(t1) - 1 - c3
+            elif d3 < 0.0:
+                c3, st3, of3 = ceil(t03) - 1, -1, 0
+                r3 = c3 - floor(t1)
+            elif d3 == 0.0:
+                c3 = floor(t03)
+                if c3 == t03:
+                    return slow((a0, a1, a2, a3), (b0, b1, b2, b3))  # at rest on a cell boundary
+                r3 = st3 = of3 = 0
+            else:
+                return False  # NaN
+            nx3 = (c3 + of3 - t03) / d3 if r3 else inf
+            if wr3:
+                w3 = c3 % N3
+            elif c3 < 0 or c3 >= N3 or not 0 <= c3 + st3 * r3 < N3:
+                return False  # leaves the joint limits
+            else:
+                w3 = c3
+        except (ValueError, OverflowError):  # NaN or inf
+            return False
+        if r0 + r1 + r2 + r3 > max_cross:
+            return slow((a0, a1, a2, a3), (b0, b1, b2, b3))
+        lin = w0 * S0 + w1 * S1 + w2 * S2 + w3 * S3
+        if not tab[lin]:
+            return False
+        while True:  # step the joint whose next crossing comes first
+            if nx0 <= nx1 and nx0 <= nx2 and nx0 <= nx3:
+                if nx0 == inf:
+                    return True
+                if nx1 - nx0 <= tie or nx2 - nx0 <= tie or nx3 - nx0 <= tie:
+                    return slow((a0, a1, a2, a3), (b0, b1, b2, b3))  # tied crossings: through an edge or corner
+                c0 += st0
+                if wr0:
+                    w = c0 % N0
+                    lin += (w - w0) * S0
+                    w0 = w
+                else:
+                    lin += st0 * S0
+                if not tab[lin]:
+                    return False
+                r0 -= 1
+                nx0 = (c0 + of0 - t00) / d0 if r0 else inf
+            elif nx1 <= nx2 and nx1 <= nx3:
+                if nx0 - nx1 <= tie or nx2 - nx1 <= tie or nx3 - nx1 <= tie:
+                    return slow((a0, a1, a2, a3), (b0, b1, b2, b3))  # tied crossings: through an edge or corner
+                c1 += st1
+                if wr1:
+                    w = c1 % N1
+                    lin += (w - w1) * S1
+                    w1 = w
+                else:
+                    lin += st1 * S1
+                if not tab[lin]:
+                    return False
+                r1 -= 1
+                nx1 = (c1 + of1 - t01) / d1 if r1 else inf
+            elif nx2 <= nx3:
+                if nx0 - nx2 <= tie or nx1 - nx2 <= tie or nx3 - nx2 <= tie:
+                    return slow((a0, a1, a2, a3), (b0, b1, b2, b3))  # tied crossings: through an edge or corner
+                c2 += st2
+                if wr2:
+                    w = c2 % N2
+                    lin += (w - w2) * S2
+                    w2 = w
+                else:
+                    lin += st2 * S2
+                if not tab[lin]:
+                    return False
+                r2 -= 1
+                nx2 = (c2 + of2 - t02) / d2 if r2 else inf
+            else:
+                if nx0 - nx3 <= tie or nx1 - nx3 <= tie or nx2 - nx3 <= tie:
+                    return slow((a0, a1, a2, a3), (b0, b1, b2, b3))  # tied crossings: through an edge or corner
+                c3 += st3
+                if wr3:
+                    w = c3 % N3
+                    lin += (w - w3) * S3
+                    w3 = w
+                else:
+                    lin += st3 * S3
+                if not tab[lin]:
+                    return False
+                r3 -= 1
+                nx3 = (c3 + of3 - t03) / d3 if r3 else inf
+    return check_motion
+
+
+_UNROLLED_VALID = {1: _valid_1, 2: _valid_2, 3: _valid_3, 4: _valid_4}
+_UNROLLED_WALKS = {2: _walk_2, 3: _walk_3, 4: _walk_4}

@@ -20,6 +20,10 @@ def maps(rng):
                     wrap=[False, False, True])
     yield CSpaceMap(rng.random((9, 8, 7, 6)) > 0.4, ["a", "b", "c", "d"], [-1.0, -1.0, 0.0, -math.pi],
                     [1.0, 1.5, 0.25, math.pi], wrap=[False, False, False, True])
+    # one joint and five joints: the Python walk's and lookup's general forms (2 to 4 joints are unrolled)
+    yield CSpaceMap(rng.random(23) > 0.4, ["a"], [-1.0], [2.0])
+    yield CSpaceMap(rng.random((5, 4, 6, 3, 5)) > 0.3, ["a", "b", "c", "d", "e"], [-1.0, -1.0, 0.0, -math.pi, -2.0],
+                    [1.0, 1.5, 0.25, math.pi, 2.0], wrap=[False, False, False, True, False])
 
 
 def states(cmap, rng, m=3000):
@@ -43,7 +47,7 @@ def verdicts(cmap, Q):
 
 
 @pytest.mark.parametrize("compiled", [True, False])
-def test_validity_matches_is_free(compiled, rng, monkeypatch):
+def test_validity_matches_is_free(compiled, rng):
     if compiled and backend.extension("gridcheck") is None:
         if in_ci() or os.environ.get("CSPACE_REQUIRE_COMPILED"):
             pytest.fail("the compiled lookup cspace_planner._gridcheck was not built")
@@ -82,7 +86,7 @@ def _motion_checkers(cmap, cover_turns):
 
 
 @pytest.mark.parametrize("cover_turns", [None, 1])
-def test_compiled_walk_matches_python_walk(cover_turns, rng, monkeypatch):
+def test_compiled_walk_matches_python_walk(cover_turns, rng):
     """Random, grid-aligned (tied), long, out-of-limit and non-finite motions: same verdicts,
     and both equal to the numpy traversal ``segment_is_free``."""
     if backend.extension("gridcheck") is None:
@@ -90,7 +94,9 @@ def test_compiled_walk_matches_python_walk(cover_turns, rng, monkeypatch):
             pytest.fail("the compiled walk cspace_planner._gridcheck.Walker was not built")
         pytest.skip("the compiled walk is not built here")
     n_free = n_blocked = 0
+    n_maps = 0
     for cmap in maps(rng):
+        n_maps += 1
         cmap = CSpaceMap(np.where(rng.random(cmap.shape) < 0.9, True, cmap.free), cmap.joint_names,
                          cmap.lower, cmap.upper, wrap=cmap.wrap)
         space, si, compiled, python = _motion_checkers(cmap, cover_turns)
@@ -119,7 +125,7 @@ def test_compiled_walk_matches_python_walk(cover_turns, rng, monkeypatch):
                 assert got == oa.segment_is_free(cmap, a, b, short_way=cover_turns is None), (a, b)
             n_free += got
             n_blocked += not got
-    assert n_free > 500 and n_blocked > 500
+    assert n_maps == 5 and n_free > 500 and n_blocked > 500
 
 
 def test_compiled_walk_defers_ties_and_rejects_bad_input():
@@ -193,3 +199,29 @@ def test_state_twins_read_compound_states_through_serialize(rng):
     for q in states(cmap, rng, 500):
         s = oa.q_to_state(space, q)
         assert twin(s) is cmap.is_free(oa.state_to_q(space, s))
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_checkers_without_state_serialisation(compiled, rng, monkeypatch):
+    """Where the wheel's ``serialize`` does not behave as expected the checkers read compound
+    states joint by joint (a Python reader in front of the compiled objects, or the Python
+    checkers): the same verdicts."""
+    if compiled and backend.extension("gridcheck") is None:
+        pytest.skip("the compiled lookup is not built here")
+    from ompl import base as ob
+
+    monkeypatch.setattr(oa, "_serializer", lambda space, slots: None)  # a wheel whose serialize() differs
+    cmap = list(maps(rng))[1]  # a continuous third joint: a compound state
+    space = oa.state_space(cmap)
+    si = ob.SpaceInformation(space)
+    with backend.compiled(compiled, "gridcheck"):
+        is_valid = oa.validity_function(si, cmap)
+        check_motion = oa.CSpaceMotionValidator(si, cmap).checkMotion
+    if compiled:  # a Python function in front of the compiled objects, not their state twins
+        assert not isinstance(is_valid, backend.extension("gridcheck").Grid)
+    Q = states(cmap, rng, 400)
+    for q0, q1 in zip(Q[:-1], Q[1:]):
+        s0, s1 = oa.q_to_state(space, q0), oa.q_to_state(space, q0 + 0.1 * (q1 - q0))
+        a, b = oa.state_to_q(space, s0), oa.state_to_q(space, s1)
+        assert is_valid(s0) is cmap.is_free(a)
+        assert check_motion(s0, s1) == oa.segment_is_free(cmap, a, b), (a, b)

@@ -12,7 +12,6 @@ import math
 import subprocess
 import sys
 import textwrap
-import time
 from collections import deque
 from itertools import product
 from pathlib import Path
@@ -281,7 +280,7 @@ def test_validity_checker_holds_no_space_information():
 # -- motions ---------------------------------------------------------------------
 
 @pytest.fixture(params=["compiled", "python"])
-def walk(request, monkeypatch):
+def walk(request):
     """Run a motion test once with the compiled walk (``_gridcheck.Walker``), once without."""
     if request.param == "compiled":
         if backend.extension("gridcheck") is None:
@@ -477,13 +476,13 @@ def test_components_match_bfs(rng):
         assert len({a for a, _ in pairs}) == len(pairs) == len({b for _, b in pairs})
 
 
-def test_infeasible_is_fast_and_labelled():
+def test_infeasible_is_decided_without_ompl_and_labelled():
     free = np.ones((128, 128, 128), bool)
     free[60:64] = False  # a wall with no hole
     cmap = CSpaceMap(free, ["a", "b", "c"], [-1, -1, -1], [1, 1, 1])
-    t0 = time.perf_counter()
     res = pl.plan(cmap, [-0.5, 0, 0], [0.5, 0, 0], time_limit=30)
-    assert time.perf_counter() - t0 < 1.0
+    # decided from the components of the free cells: OMPL is not run (no solve time, no formulation)
+    assert res.formulation == "none" and res.solve_time_s == 0.0 and res.simplify_time_s == 0.0
     assert res.status == "infeasible" and res.path.shape == (0, 3) and not res.certified
     assert "no certified path at this resolution" in res.reason
     # the seam joins what the cut grid separates: this one is feasible across ±π
