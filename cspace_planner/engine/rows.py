@@ -455,7 +455,8 @@ class LevelRows:
         if self.row_prismatic:
             th = self.chain.dh.theta[self.k - 2]
             n = len(values)
-            return RowTurns(np.full(n, np.cos(th)), np.full(n, np.sin(th)), np.ascontiguousarray(values, dtype=np.float64))
+            return RowTurns(np.full(n, np.cos(th)), np.full(n, np.sin(th)),
+                            np.ascontiguousarray(values, dtype=np.float64))
         return RowTurns(np.cos(values), np.sin(values), np.zeros(len(values)))
 
     def _bin_block(self, batch, pts, cls, block: PairBlock, turn: RowTurns, base) -> int:
