@@ -23,8 +23,8 @@ between face-adjacent cells, the connectivity ``planning`` uses).
 
 Python subclasses of OMPL classes here hold no ``SpaceInformation`` (a
 reference cycle through C++ that the nanobind bindings may report as a leak at
-interpreter exit). The compiled per-call functions are stored as instance attributes, which
-nanobind's trampoline finds before the class method (measured faster); the
+interpreter exit). The per-call functions are stored as instance attributes, which
+nanobind's trampoline finds before the class method (no bound-method call); the
 class methods give the same answers and are used if a binding looks the
 method up on the type instead.
 """
@@ -58,7 +58,7 @@ if TYPE_CHECKING:  # for the annotations only
 log = logging.getLogger(__name__)
 
 _TIE_TOL = 1e-12  # crossings closer than this (in segment parameter) count as simultaneous
-_FAST_MAX_CROSSINGS = 2000  # above this many cell crossings the numpy traversal is faster (measured)
+_FAST_MAX_CROSSINGS = 2000  # the Python walk hands motions of more cell crossings to the numpy traversal
 _MAX_WALK = 10 ** 7  # cell crossings; longer motions (many turns of a continuous joint) are not certified
 _TUPLE_TABLE_MAX = 1 << 15  # cells; larger grids use a bytes table (1 byte per cell: fewer cache misses)
 
@@ -93,12 +93,22 @@ def map_cached(cmap, kind: str, build):
 
 # -- joints and state spaces -------------------------------------------------
 
-def joint_info(joints) -> tuple[tuple[str, ...], np.ndarray, np.ndarray, np.ndarray]:
+class JointInfo(NamedTuple):
+    """The joints of a chain or map, as :func:`joint_info` reads them."""
+
+    names: tuple[str, ...]
+    lower: np.ndarray  # (n,) float, rad or m
+    upper: np.ndarray  # (n,) float, rad or m
+    wrap: np.ndarray  # (n,) bool: continuous joints
+
+
+def joint_info(joints) -> JointInfo:
     """``(names, lower, upper, wrap)`` of a ``Chain`` or ``CSpaceMap`` (duck-typed).
 
     joints : anything with ``joint_names``, ``lower``, ``upper`` and either ``wrap``
         ((n,) bool) or ``kinds`` (JointKind; CONTINUOUS wraps)
-    returns names (n str), lower, upper ((n,) float, rad or m), wrap ((n,) bool)
+    returns a :class:`JointInfo`: names (n str), lower, upper ((n,) float, rad or m),
+        wrap ((n,) bool). PlanningError for a continuous joint whose range is not one turn.
     """
     names = tuple(joints.joint_names)
     lower = np.asarray(joints.lower, dtype=float).reshape(len(names))
@@ -111,7 +121,7 @@ def joint_info(joints) -> tuple[tuple[str, ...], np.ndarray, np.ndarray, np.ndar
         if abs(upper[k] - lower[k] - TWO_PI) > 1e-9:
             raise PlanningError("joint %r is continuous but its range [%g, %g] does not span 2 pi; an SO(2) "
                                 "axis needs exactly one turn" % (names[k], lower[k], upper[k]))
-    return names, lower, upper, wrap
+    return JointInfo(names, lower, upper, wrap)
 
 
 def state_space(joints: Chain | CSpaceMap, *, cover_turns: int | None = None) -> ob.StateSpace:
@@ -372,9 +382,9 @@ def _capsule(address: int):
 def _serializer(space, slots):
     """``(ser, cap, buf)`` to read a whole state with one ``space.serialize`` call, or None.
 
-    Compound states cost ~0.1 µs per subscript; ``serialize`` copies all values into a
-    buffer in one call. The trick is checked on a probe state and dropped if the wheel
-    does not behave as expected.
+    A compound state is read one subscript per value; ``serialize`` copies all values
+    into a buffer in one call. The trick is checked on a probe state and dropped if the
+    wheel does not behave as expected.
     """
     try:
         length = space.getSerializationLength()
@@ -641,8 +651,7 @@ def validity_function(si, cmap):
     """The test of :class:`CSpaceValidityChecker` as a plain function ``state -> bool``.
 
     For ``si.setStateValidityChecker(fn)``: OMPL then calls it without the subclass
-    trampoline's attribute lookup, about 0.05 µs less per check (measured). Holds no
-    reference to ``si``.
+    trampoline's attribute lookup. Holds no reference to ``si``.
     """
     return _make_is_valid(*_space_and_grid(si, cmap))
 
@@ -1047,7 +1056,7 @@ class CSpaceMotionValidator(ob.MotionValidator):
 # -- the Python lookup and walk, unrolled per joint count -------------------------
 # The same tests as _valid_n and _walk_n, written out joint by joint for the maps the engine
 # builds (up to 4 joints): each check runs in one Python frame whose every quantity is a local
-# variable (the constants are default arguments), which costs about half the generic loop's time.
+# variable (the constants are default arguments), with no loop over the joints.
 
 def _valid_1(grid: _Grid, reader: _StateReader, turned, offsets, slow):
     """:func:`_valid_n` for 1 joint, unrolled."""

@@ -16,7 +16,7 @@ import threading
 import time
 import weakref
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -39,8 +39,8 @@ _BY_LOWER = {name.lower(): name for name in PLANNERS}
 # informed samplers support RealVector spaces only: planned in the covering space
 _NEEDS_REAL_VECTOR = frozenset({"InformedRRTstar", "SORRTstar", "AORRTC", "BITstar"})
 _NEEDS_PROJECTION = frozenset({"KPIECE1", "BKPIECE1", "LBKPIECE1"})
-# with several goal states (wheel 2.0.1) AORRTC fails and PRM hangs in solve() (a Python validity
-# checker; measured: blocked after 20 s of a 1 s budget). Only the cover formulation makes several.
+# with several goal states (wheel 2.0.1) AORRTC fails and PRM hangs in solve() past its time
+# limit (with a Python validity checker). Only the cover formulation makes several.
 _SINGLE_GOAL = frozenset({"AORRTC", "PRM"})
 # AORRTC (wheel 2.0.1) reports "Invalid goal" when the straight start-goal motion is valid
 _DIRECT_FIRST = frozenset({"AORRTC"})
@@ -422,9 +422,9 @@ def plan(cmap: CSpaceMap, start: ArrayLike, goal: ArrayLike, *, planner: str = "
     Every plan() holds a process-wide lock from that reset (or, unseeded, from its first
     OMPL object) to the end of simplification, so plans from several threads never
     interleave their draws: a seeded plan gives the same path in any thread, alongside
-    any other plan() calls, as it does alone (tested with 4 threads). Plans from threads
-    run one solve at a time; that costs no throughput, as the OMPL binding holds the GIL
-    through ``solve()`` (measured). Not reproducible, seeded or not: a result reached by
+    any other plan() calls, as it does alone. Plans from threads run one solve at a
+    time; the OMPL binding holds the GIL through ``solve()``, so they could not run
+    side by side anyway. Not reproducible, seeded or not: a result reached by
     hitting ``time_limit`` (anytime planners with ``improve=True``, a timeout, a
     simplification cut short) depends on the machine's speed; PRM and PRMstar search
     their roadmap for a solution in a second thread while it grows, so where they stop
@@ -456,7 +456,6 @@ def plan(cmap: CSpaceMap, start: ArrayLike, goal: ArrayLike, *, planner: str = "
     t_call = time.perf_counter()
     name = planner_name(planner)
     names, lower, upper, wrap = joint_info(cmap)
-    n = len(names)
     time_limit, seed = _check_budget(time_limit, seed)
     margin = _map_margin(cmap)
     levers = None
@@ -472,82 +471,114 @@ def plan(cmap: CSpaceMap, start: ArrayLike, goal: ArrayLike, *, planner: str = "
     if att_start is not None or att_goal is not None:
         inner = plan(cmap, q_start, q_goal, planner=planner, time_limit=time_limit, seed=seed, simplify=simplify,
                      improve=improve)
-        rows = [inner.path]
-        if len(inner.path):
-            if att_start is not None:
-                rows.insert(0, q_start_user[None])
-            if att_goal is not None:
-                goal_row = q_goal_user.copy()
-                if wrap.any():  # the goal on the same turn as the path's last row
-                    last = inner.path[-1]
-                    goal_row[wrap] = last[wrap] + np.mod(q_goal_user[wrap] - last[wrap] + np.pi, TWO_PI) - np.pi
-                rows.append(goal_row[None])
-        inner.path = np.vstack(rows)
-        inner.meta["attached"] = [w for w, a in (("start", att_start), ("goal", att_goal)) if a is not None]
+        _attach_endpoints(inner, q_start_user if att_start is not None else None,
+                          q_goal_user if att_goal is not None else None, wrap)
         inner.total_time_s = time.perf_counter() - t_call
         return _verified(cmap, inner, exact)
 
     comp = free_components(cmap)
     ls = int(comp.labels[cmap.cell_of(q_start)])
     lg = int(comp.labels[cmap.cell_of(q_goal)])
-    empty = np.zeros((0, n))
     if comp.merged[ls] != comp.merged[lg]:
-        return PlanResult(empty, "infeasible", name, 0.0, False,
+        return PlanResult(np.zeros((0, len(names))), "infeasible", name, 0.0, False,
                           _INFEASIBLE + ": start and goal lie in different face-connected components of the "
                           "free cells", total_time_s=time.perf_counter() - t_call, formulation="none")
 
-    formulation = "so2" if wrap.any() else "real_vector"
-    start_plan, goals_plan = q_start.copy(), [q_goal.copy()]
-    cover_turns = None
-    if wrap.any() and name in _NEEDS_REAL_VECTOR:
-        K, lifts = cover_lifts(comp, ls, lg, int(wrap.sum()))
-        if not lifts:
-            raise PlanningError("%splanner %s needs a RealVector space; with continuous joints it plans with them "
-                                "unrolled up to %d turns, but the free cells join start and goal only with more "
-                                "winding; use another planner (e.g. RRTConnect)" % (_where(cmap), name,
-                                                                                   MAX_COVER_TURNS))
-        cover_turns = K
-        formulation = "cover(%d)" % K
-        start_plan[wrap] = lower[wrap] + np.mod(q_start[wrap] - lower[wrap], TWO_PI)
-        base_goal = q_goal.copy()
-        base_goal[wrap] = lower[wrap] + np.mod(q_goal[wrap] - lower[wrap], TWO_PI)
-        goals_plan = []
-        for w in lifts:
-            g = base_goal.copy()
-            g[wrap] += TWO_PI * np.asarray(w, dtype=float)
-            goals_plan.append(g)
-        if name in _SINGLE_GOAL:
-            goals_plan = [min(goals_plan, key=lambda g: float(np.linalg.norm(g - start_plan)))]
-
+    form = _formulate(cmap, comp, ls, lg, name, q_start, q_goal)
     direct = None
     if name in _DIRECT_FIRST:
-        direct = next((g for g in goals_plan if segment_is_free(cmap, start_plan, g, short_way=cover_turns is None)),
-                      None)
+        direct = next((g for g in form.goals if segment_is_free(cmap, form.start, g,
+                                                                 short_way=form.cover_turns is None)), None)
     if direct is not None:  # the straight motion is certified (and optimal): the planner is not needed
-        raw, status, reason, t_solve, t_simp = np.array([start_plan, direct]), "exact", "", 0.0, 0.0
+        solved = _Solved(np.array([form.start, direct]), "exact", "", 0.0, 0.0)
     else:
         with _OMPL_LOCK:  # the seeding and every random draw of this plan, undisturbed by other threads
             seed_ompl(seed)
-            raw, status, reason, t_solve, t_simp = _solve(cmap, name, start_plan, goals_plan, cover_turns,
-                                                          time_limit, simplify, improve)
+            solved = _solve(cmap, name, form.start, form.goals, form.cover_turns, time_limit, simplify, improve)
+    path, certified = _returned_path(cmap, solved.rows, q_start, form)
+    reason = solved.reason
+    if len(path) and not certified:
+        reason = (reason + "; " if reason else "") + "a segment of the returned path failed the exact motion check"
+    result = PlanResult(path, solved.status, name, solved.solve_time_s, certified, reason,
+                        simplify_time_s=solved.simplify_time_s, total_time_s=time.perf_counter() - t_call,
+                        formulation=form.formulation)
+    return result if exact is None else _verified(cmap, result, exact)
+
+
+def _attach_endpoints(inner: PlanResult, start_row, goal_row, wrap: np.ndarray) -> None:
+    """Extend ``inner`` (the plan between the attached endpoints) to the user's endpoints, in place.
+
+    ``start_row`` / ``goal_row`` ((n,) float, or None for an endpoint that was not attached) are
+    put before and after the path (the goal on the same turn of the continuous joints as the
+    path's last row); ``meta["attached"]`` names the attached endpoints.
+    """
+    rows = [inner.path]
+    if len(inner.path):
+        if start_row is not None:
+            rows.insert(0, start_row[None])
+        if goal_row is not None:
+            goal_row = goal_row.copy()
+            if wrap.any():  # the goal on the same turn as the path's last row
+                last = inner.path[-1]
+                goal_row[wrap] = last[wrap] + np.mod(goal_row[wrap] - last[wrap] + np.pi, TWO_PI) - np.pi
+            rows.append(goal_row[None])
+    inner.path = np.vstack(rows)
+    inner.meta["attached"] = [w for w, row in (("start", start_row), ("goal", goal_row)) if row is not None]
+
+
+class _Formulation(NamedTuple):
+    """What OMPL is asked to solve: the state space, the start and the goal state(s)."""
+
+    formulation: str  # PlanResult.formulation: "real_vector", "so2" or "cover(K)"
+    start: np.ndarray  # (n,) float, the start as planned (continuous joints in [lower, lower + 2π) in the cover)
+    goals: list  # of (n,) float: the goal, or the reachable lifts of the goal in the cover
+    cover_turns: int | None  # K for the covering space, None for the map's own space
+
+
+def _formulate(cmap, comp, ls: int, lg: int, name: str, q_start: np.ndarray, q_goal: np.ndarray) -> _Formulation:
+    """The formulation of planner ``name``: the covering space for a RealVector-only planner on a
+    map with continuous joints (start and goal in components ``ls`` and ``lg`` of ``comp``),
+    else the map's own space. PlanningError when the components join start and goal only
+    with more than ``MAX_COVER_TURNS`` turns of winding."""
+    _, lower, _, wrap = joint_info(cmap)
+    if not (wrap.any() and name in _NEEDS_REAL_VECTOR):
+        return _Formulation("so2" if wrap.any() else "real_vector", q_start.copy(), [q_goal.copy()], None)
+    K, lifts = cover_lifts(comp, ls, lg, int(wrap.sum()))
+    if not lifts:
+        raise PlanningError("%splanner %s needs a RealVector space; with continuous joints it plans with them "
+                            "unrolled up to %d turns, but the free cells join start and goal only with more "
+                            "winding; use another planner (e.g. RRTConnect)" % (_where(cmap), name, MAX_COVER_TURNS))
+    start_plan = q_start.copy()
+    start_plan[wrap] = lower[wrap] + np.mod(q_start[wrap] - lower[wrap], TWO_PI)
+    base_goal = q_goal.copy()
+    base_goal[wrap] = lower[wrap] + np.mod(q_goal[wrap] - lower[wrap], TWO_PI)
+    goals = []
+    for w in lifts:
+        g = base_goal.copy()
+        g[wrap] += TWO_PI * np.asarray(w, dtype=float)
+        goals.append(g)
+    if name in _SINGLE_GOAL:
+        goals = [min(goals, key=lambda g: float(np.linalg.norm(g - start_plan)))]
+    return _Formulation("cover(%d)" % K, start_plan, goals, K)
+
+
+def _returned_path(cmap, raw: np.ndarray, q_start: np.ndarray, form: _Formulation) -> tuple[np.ndarray, bool]:
+    """``(path, certified)``: the rows OMPL returned ((m, n), as planned) as the user's path, from
+    ``q_start``, continuous on continuous joints, and whether every segment passes the exact
+    motion check again. An empty ``raw`` gives an empty (0, n) path, not certified."""
+    _, _, _, wrap = joint_info(cmap)
+    if len(raw) == 0:
+        return np.zeros((0, len(wrap))), False
     if len(raw) == 1:  # a one-state solution (FMT when start == goal): list start and goal
         raw = np.vstack([raw, raw])
-    if len(raw) == 0:
-        path, certified = empty, False
-    elif cover_turns is None:
+    if form.cover_turns is None:
         path = _unwrapped_rows(raw, q_start, wrap)
-        certified = path_is_certified(cmap, path, short_way=False)
     else:  # rows are continuous in the cover already: move them to the start's turn
         path = raw.copy()
-        path[:, wrap] += q_start[wrap] - start_plan[wrap]
+        path[:, wrap] += q_start[wrap] - form.start[wrap]
         path[0] = q_start
         path = _split_long(path, wrap)
-        certified = path_is_certified(cmap, path, short_way=False)
-    if len(raw) and not certified:
-        reason = (reason + "; " if reason else "") + "a segment of the returned path failed the exact motion check"
-    result = PlanResult(path, status, name, t_solve, certified, reason, simplify_time_s=t_simp,
-                        total_time_s=time.perf_counter() - t_call, formulation=formulation)
-    return result if exact is None else _verified(cmap, result, exact)
+    return path, path_is_certified(cmap, path, short_way=False)
 
 
 VERIFY_STEP = 0.002  # dense re-check of a certified path: steps of at most this share of every joint range
@@ -609,14 +640,24 @@ def planner_range(cmap) -> float:
     """Longest extension step for planners that take one: RANGE_CELLS cell diagonals.
 
     OMPL's default (a fifth of the space's extent) is far longer than the certified
-    straight motions that fit between C-obstacles, so extensions mostly fail; measured on
-    the bundled queries, 8 cell diagonals is never much slower and up to 30x faster.
+    straight motions that fit between C-obstacles, so extensions mostly fail.
     """
     return RANGE_CELLS * float(np.linalg.norm(cmap.cell_size))
 
 
-def _solve(cmap, name, start, goals, cover_turns, time_limit, simplify, improve):
-    """Run OMPL; returns (path rows as planned (m, n), status, reason, solve s, simplify s)."""
+class _Solved(NamedTuple):
+    """What one OMPL run returned."""
+
+    rows: np.ndarray  # (m, n) float, the path's states as planned ((0, n) when it failed)
+    status: str  # "exact", "approximate" or "failed"
+    reason: str  # why it failed or is approximate ("" otherwise)
+    solve_time_s: float
+    simplify_time_s: float
+
+
+def _solve(cmap, name: str, start: np.ndarray, goals: list, cover_turns: int | None, time_limit: float,
+           simplify: bool, improve: bool) -> _Solved:
+    """Run OMPL's planner ``name`` from ``start`` to ``goals`` (see :class:`_Formulation`)."""
     space = state_space(cmap, cover_turns=cover_turns)
     slots = state_slots(space)
     if name in _NEEDS_PROJECTION and slots[0].component is not None:
@@ -655,8 +696,8 @@ def _solve(cmap, name, start, goals, cover_turns, time_limit, simplify, improve)
         label = "approximate"
         reason = "approximate solution: the path ends %.4g from the goal" % ss.getProblemDefinition().getSolutionDifference()
     else:
-        return np.zeros((0, len(slots))), "failed", "%s: %s within %g s" % (name, status.asString(), time_limit), \
-            t_solve, 0.0
+        return _Solved(np.zeros((0, len(slots))), "failed", "%s: %s within %g s" % (name, status.asString(), time_limit),
+                       t_solve, 0.0)
     raw = path_array(space, ss.getSolutionPath())
     t_simp = 0.0
     if simplify and len(raw) > 2:
@@ -669,4 +710,4 @@ def _solve(cmap, name, start, goals, cover_turns, time_limit, simplify, improve)
             raw = cand
         else:
             log.warning("%s: simplified path failed the exact motion check; keeping the planner's path", name)
-    return raw, label, reason, t_solve, t_simp
+    return _Solved(raw, label, reason, t_solve, t_simp)

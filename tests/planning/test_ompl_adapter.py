@@ -659,7 +659,7 @@ def test_bench_functions_return_numbers():
     assert 0 < m["cells_0.3_us"] and m["cells_0.3_cells"] < m["random_cells"]
 
 
-# -- non-finite input (issue 15) ---------------------------------------------------------
+# -- non-finite input -------------------------------------------------------------------
 
 NONFINITE = (float("nan"), float("inf"), -float("inf"))
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -54,18 +55,25 @@ def test_attached_endpoints_are_exactly_collision_free(problem):
     Q = chain.sample(3000, rng)
     lonely = Q[~cmap.is_free_batch(Q) & (np.array([exact.distance(x) for x in Q]) > 0.04)]
     goal = scene.query("around_the_pillar").goal
-    done = 0
+    assert len(lonely) >= 6
+    outcomes = []
     for start in lonely[:6]:
         try:
             r = plan(cmap, start, goal, time_limit=5.0, seed=1, exact=exact)
         except PlanningError as exc:  # no certified cell reachable from this one: an error, never a wrong path
-            assert "start" in str(exc), exc
+            assert re.match(r"start \[.*\] is collision-free \(clearance [0-9.]+ m\) but no certified-free cell "
+                            r"nearby can be reached by a certified straight motion", str(exc)), exc
+            outcomes.append("refused")
             continue
-        if r.status == "exact":
-            assert "start" in r.meta["attached"] and r.certified
+        assert "start" in r.meta["attached"], r.meta
+        if r.status == "infeasible":  # attached to a cell of another component than the goal's
+            assert len(r.path) == 0 and not r.certified
+        else:
+            assert r.status == "exact" and r.certified, (r.status, r.reason)
+            np.testing.assert_array_equal(r.path[0], start)
             assert not exact.in_collision_batch(dense(r.path, chain)).any()
-            done += 1
-    assert done >= 2
+        outcomes.append(r.status)
+    assert outcomes.count("exact") >= 2, outcomes
 
 
 def _stat(pid) -> list[str] | None:
@@ -146,7 +154,7 @@ def test_cli_view_serves_until_interrupted(tmp_path, how):
     assert "Traceback" not in err and "leaked" not in err
 
 
-# -- inputs that must be refused (issue 15) ---------------------------------------------
+# -- inputs that must be refused -------------------------------------------------------
 
 @pytest.fixture(scope="module")
 def small():
@@ -231,7 +239,7 @@ def test_non_finite_endpoints_and_budgets_are_refused(small, bad):
                 plan(cmap, q, goal, exact=ex)
             with pytest.raises(PlanningError, match="goal: joint '%s' = %r is not finite" % (chain.joint_names[k], bad)):
                 plan(cmap, start, q, exact=ex)
-    for t in (bad, 0.0, -1.0, 1e10, "5", True, None):  # inf and 1e10 s made OMPL stop at once ("Timeout")
+    for t in (bad, 0.0, -1.0, 1e10, "5", True, None):  # OMPL stops at once ("Timeout") on inf and 1e10 s
         with pytest.raises(PlanningError, match="time_limit must be a finite number of seconds"):
             plan(cmap, start, goal, time_limit=t)
     for seed in (1.5, "3", True, bad):
@@ -242,7 +250,7 @@ def test_non_finite_endpoints_and_budgets_are_refused(small, bad):
 
 def test_seeded_plans_are_reproducible_under_threads(small):
     """Seeded plans run from 4 threads at once, among unseeded ones, give exactly the paths
-    they give one at a time (before the OMPL lock: a third to all of them differed)."""
+    they give one at a time (plan() holds one lock from seeding to simplification)."""
     import random
     from concurrent.futures import ThreadPoolExecutor
 
