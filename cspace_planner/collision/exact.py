@@ -216,15 +216,7 @@ class ExactChecker:
                  allowed_pairs: Iterable[tuple[str, str]] = (), srdf: str | os.PathLike | None = None,
                  padding: float = 0.0) -> None:
         fcl = import_fcl()
-        try:
-            if isinstance(padding, (str, bytes)):
-                raise TypeError(padding)
-            padding = float(padding)
-        except (TypeError, ValueError):
-            raise PlanningError("padding must be a number of metres, got %r" % (padding,)) from None
-        if not (math.isfinite(padding) and 0.0 <= padding <= MAX_OFFSET):
-            raise PlanningError("padding must be a finite number of metres, >= 0 and at most %g, got %r"
-                                % (MAX_OFFSET, padding))
+        padding = checked_padding(padding)
         check_geometry(chain, scene)
         self.chain, self.scene, self.padding = chain, scene, padding
         self.rules = SelfCollisionRules(chain, allowed_pairs=allowed_pairs, srdf=srdf)
@@ -235,7 +227,19 @@ class ExactChecker:
         self._ureq = fcl.DistanceRequest()
         self._make_callbacks()
 
-        # every robot geometry, flattened: body index, pose in the body frame, link, fcl object
+        index = self._add_robot(fcl, chain)
+        self._add_obstacles(fcl, scene)
+        # self pairs (flat indices) and the broadphase tasks that cover them
+        pairs = self.rules.checked_geometry_pairs() if self.self_collision else []
+        self._pa = np.array([index[a] for a, _ in pairs], dtype=int)
+        self._pb = np.array([index[b] for _, b in pairs], dtype=int)
+        self._pair_objs = [(self._objs[i], self._objs[j]) for i, j in zip(self._pa, self._pb)]
+        self._tasks, self._task_mgrs = self._self_tasks(fcl, pairs, index)
+        self._decide_base()
+
+    def _add_robot(self, fcl, chain) -> dict:
+        """Every robot geometry, flattened: body index, pose in the body frame, link, local box, fcl
+        object (the fixed base's placed once). Returns ``{(body, geometry): flat index}``."""
         flat, index = [], {}
         for body in chain.bodies:
             for gi, g in enumerate(body.collisions):
@@ -255,8 +259,11 @@ class ExactChecker:
         self._moving_objs = [self._objs[i] for i in self._moving]
         self._moving_body, self._moving_local = self._body[self._moving], self._local[self._moving]
         self._static = np.flatnonzero(self._body == 0)
+        return index
 
-        # obstacles: static fcl objects in one broadphase manager, the moving geometries in another
+    def _add_obstacles(self, fcl, scene) -> None:
+        """The obstacles: static fcl objects in one broadphase manager (the moving robot geometries
+        in another), and their world boxes."""
         self._obs_objs = [fcl.CollisionObject(fcl_geometry(ob.shape), fcl.Transform(ob.pose[:3, :3], ob.pose[:3, 3]))
                           for ob in scene.obstacles]
         self._obs_names = [ob.name for ob in scene.obstacles]
@@ -271,14 +278,8 @@ class ExactChecker:
             self._scene_mgr = _manager(fcl, self._obs_objs)
             self._robot_mgr = _manager(fcl, self._moving_objs)
 
-        # self pairs (flat indices) and the broadphase tasks that cover them
-        pairs = self.rules.checked_geometry_pairs() if self.self_collision else []
-        self._pa = np.array([index[a] for a, _ in pairs], dtype=int)
-        self._pb = np.array([index[b] for _, b in pairs], dtype=int)
-        self._pair_objs = [(self._objs[i], self._objs[j]) for i, j in zip(self._pa, self._pb)]
-        self._tasks, self._task_mgrs = self._self_tasks(fcl, pairs, index)
-
-        # the fixed base against the obstacles never changes: decide it once
+    def _decide_base(self) -> None:
+        """The fixed base against the obstacles never changes: its distance and touching pairs, once."""
         self._base_pairs, self._base_min = [], math.inf
         for i in self._static:
             for o, name in zip(self._obs_objs, self._obs_names):
@@ -287,7 +288,7 @@ class ExactChecker:
                     self._base_pairs.append((self._links[i], name))
         if self._base_pairs:
             log.warning("%s: the fixed base touches obstacle(s) %s; every configuration collides",
-                        scene.source or "<scene>", ", ".join(sorted({n for _, n in self._base_pairs})))
+                        self.scene.source or "<scene>", ", ".join(sorted({n for _, n in self._base_pairs})))
 
     def _self_tasks(self, fcl, pairs, index):
         """Broadphase work covering the self pairs: ``(kind, a, b)`` with kind a :class:`_Task`."""
@@ -419,7 +420,7 @@ class ExactChecker:
         if arr.shape != (len(names),):
             raise PlanningError("joint values must be %d numbers (%s), got shape %s"
                                 % (len(names), ", ".join(names), arr.shape))
-        if not all(-Q_BOUND <= v <= Q_BOUND for v in arr.tolist()):  # False for NaN too; ~1 us for n = 6
+        if not all(-Q_BOUND <= v <= Q_BOUND for v in arr.tolist()):  # False for NaN too
             self._refuse(arr[None])
         return arr
 
@@ -552,6 +553,20 @@ class ExactChecker:
             return False, max(flag.min, _PRUNE)
 
         self._collide_cb, self._padded_cb, self._distance_cb = collide_cb, padded_cb, distance_cb
+
+
+def checked_padding(padding) -> float:
+    """``padding`` as a float, m; PlanningError unless it is a number in [0, MAX_OFFSET]."""
+    try:
+        if isinstance(padding, (str, bytes)):
+            raise TypeError(padding)
+        value = float(padding)
+    except (TypeError, ValueError):
+        raise PlanningError("padding must be a number of metres, got %r" % (padding,)) from None
+    if not (math.isfinite(value) and 0.0 <= value <= MAX_OFFSET):
+        raise PlanningError("padding must be a finite number of metres, >= 0 and at most %g, got %r"
+                            % (MAX_OFFSET, value))
+    return value
 
 
 def check_geometry(chain, scene) -> None:

@@ -16,8 +16,9 @@ from __future__ import annotations
 
 import hashlib
 import logging
-from xml.parsers import expat
 from pathlib import Path
+from typing import NamedTuple
+from xml.parsers import expat
 
 import numpy as np
 
@@ -26,7 +27,29 @@ from ..io.urdf import is_file
 
 log = logging.getLogger(__name__)
 
-__all__ = ["parse_srdf", "SelfCollisionRules"]
+__all__ = ["parse_srdf", "SelfCollisionRules", "GeometryRef", "GeometryPair", "EarlierGeometry"]
+
+
+class GeometryRef(NamedTuple):
+    """One collision geometry of a chain: ``chain.bodies[body].collisions[index]``."""
+
+    body: int
+    index: int
+
+
+class GeometryPair(NamedTuple):
+    """A checked self-collision pair; ``first.body < second.body - 1``."""
+
+    first: GeometryRef
+    second: GeometryRef
+
+
+class EarlierGeometry(NamedTuple):
+    """A geometry of an earlier body that a later body's geometries are checked against."""
+
+    body: int
+    index: int  # into ``chain.bodies[body].collisions``
+    mask: np.ndarray  # (geometries of the later body,) bool: which of them it is checked against
 
 
 def parse_srdf(path) -> frozenset:
@@ -139,18 +162,18 @@ class SelfCollisionRules:
             return True
         return frozenset((link_a, link_b)) in self.listed
 
-    def checked_geometry_pairs(self) -> list:
-        """Every checked pair ``((j, gi), (k, gk))`` with ``j < k - 1``.
+    def checked_geometry_pairs(self) -> list[GeometryPair]:
+        """Every checked pair ``((j, gi), (k, gk))`` with ``j < k - 1``, as :class:`GeometryPair`.
 
         j, k : body indices; gi, gk : indices into ``chain.bodies[j].collisions``
         and ``chain.bodies[k].collisions``; sorted by ``(j, gi, k, gk)``.
         """
         return list(self._pairs)
 
-    def obstacle_geometries_for(self, k: int) -> list:
+    def obstacle_geometries_for(self, k: int) -> list[EarlierGeometry]:
         """Earlier geometries that body ``k`` must be checked against.
 
-        Returns ``[(j, gi, mask), ...]`` for bodies ``j < k - 1``: geometry ``gi``
+        Returns ``[(j, gi, mask), ...]`` (:class:`EarlierGeometry`) for bodies ``j < k - 1``: geometry ``gi``
         of body ``j`` with ``mask`` (len(chain.bodies[k].collisions),) bool saying
         which geometries of body k it is checked against. Entries whose mask would
         be all False are left out.
@@ -162,7 +185,7 @@ class SelfCollisionRules:
         for (j, gi), (kk, gk) in self._pairs:
             if kk == k:
                 masks.setdefault((j, gi), np.zeros(nk, dtype=bool))[gk] = True
-        return [(j, gi, masks[(j, gi)]) for (j, gi) in sorted(masks)]
+        return [EarlierGeometry(j, gi, masks[(j, gi)]) for (j, gi) in sorted(masks)]
 
     def digest(self) -> str:
         """Content hash (hex SHA-256) of the checked pairs, with their link names."""
@@ -186,5 +209,5 @@ class SelfCollisionRules:
                 for gi, a in enumerate(bj.collisions):
                     for gk, b in enumerate(bodies[k].collisions):
                         if frozenset((a.link, b.link)) not in self.listed:
-                            out.append(((j, gi), (k, gk)))
+                            out.append(GeometryPair(GeometryRef(j, gi), GeometryRef(k, gk)))
         return tuple(sorted(out))

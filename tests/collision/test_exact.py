@@ -13,6 +13,9 @@ within 1 mm of contact; such configurations are classified with ``distance``.
 
 from __future__ import annotations
 
+import subprocess
+import sys
+import textwrap
 import xml.etree.ElementTree as ET
 from dataclasses import replace
 
@@ -367,7 +370,7 @@ def test_batch_matches_single_calls_across_chunks():
     assert 0.1 < batch.mean() < 0.9
 
 
-# -- nothing non-finite reaches python-fcl (issue #15) --------------------------------------------
+# -- nothing non-finite reaches python-fcl ------------------------------------------------------
 
 BAD_Q = [(0, np.nan, "is not finite"), (1, np.inf, "is not finite"), (0, -np.inf, "is not finite"),
          (1, 1e300, "is beyond +-1e+06")]
@@ -404,17 +407,52 @@ def test_wrong_joint_value_shapes_are_planning_errors(planar_2r, q):
         ex.in_collision([None, 0.0])
 
 
-@pytest.mark.parametrize("padding", [np.nan, np.inf, -0.01, "0.1", None, 1e300])
-def test_bad_padding_is_a_planning_error(planar_2r, padding):
-    with pytest.raises(PlanningError, match="padding"):
+@pytest.mark.parametrize("padding, message", [
+    (np.nan, "padding must be a finite number of metres, >= 0 and at most 1e+09, got nan"),
+    (np.inf, "padding must be a finite number of metres, >= 0 and at most 1e+09, got inf"),
+    (-0.01, "padding must be a finite number of metres, >= 0 and at most 1e+09, got -0.01"),
+    (1e300, "padding must be a finite number of metres, >= 0 and at most 1e+09, got 1e+300"),
+    ("0.1", "padding must be a number of metres, got '0.1'"),
+    (None, "padding must be a number of metres, got None"),
+    ([0.1], "padding must be a number of metres, got [0.1]"),
+])
+def test_bad_padding_is_a_planning_error(planar_2r, padding, message):
+    with pytest.raises(PlanningError) as info:
         ExactChecker(planar_2r, Scene(()), padding=padding)
+    assert str(info.value) == message
 
 
 def test_missing_python_fcl_is_a_planning_error(planar_2r, monkeypatch):
-    import sys
+    from cspace_planner.collision.exact import fcl_geometry, import_fcl
+    from cspace_planner.model.geometry import Shape
+
     monkeypatch.setitem(sys.modules, "fcl", None)  # import fcl now raises ImportError
-    with pytest.raises(PlanningError, match="python-fcl"):
-        ExactChecker(planar_2r, Scene(()))
+    message = "the exact checker needs the 'python-fcl' package, which cannot be imported (pip install python-fcl)"
+    for make in (import_fcl, lambda: ExactChecker(planar_2r, Scene(())), lambda: fcl_geometry(Shape.sphere(0.1))):
+        with pytest.raises(PlanningError) as info:
+            make()
+        assert str(info.value) == message
+
+
+def test_missing_python_fcl_in_a_fresh_process():
+    """Without python-fcl the package still imports (maps, planning); only the exact checker refuses."""
+    code = textwrap.dedent("""
+        import sys
+        sys.modules["fcl"] = None  # as if python-fcl were not installed
+        import cspace_planner
+        from cspace_planner import ExactChecker, PlanningError, load_robot
+        from cspace_planner.model.scene import Scene
+        chain = load_robot(sys.argv[1])
+        try:
+            ExactChecker(chain, Scene(()))
+        except PlanningError as exc:
+            print("refused:", exc)
+    """)
+    proc = subprocess.run([sys.executable, "-c", code, str(ROBOTS / "planar_2r.urdf")], capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == ("refused: the exact checker needs the 'python-fcl' package, which cannot be "
+                                   "imported (pip install python-fcl)"), proc.stdout + proc.stderr
 
 
 def _duck_scene(shape, pose):
@@ -463,9 +501,9 @@ def _with_geometry(chain, *, shape=None, pose=None):
     return replace(chain, bodies=tuple(bodies))
 
 
-# What crashed the process before (SIGSEGV inside python-fcl, no Python exception): a NaN base
-# transform, and a prismatic joint value of 1e200 (a SCARA's quill sent 1e200 m away). Only a real
-# subprocess shows a signal.
+# Inputs that would crash the process inside python-fcl (SIGSEGV, no Python exception) if they
+# reached it: a NaN base transform, a prismatic joint value of 1e200 (a SCARA's quill sent 1e200 m
+# away), non-finite joint values. Only a real subprocess shows a signal.
 SUBPROCESS_CASES = {
     "nan_base": "ExactChecker(replace(load_robot(R / 'paper_arm.urdf'), base=np.full((4, 4), np.nan)), scene)",
     "prismatic_1e200": "ExactChecker(load_robot(R / 'scara.urdf'), scene).in_collision([0.0, 0.0, 1e200, 0.0])",
@@ -476,8 +514,6 @@ SUBPROCESS_CASES = {
 
 @pytest.mark.parametrize("case", sorted(SUBPROCESS_CASES))
 def test_crash_classes_in_a_subprocess(case):
-    import subprocess
-    import sys
     script = "\n".join([
         "import numpy as np",
         "from dataclasses import replace",
