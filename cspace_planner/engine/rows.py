@@ -45,6 +45,26 @@ class BinInt(IntEnum):
     ROW_BASE = 7  # batch slot of the block's first row
 
 
+def bin_ints(*, prismatic: bool, n_a: int, n_b: int, n_zb: int, n_fft: int, stride: int, n_groups: int,
+             row_base: int = 0) -> np.ndarray:
+    """The int64 parameter array of the compiled ``bin_pairs``, laid out as :class:`BinInt`."""
+    out = np.zeros(len(BinInt), dtype=np.int64)
+    for key, value in ((BinInt.PRISMATIC, prismatic), (BinInt.N_A, n_a), (BinInt.N_B, n_b), (BinInt.N_ZB, n_zb),
+                       (BinInt.N_FFT, n_fft), (BinInt.STRIDE, stride), (BinInt.N_GROUPS, n_groups),
+                       (BinInt.ROW_BASE, row_base)):
+        out[key] = value
+    return out
+
+
+def bin_geometry(inv_const: np.ndarray, *, size: float, lo_a: float, lo_b: float, lo_z: float,
+                 pitch: float) -> np.ndarray:
+    """The (17,) float64 geometry array of the compiled ``bin_pairs``: the rotation (row-major)
+    and translation of ``inv_const`` (4, 4; the constant part of the row's transform, inverted),
+    then the bin size, the bins' origins ``lo_a``, ``lo_b``, ``lo_z`` and the pitch along the
+    joint coordinate."""
+    return np.concatenate([inv_const[:3, :3].reshape(-1), inv_const[:3, 3], [size, lo_a, lo_b, lo_z, pitch]])
+
+
 class Region(NamedTuple):
     """A region of revolution about the z axis of F_{k-2} (axis k-1): the points with
     ``rho_lo <= rho <= rho_hi`` and ``z_lo <= z <= z_hi`` (see :func:`cull_region`)."""
@@ -194,13 +214,10 @@ class LevelRows:
             t_const = dh_matrix(dh.a[jr], dh.alpha[jr], 0.0 if self.row_prismatic else dh.d[jr], 0.0)
             self.inv_const = invert(t_const)
             self.region = cull_region(chain, level)
-            self._bin_geom = np.concatenate([self.inv_const[:3, :3].reshape(-1), self.inv_const[:3, 3],
-                                             [level.size, level.lo_a, level.lo_b, level.lo_z, level.pitch]])
-            self._bin_ints = np.zeros(len(BinInt), dtype=np.int64)
-            for key, value in ((BinInt.PRISMATIC, level.prismatic), (BinInt.N_A, level.n_a),
-                               (BinInt.N_B, level.n_b), (BinInt.N_ZB, level.n_zb), (BinInt.N_FFT, level.n_fft),
-                               (BinInt.STRIDE, max(1, level.n_bins)), (BinInt.N_GROUPS, level.n_groups)):
-                self._bin_ints[key] = value
+            self._bin_geom = bin_geometry(self.inv_const, size=level.size, lo_a=level.lo_a, lo_b=level.lo_b,
+                                          lo_z=level.lo_z, pitch=level.pitch)
+            self._bin_ints = bin_ints(prismatic=level.prismatic, n_a=level.n_a, n_b=level.n_b, n_zb=level.n_zb,
+                                      n_fft=level.n_fft, stride=max(1, level.n_bins), n_groups=level.n_groups)
         else:
             self.parent_table, self.row_prismatic, self.inv_const, self.region = None, False, None, None
 

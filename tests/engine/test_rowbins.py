@@ -17,6 +17,7 @@ from cspace_planner import backend
 from conftest import in_ci
 from cspace_planner.bench.suite import load
 from cspace_planner.engine.build import build_cspace
+from cspace_planner.engine.rows import bin_geometry, bin_ints
 
 
 @pytest.fixture
@@ -56,8 +57,8 @@ def _one_row(pts, n_fft, n_a=8, n_b=8, size=0.5, lo_b=-2.0):
     """bin_pairs on points (m, 3) already in F_{k-1}: one row, identity turn and frame."""
     bin_pairs = backend.extension("rowbins").bin_pairs
     m = len(pts)
-    geom = np.r_[np.eye(3).ravel(), np.zeros(3), size, 0.0, lo_b, 0.0, 2 * np.pi / n_fft]
-    ints = np.array([0, n_a, n_b, 0, n_fft, n_a * n_b, n_a * n_b, 0], np.int64)
+    geom = bin_geometry(np.eye(4), size=size, lo_a=0.0, lo_b=lo_b, lo_z=0.0, pitch=2 * np.pi / n_fft)
+    ints = bin_ints(prismatic=False, n_a=n_a, n_b=n_b, n_zb=0, n_fft=n_fft, stride=n_a * n_b, n_groups=n_a * n_b)
     table = np.arange(n_a * n_b, dtype=np.int64)  # every bin its own group
     out_bin, out_slot = np.empty(m, np.int64), np.empty(m, np.int64)
     kept = bin_pairs(np.ascontiguousarray(pts, dtype=np.float64), np.zeros(m, np.int64), np.arange(m, dtype=np.int64),
@@ -104,7 +105,8 @@ def test_bad_buffers_are_refused(compiled):
     pts = np.zeros((2, 3))
     i = np.zeros(2, np.int64)
     one = np.ones(1)
-    geom, ints = np.zeros(17), np.array([0, 1, 1, 0, 4, 1, 1, 0], np.int64)
+    geom = np.zeros(17)
+    ints = bin_ints(prismatic=False, n_a=1, n_b=1, n_zb=0, n_fft=4, stride=1, n_groups=1)
     table, out = np.zeros(1, np.int64), np.empty(2, np.int64)
     with pytest.raises(TypeError, match="pts"):
         bin_pairs(pts.astype(np.float32), i, i, i, i, np.zeros(1, np.int64), one, one, one, geom, ints, table, out,
