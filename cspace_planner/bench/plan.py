@@ -120,7 +120,8 @@ def bundled_queries(max_joints=4):
     return out
 
 
-def _load(query):
+def query_chain(query):
+    """The chain of a bundled ``query``: its robot with its active joints and locked values."""
     from ..io.robot import load_robot
 
     full = load_robot(query.robot)
@@ -236,7 +237,7 @@ def print_planning(out, quick) -> None:
     total_tunnels = total_exact = 0
     map_paths = certified = 0  # the map planner's paths, and of them the certified ones
     for f, q in queries:
-        chain = _load(q)
+        chain = query_chain(q)
         row = plan_query(f, q, chain, budgets, seeds, maps)
         e_med = statistics.median(row.exact_times) if row.exact_times else float("nan")
         parts = []
@@ -318,7 +319,8 @@ def print_interleaved(out, scene_name, n_seeds=40) -> None:
     from ..io.scene_files import load_scene
 
     scene_file = resolve(scene_name, "scenes").resolve()
-    three = [(f, q, chain) for f, q, chain in ((f, q, _load(q)) for f, q in bundled_queries(3)) if chain.n == 3]
+    three = [(f, q, chain) for f, q, chain in ((f, q, query_chain(q)) for f, q in bundled_queries(3))
+             if chain.n == 3]
     queries = [(q, chain) for f, q, chain in three if f.resolve() == scene_file]
     if not queries:
         raise SceneError("--interleaved: %s is not a bundled scene with 3-joint queries (%s)"

@@ -121,55 +121,78 @@ def read_map_file(path, check_shape) -> MapFileBytes:
     try:
         with open(fd, "rb", buffering=0) as fh:
             size = st.st_size
-            fixed = len(MAGIC) + 12
-            lead = _read_exact(fh, fixed)
-            if not lead.startswith(MAGIC):
-                raise MapError("%s: not a cspace-planner map file" % path)
-            if len(lead) < fixed:
-                raise MapError("%s: truncated map file" % path)
-            version, head_len = struct.unpack("<IQ", lead[len(MAGIC):])
-            if version == 1:
-                raise MapError("%s: map format version 1, written by an older cspace-planner without header "
-                               "protection; rebuild the map" % path)
-            if version != FORMAT_VERSION:
-                raise MapError("%s: map format version %d, this cspace-planner reads version %d; rebuild the map"
-                               % (path, version, FORMAT_VERSION))
-            if head_len > MAX_HEADER:
-                raise MapError("%s: corrupted map file (a header of %d bytes; a map header has at most %d)"
-                               % (path, head_len, MAX_HEADER))
-            if size < fixed + head_len + _DIGEST_LEN:
-                raise MapError("%s: truncated map file (header)" % path)
-            text = _read_exact(fh, head_len)
-            if len(text) < head_len:
-                raise MapError("%s: truncated map file (header)" % path)
-            try:
-                header = json.loads(text.decode())
-            except (ValueError, UnicodeDecodeError, RecursionError):
-                raise MapError("%s: corrupted map header (not JSON)" % path) from None
-            shape = check_shape(header_grid(header, path)[0], str(path))
+            head = _read_head(fh, size, path)
+            shape = check_shape(header_grid(head.header, path).shape, str(path))
             cells = math.prod(shape)
-            start = fixed + head_len
+            start = len(head.lead) + len(head.text)
             most = start + (cells + 7) // 8 + _label_bound(cells) + _DIGEST_LEN
             if size > most:
                 raise MapError("%s: corrupted or padded map file (%d bytes; a map of %s cells with this header "
                                "has at most %d)" % (path, size, " x ".join(map(str, shape)), most))
-            data = bytearray(size)
-            data[:fixed], data[fixed:start] = lead, text
-            view = memoryview(data)
-            got = start
-            while got < size:
-                n = fh.readinto(view[got:])
-                if not n:
-                    raise MapError("%s: truncated map file (it shrank while being read)" % path)
-                got += n
-            if fh.read(1):
-                raise MapError("%s: padded map file (it grew while being read)" % path)
+            view = _read_rest(fh, head, size, path)
     except OSError as exc:
         raise MapError("%s: cannot read map file: %s" % (path, exc.strerror or exc)) from None
     body = view[:-_DIGEST_LEN]  # slices of the file's bytes below are views, not copies
     if hashlib.sha256(body).digest() != view[-_DIGEST_LEN:]:
         raise MapError("%s: corrupted, truncated or padded map file (checksum mismatch)" % path)
-    return MapFileBytes(header, body, start)
+    return MapFileBytes(head.header, body, start)
+
+
+class _Head(NamedTuple):
+    """The first part of a map file: what :func:`_read_head` read."""
+
+    lead: bytes    # the magic, the format version and the header length
+    text: bytes    # the header's JSON text
+    header: dict   # the header, parsed
+
+
+def _read_head(fh, size: int, path) -> _Head:
+    """The fixed part and the header of the map file ``fh`` of ``size`` bytes; MapError for
+    another file, another format version, or a header that is too long, truncated or not JSON."""
+    fixed = len(MAGIC) + 12
+    lead = _read_exact(fh, fixed)
+    if not lead.startswith(MAGIC):
+        raise MapError("%s: not a cspace-planner map file" % path)
+    if len(lead) < fixed:
+        raise MapError("%s: truncated map file" % path)
+    version, head_len = struct.unpack("<IQ", lead[len(MAGIC):])
+    if version == 1:
+        raise MapError("%s: map format version 1, written by an older cspace-planner without header "
+                       "protection; rebuild the map" % path)
+    if version != FORMAT_VERSION:
+        raise MapError("%s: map format version %d, this cspace-planner reads version %d; rebuild the map"
+                       % (path, version, FORMAT_VERSION))
+    if head_len > MAX_HEADER:
+        raise MapError("%s: corrupted map file (a header of %d bytes; a map header has at most %d)"
+                       % (path, head_len, MAX_HEADER))
+    if size < fixed + head_len + _DIGEST_LEN:
+        raise MapError("%s: truncated map file (header)" % path)
+    text = _read_exact(fh, head_len)
+    if len(text) < head_len:
+        raise MapError("%s: truncated map file (header)" % path)
+    try:
+        header = json.loads(text.decode())
+    except (ValueError, UnicodeDecodeError, RecursionError):
+        raise MapError("%s: corrupted map header (not JSON)" % path) from None
+    return _Head(lead, text, header)
+
+
+def _read_rest(fh, head: _Head, size: int, path) -> memoryview:
+    """The whole file's ``size`` bytes, in one buffer: ``head`` and the rest of ``fh`` read
+    after it; MapError when the file shrinks or grows meanwhile."""
+    start = len(head.lead) + len(head.text)
+    data = bytearray(size)
+    data[:len(head.lead)], data[len(head.lead):start] = head.lead, head.text
+    view = memoryview(data)
+    got = start
+    while got < size:
+        n = fh.readinto(view[got:])
+        if not n:
+            raise MapError("%s: truncated map file (it shrank while being read)" % path)
+        got += n
+    if fh.read(1):
+        raise MapError("%s: padded map file (it grew while being read)" % path)
+    return view
 
 
 def header_grid(header, path) -> HeaderGrid:

@@ -76,7 +76,7 @@ def load_robot(urdf: str | Path, *, joints: str | Sequence[str] | None = None,
     RobotModelError
         Naming the file and the joint or link: the file is missing, unreadable or not a
         URDF; a number of the URDF is out of its sane range (checked where it is read,
-        see ``urdf_io``); ``joints`` names an unknown joint, one off the chain to the
+        see :mod:`.urdf`); ``joints`` names an unknown joint, one off the chain to the
         tip, a fixed or mimic joint, lists a joint twice or out of chain order;
         ``tip_link`` is unknown, or the default tip is ambiguous (the message lists the
         candidates); the chain has no actuated joint or holds a floating or planar

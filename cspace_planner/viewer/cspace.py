@@ -11,11 +11,12 @@ where C-obstacles meet the joint limits drawn fainter still); maps finer than
 ``MAX_CELLS_2D`` / ``MAX_CELLS_3D`` cells per joint are reduced by blocks.
 
 The grid geometry is pure numpy (``quads_2d``, ``exposed_faces_3d``, ...,
-each returning ``(vertices (V, 3) float, faces (F, 3) int, colors (V, 3) float
-in [0, 1])``); :func:`draw_cspace` turns it into meshcat objects.
+each returning a :class:`GridMesh`); :func:`draw_cspace` turns it into meshcat objects.
 """
 
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import numpy as np
 import meshcat.geometry as mg
@@ -36,6 +37,22 @@ PALETTE = np.array([
 ])
 BASE_COLOR = np.array((0.35, 0.35, 0.38))    # level BASE_LEVEL (255): the fixed base
 UNKNOWN_COLOR = np.array((0.42, 0.48, 0.60))  # a map without levels
+
+
+class GridMesh(NamedTuple):
+    """Coloured triangles of a drawn grid, in the unit square or cube."""
+
+    vertices: np.ndarray  # (V, 3) float
+    faces: np.ndarray     # (F, 3) int, indices into vertices
+    colors: np.ndarray    # (V, 3) float in [0, 1], one per vertex
+
+
+class CSpaceView(NamedTuple):
+    """What :func:`draw_cspace` returns."""
+
+    marker: np.ndarray    # (f, 3) float: the marker's position in the view's frame at every animation frame
+    lo: np.ndarray        # (3,) float: the world bounds of the view (box and labels), m
+    hi: np.ndarray
 
 
 def level_table(body_rgb=None) -> np.ndarray:
@@ -98,13 +115,13 @@ def _cell_levels(occ, level):
     return np.zeros(occ.shape, np.int64) if level is None else np.asarray(level, dtype=np.int64)
 
 
-def quads_2d(occupied, level=None, table=None):
+def quads_2d(occupied, level=None, table=None) -> GridMesh:
     """The colliding cells of a 2-D grid as flat quads in the unit square (z = 0).
 
     occupied : (N_1, N_2) bool; level : (N_1, N_2) uint8 or None; table : see :func:`level_colors`
     Joint 1 runs along x, joint 2 along y. Cells of one row (fixed joint-1 cell)
     with the same level are merged into one quad.
-    Returns ``(vertices (4r, 3), faces (2r, 3), colors (4r, 3))``.
+    Returns a GridMesh of 4r vertices and 2r faces (r quads).
     """
     occ = np.asarray(occupied, dtype=bool)
     if occ.ndim != 2:
@@ -131,10 +148,10 @@ def quads_2d(occupied, level=None, table=None):
     base = 4 * np.arange(len(i))[:, None]
     faces = np.concatenate([base + [0, 1, 2], base + [0, 2, 3]], axis=1).reshape(-1, 3)
     colors = np.repeat(level_colors(lev if level is not None else np.zeros(len(i)), table), 4, axis=0)
-    return verts, faces.astype(np.int64), colors
+    return GridMesh(verts, faces.astype(np.int64), colors)
 
 
-def exposed_faces_3d(occupied, level=None, table=None, *, border: bool = False):
+def exposed_faces_3d(occupied, level=None, table=None, *, border: bool = False) -> GridMesh:
     """The surface of the colliding cells of a 3-D grid, in the unit cube.
 
     occupied : (N_1, N_2, N_3) bool; level : same shape, uint8, or None; table : see
@@ -142,7 +159,7 @@ def exposed_faces_3d(occupied, level=None, table=None, *, border: bool = False):
     border : False — the faces between a colliding cell and a free cell of the grid;
         True — the faces where a colliding cell meets the outside of the grid
     Faces are wound counter-clockwise seen from the free (or outer) side.
-    Returns ``(vertices (4k, 3), faces (2k, 3), colors (4k, 3))``.
+    Returns a GridMesh of 4k vertices and 2k faces (k cell faces).
     """
     occ = np.asarray(occupied, dtype=bool)
     if occ.ndim != 3:
@@ -172,11 +189,11 @@ def exposed_faces_3d(occupied, level=None, table=None, *, border: bool = False):
             lev = levels[tuple(idx.T)] if level is not None else np.zeros(len(idx))
             colors.append(np.repeat(level_colors(lev, table), 4, axis=0))
     if not verts:
-        return np.zeros((0, 3)), np.zeros((0, 3), np.int64), np.zeros((0, 3))
+        return GridMesh(np.zeros((0, 3)), np.zeros((0, 3), np.int64), np.zeros((0, 3)))
     verts = np.concatenate(verts)
     base = 4 * np.arange(len(verts) // 4)[:, None]
     faces = np.concatenate([base + [0, 1, 2], base + [0, 2, 3]], axis=1).reshape(-1, 3)
-    return verts, faces.astype(np.int64), np.concatenate(colors)
+    return GridMesh(verts, faces.astype(np.int64), np.concatenate(colors))
 
 
 def unit_coordinates(q, lower, upper, wrap):
@@ -221,7 +238,7 @@ def _facing_rotation(towards) -> np.ndarray:
 
 
 def draw_cspace(node, cmap, q, lo, hi, *, labels, table, path_rgb, start_rgb, marker_rgb,
-                facing=(1.0, 0.0, 0.0), size: float = 1.0):
+                facing=(1.0, 0.0, 0.0), size: float = 1.0) -> CSpaceView:
     """Draw ``cmap`` in joint space at ``node``, beside the robot scene's +y side.
 
     node : meshcat Visualizer at the view's root
@@ -230,8 +247,8 @@ def draw_cspace(node, cmap, q, lo, hi, *, labels, table, path_rgb, start_rgb, ma
     lo, hi : (3,) float — world bounds of the robot scene, m
     labels : d str — axis captions; table : (256, 3) level colours (:func:`level_table`)
     facing : (3,) float — direction towards the camera: a 2-joint view is turned square to it
-    Returns ``(marker, view_lo, view_hi)``: marker (f, 3) float, the marker's position
-    in the view's frame at every frame (for the animation); the view's world bounds.
+    Returns the marker's position in the view's frame at every frame (for the animation)
+    and the view's world bounds.
     """
     d = cmap.free.ndim
     occ = ~np.asarray(cmap.free, dtype=bool)
@@ -288,4 +305,4 @@ def draw_cspace(node, cmap, q, lo, hi, *, labels, table, path_rgb, start_rgb, ma
     box = np.array([[x, y, z] for x in (lo_box[0], hi_box[0]) for y in (lo_box[1], hi_box[1])
                     for z in (lo_box[2], hi_box[2])])
     world = box @ pose[:3, :3].T + pose[:3, 3]
-    return marker, world.min(axis=0), world.max(axis=0)
+    return CSpaceView(marker, world.min(axis=0), world.max(axis=0))

@@ -53,3 +53,23 @@ def test_interleaved_budget_comparison_prints_every_3_joint_query(tmp_path, monk
     assert main(["bench", "plan", "--interleaved", "planar_2r_nowhere"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("error: ") and err.count("\n") == 1 and "shelf" in err
+
+
+def test_a_planning_row_counts_each_seed_once(tmp_path, monkeypatch):
+    """plan_query, one row of ``bench plan``'s planning table: per seed one map plan per bin
+    budget and one exact plan; the map planner's paths are certified; a second row of the same
+    query reuses its maps."""
+    from cspace_planner.bench.plan import Budget, bundled_queries, plan_query, query_chain
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    ((scene_file, query),) = [(f, q) for f, q in bundled_queries() if q.name == "2r_south_to_west"]
+    chain = query_chain(query)
+    maps, seeds = {}, [1, 2]
+    row = plan_query(scene_file, query, chain, (Budget("auto bins", None),), seeds, maps)
+    (column,) = row.maps
+    assert column.cmap.joint_names == chain.joint_names and column.build_s > 0
+    assert len(column.times) == row.map_paths == row.certified == len(seeds)  # an easy query: every seed solves
+    assert 1 <= len(row.exact_times) <= len(seeds) and 0 <= row.tunnels <= len(row.exact_times)
+    assert all(t > 0 for t in column.times + row.exact_times)
+    again = plan_query(scene_file, query, chain, (Budget("auto bins", None),), seeds[:1], maps)
+    assert again.maps[0].cmap is column.cmap and len(maps) == 1
