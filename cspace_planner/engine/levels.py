@@ -26,7 +26,7 @@ import scipy.fft
 from . import rasterise
 from .options import EngineOptions
 from ..model.geometry import TWO_PI, Shape
-from ..model.kinematics import dh_matrix, joint_origins
+from ..model.kinematics import joint_origins
 
 
 
@@ -215,12 +215,7 @@ def plan_level(chain, k: int, grid_lower, grid_upper, resolution, options: Engin
 
 def link_poses(chain, k: int, value: float) -> list:
     """(4, 4) poses in F_{k-1} of body k's collision geometry at DH variable ``value``."""
-    j = k - 1
-    dh = chain.dh
-    prismatic = bool(dh.prismatic[j])
-    theta = dh.theta[j] if prismatic else value
-    d = value if prismatic else dh.d[j]
-    t = dh_matrix(dh.a[j], dh.alpha[j], d, theta)
+    t = chain.dh.joint_transform(k - 1, value)
     return [t @ g.pose for g in chain.bodies[k].collisions]
 
 

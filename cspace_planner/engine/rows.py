@@ -548,12 +548,7 @@ class LevelRows:
         if not self.cand_targets or not live.any():
             return out
         g_inv = invert(frames[-1])
-        if row_values is None:
-            to_row = np.eye(4)[None]
-        elif self.row_prismatic:
-            to_row = dh_matrix(dh.a[k - 2], dh.alpha[k - 2], row_values, dh.theta[k - 2])
-        else:
-            to_row = dh_matrix(dh.a[k - 2], dh.alpha[k - 2], dh.d[k - 2], row_values)
+        to_row = np.eye(4)[None] if row_values is None else dh.joint_transform(k - 2, row_values)
         targets, rows_of = self.near_targets(frames, g_inv, to_row, live)
         for ti, rows in zip(targets, rows_of):
             target = self.cand_targets[ti]
@@ -959,11 +954,7 @@ def _group_candidates(cands: list[Candidate], chain, level: Level) -> list[Targe
     their obstacles' first candidates."""
     if not cands:
         return []
-    dh, jk = chain.dh, level.k - 1
-    if level.prismatic:
-        tk = dh_matrix(dh.a[jk], dh.alpha[jk], level.variable, dh.theta[jk])
-    else:
-        tk = dh_matrix(dh.a[jk], dh.alpha[jk], dh.d[jk], level.variable)
+    tk = chain.dh.joint_transform(level.k - 1, level.variable)
     groups: dict = {}
     for cand in cands:
         key = (cand.owner, id(cand.shape), id(cand.pose))

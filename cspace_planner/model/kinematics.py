@@ -65,6 +65,13 @@ class DHTable:
         d = np.where(self.prismatic, self.d + sq, self.d)
         return theta, d
 
+    def joint_transform(self, j: int, value) -> np.ndarray:
+        """(..., 4, 4) — ``T_{j,j+1}`` of joint j (0-based) with its DH variable at ``value``
+        (theta of a revolute joint, d of a prismatic one; float or array, broadcast)."""
+        if self.prismatic[j]:
+            return dh_matrix(self.a[j], self.alpha[j], value, self.theta[j])
+        return dh_matrix(self.a[j], self.alpha[j], self.d[j], value)
+
     def link_transforms(self, q: np.ndarray) -> np.ndarray:
         """(..., n, 4, 4) — ``T_{k-1,k}(q_k)`` for every joint, for ``q`` of shape (..., n)."""
         theta, d = self.variables(q)

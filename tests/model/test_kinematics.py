@@ -93,3 +93,66 @@ def test_prefix_bound_and_levers_share_the_axis_bounds(name):
     for k in range(2, chain.n + 1):
         _, _, bounds = prefix_bound(chain, k, np.full(chain.n, 0.1))
         assert [float(b) for b in bounds] == [origins.axis_to_origin(j, k - 1) for j in range(k - 1)]
+
+
+# -- DH frames from joint axes, against the product of exponentials -------------------------
+
+def _screw(point, direction, value, prismatic):
+    """(4, 4) — the rigid motion of joint value ``value`` about (or along) the axis through
+    ``point`` with unit ``direction``: Rodrigues' rotation, or a translation."""
+    t = np.eye(4)
+    if prismatic:
+        t[:3, 3] = value * direction
+        return t
+    k = np.array([[0, -direction[2], direction[1]], [direction[2], 0, -direction[0]], [-direction[1], direction[0], 0]])
+    r = np.eye(3) + np.sin(value) * k + (1 - np.cos(value)) * (k @ k)
+    t[:3, :3], t[:3, 3] = r, point - r @ point
+    return t
+
+
+def _random_axes(rng, n, style):
+    points = rng.uniform(-0.5, 0.5, (n, 3))
+    dirs = rng.normal(size=(n, 3))
+    if style == "parallel":
+        dirs[:] = dirs[0]
+    elif style == "intersecting":  # each axis through the previous one's origin
+        for k in range(1, n):
+            points[k] = points[k - 1] + rng.uniform(-0.3, 0.3) * dirs[k - 1] / np.linalg.norm(dirs[k - 1])
+    elif style == "nearly_parallel":
+        dirs[1:] = dirs[0] + 1e-7 * rng.normal(size=(n - 1, 3))
+    return points, dirs / np.linalg.norm(dirs, axis=1, keepdims=True)
+
+
+@pytest.mark.parametrize("style", ["skew", "parallel", "intersecting", "nearly_parallel"])
+def test_dh_frames_follow_the_joint_axes_at_every_configuration(style):
+    """The DH chain from ``dh_from_axes`` moves like the axes themselves: at random joint values,
+    F_k(q) (forward kinematics of the table) equals the product of the first k joint screws
+    applied to F_k at q = 0, and the frames sit on their axes (z_k along axis k+1, origin on it;
+    x_k normal to z_{k-1} and z_k)."""
+    from cspace_planner.model.kinematics import dh_from_axes, forward
+
+    rng = np.random.default_rng(sum(map(ord, style)))
+    for _ in range(10):
+        n = int(rng.integers(2, 6))
+        points, dirs = _random_axes(rng, n, style)
+        prismatic = rng.random(n) < 0.3
+        base, table, frames = dh_from_axes(points, dirs, prismatic)
+        np.testing.assert_allclose(base, frames[0], atol=1e-12)
+        for k in range(n):
+            z = frames[k][:3, 2]
+            np.testing.assert_allclose(z, dirs[k], atol=1e-9)
+            v = frames[k][:3, 3] - points[k]
+            assert np.linalg.norm(v - np.dot(v, dirs[k]) * dirs[k]) < 1e-6  # the origin is on axis k+1
+            if k >= 1:
+                assert abs(np.dot(frames[k][:3, 0], dirs[k - 1])) < 1e-6 and abs(np.dot(frames[k][:3, 0], z)) < 1e-9
+        for q in rng.uniform(-np.pi, np.pi, (5, n)):
+            got = forward(base, table, q)
+            moved = np.eye(4)
+            for k in range(n + 1):
+                np.testing.assert_allclose(got[k], moved @ frames[k], atol=1e-6)
+                if k < n:
+                    moved = moved @ _screw(points[k], dirs[k], q[k], prismatic[k])
+                    theta, d = table.variables(q)
+                    value = d[k] if prismatic[k] else theta[k]
+                    np.testing.assert_allclose(table.joint_transform(k, value), np.linalg.solve(got[k], got[k + 1]),
+                                               atol=1e-7)
