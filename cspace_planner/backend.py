@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import contextlib
 import importlib
+from collections.abc import Iterator
 from types import ModuleType
 
 EXTENSIONS = ("gridcheck", "rowbins")
@@ -59,14 +60,15 @@ def active(name: str) -> ModuleType | None:
 def use_compiled(flag: bool = True, *names: str) -> None:
     """Switch the compiled extensions ``names`` (all when none are named) on or off.
 
-    Switching on an extension that is not built leaves its Python path in use.
+    Switching on an extension that is not built leaves its Python path in use. An unknown
+    name is a ValueError.
     """
     for name in _names(names):
         _ENABLED[name] = bool(flag)
 
 
 @contextlib.contextmanager
-def compiled(flag: bool = True, *names: str):
+def compiled(flag: bool = True, *names: str) -> Iterator[None]:
     """Context manager: :func:`use_compiled` ``(flag, *names)`` inside, the previous switches after."""
     before = dict(_ENABLED)
     use_compiled(flag, *names)

@@ -9,15 +9,31 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from itertools import product
+from typing import NamedTuple
 
 import numpy as np
-from scipy import ndimage
-from scipy import sparse
+from scipy import ndimage, sparse
 from scipy.sparse import csgraph
 
 from .ompl_adapter import map_cached
 
 MAX_COVER_TURNS = 3
+
+
+class Seam(NamedTuple):
+    """Where the components touch across the seam of one continuous joint."""
+
+    axis: int  # the joint
+    pairs: np.ndarray  # (p, 2) int: label pairs (the cell at index N-1, the cell at index 0) that touch
+
+
+class CoverLifts(NamedTuple):
+    """What :func:`cover_lifts` finds: the turns of the cover and the goal's reachable lifts."""
+
+    turns: int  # K: the cover unrolls every continuous joint K turns each way (0: no lift found)
+    lifts: list  # of winding vectors (n_wrap ints in -K..K), one per reachable lift of the goal
+
+
 @dataclass
 class Components:
     """Face-connected components of the free cells.
@@ -25,14 +41,14 @@ class Components:
     labels : (N_1, ..., N_n) int32 — 0 for blocked cells, else the component of the
         grid cut open at the seams of the continuous joints (``ndimage.label``)
     count : int — number of those labels
-    seams : list of (axis, (p, 2) int array) — label pairs (at index N-1, at index 0)
-        that touch across the seam of each continuous joint
+    seams : list of :class:`Seam` — per continuous joint, the label pairs (at index N-1,
+        at index 0) that touch across its seam
     merged : (count + 1,) int — the component of each label once seams are joined
     """
 
     labels: np.ndarray
     count: int
-    seams: list
+    seams: list[Seam]
     merged: np.ndarray
 
 
@@ -58,7 +74,7 @@ def _components(cmap) -> Components:
         bottom = labels.take(0, axis=k).reshape(-1)
         both = (top > 0) & (bottom > 0)
         pairs = np.unique(np.stack([top[both], bottom[both]], axis=1), axis=0) if both.any() else np.zeros((0, 2), int)
-        seams.append((int(k), pairs))
+        seams.append(Seam(int(k), pairs))
     merged = np.arange(count + 1)
     if seams and any(len(p) for _, p in seams):
         allp = np.vstack([p for _, p in seams])
@@ -67,9 +83,10 @@ def _components(cmap) -> Components:
     return Components(labels, int(count), seams, np.asarray(merged))
 
 
-def cover_lifts(comp: Components, ls: int, lg: int, n_wrap: int) -> tuple[int, list[tuple[int, ...]]]:
-    """Smallest K <= MAX_COVER_TURNS and the goal lifts (winding vectors) reachable in the
-    cover unrolled K turns each way; (0, []) when none."""
+def cover_lifts(comp: Components, ls: int, lg: int, n_wrap: int) -> CoverLifts:
+    """The smallest K <= MAX_COVER_TURNS for which the goal's component ``lg`` has lifts
+    (winding vectors) reachable from the start's ``ls`` in the cover unrolled K turns each
+    way, and those lifts; ``(0, [])`` when there are none."""
     relevant = np.unique(np.concatenate([[ls, lg]] + [p.reshape(-1) for _, p in comp.seams]))
     index = {int(v): i for i, v in enumerate(relevant.tolist())}
     L = len(relevant)
@@ -95,5 +112,5 @@ def cover_lifts(comp: Components, ls: int, lg: int, n_wrap: int) -> tuple[int, l
         root = cc[index[ls] + L * cid[(0,) * n_wrap]]
         lifts = [w for w in copies if cc[index[lg] + L * cid[w]] == root]
         if lifts:
-            return K, lifts
-    return 0, []
+            return CoverLifts(K, lifts)
+    return CoverLifts(0, [])

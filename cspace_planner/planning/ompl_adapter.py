@@ -556,7 +556,8 @@ def _python_is_valid(space, slots, grid: _Grid):
     index -> offset into the flat table; a missing key means outside the grid, which raises,
     so there is no bounds test), one table read. Anything unusual (outside the limits,
     exactly on the upper limit, NaN) raises and goes to the exact scalar path. Up to 4 joints
-    the test is unrolled (:func:`_valid_2` ...), beyond in :func:`_valid_n`.
+    the test is unrolled (:func:`_valid_2` ...; :func:`_valid_2_plain` ... for RealVector
+    states with nothing to take mod 2π), beyond in :func:`_valid_n`.
     """
     reader = _state_reader(space, slots)
     read = _make_reader(space, slots)
@@ -565,6 +566,8 @@ def _python_is_valid(space, slots, grid: _Grid):
 
     def slow(s):
         return grid.cell_free_scalar(read(s))
+    if reader.serialize is None and slots[0].component is None and not any(turned) and grid.n in _UNROLLED_PLAIN_VALID:
+        return _UNROLLED_PLAIN_VALID[grid.n](grid, offsets, slow)  # a RealVector state as it is
     make = _UNROLLED_VALID.get(grid.n, _valid_n)
     return make(grid, reader, turned, offsets, slow)
 
@@ -647,7 +650,7 @@ class CSpaceValidityChecker(ob.StateValidityChecker):
         return self._is_valid(state)
 
 
-def validity_function(si, cmap):
+def validity_function(si: ob.SpaceInformation, cmap: CSpaceMap) -> Callable:
     """The test of :class:`CSpaceValidityChecker` as a plain function ``state -> bool``.
 
     For ``si.setStateValidityChecker(fn)``: OMPL then calls it without the subclass
@@ -786,7 +789,7 @@ def _free_t(grid: _Grid, t0: np.ndarray, t1: np.ndarray) -> bool:
     return any(_cells_free(grid, cells) for cells in _alternatives(grid, t0, t1))
 
 
-def cells_on_segment(cmap, q0, q1, *, short_way: bool = True) -> list[np.ndarray]:
+def cells_on_segment(cmap: CSpaceMap, q0: ArrayLike, q1: ArrayLike, *, short_way: bool = True) -> list[np.ndarray]:
     """The grid cells the straight motion ``q0 -> q1`` passes through (exact traversal).
 
     cmap : CSpaceMap
@@ -814,7 +817,7 @@ def cells_on_segment(cmap, q0, q1, *, short_way: bool = True) -> list[np.ndarray
     return [np.unique(cells, axis=0) for cells in _alternatives(grid, t0, t1)]
 
 
-def segment_is_free(cmap, q0, q1, *, short_way: bool = True) -> bool:
+def segment_is_free(cmap: CSpaceMap, q0: ArrayLike, q1: ArrayLike, *, short_way: bool = True) -> bool:
     """True when every point of the straight motion ``q0 -> q1`` lies in a free closed cell.
 
     See :func:`cells_on_segment` for the arguments. A motion of more than ``_MAX_WALK``
@@ -828,7 +831,7 @@ def segment_is_free(cmap, q0, q1, *, short_way: bool = True) -> bool:
     return _free_t(grid, t0, t1)
 
 
-def path_is_certified(cmap, path, *, short_way: bool = True) -> bool:
+def path_is_certified(cmap: CSpaceMap, path: ArrayLike, *, short_way: bool = True) -> bool:
     """True when every segment of ``path`` ((m, n) float, joint values) passes :func:`segment_is_free`:
     the motion validator's walk (compiled when built), the numpy traversal for what it leaves.
     A path that is not an (m, n) array: False; a non-finite value: PlanningError naming the row
@@ -1161,6 +1164,61 @@ def _valid_4(grid: _Grid, reader: _StateReader, turned, offsets, slow):
             return slow(s)
     return is_valid
 
+
+
+def _valid_1_plain(grid: _Grid, offsets, slow):
+    """:func:`_valid_1` for a RealVector state without values to take mod 2π: the values read by subscript."""
+    (lo0,), (sc0,), (d0,) = grid.lower, grid.scale, offsets
+    tab = grid.table()
+
+    def is_valid(s, tab=tab, lo0=lo0, sc0=sc0, d0=d0, slow=slow, floor=math.floor):
+        try:
+            return tab[d0[floor((s[0] - lo0) * sc0)]]
+        except (KeyError, ValueError, OverflowError):
+            return slow(s)
+    return is_valid
+
+
+def _valid_2_plain(grid: _Grid, offsets, slow):
+    """:func:`_valid_2` for a RealVector state without values to take mod 2π: the values read by subscript."""
+    (lo0, lo1), (sc0, sc1), (d0, d1) = grid.lower, grid.scale, offsets
+    tab = grid.table()
+
+    def is_valid(s, tab=tab, lo0=lo0, lo1=lo1, sc0=sc0, sc1=sc1, d0=d0, d1=d1, slow=slow, floor=math.floor):
+        try:
+            return tab[d0[floor((s[0] - lo0) * sc0)] + d1[floor((s[1] - lo1) * sc1)]]
+        except (KeyError, ValueError, OverflowError):
+            return slow(s)
+    return is_valid
+
+
+def _valid_3_plain(grid: _Grid, offsets, slow):
+    """:func:`_valid_3` for a RealVector state without values to take mod 2π: the values read by subscript."""
+    (lo0, lo1, lo2), (sc0, sc1, sc2), (d0, d1, d2) = grid.lower, grid.scale, offsets
+    tab = grid.table()
+
+    def is_valid(s, tab=tab, lo0=lo0, lo1=lo1, lo2=lo2, sc0=sc0, sc1=sc1, sc2=sc2, d0=d0, d1=d1, d2=d2, slow=slow,
+                 floor=math.floor):
+        try:
+            return tab[d0[floor((s[0] - lo0) * sc0)] + d1[floor((s[1] - lo1) * sc1)] + d2[floor((s[2] - lo2) * sc2)]]
+        except (KeyError, ValueError, OverflowError):
+            return slow(s)
+    return is_valid
+
+
+def _valid_4_plain(grid: _Grid, offsets, slow):
+    """:func:`_valid_4` for a RealVector state without values to take mod 2π: the values read by subscript."""
+    (lo0, lo1, lo2, lo3), (sc0, sc1, sc2, sc3), (d0, d1, d2, d3) = grid.lower, grid.scale, offsets
+    tab = grid.table()
+
+    def is_valid(s, tab=tab, lo0=lo0, lo1=lo1, lo2=lo2, lo3=lo3, sc0=sc0, sc1=sc1, sc2=sc2, sc3=sc3, d0=d0, d1=d1,
+                 d2=d2, d3=d3, slow=slow, floor=math.floor):
+        try:
+            return tab[d0[floor((s[0] - lo0) * sc0)] + d1[floor((s[1] - lo1) * sc1)]
+                       + d2[floor((s[2] - lo2) * sc2)] + d3[floor((s[3] - lo3) * sc3)]]
+        except (KeyError, ValueError, OverflowError):
+            return slow(s)
+    return is_valid
 
 
 def _walk_2(grid: _Grid, short_way: bool, reader: _StateReader, slow):
@@ -1651,4 +1709,5 @@ def _walk_4(grid: _Grid, short_way: bool, reader: _StateReader, slow):
 
 
 _UNROLLED_VALID = {1: _valid_1, 2: _valid_2, 3: _valid_3, 4: _valid_4}
+_UNROLLED_PLAIN_VALID = {1: _valid_1_plain, 2: _valid_2_plain, 3: _valid_3_plain, 4: _valid_4_plain}
 _UNROLLED_WALKS = {2: _walk_2, 3: _walk_3, 4: _walk_4}

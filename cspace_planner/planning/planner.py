@@ -20,16 +20,30 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike
-from ompl import base as ob, geometric as og, util as ou
+from ompl import base as ob
+from ompl import geometric as og
+from ompl import util as ou
 
-from ..errors import MapError, PlanningError
 from ..engine.options import MAX_TIME_LIMIT
+from ..errors import MapError, PlanningError
 from .components import MAX_COVER_TURNS, cover_lifts, free_components
-from .ompl_adapter import (TWO_PI, CSpaceMotionValidator, finite_joint_values, joint_info, path_is_certified, q_to_state, segment_is_free, state_slots, state_space, state_to_q, validity_function)
+from .ompl_adapter import (
+    TWO_PI,
+    CSpaceMotionValidator,
+    finite_joint_values,
+    joint_info,
+    path_is_certified,
+    q_to_state,
+    segment_is_free,
+    state_slots,
+    state_space,
+    state_to_q,
+    validity_function,
+)
 
 if TYPE_CHECKING:  # for the annotations only
-    from ..engine.cmap import CSpaceMap
     from ..collision.exact import ExactChecker
+    from ..engine.cmap import CSpaceMap
 
 log = logging.getLogger(__name__)
 
@@ -694,10 +708,11 @@ def _solve(cmap, name: str, start: np.ndarray, goals: list, cover_turns: int | N
         label, reason = "exact", ""
     elif kind == ob.PlannerStatus.APPROXIMATE_SOLUTION:
         label = "approximate"
-        reason = "approximate solution: the path ends %.4g from the goal" % ss.getProblemDefinition().getSolutionDifference()
+        gap = ss.getProblemDefinition().getSolutionDifference()
+        reason = "approximate solution: the path ends %.4g from the goal" % gap
     else:
-        return _Solved(np.zeros((0, len(slots))), "failed", "%s: %s within %g s" % (name, status.asString(), time_limit),
-                       t_solve, 0.0)
+        reason = "%s: %s within %g s" % (name, status.asString(), time_limit)
+        return _Solved(np.zeros((0, len(slots))), "failed", reason, t_solve, 0.0)
     raw = path_array(space, ss.getSolutionPath())
     t_simp = 0.0
     if simplify and len(raw) > 2:

@@ -223,3 +223,19 @@ def test_srdf_path_of_the_wrong_type(tmp_path):
 def test_srdf_name_too_long(tmp_path):
     with pytest.raises(RobotModelError, match="SRDF file not found"):
         parse_srdf(tmp_path / ("s" * 5000))
+
+
+def test_pairs_are_named_and_the_digest_is_stable():
+    """The pairs are named tuples that still unpack as ``((j, gi), (k, gk))`` and ``(j, gi, mask)``;
+    the digest maps record as ``rules_digest`` stays what it is for the bundled arm."""
+    from cspace_planner.collision.selfcollision import EarlierGeometry, GeometryPair, GeometryRef
+
+    chain = load_robot(ROBOTS / "paper_arm.urdf")
+    rules = SelfCollisionRules(chain)
+    pairs = rules.checked_geometry_pairs()
+    assert pairs and all(isinstance(p, GeometryPair) and isinstance(p.first, GeometryRef) for p in pairs)
+    assert all(p.first.body < p.second.body - 1 and p == ((p.first.body, p.first.index),
+                                                          (p.second.body, p.second.index)) for p in pairs)
+    earlier = rules.obstacle_geometries_for(chain.n)
+    assert earlier and all(isinstance(e, EarlierGeometry) and e.mask.dtype == bool for e in earlier)
+    assert rules.digest() == "4c5c02d4f181526a8ad6cba00b3d53525cdf97a4808f1ff1b15cfd5e22bc6379"

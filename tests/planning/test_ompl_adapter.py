@@ -233,7 +233,8 @@ def test_cover_space_bounds():
 
 @pytest.mark.parametrize("wrap,lower0", [((False, False), None), ((False, True), None), ((True, True), None),
                                          ((True, False, False), None), ((False, False, True, False), None),
-                                         ((True,), 0.0), ((False, False, False), None)])
+                                         ((True,), 0.0), ((False, False, False), None),
+                                         ((False, False, False, False), None), ((False,), None)])
 def test_is_valid_agrees_with_map(rng, wrap, lower0):
     n = len(wrap)
     shape = tuple(int(v) for v in rng.integers(3, 12 if n > 2 else 30, n))
@@ -689,13 +690,11 @@ def test_non_finite_joint_values_are_refused_naming_the_joint(bad):
         pl.plan(cmap, [1e7, 0.0], [1.0, 0.0])
 
 
-@pytest.mark.parametrize("walk", ["compiled", "python"])
 def test_states_holding_nan_or_inf_are_invalid_through_ompl(walk):
     """States written with NaN/inf by other code (the checkers never see them from plan()):
     not valid, no motion to or from them valid, on RealVector and compound (SO2) spaces,
     through OMPL's si.isValid / si.checkMotion and the checkers called directly."""
-    with backend.compiled(walk == "compiled", "gridcheck"):
-        _nonfinite_states_are_invalid(walk)
+    _nonfinite_states_are_invalid(walk)
 
 
 def _nonfinite_states_are_invalid(walk):
