@@ -29,7 +29,7 @@ from ..model.geometry import TWO_PI
 from ..model.kinematics import joint_origins
 from .levels import Level, Window, build_profiles, plan_level, profile_work, set_bins
 from .options import MAX_MARGIN, EngineOptions
-from .rows import LevelRows, estimate_row_points
+from .rows import ClassSamples, LevelRows, estimate_row_points
 
 if TYPE_CHECKING:  # for the annotations only
     from ..collision.selfcollision import SelfCollisionRules
@@ -342,7 +342,7 @@ def _evaluate_level(chain, scene, level, classes, free_red, reps, settings: _Set
     masks = [(c.key, c.mask, c.extra) for c in classes]
     _choose_bins(chain, scene, level, classes, free_red, reps, settings, sample_cache, rows_todo)
     samples = _samples(classes, scene, level, sample_cache)
-    if sum(len(p) for p, _ in samples) == 0:
+    if sum(len(s.points) for s in samples) == 0:
         # no obstacle surface anywhere body k can reach: free, unless the whole reach
         # ball lies inside an obstacle (then nothing of it is on a surface either)
         inside = any(rasterise.contains(ob.shape, ob.pose, level.window.centre[None])[0]
@@ -426,8 +426,8 @@ def _point_classes(chain, k, rules, margin) -> list:
     return list(classes.values())
 
 
-def _samples(classes, scene, level, cache) -> list:
-    """Per class: (points (m, 3), body index per point or -1 for the world).
+def _samples(classes, scene, level, cache) -> list[ClassSamples]:
+    """Per class, its obstacle points and the body carrying each (-1: the world).
 
     World obstacles are sampled only inside the ball body k can reach at any
     configuration (``level.window``), at the level's cover radius.
@@ -451,9 +451,9 @@ def _samples(classes, scene, level, cache) -> list:
             pts.append(cache[key])
             owner.append(np.full(len(cache[key]), j))
         if pts:
-            out.append((np.concatenate(pts), np.concatenate(owner)))
+            out.append(ClassSamples(np.concatenate(pts), np.concatenate(owner)))
         else:
-            out.append((np.zeros((0, 3)), np.zeros(0, dtype=np.int64)))
+            out.append(ClassSamples(np.zeros((0, 3)), np.zeros(0, dtype=np.int64)))
     return out
 
 

@@ -65,6 +65,13 @@ def bin_geometry(inv_const: np.ndarray, *, size: float, lo_a: float, lo_b: float
     return np.concatenate([inv_const[:3, :3].reshape(-1), inv_const[:3, 3], [size, lo_a, lo_b, lo_z, pitch]])
 
 
+class ClassSamples(NamedTuple):
+    """The obstacle points of one class of a level (see ``build._samples``)."""
+
+    points: np.ndarray  # (m, 3) float: world points, or points in the frame of the body carrying them
+    owner: np.ndarray  # (m,) int: -1 for a world point, else the body carrying it
+
+
 class Region(NamedTuple):
     """A region of revolution about the z axis of F_{k-2} (axis k-1): the points with
     ``rho_lo <= rho <= rho_hi`` and ``z_lo <= z <= z_hi`` (see :func:`cull_region`)."""
@@ -175,10 +182,14 @@ def sub_table(dh: DHTable, m: int) -> DHTable:
 class LevelRows:
     """Evaluates every free row of one level.
 
-    chain : Chain; scene : Scene; level : Level (levels.plan_level)
-    classes : obstacle point classes (engine._Class), in the order the level's profiles were built
-    samples : per class, ``(points (m, 3), owner (m,))`` — world points (owner -1) or points in
-        body ``owner``'s frame
+    chain : Chain; scene : Scene; level : Level (levels.plan_level, with bins and profiles)
+    classes : obstacle point classes in the order the level's profiles were built, each with a
+        ``key`` ("world" or "self:<mask>"), a ``mask`` of body k's geometries, a margin ``extra``
+        and, for earlier bodies, their ``sources`` (body, shape, pose); see ``build._point_classes``
+    samples : per class, its :class:`ClassSamples`
+
+    The containment test is reached only through :meth:`contained`, :meth:`contained_at` and
+    :meth:`near_targets`, always called on ``self``: a subclass or test may replace any of them.
     """
 
     def __init__(self, chain, scene, level: Level, classes, samples, options):
@@ -275,8 +286,7 @@ class LevelRows:
             return self._evaluate_base_row(hit, stats)
         sweep = _Sweep(free_red=free_red, reps=reps, lower=lower, widths=cell_widths(chain.lower, chain.upper, res),
                        hit=hit, stats=stats, total_rows=int(free_red.sum()), progress=progress)
-        any_free = free_red.reshape(-1, free_red.shape[-1]).any(axis=1)
-        blocks = self._parent_blocks(np.flatnonzero(any_free))
+        blocks = self._parent_blocks(free_parents(free_red))
         workers = max(1, int(self.options.threads))
         if workers == 1 or len(blocks) < 2:
             for block in blocks:
@@ -915,6 +925,12 @@ def reduced_centres(j: int, cells, reps, lower, widths) -> np.ndarray:
     return cell_centres(lower[j], widths[j], reps[j][cells])
 
 
+def free_parents(free_red) -> np.ndarray:
+    """The flat indices (into ``free_red.shape[:-1]``) of the parents with at least one free row,
+    for ``free_red`` the (reduced prefix...) free cells of levels 1 … k-1 (k >= 2)."""
+    return np.flatnonzero(free_red.reshape(-1, free_red.shape[-1]).any(axis=1))
+
+
 def parent_cells(ids, parents_shape, reps, lower, widths) -> tuple[np.ndarray, np.ndarray]:
     """The parents of a level's rows: reduced cells of joints 1 … k - 2 given by their flat
     indices ``ids`` into ``parents_shape``. Returns their (b, k - 2) int cell indices and the
@@ -938,8 +954,7 @@ def estimate_row_points(chain, level: Level, samples, free_red, reps, lower, res
         return float(len(gather_points(grouped, chain.base[None], None)[0]))
     region = cull_region(chain, level)
     parents_shape = free_red.shape[:-1]
-    any_free = free_red.reshape(-1, free_red.shape[-1]).any(axis=1)
-    ids = np.flatnonzero(any_free)
+    ids = free_parents(free_red)
     if len(ids) == 0:
         return 0.0
     ids = ids[np.linspace(0, len(ids) - 1, min(n_parents, len(ids))).astype(int)]

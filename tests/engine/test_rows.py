@@ -19,7 +19,8 @@ from cspace_planner import CSpaceMap, ExactChecker, load_robot, load_scene
 from cspace_planner.engine import rasterise
 from cspace_planner.engine.levels import build_profiles, plan_level, set_bins
 from cspace_planner.engine.options import EngineOptions
-from cspace_planner.engine.rows import LevelRows, by_owner, cull_region, gather_points, parent_cells
+from cspace_planner.engine.rows import (ClassSamples, LevelRows, Region, by_owner, cull_region, gather_points,
+                                        parent_cells)
 
 CASES = {  # robot, load_robot keywords, scene, level k, resolution
     "planar_3r-level2": ("planar_3r.urdf", {}, "planar_maze.yaml", 2, (20, 24, 8)),
@@ -43,7 +44,7 @@ def world_rows(chain, scene, k, res, options=None):
     build_profiles(level, chain, [("world", mask, 0.0)], options)
     world = SimpleNamespace(key="world", mask=mask, extra=0.0, sources=[])
     pts = np.concatenate([rasterise.surface_samples(ob.shape, ob.pose, level.cover) for ob in scene.obstacles])
-    return LevelRows(chain, scene, level, [world], [(pts, np.full(len(pts), -1))], options)
+    return LevelRows(chain, scene, level, [world], [ClassSamples(pts, np.full(len(pts), -1))], options)
 
 
 def evaluate_all(rows, chain, res, k):
@@ -155,8 +156,8 @@ def test_gather_points_culls_to_the_region_in_the_parent_frame(rng):
     carried = rng.uniform(-0.5, 0.5, (300, 3))  # in body 0's frame F_0
     pts = np.vstack([world, carried])
     owner = np.r_[np.full(len(world), -1), np.zeros(len(carried), int)]
-    region = (0.1, 0.8, -0.3, 0.6)
-    got, cls = gather_points(by_owner([(pts, owner)]), frames, region)
+    region = Region(rho_lo=0.1, rho_hi=0.8, z_lo=-0.3, z_hi=0.6)
+    got, cls = gather_points(by_owner([ClassSamples(pts, owner)]), frames, region)
     to_parent = np.linalg.inv(frames[-1])
     want = [(to_parent @ np.append(p, 1.0))[:3] for p in world] + \
            [(to_parent @ frames[0] @ np.append(p, 1.0))[:3] for p in carried]
