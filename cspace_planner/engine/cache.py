@@ -18,6 +18,7 @@ import re
 import stat
 import time
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -110,13 +111,22 @@ def build_key(chain, scene, *, resolution, margin, self_collision, rules_digest,
     return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()
 
 
+class CachedMap(NamedTuple):
+    """What :func:`cached_map` returns."""
+
+    cmap: CSpaceMap
+    reused: bool  # True: read from the cache; False: built now
+    path: Path | None  # the cache file (None when the map was not cached)
+
+
 def cached_map(chain, scene, *, resolution=64, margin=0.0, self_collision=True, allowed_pairs=(), srdf=None,
-               use_cache=True, progress=None, folder=None, options=None) -> tuple[CSpaceMap, bool, Path | None]:
+               use_cache=True, progress=None, folder=None, options=None) -> CachedMap:
     """The map of these inputs: from the cache when a valid entry exists, else built (and cached).
     ``resolution`` as build_cspace takes it ("auto" too); ``options``: the engine's EngineOptions
     (None: the defaults, or the auto map's); they are part of the cache key.
 
-    Returns ``(cmap, reused, path)``; ``path`` is the cache file (None with ``use_cache=False``).
+    Returns a :class:`CachedMap` ``(cmap, reused, path)``; ``path`` is the cache file (None with
+    ``use_cache=False``, or when the cache cannot be written).
     """
     from .auto import resolve
     from .build import build_cspace, margin_of, resolution_of
@@ -143,19 +153,19 @@ def cached_map(chain, scene, *, resolution=64, margin=0.0, self_collision=True, 
                 log.warning("%s: cache entry has a grid of %s cells, the cache was asked for %s; rebuilding",
                             path, " x ".join(map(str, cmap.shape)), " x ".join(str(int(r)) for r in res))
             else:
-                return cmap, True, path
+                return CachedMap(cmap, True, path)
         except MapError as exc:
             log.warning("%s; rebuilding", exc)
     cmap = build_cspace(chain, scene, resolution=res, margin=margin, self_collision=self_collision,
                         allowed_pairs=allowed_pairs, srdf=srdf, progress=progress, options=options)
     cmap.meta["cache_key"] = key
     if not use_cache:
-        return cmap, False, None
+        return CachedMap(cmap, False, None)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         _make_room(path)
         cmap.save(path)
     except OSError as exc:  # a read-only cache is not an error: the map is still good
         log.warning("cannot write the map cache %s: %s", path, exc)
-        return cmap, False, None
-    return cmap, False, path
+        return CachedMap(cmap, False, None)
+    return CachedMap(cmap, False, path)
