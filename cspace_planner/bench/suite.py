@@ -17,39 +17,58 @@ import statistics
 import subprocess
 import sys
 import time
+from typing import NamedTuple
 
 import numpy as np
 
 from ..io.bundled import data_dir
 
-# (label, robot file, load_robot keyword arguments, scene file) for the exact baseline
+class ExactCase(NamedTuple):
+    """A row of the exact baseline: a bundled robot and scene."""
+
+    label: str
+    robot: str    # file name among the bundled robots
+    kwargs: dict  # load_robot keyword arguments
+    scene: str    # file name among the bundled scenes
+
+
+class BuildCase(NamedTuple):
+    """A row of the build table: a bundled robot and scene at a resolution."""
+
+    label: str
+    robot: str
+    joints: list[str] | None  # the active joints (None: load_robot's default)
+    scene: str
+    resolution: tuple[int, ...]
+
+
 PAIRS = [
-    ("planar_2r", "planar_2r.urdf", {}, "planar_maze.yaml"),
-    ("planar_3r", "planar_3r.urdf", {}, "planar_maze.yaml"),
-    ("paper_arm", "paper_arm.urdf", {}, "paper_case.yaml"),
-    ("paper_arm", "paper_arm.urdf", {}, "clutter.yaml"),
-    ("arm6 (3 joints)", "arm6.urdf", {"joints": ["joint_1", "joint_2", "joint_3"]}, "shelf.yaml"),
-    ("arm6 (6 joints)", "arm6.urdf", {}, "shelf.yaml"),
-    ("scara", "scara.urdf", {}, "scara_bins.yaml"),
+    ExactCase("planar_2r", "planar_2r.urdf", {}, "planar_maze.yaml"),
+    ExactCase("planar_3r", "planar_3r.urdf", {}, "planar_maze.yaml"),
+    ExactCase("paper_arm", "paper_arm.urdf", {}, "paper_case.yaml"),
+    ExactCase("paper_arm", "paper_arm.urdf", {}, "clutter.yaml"),
+    ExactCase("arm6 (3 joints)", "arm6.urdf", {"joints": ["joint_1", "joint_2", "joint_3"]}, "shelf.yaml"),
+    ExactCase("arm6 (6 joints)", "arm6.urdf", {}, "shelf.yaml"),
+    ExactCase("scara", "scara.urdf", {}, "scara_bins.yaml"),
 ]
 
-# (label, robot, joints, scene, resolution) for the build table
 BUILDS = [
-    ("paper_arm x paper_case", "paper_arm.urdf", None, "paper_case.yaml", (64, 64, 64)),
-    ("paper_arm x paper_case", "paper_arm.urdf", None, "paper_case.yaml", (128, 128, 128)),
-    ("paper_arm x paper_case", "paper_arm.urdf", None, "paper_case.yaml", (256, 256, 256)),
-    ("scara x scara_bins", "scara.urdf", None, "scara_bins.yaml", (64, 64, 64, 64)),
+    BuildCase("paper_arm x paper_case", "paper_arm.urdf", None, "paper_case.yaml", (64, 64, 64)),
+    BuildCase("paper_arm x paper_case", "paper_arm.urdf", None, "paper_case.yaml", (128, 128, 128)),
+    BuildCase("paper_arm x paper_case", "paper_arm.urdf", None, "paper_case.yaml", (256, 256, 256)),
+    BuildCase("scara x scara_bins", "scara.urdf", None, "scara_bins.yaml", (64, 64, 64, 64)),
 ]
 
 
 def load(robot, kwargs, scene):
+    """The chain and scene of a bundled robot file (with load_robot's ``kwargs``) and scene file."""
     from ..io.robot import load_robot
     from ..io.scene_files import load_scene
 
     return load_robot(data_dir("robots") / robot, **kwargs), load_scene(data_dir("scenes") / scene)
 
 
-def median(values):
+def median(values) -> float:
     return float(statistics.median(values))
 
 
@@ -127,7 +146,8 @@ def print_build(out, repeats, quick) -> None:
           file=out)
     print("| case | grid | build s | peak MiB | free % | per-cell exact s (extrapolated) | speed-up |", file=out)
     print("|---|---|---|---|---|---|---|", file=out)
-    baseline = build_in_child(BUILDS[0][1], {}, BUILDS[0][3], BUILDS[0][4], build=False)
+    first = BUILDS[0]
+    baseline = build_in_child(first.robot, {}, first.scene, first.resolution, build=False)
     for label, robot, joints, scene, res in builds:
         kwargs = {"joints": joints} if joints else {}
         reps = repeats if np.prod(res) <= 128 ** 3 else 1
@@ -144,6 +164,7 @@ def print_build(out, repeats, quick) -> None:
 
 
 def run(args, out) -> int:
+    """Run the benchmark ``cspace-plan bench`` names in ``args``, printing its tables on ``out``."""
     repeats = int(args.repeats)  # >= 1: the command line refuses less
     if args.what == "exact":
         print_exact(out, repeats, args.quick)

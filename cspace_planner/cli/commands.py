@@ -585,7 +585,7 @@ def check_outputs(args, *targets):
 
 def write_output(target, data: bytes, what: str) -> None:
     """Write ``data`` to an output of check_output (standard output, or a path written by
-    cmap.atomic_write); OutputError naming it when that fails."""
+    :func:`cspace_planner.io.atomic.atomic_write`); OutputError naming it when that fails."""
     from ..io.atomic import atomic_write
 
     try:

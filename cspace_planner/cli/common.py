@@ -1,4 +1,4 @@
-"""What the ``cspace-plan`` parser (:mod:`cspace_planner.cli`) and its subcommands
+"""What the ``cspace-plan`` parser (:mod:`cspace_planner.cli.main`) and its subcommands
 (:mod:`cspace_planner.cli.commands`) share: exit codes, the command line's errors, the
 parsing of joint values and numbers, the robot options, and the warnings held back
 until a command ends."""
@@ -229,7 +229,7 @@ def release_warnings() -> None:
         _handler.print_held()
 
 
-def hold_warnings(handler: "HeldWarnings | None") -> None:
+def hold_warnings(handler: HeldWarnings | None) -> None:
     """Make ``handler`` the running command's (None: no command runs)."""
     global _handler
     _handler = handler

@@ -323,7 +323,7 @@ def _axis_sign(urdf_axis: np.ndarray, prev_dir, world_axis: np.ndarray) -> float
     return -1.0 if urdf_axis[i] < 0 else 1.0
 
 
-def _choose_tip(model: "urdf_io.UrdfModel", tip_link, joints) -> str:
+def _choose_tip(model: urdf_io.UrdfModel, tip_link, joints) -> str:
     path = model.path
     if tip_link is not None:
         if tip_link not in model.links:

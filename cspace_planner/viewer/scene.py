@@ -6,7 +6,7 @@ keeping the file's own material colours when the URDF gives none), or its
 collision shapes in a default grey when it has no visual; the obstacles in
 translucent red; the trace of the tool point as a line and a thin tube; a floor
 grid sized to the scene; and a camera that frames it all. Used by
-:mod:`cspace_planner.viewer` only.
+:mod:`cspace_planner.viewer.replay` only.
 """
 
 from __future__ import annotations

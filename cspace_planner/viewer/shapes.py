@@ -4,8 +4,8 @@ Turns the project's :class:`~cspace_planner.model.geometry.Shape` into meshcat
 geometry (meshcat's cylinder axis is +y where URDF's is +z: a correction
 transform comes with every geometry), colours into materials, polylines into a
 line plus a thin tube (a WebGL line is one pixel wide), and text into a flat
-label. Only the viewer modules (:mod:`cspace_planner.viewer`, ``viewer_scene``,
-``viewer_cspace``) import this module.
+label. Only the viewer modules (:mod:`.replay`, :mod:`.scene`, :mod:`.cspace`) import
+this module.
 """
 
 from __future__ import annotations
@@ -81,7 +81,7 @@ def polyline(node, points, rgb, radius: float, joined=None) -> None:
         node["tube"].set_object(mg.TriangularMeshGeometry(verts, faces), material(tuple(rgb)[:3] + (1.0,)))
 
 
-def box_edges(lo, hi, rgb) -> "mg.LineSegments":
+def box_edges(lo, hi, rgb) -> mg.LineSegments:
     """The 12 edges of the box [lo, hi] ((3,) each; a flat box gives a rectangle twice)."""
     lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
     c = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
@@ -90,7 +90,7 @@ def box_edges(lo, hi, rgb) -> "mg.LineSegments":
     return mg.LineSegments(mg.PointsGeometry(pts.T), mg.LineBasicMaterial(color=rgb_hex(rgb)))
 
 
-def floor_grid(lo, hi, z: float, rgb) -> "mg.LineSegments":
+def floor_grid(lo, hi, z: float, rgb) -> mg.LineSegments:
     """A floor grid at height ``z`` covering [lo, hi] in x and y, m.
 
     The spacing is the 1-2-5 step giving 8 to 20 cells across the larger side;

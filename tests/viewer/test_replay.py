@@ -1,5 +1,5 @@
-"""Tests of the browser replay: cspace_planner.viewer and its helpers (viewer_scene,
-viewer_cspace, viewer_shapes).
+"""Tests of the browser replay: cspace_planner.viewer.replay and its helpers (viewer.scene,
+viewer.cspace, viewer.shapes).
 
 Without a browser: the page is self-contained; its decoded meshcat commands put the
 robot where yourdfpy's forward kinematics says, loop the animation, and draw the
