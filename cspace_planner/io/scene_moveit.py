@@ -357,6 +357,13 @@ def _object_shapes(co, oid, where, line):
     return shapes
 
 
+class _WorldObject(NamedTuple):
+    """A collision object of the world so far: its pose and its shapes with their world poses."""
+
+    pose: np.ndarray                          # (4, 4) the object's pose
+    shapes: list[tuple[Shape, np.ndarray]]    # (shape, (4, 4) world pose)
+
+
 def parse_collision_objects(objects, doc: dict, where: Where) -> tuple[Obstacle, ...]:
     """Obstacles of a list of ``moveit_msgs/CollisionObject`` mappings, applying their operations."""
     if not isinstance(objects, list):
@@ -364,7 +371,7 @@ def parse_collision_objects(objects, doc: dict, where: Where) -> tuple[Obstacle,
     state = (doc.get("robot_state") or {}) if isinstance(doc.get("robot_state"), dict) else {}
     if state.get("attached_collision_objects"):
         log.warning("%s: attached collision objects are ignored (only world objects are obstacles)", where.path)
-    world: dict[str, tuple[np.ndarray, list]] = {}  # id -> (object pose, [(shape, world pose)])
+    world: dict[str, _WorldObject] = {}  # by object id
     frames = set()
     for i, co in enumerate(objects):
         line = line_of(co)
@@ -386,22 +393,21 @@ def parse_collision_objects(objects, doc: dict, where: Where) -> tuple[Obstacle,
             if oid not in world:
                 log.warning("%s:%s: MOVE of unknown object '%s' ignored", where.path, line, oid)
                 continue
-            old_pose, shapes = world[oid]
-            delta = pose @ invert(old_pose)
-            world[oid] = (pose, [(s, delta @ p) for s, p in shapes])
+            delta = pose @ invert(world[oid].pose)
+            world[oid] = _WorldObject(pose, [(s, delta @ p) for s, p in world[oid].shapes])
             continue
         shapes = [(s, pose @ p) for s, p in _object_shapes(co, oid, where, line)]
         if op == "append" and oid in world:
-            world[oid] = (world[oid][0], world[oid][1] + shapes)
+            world[oid] = _WorldObject(world[oid].pose, world[oid].shapes + shapes)
         else:
             if oid in world:
                 log.warning("%s:%s: object '%s' added twice; the later one replaces the earlier", where.path,
                             line, oid)
-            world[oid] = (pose, shapes)
+            world[oid] = _WorldObject(pose, shapes)
     if len(frames) > 1:
         log.warning("%s: objects are given in frames %s; all are taken as the world frame (the URDF root)",
                     where.path, ", ".join(sorted(frames)))
-    return unique_names(_flatten({k: v[1] for k, v in world.items() if v[1]}), where)
+    return unique_names(_flatten({oid: ob.shapes for oid, ob in world.items() if ob.shapes}), where)
 
 
 __all__ = ["parse_scene_text", "find_collision_objects", "parse_collision_objects"]
