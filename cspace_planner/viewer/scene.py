@@ -12,6 +12,7 @@ grid sized to the scene; and a camera that frames it all. Used by
 from __future__ import annotations
 
 import logging
+from typing import NamedTuple
 
 import numpy as np
 import meshcat.geometry as mg
@@ -127,8 +128,15 @@ def _node_name(text: str, used: set) -> str:
 
 # -- drawing ----------------------------------------------------------------------
 
-def draw_robot(vis, chain, frames):
-    """Set every body's geometry; returns (node names, (k, 3) world points the bodies sweep)."""
+class DrawnRobot(NamedTuple):
+    """What :func:`draw_robot` returns."""
+
+    names: list[str]    # the node name of every body, by body index (under ``vis["robot"]``)
+    swept: np.ndarray   # (k, 3) world points the bodies sweep along the animation
+
+
+def draw_robot(vis, chain, frames) -> DrawnRobot:
+    """Set every body's geometry at ``frames`` (f, n + 1, 4, 4), the DH frames of the animation."""
     cache, used, names, swept = {}, set(), [], []
     step = max(1, len(frames) // 60)
     for body in chain.bodies:
@@ -146,7 +154,7 @@ def draw_robot(vis, chain, frames):
             t = frames[::step, body.index]
             world = np.einsum("fij,pj->fpi", t[:, :3, :3], local) + t[:, None, :3, 3]
             swept.append(world.reshape(-1, 3))
-    return names, np.concatenate(swept) if swept else frames[:, :, :3, 3].reshape(-1, 3)
+    return DrawnRobot(names, np.concatenate(swept) if swept else frames[:, :, :3, 3].reshape(-1, 3))
 
 
 def reach(chain) -> float:
@@ -201,8 +209,15 @@ def camera_distance(points, centre, direction, *, fov: float = CAMERA_FOV, aspec
     return max(float(need.max()), 0.1)
 
 
-def camera_target(points, direction, *, rounds: int = 4, **kwargs):
-    """``(centre (3,), distance)`` of a camera looking back along ``direction`` that sees all
+class CameraTarget(NamedTuple):
+    """Where a camera looks (:func:`camera_target`)."""
+
+    centre: np.ndarray  # (3,) the point it looks at, m
+    distance: float     # m from the centre, back along its direction
+
+
+def camera_target(points, direction, *, rounds: int = 4, **kwargs) -> CameraTarget:
+    """The centre and distance of a camera looking back along ``direction`` that sees all
     (k, 3) ``points`` with equal margins on opposite sides of the picture (perspective makes
     the near side of a box look larger than the far one). kwargs go to :func:`camera_distance`."""
     p = np.asarray(points, dtype=float).reshape(-1, 3)
@@ -217,7 +232,7 @@ def camera_target(points, direction, *, rounds: int = 4, **kwargs):
         depth = -(rel @ d)
         x, y = (rel @ right) / depth, (rel @ up) / depth
         centre = centre + dist * (0.5 * (x.max() + x.min()) * right + 0.5 * (y.max() + y.min()) * up)
-    return centre, camera_distance(p, centre, d, **kwargs)
+    return CameraTarget(centre, camera_distance(p, centre, d, **kwargs))
 
 
 def frame_view(vis, points, size: float) -> None:
