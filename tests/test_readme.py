@@ -1,13 +1,18 @@
-"""The README's set-up commands match .ci/run, and its OMPL example prints the path it promises."""
+"""The README's set-up commands match .ci/run, its command-line examples run as written, and its OMPL
+example prints the path it promises."""
 
 from __future__ import annotations
 
+import json
 import re
+import shlex
 
 import numpy as np
 
 from conftest import ROOT
+from cspace_planner.cli.main import main
 from cspace_planner.collision.exact import ExactChecker
+from cspace_planner.engine.cmap import CSpaceMap
 
 
 def code_blocks(lang):
@@ -21,6 +26,48 @@ def test_ci_runs_the_readme_test_command():
     test_cmd = setup[1].strip().split("&&")[-2:]  # pip install ".[test]" && pytest -q
     ci = (ROOT / ".ci" / "run").read_text()
     assert "&&".join(test_cmd).strip() in ci
+
+
+def test_the_first_command_plans_and_writes_the_replay(tmp_path, monkeypatch, capsys):
+    """The README's first command (after its install): the checkout's robot and scene files,
+    the default auto map, a certified path and the replay page, written where it runs."""
+    command = code_blocks("sh")[0].strip().split("&&")[-1]
+    argv = shlex.split(command)
+    assert argv[:2] == ["cspace-plan", "plan"] and argv[-2:] == ["--html", "replay.html"], argv
+    monkeypatch.chdir(tmp_path)  # the checkout's files by their absolute paths; replay.html here
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    argv = [str(ROOT / a) if a.startswith(("robots/", "scenes/")) else a for a in argv]
+    capsys.readouterr()
+    code = main(argv[1:])
+    out, err = capsys.readouterr()
+    assert code == 0 and "certified yes" in out and "replay written to replay.html" in out, err
+    assert (tmp_path / "replay.html").read_text(encoding="utf-8").startswith("<!DOCTYPE html>")
+
+
+def test_command_line_examples_run(tmp_path, monkeypatch, capsys):
+    """The README's command-line examples run as written, one after the other, in a scratch
+    folder (where they write their files): each exits 0; the map has the resolution and margin
+    asked for, the path file (``-o - > path.json``) is the query's certified path, and view
+    writes the replay page."""
+    block = next(b for b in code_blocks("sh") if b.startswith("cspace-plan robot "))
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    lines = block.strip().splitlines()
+    assert [shlex.split(line)[1] for line in lines] == ["robot", "build", "plan", "view"]
+    for line in lines:
+        argv = shlex.split(line)
+        redirect = argv.index(">") if ">" in argv else None
+        capsys.readouterr()
+        code = main(argv[1:redirect])
+        out, err = capsys.readouterr()
+        assert argv[0] == "cspace-plan" and code == 0, (line, err)
+        if redirect is not None:
+            (tmp_path / argv[redirect + 1]).write_text(out)
+    cmap = CSpaceMap.load(tmp_path / "arm.cspace")
+    assert cmap.shape == (48, 48, 48) and cmap.meta["margin"] == 0.01
+    doc = json.loads((tmp_path / "path.json").read_text())
+    assert doc["query"] == "around_the_pillar" and doc["status"] == "exact" and doc["certified"]
+    assert (tmp_path / "replay.html").read_text(encoding="utf-8").startswith("<!DOCTYPE html>")
 
 
 def test_user_side_ompl_example_runs(monkeypatch, capsys):
