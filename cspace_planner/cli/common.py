@@ -23,13 +23,12 @@ EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 EXIT_BROKEN_PIPE = 128 + getattr(signal, "SIGPIPE", 13)  # what a shell reports for a tool SIGPIPE ended
 EXIT_INTERRUPTED = 128 + signal.SIGINT  # Ctrl-C: what a shell reports for a tool SIGINT ended
 
-# |value| of a joint value on the command line, rad or m (parse_values): the bound of a path's
-# values (io.pathfile.MAX_PATH_VALUE, 1e6), since --start, --goal and --q are a path's
-# configurations, and a continuous joint's value may be any number of turns within the
-# 1e6 rad that the planner and the exact checker take. It is wider than the model's
-# MAX_JOINT_VALUE (model.geometry, 1e3), which bounds locked values and joint limits: a
-# --fix or --limit value between the two parses here and load_robot refuses it, naming
-# the joint; a bounded joint's --start, --goal or --q value is held to its limits.
+# |value| of a joint value on the command line (parse_values), rad or m. --start, --goal and --q
+# are a path's configurations: a continuous joint may stand many turns out, so they take a path's
+# bound (io.pathfile.MAX_PATH_VALUE, 1e6 rad, as far as the planner and the exact checker go).
+# The model's MAX_JOINT_VALUE (model.geometry, 1e3) bounds locked values and limits: load_robot
+# refuses a --fix or --limit value beyond it, naming the joint. A bounded joint's values are held
+# to its limits.
 MAX_COMMAND_LINE_VALUE = MAX_PATH_VALUE
 
 

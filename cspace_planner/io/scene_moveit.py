@@ -198,6 +198,9 @@ def _flatten(objects: dict[str, list[tuple[Shape, np.ndarray]]]):
 # -- PlanningScene YAML -------------------------------------------------------------
 
 _PRIMITIVES = {1: "box", 2: "sphere", 3: "cylinder", 4: "cone", 5: "prism"}
+# indices into a SolidPrimitive's dimensions (shape_msgs: BOX_X, BOX_Y, BOX_Z = 0, 1, 2; SPHERE_RADIUS = 0;
+# CYLINDER_HEIGHT = CONE_HEIGHT = 0, CYLINDER_RADIUS = CONE_RADIUS = 1)
+_SPHERE_RADIUS, _HEIGHT, _RADIUS = 0, 0, 1
 _OPERATIONS = {0: "add", 1: "remove", 2: "append", 3: "move"}
 
 
@@ -267,13 +270,13 @@ def _primitive(spec, where: Where, obstacle, line) -> Shape:
         log.warning("%s:%s: obstacle '%s': %s has %d dimensions; extra ones ignored",
                     where.path, line, obstacle, kind, len(dims))
     d = [positive(v, "%s dimension" % kind, where, obstacle, line) for v in dims[:need]]
-    if kind == "box":  # BOX_X, BOX_Y, BOX_Z
+    if kind == "box":
         return Shape.box(d)
-    if kind == "sphere":  # SPHERE_RADIUS
-        return Shape.sphere(d[0])
-    if kind == "cylinder":  # CYLINDER_HEIGHT = 0, CYLINDER_RADIUS = 1
-        return Shape.cylinder(d[1], d[0])
-    return Shape.cone(d[1], d[0])  # CONE_HEIGHT = 0, CONE_RADIUS = 1
+    if kind == "sphere":
+        return Shape.sphere(d[_SPHERE_RADIUS])
+    if kind == "cylinder":
+        return Shape.cylinder(d[_RADIUS], d[_HEIGHT])
+    return Shape.cone(d[_RADIUS], d[_HEIGHT])
 
 
 def _mesh_msg(spec, where: Where, obstacle, line) -> Shape:
