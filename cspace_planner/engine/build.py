@@ -27,7 +27,7 @@ from .cmap import CSpaceMap, memory_budget
 from ..errors import BuildError
 from ..model.geometry import TWO_PI
 from ..model.kinematics import joint_origins
-from .levels import Level, Window, build_profiles, plan_level, profile_work, set_bins
+from .levels import Level, Window, WorkBudget, build_profiles, plan_level, profile_work, set_bins
 from .options import MAX_MARGIN, EngineOptions
 from .rows import ClassSamples, LevelRows, estimate_row_points
 
@@ -318,7 +318,7 @@ def _run_levels(chain, scene, settings: _Settings, stats, progress) -> tuple[np.
             "rows_total": rows_total, "rows_pruned": rows_total - free_full_count,
             "rows_reused": free_full_count - lstats.get("rows_evaluated", 0),
             "fft_length": level.n_fft, "groups": level.n_groups, "bins": [level.n_a, level.n_b],
-            "work_budget": level.budget,
+            "work_budget": None if level.budget is None else asdict(level.budget),
             "bin_size_m": level.size, "cover_m": level.cover, "sweep": level.sweep,
             "prefix_bound": [level.bound_c, level.bound_d], "time_s": time.perf_counter() - t0,
         })
@@ -500,4 +500,4 @@ def _choose_bins(chain, scene, level: Level, classes, free_red, reps, settings: 
         size *= 1.25
         set_bins(level, size, cover, margin)
     level.window = _reach_window(chain, level, margin)
-    level.budget = {"pairs": budget, "points_per_row": per_row, "scale": scale}
+    level.budget = WorkBudget(pairs=budget, points_per_row=per_row, scale=scale)

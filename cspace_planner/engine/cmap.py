@@ -406,7 +406,7 @@ class CSpaceMap:
 
     @classmethod
     def load(cls, path: str | os.PathLike, *, chain: Chain | None = None,
-             scene: Scene | None = None) -> "CSpaceMap":
+             scene: Scene | None = None) -> CSpaceMap:
         """Read a map written by :meth:`save`.
 
         Parameters

@@ -38,6 +38,17 @@ class Window(NamedTuple):
     radius: float  # m
 
 
+@dataclass(frozen=True)
+class WorkBudget:
+    """How a level's bins were sized (see ``build._choose_bins``): the budget of obstacle-point
+    × row pairs, the points one row sees at the default cover, and the scale applied to the
+    default bin size and cover."""
+
+    pairs: float
+    points_per_row: float
+    scale: float
+
+
 @dataclass
 class Level:
     """Everything about level k that does not depend on the prefix."""
@@ -84,7 +95,7 @@ class Level:
     empty: bool = False  # body k has no collision geometry
     # set by the engine when it plans the level:
     window: Window | None = None  # the world ball of obstacle points body k can meet
-    budget: dict | None = None  # the pair budget: {"pairs", "points_per_row", "scale"}
+    budget: WorkBudget | None = None  # how the bins were sized
 
     @property
     def n_bins(self) -> int:

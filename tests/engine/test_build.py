@@ -479,7 +479,7 @@ def test_a_larger_bin_budget_gives_a_tighter_certified_map(rng, tmp_path):
     assert tight.stats["options"]["pairs_per_cell"] == 24.0 and loose.stats["options"]["pairs_per_cell"] == 6.0
     last_loose, last_tight = loose.stats["levels"][-1], tight.stats["levels"][-1]
     assert last_tight["bin_size_m"] < last_loose["bin_size_m"] and last_tight["cover_m"] < last_loose["cover_m"]
-    assert tight.free_fraction > loose.free_fraction + 0.02  # measured: 18.7 % -> 25.7 %
+    assert tight.free_fraction > loose.free_fraction + 0.02
     # compared on the same cells (the loose map's colliding ones): fewer of them are false
     exact = ExactChecker(chain, scene)
     colliding = np.argwhere(~loose.free)
@@ -504,12 +504,13 @@ def test_a_budget_past_the_default_limits_still_buys_tightness(rng):
     last4, last16 = four.stats["levels"][-1], sixteen.stats["levels"][-1]
     assert last16["work_budget"]["scale"] < EngineOptions().finest <= last4["work_budget"]["scale"]
     assert last16["bin_size_m"] < last4["bin_size_m"] and last16["cover_m"] < last4["cover_m"]
-    assert sixteen.free_fraction > four.free_fraction + 0.03  # measured: 53.2 % -> 58.9 %
+    assert sixteen.free_fraction > four.free_fraction + 0.03
     assert_certified(chain, scene, sixteen, rng, n_uniform=4000, n_boundary=6000)
 
 
 def test_every_engine_option_is_validated():
-    """EngineOptions(oversample=0), sub=0, min_size=-1 were accepted and gave an all-colliding map."""
+    """Every field of EngineOptions out of its range (oversample=0, sub=0, min_size=-1, ...) is a
+    BuildError naming it, not a map."""
     from dataclasses import fields
 
     ints = {"oversample", "sub", "pair_budget", "flush_rows", "dilation_levels", "threads"}
@@ -594,8 +595,7 @@ def test_a_chain_changed_in_code_is_checked_before_the_build():
 
 def test_a_margin_keeps_obstacles_beyond_the_robots_reach(rng):
     """An obstacle out of the arm's reach but within the margin of it collides (margin 0.6 m: the
-    sphere at 1.33 m lies 0.05 m past the reach window the samples were drawn from; the map marked
-    339 of 20 000 such configurations free)."""
+    sphere at 1.33 m lies 0.05 m past the reach window without the margin)."""
     chain = load_robot(ROBOTS / "paper_arm.urdf")
     ball = Obstacle("ball", Shape.sphere(0.02), pose_from_xyz_rpy((1.33, 0.0, 0.0), (0, 0, 0)))
     scene = Scene(obstacles=(ball,), queries=(), source=None)

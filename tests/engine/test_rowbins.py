@@ -46,7 +46,7 @@ def test_compiled_map_equals_numpy_map(compiled, robot, kwargs, scene, res):
     assert 0.0 < fast.free_fraction < 1.0
     # the same double-precision operations in the same order; only numpy's own (vectorised)
     # arctan2 may differ from libm's in the last bit, which can move a point that sits on a
-    # bin boundary: allow a handful of cells (measured here: none)
+    # bin boundary: allow a handful of cells
     differ = int((np.asarray(fast.free) != np.asarray(slow.free)).sum())
     assert differ <= max(2, fast.free.size // 100_000), differ
     for a, b in zip(fast.stats["levels"], slow.stats["levels"]):
