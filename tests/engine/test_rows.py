@@ -177,3 +177,29 @@ def test_parent_cells_are_the_maps_cell_centres(rng):
     assert np.array_equal(idx, np.array(np.unravel_index(ids, res)).T)
     for i, q in zip(idx, qp):
         np.testing.assert_allclose(q, cmap.cell_center(tuple(i) + (0,))[:3], rtol=0, atol=1e-15)
+
+
+def test_a_part_wholly_inside_an_obstacle_is_found_by_the_containment_seam(tmp_path, rng):
+    """Body 2 (a sphere) deep inside a box touches no surface: the rows alone leave those cells
+    free, and the containment test (LevelRows.contained) marks them: the sphere is inside the box
+    throughout those cells, and every configuration where python-fcl finds it touching or inside
+    the box lies in a colliding cell."""
+    from test_build import hanging_sphere_in_vault
+
+    chain, scene = hanging_sphere_in_vault(tmp_path)
+    res = (96, 96)
+    rows = world_rows(chain, scene, 2, res)
+    assert len(rows.cands) == 1 and rows.cand_targets[0].owner is None  # the sphere in the (world) box
+    hit, _ = evaluate_all(rows, chain, res, 2)
+    surface_only = world_rows(chain, scene, 2, res)
+    surface_only.contained = lambda frames, values, still: np.zeros_like(still)
+    hit_surface, _ = evaluate_all(surface_only, chain, res, 2)
+    assert np.all(hit_surface <= hit) and (hit & ~hit_surface).sum() > 20
+    width = (chain.upper - chain.lower) / np.asarray(res)
+    cells = np.argwhere(hit & ~hit_surface)
+    q, pick = inside_cells(chain.lower, width, cells, 400, rng)
+    inside = body_touches(ExactChecker(chain, scene, self_collision=False), chain, 2, q)
+    assert inside.all()  # every sampled configuration of those cells has the sphere in the box
+    q, pick = inside_cells(chain.lower, width, np.argwhere(np.ones(res, bool)), 1500, rng)
+    touches = body_touches(ExactChecker(chain, scene, self_collision=False), chain, 2, q)
+    assert touches.sum() > 50 and not (touches & ~hit[tuple(pick.T)]).any()
