@@ -39,7 +39,7 @@ from ..engine.options import MAX_MARGIN, MAX_TIME_LIMIT, EngineOptions
 from ..io.mapfile import BASE_LEVEL
 
 if TYPE_CHECKING:
-    from ..engine.cmap import CSpaceMap
+    from ..engine.cache import CachedMap
     from ..model.chain import Chain
     from ..model.scene import Query, Scene
 
@@ -415,26 +415,17 @@ def _check_chain_fits_map(chain, cmap, locked, where) -> None:
                            % ((where, name) + _both(locked[name], value)))
 
 
-class ObtainedMap(NamedTuple):
-    """What :func:`obtain_map` returns."""
-
-    cmap: CSpaceMap
-    reused: bool         # the --map, or a cache entry; False: built now
-    where: Path | None   # the --map's path or the cache entry's; None when not cached
-
-
-def obtain_map(args, chain, scene, settings, cmap=None) -> ObtainedMap:
-    """The map for these inputs: ``cmap`` (the --map, which the caller has matched to robot and scene
-    with check_matches), else cached or built."""
-    from ..engine.cache import cached_map
+def obtain_map(args, chain, scene, settings, cmap=None) -> CachedMap:
+    """The map for these inputs: ``cmap`` (the --map, which the caller has matched to robot and
+    scene with check_matches; ``path`` is then the --map's, ``reused`` True), else cached or built."""
+    from ..engine.cache import CachedMap, cached_map
 
     if cmap is not None:
-        return ObtainedMap(cmap, True, Path(args.map))
+        return CachedMap(cmap, True, Path(args.map))
     res = resolution_arg(args.resolution, chain)
-    return ObtainedMap(*cached_map(chain, scene, resolution=res, margin=settings.margin,
-                                   self_collision=settings.self_collision, allowed_pairs=settings.allowed_pairs,
-                                   srdf=settings.srdf, use_cache=not args.no_cache,
-                                   progress=Progress(not args.quiet), options=engine_options_arg(args.bin_budget)))
+    return cached_map(chain, scene, resolution=res, margin=settings.margin, self_collision=settings.self_collision,
+                      allowed_pairs=settings.allowed_pairs, srdf=settings.srdf, use_cache=not args.no_cache,
+                      progress=Progress(not args.quiet), options=engine_options_arg(args.bin_budget))
 
 
 def settings_line(settings, taken) -> str:
