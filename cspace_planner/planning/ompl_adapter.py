@@ -422,7 +422,7 @@ def _twin_reader(space, slots):
 
 class _StateReader(NamedTuple):
     """How the Python checkers read a state's joint values: ``values(state)`` when ``serialize``
-    is None, else ``serialize(cap, state)`` then ``values(buf)``; either gives an n-tuple."""
+    is None, else ``serialize(cap, state)`` then ``values(buf)``; either gives the n values."""
 
     serialize: Callable | None  # the state space's serialize method, or None
     cap: object  # the capsule around ``buf`` that ``serialize`` writes into (None without it)
@@ -445,24 +445,23 @@ def _state_reader(space, slots) -> _StateReader:
 
 
 def _compound_values(slots) -> Callable:
-    """``values(state)``: the joint values of a compound state, read slot by slot."""
-    slots = tuple(slots)
-
-    def values(s):
-        out = []
-        for c, i, so2 in slots:
-            out.append(s[c].value if so2 else s[c][i])
-        return out
-    return values
+    """``values(state)``: the joint values of a compound state, read slot by slot in C (the
+    component of every slot with one ``itemgetter`` call, then ``.value`` or ``[index]`` of each)."""
+    getters = tuple(operator.attrgetter("value") if slot.so2 else operator.itemgetter(slot.index) for slot in slots)
+    if len(slots) == 1:
+        (get,), component = getters, slots[0].component
+        return lambda s: (get(s[component]),)
+    components, call = operator.itemgetter(*[slot.component for slot in slots]), operator.call
+    return lambda s: tuple(map(call, getters, components(s)))
 
 
 def _make_reader(space, slots) -> Callable:
-    """``read(state) -> tuple`` of the n joint values as stored (SO2 values in [-π, π))."""
+    """``read(state)``: the n joint values as stored (SO2 values in [-π, π)), a tuple or list."""
     return _make_reader_from(_state_reader(space, slots))
 
 
 def _make_reader_from(reader: _StateReader) -> Callable:
-    """``read(state) -> tuple`` that reads as ``reader`` says."""
+    """``read(state)``: the n joint values, read as ``reader`` says."""
     serialize, cap, buf, values = reader
     if serialize is None:
         return values
@@ -474,7 +473,7 @@ def _make_reader_from(reader: _StateReader) -> Callable:
 
 
 class _Grid:
-    """Plain-number views of a map's grid, shared by the compiled lookups."""
+    """Plain-number views of a map's grid, shared by the compiled and the Python checkers."""
 
     def __init__(self, cmap):
         self.cmap = cmap
@@ -916,8 +915,8 @@ def _walk_n(grid: _Grid, short_way: bool, reader: _StateReader, slow):
     """
     axes = tuple(zip(grid.lower, grid.scale, grid.shape, grid.strides, grid.wrap))
     read = _make_reader_from(reader)
-
     tab = grid.table()
+
     def check_motion(s1, s2, tab=tab, read=read, slow=slow, short_way=short_way, inf=math.inf,
                      pi=math.pi, two_pi=TWO_PI, tie=_TIE_TOL, max_cross=_FAST_MAX_CROSSINGS, floor=math.floor,
                      ceil=math.ceil):
@@ -1065,8 +1064,8 @@ def _valid_1(grid: _Grid, reader: _StateReader, turned, offsets, slow):
     """:func:`_valid_n` for 1 joint, unrolled."""
     (lo0,), (sc0,), (d0,), (m0,) = grid.lower, grid.scale, offsets, turned
     serialize, cap, buf, values = reader
-
     tab = grid.table()
+
     def is_valid(s, tab=tab, lo0=lo0, sc0=sc0, d0=d0, m0=m0, serialize=serialize, cap=cap, buf=buf,
                  values=values, slow=slow, two_pi=TWO_PI, floor=math.floor):
         if serialize is None:
@@ -1087,8 +1086,8 @@ def _valid_2(grid: _Grid, reader: _StateReader, turned, offsets, slow):
     """:func:`_valid_n` for 2 joints, unrolled."""
     (lo0, lo1), (sc0, sc1), (d0, d1), (m0, m1) = grid.lower, grid.scale, offsets, turned
     serialize, cap, buf, values = reader
-
     tab = grid.table()
+
     def is_valid(s, tab=tab, lo0=lo0, lo1=lo1, sc0=sc0, sc1=sc1, d0=d0, d1=d1, m0=m0, m1=m1,
                  serialize=serialize, cap=cap, buf=buf, values=values, slow=slow, two_pi=TWO_PI, floor=math.floor):
         if serialize is None:
@@ -1111,8 +1110,8 @@ def _valid_3(grid: _Grid, reader: _StateReader, turned, offsets, slow):
     """:func:`_valid_n` for 3 joints, unrolled."""
     (lo0, lo1, lo2), (sc0, sc1, sc2), (d0, d1, d2), (m0, m1, m2) = grid.lower, grid.scale, offsets, turned
     serialize, cap, buf, values = reader
-
     tab = grid.table()
+
     def is_valid(s, tab=tab, lo0=lo0, lo1=lo1, lo2=lo2, sc0=sc0, sc1=sc1, sc2=sc2, d0=d0, d1=d1, d2=d2,
                  m0=m0, m1=m1, m2=m2, serialize=serialize, cap=cap, buf=buf, values=values, slow=slow, two_pi=TWO_PI,
                  floor=math.floor):
@@ -1139,8 +1138,8 @@ def _valid_4(grid: _Grid, reader: _StateReader, turned, offsets, slow):
     (lo0, lo1, lo2, lo3), (sc0, sc1, sc2, sc3) = grid.lower, grid.scale
     (d0, d1, d2, d3), (m0, m1, m2, m3) = offsets, turned
     serialize, cap, buf, values = reader
-
     tab = grid.table()
+
     def is_valid(s, tab=tab, lo0=lo0, lo1=lo1, lo2=lo2, lo3=lo3, sc0=sc0, sc1=sc1, sc2=sc2, sc3=sc3, d0=d0,
                  d1=d1, d2=d2, d3=d3, m0=m0, m1=m1, m2=m2, m3=m3, serialize=serialize, cap=cap, buf=buf,
                  values=values, slow=slow, two_pi=TWO_PI, floor=math.floor):
@@ -1226,8 +1225,8 @@ def _walk_2(grid: _Grid, short_way: bool, reader: _StateReader, slow):
     (lo0, lo1), (sc0, sc1), (N0, N1) = grid.lower, grid.scale, grid.shape
     (S0, S1), (wr0, wr1) = grid.strides, grid.wrap
     serialize, cap, buf, values = reader
-
     tab = grid.table()
+
     def check_motion(s1, s2, tab=tab, lo0=lo0, lo1=lo1, sc0=sc0, sc1=sc1, N0=N0, N1=N1, S0=S0, S1=S1,
                      wr0=wr0, wr1=wr1, serialize=serialize, cap=cap, buf=buf, values=values, slow=slow,
                      short_way=short_way, inf=math.inf, pi=math.pi, two_pi=TWO_PI, tie=_TIE_TOL,
@@ -1345,8 +1344,8 @@ def _walk_3(grid: _Grid, short_way: bool, reader: _StateReader, slow):
     (lo0, lo1, lo2), (sc0, sc1, sc2), (N0, N1, N2) = grid.lower, grid.scale, grid.shape
     (S0, S1, S2), (wr0, wr1, wr2) = grid.strides, grid.wrap
     serialize, cap, buf, values = reader
-
     tab = grid.table()
+
     def check_motion(s1, s2, tab=tab, lo0=lo0, lo1=lo1, lo2=lo2, sc0=sc0, sc1=sc1, sc2=sc2, N0=N0, N1=N1,
                      N2=N2, S0=S0, S1=S1, S2=S2, wr0=wr0, wr1=wr1, wr2=wr2, serialize=serialize, cap=cap, buf=buf,
                      values=values, slow=slow, short_way=short_way, inf=math.inf, pi=math.pi, two_pi=TWO_PI,
@@ -1507,8 +1506,8 @@ def _walk_4(grid: _Grid, short_way: bool, reader: _StateReader, slow):
     (lo0, lo1, lo2, lo3), (sc0, sc1, sc2, sc3), (N0, N1, N2, N3) = grid.lower, grid.scale, grid.shape
     (S0, S1, S2, S3), (wr0, wr1, wr2, wr3) = grid.strides, grid.wrap
     serialize, cap, buf, values = reader
-
     tab = grid.table()
+
     def check_motion(s1, s2, tab=tab, lo0=lo0, lo1=lo1, lo2=lo2, lo3=lo3, sc0=sc0, sc1=sc1, sc2=sc2, sc3=sc3,
                      N0=N0, N1=N1, N2=N2, N3=N3, S0=S0, S1=S1, S2=S2, S3=S3, wr0=wr0, wr1=wr1, wr2=wr2, wr3=wr3,
                      serialize=serialize, cap=cap, buf=buf, values=values, slow=slow, short_way=short_way,
