@@ -31,8 +31,7 @@ def test_checkers_take_the_backend_switched_on_when_they_are_made():
         pytest.skip("the compiled lookup is not built here")
     from ompl import base as ob
 
-    from cspace_planner.planning.ompl_adapter import (CSpaceMotionValidator, q_to_state, state_space,
-                                                      validity_function)
+    from cspace_planner.planning.ompl_adapter import CSpaceMotionValidator, q_to_state, state_space, validity_function
 
     free = np.ones((8, 8), bool)
     free[3:5, :6] = False
