@@ -164,7 +164,6 @@ def cell_centres(lower: float, width: float, cells) -> np.ndarray:
 def plan_level(chain, k: int, grid_lower, grid_upper, resolution, options: EngineOptions) -> Level:
     """Level k (1-based) without bins: cells, DH values, bounds and the link's extent."""
     j = k - 1
-    body = chain.bodies[k]
     n_cells = int(resolution[j])
     widths = cell_widths(grid_lower, grid_upper, resolution)
     width = float(widths[j])
@@ -176,11 +175,21 @@ def plan_level(chain, k: int, grid_lower, grid_upper, resolution, options: Engin
     level = Level(k=k, prismatic=prismatic, n_cells=n_cells, width=width, variable=variable, pitch=width,
                   n_fft=1, shifts=np.zeros(n_cells, np.int64), sweep=width / 2, ref=float(variable[0]),
                   bound_c=bound_c, bound_d=bound_d, center=np.asarray(chain.axis_points[j], dtype=float))
-    if not body.collisions:
+    if not chain.bodies[k].collisions:
         level.empty = True
         return level
+    _set_joint_coordinate(level, options)
+    _set_link_extent(level, chain)
+    _set_motion_classes(level, chain, widths, options)
+    return level
+
+
+def _set_joint_coordinate(level: Level, options: EngineOptions) -> None:
+    """The bins along the joint's own coordinate: their pitch and FFT length, the reference
+    value, each cell's shift and the sweep that covers the residuals (docs/design.md, 3.3)."""
+    width, variable = level.width, level.variable
     m = max(1, int(options.oversample))
-    if prismatic:
+    if level.prismatic:
         level.pitch = width / m
         level.ref = float(variable.min())
         raw = (variable - level.ref) / level.pitch
@@ -195,19 +204,29 @@ def plan_level(chain, k: int, grid_lower, grid_upper, resolution, options: Engin
         level.pitch = TWO_PI / level.n_fft
         level.ref, level.shifts, resid = _reference_and_shifts(variable, level.pitch, True, level.n_fft)
         level.sweep = width / 2 + resid
-    level.poses = link_poses(chain, k, level.ref)
+
+
+def _set_link_extent(level: Level, chain) -> None:
+    """Body k at the reference value in F_{k-1}: its geometry poses, bounding box, reach from
+    P_k, largest distance from the axis, and the level's inherent slack."""
+    level.poses = link_poses(chain, level.k, level.ref)
     lo = np.full(3, np.inf)
     hi = np.full(3, -np.inf)
-    for g, pose in zip(body.collisions, level.poses):
+    for g, pose in zip(chain.bodies[level.k].collisions, level.poses):
         a, b = g.shape.aabb(pose)
         lo, hi = np.minimum(lo, a), np.maximum(hi, b)
     corners = np.array(np.meshgrid(*zip(lo, hi), indexing="ij")).reshape(3, -1).T
     level.link_lo, level.link_hi = lo, hi
     level.reach = float(np.linalg.norm(corners - level.center, axis=1).max())
     level.rho_link = float(np.hypot(corners[:, 0], corners[:, 1]).max())
-    own = width / 2 if prismatic else level.rho_link * width / 2
-    level.inherent = bound_c + bound_d * level.reach + own
-    # per-point dilation (see motion_bound): prismatic motion, and the levels of the bound
+    own = level.width / 2 if level.prismatic else level.rho_link * level.width / 2
+    level.inherent = level.bound_c + level.bound_d * level.reach + own
+
+
+def _set_motion_classes(level: Level, chain, widths, options: EngineOptions) -> None:
+    """What the per-point dilation needs (see motion_bound): the prefix half-widths, the
+    prismatic motion, the second-order terms, and the caps of the motion levels."""
+    k = level.k
     halves = widths[:k - 1] / 2.0
     rev = ~np.asarray(chain.prismatic[:k - 1], bool)
     level.halves, level.prefix_revolute = halves, rev
@@ -218,10 +237,9 @@ def plan_level(chain, k: int, grid_lower, grid_upper, resolution, options: Engin
     theta = np.concatenate([[0.0], np.cumsum(np.where(rev, halves, 0.0))[:-1]]) if k > 1 else np.zeros(0)
     level.second_order = halves * (np.where(rev, halves * (0.5 + halves / 6.0), 0.0) + theta)
     level.bound_d2 = float(level.second_order[rev].sum())
-    top = bound_c + bound_d * level.reach
+    top = level.bound_c + level.bound_d * level.reach
     n_lv = max(1, int(options.dilation_levels)) if k > 1 else 1
     level.motion_levels = np.linspace(level.motion_floor, top, n_lv + 1)[1:] if n_lv > 1 else np.array([top])
-    return level
 
 
 def link_poses(chain, k: int, value: float) -> list:
