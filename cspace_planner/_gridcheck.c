@@ -6,8 +6,9 @@
  * [lower, lower + 2 pi); outside the limits, NaN or inf -> False; cells are closed, so the
  * upper limit belongs to the last cell. table holds one byte per cell (C order); the objects
  * keep it packed to one bit per cell (8x less memory to miss in cache on large maps).
- * It exists because a Python state validity check costs three times OMPL's own call
- * overhead, most of it in per-joint floor() calls and dict lookups; this costs one call.
+ * It exists because a Python state validity check (ompl_adapter._python_is_valid) costs
+ * several times OMPL's own call overhead, most of it in the per-joint loop of floor() calls
+ * and dict lookups; this costs one call.
  * Walker does the same for the motion validator's cell traversal.
  *
  * Both can also take OMPL states directly: grid.on_states(reader) and walker.on_states(fallback,
@@ -303,7 +304,9 @@ static PyTypeObject GridType = {
  * walker(a0, ..., a{n-1}, b0, ..., b{n-1}) -> True (every cell passed is free), False, or None
  * when the motion needs the exact slow path in Python (a tie between crossings within
  * tie_tol, a joint at rest exactly on a cell boundary, more than max_crossings crossings).
- * It mirrors ompl_adapter._make_check_motion line by line. */
+ * It mirrors the Python walk ompl_adapter._walk_n (its set-up pass over the joints, then the
+ * stepping of ompl_adapter._step_one / _step_many) step by step, with the same arithmetic;
+ * ompl_adapter._make_check_motion hands the None cases to the numpy traversal. */
 typedef struct {
     Grid grid;
     int short_way;

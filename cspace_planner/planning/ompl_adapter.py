@@ -7,8 +7,8 @@ exact voxel-traversal ``CSpaceMotionValidator``, and the pure traversal function
 they rest on (``cells_on_segment``, ``segment_is_free``, ``path_is_certified``).
 ``plan`` and ``PlanResult`` live in :mod:`cspace_planner.planning.planner`. Whether
 the compiled lookup and walk (``_gridcheck``) or their Python forms are used is
-chosen by :mod:`cspace_planner.backend`; the Python forms are ordinary closures,
-unrolled per joint count up to 4 joints.
+chosen by :mod:`cspace_planner.backend`; the Python forms are ordinary closures, one
+for every joint count (:func:`_python_is_valid`, :func:`_walk_n`).
 
 Conventions. ``t = (q - lower) * scale`` is a joint value in cell units
 (``scale = N / (upper - lower)``); cell ``i`` of an axis is the closed interval
@@ -547,45 +547,30 @@ def _make_is_valid(space, slots, grid: _Grid):
 
 
 def _python_is_valid(space, slots, grid: _Grid):
-    """``isValid(state) -> bool`` in Python.
+    """``isValid(state) -> bool`` in Python, for any number of joints.
 
-    Fast path: read the values; take continuous joints mod 2π with the float operations of
+    Read the values; per joint: take a continuous joint mod 2π with the float operations of
     ``CSpaceMap`` (except SO2 values of a joint whose range is [-π, π): they lie in it
-    already); then per joint one subtract, multiply, ``floor`` and a dict lookup (joint cell
-    index -> offset into the flat table; a missing key means outside the grid, which raises,
-    so there is no bounds test), one table read. Anything unusual (outside the limits,
-    exactly on the upper limit, NaN) raises and goes to the exact scalar path. Up to 4 joints
-    the test is unrolled (:func:`_valid_2` ...; :func:`_valid_2_plain` ... for RealVector
-    states with nothing to take mod 2π), beyond in :func:`_valid_n`.
+    already), one subtract, multiply, ``floor`` and a dict lookup (joint cell index -> offset
+    into the flat table; a missing key means outside the grid, which raises, so there is no
+    bounds test); then one table read. Anything unusual (outside the limits, exactly on the
+    upper limit, NaN) raises and goes to the exact scalar path.
     """
-    reader = _state_reader(space, slots)
-    read = _make_reader(space, slots)
-    turned = tuple(grid.wrap[k] and not (slots[k].so2 and grid.lower[k] == -math.pi) for k in range(grid.n))
-    offsets = tuple({i: i * grid.strides[k] for i in range(grid.shape[k])} for k in range(grid.n))
+    read, tab = _make_reader(space, slots), grid.table()
+    turned = (grid.wrap[k] and not (slots[k].so2 and grid.lower[k] == -math.pi) for k in range(grid.n))
+    offsets = ({i: i * grid.strides[k] for i in range(grid.shape[k])} for k in range(grid.n))
+    axes = tuple(zip(grid.lower, grid.scale, offsets, turned))  # per joint: lower, scale, cell -> offset, mod 2π
 
-    def slow(s):
-        return grid.cell_free_scalar(read(s))
-    if reader.serialize is None and slots[0].component is None and not any(turned) and grid.n in _UNROLLED_PLAIN_VALID:
-        return _UNROLLED_PLAIN_VALID[grid.n](grid, offsets, slow)  # a RealVector state as it is
-    make = _UNROLLED_VALID.get(grid.n, _valid_n)
-    return make(grid, reader, turned, offsets, slow)
-
-
-def _valid_n(grid: _Grid, reader: _StateReader, turned, offsets, slow):
-    """The test of :func:`_python_is_valid` for any number of joints (one pass per joint, in C)."""
-    lower, scale, tab = grid.lower, grid.scale, grid.table()
-    getitem, mul, sub, floor = operator.getitem, operator.mul, operator.sub, math.floor
-    read = _make_reader_from(reader)
-
-    def is_valid(s):
-        q = list(read(s))
-        for k, mod in enumerate(turned):
-            if mod:
-                q[k] = (q[k] - lower[k]) % TWO_PI + lower[k]
+    def is_valid(s, read=read, axes=axes, tab=tab, scalar=grid.cell_free_scalar, floor=math.floor, two_pi=TWO_PI):
+        lin = 0
         try:
-            return tab[sum(map(getitem, offsets, map(floor, map(mul, map(sub, q, lower), scale))))]
+            for x, (lo, sc, offset, turn) in zip(read(s), axes):
+                if turn:
+                    x = (x - lo) % two_pi + lo
+                lin += offset[floor((x - lo) * sc)]
+            return tab[lin]
         except (KeyError, ValueError, OverflowError):
-            return slow(s)
+            return scalar(read(s))
     return is_valid
 
 
@@ -875,8 +860,8 @@ def _make_check_motion(space, slots, grid: _Grid, short_way: bool):
     With the compiled extension (``_gridcheck.Walker``) the walker's state twin is returned
     itself: it reads the states in C, as the lookup's does, and calls the numpy traversal for
     the motions it leaves; where serialisation is unavailable a Python function reads the
-    states and calls the walker. Without it, the walk runs in Python: unrolled up to 4 joints
-    (:func:`_walk_2` ...), beyond (and for 1 joint) in :func:`_walk_n`.
+    states and calls the walker. Without it, the walk runs in Python (:func:`_walk_n`, any
+    number of joints).
 
     The walk (Amanatides–Woo), per joint: the first and last cell, the direction, and the
     parameter of the next boundary crossing (computed from its index, not accumulated). A
@@ -902,28 +887,25 @@ def _make_check_motion(space, slots, grid: _Grid, short_way: bool):
             verdict = walker(*a, *b)
             return slow(a, b) if verdict is None else verdict
         return check_compiled
-    make = _UNROLLED_WALKS.get(grid.n, _walk_n)
-    return make(grid, short_way, _state_reader(space, slots), slow)
+    return _walk_n(grid, short_way, _state_reader(space, slots), slow)
 
 
 def _walk_n(grid: _Grid, short_way: bool, reader: _StateReader, slow):
-    """The Python walk of :func:`_make_check_motion` for any number of joints.
+    """The Python walk of :func:`_make_check_motion`, for any number of joints.
 
-    ``slow(a, b)`` (joint-value tuples) decides the motions the walk leaves. The per-joint
-    state of the joints that cross boundaries is kept in lists; with one such joint there
-    are no ties and the walk is a plain loop.
+    ``slow(a, b)`` (joint-value tuples) decides the motions the walk leaves. One pass over the
+    joints sets the walk up (first cell, direction, crossings, the flat-table index of the
+    first cell) and rejects motions that leave the limits; the joints that cross boundaries are
+    then walked by :func:`_step_one` (one such joint: no ties) or :func:`_step_many`.
     """
     axes = tuple(zip(grid.lower, grid.scale, grid.shape, grid.strides, grid.wrap))
-    read = _make_reader_from(reader)
-    tab = grid.table()
+    read, tab = _make_reader_from(reader), grid.table()
 
-    def check_motion(s1, s2, tab=tab, read=read, slow=slow, short_way=short_way, inf=math.inf,
-                     pi=math.pi, two_pi=TWO_PI, tie=_TIE_TOL, max_cross=_FAST_MAX_CROSSINGS, floor=math.floor,
-                     ceil=math.ceil):
+    def check_motion(s1, s2, read=read, axes=axes, tab=tab, slow=slow, short_way=short_way, pi=math.pi,
+                     two_pi=TWO_PI, max_cross=_FAST_MAX_CROSSINGS, floor=math.floor, ceil=math.ceil):
         a, b = read(s1), read(s2)
         lin = total = 0
-        moving = []  # per crossing joint: [next crossing, cell, crossings left, step, offset, t0, d, N, stride,
-        #             wraps, wrapped cell]
+        moving = []  # per joint crossing boundaries: (first cell, crossings, step, offset, t0, d, N, stride, wraps)
         try:
             for x, y, (lo, sc, N, S, wr) in zip(a, b, axes):
                 if wr:
@@ -945,61 +927,86 @@ def _walk_n(grid: _Grid, short_way: bool, reader: _StateReader, slow):
                     c = floor(t0)
                     if c == t0:
                         return slow(a, b)  # at rest on a cell boundary
-                    r = st = 0
+                    r = st = of = 0
                 else:
                     return False  # NaN
                 if wr:
-                    w = c % N
+                    lin += c % N * S
                 elif c < 0 or c >= N or not 0 <= c + st * r < N:
                     return False  # leaves the joint limits
                 else:
-                    w = c
-                lin += w * S
+                    lin += c * S
                 if r:
                     total += r
-                    moving.append([(c + of - t0) / d, c, r, st, of, t0, d, N, S, wr, w])
+                    moving.append((c, r, st, of, t0, d, N, S, wr))
         except (ValueError, OverflowError):  # NaN or inf
             return False
         if total > max_cross:
             return slow(a, b)
         if not tab[lin]:
             return False
-        if len(moving) == 1:  # one joint crosses boundaries: no ties
-            _, c, r, st, _, _, _, N, S, wr, w = moving[0]
-            for _ in range(r):
-                c += st
-                if wr:
-                    v = c % N
-                    lin += (v - w) * S
-                    w = v
-                else:
-                    lin += st * S
-                if not tab[lin]:
-                    return False
+        if not moving:
             return True
-        while moving:
-            m = min(moving)  # the joint whose next crossing comes first (the first of equals)
-            u = m[0]
-            if u == inf:
-                return True
-            for o in moving:
-                if o is not m and o[0] - u <= tie:
-                    return slow(a, b)  # tied crossings: through an edge or corner
-            _, c, r, st, of, t0, d, N, S, wr, w = m
-            c += st
-            if wr:
-                v = c % N
-                lin += (v - w) * S
-                m[10] = v
-            else:
-                lin += st * S
-            if not tab[lin]:
-                return False
-            m[1] = c
-            m[2] = r = r - 1
-            m[0] = (c + of - t0) / d if r else inf
-        return True
+        if len(moving) == 1:  # no ties
+            c, r, st, _, _, _, N, S, wr = moving[0]
+            return _step_one(tab, lin, c, r, st, N, S, wr)
+        verdict = _step_many(tab, lin, moving)
+        return slow(a, b) if verdict is None else verdict
     return check_motion
+
+
+def _step_one(tab, lin: int, c: int, r: int, st: int, N: int, S: int, wr: bool) -> bool:
+    """The walk of one joint across ``r`` boundaries (the others at rest): is every cell free?
+
+    ``lin`` is the flat index of the first cell, ``c`` its unwrapped index on the joint, ``st``
+    the direction, ``S`` the stride. Without wrap the cells are ``lin + k·st·S``, read in one
+    pass in C; on a wrapping joint the cell index is taken mod ``N``, one step at a time.
+    """
+    if not wr:
+        step = st * S
+        return all(map(tab.__getitem__, range(lin + step, lin + (r + 1) * step, step)))
+    w = c % N
+    for _ in range(r):
+        c += st
+        v = c % N
+        lin += (v - w) * S
+        w = v
+        if not tab[lin]:
+            return False
+    return True
+
+
+def _step_many(tab, lin: int, moving: list, tie: float = _TIE_TOL, inf: float = math.inf) -> bool | None:
+    """The walk of several joints that cross boundaries, from the free cell at flat index ``lin``.
+
+    ``moving`` holds one record per such joint, as :func:`_walk_n` builds them. Steps the joint
+    whose next crossing comes first (its parameter ``(c + offset - t0) / d`` computed from the
+    cell index, not accumulated) and reads the new cell: False at the first blocked cell, True
+    at the end, None where two crossings are tied within ``tie`` (through an edge or corner:
+    the numpy traversal decides).
+    """
+    walk = [[(c + of - t0) / d, c, r, st, of, t0, d, N, S, wr, c % N] for c, r, st, of, t0, d, N, S, wr in moving]
+    while True:
+        m = min(walk)  # the joint whose next crossing comes first (the first of equals)
+        u = m[0]
+        if u == inf:
+            return True
+        for o in walk:
+            if o is not m and o[0] - u <= tie:
+                return None  # tied crossings
+        _, c, r, st, of, t0, d, N, S, wr, w = m
+        c += st
+        if wr:
+            v = c % N
+            lin += (v - w) * S
+            m[10] = v
+        else:
+            lin += st * S
+        if not tab[lin]:
+            return False
+        m[1] = c
+        m[2] = r = r - 1
+        m[0] = (c + of - t0) / d if r else inf
 
 
 class CSpaceMotionValidator(ob.MotionValidator):
@@ -1053,660 +1060,3 @@ class CSpaceMotionValidator(ob.MotionValidator):
 
     def checkMotion(self, s1, s2) -> bool:  # noqa: D102 (documented on the class)
         return self._check(s1, s2)
-
-
-# -- the Python lookup and walk, unrolled per joint count -------------------------
-# The same tests as _valid_n and _walk_n, written out joint by joint for the maps the engine
-# builds (up to 4 joints): each check runs in one Python frame whose every quantity is a local
-# variable (the constants are default arguments), with no loop over the joints.
-
-def _valid_1(grid: _Grid, reader: _StateReader, turned, offsets, slow):
-    """:func:`_valid_n` for 1 joint, unrolled."""
-    (lo0,), (sc0,), (d0,), (m0,) = grid.lower, grid.scale, offsets, turned
-    serialize, cap, buf, values = reader
-    tab = grid.table()
-
-    def is_valid(s, tab=tab, lo0=lo0, sc0=sc0, d0=d0, m0=m0, serialize=serialize, cap=cap, buf=buf,
-                 values=values, slow=slow, two_pi=TWO_PI, floor=math.floor):
-        if serialize is None:
-            q0, = values(s)
-        else:
-            serialize(cap, s)
-            q0, = values(buf)
-        if m0:
-            q0 = (q0 - lo0) % two_pi + lo0
-        try:
-            return tab[d0[floor((q0 - lo0) * sc0)]]
-        except (KeyError, ValueError, OverflowError):
-            return slow(s)
-    return is_valid
-
-
-def _valid_2(grid: _Grid, reader: _StateReader, turned, offsets, slow):
-    """:func:`_valid_n` for 2 joints, unrolled."""
-    (lo0, lo1), (sc0, sc1), (d0, d1), (m0, m1) = grid.lower, grid.scale, offsets, turned
-    serialize, cap, buf, values = reader
-    tab = grid.table()
-
-    def is_valid(s, tab=tab, lo0=lo0, lo1=lo1, sc0=sc0, sc1=sc1, d0=d0, d1=d1, m0=m0, m1=m1,
-                 serialize=serialize, cap=cap, buf=buf, values=values, slow=slow, two_pi=TWO_PI, floor=math.floor):
-        if serialize is None:
-            q0, q1 = values(s)
-        else:
-            serialize(cap, s)
-            q0, q1 = values(buf)
-        if m0:
-            q0 = (q0 - lo0) % two_pi + lo0
-        if m1:
-            q1 = (q1 - lo1) % two_pi + lo1
-        try:
-            return tab[d0[floor((q0 - lo0) * sc0)] + d1[floor((q1 - lo1) * sc1)]]
-        except (KeyError, ValueError, OverflowError):
-            return slow(s)
-    return is_valid
-
-
-def _valid_3(grid: _Grid, reader: _StateReader, turned, offsets, slow):
-    """:func:`_valid_n` for 3 joints, unrolled."""
-    (lo0, lo1, lo2), (sc0, sc1, sc2), (d0, d1, d2), (m0, m1, m2) = grid.lower, grid.scale, offsets, turned
-    serialize, cap, buf, values = reader
-    tab = grid.table()
-
-    def is_valid(s, tab=tab, lo0=lo0, lo1=lo1, lo2=lo2, sc0=sc0, sc1=sc1, sc2=sc2, d0=d0, d1=d1, d2=d2,
-                 m0=m0, m1=m1, m2=m2, serialize=serialize, cap=cap, buf=buf, values=values, slow=slow, two_pi=TWO_PI,
-                 floor=math.floor):
-        if serialize is None:
-            q0, q1, q2 = values(s)
-        else:
-            serialize(cap, s)
-            q0, q1, q2 = values(buf)
-        if m0:
-            q0 = (q0 - lo0) % two_pi + lo0
-        if m1:
-            q1 = (q1 - lo1) % two_pi + lo1
-        if m2:
-            q2 = (q2 - lo2) % two_pi + lo2
-        try:
-            return tab[d0[floor((q0 - lo0) * sc0)] + d1[floor((q1 - lo1) * sc1)] + d2[floor((q2 - lo2) * sc2)]]
-        except (KeyError, ValueError, OverflowError):
-            return slow(s)
-    return is_valid
-
-
-def _valid_4(grid: _Grid, reader: _StateReader, turned, offsets, slow):
-    """:func:`_valid_n` for 4 joints, unrolled."""
-    (lo0, lo1, lo2, lo3), (sc0, sc1, sc2, sc3) = grid.lower, grid.scale
-    (d0, d1, d2, d3), (m0, m1, m2, m3) = offsets, turned
-    serialize, cap, buf, values = reader
-    tab = grid.table()
-
-    def is_valid(s, tab=tab, lo0=lo0, lo1=lo1, lo2=lo2, lo3=lo3, sc0=sc0, sc1=sc1, sc2=sc2, sc3=sc3, d0=d0,
-                 d1=d1, d2=d2, d3=d3, m0=m0, m1=m1, m2=m2, m3=m3, serialize=serialize, cap=cap, buf=buf,
-                 values=values, slow=slow, two_pi=TWO_PI, floor=math.floor):
-        if serialize is None:
-            q0, q1, q2, q3 = values(s)
-        else:
-            serialize(cap, s)
-            q0, q1, q2, q3 = values(buf)
-        if m0:
-            q0 = (q0 - lo0) % two_pi + lo0
-        if m1:
-            q1 = (q1 - lo1) % two_pi + lo1
-        if m2:
-            q2 = (q2 - lo2) % two_pi + lo2
-        if m3:
-            q3 = (q3 - lo3) % two_pi + lo3
-        try:
-            return tab[d0[floor((q0 - lo0) * sc0)] + d1[floor((q1 - lo1) * sc1)] + d2[floor((q2 - lo2) * sc2)]
-                       + d3[floor((q3 - lo3) * sc3)]]
-        except (KeyError, ValueError, OverflowError):
-            return slow(s)
-    return is_valid
-
-
-
-def _valid_1_plain(grid: _Grid, offsets, slow):
-    """:func:`_valid_1` for a RealVector state without values to take mod 2π: the values read by subscript."""
-    (lo0,), (sc0,), (d0,) = grid.lower, grid.scale, offsets
-    tab = grid.table()
-
-    def is_valid(s, tab=tab, lo0=lo0, sc0=sc0, d0=d0, slow=slow, floor=math.floor):
-        try:
-            return tab[d0[floor((s[0] - lo0) * sc0)]]
-        except (KeyError, ValueError, OverflowError):
-            return slow(s)
-    return is_valid
-
-
-def _valid_2_plain(grid: _Grid, offsets, slow):
-    """:func:`_valid_2` for a RealVector state without values to take mod 2π: the values read by subscript."""
-    (lo0, lo1), (sc0, sc1), (d0, d1) = grid.lower, grid.scale, offsets
-    tab = grid.table()
-
-    def is_valid(s, tab=tab, lo0=lo0, lo1=lo1, sc0=sc0, sc1=sc1, d0=d0, d1=d1, slow=slow, floor=math.floor):
-        try:
-            return tab[d0[floor((s[0] - lo0) * sc0)] + d1[floor((s[1] - lo1) * sc1)]]
-        except (KeyError, ValueError, OverflowError):
-            return slow(s)
-    return is_valid
-
-
-def _valid_3_plain(grid: _Grid, offsets, slow):
-    """:func:`_valid_3` for a RealVector state without values to take mod 2π: the values read by subscript."""
-    (lo0, lo1, lo2), (sc0, sc1, sc2), (d0, d1, d2) = grid.lower, grid.scale, offsets
-    tab = grid.table()
-
-    def is_valid(s, tab=tab, lo0=lo0, lo1=lo1, lo2=lo2, sc0=sc0, sc1=sc1, sc2=sc2, d0=d0, d1=d1, d2=d2, slow=slow,
-                 floor=math.floor):
-        try:
-            return tab[d0[floor((s[0] - lo0) * sc0)] + d1[floor((s[1] - lo1) * sc1)] + d2[floor((s[2] - lo2) * sc2)]]
-        except (KeyError, ValueError, OverflowError):
-            return slow(s)
-    return is_valid
-
-
-def _valid_4_plain(grid: _Grid, offsets, slow):
-    """:func:`_valid_4` for a RealVector state without values to take mod 2π: the values read by subscript."""
-    (lo0, lo1, lo2, lo3), (sc0, sc1, sc2, sc3), (d0, d1, d2, d3) = grid.lower, grid.scale, offsets
-    tab = grid.table()
-
-    def is_valid(s, tab=tab, lo0=lo0, lo1=lo1, lo2=lo2, lo3=lo3, sc0=sc0, sc1=sc1, sc2=sc2, sc3=sc3, d0=d0, d1=d1,
-                 d2=d2, d3=d3, slow=slow, floor=math.floor):
-        try:
-            return tab[d0[floor((s[0] - lo0) * sc0)] + d1[floor((s[1] - lo1) * sc1)]
-                       + d2[floor((s[2] - lo2) * sc2)] + d3[floor((s[3] - lo3) * sc3)]]
-        except (KeyError, ValueError, OverflowError):
-            return slow(s)
-    return is_valid
-
-
-def _walk_2(grid: _Grid, short_way: bool, reader: _StateReader, slow):
-    """:func:`_walk_n` for 2 joints, unrolled: every per-joint quantity is a local variable."""
-    (lo0, lo1), (sc0, sc1), (N0, N1) = grid.lower, grid.scale, grid.shape
-    (S0, S1), (wr0, wr1) = grid.strides, grid.wrap
-    serialize, cap, buf, values = reader
-    tab = grid.table()
-
-    def check_motion(s1, s2, tab=tab, lo0=lo0, lo1=lo1, sc0=sc0, sc1=sc1, N0=N0, N1=N1, S0=S0, S1=S1,
-                     wr0=wr0, wr1=wr1, serialize=serialize, cap=cap, buf=buf, values=values, slow=slow,
-                     short_way=short_way, inf=math.inf, pi=math.pi, two_pi=TWO_PI, tie=_TIE_TOL,
-                     max_cross=_FAST_MAX_CROSSINGS, floor=math.floor, ceil=math.ceil):
-        if serialize is None:
-            a0, a1 = values(s1)
-            b0, b1 = values(s2)
-        else:
-            serialize(cap, s1)
-            a0, a1 = values(buf)
-            serialize(cap, s2)
-            b0, b1 = values(buf)
-        try:
-            if wr0:
-                t00 = ((a0 - lo0) % two_pi + lo0 - lo0) * sc0
-                dl = b0 - a0
-                if short_way and not -pi <= dl <= pi:
-                    dl += -two_pi if dl > 0.0 else two_pi
-                t1 = t00 + dl * sc0
-            else:
-                t00, t1 = (a0 - lo0) * sc0, (b0 - lo0) * sc0
-            d0 = t1 - t00
-            if d0 > 0.0:
-                c0, st0, of0 = floor(t00), 1, 1
-                r0 = ceil(t1) - 1 - c0
-            elif d0 < 0.0:
-                c0, st0, of0 = ceil(t00) - 1, -1, 0
-                r0 = c0 - floor(t1)
-            elif d0 == 0.0:
-                c0 = floor(t00)
-                if c0 == t00:
-                    return slow((a0, a1), (b0, b1))  # at rest on a cell boundary
-                r0 = st0 = of0 = 0
-            else:
-                return False  # NaN
-            nx0 = (c0 + of0 - t00) / d0 if r0 else inf
-            if wr0:
-                w0 = c0 % N0
-            elif c0 < 0 or c0 >= N0 or not 0 <= c0 + st0 * r0 < N0:
-                return False  # leaves the joint limits
-            else:
-                w0 = c0
-            if wr1:
-                t01 = ((a1 - lo1) % two_pi + lo1 - lo1) * sc1
-                dl = b1 - a1
-                if short_way and not -pi <= dl <= pi:
-                    dl += -two_pi if dl > 0.0 else two_pi
-                t1 = t01 + dl * sc1
-            else:
-                t01, t1 = (a1 - lo1) * sc1, (b1 - lo1) * sc1
-            d1 = t1 - t01
-            if d1 > 0.0:
-                c1, st1, of1 = floor(t01), 1, 1
-                r1 = ceil(t1) - 1 - c1
-            elif d1 < 0.0:
-                c1, st1, of1 = ceil(t01) - 1, -1, 0
-                r1 = c1 - floor(t1)
-            elif d1 == 0.0:
-                c1 = floor(t01)
-                if c1 == t01:
-                    return slow((a0, a1), (b0, b1))  # at rest on a cell boundary
-                r1 = st1 = of1 = 0
-            else:
-                return False  # NaN
-            nx1 = (c1 + of1 - t01) / d1 if r1 else inf
-            if wr1:
-                w1 = c1 % N1
-            elif c1 < 0 or c1 >= N1 or not 0 <= c1 + st1 * r1 < N1:
-                return False  # leaves the joint limits
-            else:
-                w1 = c1
-        except (ValueError, OverflowError):  # NaN or inf
-            return False
-        if r0 + r1 > max_cross:
-            return slow((a0, a1), (b0, b1))
-        lin = w0 * S0 + w1 * S1
-        if not tab[lin]:
-            return False
-        while True:  # step the joint whose next crossing comes first
-            if nx0 <= nx1:
-                if nx0 == inf:
-                    return True
-                if nx1 - nx0 <= tie:
-                    return slow((a0, a1), (b0, b1))  # tied crossings: through an edge or corner
-                c0 += st0
-                if wr0:
-                    w = c0 % N0
-                    lin += (w - w0) * S0
-                    w0 = w
-                else:
-                    lin += st0 * S0
-                if not tab[lin]:
-                    return False
-                r0 -= 1
-                nx0 = (c0 + of0 - t00) / d0 if r0 else inf
-            else:
-                if nx0 - nx1 <= tie:
-                    return slow((a0, a1), (b0, b1))  # tied crossings: through an edge or corner
-                c1 += st1
-                if wr1:
-                    w = c1 % N1
-                    lin += (w - w1) * S1
-                    w1 = w
-                else:
-                    lin += st1 * S1
-                if not tab[lin]:
-                    return False
-                r1 -= 1
-                nx1 = (c1 + of1 - t01) / d1 if r1 else inf
-    return check_motion
-
-
-def _walk_3(grid: _Grid, short_way: bool, reader: _StateReader, slow):
-    """:func:`_walk_n` for 3 joints, unrolled: every per-joint quantity is a local variable."""
-    (lo0, lo1, lo2), (sc0, sc1, sc2), (N0, N1, N2) = grid.lower, grid.scale, grid.shape
-    (S0, S1, S2), (wr0, wr1, wr2) = grid.strides, grid.wrap
-    serialize, cap, buf, values = reader
-    tab = grid.table()
-
-    def check_motion(s1, s2, tab=tab, lo0=lo0, lo1=lo1, lo2=lo2, sc0=sc0, sc1=sc1, sc2=sc2, N0=N0, N1=N1,
-                     N2=N2, S0=S0, S1=S1, S2=S2, wr0=wr0, wr1=wr1, wr2=wr2, serialize=serialize, cap=cap, buf=buf,
-                     values=values, slow=slow, short_way=short_way, inf=math.inf, pi=math.pi, two_pi=TWO_PI,
-                     tie=_TIE_TOL, max_cross=_FAST_MAX_CROSSINGS, floor=math.floor, ceil=math.ceil):
-        if serialize is None:
-            a0, a1, a2 = values(s1)
-            b0, b1, b2 = values(s2)
-        else:
-            serialize(cap, s1)
-            a0, a1, a2 = values(buf)
-            serialize(cap, s2)
-            b0, b1, b2 = values(buf)
-        try:
-            if wr0:
-                t00 = ((a0 - lo0) % two_pi + lo0 - lo0) * sc0
-                dl = b0 - a0
-                if short_way and not -pi <= dl <= pi:
-                    dl += -two_pi if dl > 0.0 else two_pi
-                t1 = t00 + dl * sc0
-            else:
-                t00, t1 = (a0 - lo0) * sc0, (b0 - lo0) * sc0
-            d0 = t1 - t00
-            if d0 > 0.0:
-                c0, st0, of0 = floor(t00), 1, 1
-                r0 = ceil(t1) - 1 - c0
-            elif d0 < 0.0:
-                c0, st0, of0 = ceil(t00) - 1, -1, 0
-                r0 = c0 - floor(t1)
-            elif d0 == 0.0:
-                c0 = floor(t00)
-                if c0 == t00:
-                    return slow((a0, a1, a2), (b0, b1, b2))  # at rest on a cell boundary
-                r0 = st0 = of0 = 0
-            else:
-                return False  # NaN
-            nx0 = (c0 + of0 - t00) / d0 if r0 else inf
-            if wr0:
-                w0 = c0 % N0
-            elif c0 < 0 or c0 >= N0 or not 0 <= c0 + st0 * r0 < N0:
-                return False  # leaves the joint limits
-            else:
-                w0 = c0
-            if wr1:
-                t01 = ((a1 - lo1) % two_pi + lo1 - lo1) * sc1
-                dl = b1 - a1
-                if short_way and not -pi <= dl <= pi:
-                    dl += -two_pi if dl > 0.0 else two_pi
-                t1 = t01 + dl * sc1
-            else:
-                t01, t1 = (a1 - lo1) * sc1, (b1 - lo1) * sc1
-            d1 = t1 - t01
-            if d1 > 0.0:
-                c1, st1, of1 = floor(t01), 1, 1
-                r1 = ceil(t1) - 1 - c1
-            elif d1 < 0.0:
-                c1, st1, of1 = ceil(t01) - 1, -1, 0
-                r1 = c1 - floor(t1)
-            elif d1 == 0.0:
-                c1 = floor(t01)
-                if c1 == t01:
-                    return slow((a0, a1, a2), (b0, b1, b2))  # at rest on a cell boundary
-                r1 = st1 = of1 = 0
-            else:
-                return False  # NaN
-            nx1 = (c1 + of1 - t01) / d1 if r1 else inf
-            if wr1:
-                w1 = c1 % N1
-            elif c1 < 0 or c1 >= N1 or not 0 <= c1 + st1 * r1 < N1:
-                return False  # leaves the joint limits
-            else:
-                w1 = c1
-            if wr2:
-                t02 = ((a2 - lo2) % two_pi + lo2 - lo2) * sc2
-                dl = b2 - a2
-                if short_way and not -pi <= dl <= pi:
-                    dl += -two_pi if dl > 0.0 else two_pi
-                t1 = t02 + dl * sc2
-            else:
-                t02, t1 = (a2 - lo2) * sc2, (b2 - lo2) * sc2
-            d2 = t1 - t02
-            if d2 > 0.0:
-                c2, st2, of2 = floor(t02), 1, 1
-                r2 = ceil(t1) - 1 - c2
-            elif d2 < 0.0:
-                c2, st2, of2 = ceil(t02) - 1, -1, 0
-                r2 = c2 - floor(t1)
-            elif d2 == 0.0:
-                c2 = floor(t02)
-                if c2 == t02:
-                    return slow((a0, a1, a2), (b0, b1, b2))  # at rest on a cell boundary
-                r2 = st2 = of2 = 0
-            else:
-                return False  # NaN
-            nx2 = (c2 + of2 - t02) / d2 if r2 else inf
-            if wr2:
-                w2 = c2 % N2
-            elif c2 < 0 or c2 >= N2 or not 0 <= c2 + st2 * r2 < N2:
-                return False  # leaves the joint limits
-            else:
-                w2 = c2
-        except (ValueError, OverflowError):  # NaN or inf
-            return False
-        if r0 + r1 + r2 > max_cross:
-            return slow((a0, a1, a2), (b0, b1, b2))
-        lin = w0 * S0 + w1 * S1 + w2 * S2
-        if not tab[lin]:
-            return False
-        while True:  # step the joint whose next crossing comes first
-            if nx0 <= nx1 and nx0 <= nx2:
-                if nx0 == inf:
-                    return True
-                if nx1 - nx0 <= tie or nx2 - nx0 <= tie:
-                    return slow((a0, a1, a2), (b0, b1, b2))  # tied crossings: through an edge or corner
-                c0 += st0
-                if wr0:
-                    w = c0 % N0
-                    lin += (w - w0) * S0
-                    w0 = w
-                else:
-                    lin += st0 * S0
-                if not tab[lin]:
-                    return False
-                r0 -= 1
-                nx0 = (c0 + of0 - t00) / d0 if r0 else inf
-            elif nx1 <= nx2:
-                if nx0 - nx1 <= tie or nx2 - nx1 <= tie:
-                    return slow((a0, a1, a2), (b0, b1, b2))  # tied crossings: through an edge or corner
-                c1 += st1
-                if wr1:
-                    w = c1 % N1
-                    lin += (w - w1) * S1
-                    w1 = w
-                else:
-                    lin += st1 * S1
-                if not tab[lin]:
-                    return False
-                r1 -= 1
-                nx1 = (c1 + of1 - t01) / d1 if r1 else inf
-            else:
-                if nx0 - nx2 <= tie or nx1 - nx2 <= tie:
-                    return slow((a0, a1, a2), (b0, b1, b2))  # tied crossings: through an edge or corner
-                c2 += st2
-                if wr2:
-                    w = c2 % N2
-                    lin += (w - w2) * S2
-                    w2 = w
-                else:
-                    lin += st2 * S2
-                if not tab[lin]:
-                    return False
-                r2 -= 1
-                nx2 = (c2 + of2 - t02) / d2 if r2 else inf
-    return check_motion
-
-
-def _walk_4(grid: _Grid, short_way: bool, reader: _StateReader, slow):
-    """:func:`_walk_n` for 4 joints, unrolled: every per-joint quantity is a local variable."""
-    (lo0, lo1, lo2, lo3), (sc0, sc1, sc2, sc3), (N0, N1, N2, N3) = grid.lower, grid.scale, grid.shape
-    (S0, S1, S2, S3), (wr0, wr1, wr2, wr3) = grid.strides, grid.wrap
-    serialize, cap, buf, values = reader
-    tab = grid.table()
-
-    def check_motion(s1, s2, tab=tab, lo0=lo0, lo1=lo1, lo2=lo2, lo3=lo3, sc0=sc0, sc1=sc1, sc2=sc2, sc3=sc3,
-                     N0=N0, N1=N1, N2=N2, N3=N3, S0=S0, S1=S1, S2=S2, S3=S3, wr0=wr0, wr1=wr1, wr2=wr2, wr3=wr3,
-                     serialize=serialize, cap=cap, buf=buf, values=values, slow=slow, short_way=short_way,
-                     inf=math.inf, pi=math.pi, two_pi=TWO_PI, tie=_TIE_TOL, max_cross=_FAST_MAX_CROSSINGS,
-                     floor=math.floor, ceil=math.ceil):
-        if serialize is None:
-            a0, a1, a2, a3 = values(s1)
-            b0, b1, b2, b3 = values(s2)
-        else:
-            serialize(cap, s1)
-            a0, a1, a2, a3 = values(buf)
-            serialize(cap, s2)
-            b0, b1, b2, b3 = values(buf)
-        try:
-            if wr0:
-                t00 = ((a0 - lo0) % two_pi + lo0 - lo0) * sc0
-                dl = b0 - a0
-                if short_way and not -pi <= dl <= pi:
-                    dl += -two_pi if dl > 0.0 else two_pi
-                t1 = t00 + dl * sc0
-            else:
-                t00, t1 = (a0 - lo0) * sc0, (b0 - lo0) * sc0
-            d0 = t1 - t00
-            if d0 > 0.0:
-                c0, st0, of0 = floor(t00), 1, 1
-                r0 = ceil(t1) - 1 - c0
-            elif d0 < 0.0:
-                c0, st0, of0 = ceil(t00) - 1, -1, 0
-                r0 = c0 - floor(t1)
-            elif d0 == 0.0:
-                c0 = floor(t00)
-                if c0 == t00:
-                    return slow((a0, a1, a2, a3), (b0, b1, b2, b3))  # at rest on a cell boundary
-                r0 = st0 = of0 = 0
-            else:
-                return False  # NaN
-            nx0 = (c0 + of0 - t00) / d0 if r0 else inf
-            if wr0:
-                w0 = c0 % N0
-            elif c0 < 0 or c0 >= N0 or not 0 <= c0 + st0 * r0 < N0:
-                return False  # leaves the joint limits
-            else:
-                w0 = c0
-            if wr1:
-                t01 = ((a1 - lo1) % two_pi + lo1 - lo1) * sc1
-                dl = b1 - a1
-                if short_way and not -pi <= dl <= pi:
-                    dl += -two_pi if dl > 0.0 else two_pi
-                t1 = t01 + dl * sc1
-            else:
-                t01, t1 = (a1 - lo1) * sc1, (b1 - lo1) * sc1
-            d1 = t1 - t01
-            if d1 > 0.0:
-                c1, st1, of1 = floor(t01), 1, 1
-                r1 = ceil(t1) - 1 - c1
-            elif d1 < 0.0:
-                c1, st1, of1 = ceil(t01) - 1, -1, 0
-                r1 = c1 - floor(t1)
-            elif d1 == 0.0:
-                c1 = floor(t01)
-                if c1 == t01:
-                    return slow((a0, a1, a2, a3), (b0, b1, b2, b3))  # at rest on a cell boundary
-                r1 = st1 = of1 = 0
-            else:
-                return False  # NaN
-            nx1 = (c1 + of1 - t01) / d1 if r1 else inf
-            if wr1:
-                w1 = c1 % N1
-            elif c1 < 0 or c1 >= N1 or not 0 <= c1 + st1 * r1 < N1:
-                return False  # leaves the joint limits
-            else:
-                w1 = c1
-            if wr2:
-                t02 = ((a2 - lo2) % two_pi + lo2 - lo2) * sc2
-                dl = b2 - a2
-                if short_way and not -pi <= dl <= pi:
-                    dl += -two_pi if dl > 0.0 else two_pi
-                t1 = t02 + dl * sc2
-            else:
-                t02, t1 = (a2 - lo2) * sc2, (b2 - lo2) * sc2
-            d2 = t1 - t02
-            if d2 > 0.0:
-                c2, st2, of2 = floor(t02), 1, 1
-                r2 = ceil(t1) - 1 - c2
-            elif d2 < 0.0:
-                c2, st2, of2 = ceil(t02) - 1, -1, 0
-                r2 = c2 - floor(t1)
-            elif d2 == 0.0:
-                c2 = floor(t02)
-                if c2 == t02:
-                    return slow((a0, a1, a2, a3), (b0, b1, b2, b3))  # at rest on a cell boundary
-                r2 = st2 = of2 = 0
-            else:
-                return False  # NaN
-            nx2 = (c2 + of2 - t02) / d2 if r2 else inf
-            if wr2:
-                w2 = c2 % N2
-            elif c2 < 0 or c2 >= N2 or not 0 <= c2 + st2 * r2 < N2:
-                return False  # leaves the joint limits
-            else:
-                w2 = c2
-            if wr3:
-                t03 = ((a3 - lo3) % two_pi + lo3 - lo3) * sc3
-                dl = b3 - a3
-                if short_way and not -pi <= dl <= pi:
-                    dl += -two_pi if dl > 0.0 else two_pi
-                t1 = t03 + dl * sc3
-            else:
-                t03, t1 = (a3 - lo3) * sc3, (b3 - lo3) * sc3
-            d3 = t1 - t03
-            if d3 > 0.0:
-                c3, st3, of3 = floor(t03), 1, 1
-                r3 = ceil(t1) - 1 - c3
-            elif d3 < 0.0:
-                c3, st3, of3 = ceil(t03) - 1, -1, 0
-                r3 = c3 - floor(t1)
-            elif d3 == 0.0:
-                c3 = floor(t03)
-                if c3 == t03:
-                    return slow((a0, a1, a2, a3), (b0, b1, b2, b3))  # at rest on a cell boundary
-                r3 = st3 = of3 = 0
-            else:
-                return False  # NaN
-            nx3 = (c3 + of3 - t03) / d3 if r3 else inf
-            if wr3:
-                w3 = c3 % N3
-            elif c3 < 0 or c3 >= N3 or not 0 <= c3 + st3 * r3 < N3:
-                return False  # leaves the joint limits
-            else:
-                w3 = c3
-        except (ValueError, OverflowError):  # NaN or inf
-            return False
-        if r0 + r1 + r2 + r3 > max_cross:
-            return slow((a0, a1, a2, a3), (b0, b1, b2, b3))
-        lin = w0 * S0 + w1 * S1 + w2 * S2 + w3 * S3
-        if not tab[lin]:
-            return False
-        while True:  # step the joint whose next crossing comes first
-            if nx0 <= nx1 and nx0 <= nx2 and nx0 <= nx3:
-                if nx0 == inf:
-                    return True
-                if nx1 - nx0 <= tie or nx2 - nx0 <= tie or nx3 - nx0 <= tie:
-                    return slow((a0, a1, a2, a3), (b0, b1, b2, b3))  # tied crossings: through an edge or corner
-                c0 += st0
-                if wr0:
-                    w = c0 % N0
-                    lin += (w - w0) * S0
-                    w0 = w
-                else:
-                    lin += st0 * S0
-                if not tab[lin]:
-                    return False
-                r0 -= 1
-                nx0 = (c0 + of0 - t00) / d0 if r0 else inf
-            elif nx1 <= nx2 and nx1 <= nx3:
-                if nx0 - nx1 <= tie or nx2 - nx1 <= tie or nx3 - nx1 <= tie:
-                    return slow((a0, a1, a2, a3), (b0, b1, b2, b3))  # tied crossings: through an edge or corner
-                c1 += st1
-                if wr1:
-                    w = c1 % N1
-                    lin += (w - w1) * S1
-                    w1 = w
-                else:
-                    lin += st1 * S1
-                if not tab[lin]:
-                    return False
-                r1 -= 1
-                nx1 = (c1 + of1 - t01) / d1 if r1 else inf
-            elif nx2 <= nx3:
-                if nx0 - nx2 <= tie or nx1 - nx2 <= tie or nx3 - nx2 <= tie:
-                    return slow((a0, a1, a2, a3), (b0, b1, b2, b3))  # tied crossings: through an edge or corner
-                c2 += st2
-                if wr2:
-                    w = c2 % N2
-                    lin += (w - w2) * S2
-                    w2 = w
-                else:
-                    lin += st2 * S2
-                if not tab[lin]:
-                    return False
-                r2 -= 1
-                nx2 = (c2 + of2 - t02) / d2 if r2 else inf
-            else:
-                if nx0 - nx3 <= tie or nx1 - nx3 <= tie or nx2 - nx3 <= tie:
-                    return slow((a0, a1, a2, a3), (b0, b1, b2, b3))  # tied crossings: through an edge or corner
-                c3 += st3
-                if wr3:
-                    w = c3 % N3
-                    lin += (w - w3) * S3
-                    w3 = w
-                else:
-                    lin += st3 * S3
-                if not tab[lin]:
-                    return False
-                r3 -= 1
-                nx3 = (c3 + of3 - t03) / d3 if r3 else inf
-    return check_motion
-
-
-_UNROLLED_VALID = {1: _valid_1, 2: _valid_2, 3: _valid_3, 4: _valid_4}
-_UNROLLED_PLAIN_VALID = {1: _valid_1_plain, 2: _valid_2_plain, 3: _valid_3_plain, 4: _valid_4_plain}
-_UNROLLED_WALKS = {2: _walk_2, 3: _walk_3, 4: _walk_4}

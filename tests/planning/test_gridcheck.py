@@ -20,17 +20,30 @@ def maps(rng):
                     wrap=[False, False, True])
     yield CSpaceMap(rng.random((9, 8, 7, 6)) > 0.4, ["a", "b", "c", "d"], [-1.0, -1.0, 0.0, -math.pi],
                     [1.0, 1.5, 0.25, math.pi], wrap=[False, False, False, True])
-    # one joint and five joints: the Python walk's and lookup's general forms (2 to 4 joints are unrolled)
     yield CSpaceMap(rng.random(23) > 0.4, ["a"], [-1.0], [2.0])
     yield CSpaceMap(rng.random((5, 4, 6, 3, 5)) > 0.3, ["a", "b", "c", "d", "e"], [-1.0, -1.0, 0.0, -math.pi, -2.0],
                     [1.0, 1.5, 0.25, math.pi, 2.0], wrap=[False, False, False, True, False])
+    # continuous joints alone: one SO2 axis over [0, 2 pi) (values taken mod 2 pi), two over [-pi, pi)
+    yield CSpaceMap(rng.random(29) > 0.4, ["th"], [0.0], [2 * math.pi], wrap=[True])
+    yield CSpaceMap(rng.random((13, 11)) > 0.4, ["th", "ph"], [-math.pi, -math.pi], [math.pi, math.pi],
+                    wrap=[True, True])
+    # six joints, two of them continuous
+    yield CSpaceMap(rng.random((3, 4, 3, 5, 4, 3)) > 0.25, ["a", "b", "c", "d", "e", "f"],
+                    [-1.0, -math.pi, 0.0, -0.5, 0.0, -2.0], [1.0, math.pi, 0.25, 0.5, 2 * math.pi, 2.0],
+                    wrap=[False, True, False, False, True, False])
+
+
+N_MAPS = 8  # maps() yields 1 to 6 joints, with and without continuous joints
 
 
 def states(cmap, rng, m=3000):
     span = cmap.upper - cmap.lower
     Q = rng.uniform(cmap.lower - 0.2 * span, cmap.upper + 0.2 * span, size=(m, cmap.ndim))
     edges = [cmap.lower.copy(), cmap.upper.copy(), cmap.lower + cmap.cell_size * 3]
-    return np.vstack([Q, edges])
+    bad = np.repeat(cmap.lower[None, :] + 0.5 * cmap.cell_size, 3 * cmap.ndim, axis=0)
+    for k in range(cmap.ndim):  # NaN, inf and -inf in each joint
+        bad[3 * k:3 * k + 3, k] = (np.nan, np.inf, -np.inf)
+    return np.vstack([Q, edges, bad])
 
 
 def verdicts(cmap, Q):
@@ -41,9 +54,9 @@ def verdicts(cmap, Q):
     fn = oa.validity_function(si, cmap)
     out = []
     for q in Q:
-        s = oa.q_to_state(space, q)
+        s = oa.q_to_state(space, q, check=False)
         out.append(fn(s))
-    return np.array(out), [oa.state_to_q(space, oa.q_to_state(space, q)) for q in Q]
+    return np.array(out), [oa.state_to_q(space, oa.q_to_state(space, q, check=False)) for q in Q]
 
 
 @pytest.mark.parametrize("compiled", [True, False])
@@ -125,7 +138,7 @@ def test_compiled_walk_matches_python_walk(cover_turns, rng):
                 assert got == oa.segment_is_free(cmap, a, b, short_way=cover_turns is None), (a, b)
             n_free += got
             n_blocked += not got
-    assert n_maps == 5 and n_free > 500 and n_blocked > 500
+    assert n_maps == N_MAPS and n_free > 500 and n_blocked > 500
 
 
 def test_compiled_walk_defers_ties_and_rejects_bad_input():
@@ -197,7 +210,7 @@ def test_state_twins_read_compound_states_through_serialize(rng):
     # the compiled lookup itself, reading the state (else serialize() no longer behaves as expected)
     assert isinstance(twin, backend.extension("gridcheck").Grid)
     for q in states(cmap, rng, 500):
-        s = oa.q_to_state(space, q)
+        s = oa.q_to_state(space, q, check=False)
         assert twin(s) is cmap.is_free(oa.state_to_q(space, s))
 
 
@@ -221,7 +234,12 @@ def test_checkers_without_state_serialisation(compiled, rng, monkeypatch):
         assert not isinstance(is_valid, backend.extension("gridcheck").Grid)
     Q = states(cmap, rng, 400)
     for q0, q1 in zip(Q[:-1], Q[1:]):
-        s0, s1 = oa.q_to_state(space, q0), oa.q_to_state(space, q0 + 0.1 * (q1 - q0))
+        with np.errstate(invalid="ignore"):  # inf - inf in the rows holding inf
+            q1 = q0 + 0.1 * (q1 - q0)
+        s0, s1 = oa.q_to_state(space, q0, check=False), oa.q_to_state(space, q1, check=False)
         a, b = oa.state_to_q(space, s0), oa.state_to_q(space, s1)
         assert is_valid(s0) is cmap.is_free(a)
-        assert check_motion(s0, s1) == oa.segment_is_free(cmap, a, b), (a, b)
+        if np.all(np.isfinite(np.r_[a, b])):
+            assert check_motion(s0, s1) == oa.segment_is_free(cmap, a, b), (a, b)
+        else:  # NaN or inf in a state: no motion from or to it is valid
+            assert check_motion(s0, s1) is False

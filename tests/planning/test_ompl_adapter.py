@@ -234,8 +234,9 @@ def test_cover_space_bounds():
 @pytest.mark.parametrize("wrap,lower0", [((False, False), None), ((False, True), None), ((True, True), None),
                                          ((True, False, False), None), ((False, False, True, False), None),
                                          ((True,), 0.0), ((False, False, False), None),
-                                         ((False, False, False, False), None), ((False,), None)])
-def test_is_valid_agrees_with_map(rng, wrap, lower0):
+                                         ((False, False, False, False), None), ((False,), None),
+                                         ((False, True, False, False, True), None)])
+def test_is_valid_agrees_with_map(rng, wrap, lower0, walk):
     n = len(wrap)
     shape = tuple(int(v) for v in rng.integers(3, 12 if n > 2 else 30, n))
     lower = np.where(wrap, -PI, rng.uniform(-2, 0, n))
@@ -282,7 +283,7 @@ def test_validity_checker_holds_no_space_information():
 
 @pytest.fixture(params=["compiled", "python"])
 def walk(request):
-    """Run a motion test once with the compiled walk (``_gridcheck.Walker``), once without."""
+    """Run a checker test once with the compiled lookup and walk (``_gridcheck``), once with the Python ones."""
     if request.param == "compiled":
         if backend.extension("gridcheck") is None:
             pytest.skip("the compiled walk is not built here")
