@@ -10,7 +10,6 @@ import ast
 import io
 import re
 import tokenize
-from collections import defaultdict
 from pathlib import Path
 
 import pytest
@@ -140,4 +139,16 @@ def test_source_run_in_children_imports_absolutely(path):
     for tok in tokenize.generate_tokens(io.StringIO(path.read_text()).readline):
         if tok.type == tokenize.STRING and re.search(r"(^|\n)\s*from \.+\w* import ", tok.string):
             bad.append(tok.start[0])
+    assert not bad
+
+
+def test_no_test_module_imports_another():
+    """What several test files share lives in a helper module (conftest, map_checks, scene_factory, ...)."""
+    tests = Path(__file__).resolve().parent
+    bad = []
+    for path in sorted(tests.rglob("test_*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
+                [node.module or ""] if isinstance(node, ast.ImportFrom) else []
+            bad += ["%s imports %s" % (path.relative_to(tests), n) for n in names if n.split(".")[0].startswith("test_")]
     assert not bad

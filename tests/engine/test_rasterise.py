@@ -253,7 +253,7 @@ def test_too_much_mesh_surface_is_a_build_error():
 
 
 def test_bundled_map_stays_certified(rng):
-    from test_build import assert_certified, setup
+    from map_checks import assert_certified, setup
 
     from cspace_planner.engine.build import build_cspace
 
@@ -268,7 +268,7 @@ def test_bundled_map_stays_certified(rng):
 def test_a_map_beside_a_1000_m_obstacle(shape, rng):
     """A map build with a huge obstacle whose surface passes 0.45 m from the robot's base
     completes quickly and is certified."""
-    from test_build import assert_certified, setup
+    from map_checks import assert_certified, setup
 
     from cspace_planner.engine.build import build_cspace
     from cspace_planner.model.geometry import pose_from_xyz_rpy

@@ -184,7 +184,7 @@ def test_a_part_wholly_inside_an_obstacle_is_found_by_the_containment_seam(tmp_p
     free, and the containment test (LevelRows.contained) marks them: the sphere is inside the box
     throughout those cells, and every configuration where python-fcl finds it touching or inside
     the box lies in a colliding cell."""
-    from test_build import hanging_sphere_in_vault
+    from map_checks import hanging_sphere_in_vault
 
     chain, scene = hanging_sphere_in_vault(tmp_path)
     res = (96, 96)
