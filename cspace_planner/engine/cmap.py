@@ -37,6 +37,7 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike
 
+from .. import backend
 from ..errors import MapError
 from ..io.atomic import atomic_write
 from ..io.mapfile import header_grid, inflate, is_real, jsonable, map_bytes, read_map_file
@@ -45,6 +46,7 @@ from ..model.geometry import TWO_PI
 LIMIT_MAX = 1e6  # |joint limit| of a map, rad or m
 MIN_CELL_WIDTH = 1e-9  # rad or m: narrower cells are below the resolution of the lookups' arithmetic
 _CHUNK = 1 << 15  # states per block in is_free_batch: keeps the work arrays in cache
+COMPILED_MAX_JOINTS = 8  # the most joints the compiled lookup (_gridcheck.Grid) takes
 
 
 if TYPE_CHECKING:  # for the annotations only
@@ -136,6 +138,7 @@ class CSpaceMap:
         self._offset = 1.0 - self.lower * self._scale  # t = q * scale + offset lies in [1, N + 1]
         self._bscale = self._scale * (1.0 - 2.0 ** -50)  # the upper limit lands just inside the last cell
         self._boffset = 1.0 - self.lower * self._bscale
+        self._lookup = None  # is_free's one-configuration lookup, made on first use
 
     # -- grid -------------------------------------------------------------
     @property
@@ -275,8 +278,29 @@ class CSpaceMap:
         >>> cmap.is_free([0.5, 0.5]), cmap.is_free([0.5, 1.5]), cmap.is_free([0.5, 2.5])
         (True, False, False)
         """
+        lookup = self._lookup or self._make_lookup()
+        kind = type(q)
+        if kind is list or kind is tuple or (kind is np.ndarray and q.ndim == 1):
+            try:
+                return lookup(*(q.tolist() if kind is np.ndarray else q))
+            except (TypeError, ValueError):
+                pass  # not n numbers: cell_of says what is wrong
         idx = self.cell_of(q)
         return idx is not None and bool(self.free[idx])
+
+    def _make_lookup(self):
+        """``lookup(q_1, ..., q_n) -> bool``: :meth:`cell_of` and one read, in one call — the
+        compiled ``_gridcheck.Grid`` (bits packed, as the OMPL checker uses it) when that extension
+        is built and switched on (:mod:`cspace_planner.backend`), else the same float operations
+        in Python. TypeError for another number of values or a value that is not a number."""
+        ext = backend.active("gridcheck")
+        if ext is not None and self.ndim <= COMPILED_MAX_JOINTS:
+            lookup = ext.Grid(self.lower, self.upper, self.shape, self.wrap,
+                              bytes(np.ascontiguousarray(self.free).reshape(-1).view(np.uint8)))
+        else:
+            lookup = _python_lookup(self)
+        self._lookup = lookup
+        return lookup
 
     def is_free_batch(self, Q: ArrayLike) -> np.ndarray:
         """:meth:`is_free` of many configurations at once.
@@ -731,3 +755,29 @@ def _labels(level, shape) -> np.ndarray | None:
         arr = arr.astype(np.uint8)
     return arr
 
+
+def _python_lookup(cmap: CSpaceMap):
+    """:meth:`CSpaceMap.is_free` of n separate values in plain Python floats: the float operations
+    of :meth:`CSpaceMap.cell_of` (``lower + (q - lower) mod 2π`` on continuous joints, the limits
+    test, ``floor((q - lower) · scale)`` clamped into the grid) and one read."""
+    n, flat = cmap.ndim, np.ascontiguousarray(cmap.free).reshape(-1)
+    strides = [int(np.prod(cmap.shape[k + 1:])) for k in range(n)]
+    axes = tuple(zip(cmap.lower.tolist(), cmap.upper.tolist(), cmap._scale.tolist(), cmap.wrap.tolist(),
+                     cmap.shape, strides))
+    floor = math.floor
+
+    def lookup(*q) -> bool:
+        if len(q) != n:
+            raise TypeError("expected %d joint values" % n)
+        lin = 0
+        for value, (lo, hi, scale, wraps, cells, stride) in zip(q, axes):
+            x = float(value)
+            if wraps:
+                x = lo + (x - lo) % TWO_PI
+            if not lo <= x <= hi:  # NaN fails too
+                return False
+            i = floor((x - lo) * scale)
+            lin += stride * (cells - 1 if i >= cells else i)
+        return bool(flat[lin])
+
+    return lookup

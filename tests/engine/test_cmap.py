@@ -809,3 +809,84 @@ def test_a_folder_or_a_missing_folder_is_an_os_error(tmp_path):
     with pytest.raises(FileNotFoundError):
         atomic_write(tmp_path / "no" / "such.json", b"x")
     assert only(tmp_path) == []
+
+
+# -- is_free of one configuration: the compiled and the Python lookup ----------------------------------
+
+def _lookup_cases(rng):
+    """Maps with continuous and bounded joints, and configurations that probe every edge: uniform,
+    exactly on cell boundaries and the limits, a hair either side of them, many turns out on the
+    continuous joints, outside the limits, NaN and inf."""
+    maps = [CSpaceMap(rng.random((7, 5)) < 0.5, ["a", "b"], [-1.0, 0.0], [2.0, 0.5]),
+            CSpaceMap(rng.random((6, 4, 5)) < 0.5, ["a", "b", "c"], [-np.pi, -1.0, 0.0], [np.pi, 1.0, 3.0],
+                      wrap=[True, False, False]),
+            CSpaceMap(rng.random((3, 4, 5, 6)) < 0.5, ["a", "b", "c", "d"], [-1.0, -np.pi, 0.0, -0.3],
+                      [1.0, np.pi, 0.2, 0.3], wrap=[False, True, False, False])]
+    for cmap in maps:
+        n, lo, hi, w = cmap.ndim, cmap.lower, cmap.upper, cmap.cell_size
+        Q = [rng.uniform(lo - 0.2 * (hi - lo), hi + 0.2 * (hi - lo), (400, n))]
+        on = lo + rng.integers(0, np.asarray(cmap.shape) + 1, (400, n)) * w  # boundaries, both limits
+        Q += [on, np.nextafter(on, np.inf), np.nextafter(on, -np.inf)]
+        turns = rng.uniform(lo, hi, (100, n))
+        turns[:, cmap.wrap] += rng.integers(-50, 50, (100, int(cmap.wrap.sum()))) * 2 * np.pi
+        Q.append(turns)
+        bad = rng.uniform(lo, hi, (30, n))
+        bad[np.arange(30), rng.integers(0, n, 30)] = rng.choice([np.nan, np.inf, -np.inf], 30)
+        Q.append(bad)
+        yield cmap, np.vstack(Q)
+
+
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "python"])
+def test_is_free_answers_as_the_cell_of_the_configuration(compiled, rng):
+    """is_free(q) is free[cell_of(q)] (False where cell_of is None), whichever lookup runs; and
+    strictly inside a cell it reads that cell, found independently with exact rationals."""
+    from fractions import Fraction
+
+    from cspace_planner import backend
+
+    if compiled and backend.extension("gridcheck") is None:
+        pytest.skip("the compiled extension is not built")
+    with backend.compiled(compiled, "gridcheck"):
+        for cmap, Q in _lookup_cases(rng):
+            expected = [(idx is not None and bool(cmap.free[idx])) for idx in map(cmap.cell_of, Q)]
+            got = [cmap.is_free(q) for q in Q]
+            for k in np.flatnonzero(np.array(got) != np.array(expected)):
+                # a continuous joint within an ulp of its seam (lower ≡ upper): the point is in the
+                # first cell and in the last, and the compiled lookup may read either
+                idx = list(cmap.cell_of(Q[k]))
+                seam = [j for j in np.flatnonzero(cmap.wrap)
+                        if abs(np.mod(Q[k][j] - cmap.lower[j] + 1e-12, 2 * np.pi)) < 1e-11]
+                assert compiled and seam, (Q[k], idx, got[k], expected[k])
+                for j in seam:
+                    idx[j] = cmap.shape[j] - 1 - idx[j]
+                assert got[k] == bool(cmap.free[tuple(idx)])
+                expected[k] = got[k]
+            assert got == expected
+            assert [cmap.is_free(q.tolist()) for q in Q] == expected
+            assert [cmap.is_free(tuple(q)) for q in Q] == expected
+            # the batch lookup puts an exact cell boundary in the lower cell (its scale is
+            # shortened by 2^-50): both cells hold the boundary, so only off-boundary states compare
+            assert cmap.is_free_batch(Q[:400]).tolist() == expected[:400]
+            inside = [q for q in Q[:400] if np.all((q >= cmap.lower) & (q <= cmap.upper))]
+            for q in inside:
+                t = [(Fraction(float(x)) - Fraction(float(lo))) * n / (Fraction(float(hi)) - Fraction(float(lo)))
+                     for x, lo, hi, n in zip(q, cmap.lower, cmap.upper, cmap.shape)]
+                if all(abs(v - round(v)) > Fraction(1, 10 ** 6) for v in t):  # clear of every boundary
+                    assert cmap.is_free(q) == bool(cmap.free[tuple(int(v) for v in t)])
+
+
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "python"])
+def test_is_free_refuses_what_is_not_n_numbers(compiled):
+    from cspace_planner import backend
+
+    if compiled and backend.extension("gridcheck") is None:
+        pytest.skip("the compiled extension is not built")
+    cmap = CSpaceMap(np.ones((4, 4), bool), ["a", "b"], [0.0, 0.0], [1.0, 1.0])
+    with backend.compiled(compiled, "gridcheck"):
+        for bad in ([0.5], [0.5, 0.5, 0.5], (), np.zeros(3)):
+            with pytest.raises(ValueError):
+                cmap.is_free(bad)
+        with pytest.raises(ValueError):
+            cmap.is_free(["x", 0.5])
+        assert cmap.is_free(np.array([[0.5, 0.5]]))  # one row of two values, as before
+        assert cmap.is_free([np.float32(0.5), 1])
