@@ -185,6 +185,16 @@ def print_batch_rate(out, cmap, repeats, quick) -> None:
         rates.append(len(Q) / (time.perf_counter() - t))
     print("\nis_free_batch: %.1f M states/s (3 joints, %d states, median of %d)"
           % (statistics.median(rates) / 1e6, len(Q), repeats), file=out)
+    one = Q[:2000]
+    costs = {"list": [], "array": []}
+    for _ in range(repeats):  # is_free of one configuration from Python, as a list and as an (n,) array
+        for kind, states in (("list", one.tolist()), ("array", list(one))):
+            t = time.perf_counter()
+            for q in states:
+                cmap.is_free(q)
+            costs[kind].append((time.perf_counter() - t) / len(states))
+    print("is_free of one configuration: %.2f µs (list), %.2f µs ((n,) array), median of %d"
+          % (1e6 * statistics.median(costs["list"]), 1e6 * statistics.median(costs["array"]), repeats), file=out)
 
 
 class Budget(NamedTuple):
