@@ -40,7 +40,7 @@ from numpy.typing import ArrayLike
 from .. import backend
 from ..errors import MapError
 from ..io.atomic import atomic_write
-from ..io.mapfile import header_grid, inflate, is_real, jsonable, map_bytes, read_map_file
+from ..io.mapfile import inflate, is_real, jsonable, map_bytes, read_map_file
 from ..model.geometry import TWO_PI
 
 LIMIT_MAX = 1e6  # |joint limit| of a map, rad or m
@@ -457,8 +457,8 @@ class CSpaceMap:
             do not match.
         """
         path = Path(path)
-        header, body, start = read_map_file(path, _check_shape)
-        free_shape, sizes, meta = header_grid(header, path)
+        header, grid, body, start = read_map_file(path, _check_shape)
+        free_shape, sizes, meta = grid
         grid = check_grid(header["joint_names"], header["lower"], header["upper"], free_shape, header["wrap"], meta,
                           where=str(path))
         cells = math.prod(free_shape)

@@ -40,20 +40,21 @@ MAX_HEADER = 64 << 20  # bytes: a map header is a few kB of JSON; a longer one i
 BASE_LEVEL = 255
 
 
-class MapFileBytes(NamedTuple):
-    """What :func:`read_map_file` returns."""
-
-    header: dict         # the JSON header, its grid fields type-checked (header_grid)
-    body: memoryview     # the file's bytes before the trailing SHA-256 (checked)
-    start: int           # the offset of the payload (free bits, then labels) in ``body``
-
-
 class HeaderGrid(NamedTuple):
     """What :func:`header_grid` returns: the fields of a map header the grid is made from."""
 
     shape: tuple         # cells per joint (ints)
     sizes: tuple         # (bytes of the packed free bits, bytes of the compressed labels)
     meta: dict           # the build metadata
+
+
+class MapFileBytes(NamedTuple):
+    """What :func:`read_map_file` returns."""
+
+    header: dict         # the JSON header
+    grid: HeaderGrid     # its grid fields, type-checked (header_grid)
+    body: memoryview     # the file's bytes before the trailing SHA-256 (checked)
+    start: int           # the offset of the payload (free bits, then labels) in ``body``
 
 
 def _label_bound(cells: int) -> int:
@@ -93,8 +94,8 @@ def map_bytes(header: dict, bits: bytes, labels: bytes) -> bytes:
 
 
 def read_map_file(path, check_shape) -> MapFileBytes:
-    """The header, body and payload offset of the map file at ``path``: its JSON header (parsed,
-    its grid fields type-checked), the file's bytes before the trailing SHA-256 (which is
+    """The header, grid, body and payload offset of the map file at ``path``: its JSON header
+    (parsed), its grid fields (type-checked, :func:`header_grid`), the file's bytes before the trailing SHA-256 (which is
     checked), and the offset of the payload in them. ``check_shape(shape, where)`` checks the
     header's grid shape and returns it as a tuple of ints.
 
@@ -122,7 +123,8 @@ def read_map_file(path, check_shape) -> MapFileBytes:
         with open(fd, "rb", buffering=0) as fh:
             size = st.st_size
             head = _read_head(fh, size, path)
-            shape = check_shape(header_grid(head.header, path).shape, str(path))
+            grid = header_grid(head.header, path)
+            shape = check_shape(grid.shape, str(path))
             cells = math.prod(shape)
             start = len(head.lead) + len(head.text)
             most = start + (cells + 7) // 8 + _label_bound(cells) + _DIGEST_LEN
@@ -135,7 +137,7 @@ def read_map_file(path, check_shape) -> MapFileBytes:
     body = view[:-_DIGEST_LEN]  # slices of the file's bytes below are views, not copies
     if hashlib.sha256(body).digest() != view[-_DIGEST_LEN:]:
         raise MapError("%s: corrupted, truncated or padded map file (checksum mismatch)" % path)
-    return MapFileBytes(head.header, body, start)
+    return MapFileBytes(head.header, grid, body, start)
 
 
 class _Head(NamedTuple):
