@@ -25,6 +25,7 @@ import numpy as np
 from . import rasterise
 from .cmap import CSpaceMap, memory_budget
 from ..errors import BuildError
+from ..io.mapfile import BASE_LEVEL
 from ..model.geometry import TWO_PI
 from ..model.kinematics import joint_origins
 from .levels import Level, Window, WorkBudget, build_profiles, plan_level, profile_work, set_bins
@@ -281,14 +282,14 @@ def _settings(chain, scene, resolution, margin, self_collision, allowed_pairs, s
 
 
 def _base_in_collision(chain, scene, settings: _Settings, stats, base_hits, t_start) -> CSpaceMap:
-    """The map of a robot whose fixed base touches an obstacle: every cell collides (label 255)."""
+    """The map of a robot whose fixed base touches an obstacle: every cell collides (label BASE_LEVEL, 255)."""
     stats["base_in_collision"] = [list(p) for p in base_hits]
     stats["time_s"] = time.perf_counter() - t_start
     log.warning("the robot's base touches %s: every configuration collides",
                 ", ".join(sorted({b for _, b in base_hits})))
     shape = tuple(settings.res)
     free = np.zeros(shape, dtype=bool)
-    level_map = np.full(shape, 255, dtype=np.uint8)
+    level_map = np.full(shape, BASE_LEVEL, dtype=np.uint8)
     return CSpaceMap(free, chain.joint_names, settings.lower, settings.upper, wrap=chain.wrap, level=level_map,
                      meta=_meta(chain, scene, settings.rules, stats))
 
