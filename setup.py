@@ -7,7 +7,16 @@ back to their pure-Python/numpy paths (same method, slower).
 
 from setuptools import Extension, setup
 
-setup(ext_modules=[Extension("cspace_planner._gridcheck", ["cspace_planner/_gridcheck.c"],
-                             extra_compile_args=["-O2"], optional=True),
-                   Extension("cspace_planner._rowbins", ["cspace_planner/_rowbins.c"],
-                             extra_compile_args=["-O2", "-ffp-contract=off"], optional=True)])
+setup(
+    ext_modules=[
+        Extension(
+            "cspace_planner._gridcheck", ["cspace_planner/_gridcheck.c"], extra_compile_args=["-O2"], optional=True
+        ),
+        Extension(
+            "cspace_planner._rowbins",
+            ["cspace_planner/_rowbins.c"],
+            extra_compile_args=["-O2", "-ffp-contract=off"],
+            optional=True,
+        ),
+    ]
+)

@@ -10,28 +10,58 @@ from __future__ import annotations
 
 from importlib import import_module
 
-from .errors import (BuildError, CSpaceError, MapError, PathFileError, PlanningError, RobotModelError, SceneError,
-                     ViewerError)
-from .model.kinematics import JointKind
-from .model.chain import Chain
-from .io.robot import load_robot
 from .engine.cmap import CSpaceMap
+from .errors import (
+    BuildError,
+    CSpaceError,
+    MapError,
+    PathFileError,
+    PlanningError,
+    RobotModelError,
+    SceneError,
+    ViewerError,
+)
+from .io.robot import load_robot
+from .model.chain import Chain
+from .model.kinematics import JointKind
 
 __version__ = "0.1.0"
 
 _LAZY = {
-    "load_scene": "io.scene_files", "save_scene": "io.scene_yaml", "load_request": "io.moveit",
-    "Scene": "model.scene", "Obstacle": "model.scene", "Query": "model.scene",
+    "load_scene": "io.scene_files",
+    "save_scene": "io.scene_yaml",
+    "load_request": "io.moveit",
+    "Scene": "model.scene",
+    "Obstacle": "model.scene",
+    "Query": "model.scene",
     "ExactChecker": "collision.exact",
-    "build_cspace": "engine.build", "EngineOptions": "engine.options",
-    "state_space": "planning.ompl_adapter", "CSpaceValidityChecker": "planning.ompl_adapter",
-    "CSpaceMotionValidator": "planning.ompl_adapter", "q_to_state": "planning.ompl_adapter",
+    "build_cspace": "engine.build",
+    "EngineOptions": "engine.options",
+    "state_space": "planning.ompl_adapter",
+    "CSpaceValidityChecker": "planning.ompl_adapter",
+    "CSpaceMotionValidator": "planning.ompl_adapter",
+    "q_to_state": "planning.ompl_adapter",
     "state_to_q": "planning.ompl_adapter",
-    "plan": "planning.planner", "PlanResult": "planning.planner", "PLANNERS": "planning.planner",
+    "plan": "planning.planner",
+    "PlanResult": "planning.planner",
+    "PLANNERS": "planning.planner",
 }
 
-__all__ = ["BuildError", "CSpaceError", "MapError", "PathFileError", "PlanningError", "RobotModelError", "SceneError", "ViewerError",
-           "JointKind", "Chain", "load_robot", "CSpaceMap", *_LAZY]
+__all__ = [
+    "BuildError",
+    "CSpaceError",
+    "MapError",
+    "PathFileError",
+    "PlanningError",
+    "RobotModelError",
+    "SceneError",
+    "ViewerError",
+    "JointKind",
+    "Chain",
+    "load_robot",
+    "CSpaceMap",
+    *_LAZY,
+]
 
 
 def __getattr__(name):

@@ -40,29 +40,82 @@ MAGIC = b"CSPACEMAP\n"
 
 # -- odd values ------------------------------------------------------------------
 
-ODD_FLOATS = [math.nan, math.inf, -math.inf, 1e308, -1e308, 1e200, -1e200, 1e-300, 0.0, -0.0, -1.0, 1e6, 2.0 ** 64]
-ODD_TOKENS = ["nan", "NaN", "-nan", "inf", "-inf", "Infinity", "1e308", "-1e308", "1e400", "-1e400", "1e200",
-              "1e-320", "0", "-0", "-1", "0x10", "1_0", "abc", "", "1,2", "[1, 2, 3]", "None", "true", "99999999999"]
-ODD_YAML = ODD_FLOATS + ["", "abc", "nan", "1e400", [], [1], [1, 2], [1, 2, 3, 4], [[1, 2, 3]], {}, {"a": 1},
-                         None, True, False, 2 ** 64, -(2 ** 63), [math.nan, 0, 0], [0, 0, math.inf],
-                         [1e308, 1e308, 1e308], [0, 0, 0], [0, 0, 0, 0], "../", "/dev/zero", "planar_maze.yaml",
-                         "fuzz.yaml", "../scenes/fuzz.yaml", ["fuzz.yaml"], "tabletop.scene"]
+ODD_FLOATS = [math.nan, math.inf, -math.inf, 1e308, -1e308, 1e200, -1e200, 1e-300, 0.0, -0.0, -1.0, 1e6, 2.0**64]
+ODD_TOKENS = [
+    "nan",
+    "NaN",
+    "-nan",
+    "inf",
+    "-inf",
+    "Infinity",
+    "1e308",
+    "-1e308",
+    "1e400",
+    "-1e400",
+    "1e200",
+    "1e-320",
+    "0",
+    "-0",
+    "-1",
+    "0x10",
+    "1_0",
+    "abc",
+    "",
+    "1,2",
+    "[1, 2, 3]",
+    "None",
+    "true",
+    "99999999999",
+]
+ODD_YAML = ODD_FLOATS + [
+    "",
+    "abc",
+    "nan",
+    "1e400",
+    [],
+    [1],
+    [1, 2],
+    [1, 2, 3, 4],
+    [[1, 2, 3]],
+    {},
+    {"a": 1},
+    None,
+    True,
+    False,
+    2**64,
+    -(2**63),
+    [math.nan, 0, 0],
+    [0, 0, math.inf],
+    [1e308, 1e308, 1e308],
+    [0, 0, 0],
+    [0, 0, 0, 0],
+    "../",
+    "/dev/zero",
+    "planar_maze.yaml",
+    "fuzz.yaml",
+    "../scenes/fuzz.yaml",
+    ["fuzz.yaml"],
+    "tabletop.scene",
+]
 
 
 def odd_number_text() -> st.SearchStrategy[str]:
     """One attribute value: 0-4 space-separated tokens, odd ones and ordinary floats."""
-    token = st.one_of(st.sampled_from(ODD_TOKENS),
-                      st.floats(allow_nan=True, allow_infinity=True).map(repr),
-                      st.floats(-3, 3).map(lambda v: "%.3g" % v))
+    token = st.one_of(
+        st.sampled_from(ODD_TOKENS),
+        st.floats(allow_nan=True, allow_infinity=True).map(repr),
+        st.floats(-3, 3).map(lambda v: "%.3g" % v),
+    )
     return st.one_of(st.sampled_from(ODD_TOKENS), st.lists(token, min_size=0, max_size=4).map(" ".join))
 
 
 # -- map files -------------------------------------------------------------------
 
+
 def split_map(data: bytes) -> tuple[int, int]:
     """(start, end) of the JSON header in the bytes of a map file."""
     fixed = len(MAGIC) + 12
-    (_, head_len) = struct.unpack("<IQ", data[len(MAGIC):fixed])
+    (_, head_len) = struct.unpack("<IQ", data[len(MAGIC) : fixed])
     return fixed, fixed + head_len
 
 
@@ -89,7 +142,7 @@ _DIGEST = 32  # format 2 and later end with a SHA-256 of everything before it
 
 
 def _version(data: bytes) -> int:
-    return struct.unpack("<I", data[len(MAGIC):len(MAGIC) + 4])[0]
+    return struct.unpack("<I", data[len(MAGIC) : len(MAGIC) + 4])[0]
 
 
 def _rewrite_header(data: bytes, edit, *, reseal: bool) -> bytes:
@@ -101,7 +154,7 @@ def _rewrite_header(data: bytes, edit, *, reseal: bool) -> bytes:
     header = json.loads(body[a:b].decode())
     edit(header)
     head = json.dumps(header, sort_keys=True).encode()
-    body = body[:len(MAGIC) + 4] + struct.pack("<Q", len(head)) + head + body[b:]
+    body = body[: len(MAGIC) + 4] + struct.pack("<Q", len(head)) + head + body[b:]
     if sealed and reseal:
         trailer = hashlib.sha256(body).digest()
     return body + trailer
@@ -112,8 +165,11 @@ def map_mutation(draw, data: bytes) -> tuple[str, bytes]:
     """(description, mutated bytes) of a map file's bytes. Descriptions of well-formed files with
     other header values (the checksum recomputed) start with 'resealed'."""
     a, b = split_map(data)
-    kind = draw(st.sampled_from(["flip", "header_flip", "header_digit", "header_field", "resealed", "resealed",
-                                 "truncate", "append"]))
+    kind = draw(
+        st.sampled_from(
+            ["flip", "header_flip", "header_digit", "header_field", "resealed", "resealed", "truncate", "append"]
+        )
+    )
     if kind == "truncate":
         n = draw(st.integers(0, len(data) - 1))
         return "truncate at %d" % n, data[:n]
@@ -145,6 +201,7 @@ def map_mutation(draw, data: bytes) -> tuple[str, bytes]:
 
 # -- scenes ----------------------------------------------------------------------
 
+
 def planning_scene_doc(scene_yaml: Path) -> dict:
     """A MoveIt PlanningScene document with the obstacles of a project scene YAML (boxes and
     cylinders), plus one inline tetrahedron mesh."""
@@ -160,19 +217,41 @@ def planning_scene_doc(scene_yaml: Path) -> dict:
         else:
             prim = {"type": 3, "dimensions": [ob["cylinder"]["length"], ob["cylinder"]["radius"]]}
         px, py, pz = pose.get("xyz", [0, 0, 0])
-        objects.append({"id": ob["name"], "header": {"frame_id": "world"}, "operation": 0,
-                        "pose": {"position": {"x": px, "y": py, "z": pz},
-                                 "orientation": {"x": x, "y": y, "z": z, "w": w}},
-                        "primitives": [prim],
-                        "primitive_poses": [{"position": {"x": 0, "y": 0, "z": 0},
-                                             "orientation": {"x": 0, "y": 0, "z": 0, "w": 1}}]})
-    objects.append({"id": "tetra", "operation": 0,
-                    "meshes": [{"vertices": [{"x": 1.5, "y": 1.5, "z": 0}, {"x": 1.6, "y": 1.5, "z": 0},
-                                             {"x": 1.5, "y": 1.6, "z": 0}, {"x": 1.5, "y": 1.5, "z": 0.1}],
-                                "triangles": [{"vertex_indices": [0, 1, 2]}, {"vertex_indices": [0, 1, 3]},
-                                              {"vertex_indices": [0, 2, 3]}, {"vertex_indices": [1, 2, 3]}]}],
-                    "mesh_poses": [{"position": {"x": 0, "y": 0, "z": 0},
-                                    "orientation": {"x": 0, "y": 0, "z": 0, "w": 1}}]})
+        objects.append(
+            {
+                "id": ob["name"],
+                "header": {"frame_id": "world"},
+                "operation": 0,
+                "pose": {"position": {"x": px, "y": py, "z": pz}, "orientation": {"x": x, "y": y, "z": z, "w": w}},
+                "primitives": [prim],
+                "primitive_poses": [
+                    {"position": {"x": 0, "y": 0, "z": 0}, "orientation": {"x": 0, "y": 0, "z": 0, "w": 1}}
+                ],
+            }
+        )
+    objects.append(
+        {
+            "id": "tetra",
+            "operation": 0,
+            "meshes": [
+                {
+                    "vertices": [
+                        {"x": 1.5, "y": 1.5, "z": 0},
+                        {"x": 1.6, "y": 1.5, "z": 0},
+                        {"x": 1.5, "y": 1.6, "z": 0},
+                        {"x": 1.5, "y": 1.5, "z": 0.1},
+                    ],
+                    "triangles": [
+                        {"vertex_indices": [0, 1, 2]},
+                        {"vertex_indices": [0, 1, 3]},
+                        {"vertex_indices": [0, 2, 3]},
+                        {"vertex_indices": [1, 2, 3]},
+                    ],
+                }
+            ],
+            "mesh_poses": [{"position": {"x": 0, "y": 0, "z": 0}, "orientation": {"x": 0, "y": 0, "z": 0, "w": 1}}],
+        }
+    )
     return {"name": "fuzz", "world": {"collision_objects": objects}}
 
 
@@ -215,15 +294,15 @@ def text_mutation(draw, text: str) -> tuple[str, str]:
     op = draw(st.sampled_from(["delete", "duplicate", "replace", "char", "truncate"]))
     i = draw(st.integers(0, max(0, len(lines) - 1)))
     if op == "delete":
-        lines = lines[:i] + lines[i + 1:]
+        lines = lines[:i] + lines[i + 1 :]
     elif op == "duplicate":
-        lines = lines[:i + 1] + lines[i:]
+        lines = lines[: i + 1] + lines[i:]
     elif op == "replace":
         lines[i] = draw(st.one_of(odd_number_text(), st.text(max_size=12)))
     elif op == "char" and text:
         j = draw(st.integers(0, len(text) - 1))
         c = draw(st.characters(codec="utf-8"))
-        return "char %d -> %r" % (j, c), text[:j] + c + text[j + 1:]
+        return "char %d -> %r" % (j, c), text[:j] + c + text[j + 1 :]
     elif op == "truncate":
         j = draw(st.integers(0, len(text)))
         return "truncate at %d" % j, text[:j]
@@ -251,10 +330,20 @@ def scene_text_mutation(draw, text: str) -> tuple[str, str]:
 
 # -- URDF ------------------------------------------------------------------------
 
-_URDF_ATTRS = {"origin": ("xyz", "rpy"), "axis": ("xyz",), "limit": ("lower", "upper", "effort", "velocity"),
-               "box": ("size",), "cylinder": ("radius", "length"), "sphere": ("radius",),
-               "mimic": ("multiplier", "offset"), "joint": ("type", "name"), "mesh": ("scale", "filename"),
-               "parent": ("link",), "child": ("link",), "link": ("name",)}
+_URDF_ATTRS = {
+    "origin": ("xyz", "rpy"),
+    "axis": ("xyz",),
+    "limit": ("lower", "upper", "effort", "velocity"),
+    "box": ("size",),
+    "cylinder": ("radius", "length"),
+    "sphere": ("radius",),
+    "mimic": ("multiplier", "offset"),
+    "joint": ("type", "name"),
+    "mesh": ("scale", "filename"),
+    "parent": ("link",),
+    "child": ("link",),
+    "link": ("name",),
+}
 
 
 @st.composite
@@ -281,8 +370,12 @@ def urdf_mutation(draw, text: str) -> tuple[str, str]:
         el, attr = draw(st.sampled_from(slots))
         label = "%s[%s]@%s" % (el.tag, el.get("name") or "", attr)
         if op == "value":
-            el.set(attr, draw(odd_number_text()) if attr not in ("type",) else
-                   draw(st.sampled_from(["fixed", "revolute", "continuous", "prismatic", "floating", "planar", ""])))
+            el.set(
+                attr,
+                draw(odd_number_text())
+                if attr not in ("type",)
+                else draw(st.sampled_from(["fixed", "revolute", "continuous", "prismatic", "floating", "planar", ""])),
+            )
             steps.append("%s=%r" % (label, el.get(attr)))
         elif op == "remove_attr":
             el.attrib.pop(attr, None)
@@ -295,11 +388,14 @@ def urdf_mutation(draw, text: str) -> tuple[str, str]:
 
 # -- joint strings ---------------------------------------------------------------
 
+
 def joint_text() -> st.SearchStrategy[str]:
     """A string for --q / --start / --goal / --fix / --limit: numbers, odd tokens, separators."""
-    piece = st.one_of(st.sampled_from(ODD_TOKENS + ["deg", "45deg", "-0.5", "0.5", "1e400deg", "nandeg", "--", ":"]),
-                      st.floats(allow_nan=True, allow_infinity=True).map(repr),
-                      st.floats(-4, 4).map(lambda v: "%.3g" % v))
+    piece = st.one_of(
+        st.sampled_from(ODD_TOKENS + ["deg", "45deg", "-0.5", "0.5", "1e400deg", "nandeg", "--", ":"]),
+        st.floats(allow_nan=True, allow_infinity=True).map(repr),
+        st.floats(-4, 4).map(lambda v: "%.3g" % v),
+    )
     sep = st.sampled_from([" ", ",", "  ", ", ", "\t", ";", ""])
     joined = st.lists(st.tuples(piece, sep), min_size=0, max_size=4).map(lambda xs: "".join(p + s for p, s in xs))
     return st.one_of(joined, st.text(alphabet="0123456789.eE+-, dg:=ninfa", max_size=14))
@@ -307,14 +403,15 @@ def joint_text() -> st.SearchStrategy[str]:
 
 # -- running the command line ------------------------------------------------------
 
+
 @dataclass
 class Outcome:
     argv: list
-    code: int | None          # exit code; None when killed by a signal or timed out
-    signal: int | None        # the signal that ended the process, if any
+    code: int | None  # exit code; None when killed by a signal or timed out
+    signal: int | None  # the signal that ended the process, if any
     stdout: str
     stderr: str
-    escaped: str = ""         # the traceback of an exception that escaped main()
+    escaped: str = ""  # the traceback of an exception that escaped main()
     timed_out: bool = False
 
     def problems(self) -> list[str]:
@@ -341,7 +438,13 @@ class Outcome:
 
     def report(self) -> str:
         return "argv: %r\nexit %s signal %s\nstdout: %s\nstderr: %s\n%s" % (
-            self.argv, self.code, self.signal, self.stdout[-2000:], self.stderr[-3000:], "\n".join(self.problems()))
+            self.argv,
+            self.code,
+            self.signal,
+            self.stdout[-2000:],
+            self.stderr[-3000:],
+            "\n".join(self.problems()),
+        )
 
 
 def run_main(argv, *, timeout: float = 120.0) -> Outcome:
@@ -420,8 +523,15 @@ def run_subprocess(argv, *, timeout: float = 120.0, env=None) -> Outcome:
         resource.setrlimit(resource.RLIMIT_AS, (4 << 30, resource.RLIM_INFINITY))
 
     try:
-        p = subprocess.run([sys.executable, "-m", "cspace_planner.cli", *argv], capture_output=True, text=True,
-                           timeout=timeout, env=env, errors="replace", preexec_fn=cap)
+        p = subprocess.run(
+            [sys.executable, "-m", "cspace_planner.cli", *argv],
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+            env=env,
+            errors="replace",
+            preexec_fn=cap,
+        )
     except subprocess.TimeoutExpired as exc:
         return Outcome(argv, None, None, str(exc.stdout or ""), str(exc.stderr or ""), timed_out=True)
     sig = -p.returncode if p.returncode < 0 else None
@@ -429,6 +539,7 @@ def run_subprocess(argv, *, timeout: float = 120.0, env=None) -> Outcome:
 
 
 # -- the certificate -----------------------------------------------------------------
+
 
 def dense_collisions(exact, chain, path, *, step_fraction: float = 0.005) -> list:
     """Configurations of ``path`` (rows of joint values, linear segments) where ``exact``

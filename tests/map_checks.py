@@ -5,8 +5,8 @@ scene where a link can be wholly inside an obstacle."""
 from __future__ import annotations
 
 import numpy as np
-
 from conftest import ROBOTS, SCENES
+
 from cspace_planner import load_robot, load_scene
 from cspace_planner.collision.exact import ExactChecker
 from cspace_planner.model.geometry import Shape, pose_from_xyz_rpy
@@ -79,14 +79,21 @@ def hanging_sphere_in_vault(tmp_path):
     from urdf_factory import joint_xml, robot_xml
 
     def link(name, geom, xyz):
-        return ('<link name="%s"><collision><origin xyz="%s"/><geometry>%s</geometry></collision></link>'
-                % (name, xyz, geom))
+        return '<link name="%s"><collision><origin xyz="%s"/><geometry>%s</geometry></collision></link>' % (
+            name,
+            xyz,
+            geom,
+        )
 
-    links = [link("base", '<cylinder radius="0.05" length="0.1"/>', "0 0 0.05"),
-             link("l1", '<box size="0.3 0.04 0.04"/>', "0.15 0 0"),
-             link("l2", '<sphere radius="0.05"/>', "0.45 0 0")]
-    joints = [joint_xml("j1", "revolute", "base", "l1", (0, 0, 0.3), (0, 0, 0), (0, 0, 1), (-3.0, 3.0)),
-              joint_xml("j2", "revolute", "l1", "l2", (0.3, 0, 0), (0, 0, 0), (0, 0, 1), (-3.0, 3.0))]
+    links = [
+        link("base", '<cylinder radius="0.05" length="0.1"/>', "0 0 0.05"),
+        link("l1", '<box size="0.3 0.04 0.04"/>', "0.15 0 0"),
+        link("l2", '<sphere radius="0.05"/>', "0.45 0 0"),
+    ]
+    joints = [
+        joint_xml("j1", "revolute", "base", "l1", (0, 0, 0.3), (0, 0, 0), (0, 0, 1), (-3.0, 3.0)),
+        joint_xml("j2", "revolute", "l1", "l2", (0.3, 0, 0), (0, 0, 0), (0, 0, 1), (-3.0, 3.0)),
+    ]
     path = tmp_path / "hanging.urdf"
     path.write_text(robot_xml(links, joints))
     box = Obstacle("vault", Shape.box((0.5, 0.5, 0.4)), pose_from_xyz_rpy((0.0, 0.62, 0.3)))

@@ -7,14 +7,15 @@ import copy
 
 import numpy as np
 
-from cspace_planner.model.geometry import Shape, pose_from_xyz_rpy
 from cspace_planner.errors import SceneError
-from cspace_planner.model.scene import Obstacle, Scene
 from cspace_planner.io.scene_files import load_scene
+from cspace_planner.model.geometry import Shape, pose_from_xyz_rpy
+from cspace_planner.model.scene import Obstacle, Scene
 
 
-def random_scene(rng: np.random.Generator, *, n: int = 8, reach: float = 1.0, keep_clear: float = 0.25,
-                 z_range=(-0.8, 1.0)) -> Scene:
+def random_scene(
+    rng: np.random.Generator, *, n: int = 8, reach: float = 1.0, keep_clear: float = 0.25, z_range=(-0.8, 1.0)
+) -> Scene:
     """``n`` primitives of mixed kinds and sizes placed around the origin within ``reach``,
     none closer than ``keep_clear`` to the vertical axis near the base (so the base is free)."""
     obstacles = []
@@ -32,7 +33,9 @@ def random_scene(rng: np.random.Generator, *, n: int = 8, reach: float = 1.0, ke
         r = rng.uniform(keep_clear + shape.bounding_radius(), reach + 0.2)
         a = rng.uniform(-np.pi, np.pi)
         xyz = (r * np.cos(a), r * np.sin(a), rng.uniform(*z_range))
-        obstacles.append(Obstacle("random_%d" % len(obstacles), shape, pose_from_xyz_rpy(xyz, rng.uniform(-np.pi, np.pi, 3))))
+        obstacles.append(
+            Obstacle("random_%d" % len(obstacles), shape, pose_from_xyz_rpy(xyz, rng.uniform(-np.pi, np.pi, 3)))
+        )
     return Scene(obstacles=tuple(obstacles), queries=(), source=None)
 
 
@@ -40,8 +43,23 @@ def random_scene(rng: np.random.Generator, *, n: int = 8, reach: float = 1.0, ke
 
 DELETE = object()  # with_value: remove the key or item
 # values put in place of any YAML node, and tokens put in place of any .scene token
-GARBAGE = [None, True, [1], {"a": 1}, "abc", "", 10 ** 400, 2 ** 63, float("nan"), -float("inf"), 1e200, -1, 0,
-           [[0, 0, 0]], "../scenes/fuzz.yaml"]
+GARBAGE = [
+    None,
+    True,
+    [1],
+    {"a": 1},
+    "abc",
+    "",
+    10**400,
+    2**63,
+    float("nan"),
+    -float("inf"),
+    1e200,
+    -1,
+    0,
+    [[0, 0, 0]],
+    "../scenes/fuzz.yaml",
+]
 SCENE_TEXT_GARBAGE = ["nan", "-inf", "1e200", "-1", "0", "abc", "\u00b2", "9" * 30, "*", ".", "mesh", "1 2"]
 
 

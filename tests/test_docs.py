@@ -9,7 +9,6 @@ import re
 import subprocess
 
 import pytest
-
 from conftest import ROOT
 
 SUBPACKAGES = ("model", "io", "collision", "engine", "planning", "viewer", "cli", "bench")
@@ -49,14 +48,18 @@ def test_code_pointers_resolve(doc):
 
 def test_no_reference_outside_the_repository():
     try:
-        tracked = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True, check=True,
-                                 timeout=60).stdout.split()
+        tracked = subprocess.run(
+            ["git", "ls-files"], cwd=ROOT, capture_output=True, text=True, check=True, timeout=60
+        ).stdout.split()
     except (OSError, subprocess.CalledProcessError):
         pytest.skip("not a git checkout")
     bad = []
     for name in tracked:
         path = ROOT / name
-        if path.suffix not in {".py", ".md", ".toml", ".yaml", ".urdf", ".srdf", ".c", ".txt", ""} or not path.is_file():
+        if (
+            path.suffix not in {".py", ".md", ".toml", ".yaml", ".urdf", ".srdf", ".c", ".txt", ""}
+            or not path.is_file()
+        ):
             continue
         text = path.read_text(errors="replace")
         if re.search(OUTSIDE, text):

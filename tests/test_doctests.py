@@ -13,11 +13,27 @@ import importlib
 import pytest
 
 # the modules of the public API (cspace_planner/__init__.py)
-PUBLIC_MODULES = ("io.robot", "model.chain", "model.scene", "io.scene_files", "io.scene_yaml", "engine.build", "engine.cmap",
-                  "collision.exact", "planning.planner", "planning.ompl_adapter", "engine.options", "errors")
+PUBLIC_MODULES = (
+    "io.robot",
+    "model.chain",
+    "model.scene",
+    "io.scene_files",
+    "io.scene_yaml",
+    "engine.build",
+    "engine.cmap",
+    "collision.exact",
+    "planning.planner",
+    "planning.ompl_adapter",
+    "engine.options",
+    "errors",
+)
 # the functions whose docstrings must hold a working example
-MUST_HAVE_EXAMPLES = {"io.robot": ["load_robot"], "io.scene_files": ["load_scene"], "engine.build": ["build_cspace"],
-                      "planning.planner": ["plan"]}
+MUST_HAVE_EXAMPLES = {
+    "io.robot": ["load_robot"],
+    "io.scene_files": ["load_scene"],
+    "engine.build": ["build_cspace"],
+    "planning.planner": ["plan"],
+}
 
 
 def _tests(module):
@@ -30,8 +46,9 @@ def test_docstring_examples(name):
     module = importlib.import_module("cspace_planner." + name)
     tests = _tests(module)
     for func in MUST_HAVE_EXAMPLES.get(name, []):
-        assert any(t.name == "%s.%s" % (module.__name__, func) and t.examples for t in tests), \
+        assert any(t.name == "%s.%s" % (module.__name__, func) and t.examples for t in tests), (
             "%s.%s has no doctest example" % (module.__name__, func)
+        )
     runner = doctest.DocTestRunner(optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
     failed = []
     for t in tests:

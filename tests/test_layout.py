@@ -44,7 +44,7 @@ def _imports(path: Path) -> set[str]:
             found |= {a.name for a in node.names if a.name.split(".")[0] == "cspace_planner"}
         elif isinstance(node, ast.ImportFrom):
             if node.level:
-                base = package.split(".")[:len(package.split(".")) - node.level + 1]
+                base = package.split(".")[: len(package.split(".")) - node.level + 1]
                 target = ".".join(base + ([node.module] if node.module else []))
             else:
                 target = node.module or ""
@@ -110,24 +110,30 @@ def test_dependencies_point_one_way():
             continue
         else:
             allowed = ALLOWED[part] | {part}
-        wrong += ["%s -> %s" % (module, t) for t in sorted(targets)
-                  if _part(t) not in allowed | TOP_LEVEL_HELPERS and t != "cspace_planner"]
+        wrong += [
+            "%s -> %s" % (module, t)
+            for t in sorted(targets)
+            if _part(t) not in allowed | TOP_LEVEL_HELPERS and t != "cspace_planner"
+        ]
         wrong += ["%s -> %s (the package's own __init__)" % (module, t) for t in targets if t == "cspace_planner"]
     assert not wrong
 
 
 def test_only_the_command_line_imports_the_benchmarks():
-    users = {m for m, targets in GRAPH.items() for t in targets
-             if _part(t) == "bench" and _part(m) != "bench"}
+    users = {m for m, targets in GRAPH.items() for t in targets if _part(t) == "bench" and _part(m) != "bench"}
     assert users == {"cspace_planner.cli.commands"}
 
 
 @pytest.mark.parametrize("path", sorted(PACKAGE.rglob("*.py")), ids=lambda p: str(p.relative_to(PACKAGE)))
 def test_no_private_name_crosses_a_module(path):
     """``from x import _name`` of another module's private name (``__future__`` aside)."""
-    bad = [alias.name for node in ast.walk(ast.parse(path.read_text()))
-           if isinstance(node, ast.ImportFrom) and node.module != "__future__"
-           for alias in node.names if alias.name.startswith("_")]
+    bad = [
+        alias.name
+        for node in ast.walk(ast.parse(path.read_text()))
+        if isinstance(node, ast.ImportFrom) and node.module != "__future__"
+        for alias in node.names
+        if alias.name.startswith("_")
+    ]
     assert not bad
 
 
@@ -148,7 +154,14 @@ def test_no_test_module_imports_another():
     bad = []
     for path in sorted(tests.rglob("test_*.py")):
         for node in ast.walk(ast.parse(path.read_text())):
-            names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
-                [node.module or ""] if isinstance(node, ast.ImportFrom) else []
-            bad += ["%s imports %s" % (path.relative_to(tests), n) for n in names if n.split(".")[0].startswith("test_")]
+            names = (
+                [a.name for a in node.names]
+                if isinstance(node, ast.Import)
+                else [node.module or ""]
+                if isinstance(node, ast.ImportFrom)
+                else []
+            )
+            bad += [
+                "%s imports %s" % (path.relative_to(tests), n) for n in names if n.split(".")[0].startswith("test_")
+            ]
     assert not bad

@@ -8,8 +8,8 @@ import re
 import shlex
 
 import numpy as np
-
 from conftest import ROOT
+
 from cspace_planner.cli.main import main
 from cspace_planner.collision.exact import ExactChecker
 from cspace_planner.engine.cmap import CSpaceMap

@@ -9,23 +9,28 @@ def fmt(v) -> str:
     return " ".join(repr(float(x)) for x in v)
 
 
-def joint_xml(name, kind, parent, child, xyz=(0, 0, 0), rpy=(0, 0, 0), axis=(0, 0, 1), limits=(-2.5, 2.5),
-              mimic=None) -> str:
+def joint_xml(
+    name, kind, parent, child, xyz=(0, 0, 0), rpy=(0, 0, 0), axis=(0, 0, 1), limits=(-2.5, 2.5), mimic=None
+) -> str:
     lim = ""
     if kind in ("revolute", "prismatic"):
         lim = '<limit lower="%r" upper="%r" effort="10" velocity="1"/>' % (float(limits[0]), float(limits[1]))
     mim = "" if mimic is None else '<mimic joint="%s" multiplier="%r" offset="%r"/>' % mimic
     ax = '<axis xyz="%s"/>' % fmt(axis) if kind != "fixed" else ""
-    return ('<joint name="%s" type="%s"><parent link="%s"/><child link="%s"/>'
-            '<origin xyz="%s" rpy="%s"/>%s%s%s</joint>' % (name, kind, parent, child, fmt(xyz), fmt(rpy), ax, lim, mim))
+    return (
+        '<joint name="%s" type="%s"><parent link="%s"/><child link="%s"/>'
+        '<origin xyz="%s" rpy="%s"/>%s%s%s</joint>' % (name, kind, parent, child, fmt(xyz), fmt(rpy), ax, lim, mim)
+    )
 
 
 def link_xml(name, geometry=None) -> str:
     if geometry is None:
         geometry = '<box size="0.05 0.05 0.2"/>'
-    return ('<link name="%s"><visual><geometry>%s</geometry><material name="m_%s"><color rgba="0.5 0.5 0.8 1"/>'
-            '</material></visual><collision><origin xyz="0 0 0.1" rpy="0 0 0"/><geometry>%s</geometry></collision></link>'
-            % (name, geometry, name, geometry))
+    return (
+        '<link name="%s"><visual><geometry>%s</geometry><material name="m_%s"><color rgba="0.5 0.5 0.8 1"/>'
+        '</material></visual><collision><origin xyz="0 0 0.1" rpy="0 0 0"/><geometry>%s</geometry></collision></link>'
+        % (name, geometry, name, geometry)
+    )
 
 
 def robot_xml(links, joints, name="test_robot") -> str:
@@ -56,8 +61,18 @@ def random_chain(rng: np.random.Generator, kinds, *, style="skew", shuffle=False
             axis = rng.normal(size=3)
             axis /= np.linalg.norm(axis)
         limits = (-0.3, 0.4) if kind == "prismatic" else (-2.5, 2.5)
-        joints.append(joint_xml("joint%d" % (k + 1), kind, "base_link" if k == 0 else "link%d" % k,
-                                "link%d" % (k + 1), xyz, rpy, axis, limits))
+        joints.append(
+            joint_xml(
+                "joint%d" % (k + 1),
+                kind,
+                "base_link" if k == 0 else "link%d" % k,
+                "link%d" % (k + 1),
+                xyz,
+                rpy,
+                axis,
+                limits,
+            )
+        )
     if shuffle:
         order = rng.permutation(len(joints))
         joints = [joints[i] for i in order]
@@ -70,7 +85,10 @@ def two_joint_robot() -> str:
     """l0 -j1-> l1 -j2-> l2, both revolute about z with limits [-2.5, 2.5]; every link a box
     (visual and collision). The text :func:`mutate` edits in the bad-input tests."""
     links = [link_xml("l0"), link_xml("l1"), link_xml("l2")]
-    joints = [joint_xml("j1", "revolute", "l0", "l1", (0, 0, 0.1)), joint_xml("j2", "revolute", "l1", "l2", (0.3, 0, 0))]
+    joints = [
+        joint_xml("j1", "revolute", "l0", "l1", (0, 0, 0.1)),
+        joint_xml("j2", "revolute", "l1", "l2", (0.3, 0, 0)),
+    ]
     return robot_xml(links, joints)
 
 

@@ -14,7 +14,15 @@ import time
 import numpy as np
 from ompl import base as ob
 
-from ..planning.ompl_adapter import (CSpaceMotionValidator, CSpaceValidityChecker, joint_info, q_to_state, state_slots, state_space, validity_function)
+from ..planning.ompl_adapter import (
+    CSpaceMotionValidator,
+    CSpaceValidityChecker,
+    joint_info,
+    q_to_state,
+    state_slots,
+    state_space,
+    validity_function,
+)
 
 
 class _Empty(ob.StateValidityChecker):
@@ -59,13 +67,23 @@ def _loop2(fn, pairs, n_calls: int) -> float:
 
 def _array_checker(slots, fn):
     """An OMPL callable checker that builds the (n,) joint-value array and calls ``fn``."""
+
     def check(s):
         return bool(fn(np.array([s[i] if c is None else (s[c].value if so2 else s[c][i]) for c, i, so2 in slots])))
+
     return check
 
 
-def bench_validity(cmap, n_calls: int = 1_000_000, *, validity_fn=None, n_calls_fn: int = 20_000,
-                   repeats: int = 7, n_states: int = 1000, seed: int = 0) -> dict:
+def bench_validity(
+    cmap,
+    n_calls: int = 1_000_000,
+    *,
+    validity_fn=None,
+    n_calls_fn: int = 20_000,
+    repeats: int = 7,
+    n_states: int = 1000,
+    seed: int = 0,
+) -> dict:
     """Cost of one state check through ``si.isValid``, µs, on the same random states.
 
     cmap : CSpaceMap
@@ -94,7 +112,7 @@ def bench_validity(cmap, n_calls: int = 1_000_000, *, validity_fn=None, n_calls_
     checker = CSpaceValidityChecker(si, cmap)
     plain = validity_function(si, cmap)
     empty = _Empty(si)
-    lam = (lambda s: True)  # noqa: E731
+    lam = lambda s: True  # noqa: E731
     if validity_fn is not None and hasattr(validity_fn, "in_collision"):  # e.g. an ExactChecker
         exact = validity_fn
         validity_fn = lambda q: not exact.in_collision(q)  # noqa: E731
@@ -103,8 +121,21 @@ def bench_validity(cmap, n_calls: int = 1_000_000, *, validity_fn=None, n_calls_
     si.setup()
     states = [q_to_state(space, q) for q in Q]
     is_valid = si.isValid
-    res = {k: [] for k in ("floor", "lambda", "cspace", "plain", "fn", "loop", "cpp_sample", "cpp_floor", "cpp_cspace",
-                           "cpp_plain")}
+    res = {
+        k: []
+        for k in (
+            "floor",
+            "lambda",
+            "cspace",
+            "plain",
+            "fn",
+            "loop",
+            "cpp_sample",
+            "cpp_floor",
+            "cpp_cspace",
+            "cpp_plain",
+        )
+    }
     cpp_n = max(1000, n_calls // 5)
     allvalid = ob.AllValidStateValidityChecker(si)
     for _ in range(repeats):
@@ -124,8 +155,13 @@ def bench_validity(cmap, n_calls: int = 1_000_000, *, validity_fn=None, n_calls_
             si.setStateValidityChecker(fn_checker)
             res["fn"].append(_loop(is_valid, states, n_calls_fn))
     si.setStateValidityChecker(lam)  # drop our Python checkers before the OMPL objects go
-    out = {"n_calls": n_calls, "repeats": repeats, "ndim": cmap.ndim, "shape": tuple(cmap.shape),
-           "wrap": tuple(bool(w) for w in cmap.wrap)}
+    out = {
+        "n_calls": n_calls,
+        "repeats": repeats,
+        "ndim": cmap.ndim,
+        "shape": tuple(cmap.shape),
+        "wrap": tuple(bool(w) for w in cmap.wrap),
+    }
     for k, v in res.items():
         if v:
             out[k + "_us"] = statistics.median(v) * 1e6
@@ -177,8 +213,10 @@ def bench_motion(cmap, n_calls: int = 20_000, *, repeats: int = 5, n_pairs: int 
             name = "cells_%g" % c
         d = np.abs(q1 - q0)
         d = np.where(wrap, np.minimum(d, 2 * math.pi - d), d)
-        kinds[name] = ([(q_to_state(space, a), q_to_state(space, b)) for a, b in zip(q0, q1)],
-                       float(np.mean(np.sum(d / cell, axis=1))))
+        kinds[name] = (
+            [(q_to_state(space, a), q_to_state(space, b)) for a, b in zip(q0, q1)],
+            float(np.mean(np.sum(d / cell, axis=1))),
+        )
     check = si.checkMotion
     empty = _EmptyMotion(si)
     times = {k: [] for k in kinds}
@@ -189,8 +227,13 @@ def bench_motion(cmap, n_calls: int = 20_000, *, repeats: int = 5, n_pairs: int 
         si.setMotionValidator(mv)
         for k, (pairs, _) in kinds.items():
             times[k].append(_loop2(check, pairs, n_calls))
-    out = {"n_calls": n_calls, "repeats": repeats, "ndim": cmap.ndim, "shape": tuple(cmap.shape),
-           "floor_us": statistics.median(floor) * 1e6}
+    out = {
+        "n_calls": n_calls,
+        "repeats": repeats,
+        "ndim": cmap.ndim,
+        "shape": tuple(cmap.shape),
+        "floor_us": statistics.median(floor) * 1e6,
+    }
     for k, (pairs, cells) in kinds.items():
         out[k + "_us"] = statistics.median(times[k]) * 1e6
         out[k + "_cells"] = cells

@@ -46,17 +46,17 @@ CHECK_RESOLUTION = 0.005  # OMPL's discrete motion checks every 0.5 % of the spa
 class ExactPlan(NamedTuple):
     """The outcome of :func:`plan_with_exact`."""
 
-    status: str        # "exact" or "failed"
-    solve_s: float     # OMPL's planner time
-    path: np.ndarray   # (m, n) joint values; (0, n) when it failed
+    status: str  # "exact" or "failed"
+    solve_s: float  # OMPL's planner time
+    path: np.ndarray  # (m, n) joint values; (0, n) when it failed
 
 
-def plan_with_exact(chain, exact, start, goal, *, planner=PLANNER, time_limit=10.0, seed=None,
-                    step=None) -> ExactPlan:
+def plan_with_exact(chain, exact, start, goal, *, planner=PLANNER, time_limit=10.0, seed=None, step=None) -> ExactPlan:
     """Plan with ExactChecker as the validity checker and OMPL's default discrete motion
     validator (a state every 0.5 % of the space extent); ``step``: the planner's range, as
     the map planner's (planning.planner_range)."""
-    from ompl import base as ob, geometric as og
+    from ompl import base as ob
+    from ompl import geometric as og
 
     from ..planning.ompl_adapter import q_to_state, state_space, state_to_q
     from ..planning.planner import path_array, seed_ompl
@@ -148,8 +148,9 @@ def print_plan(out, repeats, quick, arena) -> None:
     print_planning(out, quick)
     if arena:
         res = arena_database(arena, quick=quick)
-        print("\nOMPL benchmark log %s and Planner Arena database %s (%s)" % (res["log"], arena, res["summary"]),
-              file=out)
+        print(
+            "\nOMPL benchmark log %s and Planner Arena database %s (%s)" % (res["log"], arena, res["summary"]), file=out
+        )
 
 
 def print_check_costs(out, chain, scene, cmap, repeats, quick) -> None:
@@ -159,17 +160,23 @@ def print_check_costs(out, chain, scene, cmap, repeats, quick) -> None:
     from .ompl import bench_validity
 
     exact = ExactChecker(chain, scene)
-    v = bench_validity(cmap, 200_000 if quick else 1_000_000, validity_fn=exact, n_calls_fn=2_000 if quick else 10_000,
-                       repeats=repeats)
-    print("Cost per check through si.isValid (paper_arm, %s map; median of %d)" % ("x".join(map(str, cmap.shape)),
-                                                                                   repeats), file=out)
+    v = bench_validity(
+        cmap, 200_000 if quick else 1_000_000, validity_fn=exact, n_calls_fn=2_000 if quick else 10_000, repeats=repeats
+    )
+    print(
+        "Cost per check through si.isValid (paper_arm, %s map; median of %d)"
+        % ("x".join(map(str, cmap.shape)), repeats),
+        file=out,
+    )
     print("| checker | µs per check | ratio to the empty Python checker |", file=out)
     print("|---|---|---|", file=out)
     # ratios: the median over the interleaved repeats of the ratio within a repeat (bench_validity)
-    for label, key, ratio in (("empty Python subclass (floor)", "floor", None),
-                              ("CSpaceValidityChecker", "cspace", "ratio"),
-                              ("the same test as a plain callable (used by plan)", "plain", "plain_ratio"),
-                              ("ExactChecker (python-fcl)", "fn", "fn_ratio")):
+    for label, key, ratio in (
+        ("empty Python subclass (floor)", "floor", None),
+        ("CSpaceValidityChecker", "cspace", "ratio"),
+        ("the same test as a plain callable (used by plan)", "plain", "plain_ratio"),
+        ("ExactChecker (python-fcl)", "fn", "fn_ratio"),
+    ):
         if key + "_us" in v:
             print("| %s | %.3f | %.1fx |" % (label, v[key + "_us"], v[ratio] if ratio else 1.0), file=out)
 
@@ -183,8 +190,11 @@ def print_batch_rate(out, cmap, repeats, quick) -> None:
         t = time.perf_counter()
         cmap.is_free_batch(Q)
         rates.append(len(Q) / (time.perf_counter() - t))
-    print("\nis_free_batch: %.1f M states/s (3 joints, %d states, median of %d)"
-          % (statistics.median(rates) / 1e6, len(Q), repeats), file=out)
+    print(
+        "\nis_free_batch: %.1f M states/s (3 joints, %d states, median of %d)"
+        % (statistics.median(rates) / 1e6, len(Q), repeats),
+        file=out,
+    )
     one = Q[:2000]
     costs = {"list": [], "array": []}
     for _ in range(repeats):  # is_free of one configuration from Python, as a list and as an (n,) array
@@ -193,8 +203,11 @@ def print_batch_rate(out, cmap, repeats, quick) -> None:
             for q in states:
                 cmap.is_free(q)
             costs[kind].append((time.perf_counter() - t) / len(states))
-    print("is_free of one configuration: %.2f µs (list), %.2f µs ((n,) array), median of %d"
-          % (1e6 * statistics.median(costs["list"]), 1e6 * statistics.median(costs["array"]), repeats), file=out)
+    print(
+        "is_free of one configuration: %.2f µs (list), %.2f µs ((n,) array), median of %d"
+        % (1e6 * statistics.median(costs["list"]), 1e6 * statistics.median(costs["array"]), repeats),
+        file=out,
+    )
 
 
 class Budget(NamedTuple):
@@ -217,10 +230,10 @@ class QueryRow(NamedTuple):
     """One row of the planning table: the exact planner's solves and each map column's."""
 
     exact_times: list[float]  # solve s of the exact planner's successful seeds
-    tunnels: int              # of its paths, those colliding between the states its validator checked
-    maps: list[MapColumn]     # one per Budget
-    map_paths: int            # the map planner's exact solutions
-    certified: int            # of them, the certified ones
+    tunnels: int  # of its paths, those colliding between the states its validator checked
+    maps: list[MapColumn]  # one per Budget
+    map_paths: int  # the map planner's exact solutions
+    certified: int  # of them, the certified ones
 
 
 def print_planning(out, quick) -> None:
@@ -229,15 +242,24 @@ def print_planning(out, quick) -> None:
     from ..engine.auto import budget_text
     from ..engine.options import EngineOptions
 
-    budgets = (Budget("auto bins", None),
-               Budget("bin budget %g" % TIGHT_BIN_BUDGET, EngineOptions(pairs_per_cell=TIGHT_BIN_BUDGET)))
+    budgets = (
+        Budget("auto bins", None),
+        Budget("bin budget %g" % TIGHT_BIN_BUDGET, EngineOptions(pairs_per_cell=TIGHT_BIN_BUDGET)),
+    )
     seeds = list(range(1, 1 + (3 if quick else SEEDS)))
-    print("\nPlanning with %s, seeds %d-%d, the same range in both (8 map cell diagonals); solve time = OMPL's "
-          "planner time; time limit 10 s; maps at the auto resolution, with the auto map's bin budget (%s, "
-          "else %g) and with --bin-budget %g (finer link bins: a tighter map for a longer build)"
-          % (PLANNER, seeds[0], seeds[-1], budget_text(), EngineOptions.pairs_per_cell, TIGHT_BIN_BUDGET), file=out)
-    print("| robot | scene:query | map | exact: median ms (success), paths colliding between checks | " + " | ".join(
-        "%s: build s, median ms (success), speed-up" % b.label for b in budgets) + " |", file=out)
+    print(
+        "\nPlanning with %s, seeds %d-%d, the same range in both (8 map cell diagonals); solve time = OMPL's "
+        "planner time; time limit 10 s; maps at the auto resolution, with the auto map's bin budget (%s, "
+        "else %g) and with --bin-budget %g (finer link bins: a tighter map for a longer build)"
+        % (PLANNER, seeds[0], seeds[-1], budget_text(), EngineOptions.pairs_per_cell, TIGHT_BIN_BUDGET),
+        file=out,
+    )
+    print(
+        "| robot | scene:query | map | exact: median ms (success), paths colliding between checks | "
+        + " | ".join("%s: build s, median ms (success), speed-up" % b.label for b in budgets)
+        + " |",
+        file=out,
+    )
     print("|---|---|---|---|" + "---|" * len(budgets), file=out)
     queries = bundled_queries()
     if quick:
@@ -256,23 +278,43 @@ def print_planning(out, quick) -> None:
             ratio = e_med / m_med if col.times and row.exact_times and m_med > 0 else float("nan")
             if chain.n == 3:
                 ratios[b.label].append(ratio)
-            parts.append("%.2f, %.2f (%d/%d), %s" % (col.build_s, 1e3 * m_med, len(col.times), len(seeds),
-                                                    "%.0fx" % ratio if np.isfinite(ratio) else "-"))
-        print("| %s | %s:%s | %s | %.1f (%d/%d), %d | %s |" % (
-            q.robot.stem, f.name, q.name, "x".join(map(str, row.maps[0].cmap.shape)), 1e3 * e_med,
-            len(row.exact_times), len(seeds), row.tunnels, " | ".join(parts)), file=out)
+            parts.append(
+                "%.2f, %.2f (%d/%d), %s"
+                % (col.build_s, 1e3 * m_med, len(col.times), len(seeds), "%.0fx" % ratio if np.isfinite(ratio) else "-")
+            )
+        print(
+            "| %s | %s:%s | %s | %.1f (%d/%d), %d | %s |"
+            % (
+                q.robot.stem,
+                f.name,
+                q.name,
+                "x".join(map(str, row.maps[0].cmap.shape)),
+                1e3 * e_med,
+                len(row.exact_times),
+                len(seeds),
+                row.tunnels,
+                " | ".join(parts),
+            ),
+            file=out,
+        )
         total_tunnels += row.tunnels
         total_exact += len(row.exact_times)
         map_paths += row.map_paths
         certified += row.certified
-    print("exact planner: %d of its %d paths collide between the states its validator checked (re-checked at "
-          "%g %% of every joint range); map planner: %d of its %d paths certified"
-          % (total_tunnels, total_exact, 100 * DENSE_FRACTION, certified, map_paths), file=out)
+    print(
+        "exact planner: %d of its %d paths collide between the states its validator checked (re-checked at "
+        "%g %% of every joint range); map planner: %d of its %d paths certified"
+        % (total_tunnels, total_exact, 100 * DENSE_FRACTION, certified, map_paths),
+        file=out,
+    )
     for label, values in ratios.items():
         ok = [v for v in values if np.isfinite(v)]
         if ok:
-            print("3-joint problems, %s: speed-up >= 20x on %d of %d, median %.0fx"
-                  % (label, sum(v >= 20 for v in ok), len(values), statistics.median(ok)), file=out)
+            print(
+                "3-joint problems, %s: speed-up >= 20x on %d of %d, median %.0fx"
+                % (label, sum(v >= 20 for v in ok), len(values), statistics.median(ok)),
+                file=out,
+            )
 
 
 def plan_query(scene_file, q, chain, budgets, seeds, maps) -> QueryRow:
@@ -287,8 +329,7 @@ def plan_query(scene_file, q, chain, budgets, seeds, maps) -> QueryRow:
     ex = ExactChecker(chain, scene)
     built = []  # (map, build s) per bin budget
     for b in budgets:
-        key = (str(scene_file), str(q.robot), tuple(chain.joint_names), tuple(sorted((q.fixed or {}).items())),
-               b.label)
+        key = (str(scene_file), str(q.robot), tuple(chain.joint_names), tuple(sorted((q.fixed or {}).items())), b.label)
         if key not in maps:
             t = time.perf_counter()
             cm, _, _ = cached_map(chain, scene, resolution="auto", options=b.options)
@@ -320,44 +361,57 @@ def print_interleaved(out, scene_name, n_seeds=40) -> None:
     per seed in turn, RRTConnect on the auto map at the default budget, on the auto map at its
     own budget, and with ExactChecker (the range of the auto map in all three). Interleaving per
     seed lets the VM's drifts in speed fall on all three alike. Medians and speed-ups."""
+    from ..collision.exact import ExactChecker
     from ..engine.auto import AUTO_BIN_BUDGET
     from ..engine.cache import cached_map
-    from ..io.bundled import resolve
-    from ..collision.exact import ExactChecker
     from ..engine.options import EngineOptions
-    from ..planning.planner import plan, planner_range
+    from ..io.bundled import resolve
     from ..io.scene_files import load_scene
+    from ..planning.planner import plan, planner_range
 
     scene_file = resolve(scene_name, "scenes").resolve()
-    three = [(f, q, chain) for f, q, chain in ((f, q, query_chain(q)) for f, q in bundled_queries(3))
-             if chain.n == 3]
+    three = [(f, q, chain) for f, q, chain in ((f, q, query_chain(q)) for f, q in bundled_queries(3)) if chain.n == 3]
     queries = [(q, chain) for f, q, chain in three if f.resolve() == scene_file]
     if not queries:
-        raise SceneError("--interleaved: %s is not a bundled scene with 3-joint queries (%s)"
-                         % (scene_name, ", ".join(sorted({f.stem for f, _, _ in three}))))
+        raise SceneError(
+            "--interleaved: %s is not a bundled scene with 3-joint queries (%s)"
+            % (scene_name, ", ".join(sorted({f.stem for f, _, _ in three})))
+        )
     scene = load_scene(scene_file)
     default = EngineOptions.pairs_per_cell
-    print("RRTConnect on %s, seeds 1-%d interleaved: the auto map at the engine's default bin budget (%g) and at "
-          "the auto one (%g), and the exact planner; median solve ms, speed-up against the exact planner"
-          % (scene_file.name, n_seeds, default, AUTO_BIN_BUDGET[3]), file=out)
-    print("| query | exact ms | budget %g: ms, speed-up | budget %g (auto): ms, speed-up |"
-          % (default, AUTO_BIN_BUDGET[3]), file=out)
+    print(
+        "RRTConnect on %s, seeds 1-%d interleaved: the auto map at the engine's default bin budget (%g) and at "
+        "the auto one (%g), and the exact planner; median solve ms, speed-up against the exact planner"
+        % (scene_file.name, n_seeds, default, AUTO_BIN_BUDGET[3]),
+        file=out,
+    )
+    print(
+        "| query | exact ms | budget %g: ms, speed-up | budget %g (auto): ms, speed-up |"
+        % (default, AUTO_BIN_BUDGET[3]),
+        file=out,
+    )
     print("|---|---|---|---|", file=out)
     for q, chain in queries:
         ex = ExactChecker(chain, scene)
-        maps = [cached_map(chain, scene, resolution="auto", options=EngineOptions())[0],
-                cached_map(chain, scene, resolution="auto")[0]]
+        maps = [
+            cached_map(chain, scene, resolution="auto", options=EngineOptions())[0],
+            cached_map(chain, scene, resolution="auto")[0],
+        ]
         times = [[], [], []]
         for seed in range(1, n_seeds + 1):
             for i, cm in enumerate(maps):
                 r = plan(cm, q.start, q.goal, planner=PLANNER, time_limit=10.0, seed=seed, exact=ex)
                 times[i].append(r.solve_time_s if r.status == "exact" else float("inf"))
-            status, t, _ = plan_with_exact(chain, ex, q.start, q.goal, time_limit=10.0, seed=seed,
-                                           step=planner_range(maps[1]))
+            status, t, _ = plan_with_exact(
+                chain, ex, q.start, q.goal, time_limit=10.0, seed=seed, step=planner_range(maps[1])
+            )
             times[2].append(t if status == "exact" else float("inf"))
         med = [1e3 * statistics.median(v) for v in times]
-        print("| %s | %.1f | %.2f, %.0fx | %.2f, %.0fx |" % (q.name, med[2], med[0], med[2] / med[0], med[1],
-                                                          med[2] / med[1]), file=out)
+        print(
+            "| %s | %.1f | %.2f, %.0fx | %.2f, %.0fx |"
+            % (q.name, med[2], med[0], med[2] / med[0], med[1], med[2] / med[1]),
+            file=out,
+        )
 
 
 _ARENA = r"""
@@ -398,8 +452,13 @@ def arena_database(db, *, quick=False) -> dict:
     Benchmark object leaks at exit) and build the Planner Arena database from its log."""
     db = Path(db).absolute()
     log = db.with_suffix(".log")
-    spec = {"planners": ["RRTConnect", "RRT", "PRM", "KPIECE1", "BITstar"] if not quick else ["RRTConnect", "RRT"],
-            "max_time": 2.0, "runs": 10 if not quick else 3, "log": str(log), "db": str(db)}
+    spec = {
+        "planners": ["RRTConnect", "RRT", "PRM", "KPIECE1", "BITstar"] if not quick else ["RRTConnect", "RRT"],
+        "max_time": 2.0,
+        "runs": 10 if not quick else 3,
+        "log": str(log),
+        "db": str(db),
+    }
     if db.exists():
         db.unlink()
     # the child imports this very package (wherever it is), in a temporary folder: ompl's
@@ -408,10 +467,9 @@ def arena_database(db, *, quick=False) -> dict:
     here = str(Path(__file__).resolve().parents[1])
     env["PYTHONPATH"] = here + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     with tempfile.TemporaryDirectory() as tmp:
-        res = subprocess.run([sys.executable, "-c", _ARENA, json.dumps(spec)], capture_output=True, text=True,
-                             cwd=tmp, env=env)
+        res = subprocess.run(
+            [sys.executable, "-c", _ARENA, json.dumps(spec)], capture_output=True, text=True, cwd=tmp, env=env
+        )
     if res.returncode != 0:
         raise RuntimeError("the OMPL benchmark run failed: %s" % res.stderr.strip().splitlines()[-1:])
     return {"log": str(log), "summary": "%d planners x %d runs" % (len(spec["planners"]), spec["runs"])}
-
-

@@ -23,13 +23,14 @@ import numpy as np
 
 from ..io.bundled import data_dir
 
+
 class ExactCase(NamedTuple):
     """A row of the exact baseline: a bundled robot and scene."""
 
     label: str
-    robot: str    # file name among the bundled robots
+    robot: str  # file name among the bundled robots
     kwargs: dict  # load_robot keyword arguments
-    scene: str    # file name among the bundled scenes
+    scene: str  # file name among the bundled scenes
 
 
 class BuildCase(NamedTuple):
@@ -74,6 +75,7 @@ def median(values) -> float:
 
 # -- exact ------------------------------------------------------------------------
 
+
 def exact_costs(repeats: int = 3, n: int = 2000) -> list[dict]:
     """µs per ExactChecker.in_collision on every bundled robot × scene."""
     from .exact import bench_exact
@@ -88,13 +90,14 @@ def exact_costs(repeats: int = 3, n: int = 2000) -> list[dict]:
 
 def print_exact(out, repeats, quick) -> None:
     rows = exact_costs(repeats=repeats, n=500 if quick else 2000)
-    print("ExactChecker cost per check (python-fcl, chain's own primitives; median of %d repeats)" % repeats,
-          file=out)
+    print("ExactChecker cost per check (python-fcl, chain's own primitives; median of %d repeats)" % repeats, file=out)
     print("| robot | scene | joints | single check µs | batch µs/config |", file=out)
     print("|---|---|---|---|---|", file=out)
     for r in rows:
-        print("| %s | %s | %d | %.1f | %.1f |" % (r["robot"], r["scene"], r["joints"], r["single_us"],
-                                                 r["batch_us"]), file=out)
+        print(
+            "| %s | %s | %d | %.1f | %.1f |" % (r["robot"], r["scene"], r["joints"], r["single_us"], r["batch_us"]),
+            file=out,
+        )
 
 
 # -- build ------------------------------------------------------------------------
@@ -117,8 +120,9 @@ print(json.dumps({"time_s": dt, "peak_kib": peak, "base_kib": base,
 
 def build_in_child(robot, kwargs, scene, resolution, *, build=True) -> dict:
     """Build one map in a fresh interpreter: wall time and peak resident memory."""
-    spec = json.dumps({"robot": robot, "kwargs": kwargs, "scene": scene, "resolution": list(resolution),
-                       "build": build})
+    spec = json.dumps(
+        {"robot": robot, "kwargs": kwargs, "scene": scene, "resolution": list(resolution), "build": build}
+    )
     res = subprocess.run([sys.executable, "-c", _CHILD, spec], capture_output=True, text=True, check=True)
     return json.loads(res.stdout.strip().splitlines()[-1])
 
@@ -142,25 +146,29 @@ def brute_force_per_cell(chain, scene, resolution, *, samples=3000, repeats=3, s
 
 def print_build(out, repeats, quick) -> None:
     builds = BUILDS[:2] if quick else BUILDS
-    print("Map build (each in a fresh process; median of %d; peak = resident set of that process)" % repeats,
-          file=out)
+    print("Map build (each in a fresh process; median of %d; peak = resident set of that process)" % repeats, file=out)
     print("| case | grid | build s | peak MiB | free % | per-cell exact s (extrapolated) | speed-up |", file=out)
     print("|---|---|---|---|---|---|---|", file=out)
     first = BUILDS[0]
     baseline = build_in_child(first.robot, {}, first.scene, first.resolution, build=False)
     for label, robot, joints, scene, res in builds:
         kwargs = {"joints": joints} if joints else {}
-        reps = repeats if np.prod(res) <= 128 ** 3 else 1
+        reps = repeats if np.prod(res) <= 128**3 else 1
         runs = [build_in_child(robot, kwargs, scene, res) for _ in range(reps)]
         t = median([r["time_s"] for r in runs])
         peak = max(r["peak_kib"] for r in runs) / 1024.0
         chain, sc = load(robot, kwargs, scene)
         per_cell = brute_force_per_cell(chain, sc, res, samples=1000 if quick else 3000, repeats=repeats)
         brute = per_cell * float(np.prod(res))
-        print("| %s | %s | %.2f | %.0f | %.1f | %.1f | %.0fx |" % (
-            label, "x".join(map(str, res)), t, peak, 100 * runs[0]["free"], brute, brute / t), file=out)
-    print("(a fresh process that only imports and loads the inputs peaks at %.0f MiB)"
-          % (baseline["peak_kib"] / 1024.0), file=out)
+        print(
+            "| %s | %s | %.2f | %.0f | %.1f | %.1f | %.0fx |"
+            % (label, "x".join(map(str, res)), t, peak, 100 * runs[0]["free"], brute, brute / t),
+            file=out,
+        )
+    print(
+        "(a fresh process that only imports and loads the inputs peaks at %.0f MiB)" % (baseline["peak_kib"] / 1024.0),
+        file=out,
+    )
 
 
 def run(args, out) -> int:

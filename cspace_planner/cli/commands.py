@@ -31,12 +31,24 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-from .common import (EXIT_FAILED, EXIT_OK, OutputError, UsageError, add_robot_options, bundled, load_chain, number_type, parse_values, release_warnings, stream_or_null)
 from ..engine.auto import budget_text, is_auto
-from ..errors import MapError
-from ..io.pathfile import path_document, read_path_file
 from ..engine.options import MAX_MARGIN, MAX_TIME_LIMIT, EngineOptions
+from ..errors import MapError
 from ..io.mapfile import BASE_LEVEL
+from ..io.pathfile import path_document, read_path_file
+from .common import (
+    EXIT_FAILED,
+    EXIT_OK,
+    OutputError,
+    UsageError,
+    add_robot_options,
+    bundled,
+    load_chain,
+    number_type,
+    parse_values,
+    release_warnings,
+    stream_or_null,
+)
 
 if TYPE_CHECKING:
     from ..engine.cache import CachedMap
@@ -51,33 +63,60 @@ log = logging.getLogger(__name__)
 
 # -- shared option groups ----------------------------------------------------------
 
+
 def add_scene_option(p, required=True):
-    p.add_argument("--scene", required=required, help="scene file (project YAML, MoveIt .scene or PlanningScene "
-                                                       "YAML), or the name of a bundled scene")
+    p.add_argument(
+        "--scene",
+        required=required,
+        help="scene file (project YAML, MoveIt .scene or PlanningScene YAML), or the name of a bundled scene",
+    )
 
 
 def add_build_options(p):
     g = p.add_argument_group("map build options")
-    g.add_argument("--resolution", default=None,
-                   help="cells per joint: N, or N1,N2,...; 'auto' (default) balances the cells by each joint's "
-                        "lever arm (a cell of any joint moves the robot about equally far) and takes the auto "
-                        "bin budget (--bin-budget)")
-    g.add_argument("--bin-budget", metavar="PAIRS", default=None,
-                   help="obstacle-point x row pairs per map cell the engine may spend on finer link bins "
-                        "(default: %s with --resolution auto, else %g): more gives a tighter map (more "
-                        "certified-free cells) for a longer build; for planning through narrow passages try 48 "
-                        "(see the README's planning benchmark)"
-                        % (budget_text(), EngineOptions.pairs_per_cell))
-    g.add_argument("--margin", type=number_type("--margin", minimum=0.0, maximum=MAX_MARGIN), default=None,
-                   help="extra clearance around every obstacle, m (default 0, or a --map's own)")
-    g.add_argument("--self-collision", dest="self_collision", action="store_true", default=None,
-                   help="check collisions between the robot's links (the default, unless a --map was built "
-                        "without)")
-    g.add_argument("--no-self-collision", dest="self_collision", action="store_false",
-                   help="ignore collisions between the robot's links")
+    g.add_argument(
+        "--resolution",
+        default=None,
+        help="cells per joint: N, or N1,N2,...; 'auto' (default) balances the cells by each joint's "
+        "lever arm (a cell of any joint moves the robot about equally far) and takes the auto "
+        "bin budget (--bin-budget)",
+    )
+    g.add_argument(
+        "--bin-budget",
+        metavar="PAIRS",
+        default=None,
+        help="obstacle-point x row pairs per map cell the engine may spend on finer link bins "
+        "(default: %s with --resolution auto, else %g): more gives a tighter map (more "
+        "certified-free cells) for a longer build; for planning through narrow passages try 48 "
+        "(see the README's planning benchmark)" % (budget_text(), EngineOptions.pairs_per_cell),
+    )
+    g.add_argument(
+        "--margin",
+        type=number_type("--margin", minimum=0.0, maximum=MAX_MARGIN),
+        default=None,
+        help="extra clearance around every obstacle, m (default 0, or a --map's own)",
+    )
+    g.add_argument(
+        "--self-collision",
+        dest="self_collision",
+        action="store_true",
+        default=None,
+        help="check collisions between the robot's links (the default, unless a --map was built without)",
+    )
+    g.add_argument(
+        "--no-self-collision",
+        dest="self_collision",
+        action="store_false",
+        help="ignore collisions between the robot's links",
+    )
     g.add_argument("--srdf", help="MoveIt SRDF whose disable_collisions pairs are allowed")
-    g.add_argument("--allow", action="append", default=[], metavar="LINK_A,LINK_B",
-                   help="allow contact between two links; repeatable")
+    g.add_argument(
+        "--allow",
+        action="append",
+        default=[],
+        metavar="LINK_A,LINK_B",
+        help="allow contact between two links; repeatable",
+    )
     g.add_argument("--no-cache", action="store_true", help="build afresh and do not keep the map in the cache")
     g.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -103,8 +142,10 @@ def resolution_arg(text, chain) -> list | str:
     if len(values) == 1:
         values = values * chain.n
     if len(values) != chain.n:
-        raise UsageError("--resolution has %d values; the chain has %d active joints (%s)"
-                         % (len(values), chain.n, ", ".join(chain.joint_names)))
+        raise UsageError(
+            "--resolution has %d values; the chain has %d active joints (%s)"
+            % (len(values), chain.n, ", ".join(chain.joint_names))
+        )
     return values
 
 
@@ -164,19 +205,26 @@ class Settings:
     def exact_checker(self, chain, scene, *, padding=0.0):
         from ..collision.exact import ExactChecker
 
-        return ExactChecker(chain, scene, self_collision=self.self_collision, allowed_pairs=self.allowed_pairs,
-                            srdf=self.srdf, padding=padding)
+        return ExactChecker(
+            chain,
+            scene,
+            self_collision=self.self_collision,
+            allowed_pairs=self.allowed_pairs,
+            srdf=self.srdf,
+            padding=padding,
+        )
 
     def summary(self) -> str:
-        """"margin 0 m, self-collision off (from the map)": consecutive items of one source share its tag."""
+        """ "margin 0 m, self-collision off (from the map)": consecutive items of one source share its tag."""
         groups = []
         for text, source in self.items:
             if groups and groups[-1][1] == source:
                 groups[-1][0].append(text)
             else:
                 groups.append(([text], source))
-        return ", ".join("%s%s" % (", ".join(texts), "" if source == "default" else " (%s)" % source)
-                         for texts, source in groups)
+        return ", ".join(
+            "%s%s" % (", ".join(texts), "" if source == "default" else " (%s)" % source) for texts, source in groups
+        )
 
 
 def _same(a, b) -> bool:
@@ -217,17 +265,25 @@ def map_settings(args, chain, cmap=None, where="map") -> Settings:
 
     map_margin = float(meta.get("margin", 0.0)) if cmap is not None else 0.0
     if args.margin is not None and cmap is not None and not _same(args.margin, map_margin):
-        raise MapError("%s: built with margin %s m, asked for --margin %s m (rebuild the map, or leave --margin "
-                       "out to use the map's)" % ((where,) + _both(map_margin, args.margin)))
+        raise MapError(
+            "%s: built with margin %s m, asked for --margin %s m (rebuild the map, or leave --margin "
+            "out to use the map's)" % ((where,) + _both(map_margin, args.margin))
+        )
     st.margin, source = pick(args.margin, map_margin, 0.0)
     st.items.append(SettingItem("margin %g m" % st.margin, source))
 
     map_self = bool(meta.get("self_collision", True))
     if args.self_collision is not None and cmap is not None and args.self_collision != map_self:
-        raise MapError("%s: built with self-collision %s, asked for self-collision %s (rebuild the map, or leave "
-                       "--%sself-collision out to use the map's)" % (where, "on" if map_self else "off",
-                                                                     "on" if args.self_collision else "off",
-                                                                     "" if args.self_collision else "no-"))
+        raise MapError(
+            "%s: built with self-collision %s, asked for self-collision %s (rebuild the map, or leave "
+            "--%sself-collision out to use the map's)"
+            % (
+                where,
+                "on" if map_self else "off",
+                "on" if args.self_collision else "off",
+                "" if args.self_collision else "no-",
+            )
+        )
     st.self_collision, source = pick(args.self_collision, map_self, True)
     st.items.append(SettingItem("self-collision %s" % ("on" if st.self_collision else "off"), source))
 
@@ -251,24 +307,43 @@ def _pick_allowed_pairs(st, args, chain, cmap, where) -> None:
         rules = SelfCollisionRules(chain, allowed_pairs=st.allowed_pairs, srdf=st.srdf)
         if cmap is not None and rules.digest() != meta.get("rules_digest"):
             recorded = _map_pairs(cmap)
-            raise MapError("%s: built with other allowed link pairs (%s), asked for %s (--srdf/--allow)"
-                           % (where, _pairs_text(recorded) if recorded is not None else
-                              "rules hash %s..." % str(meta.get("rules_digest"))[:12], _pairs_text(rules.listed)))
+            raise MapError(
+                "%s: built with other allowed link pairs (%s), asked for %s (--srdf/--allow)"
+                % (
+                    where,
+                    _pairs_text(recorded)
+                    if recorded is not None
+                    else "rules hash %s..." % str(meta.get("rules_digest"))[:12],
+                    _pairs_text(rules.listed),
+                )
+            )
         source = "given" if cmap is None else "given, as the map's"
     elif cmap is not None:
         recorded = _map_pairs(cmap)
         rules = SelfCollisionRules(chain, allowed_pairs=recorded or ())
         if rules.digest() != meta.get("rules_digest"):
-            raise MapError("%s: built with allowed link pairs %s; give the --srdf or --allow it was built with"
-                           % (where, "that it records only as a hash" if recorded is None else
-                              "(%s) that do not give its self-collision rules" % _pairs_text(recorded)))
+            raise MapError(
+                "%s: built with allowed link pairs %s; give the --srdf or --allow it was built with"
+                % (
+                    where,
+                    "that it records only as a hash"
+                    if recorded is None
+                    else "(%s) that do not give its self-collision rules" % _pairs_text(recorded),
+                )
+            )
         st.allowed_pairs = sorted(tuple(sorted(p)) for p in rules.listed)
         source = "from the map"
     else:
         rules, source = None, "default"
     st.n_allowed = len(rules.listed) if rules is not None else 0
-    st.items.append(SettingItem("%d allowed link pair%s" % (st.n_allowed, "s" * (st.n_allowed > 1))
-                                if st.n_allowed else "no allowed link pairs", source))
+    st.items.append(
+        SettingItem(
+            "%d allowed link pair%s" % (st.n_allowed, "s" * (st.n_allowed > 1))
+            if st.n_allowed
+            else "no allowed link pairs",
+            source,
+        )
+    )
 
 
 def _check_grid_settings(args, chain, cmap, where) -> None:
@@ -281,15 +356,17 @@ def _check_grid_settings(args, chain, cmap, where) -> None:
         res = resolution_arg(args.resolution, chain)
         asked = list(auto_resolution(chain) if res == "auto" else resolution_of(chain, res))
         if [int(r) for r in asked] != list(cmap.shape):
-            raise MapError("%s: built at resolution %s, asked for --resolution %s (%s)"
-                           % (where, "x".join(map(str, cmap.shape)), args.resolution,
-                              "x".join(str(int(r)) for r in asked)))
+            raise MapError(
+                "%s: built at resolution %s, asked for --resolution %s (%s)"
+                % (where, "x".join(map(str, cmap.shape)), args.resolution, "x".join(str(int(r)) for r in asked))
+            )
     if args.bin_budget is not None:
         asked = engine_options_arg(args.bin_budget).pairs_per_cell
         recorded = ((cmap.meta.get("stats") or {}).get("options") or {}).get("pairs_per_cell")
         if recorded is not None and not _same(asked, recorded):
-            raise MapError("%s: built with bin budget %s, asked for --bin-budget %s"
-                           % ((where,) + _both(recorded, asked)))
+            raise MapError(
+                "%s: built with bin budget %s, asked for --bin-budget %s" % ((where,) + _both(recorded, asked))
+            )
 
 
 def read_map_arg(args):
@@ -325,8 +402,9 @@ def chain_for_map(args, cmap, where="map") -> MapChain:
     except RobotModelError as exc:
         if not joints_from_map:
             raise
-        raise MapError("%s: built for another robot model, with joints %s: %s"
-                       % (where, ", ".join(cmap.joint_names), exc)) from None
+        raise MapError(
+            "%s: built for another robot model, with joints %s: %s" % (where, ", ".join(cmap.joint_names), exc)
+        ) from None
     fixed = None
     if not args.fix and locked:
         chain, fixed = _lock_as_the_map(args, chain, locked)
@@ -346,10 +424,11 @@ def _refuse_locking_active_joints(args, cmap, where) -> None:
 
     both = [name for name in parse_fixed(args.fix) if name in cmap.joint_names]
     if both:
-        raise MapError("%s: built with joint %s active, asked to lock it (--fix %s); a map answers only for "
-                       "its active joints: leave %s out of --fix, or build a map with it locked (keep it in "
-                       "--fix and name the active joints with --joints)"
-                       % (where, both[0], both[0], both[0]))
+        raise MapError(
+            "%s: built with joint %s active, asked to lock it (--fix %s); a map answers only for "
+            "its active joints: leave %s out of --fix, or build a map with it locked (keep it in "
+            "--fix and name the active joints with --joints)" % (where, both[0], both[0], both[0])
+        )
 
 
 def _lock_as_the_map(args, chain, locked) -> tuple[Chain, dict]:
@@ -360,8 +439,9 @@ def _lock_as_the_map(args, chain, locked) -> tuple[Chain, dict]:
 
     fixed, tried = {}, set()
     while True:
-        differ = [k for k, v in locked.items() if k in chain.locked and k not in tried
-                  and not _same(chain.locked[k], v)]
+        differ = [
+            k for k, v in locked.items() if k in chain.locked and k not in tried and not _same(chain.locked[k], v)
+        ]
         if not differ:
             break
         tried.add(differ[0])
@@ -379,9 +459,13 @@ def _limit_as_the_map(args, chain, cmap, fixed, where) -> tuple[Chain, dict]:
     from the map (None: the command line's). MapError when the robot refuses them."""
     from ..errors import RobotModelError
 
-    differ = {name: (float(lo), float(hi)) for name, lo, hi, w, clo, chi in
-              zip(cmap.joint_names, cmap.lower, cmap.upper, cmap.wrap, chain.lower, chain.upper)
-              if not w and not (_same(lo, clo) and _same(hi, chi))}
+    differ = {
+        name: (float(lo), float(hi))
+        for name, lo, hi, w, clo, chi in zip(
+            cmap.joint_names, cmap.lower, cmap.upper, cmap.wrap, chain.lower, chain.upper
+        )
+        if not w and not (_same(lo, clo) and _same(hi, chi))
+    }
     if differ:
         try:
             chain = load_chain(args, fixed=fixed, limits=differ)
@@ -394,25 +478,35 @@ def _check_chain_fits_map(chain, cmap, locked, where) -> None:
     """MapError naming the joint and both values unless ``chain`` has the map's active joints,
     their kinds (continuous or bounded) and limits, and its ``locked`` joints and values."""
     if tuple(chain.joint_names) != tuple(cmap.joint_names):
-        raise MapError("%s: built for joints %s, asked for %s" % (where, ", ".join(cmap.joint_names),
-                                                                  ", ".join(chain.joint_names)))
-    for name, lo, hi, w, clo, chi, cw in zip(cmap.joint_names, cmap.lower, cmap.upper, cmap.wrap, chain.lower,
-                                             chain.upper, chain.wrap):
+        raise MapError(
+            "%s: built for joints %s, asked for %s" % (where, ", ".join(cmap.joint_names), ", ".join(chain.joint_names))
+        )
+    for name, lo, hi, w, clo, chi, cw in zip(
+        cmap.joint_names, cmap.lower, cmap.upper, cmap.wrap, chain.lower, chain.upper, chain.wrap
+    ):
         if bool(w) != bool(cw):
-            raise MapError("%s: built with joint %s %s, asked for it %s" % (
-                where, name, "continuous" if w else "bounded", "continuous" if cw else "bounded (--limit)"))
+            raise MapError(
+                "%s: built with joint %s %s, asked for it %s"
+                % (where, name, "continuous" if w else "bounded", "continuous" if cw else "bounded (--limit)")
+            )
         if not w and not (_same(lo, clo) and _same(hi, chi)):
             (lo_text, clo_text), (hi_text, chi_text) = _both(lo, clo), _both(hi, chi)
-            raise MapError("%s: built for limits [%s, %s] of joint %s, asked for [%s, %s] (--limit)"
-                           % (where, lo_text, hi_text, name, clo_text, chi_text))
+            raise MapError(
+                "%s: built for limits [%s, %s] of joint %s, asked for [%s, %s] (--limit)"
+                % (where, lo_text, hi_text, name, clo_text, chi_text)
+            )
     asked = dict(chain.locked)
     if set(asked) != set(locked):
-        raise MapError("%s: built with locked joints %s, asked for %s" % (
-            where, ", ".join(sorted(locked)) or "none", ", ".join(sorted(asked)) or "none"))
+        raise MapError(
+            "%s: built with locked joints %s, asked for %s"
+            % (where, ", ".join(sorted(locked)) or "none", ", ".join(sorted(asked)) or "none")
+        )
     for name, value in asked.items():
         if not _same(value, locked[name]):
-            raise MapError("%s: built with joint %s locked at %s, asked for %s (--fix)"
-                           % ((where, name) + _both(locked[name], value)))
+            raise MapError(
+                "%s: built with joint %s locked at %s, asked for %s (--fix)"
+                % ((where, name) + _both(locked[name], value))
+            )
 
 
 def obtain_map(args, chain, scene, settings, cmap=None) -> CachedMap:
@@ -423,9 +517,18 @@ def obtain_map(args, chain, scene, settings, cmap=None) -> CachedMap:
     if cmap is not None:
         return CachedMap(cmap, True, Path(args.map))
     res = resolution_arg(args.resolution, chain)
-    return cached_map(chain, scene, resolution=res, margin=settings.margin, self_collision=settings.self_collision,
-                      allowed_pairs=settings.allowed_pairs, srdf=settings.srdf, use_cache=not args.no_cache,
-                      progress=Progress(not args.quiet), options=engine_options_arg(args.bin_budget))
+    return cached_map(
+        chain,
+        scene,
+        resolution=res,
+        margin=settings.margin,
+        self_collision=settings.self_collision,
+        allowed_pairs=settings.allowed_pairs,
+        srdf=settings.srdf,
+        use_cache=not args.no_cache,
+        progress=Progress(not args.quiet),
+        options=engine_options_arg(args.bin_budget),
+    )
 
 
 def settings_line(settings, taken) -> str:
@@ -445,16 +548,23 @@ def engine_options_arg(text):
             raise ValueError(text)
         value = float(text)
     except ValueError:
-        raise UsageError("--bin-budget expects a positive number of pairs per map cell (e.g. %g or 48), got %r"
-                         % (EngineOptions.pairs_per_cell, text)) from None
+        raise UsageError(
+            "--bin-budget expects a positive number of pairs per map cell (e.g. %g or 48), got %r"
+            % (EngineOptions.pairs_per_cell, text)
+        ) from None
     return EngineOptions(pairs_per_cell=value)
 
 
 def input_files(args) -> list:
     """(option, path) of every input file a command reads (robot, scene, SRDF, map, path)."""
     out = []
-    for option, attr, kind in (("the robot", "urdf", "robots"), ("--scene", "scene", "scenes"),
-                               ("--srdf", "srdf", None), ("--map", "map", None), ("--path", "path", None)):
+    for option, attr, kind in (
+        ("the robot", "urdf", "robots"),
+        ("--scene", "scene", "scenes"),
+        ("--srdf", "srdf", None),
+        ("--map", "map", None),
+        ("--path", "path", None),
+    ):
         value = getattr(args, attr, None)
         if isinstance(value, str) and value:
             out.append((option, bundled(value, kind) if kind else Path(value).expanduser()))
@@ -515,12 +625,15 @@ def check_output(path, what, inputs=(), *, stdout_ok=True):
         except OSError as exc:
             raise UsageError("%s %s is not writable: %s" % (what, p, exc.strerror or exc)) from None
         if not names_an_open_file(str(p)) and not os.access(folder, os.W_OK | os.X_OK):
-            raise UsageError("%s %s%s: folder %s is not writable (the file is replaced through a temporary "
-                             "file there)" % (what, p, via, folder))
+            raise UsageError(
+                "%s %s%s: folder %s is not writable (the file is replaced through a temporary "
+                "file there)" % (what, p, via, folder)
+            )
     for option, inp in inputs:
         if _is_same_file(p, inp):
-            raise UsageError("%s %s is the file given as %s (%s); refusing to overwrite an input"
-                             % (what, p, option, inp))
+            raise UsageError(
+                "%s %s is the file given as %s (%s); refusing to overwrite an input" % (what, p, option, inp)
+            )
     return p
 
 
@@ -566,11 +679,14 @@ def check_outputs(args, *targets):
     out = [check_output(path, what, inputs) for path, what in targets]
     given = [(t, what) for t, (_, what) in zip(out, targets) if t is not None]
     for i, (a, wa) in enumerate(given):
-        for b, wb in given[i + 1:]:
-            if (a is STDOUT and b is STDOUT) or (a is not STDOUT and b is not STDOUT and
-                                                 (a.resolve() == b.resolve() or _is_same_file(a, b))):
-                raise UsageError("%s and %s %s" % (wa, wb, "both write to standard output" if a is STDOUT else
-                                                   "are the same file (%s)" % a))
+        for b, wb in given[i + 1 :]:
+            if (a is STDOUT and b is STDOUT) or (
+                a is not STDOUT and b is not STDOUT and (a.resolve() == b.resolve() or _is_same_file(a, b))
+            ):
+                raise UsageError(
+                    "%s and %s %s"
+                    % (wa, wb, "both write to standard output" if a is STDOUT else "are the same file (%s)" % a)
+                )
     return out
 
 
@@ -593,8 +709,9 @@ def write_output(target, data: bytes, what: str) -> None:
     except BrokenPipeError:
         raise
     except OSError as exc:
-        raise OutputError("cannot write %s %s: %s" % (what, "to standard output" if target is STDOUT else target,
-                                                     exc.strerror or exc)) from None
+        raise OutputError(
+            "cannot write %s %s: %s" % (what, "to standard output" if target is STDOUT else target, exc.strerror or exc)
+        ) from None
 
 
 def save_map(cmap, target) -> None:
@@ -617,29 +734,59 @@ def message_stream(out, *targets):
 def map_summary(cmap, out, *, reused=False, where=None) -> None:
     st = cmap.stats
     cells = int(np.prod(cmap.shape))
-    print("map: %s cells (%s), free %.1f%%%s" % (
-        format(cells, ","), " x ".join("%d %s" % (n, j) for n, j in zip(cmap.shape, cmap.joint_names)),
-        100 * cmap.free_fraction, "" if not where else ", %s %s" % ("reused" if reused else "saved to", where)),
-        file=out)
+    print(
+        "map: %s cells (%s), free %.1f%%%s"
+        % (
+            format(cells, ","),
+            " x ".join("%d %s" % (n, j) for n, j in zip(cmap.shape, cmap.joint_names)),
+            100 * cmap.free_fraction,
+            "" if not where else ", %s %s" % ("reused" if reused else "saved to", where),
+        ),
+        file=out,
+    )
     if st:
         budget = st.get("options", {}).get("pairs_per_cell")
-        print("build time %.2f s, margin %g m, self-collision %s%s" % (
-            st.get("time_s", 0.0), st.get("margin", 0.0), "on" if st.get("self_collision", True) else "off",
-            "" if budget is None else ", bin budget %g" % budget), file=out)
+        print(
+            "build time %.2f s, margin %g m, self-collision %s%s"
+            % (
+                st.get("time_s", 0.0),
+                st.get("margin", 0.0),
+                "on" if st.get("self_collision", True) else "off",
+                "" if budget is None else ", bin budget %g" % budget,
+            ),
+            file=out,
+        )
         if st.get("base_in_collision"):
-            print("the robot's base touches: %s (every configuration collides)"
-                  % ", ".join(sorted({b for _, b in st["base_in_collision"]})), file=out)
+            print(
+                "the robot's base touches: %s (every configuration collides)"
+                % ", ".join(sorted({b for _, b in st["base_in_collision"]})),
+                file=out,
+            )
         for warning in st.get("warnings", []):
             print("warning: %s" % warning, file=out)
-        print("  %-5s %-22s %12s %12s %12s %14s %8s" % ("level", "joint", "rows", "evaluated", "pruned", "points",
-                                                       "time s"), file=out)
+        print(
+            "  %-5s %-22s %12s %12s %12s %14s %8s"
+            % ("level", "joint", "rows", "evaluated", "pruned", "points", "time s"),
+            file=out,
+        )
         for lv in st.get("levels", []):
-            print("  %-5d %-22s %12d %12d %12d %14d %8.2f" % (
-                lv["level"], lv["joint"], lv["rows_total"], lv["rows_evaluated"], lv["rows_pruned"],
-                lv["points"], lv["time_s"]), file=out)
+            print(
+                "  %-5d %-22s %12d %12d %12d %14d %8.2f"
+                % (
+                    lv["level"],
+                    lv["joint"],
+                    lv["rows_total"],
+                    lv["rows_evaluated"],
+                    lv["rows_pruned"],
+                    lv["points"],
+                    lv["time_s"],
+                ),
+                file=out,
+            )
 
 
 # -- commands ---------------------------------------------------------------------
+
 
 def cmd_scene(args, out) -> int:
     scene = load_scene_arg(args)
@@ -654,15 +801,19 @@ def cmd_check(args, out) -> int:
     settings = map_settings(args, chain, cmap, str(args.map))
     q = parse_values(args.q, what="--q")
     if len(q) != chain.n:
-        raise UsageError("--q has %d values; the chain has %d active joints (%s)"
-                         % (len(q), chain.n, ", ".join(chain.joint_names)))
+        raise UsageError(
+            "--q has %d values; the chain has %d active joints (%s)" % (len(q), chain.n, ", ".join(chain.joint_names))
+        )
     if cmap is not None:
         cmap.check_matches(chain=chain, scene=scene, where=str(args.map))
     exact = settings.exact_checker(chain, scene, padding=settings.margin)
     print(settings_line(settings, taken), file=out)
     print("configuration: %s" % "  ".join("%s=%.6g" % (n, v) for n, v in zip(chain.joint_names, q)), file=out)
-    outside = [n for n, v, lo, hi, w in zip(chain.joint_names, q, chain.lower, chain.upper, chain.wrap)
-               if not w and not lo <= v <= hi]
+    outside = [
+        n
+        for n, v, lo, hi, w in zip(chain.joint_names, q, chain.lower, chain.upper, chain.wrap)
+        if not w and not lo <= v <= hi
+    ]
     if outside:
         print("outside the joint limits: %s" % ", ".join(outside), file=out)
     pairs = exact.colliding_pairs(q)
@@ -681,8 +832,10 @@ def cmd_check(args, out) -> int:
             body = int(cmap.level[cell]) if cmap.level is not None else 0
             name = "base" if body == BASE_LEVEL else (chain.bodies[body].name if 0 < body < len(chain.bodies) else "?")
             verdict = "not free (cell %s; first colliding body %s)" % (cell, name)
-        print("map:   %s [%s map, %s]" % (verdict, "x".join(map(str, cmap.shape)), "reused" if reused else "built"),
-              file=out)
+        print(
+            "map:   %s [%s map, %s]" % (verdict, "x".join(map(str, cmap.shape)), "reused" if reused else "built"),
+            file=out,
+        )
     return EXIT_OK
 
 
@@ -702,8 +855,8 @@ def cmd_build(args, out) -> int:
 
 
 def cmd_info(args, out) -> int:
-    from ..io.mapfile import FORMAT_VERSION
     from ..engine.cmap import CSpaceMap
+    from ..io.mapfile import FORMAT_VERSION
 
     cmap = CSpaceMap.load(args.map)
     m = cmap.meta
@@ -723,10 +876,10 @@ class PlanSetup(NamedTuple):
 
     chain: Chain
     scene: Scene
-    start: np.ndarray     # (n,) joint values
-    goal: np.ndarray      # (n,) joint values
-    query: Query | None   # the scene's query of --query, None with --start/--goal
-    taken: list[str]      # what chain_for_map took from the --map
+    start: np.ndarray  # (n,) joint values
+    goal: np.ndarray  # (n,) joint values
+    query: Query | None  # the scene's query of --query, None with --start/--goal
+    taken: list[str]  # what chain_for_map took from the --map
 
 
 def _query_setup(args, cmap=None) -> PlanSetup:
@@ -750,8 +903,10 @@ def _query_setup(args, cmap=None) -> PlanSetup:
         start, goal = parse_values(args.start, what="--start"), parse_values(args.goal, what="--goal")
     for what, q in (("start", start), ("goal", goal)):
         if len(q) != chain.n:
-            raise UsageError("%s has %d values; the chain has %d active joints (%s)"
-                             % (what, len(q), chain.n, ", ".join(chain.joint_names)))
+            raise UsageError(
+                "%s has %d values; the chain has %d active joints (%s)"
+                % (what, len(q), chain.n, ", ".join(chain.joint_names))
+            )
     return PlanSetup(chain, scene, start, goal, query, taken)
 
 
@@ -780,16 +935,32 @@ def cmd_plan(args, out) -> int:
     _check_endpoints(chain, exact, start, goal, settings.margin)  # before any map is built
     cmap, reused, where = obtain_map(args, chain, scene, settings, cmap)
     print(settings_line(settings, setup.taken), file=out)
-    print("map: %s cells, free %.1f%% (%s)" % ("x".join(map(str, cmap.shape)), 100 * cmap.free_fraction,
-                                              "reused from %s" % where if reused else
-                                              "built in %.2f s" % cmap.stats.get("time_s", 0.0)), file=out)
+    print(
+        "map: %s cells, free %.1f%% (%s)"
+        % (
+            "x".join(map(str, cmap.shape)),
+            100 * cmap.free_fraction,
+            "reused from %s" % where if reused else "built in %.2f s" % cmap.stats.get("time_s", 0.0),
+        ),
+        file=out,
+    )
     result = plan(cmap, start, goal, planner=args.planner, time_limit=args.time_limit, seed=args.seed, exact=exact)
     attached = result.meta.get("attached") or []
-    print("plan: %s with %s in %.3f s, %d waypoints, certified %s%s%s" % (
-        result.status, result.planner, result.solve_time_s, len(result.path), "yes" if result.certified else "no",
-        "" if not attached else " (%s joined to the certified cells by a clearance-certified motion)"
-        % " and ".join(attached),
-        "" if not result.reason else " (%s)" % result.reason), file=out)
+    print(
+        "plan: %s with %s in %.3f s, %d waypoints, certified %s%s%s"
+        % (
+            result.status,
+            result.planner,
+            result.solve_time_s,
+            len(result.path),
+            "yes" if result.certified else "no",
+            ""
+            if not attached
+            else " (%s joined to the certified cells by a clearance-certified motion)" % " and ".join(attached),
+            "" if not result.reason else " (%s)" % result.reason,
+        ),
+        file=out,
+    )
     if result.status not in ("exact",):
         print("planning %s: %s" % (result.status, result.reason or "no path found"), file=stream_or_null(sys.stderr))
         return EXIT_FAILED
@@ -801,8 +972,14 @@ def cmd_plan(args, out) -> int:
         print("path written to %s" % ("standard output" if path_out is STDOUT else path_out), file=out)
     if html_out is not None:
         save_html(html_out, chain, scene, result.path, cmap=cmap if args.cspace else None, cspace=args.cspace)
-        print("replay written to %s%s" % ("standard output" if html_out is STDOUT else html_out,
-                                         "" if html_out is STDOUT else " (open it in a browser)"), file=out)
+        print(
+            "replay written to %s%s"
+            % (
+                "standard output" if html_out is STDOUT else html_out,
+                "" if html_out is STDOUT else " (open it in a browser)",
+            ),
+            file=out,
+        )
     if args.view:
         serve_viewer(chain, scene, result.path, cmap if args.cspace else None, args.cspace, out)
     return EXIT_OK
@@ -889,10 +1066,17 @@ def register(sub) -> None:
     p.add_argument("--map", help="a saved map to use (must match robot and scene)")
     add_build_options(p)
     p.add_argument("--planner", default="RRTConnect", help="OMPL planner (default RRTConnect)")
-    p.add_argument("--time-limit", type=number_type("--time-limit", positive=True, maximum=MAX_TIME_LIMIT),
-                   default=5.0, help="planning time budget, s")
-    p.add_argument("--seed", type=number_type("--seed", integer=True, minimum=0, maximum=2 ** 32 - 1),
-                   help="random seed for repeatable plans (0 to 2^32-1)")
+    p.add_argument(
+        "--time-limit",
+        type=number_type("--time-limit", positive=True, maximum=MAX_TIME_LIMIT),
+        default=5.0,
+        help="planning time budget, s",
+    )
+    p.add_argument(
+        "--seed",
+        type=number_type("--seed", integer=True, minimum=0, maximum=2**32 - 1),
+        help="random seed for repeatable plans (0 to 2^32-1)",
+    )
     p.add_argument("-o", "--output", help="write the path as JSON ('-': standard output)")
     p.add_argument("--html", help="write a self-contained replay page ('-': standard output)")
     p.add_argument("--cspace", action="store_true", help="draw the C-space view too (2 or 3 joints)")
@@ -903,8 +1087,9 @@ def register(sub) -> None:
     add_robot_options(p)
     add_scene_option(p)
     p.add_argument("--path", required=True, help="path JSON written by plan -o")
-    p.add_argument("--html", help="write a self-contained replay page instead of serving a live view ('-': "
-                                  "standard output)")
+    p.add_argument(
+        "--html", help="write a self-contained replay page instead of serving a live view ('-': standard output)"
+    )
     p.add_argument("--cspace", action="store_true", help="draw the C-space view too (builds or reuses the map)")
     p.add_argument("--map", help="a saved map for --cspace")
     add_build_options(p)
@@ -916,14 +1101,24 @@ def register(sub) -> None:
 
     p = sub.add_parser("bench", help="benchmarks: exact checker, map build, planning")
     p.add_argument("what", choices=["exact", "build", "plan"])
-    p.add_argument("--repeats", type=number_type("--repeats", integer=True, minimum=1), default=3,
-                   help="repeats per measurement (medians are printed)")
+    p.add_argument(
+        "--repeats",
+        type=number_type("--repeats", integer=True, minimum=1),
+        default=3,
+        help="repeats per measurement (medians are printed)",
+    )
     p.add_argument("--quick", action="store_true", help="smaller problems, for a smoke test")
     p.add_argument("--arena", help="plan: also write an OMPL benchmark log and Planner Arena database here")
-    p.add_argument("--interleaved", metavar="SCENE",
-                   help="plan: instead, the auto map's bin budget against the engine's default on this scene's "
-                        "3-joint queries, seeds interleaved")
-    p.add_argument("--seeds", type=number_type("--seeds", integer=True, minimum=1), default=40,
-                   help="plan --interleaved: seeds per query (default 40)")
+    p.add_argument(
+        "--interleaved",
+        metavar="SCENE",
+        help="plan: instead, the auto map's bin budget against the engine's default on this scene's "
+        "3-joint queries, seeds interleaved",
+    )
+    p.add_argument(
+        "--seeds",
+        type=number_type("--seeds", integer=True, minimum=1),
+        default=40,
+        help="plan --interleaved: seeds per query (default 40)",
+    )
     p.set_defaults(func=cmd_bench)
-

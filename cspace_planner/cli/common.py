@@ -13,9 +13,9 @@ import signal
 
 import numpy as np
 
+from ..errors import CSpaceError
 from ..io.bundled import resolve as bundled
 from ..io.pathfile import MAX_PATH_VALUE
-from ..errors import CSpaceError
 
 log = logging.getLogger(__name__)
 
@@ -67,8 +67,9 @@ def parse_values(text: str, *, what: str = "joint values") -> np.ndarray:
         v = float(m.group(1))
         v = math.radians(v) if m.group(2) else v
         if not math.isfinite(v) or abs(v) > MAX_COMMAND_LINE_VALUE:
-            raise UsageError("%s: %r is not a joint value (finite, at most %g in magnitude)"
-                             % (what, tok, MAX_COMMAND_LINE_VALUE))
+            raise UsageError(
+                "%s: %r is not a joint value (finite, at most %g in magnitude)" % (what, tok, MAX_COMMAND_LINE_VALUE)
+            )
         out.append(v)
     return np.array(out)
 
@@ -76,6 +77,7 @@ def parse_values(text: str, *, what: str = "joint values") -> np.ndarray:
 def number_type(what: str, *, minimum=None, positive=False, maximum=None, integer=False):
     """An argparse ``type=`` for a finite number (``integer``: a whole one) with bounds;
     argparse turns its refusal into a usage error naming the option."""
+
     def convert(text):
         kind = "an integer" if integer else "a finite number"
         fmt = "%d" if integer else "%g"
@@ -87,18 +89,38 @@ def number_type(what: str, *, minimum=None, positive=False, maximum=None, intege
             m = (_INTEGER if integer else _NUMBER).match(text.strip())
             if m and (integer or not m.group(2)) and len(text) <= 400:  # int() refuses 4300+ digits
                 value = int(m.group(0)) if integer else float(m.group(1))
-        if value is None or not math.isfinite(value) or (positive and not value > 0) or \
-                (minimum is not None and value < minimum) or (maximum is not None and value > maximum):
+        if (
+            value is None
+            or not math.isfinite(value)
+            or (positive and not value > 0)
+            or (minimum is not None and value < minimum)
+            or (maximum is not None and value > maximum)
+        ):
             raise argparse.ArgumentTypeError("expected %s %s, got %r" % (kind, " and ".join(bounds), text))
         return value
+
     convert.__name__ = what  # argparse names the type in its messages
     return convert
 
 
 # options whose value may start with "-" (a negative joint value or number): "--start -0.5,0.8" is
 # joined into "--start=-0.5,0.8" before argparse, which would take "-0.5,0.8" for an option
-VALUE_OPTIONS = frozenset(("--start", "--goal", "--q", "--fix", "--limit", "--margin", "--time-limit", "--seed",
-                           "--repeats", "--seeds", "--bin-budget", "--resolution"))
+VALUE_OPTIONS = frozenset(
+    (
+        "--start",
+        "--goal",
+        "--q",
+        "--fix",
+        "--limit",
+        "--margin",
+        "--time-limit",
+        "--seed",
+        "--repeats",
+        "--seeds",
+        "--bin-budget",
+        "--resolution",
+    )
+)
 _NEGATIVE = re.compile(r"^-(?:\d|\.\d)")
 
 
@@ -112,8 +134,9 @@ def join_negative_values(argv) -> list:
         if a == "--":
             out.extend(args[i:])
             break
-        full = [o for o in VALUE_OPTIONS if o == a] or [o for o in VALUE_OPTIONS if a.startswith("--") and
-                                                         len(a) > 2 and o.startswith(a)]
+        full = [o for o in VALUE_OPTIONS if o == a] or [
+            o for o in VALUE_OPTIONS if a.startswith("--") and len(a) > 2 and o.startswith(a)
+        ]
         if len(full) == 1 and i + 1 < len(args) and _NEGATIVE.match(args[i + 1]):
             out.append("%s=%s" % (a, args[i + 1]))
             i += 2
@@ -152,8 +175,10 @@ def parse_limits(items) -> dict:
         lo_text, colon, hi_text = value.partition(":")
         if not sep or not name.strip() or not colon or not lo_text.strip() or not hi_text.strip():
             raise UsageError("--limit expects name=lower:upper, got %r" % item)
-        limits[name.strip()] = (parse_value(lo_text, what="--limit %s lower" % name),
-                                parse_value(hi_text, what="--limit %s upper" % name))
+        limits[name.strip()] = (
+            parse_value(lo_text, what="--limit %s lower" % name),
+            parse_value(hi_text, what="--limit %s upper" % name),
+        )
     return limits
 
 
@@ -168,15 +193,31 @@ def parse_joints(text):
 
 def add_robot_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("urdf", help="URDF file of the robot (or the name of a bundled robot, e.g. paper_arm)")
-    p.add_argument("--joints", help="active joints, comma-separated, in chain order (default: all on the path to the tip)")
-    p.add_argument("--fix", action="append", default=[], metavar="NAME=VALUE",
-                   help="lock a joint at a value (rad or m; 'deg' suffix allowed); repeatable")
-    p.add_argument("--limit", action="append", default=[], metavar="NAME=LO:HI",
-                   help="narrower limits for an active joint, inside the URDF's (rad or m; 'deg' suffix "
-                        "allowed); repeatable")
+    p.add_argument(
+        "--joints", help="active joints, comma-separated, in chain order (default: all on the path to the tip)"
+    )
+    p.add_argument(
+        "--fix",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="lock a joint at a value (rad or m; 'deg' suffix allowed); repeatable",
+    )
+    p.add_argument(
+        "--limit",
+        action="append",
+        default=[],
+        metavar="NAME=LO:HI",
+        help="narrower limits for an active joint, inside the URDF's (rad or m; 'deg' suffix allowed); repeatable",
+    )
     p.add_argument("--tip-link", help="end link of the chain (default: end of the longest serial path)")
-    p.add_argument("--package-path", action="append", default=[], metavar="DIR",
-                   help="folder holding ROS package folders, for package:// URIs; repeatable")
+    p.add_argument(
+        "--package-path",
+        action="append",
+        default=[],
+        metavar="DIR",
+        help="folder holding ROS package folders, for package:// URIs; repeatable",
+    )
 
 
 def load_chain(args, *, fixed=None, limits=None):
@@ -184,9 +225,14 @@ def load_chain(args, *, fixed=None, limits=None):
     ``limits`` ({joint: (lo, hi)}) replaces ``--limit``."""
     from ..io.robot import load_robot
 
-    return load_robot(bundled(args.urdf, "robots"), joints=parse_joints(args.joints),
-                      fixed=parse_fixed(args.fix) if fixed is None else fixed, tip_link=args.tip_link,
-                      package_paths=args.package_path, limits=parse_limits(args.limit) if limits is None else limits)
+    return load_robot(
+        bundled(args.urdf, "robots"),
+        joints=parse_joints(args.joints),
+        fixed=parse_fixed(args.fix) if fixed is None else fixed,
+        tip_link=args.tip_link,
+        package_paths=args.package_path,
+        limits=parse_limits(args.limit) if limits is None else limits,
+    )
 
 
 class HeldWarnings(logging.Handler):

@@ -18,9 +18,22 @@ import os
 import sys
 import warnings
 
-from .common import (EXIT_BAD_INPUT, EXIT_BROKEN_PIPE, EXIT_INTERRUPTED, EXIT_OK, HeldWarnings, Parser, UsageError,
-                     add_robot_options, hold_warnings, join_negative_values, load_chain, parse_values, stream_or_null)
 from ..errors import CSpaceError
+from .common import (
+    EXIT_BAD_INPUT,
+    EXIT_BROKEN_PIPE,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    HeldWarnings,
+    Parser,
+    UsageError,
+    add_robot_options,
+    hold_warnings,
+    join_negative_values,
+    load_chain,
+    parse_values,
+    stream_or_null,
+)
 
 __all__ = ["build_parser", "main", "parse_values"]  # parse_values: the command line's reading of joint values
 
@@ -28,6 +41,7 @@ log = logging.getLogger(__name__)
 
 
 # -- subcommands ------------------------------------------------------------------
+
 
 def cmd_robot(args, out) -> int:
     chain = load_chain(args)
@@ -122,8 +136,11 @@ def main(argv=None) -> int:
     except Exception as exc:  # noqa: BLE001 - no traceback for any input; -v shows it
         if args.verbose:
             log.exception("unexpected error")
-        print("error: unexpected %s: %s (please report it; -v shows where)"
-              % (type(exc).__name__, str(exc).replace("\n", " ")), file=err)
+        print(
+            "error: unexpected %s: %s (please report it; -v shows where)"
+            % (type(exc).__name__, str(exc).replace("\n", " ")),
+            file=err,
+        )
         return EXIT_BAD_INPUT
     finally:
         hold_warnings(None)

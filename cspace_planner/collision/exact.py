@@ -75,8 +75,9 @@ def import_fcl():
     try:
         import fcl
     except ImportError:
-        raise PlanningError("the exact checker needs the 'python-fcl' package, which cannot be imported "
-                            "(pip install python-fcl)") from None
+        raise PlanningError(
+            "the exact checker needs the 'python-fcl' package, which cannot be imported (pip install python-fcl)"
+        ) from None
     return fcl
 
 
@@ -118,13 +119,19 @@ def local_box(shape) -> tuple[np.ndarray, np.ndarray]:
 def _quaternion_map() -> tuple[np.ndarray, np.ndarray]:
     """The affine map ``vec(R) -> vec(4 q q^T)``: (9, 16) float matrix and (16,) offset."""
     m = np.zeros((4, 4, 3, 3))
-    m[0, 0] = np.eye(3)                                   # 4 ww = 1 + r00 + r11 + r22
-    m[1, 1] = np.diag([1.0, -1.0, -1.0])                  # 4 xx = 1 + r00 - r11 - r22
+    m[0, 0] = np.eye(3)  # 4 ww = 1 + r00 + r11 + r22
+    m[1, 1] = np.diag([1.0, -1.0, -1.0])  # 4 xx = 1 + r00 - r11 - r22
     m[2, 2] = np.diag([-1.0, 1.0, -1.0])
     m[3, 3] = np.diag([-1.0, -1.0, 1.0])
-    for (i, j), (a, b), sign in (((0, 1), (2, 1), -1.0), ((0, 2), (0, 2), -1.0), ((0, 3), (1, 0), -1.0),
-                                 ((1, 2), (0, 1), 1.0), ((1, 3), (0, 2), 1.0), ((2, 3), (1, 2), 1.0)):
-        m[i, j, a, b] += 1.0        # 4 w x = r21 - r12, 4 x y = r01 + r10, ...
+    for (i, j), (a, b), sign in (
+        ((0, 1), (2, 1), -1.0),
+        ((0, 2), (0, 2), -1.0),
+        ((0, 3), (1, 0), -1.0),
+        ((1, 2), (0, 1), 1.0),
+        ((1, 3), (0, 2), 1.0),
+        ((2, 3), (1, 2), 1.0),
+    ):
+        m[i, j, a, b] += 1.0  # 4 w x = r21 - r12, 4 x y = r01 + r10, ...
         m[i, j, b, a] += sign
         m[j, i] = m[i, j]
     return m.reshape(16, 9).T.copy(), np.diag([1.0, 1.0, 1.0, 1.0]).reshape(16)
@@ -212,9 +219,16 @@ class ExactChecker:
     [True, False]
     """
 
-    def __init__(self, chain: Chain, scene: Scene, *, self_collision: bool = True,
-                 allowed_pairs: Iterable[tuple[str, str]] = (), srdf: str | os.PathLike | None = None,
-                 padding: float = 0.0) -> None:
+    def __init__(
+        self,
+        chain: Chain,
+        scene: Scene,
+        *,
+        self_collision: bool = True,
+        allowed_pairs: Iterable[tuple[str, str]] = (),
+        srdf: str | os.PathLike | None = None,
+        padding: float = 0.0,
+    ) -> None:
         fcl = import_fcl()
         padding = checked_padding(padding)
         check_geometry(chain, scene)
@@ -264,8 +278,10 @@ class ExactChecker:
     def _add_obstacles(self, fcl, scene) -> None:
         """The obstacles: static fcl objects in one broadphase manager (the moving robot geometries
         in another), and their world boxes."""
-        self._obs_objs = [fcl.CollisionObject(fcl_geometry(ob.shape), fcl.Transform(ob.pose[:3, :3], ob.pose[:3, 3]))
-                          for ob in scene.obstacles]
+        self._obs_objs = [
+            fcl.CollisionObject(fcl_geometry(ob.shape), fcl.Transform(ob.pose[:3, :3], ob.pose[:3, 3]))
+            for ob in scene.obstacles
+        ]
         self._obs_names = [ob.name for ob in scene.obstacles]
         self._obs_c, self._obs_e = np.zeros((0, 3)), np.zeros((0, 3))
         if scene.obstacles:
@@ -287,8 +303,11 @@ class ExactChecker:
                 if self._touches(self._objs[i], o):
                     self._base_pairs.append((self._links[i], name))
         if self._base_pairs:
-            log.warning("%s: the fixed base touches obstacle(s) %s; every configuration collides",
-                        self.scene.source or "<scene>", ", ".join(sorted({n for _, n in self._base_pairs})))
+            log.warning(
+                "%s: the fixed base touches obstacle(s) %s; every configuration collides",
+                self.scene.source or "<scene>",
+                ", ".join(sorted({n for _, n in self._base_pairs})),
+            )
 
     def _self_tasks(self, fcl, pairs, index):
         """Broadphase work covering the self pairs: ``(kind, a, b)`` with kind a :class:`_Task`."""
@@ -344,7 +363,7 @@ class ExactChecker:
             return out
         objs, check = self._moving_objs, self._check
         for lo in range(0, len(Q), _CHUNK):  # FK and quaternions vectorised per chunk
-            mv = self._frames(Q[lo:lo + _CHUNK])[:, self._moving]
+            mv = self._frames(Q[lo : lo + _CHUNK])[:, self._moving]
             quats = quaternions_wxyz(mv[..., :3, :3]).tolist()
             trans = np.ascontiguousarray(mv[..., :3, 3])
             for i in range(len(mv)):
@@ -392,8 +411,9 @@ class ExactChecker:
         found = set(self._base_pairs)
         mv = self._moving
         if len(self._obs_objs) and len(mv):
-            near = np.all(np.abs(c[mv, None, :] - self._obs_c[None]) <=
-                          e[mv, None, :] + self._obs_e[None] + pad, axis=2)
+            near = np.all(
+                np.abs(c[mv, None, :] - self._obs_c[None]) <= e[mv, None, :] + self._obs_e[None] + pad, axis=2
+            )
             for gi, oi in zip(*np.nonzero(near)):
                 if self._touches(self._objs[mv[gi]], self._obs_objs[oi]):
                     found.add((self._links[mv[gi]], self._obs_names[oi]))
@@ -406,7 +426,11 @@ class ExactChecker:
 
     def __repr__(self) -> str:
         return "ExactChecker(%d robot geometries, %d obstacles, %d self pairs, padding %g m)" % (
-            len(self._objs), len(self._obs_objs), len(self._pa), self.padding)
+            len(self._objs),
+            len(self._obs_objs),
+            len(self._pa),
+            self.padding,
+        )
 
     # -- internals ---------------------------------------------------------------------
     def _config(self, q) -> np.ndarray:
@@ -415,11 +439,13 @@ class ExactChecker:
         try:
             arr = np.asarray(q, dtype=float)
         except (TypeError, ValueError):
-            raise PlanningError("joint values must be %d numbers (%s), got %r"
-                                % (len(names), ", ".join(names), q)) from None
+            raise PlanningError(
+                "joint values must be %d numbers (%s), got %r" % (len(names), ", ".join(names), q)
+            ) from None
         if arr.shape != (len(names),):
-            raise PlanningError("joint values must be %d numbers (%s), got shape %s"
-                                % (len(names), ", ".join(names), arr.shape))
+            raise PlanningError(
+                "joint values must be %d numbers (%s), got shape %s" % (len(names), ", ".join(names), arr.shape)
+            )
         if not all(-Q_BOUND <= v <= Q_BOUND for v in arr.tolist()):  # False for NaN too
             self._refuse(arr[None])
         return arr
@@ -432,8 +458,9 @@ class ExactChecker:
         except (TypeError, ValueError):
             raise PlanningError("Q must be an (m, %d) array of joint values, got %r" % (len(names), Q)) from None
         if arr.ndim != 2 or arr.shape[1] != len(names):
-            raise PlanningError("Q must be (m, %d) joint values (%s), got shape %s"
-                                % (len(names), ", ".join(names), arr.shape))
+            raise PlanningError(
+                "Q must be (m, %d) joint values (%s), got shape %s" % (len(names), ", ".join(names), arr.shape)
+            )
         if not (np.abs(arr) <= Q_BOUND).all():
             self._refuse(arr)
         return arr
@@ -444,8 +471,10 @@ class ExactChecker:
         row = "" if len(Q) == 1 else "configuration %d: " % i
         value = float(Q[i, k])
         why = "is not finite" if not math.isfinite(value) else "is beyond +-%g" % Q_BOUND
-        raise PlanningError("%sjoint '%s' = %r %s (the exact checker takes finite joint values, rad or m)"
-                            % (row, self.chain.joint_names[k], value, why))
+        raise PlanningError(
+            "%sjoint '%s' = %r %s (the exact checker takes finite joint values, rad or m)"
+            % (row, self.chain.joint_names[k], value, why)
+        )
 
     def _frames(self, Q: np.ndarray) -> np.ndarray:
         """(m, g, 4, 4) world poses of every robot geometry for configurations ``Q`` (m, n)."""
@@ -564,8 +593,9 @@ def checked_padding(padding) -> float:
     except (TypeError, ValueError):
         raise PlanningError("padding must be a number of metres, got %r" % (padding,)) from None
     if not (math.isfinite(value) and 0.0 <= value <= MAX_OFFSET):
-        raise PlanningError("padding must be a finite number of metres, >= 0 and at most %g, got %r"
-                            % (MAX_OFFSET, value))
+        raise PlanningError(
+            "padding must be a finite number of metres, >= 0 and at most %g, got %r" % (MAX_OFFSET, value)
+        )
     return value
 
 
@@ -581,8 +611,9 @@ def check_geometry(chain, scene) -> None:
     for what, arr in (("a", dh.a), ("alpha", dh.alpha), ("d", dh.d), ("theta", dh.theta), ("sign", dh.sign)):
         arr = np.asarray(arr, dtype=float)
         if not (np.all(np.isfinite(arr)) and np.all(np.abs(arr) <= MAX_OFFSET)):
-            raise RobotModelError("%s: the DH table's %s values are not finite and within %g: %s"
-                                  % (src, what, MAX_OFFSET, arr))
+            raise RobotModelError(
+                "%s: the DH table's %s values are not finite and within %g: %s" % (src, what, MAX_OFFSET, arr)
+            )
     problem = pose_problem(chain.base)
     if problem is not None:
         raise RobotModelError("%s: the chain's base transform: %s" % (src, problem))

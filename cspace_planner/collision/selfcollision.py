@@ -82,8 +82,9 @@ def parse_srdf(path) -> frozenset:
     try:
         parser.Parse(data, True)
     except expat.ExpatError as exc:
-        raise RobotModelError("%s:%d: SRDF is not well-formed XML: %s"
-                              % (path, exc.lineno, expat.ErrorString(exc.code))) from None
+        raise RobotModelError(
+            "%s:%d: SRDF is not well-formed XML: %s" % (path, exc.lineno, expat.ErrorString(exc.code))
+        ) from None
     if tags[0][0] != "robot":
         raise RobotModelError("%s:%d: SRDF root element must be <robot>, got <%s>" % (path, tags[0][2], tags[0][0]))
     pairs = set()
@@ -118,30 +119,35 @@ class SelfCollisionRules:
         try:
             allowed_pairs = list(allowed_pairs or ())
         except TypeError:
-            raise RobotModelError("%s: allowed_pairs must be a list of (link, link) pairs, got %r"
-                                  % (chain.source, allowed_pairs)) from None
+            raise RobotModelError(
+                "%s: allowed_pairs must be a list of (link, link) pairs, got %r" % (chain.source, allowed_pairs)
+            ) from None
         for pair in allowed_pairs:
             try:
                 a, b = pair
             except (TypeError, ValueError):
-                raise RobotModelError("%s: allowed pair %r must be two link names"
-                                      % (chain.source, pair)) from None
+                raise RobotModelError("%s: allowed pair %r must be two link names" % (chain.source, pair)) from None
             for ln in (a, b):
                 if not isinstance(ln, str):
-                    raise RobotModelError("%s: allowed pair %r must be two link names"
-                                          % (chain.source, pair))
+                    raise RobotModelError("%s: allowed pair %r must be two link names" % (chain.source, pair))
                 if ln not in self._body_of:
-                    raise RobotModelError("%s: allowed pair (%s, %s) names unknown link '%s' (links: %s)"
-                                          % (chain.source, a, b, ln, ", ".join(self._body_of)))
+                    raise RobotModelError(
+                        "%s: allowed pair (%s, %s) names unknown link '%s' (links: %s)"
+                        % (chain.source, a, b, ln, ", ".join(self._body_of))
+                    )
             if a != b:
                 listed.add(frozenset((a, b)))
         if srdf is not None:
             for pair in parse_srdf(srdf):
                 unknown = sorted(ln for ln in pair if ln not in self._body_of)
                 if unknown:
-                    log.warning("%s: disable_collisions pair (%s) names link(s) %s that the chain of %s "
-                                "does not have; skipped", srdf, ", ".join(sorted(pair)), ", ".join(unknown),
-                                chain.source)
+                    log.warning(
+                        "%s: disable_collisions pair (%s) names link(s) %s that the chain of %s does not have; skipped",
+                        srdf,
+                        ", ".join(sorted(pair)),
+                        ", ".join(unknown),
+                        chain.source,
+                    )
                     continue
                 listed.add(pair)
         self.listed = frozenset(listed)
@@ -156,8 +162,9 @@ class SelfCollisionRules:
         """
         for ln in (link_a, link_b):
             if not isinstance(ln, str) or ln not in self._body_of:
-                raise RobotModelError("%s: unknown link '%s' (links: %s)"
-                                      % (self.chain.source, ln, ", ".join(self._body_of)))
+                raise RobotModelError(
+                    "%s: unknown link '%s' (links: %s)" % (self.chain.source, ln, ", ".join(self._body_of))
+                )
         if abs(self._body_of[link_a] - self._body_of[link_b]) <= 1:
             return True
         return frozenset((link_a, link_b)) in self.listed
@@ -192,13 +199,15 @@ class SelfCollisionRules:
         h = hashlib.sha256(b"cspace-planner self-collision rules v1")
         bodies = self.chain.bodies
         for (j, gi), (k, gk) in self._pairs:
-            h.update(repr((j, gi, bodies[j].collisions[gi].link,
-                           k, gk, bodies[k].collisions[gk].link)).encode())
+            h.update(repr((j, gi, bodies[j].collisions[gi].link, k, gk, bodies[k].collisions[gk].link)).encode())
         return h.hexdigest()
 
     def __repr__(self) -> str:
         return "SelfCollisionRules(%s: %d checked geometry pairs, %d allowed link pairs)" % (
-            self.chain.source.name if self.chain.source else "<chain>", len(self._pairs), len(self.listed))
+            self.chain.source.name if self.chain.source else "<chain>",
+            len(self._pairs),
+            len(self.listed),
+        )
 
     # -- internals ----------------------------------------------------------------
     def _compute_pairs(self) -> tuple:

@@ -22,12 +22,12 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-from . import rasterise
-from .cmap import CSpaceMap, memory_budget
 from ..errors import BuildError
 from ..io.mapfile import BASE_LEVEL
 from ..model.geometry import TWO_PI
 from ..model.kinematics import joint_origins
+from . import rasterise
+from .cmap import CSpaceMap, memory_budget
 from .levels import Level, Window, WorkBudget, build_profiles, plan_level, profile_work, set_bins
 from .options import MAX_MARGIN, EngineOptions
 from .rows import ClassSamples, LevelRows, estimate_row_points
@@ -61,10 +61,13 @@ def resolution_of(chain, resolution) -> np.ndarray:
     auto.resolve); BuildError when unusable (not integers, bool, fewer than 2 or more than
     MAX_AXIS_CELLS cells on an axis)."""
     items = resolution if isinstance(resolution, (list, tuple)) else [resolution]
-    if any(isinstance(v, (bool, np.bool_)) for v in items) or (isinstance(resolution, np.ndarray)
-                                                               and resolution.dtype.kind == "b"):
-        raise BuildError("resolution must be 'auto', one integer or %d integers (one per joint: %s), got %r"
-                         % (chain.n, ", ".join(chain.joint_names), resolution))
+    if any(isinstance(v, (bool, np.bool_)) for v in items) or (
+        isinstance(resolution, np.ndarray) and resolution.dtype.kind == "b"
+    ):
+        raise BuildError(
+            "resolution must be 'auto', one integer or %d integers (one per joint: %s), got %r"
+            % (chain.n, ", ".join(chain.joint_names), resolution)
+        )
     try:
         res = np.atleast_1d(np.asarray(resolution))
     except (TypeError, ValueError):
@@ -74,8 +77,10 @@ def resolution_of(chain, resolution) -> np.ndarray:
     with np.errstate(invalid="ignore"):
         integral = res.dtype.kind in "iuf" and bool(np.all(np.equal(np.mod(res, 1), 0)))
     if res.ndim != 1 or res.size != chain.n or not integral:
-        raise BuildError("resolution must be 'auto', one integer or %d integers (one per joint: %s), got %s"
-                         % (chain.n, ", ".join(chain.joint_names), resolution))
+        raise BuildError(
+            "resolution must be 'auto', one integer or %d integers (one per joint: %s), got %s"
+            % (chain.n, ", ".join(chain.joint_names), resolution)
+        )
     if np.any(res < 2):
         raise BuildError("resolution must be at least 2 cells per joint, got %s" % res.tolist())
     if np.any(res > MAX_AXIS_CELLS):
@@ -90,8 +95,9 @@ def margin_of(margin) -> float:
     except (TypeError, ValueError, OverflowError):
         m = float("nan")
     if not (np.isfinite(m) and 0.0 <= m <= MAX_MARGIN):
-        raise BuildError("margin must be a finite non-negative distance in metres (at most %g), got %r"
-                         % (MAX_MARGIN, margin))
+        raise BuildError(
+            "margin must be a finite non-negative distance in metres (at most %g), got %r" % (MAX_MARGIN, margin)
+        )
     return m
 
 
@@ -101,8 +107,11 @@ def _pairs_of(allowed_pairs) -> tuple:
         pairs = tuple(tuple(p) for p in allowed_pairs)
     except TypeError:
         pairs = None
-    if isinstance(allowed_pairs, (str, bytes)) or pairs is None or \
-            any(len(p) != 2 or not all(isinstance(x, str) for x in p) for p in pairs):
+    if (
+        isinstance(allowed_pairs, (str, bytes))
+        or pairs is None
+        or any(len(p) != 2 or not all(isinstance(x, str) for x in p) for p in pairs)
+    ):
         raise BuildError("allowed_pairs must be pairs of link names, got %r" % (allowed_pairs,))
     return pairs
 
@@ -112,15 +121,16 @@ def _check_size(chain, res) -> None:
         raise BuildError(
             "the dense C-space map supports up to %d active joints; %s has %d (%s). Lock joints with "
             "fixed={name: value} (CLI: --fix name=value) or choose joints=[...] (--joints a,b,c)"
-            % (MAX_JOINTS, chain.source.name if chain.source else "the chain", chain.n,
-               ", ".join(chain.joint_names)))
+            % (MAX_JOINTS, chain.source.name if chain.source else "the chain", chain.n, ", ".join(chain.joint_names))
+        )
     cells = int(np.prod(res.astype(object)))
     need = cells * BYTES_PER_CELL + BASE_BYTES
     budget = memory_budget()
     if need > budget:
-        raise BuildError("a %s grid has %d cells and needs about %.1f GiB of memory (limit %.0f GiB); "
-                         "lower the resolution" % ("x".join(map(str, res)), cells, need / 2**30,
-                                                   budget / 2**30))
+        raise BuildError(
+            "a %s grid has %d cells and needs about %.1f GiB of memory (limit %.0f GiB); "
+            "lower the resolution" % ("x".join(map(str, res)), cells, need / 2**30, budget / 2**30)
+        )
 
 
 def _canonical(chain, j, n_cells):
@@ -138,11 +148,18 @@ def _canonical(chain, j, n_cells):
     return canon, np.arange(min(m, n_cells))
 
 
-def build_cspace(chain: Chain, scene: Scene, *, resolution: int | Sequence[int] | np.ndarray | str = 64,
-                 margin: float = 0.0, self_collision: bool = True,
-                 allowed_pairs: Iterable[tuple[str, str]] = (), srdf: str | os.PathLike | None = None,
-                 progress: Callable[[int, int, int], object] | None = None,
-                 options: EngineOptions | None = None) -> CSpaceMap:
+def build_cspace(
+    chain: Chain,
+    scene: Scene,
+    *,
+    resolution: int | Sequence[int] | np.ndarray | str = 64,
+    margin: float = 0.0,
+    self_collision: bool = True,
+    allowed_pairs: Iterable[tuple[str, str]] = (),
+    srdf: str | os.PathLike | None = None,
+    progress: Callable[[int, int, int], object] | None = None,
+    options: EngineOptions | None = None,
+) -> CSpaceMap:
     """Build the certified C-space bitmap of ``chain`` among ``scene``'s obstacles.
 
     Level k (k = 1 … n) evaluates body k for every prefix cell (q_1 … q_{k-1}) still free
@@ -228,9 +245,15 @@ def build_cspace(chain: Chain, scene: Scene, *, resolution: int | Sequence[int] 
     """
     t_start = time.perf_counter()
     settings = _settings(chain, scene, resolution, margin, self_collision, allowed_pairs, srdf, progress, options)
-    stats = {"levels": [], "engine_version": ENGINE_VERSION, "resolution": settings.res.tolist(),
-             "margin": float(settings.margin), "self_collision": bool(self_collision),
-             "obstacles": len(scene.obstacles), "options": asdict(settings.options)}
+    stats = {
+        "levels": [],
+        "engine_version": ENGINE_VERSION,
+        "resolution": settings.res.tolist(),
+        "margin": float(settings.margin),
+        "self_collision": bool(self_collision),
+        "obstacles": len(scene.obstacles),
+        "options": asdict(settings.options),
+    }
     base_hits = _base_collisions(chain, scene, settings.margin)
     if base_hits:
         return _base_in_collision(chain, scene, settings, stats, base_hits, t_start)
@@ -238,8 +261,15 @@ def build_cspace(chain: Chain, scene: Scene, *, resolution: int | Sequence[int] 
     stats["time_s"] = time.perf_counter() - t_start
     stats["free_fraction"] = float(free.mean())
     free.flags.writeable = False  # handed over: the map adopts an array it owns without a copy
-    return CSpaceMap(free, chain.joint_names, settings.lower, settings.upper, wrap=chain.wrap, level=level_map,
-                     meta=_meta(chain, scene, settings.rules, stats))
+    return CSpaceMap(
+        free,
+        chain.joint_names,
+        settings.lower,
+        settings.upper,
+        wrap=chain.wrap,
+        level=level_map,
+        meta=_meta(chain, scene, settings.rules, stats),
+    )
 
 
 class _Settings(NamedTuple):
@@ -256,9 +286,9 @@ class _Settings(NamedTuple):
 def _settings(chain, scene, resolution, margin, self_collision, allowed_pairs, srdf, progress, options) -> _Settings:
     """The arguments of :func:`build_cspace` checked (BuildError, in the order its docstring
     lists them) and resolved: 'auto', the default options, the self-collision rules."""
-    from .auto import resolve
     from ..collision.exact import check_geometry
     from ..collision.selfcollision import SelfCollisionRules
+    from .auto import resolve
 
     if options is not None and not isinstance(options, EngineOptions):
         raise BuildError("options must be an EngineOptions or None, got %r" % (options,))
@@ -277,7 +307,9 @@ def _settings(chain, scene, resolution, margin, self_collision, allowed_pairs, s
     lower, upper = chain.lower.astype(float), chain.upper.astype(float)
     for name, lo, hi in zip(chain.joint_names, lower, upper):
         if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
-            raise BuildError("joint %s: the limits [%r, %r] must be finite with lower < upper" % (name, float(lo), float(hi)))
+            raise BuildError(
+                "joint %s: the limits [%r, %r] must be finite with lower < upper" % (name, float(lo), float(hi))
+            )
     return _Settings(res=res, margin=margin, options=options, rules=rules, lower=lower, upper=upper)
 
 
@@ -285,13 +317,21 @@ def _base_in_collision(chain, scene, settings: _Settings, stats, base_hits, t_st
     """The map of a robot whose fixed base touches an obstacle: every cell collides (label BASE_LEVEL, 255)."""
     stats["base_in_collision"] = [list(p) for p in base_hits]
     stats["time_s"] = time.perf_counter() - t_start
-    log.warning("the robot's base touches %s: every configuration collides",
-                ", ".join(sorted({b for _, b in base_hits})))
+    log.warning(
+        "the robot's base touches %s: every configuration collides", ", ".join(sorted({b for _, b in base_hits}))
+    )
     shape = tuple(settings.res)
     free = np.zeros(shape, dtype=bool)
     level_map = np.full(shape, BASE_LEVEL, dtype=np.uint8)
-    return CSpaceMap(free, chain.joint_names, settings.lower, settings.upper, wrap=chain.wrap, level=level_map,
-                     meta=_meta(chain, scene, settings.rules, stats))
+    return CSpaceMap(
+        free,
+        chain.joint_names,
+        settings.lower,
+        settings.upper,
+        wrap=chain.wrap,
+        level=level_map,
+        meta=_meta(chain, scene, settings.rules, stats),
+    )
 
 
 def _run_levels(chain, scene, settings: _Settings, stats, progress) -> tuple[np.ndarray, np.ndarray]:
@@ -308,21 +348,32 @@ def _run_levels(chain, scene, settings: _Settings, stats, progress) -> tuple[np.
         classes = _point_classes(chain, k, settings.rules, settings.margin)
         rows_todo = int(free_red.sum())
         level = plan_level(chain, k, lower, settings.upper, res, settings.options)
-        rows_total = int(np.prod(res[:k - 1])) if k > 1 else 1
-        free_full_count = int(free_red.astype(np.int64)[np.ix_(*canon[:k - 1])].sum()) if k > 1 else 1
-        hit, lstats = _evaluate_level(chain, scene, level, classes, free_red, reps, settings, sample_cache,
-                                      rows_todo, progress)
+        rows_total = int(np.prod(res[: k - 1])) if k > 1 else 1
+        free_full_count = int(free_red.astype(np.int64)[np.ix_(*canon[: k - 1])].sum()) if k > 1 else 1
+        hit, lstats = _evaluate_level(
+            chain, scene, level, classes, free_red, reps, settings, sample_cache, rows_todo, progress
+        )
         new_free = free_red[..., None] & ~hit
         collided.append(hit & free_red[..., None])
-        lstats.update({
-            "level": k, "joint": chain.joint_names[k - 1], "body": chain.bodies[k].name,
-            "rows_total": rows_total, "rows_pruned": rows_total - free_full_count,
-            "rows_reused": free_full_count - lstats.get("rows_evaluated", 0),
-            "fft_length": level.n_fft, "groups": level.n_groups, "bins": [level.n_a, level.n_b],
-            "work_budget": None if level.budget is None else asdict(level.budget),
-            "bin_size_m": level.size, "cover_m": level.cover, "sweep": level.sweep,
-            "prefix_bound": [level.bound_c, level.bound_d], "time_s": time.perf_counter() - t0,
-        })
+        lstats.update(
+            {
+                "level": k,
+                "joint": chain.joint_names[k - 1],
+                "body": chain.bodies[k].name,
+                "rows_total": rows_total,
+                "rows_pruned": rows_total - free_full_count,
+                "rows_reused": free_full_count - lstats.get("rows_evaluated", 0),
+                "fft_length": level.n_fft,
+                "groups": level.n_groups,
+                "bins": [level.n_a, level.n_b],
+                "work_budget": None if level.budget is None else asdict(level.budget),
+                "bin_size_m": level.size,
+                "cover_m": level.cover,
+                "sweep": level.sweep,
+                "prefix_bound": [level.bound_c, level.bound_d],
+                "time_s": time.perf_counter() - t0,
+            }
+        )
         stats["levels"].append(lstats)
         log.info("level %d (%s): %s", k, chain.joint_names[k - 1], lstats)
         if free_red.any() and not new_free.any():
@@ -331,8 +382,9 @@ def _run_levels(chain, scene, settings: _Settings, stats, progress) -> tuple[np.
     return _expand(free_red, collided, canon, res)
 
 
-def _evaluate_level(chain, scene, level, classes, free_red, reps, settings: _Settings, sample_cache, rows_todo,
-                    progress) -> tuple[np.ndarray, dict]:
+def _evaluate_level(
+    chain, scene, level, classes, free_red, reps, settings: _Settings, sample_cache, rows_todo, progress
+) -> tuple[np.ndarray, dict]:
     """Level k on the free prefix cells: ``(hit (reduced prefix..., N_k) bool, statistics)``.
     A body without geometry collides nowhere; with no obstacle surface in its reach window the
     level is all free, or all colliding when the window's centre lies inside an obstacle."""
@@ -346,8 +398,11 @@ def _evaluate_level(chain, scene, level, classes, free_red, reps, settings: _Set
     if sum(len(s.points) for s in samples) == 0:
         # no obstacle surface anywhere body k can reach: free, unless the whole reach
         # ball lies inside an obstacle (then nothing of it is on a surface either)
-        inside = any(rasterise.contains(ob.shape, ob.pose, level.window.centre[None])[0]
-                     for ob in scene.obstacles if rasterise.can_enclose(ob.shape))
+        inside = any(
+            rasterise.contains(ob.shape, ob.pose, level.window.centre[None])[0]
+            for ob in scene.obstacles
+            if rasterise.can_enclose(ob.shape)
+        )
         hit = np.full(free_red.shape + (n_k,), inside, dtype=bool)
         return hit, {"rows_evaluated": 0, "points": 0, "no_obstacle_in_reach": True}
     build_profiles(level, chain, masks, options)
@@ -359,10 +414,10 @@ def _expand(free_red, collided, canon, res) -> tuple[np.ndarray, np.ndarray]:
     """The reduced prefix axes expanded back to the full grid: ``(free, level)``, ``level``
     the first level each cell collides at (0 where free)."""
     n = len(res)
-    free = free_red[np.ix_(*canon[:n - 1], np.arange(int(res[n - 1])))] if n > 1 else free_red
+    free = free_red[np.ix_(*canon[: n - 1], np.arange(int(res[n - 1])))] if n > 1 else free_red
     level_map = np.zeros(tuple(res), dtype=np.uint8)
     for k, hit in enumerate(collided, start=1):
-        full = hit[np.ix_(*canon[:k - 1], np.arange(int(res[k - 1])))] if k > 1 else hit
+        full = hit[np.ix_(*canon[: k - 1], np.arange(int(res[k - 1])))] if k > 1 else hit
         full = full.reshape(full.shape + (1,) * (n - k))
         level_map[np.broadcast_to(full, level_map.shape) & (level_map == 0)] = k
     return free, level_map
@@ -371,11 +426,18 @@ def _expand(free_red, collided, canon, res) -> tuple[np.ndarray, np.ndarray]:
 def _note_all_colliding(stats, chain, k, self_checked) -> None:
     """Level k left no free cell: say so, with what usually causes it."""
     body = chain.bodies[k].name
-    hint = ("if parts of the robot sit this close by design (a UR5's upper arm passes within 6-17 mm of its "
-            "base), pass the robot's SRDF (--srdf) or allowed pairs; otherwise raise the resolution"
-            if self_checked else "raise the resolution, or check the scene")
+    hint = (
+        "if parts of the robot sit this close by design (a UR5's upper arm passes within 6-17 mm of its "
+        "base), pass the robot's SRDF (--srdf) or allowed pairs; otherwise raise the resolution"
+        if self_checked
+        else "raise the resolution, or check the scene"
+    )
     msg = "every cell still free before level %d (%s, body %s) collides there: the map has no free cell; %s" % (
-        k, chain.joint_names[k - 1], body, hint)
+        k,
+        chain.joint_names[k - 1],
+        body,
+        hint,
+    )
     stats.setdefault("warnings", []).append(msg)
     log.warning("%s", msg)
 

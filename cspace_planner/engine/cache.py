@@ -22,10 +22,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..io.mapfile import FORMAT_VERSION
-from ..io.atomic import TEMP_SUFFIX
-from .cmap import CSpaceMap
 from ..errors import BuildError, MapError
+from ..io.atomic import TEMP_SUFFIX
+from ..io.mapfile import FORMAT_VERSION
+from .cmap import CSpaceMap
 
 log = logging.getLogger(__name__)
 
@@ -103,9 +103,14 @@ def build_key(chain, scene, *, resolution, margin, self_collision, rules_digest,
     from .options import EngineOptions
 
     spec = {
-        "robot": chain.digest(), "scene": scene.digest(), "resolution": [int(r) for r in resolution],
-        "margin": float(margin), "self_collision": bool(self_collision), "rules": rules_digest,
-        "engine": ENGINE_VERSION, "format": FORMAT_VERSION,
+        "robot": chain.digest(),
+        "scene": scene.digest(),
+        "resolution": [int(r) for r in resolution],
+        "margin": float(margin),
+        "self_collision": bool(self_collision),
+        "rules": rules_digest,
+        "engine": ENGINE_VERSION,
+        "format": FORMAT_VERSION,
         "options": (options or EngineOptions()).map_settings(),
     }
     return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()
@@ -119,8 +124,20 @@ class CachedMap(NamedTuple):
     path: Path | None  # the cache file (None when the map was not cached)
 
 
-def cached_map(chain, scene, *, resolution=64, margin=0.0, self_collision=True, allowed_pairs=(), srdf=None,
-               use_cache=True, progress=None, folder=None, options=None) -> CachedMap:
+def cached_map(
+    chain,
+    scene,
+    *,
+    resolution=64,
+    margin=0.0,
+    self_collision=True,
+    allowed_pairs=(),
+    srdf=None,
+    use_cache=True,
+    progress=None,
+    folder=None,
+    options=None,
+) -> CachedMap:
     """The map of these inputs: from the cache when a valid entry exists, else built (and cached).
     ``resolution`` as build_cspace takes it ("auto" too); ``options``: the engine's EngineOptions
     (None: the defaults, or the auto map's); they are part of the cache key.
@@ -128,9 +145,9 @@ def cached_map(chain, scene, *, resolution=64, margin=0.0, self_collision=True, 
     Returns a :class:`CachedMap` ``(cmap, reused, path)``; ``path`` is the cache file (None with
     ``use_cache=False``, or when the cache cannot be written).
     """
+    from ..collision.selfcollision import SelfCollisionRules
     from .auto import resolve
     from .build import build_cspace, margin_of, resolution_of
-    from ..collision.selfcollision import SelfCollisionRules
 
     resolution, options = resolve(chain, resolution, options)
     res = resolution_of(chain, resolution)
@@ -139,8 +156,15 @@ def cached_map(chain, scene, *, resolution=64, margin=0.0, self_collision=True, 
         raise BuildError("self_collision must be True or False, got %r" % (self_collision,))
     self_collision = bool(self_collision)
     rules = SelfCollisionRules(chain, allowed_pairs=allowed_pairs, srdf=srdf) if self_collision else None
-    key = build_key(chain, scene, resolution=res, margin=margin, self_collision=self_collision,
-                    rules_digest=rules.digest() if rules is not None else None, options=options)
+    key = build_key(
+        chain,
+        scene,
+        resolution=res,
+        margin=margin,
+        self_collision=self_collision,
+        rules_digest=rules.digest() if rules is not None else None,
+        options=options,
+    )
     path = Path(folder or cache_dir()) / ("%s.cspace" % key[:32])
     if use_cache:
         remove_stale_temporaries(path.parent)
@@ -150,14 +174,27 @@ def cached_map(chain, scene, *, resolution=64, margin=0.0, self_collision=True, 
             if cmap.meta.get("cache_key") != key:
                 log.warning("%s: cache entry does not match its key; rebuilding", path)
             elif list(cmap.shape) != [int(r) for r in res]:
-                log.warning("%s: cache entry has a grid of %s cells, the cache was asked for %s; rebuilding",
-                            path, " x ".join(map(str, cmap.shape)), " x ".join(str(int(r)) for r in res))
+                log.warning(
+                    "%s: cache entry has a grid of %s cells, the cache was asked for %s; rebuilding",
+                    path,
+                    " x ".join(map(str, cmap.shape)),
+                    " x ".join(str(int(r)) for r in res),
+                )
             else:
                 return CachedMap(cmap, True, path)
         except MapError as exc:
             log.warning("%s; rebuilding", exc)
-    cmap = build_cspace(chain, scene, resolution=res, margin=margin, self_collision=self_collision,
-                        allowed_pairs=allowed_pairs, srdf=srdf, progress=progress, options=options)
+    cmap = build_cspace(
+        chain,
+        scene,
+        resolution=res,
+        margin=margin,
+        self_collision=self_collision,
+        allowed_pairs=allowed_pairs,
+        srdf=srdf,
+        progress=progress,
+        options=options,
+    )
     cmap.meta["cache_key"] = key
     if not use_cache:
         return CachedMap(cmap, False, None)

@@ -112,8 +112,17 @@ class CSpaceMap:
     cspace_planner.errors.MapError: CSpaceMap: joint_names lists a joint twice: a, a
     """
 
-    def __init__(self, free: ArrayLike, joint_names: Sequence[str], lower: ArrayLike, upper: ArrayLike, *,
-                 wrap: ArrayLike | None = None, level: ArrayLike | None = None, meta: dict | None = None) -> None:
+    def __init__(
+        self,
+        free: ArrayLike,
+        joint_names: Sequence[str],
+        lower: ArrayLike,
+        upper: ArrayLike,
+        *,
+        wrap: ArrayLike | None = None,
+        level: ArrayLike | None = None,
+        meta: dict | None = None,
+    ) -> None:
         free = _bool_grid(free)
         grid = check_grid(joint_names, lower, upper, free.shape, wrap, meta)
         self.joint_names, self.lower, self.upper, self.wrap = grid.joint_names, grid.lower, grid.upper, grid.wrap
@@ -134,9 +143,9 @@ class CSpaceMap:
         padded = np.zeros(tuple(shape + 2), dtype=bool)
         padded[tuple(slice(1, -1) for _ in shape)] = self.free
         self._padded = padded.reshape(-1)
-        self._pstrides = np.array([int(np.prod(shape[k + 1:] + 2)) for k in range(len(shape))], dtype=np.int64)
+        self._pstrides = np.array([int(np.prod(shape[k + 1 :] + 2)) for k in range(len(shape))], dtype=np.int64)
         self._offset = 1.0 - self.lower * self._scale  # t = q * scale + offset lies in [1, N + 1]
-        self._bscale = self._scale * (1.0 - 2.0 ** -50)  # the upper limit lands just inside the last cell
+        self._bscale = self._scale * (1.0 - 2.0**-50)  # the upper limit lands just inside the last cell
         self._boffset = 1.0 - self.lower * self._bscale
         self._lookup = None  # is_free's one-configuration lookup, made on first use
 
@@ -295,8 +304,13 @@ class CSpaceMap:
         in Python. TypeError for another number of values or a value that is not a number."""
         ext = backend.active("gridcheck")
         if ext is not None and self.ndim <= COMPILED_MAX_JOINTS:
-            lookup = ext.Grid(self.lower, self.upper, self.shape, self.wrap,
-                              bytes(np.ascontiguousarray(self.free).reshape(-1).view(np.uint8)))
+            lookup = ext.Grid(
+                self.lower,
+                self.upper,
+                self.shape,
+                self.wrap,
+                bytes(np.ascontiguousarray(self.free).reshape(-1).view(np.uint8)),
+            )
         else:
             lookup = _python_lookup(self)
         self._lookup = lookup
@@ -341,7 +355,7 @@ class CSpaceMap:
         scale, offset, top = self._bscale, self._boffset, self._shape + 1.5
         strides, flat, wrap, lower = self._pstrides, self._padded, self.wrap, self.lower
         for s in range(0, len(Q), _CHUNK):
-            q = Q[s:s + _CHUNK]
+            q = Q[s : s + _CHUNK]
             m = len(q)
             tt, ii, ll = t[:m], idx[:m], lin[:m]
             for j in range(n):
@@ -364,7 +378,7 @@ class CSpaceMap:
                     if strides[j] != 1:
                         ii *= strides[j]
                     ll += ii
-            np.take(flat, ll, out=out[s:s + m])
+            np.take(flat, ll, out=out[s : s + m])
         return out
 
     # -- files ------------------------------------------------------------
@@ -387,8 +401,10 @@ class CSpaceMap:
         labels = b"" if self.level is None else zlib.compress(np.ascontiguousarray(self.level).tobytes(), 6)
         header = {
             "joint_names": list(self.joint_names),
-            "lower": self.lower.tolist(), "upper": self.upper.tolist(),
-            "shape": list(self.shape), "wrap": self.wrap.tolist(),
+            "lower": self.lower.tolist(),
+            "upper": self.upper.tolist(),
+            "shape": list(self.shape),
+            "wrap": self.wrap.tolist(),
             "meta": jsonable(self.meta, "CSpaceMap.to_bytes"),
         }
         return map_bytes(header, bits, labels)
@@ -429,8 +445,7 @@ class CSpaceMap:
         return path
 
     @classmethod
-    def load(cls, path: str | os.PathLike, *, chain: Chain | None = None,
-             scene: Scene | None = None) -> CSpaceMap:
+    def load(cls, path: str | os.PathLike, *, chain: Chain | None = None, scene: Scene | None = None) -> CSpaceMap:
         """Read a map written by :meth:`save`.
 
         Parameters
@@ -459,23 +474,33 @@ class CSpaceMap:
         path = Path(path)
         header, grid, body, start = read_map_file(path, _check_shape)
         free_shape, sizes, meta = grid
-        grid = check_grid(header["joint_names"], header["lower"], header["upper"], free_shape, header["wrap"], meta,
-                          where=str(path))
+        grid = check_grid(
+            header["joint_names"], header["lower"], header["upper"], free_shape, header["wrap"], meta, where=str(path)
+        )
         cells = math.prod(free_shape)
         n_bits, n_labels = sizes
         if n_bits != (cells + 7) // 8:
             raise MapError("%s: corrupted map header (%d bytes of bits for %d cells)" % (path, n_bits, cells))
         payload = body[start:]
         if len(payload) != n_bits + n_labels:
-            raise MapError("%s: corrupted map header (payload %d bytes, the header says %d)"
-                           % (path, len(payload), n_bits + n_labels))
+            raise MapError(
+                "%s: corrupted map header (payload %d bytes, the header says %d)"
+                % (path, len(payload), n_bits + n_labels)
+            )
         free = np.unpackbits(np.frombuffer(payload, dtype=np.uint8, count=n_bits), count=cells).astype(bool)
         free.flags.writeable = False  # owned and read-only: the map adopts it without a copy
         level = None
         if n_labels:
             level = np.frombuffer(inflate(payload[n_bits:], cells, path), dtype=np.uint8).reshape(free_shape)
-        cmap = cls(free.reshape(free_shape), grid.joint_names, grid.lower, grid.upper, wrap=grid.wrap, level=level,
-                   meta=grid.meta)
+        cmap = cls(
+            free.reshape(free_shape),
+            grid.joint_names,
+            grid.lower,
+            grid.upper,
+            wrap=grid.wrap,
+            level=level,
+            meta=grid.meta,
+        )
         cmap.meta["file"] = str(path)
         if chain is not None or scene is not None:
             cmap.check_matches(chain=chain, scene=scene, where=str(path))
@@ -502,18 +527,22 @@ class CSpaceMap:
         if chain is not None:
             want = self.meta.get("robot_digest")
             if want != chain.digest():
-                raise MapError("%s: built for another robot model (robot hash %s..., this one %s...)"
-                               % (where, str(want)[:12], chain.digest()[:12]))
+                raise MapError(
+                    "%s: built for another robot model (robot hash %s..., this one %s...)"
+                    % (where, str(want)[:12], chain.digest()[:12])
+                )
             if tuple(self.joint_names) != tuple(chain.joint_names):
-                raise MapError("%s: built for joints %s, the chain has %s"
-                               % (where, ", ".join(self.joint_names), ", ".join(chain.joint_names)))
+                raise MapError(
+                    "%s: built for joints %s, the chain has %s"
+                    % (where, ", ".join(self.joint_names), ", ".join(chain.joint_names))
+                )
         if scene is not None:
             want = self.meta.get("scene_digest")
             if want != scene.digest():
-                raise MapError("%s: built for another scene (scene hash %s..., this one %s...)"
-                               % (where, str(want)[:12], scene.digest()[:12]))
-
-
+                raise MapError(
+                    "%s: built for another scene (scene hash %s..., this one %s...)"
+                    % (where, str(want)[:12], scene.digest()[:12])
+                )
 
 
 def memory_budget() -> int:
@@ -546,15 +575,18 @@ def _check_shape(shape, where) -> tuple[int, ...]:
     """``shape`` as a tuple of int after checking it: n >= 1 axes of at least one cell each,
     with no more cells (padded copy included) than fit in memory."""
     shape = tuple(shape)
-    if len(shape) < 1 or not all(isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_))
-                                 for v in shape):
+    if len(shape) < 1 or not all(
+        isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_)) for v in shape
+    ):
         raise MapError("%s: the grid shape must be one or more cell counts, got %r" % (where, list(shape)))
     if any(v < 1 for v in shape):
         raise MapError("%s: the grid shape %s has an axis of fewer than one cell" % (where, list(map(int, shape))))
     limit = max_cells()
     if math.prod(int(v) for v in shape) > limit or math.prod(int(v) + 2 for v in shape) > limit:
-        raise MapError("%s: a grid of %s cells cannot fit in this machine's memory (%d cells at most)"
-                       % (where, " x ".join(str(int(v)) for v in shape), limit))
+        raise MapError(
+            "%s: a grid of %s cells cannot fit in this machine's memory (%d cells at most)"
+            % (where, " x ".join(str(int(v)) for v in shape), limit)
+        )
     return tuple(int(v) for v in shape)
 
 
@@ -601,22 +633,31 @@ def check_grid(joint_names, lower, upper, shape, wrap=None, meta=None, *, where=
             wr = np.asarray(wrap)
         except (ValueError, TypeError):
             wr = np.asarray(None)
-        if wr.size != n or wr.ndim > 1 or not (wr.dtype.kind == "b" or (wr.dtype.kind in "iu" and np.all((wr == 0) | (wr == 1)))):
+        if (
+            wr.size != n
+            or wr.ndim > 1
+            or not (wr.dtype.kind == "b" or (wr.dtype.kind in "iu" and np.all((wr == 0) | (wr == 1))))
+        ):
             raise MapError("%s: wrap must be one flag (true/false) per joint, %d in all, got %r" % (where, n, wrap))
         wr = wr.astype(bool).reshape(n)
     for j, name in enumerate(names):
         a, b = float(lo[j]), float(hi[j])
         if not (math.isfinite(a) and math.isfinite(b)) or max(abs(a), abs(b)) > LIMIT_MAX:
-            raise MapError("%s: joint '%s': limits [%r, %r] must be finite numbers within +-%g"
-                           % (where, name, a, b, LIMIT_MAX))
+            raise MapError(
+                "%s: joint '%s': limits [%r, %r] must be finite numbers within +-%g" % (where, name, a, b, LIMIT_MAX)
+            )
         if not a < b:
             raise MapError("%s: joint '%s': the lower limit %r must be below the upper limit %r" % (where, name, a, b))
         if (b - a) / int(shape[j]) < MIN_CELL_WIDTH:
-            raise MapError("%s: joint '%s': %d cells over [%r, %r] are narrower than %g"
-                           % (where, name, int(shape[j]), a, b, MIN_CELL_WIDTH))
+            raise MapError(
+                "%s: joint '%s': %d cells over [%r, %r] are narrower than %g"
+                % (where, name, int(shape[j]), a, b, MIN_CELL_WIDTH)
+            )
         if wr[j] and abs((b - a) - TWO_PI) > 8 * np.finfo(float).eps * max(TWO_PI, abs(a), abs(b)):
-            raise MapError("%s: joint '%s' is continuous (wrap) but its limits [%r, %r] span %r, not one turn (2 pi)"
-                           % (where, name, a, b, b - a))
+            raise MapError(
+                "%s: joint '%s' is continuous (wrap) but its limits [%r, %r] span %r, not one turn (2 pi)"
+                % (where, name, a, b, b - a)
+            )
     return Grid(names, lo, hi, wr, _check_meta(meta, names, shape, where))
 
 
@@ -647,8 +688,10 @@ def _check_meta(meta, names, shape, where) -> dict:
         if not isinstance(meta.get(key), (str, type(None))):
             raise MapError("%s: meta field %s must be a string, got %r" % (where, key, meta[key]))
     pairs = meta.get("allowed_pairs", [])
-    if not (isinstance(pairs, (list, tuple)) and all(
-            isinstance(p, (list, tuple)) and len(p) == 2 and all(isinstance(x, str) for x in p) for p in pairs)):
+    if not (
+        isinstance(pairs, (list, tuple))
+        and all(isinstance(p, (list, tuple)) and len(p) == 2 and all(isinstance(x, str) for x in p) for p in pairs)
+    ):
         raise MapError("%s: meta field allowed_pairs must be a list of link-name pairs, got %.80r" % (where, pairs))
     _check_stats(meta.get("stats", {}), where)
     _check_build_record(meta, names, shape, where)
@@ -666,28 +709,44 @@ def _check_build_record(meta, names, shape, where) -> None:
             continue
         if isinstance(value, np.ndarray):
             value = value.tolist()
-        if not (isinstance(value, (list, tuple)) and all(
-                isinstance(v, numbers.Integral) and not isinstance(v, (bool, np.bool_)) for v in value)):
+        if not (
+            isinstance(value, (list, tuple))
+            and all(isinstance(v, numbers.Integral) and not isinstance(v, (bool, np.bool_)) for v in value)
+        ):
             raise MapError("%s: meta field %s must be one cell count per joint, got %.80r" % (where, field, value))
         if [int(v) for v in value] != list(shape):
-            raise MapError("%s: the grid shape %s is not the resolution %s the map was built at (meta field %s)"
-                           % (where, list(shape), [int(v) for v in value], field))
+            raise MapError(
+                "%s: the grid shape %s is not the resolution %s the map was built at (meta field %s)"
+                % (where, list(shape), [int(v) for v in value], field)
+            )
     for k, lv in enumerate(stats.get("levels", [])):
         level = int(lv["level"])
         if not 1 <= level <= len(names):
-            raise MapError("%s: meta field stats.levels[%d].level = %d, the grid has levels 1 to %d"
-                           % (where, k, level, len(names)))
+            raise MapError(
+                "%s: meta field stats.levels[%d].level = %d, the grid has levels 1 to %d"
+                % (where, k, level, len(names))
+            )
         if lv["joint"] != names[level - 1]:
-            raise MapError("%s: meta field stats.levels[%d]: level %d was built for joint '%s', the grid's "
-                           "axis %d is joint '%s'" % (where, k, level, lv["joint"], level, names[level - 1]))
+            raise MapError(
+                "%s: meta field stats.levels[%d]: level %d was built for joint '%s', the grid's "
+                "axis %d is joint '%s'" % (where, k, level, lv["joint"], level, names[level - 1])
+            )
 
 
-_LEVEL_FIELDS = {"level": int, "joint": str, "rows_total": int, "rows_evaluated": int, "rows_pruned": int,
-                 "points": int, "time_s": float}
+_LEVEL_FIELDS = {
+    "level": int,
+    "joint": str,
+    "rows_total": int,
+    "rows_evaluated": int,
+    "rows_pruned": int,
+    "points": int,
+    "time_s": float,
+}
 
 
 def _check_stats(stats, where) -> None:
     """The build statistics' fields that summaries print, typed as build_cspace writes them."""
+
     def bad(field, value):
         return MapError("%s: meta field stats.%s is malformed: %.80r" % (where, field, value))
 
@@ -708,8 +767,10 @@ def _check_stats(stats, where) -> None:
     if not (isinstance(warnings, list) and all(isinstance(w, str) for w in warnings)):
         raise bad("warnings", warnings)
     base = stats.get("base_in_collision", [])
-    if not (isinstance(base, list) and all(isinstance(p, (list, tuple)) and len(p) == 2 and
-                                           all(isinstance(x, str) for x in p) for p in base)):
+    if not (
+        isinstance(base, list)
+        and all(isinstance(p, (list, tuple)) and len(p) == 2 and all(isinstance(x, str) for x in p) for p in base)
+    ):
         raise bad("base_in_collision", base)
     levels = stats.get("levels", [])
     if not isinstance(levels, list):
@@ -719,9 +780,15 @@ def _check_stats(stats, where) -> None:
             raise bad("levels[%d]" % k, lv)
         for key, kind in _LEVEL_FIELDS.items():
             v = lv.get(key)
-            ok = isinstance(v, str) if kind is str else (
-                isinstance(v, numbers.Integral) and not isinstance(v, (bool, np.bool_)) if kind is int
-                else is_real(v) and math.isfinite(v))
+            ok = (
+                isinstance(v, str)
+                if kind is str
+                else (
+                    isinstance(v, numbers.Integral) and not isinstance(v, (bool, np.bool_))
+                    if kind is int
+                    else is_real(v) and math.isfinite(v)
+                )
+            )
             if not ok:
                 raise bad("levels[%d].%s" % (k, key), v)
 
@@ -761,9 +828,10 @@ def _python_lookup(cmap: CSpaceMap):
     of :meth:`CSpaceMap.cell_of` (``lower + (q - lower) mod 2π`` on continuous joints, the limits
     test, ``floor((q - lower) · scale)`` clamped into the grid) and one read."""
     n, flat = cmap.ndim, np.ascontiguousarray(cmap.free).reshape(-1)
-    strides = [int(np.prod(cmap.shape[k + 1:])) for k in range(n)]
-    axes = tuple(zip(cmap.lower.tolist(), cmap.upper.tolist(), cmap._scale.tolist(), cmap.wrap.tolist(),
-                     cmap.shape, strides))
+    strides = [int(np.prod(cmap.shape[k + 1 :])) for k in range(n)]
+    axes = tuple(
+        zip(cmap.lower.tolist(), cmap.upper.tolist(), cmap._scale.tolist(), cmap.wrap.tolist(), cmap.shape, strides)
+    )
     floor = math.floor
 
     def lookup(*q) -> bool:

@@ -23,11 +23,10 @@ from typing import NamedTuple
 import numpy as np
 import scipy.fft
 
-from . import rasterise
-from .options import EngineOptions
 from ..model.geometry import TWO_PI, Shape
 from ..model.kinematics import joint_origins
-
+from . import rasterise
+from .options import EngineOptions
 
 
 class Window(NamedTuple):
@@ -172,9 +171,21 @@ def plan_level(chain, k: int, grid_lower, grid_upper, resolution, options: Engin
     dh = chain.dh
     variable = dh.sign[j] * q + (dh.d[j] if prismatic else dh.theta[j])
     bound_c, bound_d, _ = prefix_bound(chain, k, widths)
-    level = Level(k=k, prismatic=prismatic, n_cells=n_cells, width=width, variable=variable, pitch=width,
-                  n_fft=1, shifts=np.zeros(n_cells, np.int64), sweep=width / 2, ref=float(variable[0]),
-                  bound_c=bound_c, bound_d=bound_d, center=np.asarray(chain.axis_points[j], dtype=float))
+    level = Level(
+        k=k,
+        prismatic=prismatic,
+        n_cells=n_cells,
+        width=width,
+        variable=variable,
+        pitch=width,
+        n_fft=1,
+        shifts=np.zeros(n_cells, np.int64),
+        sweep=width / 2,
+        ref=float(variable[0]),
+        bound_c=bound_c,
+        bound_d=bound_d,
+        center=np.asarray(chain.axis_points[j], dtype=float),
+    )
     if not chain.bodies[k].collisions:
         level.empty = True
         return level
@@ -227,8 +238,8 @@ def _set_motion_classes(level: Level, chain, widths, options: EngineOptions) -> 
     """What the per-point dilation needs (see motion_bound): the prefix half-widths, the
     prismatic motion, the second-order terms, and the caps of the motion levels."""
     k = level.k
-    halves = widths[:k - 1] / 2.0
-    rev = ~np.asarray(chain.prismatic[:k - 1], bool)
+    halves = widths[: k - 1] / 2.0
+    rev = ~np.asarray(chain.prismatic[: k - 1], bool)
     level.halves, level.prefix_revolute = halves, rev
     level.motion_floor = float(halves[~rev].sum())
     # second-order terms of the vector bound (motion_bound): joint j's stage turns through at most
@@ -295,8 +306,9 @@ def build_profiles(level: Level, chain, self_masks, options: EngineOptions) -> L
         if not sel:
             continue
         if sel not in fields:
-            fields[sel] = _swept_distance(level, [geoms[i].shape for i in sel], [level.poses[i] for i in sel],
-                                          reach_d, options, indices)
+            fields[sel] = _swept_distance(
+                level, [geoms[i].shape for i in sel], [level.poses[i] for i in sel], reach_d, options, indices
+            )
         wmin = fields[sel]
         for li, cap in enumerate(level.motion_levels):
             last = li == len(level.motion_levels) - 1
@@ -304,7 +316,7 @@ def build_profiles(level: Level, chain, self_masks, options: EngineOptions) -> L
             occ = wmin <= (t + sigma)[:, :, None]
             if level.prismatic:
                 full = np.zeros(occ.shape[:2] + (level.n_fft,), dtype=bool)
-                full[:, :, :level.n_link] = occ
+                full[:, :, : level.n_link] = occ
                 occ = full
             occupancies[(key, li)] = occ.reshape(-1, occ.shape[-1])
     # one list of distinct rows for the whole level, merged into supersets where that costs little
@@ -313,7 +325,7 @@ def build_profiles(level: Level, chain, self_masks, options: EngineOptions) -> L
     group, uniq = merge_groups(stacked, options.merge_tolerance)
     start = 0
     for key, occ in occupancies.items():
-        level.profiles[key] = group[start:start + len(occ)]
+        level.profiles[key] = group[start : start + len(occ)]
         start += len(occ)
     level.group_rows = uniq
     level.n_groups = len(uniq)
@@ -399,8 +411,9 @@ def motion_bound(level: Level, pts: np.ndarray, axes) -> np.ndarray:
     for j, (a, u) in enumerate(axes):
         if rev[j]:
             v = pts - a
-            w = np.stack([u[1] * v[:, 2] - u[2] * v[:, 1], u[2] * v[:, 0] - u[0] * v[:, 2],
-                          u[0] * v[:, 1] - u[1] * v[:, 0]])
+            w = np.stack(
+                [u[1] * v[:, 2] - u[2] * v[:, 1], u[2] * v[:, 0] - u[0] * v[:, 2], u[0] * v[:, 1] - u[1] * v[:, 0]]
+            )
             dist[:, j] = np.sqrt((w * w).sum(axis=0))
             turns[j] = h[j] * w
         else:
@@ -418,7 +431,7 @@ def profile_work(level: Level, options: EngineOptions) -> float:
     """Distance evaluations the occupancy of one class takes at the current bins (upper bound)."""
     K = max(1, int(options.sub))
     along = level.n_fft if not level.prismatic else level.n_link
-    return float(level.n_a * level.n_b) * K ** 3 * along
+    return float(level.n_a * level.n_b) * K**3 * along
 
 
 def _thresholds(level, s, K, motion_cap=None):
@@ -438,15 +451,15 @@ def _thresholds(level, s, K, motion_cap=None):
         ry = np.abs(yb - level.center[1]).max(1)
         # a bin's points span the whole z range of the point bins (conservative)
         rz = max(abs(level.lo_z - level.center[2]), abs(level.lo_z + level.n_zb * level.pitch - level.center[2]))
-        rmax = np.sqrt(rx[:, None] ** 2 + ry[None, :] ** 2 + rz ** 2)
-        sigma = np.full(rmax.shape, np.sqrt(2 * half ** 2 + (step / 2) ** 2))
+        rmax = np.sqrt(rx[:, None] ** 2 + ry[None, :] ** 2 + rz**2)
+        sigma = np.full(rmax.shape, np.sqrt(2 * half**2 + (step / 2) ** 2))
     else:
         rho_hi = (ia + 1) * size
         zb = level.lo_b + np.stack([ib, ib + 1], 1) * size
         rz = np.abs(zb - level.center[2]).max(1)
         rmax = np.sqrt(rho_hi[:, None] ** 2 + rz[None, :] ** 2)
         # sub-cell centre to any of its points: radial + arc (chord <= arc), then axial
-        sigma = np.sqrt((half + rho_hi[:, None] * step / 2) ** 2 + half ** 2) * np.ones((1, level.n_b))
+        sigma = np.sqrt((half + rho_hi[:, None] * step / 2) ** 2 + half**2) * np.ones((1, level.n_b))
     t = np.full(rmax.shape, dc + s + dd * level.reach)
     if dd < 1.0:
         t = np.minimum(t, (dc + s + dd * rmax) / (1.0 - dd))
@@ -541,7 +554,7 @@ def _swept_distance(level, shapes, poses, reach_d, options, indices) -> np.ndarr
             wmin[ia, cols] = f.min(axis=1)[:, None]
             continue
         else:
-            pad_l, pad_r = f[:, n_along - A:], f[:, :A + K]
+            pad_l, pad_r = f[:, n_along - A :], f[:, : A + K]
         padded = np.concatenate([pad_l, f, pad_r], axis=1)
         view = np.lib.stride_tricks.sliding_window_view(padded, win, axis=1)[:, ::K][:, :n_out]
         wmin[ia, cols] = view.min(axis=-1)
@@ -552,11 +565,12 @@ def _along_window(level, ua, ub, along, centre, radius):
     """Indices of the samples along the joint coordinate that can lie within ``radius`` of
     ``centre`` for some cross-section sample (ua, ub); None when none can."""
     if level.prismatic:
-        dxy = np.hypot(np.clip(centre[0], ua.min(), ua.max()) - centre[0],
-                       np.clip(centre[1], ub.min(), ub.max()) - centre[1])
+        dxy = np.hypot(
+            np.clip(centre[0], ua.min(), ua.max()) - centre[0], np.clip(centre[1], ub.min(), ub.max()) - centre[1]
+        )
         if dxy > radius:
             return None
-        half = np.sqrt(radius ** 2 - dxy ** 2)
+        half = np.sqrt(radius**2 - dxy**2)
         sel = np.flatnonzero(np.abs(along - centre[2]) <= half)
         return sel if len(sel) else None
     rho_e = float(np.hypot(centre[0], centre[1]))
@@ -564,7 +578,7 @@ def _along_window(level, ua, ub, along, centre, radius):
     rho = ua
     # |p - c|^2 = rho^2 + rho_e^2 - 2 rho rho_e cos(dphi) + dz^2 <= radius^2 for some sub-ring
     with np.errstate(divide="ignore", invalid="ignore"):
-        cosmin = (rho ** 2 + rho_e ** 2 + dz ** 2 - radius ** 2) / (2 * rho * rho_e)
+        cosmin = (rho**2 + rho_e**2 + dz**2 - radius**2) / (2 * rho * rho_e)
     cosmin = float(np.nanmin(np.where(np.isfinite(cosmin), cosmin, -np.inf)))
     if cosmin > 1.0:
         return None

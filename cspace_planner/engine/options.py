@@ -103,7 +103,9 @@ class EngineOptions:
             if f.name in _INT_RANGES:
                 lo, hi = _INT_RANGES[f.name]
                 if isinstance(value, bool) or not isinstance(value, numbers.Integral) or not lo <= value <= hi:
-                    raise BuildError("EngineOptions.%s must be an integer in [%d, %d], got %r" % (f.name, lo, hi, value))
+                    raise BuildError(
+                        "EngineOptions.%s must be an integer in [%d, %d], got %r" % (f.name, lo, hi, value)
+                    )
                 object.__setattr__(self, f.name, int(value))
                 continue
             try:
@@ -112,19 +114,26 @@ class EngineOptions:
                 x = math.inf
             ok = math.isfinite(x) and (x >= 0.0 if f.name == "merge_tolerance" else x > 0.0)
             if not ok and f.name == "pairs_per_cell":
-                raise BuildError("the bin budget (EngineOptions.pairs_per_cell; --bin-budget on the command line) "
-                                 "must be a positive number of pairs per map cell, got %r" % (value,))
+                raise BuildError(
+                    "the bin budget (EngineOptions.pairs_per_cell; --bin-budget on the command line) "
+                    "must be a positive number of pairs per map cell, got %r" % (value,)
+                )
             if not ok:
-                raise BuildError("EngineOptions.%s must be a finite number %s 0, got %r"
-                                 % (f.name, ">=" if f.name == "merge_tolerance" else ">", value))
+                raise BuildError(
+                    "EngineOptions.%s must be a finite number %s 0, got %r"
+                    % (f.name, ">=" if f.name == "merge_tolerance" else ">", value)
+                )
             if type(value) not in (int, float):  # numpy scalars and other Reals: a plain float
                 object.__setattr__(self, f.name, x)
         if self.finest > self.coarsest:
-            raise BuildError("EngineOptions.finest (%r) must not exceed EngineOptions.coarsest (%r)"
-                             % (self.finest, self.coarsest))
+            raise BuildError(
+                "EngineOptions.finest (%r) must not exceed EngineOptions.coarsest (%r)" % (self.finest, self.coarsest)
+            )
         if self.pairs_min > self.pairs_max:
-            raise BuildError("EngineOptions.pairs_min (%r) must not exceed EngineOptions.pairs_max (%r)"
-                             % (self.pairs_min, self.pairs_max))
+            raise BuildError(
+                "EngineOptions.pairs_min (%r) must not exceed EngineOptions.pairs_max (%r)"
+                % (self.pairs_min, self.pairs_max)
+            )
 
     def budget_ratio(self) -> float:
         """How many times the default bin budget this one is, at least 1."""
@@ -136,6 +145,12 @@ class EngineOptions:
         return {k: v for k, v in asdict(self).items() if k not in SCHEDULING}
 
 
-_INT_RANGES = {"oversample": (1, 64), "sub": (1, 64), "pair_budget": (1, 10 ** 12), "flush_rows": (1, 10 ** 9),
-               "dilation_levels": (1, 64), "threads": (1, 4096)}
+_INT_RANGES = {
+    "oversample": (1, 64),
+    "sub": (1, 64),
+    "pair_budget": (1, 10**12),
+    "flush_rows": (1, 10**9),
+    "dilation_levels": (1, 64),
+    "threads": (1, 4096),
+}
 _DEFAULT_PAIRS = EngineOptions.__dataclass_fields__["pairs_per_cell"].default

@@ -42,9 +42,11 @@ class _Budget:
     def need(self, at_least) -> None:
         """Raise now if ``at_least`` more points (a lower bound) would pass the limit."""
         if self.used + at_least > self.limit:
-            raise BuildError(self.what() + " needs more than %d surface sample points (limit "
-                             "rasterise.MAX_SAMPLES); use a coarser resolution, split the shape, "
-                             "or keep it farther from the robot" % self.limit)
+            raise BuildError(
+                self.what() + " needs more than %d surface sample points (limit "
+                "rasterise.MAX_SAMPLES); use a coarser resolution, split the shape, "
+                "or keep it farther from the robot" % self.limit
+            )
 
 
 def _grid_steps(lo: float, hi: float, step: float) -> tuple[int, float]:
@@ -66,8 +68,7 @@ def _grid(lo: float, hi: float, step: float, keep=None) -> np.ndarray:
     return lo + (np.arange(first, last + 1) + 0.5) * w
 
 
-def _face_grid(u_len: float, v_len: float, cover: float, keep_u=None, keep_v=None, *,
-               budget: _Budget) -> np.ndarray:
+def _face_grid(u_len: float, v_len: float, cover: float, keep_u=None, keep_v=None, *, budget: _Budget) -> np.ndarray:
     """(m, 2) centres of a grid on a u_len × v_len rectangle centred at 0, half-diagonal ≤ cover."""
     step = cover * SQRT2
     u = _grid(-u_len / 2, u_len / 2, step, keep_u)
@@ -90,8 +91,12 @@ def _box_surface(size, cover: float, window=None, *, budget: _Budget) -> np.ndar
                     continue
                 keep_u = (c[rest[0]] - r, c[rest[0]] + r)
                 keep_v = (c[rest[1]] - r, c[rest[1]] + r)
-                if keep_u[1] < -size[rest[0]] / 2 or keep_u[0] > size[rest[0]] / 2 or \
-                        keep_v[1] < -size[rest[1]] / 2 or keep_v[0] > size[rest[1]] / 2:
+                if (
+                    keep_u[1] < -size[rest[0]] / 2
+                    or keep_u[0] > size[rest[0]] / 2
+                    or keep_v[1] < -size[rest[1]] / 2
+                    or keep_v[0] > size[rest[1]] / 2
+                ):
                     continue
             uv = _face_grid(size[rest[0]], size[rest[1]], cover, keep_u, keep_v, budget=budget)
             p = np.empty((len(uv), 3))
@@ -102,8 +107,9 @@ def _box_surface(size, cover: float, window=None, *, budget: _Budget) -> np.ndar
     return np.concatenate(out) if out else np.zeros((0, 3))
 
 
-def _chart_cells(n: int, lo: float, w: float, image, centre, reach: float, budget,
-                 leaf: int = 256) -> tuple[np.ndarray, np.ndarray]:
+def _chart_cells(
+    n: int, lo: float, w: float, image, centre, reach: float, budget, leaf: int = 256
+) -> tuple[np.ndarray, np.ndarray]:
     """Index pairs (i, j), sorted, of the cells of an n × n grid of square cells of width w
     (cell i spans [lo + i w, lo + (i + 1) w] on both axes) whose centre's image may lie
     within ``reach`` of ``centre``, under a 1-Lipschitz map ``image((u, v)) -> (m, 3)``.
@@ -131,9 +137,14 @@ def _chart_cells(n: int, lo: float, w: float, image, centre, reach: float, budge
         b = blocks[~whole]
         mi = (b[:, 0] + b[:, 1]) // 2
         mj = (b[:, 2] + b[:, 3]) // 2
-        kids = np.concatenate([
-            np.stack([b[:, 0], mi, b[:, 2], mj], axis=1), np.stack([mi, b[:, 1], b[:, 2], mj], axis=1),
-            np.stack([b[:, 0], mi, mj, b[:, 3]], axis=1), np.stack([mi, b[:, 1], mj, b[:, 3]], axis=1)])
+        kids = np.concatenate(
+            [
+                np.stack([b[:, 0], mi, b[:, 2], mj], axis=1),
+                np.stack([mi, b[:, 1], b[:, 2], mj], axis=1),
+                np.stack([b[:, 0], mi, mj, b[:, 3]], axis=1),
+                np.stack([mi, b[:, 1], mj, b[:, 3]], axis=1),
+            ]
+        )
         blocks = kids[(kids[:, 1] > kids[:, 0]) & (kids[:, 3] > kids[:, 2])]
     blocks = np.concatenate(done)
     si, sj = blocks[:, 1] - blocks[:, 0], blocks[:, 3] - blocks[:, 2]
@@ -160,21 +171,23 @@ def _sphere_surface(radius: float, cover: float, window=None, *, budget: _Budget
     # at least (area of that cap) / w^2 of them
     dist = float(np.linalg.norm(c))
     if dist + radius <= r:
-        cap = 4 * np.pi * radius ** 2
+        cap = 4 * np.pi * radius**2
     else:
-        cos_a = np.clip((radius ** 2 + dist ** 2 - r ** 2) / (2 * radius * max(dist, 1e-300)), -1.0, 1.0)
-        cap = 2 * np.pi * radius ** 2 * (1.0 - cos_a)
-    budget.need(cap / w ** 2)
+        cos_a = np.clip((radius**2 + dist**2 - r**2) / (2 * radius * max(dist, 1e-300)), -1.0, 1.0)
+        cap = 2 * np.pi * radius**2 * (1.0 - cos_a)
+    budget.need(cap / w**2)
     out = []
     for axis in range(3):
         rest = [i for i in range(3) if i != axis]
         for sign in (-1.0, 1.0):
+
             def face(u, v, axis=axis, rest=rest, sign=sign):
                 p = np.empty((len(u), 3))
                 p[:, rest[0]] = u
                 p[:, rest[1]] = v
                 p[:, axis] = sign * radius
                 return radius * p / np.linalg.norm(p, axis=1, keepdims=True)
+
             ii, jj = _chart_cells(n, -radius, w, face, c, r + cover, budget)
             if len(ii):
                 out.append(face(-radius + (ii + 0.5) * w, -radius + (jj + 0.5) * w))
@@ -233,8 +246,7 @@ def _disc(radius: float, z: float, cover: float, window=None, *, budget: _Budget
     return np.column_stack([uv, np.full(len(uv), z)])
 
 
-def _cylinder_surface(radius: float, length: float, cover: float, window=None, *,
-                      budget: _Budget) -> np.ndarray:
+def _cylinder_surface(radius: float, length: float, cover: float, window=None, *, budget: _Budget) -> np.ndarray:
     # side: cells of height dz and arc ≤ radius * dphi; half-diagonal ≤ cover (chord ≤ arc)
     step = cover * SQRT2
     n = _ring_count(radius, cover)
@@ -246,8 +258,9 @@ def _cylinder_surface(radius: float, length: float, cover: float, window=None, *
         c, r = window
         reach = r + cover
         z = _grid(-length / 2, length / 2, step, (c[2] - reach, c[2] + reach))
-        start, count = _arc_runs(np.array([n]), np.arctan2(c[1], c[0]),
-                                 _arc_halfwidth([radius], [radius], np.hypot(c[0], c[1]), reach))
+        start, count = _arc_runs(
+            np.array([n]), np.arctan2(c[1], c[0]), _arc_halfwidth([radius], [radius], np.hypot(c[0], c[1]), reach)
+        )
         start, count = int(start[0]), int(count[0])
         window = (c, reach)
     budget.take(len(z) * count)
@@ -255,12 +268,16 @@ def _cylinder_surface(radius: float, length: float, cover: float, window=None, *
     phi = (cells + 0.5) * 2 * np.pi / n
     zz, pp = np.meshgrid(z, phi, indexing="ij")
     side = np.stack([radius * np.cos(pp), radius * np.sin(pp), zz], axis=-1).reshape(-1, 3)
-    return np.concatenate([side, _disc(radius, -length / 2, cover, window, budget=budget),
-                           _disc(radius, length / 2, cover, window, budget=budget)])
+    return np.concatenate(
+        [
+            side,
+            _disc(radius, -length / 2, cover, window, budget=budget),
+            _disc(radius, length / 2, cover, window, budget=budget),
+        ]
+    )
 
 
-def _cone_surface(radius: float, length: float, cover: float, window=None, *,
-                  budget: _Budget) -> np.ndarray:
+def _cone_surface(radius: float, length: float, cover: float, window=None, *, budget: _Budget) -> np.ndarray:
     # side: rings at slant steps ds ≤ sqrt(2) cover; a ring's radius shrinks linearly to
     # the apex at +z. A side point at slant distance ≤ ds / 2 from ring i, radius ρ ≤ ρ_max
     # (the band's outer radius) and angle ≤ π / n_i from a ring sample of radius ρ_i lies
@@ -299,8 +316,9 @@ def _cone_surface(radius: float, length: float, cover: float, window=None, *,
         phi = ((start[ring] + k) % n[ring] + 0.5) * 2 * np.pi / n[ring]
         side.append(np.column_stack([rho[ring] * np.cos(phi), rho[ring] * np.sin(phi), z[ring]]))
     side = np.concatenate(side) if side else np.zeros((0, 3))
-    return np.concatenate([_disc(radius, -length / 2, cover, base_window, budget=budget), side,
-                           np.array([[0.0, 0.0, length / 2]])])
+    return np.concatenate(
+        [_disc(radius, -length / 2, cover, base_window, budget=budget), side, np.array([[0.0, 0.0, length / 2]])]
+    )
 
 
 def _lattice(tri: np.ndarray, n_sub: np.ndarray, *, budget: _Budget) -> list:
@@ -381,8 +399,7 @@ def _clipped_triangle(tri: np.ndarray, cover: float, window, budget) -> np.ndarr
     return a + q[:, :1] * e1 + q[:, 1:] * e2
 
 
-def _mesh_surface(vertices: np.ndarray, faces: np.ndarray, cover: float, window=None, *,
-                  budget: _Budget) -> np.ndarray:
+def _mesh_surface(vertices: np.ndarray, faces: np.ndarray, cover: float, window=None, *, budget: _Budget) -> np.ndarray:
     # subdivide each triangle into n^2 similar triangles with edges ≤ 1.5 cover; a
     # triangle is covered by its vertices to within (longest edge) / sqrt(3). With a
     # window ``(c, r)``: only triangles whose bounding ball meets the ball of radius
@@ -400,11 +417,11 @@ def _mesh_surface(vertices: np.ndarray, faces: np.ndarray, cover: float, window=
     # bounding balls about the centroids, in chunks (bounded memory for large meshes)
     near = np.zeros(len(tri), dtype=bool)
     for s in range(0, len(tri), 1 << 16):
-        t = tri[s:s + (1 << 16)]
+        t = tri[s : s + (1 << 16)]
         g = t.mean(axis=1)
         rad = np.linalg.norm(t - g[:, None], axis=2).max(axis=1)
         slack = 1e-12 * (np.abs(g).max(axis=1) + rad + reach)
-        near[s:s + len(t)] = np.linalg.norm(g - c, axis=1) <= reach + rad + slack
+        near[s : s + len(t)] = np.linalg.norm(g - c, axis=1) <= reach + rad + slack
     tri = tri[near]
     edges = np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2).max(axis=1)
     n_sub = np.maximum(1, np.ceil(edges / (1.5 * cover))).astype(int)
@@ -481,8 +498,9 @@ def _profile_distance(rho: np.ndarray, z: np.ndarray, radius: float, length: flo
     return np.where(inside, 0.0, d)
 
 
-def solid_distance(shape: Shape, pose: np.ndarray, points: np.ndarray, *, mesh_index=None,
-                   upper: float = np.inf) -> np.ndarray:
+def solid_distance(
+    shape: Shape, pose: np.ndarray, points: np.ndarray, *, mesh_index=None, upper: float = np.inf
+) -> np.ndarray:
     """(m,) float — a lower bound of the distance (m) from ``points`` (m, 3) to the solid shape at ``pose``.
 
     Exact for primitives. For meshes, ``mesh_index`` (from :func:`mesh_distance_index`)

@@ -25,11 +25,10 @@ import numpy as np
 import scipy.fft
 
 from .. import backend
-from . import rasterise
 from ..model.geometry import TWO_PI, Shape, invert
 from ..model.kinematics import DHTable, dh_matrix, forward
+from . import rasterise
 from .levels import Level, cell_centres, cell_widths, motion_bound, shape_widths
-
 
 
 class BinInt(IntEnum):
@@ -45,19 +44,28 @@ class BinInt(IntEnum):
     ROW_BASE = 7  # batch slot of the block's first row
 
 
-def bin_ints(*, prismatic: bool, n_a: int, n_b: int, n_zb: int, n_fft: int, stride: int, n_groups: int,
-             row_base: int = 0) -> np.ndarray:
+def bin_ints(
+    *, prismatic: bool, n_a: int, n_b: int, n_zb: int, n_fft: int, stride: int, n_groups: int, row_base: int = 0
+) -> np.ndarray:
     """The int64 parameter array of the compiled ``bin_pairs``, laid out as :class:`BinInt`."""
     out = np.zeros(len(BinInt), dtype=np.int64)
-    for key, value in ((BinInt.PRISMATIC, prismatic), (BinInt.N_A, n_a), (BinInt.N_B, n_b), (BinInt.N_ZB, n_zb),
-                       (BinInt.N_FFT, n_fft), (BinInt.STRIDE, stride), (BinInt.N_GROUPS, n_groups),
-                       (BinInt.ROW_BASE, row_base)):
+    for key, value in (
+        (BinInt.PRISMATIC, prismatic),
+        (BinInt.N_A, n_a),
+        (BinInt.N_B, n_b),
+        (BinInt.N_ZB, n_zb),
+        (BinInt.N_FFT, n_fft),
+        (BinInt.STRIDE, stride),
+        (BinInt.N_GROUPS, n_groups),
+        (BinInt.ROW_BASE, row_base),
+    ):
         out[key] = value
     return out
 
 
-def bin_geometry(inv_const: np.ndarray, *, size: float, lo_a: float, lo_b: float, lo_z: float,
-                 pitch: float) -> np.ndarray:
+def bin_geometry(
+    inv_const: np.ndarray, *, size: float, lo_a: float, lo_b: float, lo_z: float, pitch: float
+) -> np.ndarray:
     """The (17,) float64 geometry array of the compiled ``bin_pairs``: the rotation (row-major)
     and translation of ``inv_const`` (4, 4; the constant part of the row's transform, inverted),
     then the bin size, the bins' origins ``lo_a``, ``lo_b``, ``lo_z`` and the pitch along the
@@ -175,8 +183,9 @@ class _Sweep:
 
 def sub_table(dh: DHTable, m: int) -> DHTable:
     """The DH table of the first m joints."""
-    return DHTable(a=dh.a[:m], alpha=dh.alpha[:m], d=dh.d[:m], theta=dh.theta[:m], sign=dh.sign[:m],
-                   prismatic=dh.prismatic[:m])
+    return DHTable(
+        a=dh.a[:m], alpha=dh.alpha[:m], d=dh.d[:m], theta=dh.theta[:m], sign=dh.sign[:m], prismatic=dh.prismatic[:m]
+    )
 
 
 class LevelRows:
@@ -225,10 +234,18 @@ class LevelRows:
             t_const = dh_matrix(dh.a[jr], dh.alpha[jr], 0.0 if self.row_prismatic else dh.d[jr], 0.0)
             self.inv_const = invert(t_const)
             self.region = cull_region(chain, level)
-            self._bin_geom = bin_geometry(self.inv_const, size=level.size, lo_a=level.lo_a, lo_b=level.lo_b,
-                                          lo_z=level.lo_z, pitch=level.pitch)
-            self._bin_ints = bin_ints(prismatic=level.prismatic, n_a=level.n_a, n_b=level.n_b, n_zb=level.n_zb,
-                                      n_fft=level.n_fft, stride=max(1, level.n_bins), n_groups=level.n_groups)
+            self._bin_geom = bin_geometry(
+                self.inv_const, size=level.size, lo_a=level.lo_a, lo_b=level.lo_b, lo_z=level.lo_z, pitch=level.pitch
+            )
+            self._bin_ints = bin_ints(
+                prismatic=level.prismatic,
+                n_a=level.n_a,
+                n_b=level.n_b,
+                n_zb=level.n_zb,
+                n_fft=level.n_fft,
+                stride=max(1, level.n_bins),
+                n_groups=level.n_groups,
+            )
         else:
             self.parent_table, self.row_prismatic, self.inv_const, self.region = None, False, None, None
 
@@ -247,8 +264,11 @@ class LevelRows:
             if target.owner is not None:
                 attached.setdefault(target.owner, []).append(i)
             if self.level.prismatic:  # rings: x, y, z_lo, z_hi
-                self._cand_box[i] = [[rings[:, 0].min(), rings[:, 0].max()], [rings[:, 1].min(), rings[:, 1].max()],
-                                     [rings[:, 2].min(), rings[:, 3].max()]]
+                self._cand_box[i] = [
+                    [rings[:, 0].min(), rings[:, 0].max()],
+                    [rings[:, 1].min(), rings[:, 1].max()],
+                    [rings[:, 2].min(), rings[:, 3].max()],
+                ]
             else:  # rings: rho, z
                 self._cand_box[i, :2] = [[rings[:, 0].min(), rings[:, 0].max()], [rings[:, 1].min(), rings[:, 1].max()]]
         self._cand_attached = {j: np.array(idx) for j, idx in attached.items()}
@@ -284,8 +304,16 @@ class LevelRows:
         stats = {"rows_evaluated": 0, "points": 0, "containment_pairs": len(self.cands)}
         if k == 1:
             return self._evaluate_base_row(hit, stats)
-        sweep = _Sweep(free_red=free_red, reps=reps, lower=lower, widths=cell_widths(chain.lower, chain.upper, res),
-                       hit=hit, stats=stats, total_rows=int(free_red.sum()), progress=progress)
+        sweep = _Sweep(
+            free_red=free_red,
+            reps=reps,
+            lower=lower,
+            widths=cell_widths(chain.lower, chain.upper, res),
+            hit=hit,
+            stats=stats,
+            total_rows=int(free_red.sum()),
+            progress=progress,
+        )
         blocks = self._parent_blocks(free_parents(free_red))
         workers = max(1, int(self.options.threads))
         if workers == 1 or len(blocks) < 2:
@@ -315,7 +343,7 @@ class LevelRows:
         workers = max(1, int(self.options.threads))
         if len(parent_ids) < 2 * workers:
             return [_Block(parent_ids, p, 2 * workers) for p in range(2 * workers)]
-        return [_Block(parent_ids[i:i + 64], 0, 1) for i in range(0, len(parent_ids), 64)]
+        return [_Block(parent_ids[i : i + 64], 0, 1) for i in range(0, len(parent_ids), 64)]
 
     def _run_block(self, sweep: _Sweep, block: _Block) -> None:
         """The rows of one block of parents; each row writes its own part of ``sweep.hit``.
@@ -346,11 +374,12 @@ class LevelRows:
         frames = forward(self.chain.base, self.parent_table, qp)  # (b, k - 1, 4, 4): F_0 … F_{k-2}
         for b in range(len(block.ids)):
             pidx = tuple(int(i) for i in idx[b])
-            rows = np.flatnonzero(sweep.free_red[pidx])[block.part::block.parts]
+            rows = np.flatnonzero(sweep.free_red[pidx])[block.part :: block.parts]
             if len(rows) == 0:
                 continue
-            value = dh.sign[jr] * reduced_centres(jr, rows, sweep.reps, sweep.lower, sweep.widths) \
-                + (dh.d[jr] if self.row_prismatic else dh.theta[jr])
+            value = dh.sign[jr] * reduced_centres(jr, rows, sweep.reps, sweep.lower, sweep.widths) + (
+                dh.d[jr] if self.row_prismatic else dh.theta[jr]
+            )
             yield pidx, frames[b], rows, value
 
     def _bin_rows(self, batch, hit, pidx, frames, rows, value) -> int:
@@ -415,8 +444,8 @@ class LevelRows:
             t = dh_matrix(dh.a[jr], dh.alpha[jr], 0.0, dh.theta[jr])
             c = t[:3, :3] @ centre + t[:3, 3]
             dxy2 = (pts[:, 0] - c[0]) ** 2 + (pts[:, 1] - c[1]) ** 2
-            never = dxy2 > radius ** 2
-            h = np.sqrt(np.maximum(radius ** 2 - dxy2, 0.0))
+            never = dxy2 > radius**2
+            h = np.sqrt(np.maximum(radius**2 - dxy2, 0.0))
             mid = pts[:, 2] - c[2]
             return RowWindows(mid - h, mid + h, np.zeros(len(pts), bool), never)
         t = dh_matrix(dh.a[jr], dh.alpha[jr], dh.d[jr], 0.0)
@@ -424,7 +453,7 @@ class LevelRows:
         rho_c, phi_c = float(np.hypot(c[0], c[1])), float(np.arctan2(c[1], c[0]))
         rho_p = np.hypot(pts[:, 0], pts[:, 1])
         phi_p = np.arctan2(pts[:, 1], pts[:, 0])
-        base = rho_c ** 2 + rho_p ** 2 + (c[2] - pts[:, 2]) ** 2 - radius ** 2
+        base = rho_c**2 + rho_p**2 + (c[2] - pts[:, 2]) ** 2 - radius**2
         den = 2.0 * rho_c * rho_p
         with np.errstate(divide="ignore", invalid="ignore"):
             kk = np.where(den > 1e-12, base / np.where(den > 1e-12, den, 1.0), np.where(base <= 0, -2.0, 2.0))
@@ -450,7 +479,9 @@ class LevelRows:
         else:  # windows repeat every turn: every turn that can meet the rows' values
             span_lo = v[0] - float(hi[idx].max(initial=0.0))
             span_hi = v[-1] - float(lo[idx].min(initial=0.0))
-            shifts = [TWO_PI * i for i in range(int(np.floor(span_lo / TWO_PI)) - 1, int(np.ceil(span_hi / TWO_PI)) + 2)]
+            shifts = [
+                TWO_PI * i for i in range(int(np.floor(span_lo / TWO_PI)) - 1, int(np.ceil(span_hi / TWO_PI)) + 2)
+            ]
         for sh in shifts:
             a = np.searchsorted(v, lo[idx] + sh, side="left")
             b = np.searchsorted(v, hi[idx] + sh, side="right")
@@ -482,8 +513,9 @@ class LevelRows:
         if self.row_prismatic:
             th = self.chain.dh.theta[self.k - 2]
             n = len(values)
-            return RowTurns(np.full(n, np.cos(th)), np.full(n, np.sin(th)),
-                            np.ascontiguousarray(values, dtype=np.float64))
+            return RowTurns(
+                np.full(n, np.cos(th)), np.full(n, np.sin(th)), np.ascontiguousarray(values, dtype=np.float64)
+            )
         return RowTurns(np.cos(values), np.sin(values), np.zeros(len(values)))
 
     def _bin_block(self, batch, pts, cls, block: PairBlock, turn: RowTurns, base) -> int:
@@ -496,8 +528,22 @@ class LevelRows:
             ints[BinInt.ROW_BASE] = base
             out_bin = np.empty(total, np.int64)
             out_slot = np.empty(total, np.int64)
-            kept = self.rowbins.bin_pairs(pts, cls, pid, count, start, order, turn.cos, turn.sin, turn.dz,
-                                          self._bin_geom, ints, self.table, out_bin, out_slot)
+            kept = self.rowbins.bin_pairs(
+                pts,
+                cls,
+                pid,
+                count,
+                start,
+                order,
+                turn.cos,
+                turn.sin,
+                turn.dz,
+                self._bin_geom,
+                ints,
+                self.table,
+                out_bin,
+                out_slot,
+            )
             batch.extend(out_bin[:kept], out_slot[:kept], total)
             return total
         within = np.arange(total) - np.repeat(np.cumsum(count) - count, count)
@@ -562,8 +608,14 @@ class LevelRows:
         targets, rows_of = self.near_targets(frames, g_inv, to_row, live)
         for ti, rows in zip(targets, rows_of):
             target = self.cand_targets[ti]
-            j, shape, pose, radius, refs, rings = (target.owner, target.shape, target.pose, target.radius,
-                                                   target.refs, target.rings)
+            j, shape, pose, radius, refs, rings = (
+                target.owner,
+                target.shape,
+                target.pose,
+                target.radius,
+                target.refs,
+                target.rings,
+            )
             n_e = refs.shape[0] // level.n_cells
             refs_by_cell = refs.reshape(level.n_cells, n_e, 3)
             t_obj = g_inv @ (pose if j is None else frames[j] @ pose)
@@ -573,12 +625,12 @@ class LevelRows:
             c = -np.einsum("rji,rj->ri", to_obj[:, :3, :3], to_obj[:, :3, 3])
             if level.prismatic:
                 dxy = np.hypot(c[:, None, 0] - rings[None, :, 0], c[:, None, 1] - rings[None, :, 1])
-                dz = np.maximum(0.0, np.maximum(rings[None, :, 2] - c[:, None, 2],
-                                                c[:, None, 2] - rings[None, :, 3]))
+                dz = np.maximum(0.0, np.maximum(rings[None, :, 2] - c[:, None, 2], c[:, None, 2] - rings[None, :, 3]))
                 gap = np.hypot(dxy, dz)
             else:
-                gap = np.hypot(np.hypot(c[:, 0], c[:, 1])[:, None] - rings[None, :, 0],
-                               c[:, None, 2] - rings[None, :, 1])
+                gap = np.hypot(
+                    np.hypot(c[:, 0], c[:, 1])[:, None] - rings[None, :, 0], c[:, None, 2] - rings[None, :, 1]
+                )
             close = np.flatnonzero((gap <= radius).any(axis=1))  # of ``rows``
             if len(close) == 0:
                 continue
@@ -594,7 +646,9 @@ class LevelRows:
             q = refs[pp]
             local = np.empty_like(q)
             for i in range(3):
-                local[:, i] = m[:, 4 * i] * q[:, 0] + m[:, 4 * i + 1] * q[:, 1] + m[:, 4 * i + 2] * q[:, 2] + m[:, 4 * i + 3]
+                local[:, i] = (
+                    m[:, 4 * i] * q[:, 0] + m[:, 4 * i + 1] * q[:, 1] + m[:, 4 * i + 2] * q[:, 2] + m[:, 4 * i + 3]
+                )
             inside = rasterise.contains(shape, None, local)
             out[near[rr[inside]], pp[inside] // n_e] = True
         return out
@@ -820,8 +874,10 @@ def _components(geoms, idx) -> list:
 
     fcl = import_fcl()
     prims = [i for i in idx if geoms[i].shape.kind.value != "mesh"]
-    objs = {i: fcl.CollisionObject(fcl_geometry(geoms[i].shape),
-                                   fcl.Transform(geoms[i].pose[:3, :3], geoms[i].pose[:3, 3])) for i in prims}
+    objs = {
+        i: fcl.CollisionObject(fcl_geometry(geoms[i].shape), fcl.Transform(geoms[i].pose[:3, :3], geoms[i].pose[:3, 3]))
+        for i in prims
+    }
     parent = {i: i for i in idx}
 
     def root(i):
@@ -869,8 +925,10 @@ def containment_candidates(chain, scene, level: Level, classes) -> list[Candidat
         for part in parts_of[key]:
             refs = np.concatenate([refs_of[i] for i in part])
             width = max(shape_widths(geoms[i].shape).min_lower for i in part)
-            span = max(max(shape_widths(geoms[i].shape).diameter for i in part),
-                       float(np.max(np.linalg.norm(refs[:, None] - refs[None], axis=2))))
+            span = max(
+                max(shape_widths(geoms[i].shape).diameter for i in part),
+                float(np.max(np.linalg.norm(refs[:, None] - refs[None], axis=2))),
+            )
             if width <= o_width + 1e-12 and span <= 2.0 * o_radius + 1e-12:
                 single = refs if any(geoms[i].shape.kind.value == "mesh" for i in part) else refs[:1]
                 out.append(Candidate(element=part[0], refs=single, owner=j, shape=shape, pose=pose, radius=o_radius))
@@ -909,7 +967,7 @@ def gather_points(grouped, frames, region):
             local = pts @ t[:3, :3].T + t[:3, 3]
             if region is not None:
                 rho2 = local[:, 0] ** 2 + local[:, 1] ** 2
-                keep = (local[:, 2] >= z_lo) & (local[:, 2] <= z_hi) & (rho2 <= rho_hi ** 2) & (rho2 >= rho_lo ** 2)
+                keep = (local[:, 2] >= z_lo) & (local[:, 2] <= z_hi) & (rho2 <= rho_hi**2) & (rho2 >= rho_lo**2)
                 local = local[keep]
             out.append(local)
             cls_ids.append(np.full(len(local), ci, dtype=np.int64))
@@ -940,8 +998,11 @@ def parent_cells(ids, parents_shape, reps, lower, widths) -> tuple[np.ndarray, n
         idx = np.array(np.unravel_index(ids, parents_shape)).reshape(m, -1).T
     else:
         idx = np.zeros((len(ids), 0), dtype=np.int64)
-    qp = np.column_stack([reduced_centres(j, idx[:, j], reps, lower, widths) for j in range(m)]) if m \
+    qp = (
+        np.column_stack([reduced_centres(j, idx[:, j], reps, lower, widths) for j in range(m)])
+        if m
         else np.zeros((len(ids), 0))
+    )
     return idx, qp
 
 

@@ -56,7 +56,7 @@ def atomic_write(path, data: bytes) -> None:
                 os.fchmod(fd, stat.S_IMODE(st.st_mode))
             view = memoryview(data)
             while view:
-                view = view[os.write(fd, view):]
+                view = view[os.write(fd, view) :]
             os.fsync(fd)
         finally:
             os.close(fd)

@@ -43,18 +43,18 @@ BASE_LEVEL = 255
 class HeaderGrid(NamedTuple):
     """What :func:`header_grid` returns: the fields of a map header the grid is made from."""
 
-    shape: tuple         # cells per joint (ints)
-    sizes: tuple         # (bytes of the packed free bits, bytes of the compressed labels)
-    meta: dict           # the build metadata
+    shape: tuple  # cells per joint (ints)
+    sizes: tuple  # (bytes of the packed free bits, bytes of the compressed labels)
+    meta: dict  # the build metadata
 
 
 class MapFileBytes(NamedTuple):
     """What :func:`read_map_file` returns."""
 
-    header: dict         # the JSON header
-    grid: HeaderGrid     # its grid fields, type-checked (header_grid)
-    body: memoryview     # the file's bytes before the trailing SHA-256 (checked)
-    start: int           # the offset of the payload (free bits, then labels) in ``body``
+    header: dict  # the JSON header
+    grid: HeaderGrid  # its grid fields, type-checked (header_grid)
+    body: memoryview  # the file's bytes before the trailing SHA-256 (checked)
+    start: int  # the offset of the payload (free bits, then labels) in ``body``
 
 
 def _label_bound(cells: int) -> int:
@@ -65,8 +65,13 @@ def _label_bound(cells: int) -> int:
 
 
 def _file_kind(mode: int) -> str:
-    for test, kind in ((stat.S_ISDIR, "folder"), (stat.S_ISFIFO, "pipe (FIFO)"), (stat.S_ISCHR, "character device"),
-                       (stat.S_ISBLK, "block device"), (stat.S_ISSOCK, "socket")):
+    for test, kind in (
+        (stat.S_ISDIR, "folder"),
+        (stat.S_ISFIFO, "pipe (FIFO)"),
+        (stat.S_ISCHR, "character device"),
+        (stat.S_ISBLK, "block device"),
+        (stat.S_ISSOCK, "socket"),
+    ):
         if test(mode):
             return kind
     return "special file"
@@ -95,8 +100,8 @@ def map_bytes(header: dict, bits: bytes, labels: bytes) -> bytes:
 
 def read_map_file(path, check_shape) -> MapFileBytes:
     """The header, grid, body and payload offset of the map file at ``path``: its JSON header
-    (parsed), its grid fields (type-checked, :func:`header_grid`), the file's bytes before the trailing SHA-256 (which is
-    checked), and the offset of the payload in them. ``check_shape(shape, where)`` checks the
+    (parsed), its grid fields (type-checked, :func:`header_grid`), the file's bytes before the
+    trailing SHA-256 (which is checked), and the offset of the payload in them. ``check_shape(shape, where)`` checks the
     header's grid shape and returns it as a tuple of ints.
 
     Memory stays about the file's size, whatever the file: ``path`` must be a regular file
@@ -114,8 +119,9 @@ def read_map_file(path, check_shape) -> MapFileBytes:
     try:
         st = os.fstat(fd)
         if not stat.S_ISREG(st.st_mode):
-            raise MapError("%s: not a regular file (a %s); a map file must be a regular file"
-                           % (path, _file_kind(st.st_mode)))
+            raise MapError(
+                "%s: not a regular file (a %s); a map file must be a regular file" % (path, _file_kind(st.st_mode))
+            )
     except BaseException:
         os.close(fd)
         raise
@@ -129,8 +135,10 @@ def read_map_file(path, check_shape) -> MapFileBytes:
             start = len(head.lead) + len(head.text)
             most = start + (cells + 7) // 8 + _label_bound(cells) + _DIGEST_LEN
             if size > most:
-                raise MapError("%s: corrupted or padded map file (%d bytes; a map of %s cells with this header "
-                               "has at most %d)" % (path, size, " x ".join(map(str, shape)), most))
+                raise MapError(
+                    "%s: corrupted or padded map file (%d bytes; a map of %s cells with this header "
+                    "has at most %d)" % (path, size, " x ".join(map(str, shape)), most)
+                )
             view = _read_rest(fh, head, size, path)
     except OSError as exc:
         raise MapError("%s: cannot read map file: %s" % (path, exc.strerror or exc)) from None
@@ -143,9 +151,9 @@ def read_map_file(path, check_shape) -> MapFileBytes:
 class _Head(NamedTuple):
     """The first part of a map file: what :func:`_read_head` read."""
 
-    lead: bytes    # the magic, the format version and the header length
-    text: bytes    # the header's JSON text
-    header: dict   # the header, parsed
+    lead: bytes  # the magic, the format version and the header length
+    text: bytes  # the header's JSON text
+    header: dict  # the header, parsed
 
 
 def _read_head(fh, size: int, path) -> _Head:
@@ -157,16 +165,21 @@ def _read_head(fh, size: int, path) -> _Head:
         raise MapError("%s: not a cspace-planner map file" % path)
     if len(lead) < fixed:
         raise MapError("%s: truncated map file" % path)
-    version, head_len = struct.unpack("<IQ", lead[len(MAGIC):])
+    version, head_len = struct.unpack("<IQ", lead[len(MAGIC) :])
     if version == 1:
-        raise MapError("%s: map format version 1, written by an older cspace-planner without header "
-                       "protection; rebuild the map" % path)
+        raise MapError(
+            "%s: map format version 1, written by an older cspace-planner without header "
+            "protection; rebuild the map" % path
+        )
     if version != FORMAT_VERSION:
-        raise MapError("%s: map format version %d, this cspace-planner reads version %d; rebuild the map"
-                       % (path, version, FORMAT_VERSION))
+        raise MapError(
+            "%s: map format version %d, this cspace-planner reads version %d; rebuild the map"
+            % (path, version, FORMAT_VERSION)
+        )
     if head_len > MAX_HEADER:
-        raise MapError("%s: corrupted map file (a header of %d bytes; a map header has at most %d)"
-                       % (path, head_len, MAX_HEADER))
+        raise MapError(
+            "%s: corrupted map file (a header of %d bytes; a map header has at most %d)" % (path, head_len, MAX_HEADER)
+        )
     if size < fixed + head_len + _DIGEST_LEN:
         raise MapError("%s: truncated map file (header)" % path)
     text = _read_exact(fh, head_len)
@@ -184,7 +197,7 @@ def _read_rest(fh, head: _Head, size: int, path) -> memoryview:
     after it; MapError when the file shrinks or grows meanwhile."""
     start = len(head.lead) + len(head.text)
     data = bytearray(size)
-    data[:len(head.lead)], data[len(head.lead):start] = head.lead, head.text
+    data[: len(head.lead)], data[len(head.lead) : start] = head.lead, head.text
     view = memoryview(data)
     got = start
     while got < size:
@@ -201,6 +214,7 @@ def header_grid(header, path) -> HeaderGrid:
     """The shape, payload sizes and meta of a map header, after checking the JSON types of
     every field the grid is made from (values are checked by
     :func:`cspace_planner.engine.cmap.check_grid`)."""
+
     def bad(field, value):
         return MapError("%s: corrupted map header: %s = %.80r" % (path, field, value))
 
@@ -236,10 +250,11 @@ def inflate(blob, cells: int, path) -> bytes:
     end = 0
     try:
         for end in range(piece, len(blob) + piece, piece):
-            raw += dec.decompress(blob[end - piece:end], cells + 1 - len(raw))
+            raw += dec.decompress(blob[end - piece : end], cells + 1 - len(raw))
             if len(raw) > cells or dec.unconsumed_tail:
-                raise MapError("%s: corrupted map file (the labels inflate beyond the %d cells of the grid)"
-                               % (path, cells))
+                raise MapError(
+                    "%s: corrupted map file (the labels inflate beyond the %d cells of the grid)" % (path, cells)
+                )
             if dec.eof:
                 break
     except zlib.error:
@@ -264,8 +279,9 @@ def jsonable(obj, where, field="meta", depth=0):
     non-finite number, or nesting deeper than META_DEPTH (a dict or list that contains
     itself) is a MapError naming ``where`` and the field."""
     if depth > META_DEPTH:
-        raise MapError("%s: meta field %s nests more than %d levels deep (does it contain itself?)"
-                       % (where, field, META_DEPTH))
+        raise MapError(
+            "%s: meta field %s nests more than %d levels deep (does it contain itself?)" % (where, field, META_DEPTH)
+        )
     if isinstance(obj, dict):
         out = {}
         for key, value in obj.items():
@@ -291,5 +307,7 @@ def jsonable(obj, where, field="meta", depth=0):
         if not math.isfinite(obj):
             raise MapError("%s: meta field %s = %r must be a finite number" % (where, field, obj))
         return obj
-    raise MapError("%s: meta field %s holds a %s, not JSON data (dict, list, str, int, float, bool or None)"
-                   % (where, field, type(obj).__name__))
+    raise MapError(
+        "%s: meta field %s holds a %s, not JSON data (dict, list, str, int, float, bool or None)"
+        % (where, field, type(obj).__name__)
+    )

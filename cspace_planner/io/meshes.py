@@ -10,6 +10,7 @@ import numpy as np
 
 from ..model.geometry import Shape
 
+
 class MeshFileError(ValueError):
     """A mesh file that gives no usable triangles. ``reason`` is "unreadable" (``detail``:
     the reader's message), "non-finite" (a vertex coordinate is NaN or infinite) or

@@ -31,10 +31,17 @@ from .urdf import MOVABLE, read_urdf
 
 log = logging.getLogger(__name__)
 
-__all__ = ["JointGoal", "MotionRequest", "RequestSetup", "SceneRobot", "bind_request", "load_request",
-           "read_scene_robot"]
+__all__ = [
+    "JointGoal",
+    "MotionRequest",
+    "RequestSetup",
+    "SceneRobot",
+    "bind_request",
+    "load_request",
+    "read_scene_robot",
+]
 
-MAX_REQUEST_BYTES = 16 * 2 ** 20  # a MotionPlanRequest is a few kB; a larger file is not one
+MAX_REQUEST_BYTES = 16 * 2**20  # a MotionPlanRequest is a few kB; a larger file is not one
 POSE_CONSTRAINTS = ("position_constraints", "orientation_constraints", "visibility_constraints")
 
 
@@ -121,8 +128,10 @@ def _joint_state(state, where: Where, line) -> dict[str, float]:
     if not isinstance(names, list) or not all(isinstance(n, str) and n for n in names):
         raise where.error("joint_state.name must be a list of joint names, got %s" % show(names), line=line)
     if not isinstance(positions, list) or len(positions) != len(names):
-        raise where.error("joint_state.position must be a list of %d numbers (one per name), got %s"
-                          % (len(names), show(positions)), line=line)
+        raise where.error(
+            "joint_state.position must be a list of %d numbers (one per name), got %s" % (len(names), show(positions)),
+            line=line,
+        )
     out = {}
     for name, value in zip(names, positions):
         if name in out:
@@ -134,14 +143,17 @@ def _joint_state(state, where: Where, line) -> dict[str, float]:
 def _goal(constraints, where: Where, line) -> tuple[JointGoal, ...]:
     if not isinstance(constraints, list) or len(constraints) != 1:
         count = len(constraints) if isinstance(constraints, list) else show(constraints)
-        raise where.error("goal_constraints must be a list of one goal (its joint_constraints), got %s" % count,
-                          line=line)
+        raise where.error(
+            "goal_constraints must be a list of one goal (its joint_constraints), got %s" % count, line=line
+        )
     goal = _mapping(constraints[0], "goal_constraints[0]", where, line)
     line = line_of(goal) or line
     for key in POSE_CONSTRAINTS:
         if goal.get(key):
-            raise where.error("the goal has %s: pose goals are not supported; give the goal as "
-                              "joint_constraints" % key, line=line_of(goal, key) or line)
+            raise where.error(
+                "the goal has %s: pose goals are not supported; give the goal as joint_constraints" % key,
+                line=line_of(goal, key) or line,
+            )
     entries = goal.get("joint_constraints")
     if not isinstance(entries, list) or not entries:
         raise where.error("the goal has no joint_constraints", line=line)
@@ -158,10 +170,8 @@ def _goal(constraints, where: Where, line) -> tuple[JointGoal, ...]:
         if "position" not in entry:
             raise where.error("the joint constraint of '%s' has no position" % name, line=at)
         position = _number(entry["position"], "goal position of joint '%s'" % name, where, at)
-        above = _number(entry.get("tolerance_above", 0.0), "tolerance_above of joint '%s'" % name, where, at,
-                        least=0.0)
-        below = _number(entry.get("tolerance_below", 0.0), "tolerance_below of joint '%s'" % name, where, at,
-                        least=0.0)
+        above = _number(entry.get("tolerance_above", 0.0), "tolerance_above of joint '%s'" % name, where, at, least=0.0)
+        below = _number(entry.get("tolerance_below", 0.0), "tolerance_below of joint '%s'" % name, where, at, least=0.0)
         out.append(JointGoal(name, position, above, below))
     return tuple(out)
 
@@ -211,19 +221,23 @@ def load_request(path) -> MotionRequest:
     if group is not None and not isinstance(group, str):
         raise where.error("group_name must be a string, got %s" % show(group), line=line_of(doc, "group_name"))
     start_state = _mapping(doc.get("start_state"), "start_state", where, line_of(doc, "start_state"))
-    start = _joint_state(start_state.get("joint_state"), where, line_of(start_state, "joint_state")) \
-        if start_state else {}
+    start = (
+        _joint_state(start_state.get("joint_state"), where, line_of(start_state, "joint_state")) if start_state else {}
+    )
     goal = _goal(doc["goal_constraints"], where, line_of(doc, "goal_constraints"))
     planner_id = doc.get("planner_id")
     time = doc.get("allowed_planning_time")
-    time = None if time is None else _number(time, "allowed_planning_time", where,
-                                             line_of(doc, "allowed_planning_time"), least=0.0)
-    return MotionRequest(group or None, start, goal, planner_id if isinstance(planner_id, str) else None, time,
-                         path)
+    time = (
+        None
+        if time is None
+        else _number(time, "allowed_planning_time", where, line_of(doc, "allowed_planning_time"), least=0.0)
+    )
+    return MotionRequest(group or None, start, goal, planner_id if isinstance(planner_id, str) else None, time, path)
 
 
-def bind_request(request: MotionRequest, urdf, *, srdf=None, group: str | None = None,
-                 robot_state: Mapping[str, float] | None = None) -> RequestSetup:
+def bind_request(
+    request: MotionRequest, urdf, *, srdf=None, group: str | None = None, robot_state: Mapping[str, float] | None = None
+) -> RequestSetup:
     """Resolve a request against a robot: active joints, locked joints, start and goal.
 
     Parameters
@@ -259,8 +273,10 @@ def bind_request(request: MotionRequest, urdf, *, srdf=None, group: str | None =
     known = set(state) | {g.name for g in request.goal}
     missing = sorted(n for n in known if n not in model.joints)
     if missing:
-        raise PlanningError("%s: the robot has no joint %s (joints: %s)"
-                            % (where, ", ".join("'%s'" % n for n in missing), ", ".join(model.movable_order)))
+        raise PlanningError(
+            "%s: the robot has no joint %s (joints: %s)"
+            % (where, ", ".join("'%s'" % n for n in missing), ", ".join(model.movable_order))
+        )
     driven = {n for n in known if model.joints[n].type not in MOVABLE or model.joints[n].mimic is not None}
     if driven:
         log.info("%s: joints the URDF fixes (or drives by mimic) are ignored: %s", where, ", ".join(sorted(driven)))
@@ -268,8 +284,10 @@ def bind_request(request: MotionRequest, urdf, *, srdf=None, group: str | None =
     if srdf is not None and name:
         groups = read_srdf_groups(srdf)
         if name not in groups:
-            raise PlanningError("%s: group '%s' is not in the SRDF %s (groups: %s)"
-                                % (where, name, srdf, ", ".join(sorted(groups)) or "none"))
+            raise PlanningError(
+                "%s: group '%s' is not in the SRDF %s (groups: %s)"
+                % (where, name, srdf, ", ".join(sorted(groups)) or "none")
+            )
         joints = group_joints(srdf, name, model)
     elif name and group is not None:
         raise PlanningError("%s: --group %s needs the robot's SRDF" % (where, name))
@@ -278,17 +296,25 @@ def bind_request(request: MotionRequest, urdf, *, srdf=None, group: str | None =
     goals = {g.name: g.position for g in request.goal if g.name not in driven}
     outside = sorted(set(goals) - set(joints))
     if outside:
-        raise PlanningError("%s: the goal constrains %s, outside the active joints (%s)"
-                            % (where, ", ".join("'%s'" % n for n in outside), ", ".join(joints)))
+        raise PlanningError(
+            "%s: the goal constrains %s, outside the active joints (%s)"
+            % (where, ", ".join("'%s'" % n for n in outside), ", ".join(joints))
+        )
     for what, values in (("start state", state), ("goal", goals)):
         lacking = [j for j in joints if j not in values]
         if lacking:
-            raise PlanningError("%s: the %s gives no value for active joint%s %s"
-                                % (where, what, "s" if len(lacking) > 1 else "",
-                                   ", ".join("'%s'" % j for j in lacking)))
+            raise PlanningError(
+                "%s: the %s gives no value for active joint%s %s"
+                % (where, what, "s" if len(lacking) > 1 else "", ", ".join("'%s'" % j for j in lacking))
+            )
     fixed = {n: v for n, v in state.items() if n not in joints and n not in driven}
-    return RequestSetup(tuple(joints), fixed, np.array([state[j] for j in joints]),
-                        np.array([goals[j] for j in joints]), tuple(sorted(driven)))
+    return RequestSetup(
+        tuple(joints),
+        fixed,
+        np.array([state[j] for j in joints]),
+        np.array([goals[j] for j in joints]),
+        tuple(sorted(driven)),
+    )
 
 
 @dataclass(frozen=True)
@@ -312,24 +338,31 @@ def _acm(acm, where: Where, line) -> frozenset:
     line = line_of(acm) or line
     names, rows = acm.get("entry_names") or [], acm.get("entry_values") or []
     if not isinstance(names, list) or not all(isinstance(n, str) and n for n in names):
-        raise where.error("allowed_collision_matrix.entry_names must be a list of names, got %s" % show(names),
-                          line=line)
+        raise where.error(
+            "allowed_collision_matrix.entry_names must be a list of names, got %s" % show(names), line=line
+        )
     if len(set(names)) != len(names):
         raise where.error("allowed_collision_matrix.entry_names lists a name twice", line=line)
     if not isinstance(rows, list) or len(rows) != len(names):
-        raise where.error("allowed_collision_matrix.entry_values must be %d rows (one per name), got %s"
-                          % (len(names), show(rows)), line=line)
+        raise where.error(
+            "allowed_collision_matrix.entry_values must be %d rows (one per name), got %s" % (len(names), show(rows)),
+            line=line,
+        )
     pairs = set()
     for i, row in enumerate(rows):
         if not isinstance(row, list) or len(row) != len(names) or not all(isinstance(v, bool) for v in row):
-            raise where.error("allowed_collision_matrix.entry_values row %d (%s) must be %d booleans, got %s"
-                              % (i, names[i], len(names), show(row)), line=line)
+            raise where.error(
+                "allowed_collision_matrix.entry_values row %d (%s) must be %d booleans, got %s"
+                % (i, names[i], len(names), show(row)),
+                line=line,
+            )
         pairs.update(frozenset((names[i], names[j])) for j, v in enumerate(row) if v and j != i)
     for pair in pairs:  # MoveIt's matrix is symmetric; one that is not says two things
         a, b = sorted(pair)
         if rows[names.index(a)][names.index(b)] != rows[names.index(b)][names.index(a)]:
-            raise where.error("allowed_collision_matrix is not symmetric: (%s, %s) and (%s, %s) differ"
-                              % (a, b, b, a), line=line)
+            raise where.error(
+                "allowed_collision_matrix is not symmetric: (%s, %s) and (%s, %s) differ" % (a, b, b, a), line=line
+            )
     return frozenset(pairs)
 
 
@@ -369,7 +402,7 @@ def read_scene_robot(path) -> SceneRobot:
     if not isinstance(doc, dict):
         return SceneRobot({}, frozenset())
     robot_state = _mapping(doc.get("robot_state"), "robot_state", where, line_of(doc, "robot_state"))
-    state = _joint_state(robot_state.get("joint_state"), where, line_of(robot_state, "joint_state")) \
-        if robot_state else {}
-    return SceneRobot(state, _acm(doc.get("allowed_collision_matrix"), where,
-                                  line_of(doc, "allowed_collision_matrix")))
+    state = (
+        _joint_state(robot_state.get("joint_state"), where, line_of(robot_state, "joint_state")) if robot_state else {}
+    )
+    return SceneRobot(state, _acm(doc.get("allowed_collision_matrix"), where, line_of(doc, "allowed_collision_matrix")))

@@ -15,7 +15,7 @@ import numpy as np
 
 from ..errors import PathFileError
 
-MAX_PATH_FILE = 64 * 2 ** 20  # bytes of a --path file
+MAX_PATH_FILE = 64 * 2**20  # bytes of a --path file
 # |joint value| in a path (a path file, and the command line's --start, --goal and --q), rad or m:
 # a continuous joint may stand any number of turns out, as far as the planner and the exact
 # checker take (1e6 rad); a bounded joint's values are held to its limits.
@@ -37,8 +37,11 @@ def path_document(chain, scene, result, cmap) -> dict:
         "robot": str(chain.source),
         "scene": str(scene.source) if scene.source else None,
         "locked": dict(chain.locked),
-        "map": {"resolution": list(cmap.shape), "margin": float(cmap.meta.get("margin", 0.0)),
-                "hash": cmap.meta.get("cache_key") or hash_of_map(cmap)},
+        "map": {
+            "resolution": list(cmap.shape),
+            "margin": float(cmap.meta.get("margin", 0.0)),
+            "hash": cmap.meta.get("cache_key") or hash_of_map(cmap),
+        },
     }
 
 
@@ -53,8 +56,9 @@ def read_bounded(path: Path, limit: int, what: str) -> bytes:
     not a regular file (opened without blocking, so a FIFO is refused, not waited on) or holds
     more than ``limit`` bytes."""
     try:
-        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0) |
-                     getattr(os, "O_NOCTTY", 0))
+        fd = os.open(
+            path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0) | getattr(os, "O_NOCTTY", 0)
+        )
     except (OSError, ValueError) as exc:
         raise PathFileError("%s: cannot read %s: %s" % (path, what, getattr(exc, "strerror", None) or exc)) from None
     try:
@@ -62,8 +66,10 @@ def read_bounded(path: Path, limit: int, what: str) -> bytes:
         if not stat.S_ISREG(st.st_mode):
             raise PathFileError("%s: cannot read %s: not a regular file" % (path, what))
         if st.st_size > limit:
-            raise PathFileError("%s: %s of %d bytes is larger than the limit of %d bytes (%d MiB)"
-                             % (path, what, st.st_size, limit, limit // 2 ** 20))
+            raise PathFileError(
+                "%s: %s of %d bytes is larger than the limit of %d bytes (%d MiB)"
+                % (path, what, st.st_size, limit, limit // 2**20)
+            )
         chunks, size = [], 0
         while size <= limit:  # the file may grow after fstat: read at most one byte past the limit
             chunk = os.read(fd, min(1 << 20, limit + 1 - size))
@@ -72,8 +78,9 @@ def read_bounded(path: Path, limit: int, what: str) -> bytes:
             chunks.append(chunk)
             size += len(chunk)
         if size > limit:
-            raise PathFileError("%s: %s is larger than the limit of %d bytes (%d MiB)"
-                             % (path, what, limit, limit // 2 ** 20))
+            raise PathFileError(
+                "%s: %s is larger than the limit of %d bytes (%d MiB)" % (path, what, limit, limit // 2**20)
+            )
         return b"".join(chunks)
     except OSError as exc:
         raise PathFileError("%s: cannot read %s: %s" % (path, what, exc.strerror or exc)) from None
@@ -95,25 +102,39 @@ def read_path_file(path, chain) -> np.ndarray:
         raise PathFileError("%s: not a cspace-plan path file (needs joint_names and path)" % p)
     names = doc["joint_names"]
     if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
-        raise PathFileError("%s: joint_names must be a list of joint names (strings), got %s"
-                         % (p, json.dumps(names)[:200]))
+        raise PathFileError(
+            "%s: joint_names must be a list of joint names (strings), got %s" % (p, json.dumps(names)[:200])
+        )
     if names != list(chain.joint_names):
-        raise PathFileError("%s: path is for joints %s, the chain has %s"
-                         % (p, ", ".join(names) or "none", ", ".join(chain.joint_names)))
+        raise PathFileError(
+            "%s: path is for joints %s, the chain has %s"
+            % (p, ", ".join(names) or "none", ", ".join(chain.joint_names))
+        )
     rows = doc["path"]
     if not isinstance(rows, list) or not rows:
         raise PathFileError("%s: path must be a non-empty list of %d-value rows" % (p, chain.n))
     for i, row in enumerate(rows):
-        if not isinstance(row, list) or len(row) != chain.n or not all(
-                isinstance(v, (int, float)) and not isinstance(v, bool) for v in row):
-            raise PathFileError("%s: path row %d must be a list of %d numbers, got %s"
-                             % (p, i, chain.n, json.dumps(row)[:200]))
+        if (
+            not isinstance(row, list)
+            or len(row) != chain.n
+            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in row)
+        ):
+            raise PathFileError(
+                "%s: path row %d must be a list of %d numbers, got %s" % (p, i, chain.n, json.dumps(row)[:200])
+            )
     arr = np.array(rows, dtype=float)
     for i, row in enumerate(arr):
         for name, v, lo, hi, w in zip(chain.joint_names, row, chain.lower, chain.upper, chain.wrap):
             tol = 1e-9 * max(1.0, abs(lo), abs(hi))
             if not np.isfinite(v) or (not w and not lo - tol <= v <= hi + tol) or abs(v) > MAX_PATH_VALUE:
-                raise PathFileError("%s: path row %d: joint %s = %r is %s" % (
-                    p, i, name, float(v), "not finite" if not np.isfinite(v) else
-                    "outside its limits [%g, %g]" % (lo, hi)))
+                raise PathFileError(
+                    "%s: path row %d: joint %s = %r is %s"
+                    % (
+                        p,
+                        i,
+                        name,
+                        float(v),
+                        "not finite" if not np.isfinite(v) else "outside its limits [%g, %g]" % (lo, hi),
+                    )
+                )
     return arr

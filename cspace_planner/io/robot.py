@@ -9,8 +9,8 @@ value the rest of the pipeline works on: pure data plus forward kinematics.
 from __future__ import annotations
 
 import logging
-from dataclasses import replace
 from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import NamedTuple
 
@@ -25,10 +25,15 @@ from . import urdf as urdf_io
 log = logging.getLogger(__name__)
 
 
-def load_robot(urdf: str | Path, *, joints: str | Sequence[str] | None = None,
-               fixed: Mapping[str, float] | None = None, tip_link: str | None = None,
-               package_paths: str | Path | Iterable[str | Path] = (),
-               limits: Mapping[str, tuple[float, float]] | None = None) -> Chain:
+def load_robot(
+    urdf: str | Path,
+    *,
+    joints: str | Sequence[str] | None = None,
+    fixed: Mapping[str, float] | None = None,
+    tip_link: str | None = None,
+    package_paths: str | Path | Iterable[str | Path] = (),
+    limits: Mapping[str, tuple[float, float]] | None = None,
+) -> Chain:
     """Load a URDF as a serial DH chain.
 
     The URDF is read through yourdfpy; the active joints are picked, locked, fixed and
@@ -137,8 +142,7 @@ def load_robot(urdf: str | Path, *, joints: str | Sequence[str] | None = None,
     link_world = model.link_poses(q0)
     axes = _joint_axes(model, active, link_world)
     if not active:
-        raise RobotModelError("%s: the chain from '%s' to '%s' has no actuated joint"
-                              % (path, model.root, tip))
+        raise RobotModelError("%s: the chain from '%s' to '%s' has no actuated joint" % (path, model.root, tip))
     prismatic = np.array([model.joints[nm].type == "prismatic" for nm in active])
     base, table, frames0 = dh_from_axes(np.array(axes.points), np.array(axes.dirs), prismatic)
     table = replace(table, sign=np.array(axes.signs, dtype=float))
@@ -147,10 +151,19 @@ def load_robot(urdf: str | Path, *, joints: str | Sequence[str] | None = None,
     axis_points = np.array([(invert(frames0[k]) @ np.append(axes.points[k], 1.0))[:3] for k in range(len(active))])
     _check_derived(path, base, table, frames0, bodies)
     chain = Chain(
-        joint_names=tuple(active), kinds=tuple(kinds), lower=np.array(lower), upper=np.array(upper),
-        dh=table, base=base, bodies=tuple(bodies), axis_points=axis_points,
+        joint_names=tuple(active),
+        kinds=tuple(kinds),
+        lower=np.array(lower),
+        upper=np.array(upper),
+        dh=table,
+        base=base,
+        bodies=tuple(bodies),
+        axis_points=axis_points,
         locked={nm: values[nm] for nm in model.movable_order if nm not in active},
-        source=path, root_link=model.root, tip_link=tip)
+        source=path,
+        root_link=model.root,
+        tip_link=tip,
+    )
     chain.digest()  # hashed once, at load
     return chain
 
@@ -172,8 +185,8 @@ class JointAxes(NamedTuple):
     """The active joints' axes in the world at the zero configuration, in chain order."""
 
     points: list[np.ndarray]  # (3,) a point of each axis (the joint's origin), m
-    dirs: list[np.ndarray]    # (3,) unit direction of each DH z axis (the URDF axis times its sign)
-    signs: list[float]        # +1 or -1: the DH z axis along or against the URDF axis (_axis_sign)
+    dirs: list[np.ndarray]  # (3,) unit direction of each DH z axis (the URDF axis times its sign)
+    signs: list[float]  # +1 or -1: the DH z axis along or against the URDF axis (_axis_sign)
 
 
 def _joint_axes(model, active, link_world) -> JointAxes:
@@ -208,8 +221,15 @@ def _bodies(model, active, frames0, link_world, resolver) -> list[Body]:
                 collisions.append(Geometry(ln, shape, link_frames[ln] @ origin))
             for elem in model.links[ln].visuals:
                 visuals.append(urdf_io.load_visual(elem, resolver, path, ln, link_frames[ln], model))
-        bodies.append(Body(index=k, links=tuple(links), link_frames=link_frames,
-                           collisions=tuple(collisions), visuals=tuple(v for v in visuals if v is not None)))
+        bodies.append(
+            Body(
+                index=k,
+                links=tuple(links),
+                link_frames=link_frames,
+                collisions=tuple(collisions),
+                visuals=tuple(v for v in visuals if v is not None),
+            )
+        )
     return bodies
 
 
@@ -253,16 +273,23 @@ def _check_active_range(model, name, lo, hi, narrowed: bool) -> None:
     src = "given" if narrowed else "URDF (line %s)" % j.line
     unit = "m" if j.type == "prismatic" else "rad"
     if not hi - lo >= MIN_JOINT_RANGE:
-        what = "lower == upper == %g" % lo if hi == lo else "a range [%g, %g] narrower than %g %s" % (
-            lo, hi, MIN_JOINT_RANGE, unit)
-        raise RobotModelError("%s: joint '%s' has %s in its %s limits, so it cannot move; "
-                              "lock it with --fix %s=%r (load_robot(fixed={'%s': %r})), choose other active "
-                              "joints with --joints, or give it a range in the URDF's <limit>"
-                              % (model.path, name, what, src, name, float(lo), name, float(lo)))
+        what = (
+            "lower == upper == %g" % lo
+            if hi == lo
+            else "a range [%g, %g] narrower than %g %s" % (lo, hi, MIN_JOINT_RANGE, unit)
+        )
+        raise RobotModelError(
+            "%s: joint '%s' has %s in its %s limits, so it cannot move; "
+            "lock it with --fix %s=%r (load_robot(fixed={'%s': %r})), choose other active "
+            "joints with --joints, or give it a range in the URDF's <limit>"
+            % (model.path, name, what, src, name, float(lo), name, float(lo))
+        )
     if max(abs(lo), abs(hi)) > MAX_JOINT_VALUE:
-        raise RobotModelError("%s: active joint '%s' has %s limits [%g, %g] beyond +-%g %s; give the range the "
-                              "task needs with --limit %s=LO:HI (load_robot(limits={'%s': (lo, hi)}))"
-                              % (model.path, name, src, lo, hi, MAX_JOINT_VALUE, unit, name, name))
+        raise RobotModelError(
+            "%s: active joint '%s' has %s limits [%g, %g] beyond +-%g %s; give the range the "
+            "task needs with --limit %s=LO:HI (load_robot(limits={'%s': (lo, hi)}))"
+            % (model.path, name, src, lo, hi, MAX_JOINT_VALUE, unit, name, name)
+        )
 
 
 def _check_derived(path, base, table, frames0, bodies) -> None:
@@ -287,25 +314,30 @@ def _user_limits(model, active, limits) -> dict:
     path = model.path
     for name, value in dict(limits or {}).items():
         if name not in active:
-            raise RobotModelError("%s: joint '%s' in limits is not an active joint (active: %s)"
-                                  % (path, name, ", ".join(active)))
+            raise RobotModelError(
+                "%s: joint '%s' in limits is not an active joint (active: %s)" % (path, name, ", ".join(active))
+            )
         try:
             if isinstance(value, (str, bytes)):
                 raise TypeError(value)
             lo, hi = (float(v) for v in value)
         except (TypeError, ValueError):
-            raise RobotModelError("%s: limits of joint '%s' must be (lower, upper), got %r"
-                                  % (path, name, value)) from None
+            raise RobotModelError(
+                "%s: limits of joint '%s' must be (lower, upper), got %r" % (path, name, value)
+            ) from None
         if not (np.isfinite(lo) and np.isfinite(hi)) or hi <= lo:
-            raise RobotModelError("%s: limits of joint '%s' must be finite with lower < upper, got [%g, %g]"
-                                  % (path, name, lo, hi))
+            raise RobotModelError(
+                "%s: limits of joint '%s' must be finite with lower < upper, got [%g, %g]" % (path, name, lo, hi)
+            )
         j = model.joints[name]
         if j.type != "continuous":
             u_lo, u_hi = model.limits(name)
             tol = 1e-9 * max(1.0, abs(u_lo), abs(u_hi))
             if lo < u_lo - tol or hi > u_hi + tol:
-                raise RobotModelError("%s: limits [%g, %g] of joint '%s' (line %s) are wider than the URDF's [%g, %g]"
-                                      % (path, lo, hi, name, j.line, u_lo, u_hi))
+                raise RobotModelError(
+                    "%s: limits [%g, %g] of joint '%s' (line %s) are wider than the URDF's [%g, %g]"
+                    % (path, lo, hi, name, j.line, u_lo, u_hi)
+                )
             lo, hi = max(lo, u_lo), min(hi, u_hi)
         out[name] = (lo, hi)
     return out
@@ -327,14 +359,16 @@ def _choose_tip(model: urdf_io.UrdfModel, tip_link, joints) -> str:
     path = model.path
     if tip_link is not None:
         if tip_link not in model.links:
-            raise RobotModelError("%s: tip link '%s' is not in the URDF (links: %s)"
-                                  % (path, tip_link, ", ".join(model.link_order)))
+            raise RobotModelError(
+                "%s: tip link '%s' is not in the URDF (links: %s)" % (path, tip_link, ", ".join(model.link_order))
+            )
         return tip_link
     if joints:
         for name in joints:
             if name not in model.joints:
-                raise RobotModelError("%s: unknown joint '%s' in joints (joints: %s)"
-                                      % (path, name, ", ".join(model.joint_order)))
+                raise RobotModelError(
+                    "%s: unknown joint '%s' in joints (joints: %s)" % (path, name, ", ".join(model.joint_order))
+                )
         default = _default_tip(model, strict=False)
         on_path = default is not None and set(joints) <= set(model.path_to(default))
         return default if on_path else model.joints[joints[-1]].child
@@ -386,8 +420,10 @@ def _default_tip(model, *, strict: bool):
             if not strict:
                 return None
             leaves = sorted({leaf for j in winners for leaf in model.leaves_below(model.joints[j].child)})
-            raise RobotModelError("%s: the robot branches at link '%s' into equally long chains; "
-                                  "give tip_link (candidates: %s)" % (model.path, link, ", ".join(leaves)))
+            raise RobotModelError(
+                "%s: the robot branches at link '%s' into equally long chains; "
+                "give tip_link (candidates: %s)" % (model.path, link, ", ".join(leaves))
+            )
         link = model.joints[winners[0]].child
     # follow a unique run of fixed links to a leaf (a tool frame), for a readable tip
     while len(model.children[link]) == 1 and model.joints[model.children[link][0]].type == "fixed":
@@ -400,25 +436,30 @@ def _choose_active(model, chain_path, joints, tip) -> list:
     actuated = [j for j in chain_path if model.joints[j].type != "fixed" and model.joints[j].mimic is None]
     for j in chain_path:
         if model.joints[j].type in ("floating", "planar"):
-            raise RobotModelError("%s: joint '%s' on the chain is %s (line %s); only revolute, continuous "
-                                  "and prismatic joints are supported"
-                                  % (path, j, model.joints[j].type, model.line_of_joint(j)))
+            raise RobotModelError(
+                "%s: joint '%s' on the chain is %s (line %s); only revolute, continuous "
+                "and prismatic joints are supported" % (path, j, model.joints[j].type, model.line_of_joint(j))
+            )
     if joints is None:
         return actuated
     joints = list(joints)
     for name in joints:
         if name not in model.joints:
-            raise RobotModelError("%s: unknown joint '%s' in joints (joints: %s)"
-                                  % (path, name, ", ".join(model.joint_order)))
+            raise RobotModelError(
+                "%s: unknown joint '%s' in joints (joints: %s)" % (path, name, ", ".join(model.joint_order))
+            )
         jt = model.joints[name]
         if name not in chain_path:
-            raise RobotModelError("%s: joint '%s' is not on the chain from '%s' to '%s' (%s)"
-                                  % (path, name, model.root, tip, ", ".join(chain_path)))
+            raise RobotModelError(
+                "%s: joint '%s' is not on the chain from '%s' to '%s' (%s)"
+                % (path, name, model.root, tip, ", ".join(chain_path))
+            )
         if jt.type not in ("revolute", "continuous", "prismatic"):
             raise RobotModelError("%s: joint '%s' is %s and cannot be active" % (path, name, jt.type))
         if jt.mimic is not None:
-            raise RobotModelError("%s: joint '%s' mimics '%s' and cannot be active on its own"
-                                  % (path, name, jt.mimic.joint))
+            raise RobotModelError(
+                "%s: joint '%s' mimics '%s' and cannot be active on its own" % (path, name, jt.mimic.joint)
+            )
     if len(set(joints)) != len(joints):
         raise RobotModelError("%s: joints lists a joint twice: %s" % (path, ", ".join(joints)))
     order = [j for j in chain_path if j in joints]
@@ -444,9 +485,19 @@ def _locked_values(model, active, fixed) -> dict:
             values[name] = _mimic_value(model, active, values, name)
             if not abs(values[name]) <= MAX_JOINT_VALUE:
                 jt = model.joints[name]
-                raise RobotModelError("%s: mimic joint '%s' (line %s) comes to %g (= %g * '%s' + %g), beyond +-%g"
-                                      % (path, name, jt.line, values[name], jt.mimic.multiplier, jt.mimic.joint,
-                                         jt.mimic.offset, MAX_JOINT_VALUE))
+                raise RobotModelError(
+                    "%s: mimic joint '%s' (line %s) comes to %g (= %g * '%s' + %g), beyond +-%g"
+                    % (
+                        path,
+                        name,
+                        jt.line,
+                        values[name],
+                        jt.mimic.multiplier,
+                        jt.mimic.joint,
+                        jt.mimic.offset,
+                        MAX_JOINT_VALUE,
+                    )
+                )
     return values
 
 
@@ -457,37 +508,42 @@ def _checked_fixed(model, active, fixed) -> dict:
     path = model.path
     for name, value in fixed.items():
         if name not in model.joints:
-            raise RobotModelError("%s: unknown joint '%s' in fixed (joints: %s)"
-                                  % (path, name, ", ".join(model.joint_order)))
+            raise RobotModelError(
+                "%s: unknown joint '%s' in fixed (joints: %s)" % (path, name, ", ".join(model.joint_order))
+            )
         jt = model.joints[name]
         if name in active:
-            raise RobotModelError("%s: joint '%s' is both active and fixed (to lock it, keep it in --fix and name "
-                                  "the active joints with --joints, load_robot(joints=...); else leave it out of "
-                                  "--fix)" % (path, name))
+            raise RobotModelError(
+                "%s: joint '%s' is both active and fixed (to lock it, keep it in --fix and name "
+                "the active joints with --joints, load_robot(joints=...); else leave it out of "
+                "--fix)" % (path, name)
+            )
         if jt.type == "fixed":
             raise RobotModelError("%s: joint '%s' is a fixed joint and takes no value" % (path, name))
         if jt.mimic is not None:
-            raise RobotModelError("%s: joint '%s' mimics '%s'; lock '%s' instead"
-                                  % (path, name, jt.mimic.joint, jt.mimic.joint))
+            raise RobotModelError(
+                "%s: joint '%s' mimics '%s'; lock '%s' instead" % (path, name, jt.mimic.joint, jt.mimic.joint)
+            )
         if jt.type in ("floating", "planar"):
-            raise RobotModelError("%s: joint '%s' is %s and cannot be locked at a scalar value"
-                                  % (path, name, jt.type))
+            raise RobotModelError("%s: joint '%s' is %s and cannot be locked at a scalar value" % (path, name, jt.type))
         try:
             if isinstance(value, (str, bytes)):
                 raise TypeError(value)
             value = float(value)
         except (TypeError, ValueError):
-            raise RobotModelError("%s: locked value of joint '%s' is not a number: %r"
-                                  % (path, name, value)) from None
+            raise RobotModelError("%s: locked value of joint '%s' is not a number: %r" % (path, name, value)) from None
         if not np.isfinite(value):
             raise RobotModelError("%s: locked value of joint '%s' must be finite, got %g" % (path, name, value))
         lo, hi = model.limits(name)
         if jt.type != "continuous" and not (lo - 1e-12 <= value <= hi + 1e-12):
-            raise RobotModelError("%s: locked value %g of joint '%s' is outside its limits [%g, %g]"
-                                  % (path, value, name, lo, hi))
+            raise RobotModelError(
+                "%s: locked value %g of joint '%s' is outside its limits [%g, %g]" % (path, value, name, lo, hi)
+            )
         if abs(value) > MAX_JOINT_VALUE:
-            raise RobotModelError("%s: locked value %g of joint '%s' is beyond +-%g %s"
-                                  % (path, value, name, MAX_JOINT_VALUE, "m" if jt.type == "prismatic" else "rad"))
+            raise RobotModelError(
+                "%s: locked value %g of joint '%s' is beyond +-%g %s"
+                % (path, value, name, MAX_JOINT_VALUE, "m" if jt.type == "prismatic" else "rad")
+            )
         fixed[name] = value
     return fixed
 
@@ -503,14 +559,17 @@ def _mimic_value(model, active, values, name) -> float:
         if leader not in model.joints:
             raise RobotModelError("%s: joint '%s' mimics unknown joint '%s'" % (path, name, leader))
         if leader in active:
-            raise RobotModelError("%s: joint '%s' mimics active joint '%s'; coupled joints are not supported "
-                                  "(lock '%s' or choose other active joints)" % (path, name, leader, leader))
+            raise RobotModelError(
+                "%s: joint '%s' mimics active joint '%s'; coupled joints are not supported "
+                "(lock '%s' or choose other active joints)" % (path, name, leader, leader)
+            )
         if leader in seen or leader == name:
             raise RobotModelError("%s: mimic joints form a cycle through '%s'" % (path, name))
         if model.joints[leader].type not in urdf_io.MOVABLE:
-            raise RobotModelError("%s: joint '%s' (line %s) mimics '%s', a %s joint; a mimic joint follows a "
-                                  "revolute, continuous or prismatic joint"
-                                  % (path, name, jt.line, leader, model.joints[leader].type))
+            raise RobotModelError(
+                "%s: joint '%s' (line %s) mimics '%s', a %s joint; a mimic joint follows a "
+                "revolute, continuous or prismatic joint" % (path, name, jt.line, leader, model.joints[leader].type)
+            )
         seen.add(name)
         steps.append(jt.mimic)
         name = leader

@@ -10,9 +10,9 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from . import scene_moveit
 from ..errors import SceneError
 from ..model.scene import Scene, key_text, show
+from . import scene_moveit
 from .scene_parse import Where, is_file, line_of, parse_yaml
 from .scene_yaml import load_project_yaml
 
@@ -113,12 +113,17 @@ def _load_scene_file(path, seen: tuple[Path, ...]) -> Scene:
         return Scene(scene_moveit.parse_scene_text(text, where), (), path)
     doc = parse_yaml(text, where)
     if not isinstance(doc, dict):
-        raise where.error("expected a YAML mapping with 'obstacles:' (or MoveIt 'world: collision_objects:'), "
-                          "got %s" % ("an empty file" if doc is None else type(doc).__name__))
+        raise where.error(
+            "expected a YAML mapping with 'obstacles:' (or MoveIt 'world: collision_objects:'), "
+            "got %s" % ("an empty file" if doc is None else type(doc).__name__)
+        )
     if "obstacles" in doc or "queries" in doc or "include" in doc:
         return load_project_yaml(doc, where, seen, _load_scene_file)
     objects = scene_moveit.find_collision_objects(doc)
     if objects is None:
-        raise where.error("no 'obstacles:' and no MoveIt 'collision_objects:' found (top-level keys: %s)"
-                          % ", ".join(map(key_text, doc)), line=line_of(doc))
+        raise where.error(
+            "no 'obstacles:' and no MoveIt 'collision_objects:' found (top-level keys: %s)"
+            % ", ".join(map(key_text, doc)),
+            line=line_of(doc),
+        )
     return Scene(scene_moveit.parse_collision_objects(objects, doc, where), (), path)

@@ -36,7 +36,17 @@ import numpy as np
 
 from ..model.geometry import Shape, invert, transform
 from ..model.scene import MAX_COUNT, MAX_POSITION, MAX_QUAT, MAX_SCALE, MAX_SIZE, Obstacle, show
-from .scene_parse import (Where, inline_mesh, line_of, load_mesh, positive, quat_matrix, to_float, to_vector, unique_names)
+from .scene_parse import (
+    Where,
+    inline_mesh,
+    line_of,
+    load_mesh,
+    positive,
+    quat_matrix,
+    to_float,
+    to_vector,
+    unique_names,
+)
 
 _DIGITS = re.compile(r"[0-9]{1,18}")  # ASCII digits only: str.isdigit() also takes '²', which int() refuses
 
@@ -46,10 +56,12 @@ def _small_int(text: str) -> int | None:
     text = text.strip()
     return int(text) if _DIGITS.fullmatch(text) else None
 
+
 log = logging.getLogger(__name__)
 
 
 # -- .scene text ------------------------------------------------------------------
+
 
 class _Item(NamedTuple):
     """One item of a ``.scene`` file: ``kind`` is TOKEN (``value`` a whitespace-separated
@@ -76,8 +88,9 @@ class _Tokens:
     def token(self, what: str, obstacle: str) -> tuple[str, int]:
         kind, value, line = self.peek()
         if kind != TOKEN:
-            found = {OBJECT: "the next object '* %s'" % value, END: "the end marker '.'",
-                     EOF: "the end of the file"}[kind]
+            found = {OBJECT: "the next object '* %s'" % value, END: "the end marker '.'", EOF: "the end of the file"}[
+                kind
+            ]
             raise self.where.error("expected %s, found %s" % (what, found), obstacle, line)
         self.i += 1
         return value, line
@@ -94,8 +107,9 @@ class _Tokens:
         tok, line = self.token(what, obstacle)
         value = _small_int(tok)
         if value is None or value > most:
-            raise self.where.error("%s must be an integer from 0 to %d, got %s" % (what, most, show(tok)),
-                                   obstacle, line)
+            raise self.where.error(
+                "%s must be an integer from 0 to %d, got %s" % (what, most, show(tok)), obstacle, line
+            )
         return value
 
     def pose(self, what: str, obstacle: str) -> np.ndarray:
@@ -123,10 +137,8 @@ def _text_shape(tokens: _Tokens, obstacle: str) -> Shape:
         t = [tokens.count("mesh triangle vertex index", obstacle) for _ in range(3 * nt)]
         return inline_mesh(v, t, where, obstacle, line)
     if kind in ("plane", "octree"):
-        raise where.error("%s shapes are not supported (only bounded shapes can be obstacles)" % kind,
-                          obstacle, line)
-    raise where.error("unknown shape type %s (expected box, sphere, cylinder, cone, mesh)" % show(kind),
-                      obstacle, line)
+        raise where.error("%s shapes are not supported (only bounded shapes can be obstacles)" % kind, obstacle, line)
+    raise where.error("unknown shape type %s (expected box, sphere, cylinder, cone, mesh)" % show(kind), obstacle, line)
 
 
 def parse_scene_text(text: str, where: Where) -> tuple[Obstacle, ...]:
@@ -150,8 +162,11 @@ def parse_scene_text(text: str, where: Where) -> tuple[Obstacle, ...]:
     for k, item in enumerate(items):
         if item.kind == OBJECT:
             nxt = items[k + 1] if k + 1 < len(items) else None
-            new_format = nxt is not None and nxt.kind == TOKEN and sum(
-                1 for it in items if it.kind == TOKEN and it.line == nxt.line) > 1
+            new_format = (
+                nxt is not None
+                and nxt.kind == TOKEN
+                and sum(1 for it in items if it.kind == TOKEN and it.line == nxt.line) > 1
+            )
             break
     tokens = _Tokens(items, where, len(lines))
     objects: dict[str, list[tuple[Shape, np.ndarray]]] = {}
@@ -236,11 +251,11 @@ def _pose_msg(value, where: Where, obstacle, line) -> np.ndarray:
         return np.eye(4)
     line = line_of(value) or line
     if not isinstance(value, dict):
-        raise where.error("a pose must be a mapping with position and orientation, got %s" % show(value),
-                          obstacle, line)
+        raise where.error(
+            "a pose must be a mapping with position and orientation, got %s" % show(value), obstacle, line
+        )
     pos = value.get("position")
-    xyz = np.zeros(3) if pos is None else _xyz(pos, "xyz", "pose position", where, obstacle, line,
-                                               MAX_POSITION)
+    xyz = np.zeros(3) if pos is None else _xyz(pos, "xyz", "pose position", where, obstacle, line, MAX_POSITION)
     ori = value.get("orientation")
     if ori is None:
         return transform(None, xyz)
@@ -261,14 +276,21 @@ def _primitive(spec, where: Where, obstacle, line) -> Shape:
         raise where.error("PRISM primitives are not supported", obstacle, line)
     need = {"box": 3, "sphere": 1, "cylinder": 2, "cone": 2}.get(kind)
     if need is None:
-        raise where.error("unknown primitive type %s (expected 1=BOX, 2=SPHERE, 3=CYLINDER, 4=CONE)" % show(raw),
-                          obstacle, line)
+        raise where.error(
+            "unknown primitive type %s (expected 1=BOX, 2=SPHERE, 3=CYLINDER, 4=CONE)" % show(raw), obstacle, line
+        )
     dims = spec.get("dimensions")
     if not isinstance(dims, (list, tuple)) or len(dims) < need:
         raise where.error("%s needs %d dimensions, got %s" % (kind, need, show(dims)), obstacle, line)
     if len(dims) > need:
-        log.warning("%s:%s: obstacle '%s': %s has %d dimensions; extra ones ignored",
-                    where.path, line, obstacle, kind, len(dims))
+        log.warning(
+            "%s:%s: obstacle '%s': %s has %d dimensions; extra ones ignored",
+            where.path,
+            line,
+            obstacle,
+            kind,
+            len(dims),
+        )
     d = [positive(v, "%s dimension" % kind, where, obstacle, line) for v in dims[:need]]
     if kind == "box":
         return Shape.box(d)
@@ -288,15 +310,19 @@ def _mesh_msg(spec, where: Where, obstacle, line) -> Shape:
         if not isinstance(res, str) or not res:
             raise where.error("mesh resource must be a file path, got %s" % show(res), obstacle, line)
         if res.startswith("package://"):
-            raise where.error("cannot resolve %s (ROS packages are not available); give a file path" % res,
-                              obstacle, line)
-        res = res[len("file://"):] if res.startswith("file://") else res
+            raise where.error(
+                "cannot resolve %s (ROS packages are not available); give a file path" % res, obstacle, line
+            )
+        res = res[len("file://") :] if res.startswith("file://") else res
         scale = spec.get("dimensions", [1, 1, 1])
         if not isinstance(scale, (list, tuple)) or len(scale) != 3:
-            raise where.error("mesh dimensions (scale) must be a list of 3 numbers, got %s" % show(scale),
-                              obstacle, line)
-        scale = [positive(v, "mesh dimensions (scale)", where, obstacle, line, bound=MAX_SCALE, least=1e-9,
-                          unit="") for v in scale]
+            raise where.error(
+                "mesh dimensions (scale) must be a list of 3 numbers, got %s" % show(scale), obstacle, line
+            )
+        scale = [
+            positive(v, "mesh dimensions (scale)", where, obstacle, line, bound=MAX_SCALE, least=1e-9, unit="")
+            for v in scale
+        ]
         return load_mesh((where.path.parent / res).absolute(), scale, where, obstacle, line)
     tris = spec.get("triangles")
     verts = spec.get("vertices")
@@ -308,16 +334,26 @@ def _mesh_msg(spec, where: Where, obstacle, line) -> Shape:
         idx = tri.get("vertex_indices") if isinstance(tri, dict) else tri
         tline = line_of(tri) or line
         if not isinstance(idx, (list, tuple)) or len(idx) != 3:
-            raise where.error("mesh triangle vertex_indices must be a list of 3 integers, got %s" % show(idx),
-                              obstacle, tline)
+            raise where.error(
+                "mesh triangle vertex_indices must be a list of 3 integers, got %s" % show(idx), obstacle, tline
+            )
         tri_idx = []
         for i in idx:
-            value = i if isinstance(i, int) and not isinstance(i, bool) else \
-                int(i) if isinstance(i, float) and i.is_integer() else \
-                _small_int(i) if isinstance(i, str) else None
+            value = (
+                i
+                if isinstance(i, int) and not isinstance(i, bool)
+                else int(i)
+                if isinstance(i, float) and i.is_integer()
+                else _small_int(i)
+                if isinstance(i, str)
+                else None
+            )
             if value is None or not 0 <= value < len(v):
-                raise where.error("mesh triangle vertex index must be an integer in 0..%d, got %s"
-                                  % (len(v) - 1, show(i)), obstacle, tline)
+                raise where.error(
+                    "mesh triangle vertex index must be an integer in 0..%d, got %s" % (len(v) - 1, show(i)),
+                    obstacle,
+                    tline,
+                )
             tri_idx.append(value)
         t.append(tri_idx)
     return inline_mesh(v, t, where, obstacle, line)
@@ -340,8 +376,7 @@ def _operation(value, where, obstacle, line) -> str:
     op = _enum_name(value, _OPERATIONS)
     if op in _OPERATIONS.values():
         return op
-    raise where.error("unknown operation %s (expected ADD=0, REMOVE=1, APPEND=2, MOVE=3)" % show(value),
-                      obstacle, line)
+    raise where.error("unknown operation %s (expected ADD=0, REMOVE=1, APPEND=2, MOVE=3)" % show(value), obstacle, line)
 
 
 def _object_shapes(co, oid, where, line):
@@ -363,8 +398,8 @@ def _object_shapes(co, oid, where, line):
 class _WorldObject(NamedTuple):
     """A collision object of the world so far: its pose and its shapes with their world poses."""
 
-    pose: np.ndarray                          # (4, 4) the object's pose
-    shapes: list[tuple[Shape, np.ndarray]]    # (shape, (4, 4) world pose)
+    pose: np.ndarray  # (4, 4) the object's pose
+    shapes: list[tuple[Shape, np.ndarray]]  # (shape, (4, 4) world pose)
 
 
 def parse_collision_objects(objects, doc: dict, where: Where) -> tuple[Obstacle, ...]:
@@ -389,8 +424,13 @@ def parse_collision_objects(objects, doc: dict, where: Where) -> tuple[Obstacle,
         frames.add(str(header.get("frame_id") or "world").lstrip("/"))
         pose = _pose_msg(co.get("pose"), where, oid, line)
         if op == "remove":
-            log.warning("%s:%s: REMOVE of object '%s' ignored%s", where.path, line, oid,
-                        " (and the earlier object of that id dropped)" if world.pop(oid, None) else "")
+            log.warning(
+                "%s:%s: REMOVE of object '%s' ignored%s",
+                where.path,
+                line,
+                oid,
+                " (and the earlier object of that id dropped)" if world.pop(oid, None) else "",
+            )
             continue
         if op == "move":
             if oid not in world:
@@ -404,12 +444,14 @@ def parse_collision_objects(objects, doc: dict, where: Where) -> tuple[Obstacle,
             world[oid] = _WorldObject(world[oid].pose, world[oid].shapes + shapes)
         else:
             if oid in world:
-                log.warning("%s:%s: object '%s' added twice; the later one replaces the earlier", where.path,
-                            line, oid)
+                log.warning("%s:%s: object '%s' added twice; the later one replaces the earlier", where.path, line, oid)
             world[oid] = _WorldObject(pose, shapes)
     if len(frames) > 1:
-        log.warning("%s: objects are given in frames %s; all are taken as the world frame (the URDF root)",
-                    where.path, ", ".join(sorted(frames)))
+        log.warning(
+            "%s: objects are given in frames %s; all are taken as the world frame (the URDF root)",
+            where.path,
+            ", ".join(sorted(frames)),
+        )
     return unique_names(_flatten({oid: ob.shapes for oid, ob in world.items() if ob.shapes}), where)
 
 

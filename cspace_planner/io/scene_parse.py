@@ -57,21 +57,25 @@ def to_float(value, what: str, where: Where, obstacle=None, line=None, *, bound=
     return out
 
 
-def to_vector(value, n: int, what: str, where: Where, obstacle=None, line=None, *, bound=None,
-              unit="") -> np.ndarray:
+def to_vector(value, n: int, what: str, where: Where, obstacle=None, line=None, *, bound=None, unit="") -> np.ndarray:
     """(n,) float from a list of n numbers, each finite (and within +-bound when given)."""
     if not isinstance(value, (list, tuple)) or len(value) != n:
         raise where.error("%s must be a list of %d numbers, got %s" % (what, n, show(value)), obstacle, line)
     return np.array([to_float(v, what, where, obstacle, line, bound=bound, unit=unit) for v in value])
 
 
-def positive(value, what: str, where: Where, obstacle=None, line=None, *, bound=MAX_SIZE, least=MIN_SIZE,
-             unit="m") -> float:
+def positive(
+    value, what: str, where: Where, obstacle=None, line=None, *, bound=MAX_SIZE, least=MIN_SIZE, unit="m"
+) -> float:
     """A finite float in [least, bound] (a dimension: from MIN_SIZE to MAX_SIZE m unless told)."""
     out = to_float(value, what, where, obstacle, line)
     if not least <= out <= bound:
-        raise where.error("%s must be positive, from %g to %g%s, got %s"
-                          % (what, least, bound, " " + unit if unit else "", show(value)), obstacle, line)
+        raise where.error(
+            "%s must be positive, from %g to %g%s, got %s"
+            % (what, least, bound, " " + unit if unit else "", show(value)),
+            obstacle,
+            line,
+        )
     return out
 
 
@@ -82,15 +86,27 @@ def quat_matrix(q, where: Where, obstacle=None, line=None) -> np.ndarray:
     """
     q = np.asarray(q, dtype=float)
     if not np.all(np.isfinite(q)) or np.abs(q).max() > MAX_QUAT:
-        raise where.error("quaternion components must be finite and within +-%g, got [%s]"
-                          % (MAX_QUAT, ", ".join("%.6g" % v for v in q)), obstacle, line)
+        raise where.error(
+            "quaternion components must be finite and within +-%g, got [%s]"
+            % (MAX_QUAT, ", ".join("%.6g" % v for v in q)),
+            obstacle,
+            line,
+        )
     n = float(np.linalg.norm(q))
     if n < MIN_QUAT_NORM:
-        raise where.error("quaternion is zero (norm %.3g, below %g), got [%s]"
-                          % (n, MIN_QUAT_NORM, ", ".join("%.6g" % v for v in q)), obstacle, line)
+        raise where.error(
+            "quaternion is zero (norm %.3g, below %g), got [%s]" % (n, MIN_QUAT_NORM, ", ".join("%.6g" % v for v in q)),
+            obstacle,
+            line,
+        )
     if abs(n - 1.0) > 1e-3:
-        log.warning("%s: obstacle '%s': quaternion [%s] has norm %.4g; normalised", where.path, obstacle,
-                    ", ".join("%.6g" % v for v in q), n)
+        log.warning(
+            "%s: obstacle '%s': quaternion [%s] has norm %.4g; normalised",
+            where.path,
+            obstacle,
+            ", ".join("%.6g" % v for v in q),
+            n,
+        )
     return quaternion_to_matrix(q / n)
 
 
@@ -127,8 +143,11 @@ def load_mesh(file: Path, scale, where: Where, obstacle=None, line=None) -> Shap
     """
     scale = np.asarray(scale, dtype=float)
     if not np.all((scale >= 1e-9) & (scale <= MAX_SCALE)):
-        raise where.error("mesh scale must be positive, from 1e-09 to %g, got [%s]"
-                          % (MAX_SCALE, ", ".join("%g" % v for v in scale)), obstacle, line)
+        raise where.error(
+            "mesh scale must be positive, from 1e-09 to %g, got [%s]" % (MAX_SCALE, ", ".join("%g" % v for v in scale)),
+            obstacle,
+            line,
+        )
     if not is_file(file):
         raise where.error("mesh file %s not found" % file, obstacle, line)
     try:
@@ -138,7 +157,9 @@ def load_mesh(file: Path, scale, where: Where, obstacle=None, line=None) -> Shap
         if exc.reason in problem:
             raise where.error("mesh file %s %s" % (file, problem[exc.reason]), obstacle, line) from None
         raise where.error("cannot read mesh file %s: %s" % (file, show(exc.detail)), obstacle, line) from None
-    return checked_shape(shape, where, obstacle, line, "mesh file %s (scale [%s]): " % (file, ", ".join("%g" % v for v in scale)))
+    return checked_shape(
+        shape, where, obstacle, line, "mesh file %s (scale [%s]): " % (file, ", ".join("%g" % v for v in scale))
+    )
 
 
 def inline_mesh(vertices, triangles, where: Where, obstacle=None, line=None) -> Shape:
@@ -201,8 +222,7 @@ def parse_yaml(text: str, where: Where):
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         problem = getattr(exc, "problem", None) or str(exc)
-        raise where.error("YAML does not parse: %s" % problem,
-                          line=None if mark is None else mark.line + 1) from None
+        raise where.error("YAML does not parse: %s" % problem, line=None if mark is None else mark.line + 1) from None
     except RecursionError:
         raise where.error("YAML does not parse: nested too deeply") from None
     except (ValueError, OverflowError) as exc:  # e.g. an integer of more than 4300 digits

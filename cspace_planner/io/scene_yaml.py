@@ -17,10 +17,31 @@ import yaml
 
 from ..errors import SceneError
 from ..model.geometry import MAX_JOINT_VALUE, Shape, ShapeKind, matrix_to_rpy, pose_from_xyz_rpy, transform
-from ..model.scene import (MAX_INCLUDE_DEPTH, MAX_POSITION, MAX_QUAT, MAX_RPY, MAX_SCALE, Obstacle, Query, Scene,
-                           key_text, query_problem, show)
-from .scene_parse import (Where, is_file, line_of, load_mesh, positive, quat_matrix, real_path, to_float, to_vector,
-                          unique_names)
+from ..model.scene import (
+    MAX_INCLUDE_DEPTH,
+    MAX_POSITION,
+    MAX_QUAT,
+    MAX_RPY,
+    MAX_SCALE,
+    Obstacle,
+    Query,
+    Scene,
+    key_text,
+    query_problem,
+    show,
+)
+from .scene_parse import (
+    Where,
+    is_file,
+    line_of,
+    load_mesh,
+    positive,
+    quat_matrix,
+    real_path,
+    to_float,
+    to_vector,
+    unique_names,
+)
 
 log = logging.getLogger(__name__)
 
@@ -36,18 +57,35 @@ def _parse_pose(value, where: Where, name: str, line) -> np.ndarray:
         raise where.error("pose must be a mapping with xyz and rpy or quat, got %s" % show(value), name, line)
     extra = set(value) - {"xyz", "rpy", "quat"}
     if extra:
-        raise where.error("unknown pose key(s) %s (expected xyz, rpy, quat)" % ", ".join(map(key_text, extra)),
-                          name, line)
+        raise where.error(
+            "unknown pose key(s) %s (expected xyz, rpy, quat)" % ", ".join(map(key_text, extra)), name, line
+        )
     if "rpy" in value and "quat" in value:
         raise where.error("pose gives both rpy and quat", name, line)
-    xyz = to_vector(value.get("xyz", [0, 0, 0]), 3, "pose xyz", where, name, line_of(value, "xyz") or line,
-                    bound=MAX_POSITION, unit="m")
+    xyz = to_vector(
+        value.get("xyz", [0, 0, 0]),
+        3,
+        "pose xyz",
+        where,
+        name,
+        line_of(value, "xyz") or line,
+        bound=MAX_POSITION,
+        unit="m",
+    )
     if "quat" in value:
         qline = line_of(value, "quat") or line
         q = to_vector(value["quat"], 4, "pose quat [x, y, z, w]", where, name, qline, bound=MAX_QUAT)
         return transform(quat_matrix(q, where, name, qline), xyz)
-    rpy = to_vector(value.get("rpy", [0, 0, 0]), 3, "pose rpy", where, name, line_of(value, "rpy") or line,
-                    bound=MAX_RPY, unit="rad")
+    rpy = to_vector(
+        value.get("rpy", [0, 0, 0]),
+        3,
+        "pose rpy",
+        where,
+        name,
+        line_of(value, "rpy") or line,
+        bound=MAX_RPY,
+        unit="rad",
+    )
     return pose_from_xyz_rpy(xyz, rpy)
 
 
@@ -55,14 +93,28 @@ def _parse_shape(kind: str, spec, where: Where, name: str, line, folder: Path) -
     line = line_of(spec) or line
     if not isinstance(spec, dict):
         raise where.error("%s must be a mapping of its dimensions, got %s" % (kind, show(spec)), name, line)
-    allowed = {"box": {"size"}, "sphere": {"radius"}, "cylinder": {"radius", "length"},
-               "cone": {"radius", "length"}, "mesh": {"file", "scale"}}[kind]
+    allowed = {
+        "box": {"size"},
+        "sphere": {"radius"},
+        "cylinder": {"radius", "length"},
+        "cone": {"radius", "length"},
+        "mesh": {"file", "scale"},
+    }[kind]
     extra = set(spec) - allowed
     missing = allowed - set(spec) - {"scale"}
     if extra or missing:
-        raise where.error("%s needs %s%s" % (kind, ", ".join(sorted(allowed)),
-                                             " (unknown: %s)" % ", ".join(map(key_text, extra)) if extra else
-                                             " (missing: %s)" % ", ".join(sorted(missing))), name, line)
+        raise where.error(
+            "%s needs %s%s"
+            % (
+                kind,
+                ", ".join(sorted(allowed)),
+                " (unknown: %s)" % ", ".join(map(key_text, extra))
+                if extra
+                else " (missing: %s)" % ", ".join(sorted(missing)),
+            ),
+            name,
+            line,
+        )
     if kind == "box":
         size = spec["size"]
         if not isinstance(size, (list, tuple)) or len(size) != 3:
@@ -82,7 +134,7 @@ def _parse_shape(kind: str, spec, where: Where, name: str, line, folder: Path) -
     scale = [positive(v, "mesh scale", where, name, line, bound=MAX_SCALE, least=1e-9, unit="") for v in scale]
     if not isinstance(spec["file"], str) or not spec["file"]:
         raise where.error("mesh file must be a path, got %s" % show(spec["file"]), name, line)
-    file = spec["file"][len("file://"):] if spec["file"].startswith("file://") else spec["file"]
+    file = spec["file"][len("file://") :] if spec["file"].startswith("file://") else spec["file"]
     return load_mesh((folder / file).absolute(), scale, where, name, line)
 
 
@@ -101,12 +153,12 @@ def _parse_obstacles(items, where: Where, folder: Path) -> tuple[Obstacle, ...]:
             raise where.error("obstacle %d: name must be a non-empty string, got %s" % (i, show(name)), line=line)
         extra = set(item) - _OBSTACLE_KEYS
         if extra:
-            raise where.error("unknown key(s) %s (shape kinds: %s)" % (", ".join(map(key_text, extra)),
-                                                                       ", ".join(_KINDS)), name, line)
+            raise where.error(
+                "unknown key(s) %s (shape kinds: %s)" % (", ".join(map(key_text, extra)), ", ".join(_KINDS)), name, line
+            )
         kinds = [k for k in _KINDS if k in item]
         if len(kinds) != 1:
-            raise where.error("needs exactly one shape (%s), got %s" % (", ".join(_KINDS), kinds or "none"),
-                              name, line)
+            raise where.error("needs exactly one shape (%s), got %s" % (", ".join(_KINDS), kinds or "none"), name, line)
         shape = _parse_shape(kinds[0], item[kinds[0]], where, name, line_of(item, kinds[0]) or line, folder)
         named.append((name, shape, _parse_pose(item.get("pose"), where, name, line_of(item, "pose") or line)))
     return unique_names(named, where)
@@ -137,33 +189,47 @@ def _parse_queries(items, where: Where, folder: Path) -> tuple[Query, ...]:
             v = item.get(key)
             kline = line_of(item, key) or line
             if not isinstance(v, list) or not v:
-                raise where.error("%s: %s must be a non-empty list of joint values, got %s" % (head, key, show(v)),
-                                  line=kline)
-            vals[key] = tuple(to_float(x, "%s %s" % (head, key), where, line=kline,
-                                       bound=MAX_JOINT_VALUE, unit="(rad or m)") for x in v)
+                raise where.error(
+                    "%s: %s must be a non-empty list of joint values, got %s" % (head, key, show(v)), line=kline
+                )
+            vals[key] = tuple(
+                to_float(x, "%s %s" % (head, key), where, line=kline, bound=MAX_JOINT_VALUE, unit="(rad or m)")
+                for x in v
+            )
         joints = item.get("joints")
         if joints is not None:
             if not isinstance(joints, list) or not all(isinstance(j, str) and j for j in joints):
-                raise where.error("%s: joints must be a list of joint names, got %s" % (head, show(joints)),
-                                  line=line_of(item, "joints") or line)
+                raise where.error(
+                    "%s: joints must be a list of joint names, got %s" % (head, show(joints)),
+                    line=line_of(item, "joints") or line,
+                )
             joints = tuple(joints)
         fixed = item.get("fixed")
         if fixed is not None:
             fline = line_of(item, "fixed") or line
             if not isinstance(fixed, dict):
-                raise where.error("%s: fixed must be a mapping joint: value, got %s" % (head, show(fixed)),
-                                  line=fline)
+                raise where.error("%s: fixed must be a mapping joint: value, got %s" % (head, show(fixed)), line=fline)
             for k in fixed:
                 if not isinstance(k, str) or not k:
-                    raise where.error("%s: fixed: joint names must be strings, got %s" % (head, show(k)),
-                                      line=fline)
-            fixed = {k: to_float(v, "%s fixed %s" % (head, k), where, line=line_of(fixed, k) or fline,
-                                 bound=MAX_JOINT_VALUE, unit="(rad or m)") for k, v in fixed.items()}
+                    raise where.error("%s: fixed: joint names must be strings, got %s" % (head, show(k)), line=fline)
+            fixed = {
+                k: to_float(
+                    v,
+                    "%s fixed %s" % (head, k),
+                    where,
+                    line=line_of(fixed, k) or fline,
+                    bound=MAX_JOINT_VALUE,
+                    unit="(rad or m)",
+                )
+                for k, v in fixed.items()
+            }
         robot = item.get("robot")
         if robot is not None:
             if not isinstance(robot, str) or not robot:
-                raise where.error("%s: robot must be a path to a URDF, got %s" % (head, show(robot)),
-                                  line=line_of(item, "robot") or line)
+                raise where.error(
+                    "%s: robot must be a path to a URDF, got %s" % (head, show(robot)),
+                    line=line_of(item, "robot") or line,
+                )
             robot = real_path(folder / robot)
             if not is_file(robot):
                 log.warning("%s: %s: robot file %s does not exist", where.path, head, robot)
@@ -185,8 +251,10 @@ def load_project_yaml(doc, where: Where, seen: tuple[Path, ...], load) -> Scene:
     folder = where.path.parent
     extra = set(doc) - {"obstacles", "queries", "include"}
     if extra:
-        raise where.error("unknown top-level key(s) %s (expected obstacles, queries, include)"
-                          % ", ".join(map(key_text, extra)), line=line_of(doc))
+        raise where.error(
+            "unknown top-level key(s) %s (expected obstacles, queries, include)" % ", ".join(map(key_text, extra)),
+            line=line_of(doc),
+        )
     obstacles = list(_parse_obstacles(doc.get("obstacles"), where, folder))
     includes = doc.get("include")
     iline = line_of(doc, "include") or line_of(doc)
@@ -195,19 +263,17 @@ def load_project_yaml(doc, where: Where, seen: tuple[Path, ...], load) -> Scene:
     if isinstance(includes, str):
         includes = [includes]
     if not isinstance(includes, list) or not all(isinstance(f, str) and f for f in includes):
-        raise where.error("include: expected a file name or a list of file names, got %s" % show(includes),
-                          line=iline)
+        raise where.error("include: expected a file name or a list of file names, got %s" % show(includes), line=iline)
     chain = tuple(seen) + (real_path(where.path),)
     files = [where.path]
     for name in includes:
         target = (folder / name).absolute()
         real = real_path(target)
         if real in chain:
-            cycle = " -> ".join(str(p) for p in chain[chain.index(real):] + (real,))
+            cycle = " -> ".join(str(p) for p in chain[chain.index(real) :] + (real,))
             raise where.error("include: %s includes itself (%s)" % (name, cycle), line=iline)
         if len(chain) > MAX_INCLUDE_DEPTH:
-            raise where.error("include: %s is nested more than %d files deep" % (name, MAX_INCLUDE_DEPTH),
-                              line=iline)
+            raise where.error("include: %s is nested more than %d files deep" % (name, MAX_INCLUDE_DEPTH), line=iline)
         if not is_file(target):
             raise where.error("include: %s: scene file not found" % target, line=iline)
         other = load(target, chain)
@@ -222,6 +288,7 @@ def load_project_yaml(doc, where: Where, seen: tuple[Path, ...], load) -> Scene:
 
 
 # -- writing ------------------------------------------------------------------
+
 
 def save_scene(scene: Scene, path: str | os.PathLike) -> Path:
     """Write a scene as the project's YAML.
@@ -286,8 +353,10 @@ def save_scene(scene: Scene, path: str | os.PathLike) -> Path:
             entry[s.kind.value] = {"radius": float(s.radius), "length": float(s.length)}
         else:
             entry["mesh"] = _save_mesh(ob, path)
-        entry["pose"] = {"xyz": [float(v) + 0.0 for v in ob.pose[:3, 3]],
-                         "rpy": [float(v) + 0.0 for v in matrix_to_rpy(ob.pose[:3, :3])]}
+        entry["pose"] = {
+            "xyz": [float(v) + 0.0 for v in ob.pose[:3, 3]],
+            "rpy": [float(v) + 0.0 for v in matrix_to_rpy(ob.pose[:3, :3])],
+        }
         obstacles.append(entry)
     doc: dict = {"obstacles": obstacles}
     if scene.queries:

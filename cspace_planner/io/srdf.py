@@ -19,7 +19,7 @@ from .urdf import MOVABLE, UrdfModel, is_file
 
 __all__ = ["SrdfGroup", "group_joints", "read_srdf_groups"]
 
-MAX_SRDF_BYTES = 64 * 2 ** 20  # an SRDF of a real robot is a few hundred kB
+MAX_SRDF_BYTES = 64 * 2**20  # an SRDF of a real robot is a few hundred kB
 
 
 @dataclass(frozen=True)
@@ -68,8 +68,9 @@ def _tags(path: Path) -> list[tuple[str, dict, int, int]]:
     try:
         parser.Parse(data, True)
     except expat.ExpatError as exc:
-        raise RobotModelError("%s:%d: SRDF is not well-formed XML: %s"
-                              % (path, exc.lineno, expat.ErrorString(exc.code))) from None
+        raise RobotModelError(
+            "%s:%d: SRDF is not well-formed XML: %s" % (path, exc.lineno, expat.ErrorString(exc.code))
+        ) from None
     if not tags or tags[0][0] != "robot":
         raise RobotModelError("%s: SRDF root element must be <robot>" % path)
     return tags
@@ -106,8 +107,9 @@ def read_srdf_groups(path) -> dict[str, SrdfGroup]:
         if not name:
             raise RobotModelError("%s:%d: <group> needs a name" % (path, line))
         if name in groups:
-            raise RobotModelError("%s:%d: group '%s' is defined twice (first at line %d)"
-                                  % (path, line, name, groups[name].line))
+            raise RobotModelError(
+                "%s:%d: group '%s' is defined twice (first at line %d)" % (path, line, name, groups[name].line)
+            )
         members = {"joint": [], "link": [], "chain": [], "group": []}
         while i < len(tags) and tags[i][3] > depth:
             m_tag, m_attrs, m_line, m_depth = tags[i]
@@ -117,16 +119,23 @@ def read_srdf_groups(path) -> dict[str, SrdfGroup]:
             if m_tag == "chain":
                 base, tip = m_attrs.get("base_link"), m_attrs.get("tip_link")
                 if not base or not tip:
-                    raise RobotModelError("%s:%d: <chain> of group '%s' needs base_link and tip_link"
-                                          % (path, m_line, name))
+                    raise RobotModelError(
+                        "%s:%d: <chain> of group '%s' needs base_link and tip_link" % (path, m_line, name)
+                    )
                 members["chain"].append((base, tip, m_line))
             else:
                 member = m_attrs.get("name")
                 if not member:
                     raise RobotModelError("%s:%d: <%s> of group '%s' needs a name" % (path, m_line, m_tag, name))
                 members[m_tag].append((member, m_line))
-        groups[name] = SrdfGroup(name, tuple(members["joint"]), tuple(members["link"]), tuple(members["chain"]),
-                                 tuple(members["group"]), line)
+        groups[name] = SrdfGroup(
+            name,
+            tuple(members["joint"]),
+            tuple(members["link"]),
+            tuple(members["chain"]),
+            tuple(members["group"]),
+            line,
+        )
     return groups
 
 
@@ -135,10 +144,11 @@ def _chain_joints(model: UrdfModel, base: str, tip: str, where: str) -> list[str
         if link not in model.links:
             raise RobotModelError("%s: unknown link '%s' in the URDF %s" % (where, link, model.path))
     to_tip, to_base = model.path_to(tip), model.path_to(base)
-    if to_tip[:len(to_base)] != to_base:
-        raise RobotModelError("%s: link '%s' is not on the way from the root to '%s' in %s"
-                              % (where, base, tip, model.path))
-    own = to_tip[len(to_base):]
+    if to_tip[: len(to_base)] != to_base:
+        raise RobotModelError(
+            "%s: link '%s' is not on the way from the root to '%s' in %s" % (where, base, tip, model.path)
+        )
+    own = to_tip[len(to_base) :]
     return ([to_base[-1]] if to_base else []) + own  # the base link's parent joint, then the chain
 
 
@@ -166,37 +176,45 @@ def group_joints(path, name: str, model: UrdfModel) -> tuple[str, ...]:
     """
     groups = read_srdf_groups(path)
     if name not in groups:
-        raise RobotModelError("%s: no group '%s' in the SRDF (groups: %s)"
-                              % (path, name, ", ".join(sorted(groups)) or "none"))
+        raise RobotModelError(
+            "%s: no group '%s' in the SRDF (groups: %s)" % (path, name, ", ".join(sorted(groups)) or "none")
+        )
     found: set[str] = set()
 
     def collect(group: SrdfGroup, stack: tuple[str, ...]):
         for joint, line in group.joints:
             if joint not in model.joints:
-                raise RobotModelError("%s:%d: group '%s' names joint '%s', which %s does not have"
-                                      % (path, line, group.name, joint, model.path))
+                raise RobotModelError(
+                    "%s:%d: group '%s' names joint '%s', which %s does not have"
+                    % (path, line, group.name, joint, model.path)
+                )
             found.add(joint)
         for link, line in group.links:
             if link not in model.links:
-                raise RobotModelError("%s:%d: group '%s' names link '%s', which %s does not have"
-                                      % (path, line, group.name, link, model.path))
+                raise RobotModelError(
+                    "%s:%d: group '%s' names link '%s', which %s does not have"
+                    % (path, line, group.name, link, model.path)
+                )
             if link in model.parent_joint:
                 found.add(model.parent_joint[link])
         for base, tip, line in group.chains:
             found.update(_chain_joints(model, base, tip, "%s:%d: group '%s'" % (path, line, group.name)))
         for sub, line in group.subgroups:
             if sub in stack:
-                raise RobotModelError("%s:%d: group '%s' contains itself through %s"
-                                      % (path, line, sub, " -> ".join(stack + (sub,))))
+                raise RobotModelError(
+                    "%s:%d: group '%s' contains itself through %s" % (path, line, sub, " -> ".join(stack + (sub,)))
+                )
             if sub not in groups:
-                raise RobotModelError("%s:%d: group '%s' names subgroup '%s', which the SRDF does not define"
-                                      % (path, line, group.name, sub))
+                raise RobotModelError(
+                    "%s:%d: group '%s' names subgroup '%s', which the SRDF does not define"
+                    % (path, line, group.name, sub)
+                )
             collect(groups[sub], stack + (sub,))
 
     collect(groups[name], (name,))
-    movable = tuple(j for j in model.joint_order
-                    if j in found and model.joints[j].type in MOVABLE and model.joints[j].mimic is None)
+    movable = tuple(
+        j for j in model.joint_order if j in found and model.joints[j].type in MOVABLE and model.joints[j].mimic is None
+    )
     if not movable:
-        raise RobotModelError("%s:%d: group '%s' moves no joint of %s"
-                              % (path, groups[name].line, name, model.path))
+        raise RobotModelError("%s:%d: group '%s' moves no joint of %s" % (path, groups[name].line, name, model.path))
     return movable

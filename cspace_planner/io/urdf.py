@@ -45,9 +45,13 @@ def axis_motion(joint: JointInfo, value: float) -> np.ndarray:
         x, y, z = joint.axis
         c, s = np.cos(value), np.sin(value)
         C = 1.0 - c
-        rot = np.array([[c + x * x * C, x * y * C - z * s, x * z * C + y * s],
-                        [y * x * C + z * s, c + y * y * C, y * z * C - x * s],
-                        [z * x * C - y * s, z * y * C + x * s, c + z * z * C]])
+        rot = np.array(
+            [
+                [c + x * x * C, x * y * C - z * s, x * z * C + y * s],
+                [y * x * C + z * s, c + y * y * C, y * z * C - x * s],
+                [z * x * C - y * s, z * y * C + x * s, c + z * z * C],
+            ]
+        )
         return transform(rot)
     if joint.type == "prismatic":
         return transform(xyz=joint.axis * value)
@@ -65,25 +69,30 @@ class UrdfModel:
         self.joints = {}
         for j in robot.joints:
             if j.name in self.joints:
-                raise RobotModelError("%s: joint '%s' is defined twice (line %s)"
-                                      % (path, j.name, lines.get(("joint", j.name))))
+                raise RobotModelError(
+                    "%s: joint '%s' is defined twice (line %s)" % (path, j.name, lines.get(("joint", j.name)))
+                )
             self.joints[j.name] = self._joint_info(j, lines.get(("joint", j.name)))
         self.children = {name: [] for name in self.links}
         self.parent_joint = {}
         for j in self.joints.values():
             for end in (j.parent, j.child):
                 if end not in self.links:
-                    raise RobotModelError("%s: joint '%s' (line %s) refers to unknown link '%s'"
-                                          % (path, j.name, j.line, end))
+                    raise RobotModelError(
+                        "%s: joint '%s' (line %s) refers to unknown link '%s'" % (path, j.name, j.line, end)
+                    )
             if j.child in self.parent_joint:
-                raise RobotModelError("%s: link '%s' has two parent joints ('%s' and '%s'); a URDF must be a tree"
-                                      % (path, j.child, self.parent_joint[j.child], j.name))
+                raise RobotModelError(
+                    "%s: link '%s' has two parent joints ('%s' and '%s'); a URDF must be a tree"
+                    % (path, j.child, self.parent_joint[j.child], j.name)
+                )
             self.parent_joint[j.child] = j.name
             self.children[j.parent].append(j.name)
         roots = [name for name in self.links if name not in self.parent_joint]
         if len(roots) != 1:
-            raise RobotModelError("%s: expected one root link, found %d (%s)"
-                                  % (path, len(roots), ", ".join(roots) or "a cycle"))
+            raise RobotModelError(
+                "%s: expected one root link, found %d (%s)" % (path, len(roots), ", ".join(roots) or "a cycle")
+            )
         self.root = roots[0]
         # parents before children
         self.link_order = []
@@ -100,12 +109,14 @@ class UrdfModel:
                     seen.append(link)
                     link = self.joints[self.parent_joint[link]].parent
                 if link in seen:
-                    loop = seen[seen.index(link):]
-                    raise RobotModelError("%s: joints %s form a cycle through links %s; a URDF must be a tree"
-                                          % (path, ", ".join("'%s'" % self.parent_joint[ln] for ln in loop),
-                                             ", ".join(loop)))
-            raise RobotModelError("%s: links not connected to the root '%s': %s"
-                                  % (path, self.root, ", ".join(missing)))
+                    loop = seen[seen.index(link) :]
+                    raise RobotModelError(
+                        "%s: joints %s form a cycle through links %s; a URDF must be a tree"
+                        % (path, ", ".join("'%s'" % self.parent_joint[ln] for ln in loop), ", ".join(loop))
+                    )
+            raise RobotModelError(
+                "%s: links not connected to the root '%s': %s" % (path, self.root, ", ".join(missing))
+            )
         self.joint_order = [self.parent_joint[ln] for ln in self.link_order[1:]]
         self.movable_order = [j for j in self.joint_order if self.joints[j].type in MOVABLE]
 
@@ -118,15 +129,17 @@ class UrdfModel:
         if origin.shape != (4, 4) or not np.all(np.isfinite(origin)):
             raise RobotModelError("%s: joint '%s' (line %s) has an invalid <origin>" % (path, j.name, line))
         if axis.shape != (3,) or not np.all(np.isfinite(axis)):
-            raise RobotModelError("%s: joint '%s' (line %s) <axis xyz> must be 3 finite numbers, got %s"
-                                  % (path, j.name, line, axis))
+            raise RobotModelError(
+                "%s: joint '%s' (line %s) <axis xyz> must be 3 finite numbers, got %s" % (path, j.name, line, axis)
+            )
         if j.type in MOVABLE:
             big = np.abs(axis).max()
             norm = big * np.linalg.norm(axis / big) if big > 0 else 0.0  # no overflow for 1e308
             if not norm >= 1e-12:
-                raise RobotModelError("%s: joint '%s' (line %s) has a zero <axis xyz=\"%s\">; a %s joint "
-                                      "needs a direction" % (path, j.name, line, " ".join("%g" % v for v in axis),
-                                                            j.type))
+                raise RobotModelError(
+                    "%s: joint '%s' (line %s) has a zero <axis xyz=\"%s\">; a %s joint "
+                    "needs a direction" % (path, j.name, line, " ".join("%g" % v for v in axis), j.type)
+                )
             axis = (axis / big) / np.linalg.norm(axis / big)
         lower = upper = None
         if j.limit is not None:
@@ -143,13 +156,15 @@ class UrdfModel:
             return -np.pi, np.pi
         if j.lower is None or j.upper is None:
             if j.type in ("revolute", "prismatic") and j.mimic is None:
-                raise RobotModelError("%s: joint '%s' (line %s) is %s but has no <limit lower upper>"
-                                      % (self.path, name, j.line, j.type))
+                raise RobotModelError(
+                    "%s: joint '%s' (line %s) is %s but has no <limit lower upper>" % (self.path, name, j.line, j.type)
+                )
             return 0.0, 0.0
         lo, hi = float(j.lower), float(j.upper)
         if not (np.isfinite(lo) and np.isfinite(hi)) or hi < lo:
-            raise RobotModelError("%s: joint '%s' (line %s) has invalid limits [%g, %g]"
-                                  % (self.path, name, j.line, lo, hi))
+            raise RobotModelError(
+                "%s: joint '%s' (line %s) has invalid limits [%g, %g]" % (self.path, name, j.line, lo, hi)
+            )
         return lo, hi
 
     def path_to(self, link: str) -> list:
@@ -194,15 +209,23 @@ class UrdfModel:
 # Lists split on whitespace, as yourdfpy does; box sizes and mesh scales on commas too.
 _ORIGIN = {"origin": (("xyz", (3,), "length", False), ("rpy", (3,), "angle", False))}
 _PARSED_ORIGIN = {"origin": (("xyz", (3,), "number", False), ("rpy", (3,), "number", False))}
-_JOINT_RULES = dict(_ORIGIN, **{
-    "axis": (("xyz", (3,), "finite", False),),
-    "limit": (("lower", (1,), "finite", False), ("upper", (1,), "finite", False),
-              ("effort", (1,), "number", False), ("velocity", (1,), "number", False)),
-    "mimic": (("multiplier", (1,), "finite", False), ("offset", (1,), "finite", False)),
-    "calibration": (("rising", (1,), "number", False), ("falling", (1,), "number", False)),
-    "safety_controller": tuple((a, (1,), "number", False) for a in
-                               ("soft_lower_limit", "soft_upper_limit", "k_position", "k_velocity")),
-})
+_JOINT_RULES = dict(
+    _ORIGIN,
+    **{
+        "axis": (("xyz", (3,), "finite", False),),
+        "limit": (
+            ("lower", (1,), "finite", False),
+            ("upper", (1,), "finite", False),
+            ("effort", (1,), "number", False),
+            ("velocity", (1,), "number", False),
+        ),
+        "mimic": (("multiplier", (1,), "finite", False), ("offset", (1,), "finite", False)),
+        "calibration": (("rising", (1,), "number", False), ("falling", (1,), "number", False)),
+        "safety_controller": tuple(
+            (a, (1,), "number", False) for a in ("soft_lower_limit", "soft_upper_limit", "k_position", "k_velocity")
+        ),
+    },
+)
 _GEOMETRY_RULES = {
     "box": (("size", (3,), "size", True),),
     "cylinder": (("radius", (1,), "size", True), ("length", (1,), "size", True)),
@@ -228,11 +251,14 @@ def _check_attribute(el, attr, counts, kind, required, what) -> None:
     try:
         values = [float(t) for t in tokens]
     except ValueError:
-        raise RobotModelError("%s: %r is not %s" % (where, raw, "a number" if counts == (1,) else "a list of numbers")) from None
+        raise RobotModelError(
+            "%s: %r is not %s" % (where, raw, "a number" if counts == (1,) else "a list of numbers")
+        ) from None
     if len(values) not in counts:
-        raise RobotModelError("%s: expected %s number%s, got %d (%r)"
-                              % (where, " or ".join(map(str, counts)), "" if counts == (1,) else "s",
-                                 len(values), raw))
+        raise RobotModelError(
+            "%s: expected %s number%s, got %d (%r)"
+            % (where, " or ".join(map(str, counts)), "" if counts == (1,) else "s", len(values), raw)
+        )
     if kind == "number":
         return
     v = np.array(values)
@@ -263,13 +289,16 @@ def _check_geometry(elem, what) -> None:
         raise RobotModelError("%s (line %d) has no <geometry>" % (what, elem.sourceline))
     shapes = [c for c in geom if isinstance(c.tag, str)]
     if len(shapes) != 1:
-        raise RobotModelError("%s <geometry> (line %d) must hold exactly one of <box>, <cylinder>, <sphere>, "
-                              "<mesh>; it holds %s" % (what, geom.sourceline,
-                                                       ", ".join("<%s>" % c.tag for c in shapes) or "nothing"))
+        raise RobotModelError(
+            "%s <geometry> (line %d) must hold exactly one of <box>, <cylinder>, <sphere>, "
+            "<mesh>; it holds %s" % (what, geom.sourceline, ", ".join("<%s>" % c.tag for c in shapes) or "nothing")
+        )
     shape = shapes[0]
     if shape.tag not in _GEOMETRY_RULES:
-        raise RobotModelError("%s <geometry> (line %d): unsupported shape <%s> (use <box>, <cylinder>, "
-                              "<sphere> or <mesh>)" % (what, geom.sourceline, shape.tag))
+        raise RobotModelError(
+            "%s <geometry> (line %d): unsupported shape <%s> (use <box>, <cylinder>, "
+            "<sphere> or <mesh>)" % (what, geom.sourceline, shape.tag)
+        )
     if shape.tag == "mesh" and not (shape.get("filename") or "").strip():
         raise RobotModelError("%s <mesh> (line %d) has no filename" % (what, shape.sourceline))
     _check_rules(geom, _GEOMETRY_RULES, what)
@@ -294,16 +323,20 @@ def _check_numbers(path: Path, root) -> None:
                 if limit is not None and limit.get("lower") is not None and limit.get("upper") is not None:
                     lo, hi = float(limit.get("lower")), float(limit.get("upper"))
                     if lo > hi:
-                        raise RobotModelError("%s <limit> (line %d): lower %g is above upper %g"
-                                              % (what, limit.sourceline, lo, hi))
+                        raise RobotModelError(
+                            "%s <limit> (line %d): lower %g is above upper %g" % (what, limit.sourceline, lo, hi)
+                        )
         elif el.tag == "link":
             what = "%s: link '%s'" % (path, name)
             for role in ("visual", "collision"):
                 for elem in el.findall(role):
                     _check_geometry(elem, "%s %s" % (what, role))
             for inertial in el.findall("inertial"):
-                _check_rules(inertial, dict(_PARSED_ORIGIN, mass=(("value", (1,), "number", False),),
-                                            inertia=_INERTIA), what + " inertial")
+                _check_rules(
+                    inertial,
+                    dict(_PARSED_ORIGIN, mass=(("value", (1,), "number", False),), inertia=_INERTIA),
+                    what + " inertial",
+                )
         elif el.tag == "material":
             _check_rules(el, _COLOR_RULES, "%s: material '%s'" % (path, name))
 
@@ -332,16 +365,19 @@ def _source_lines(path: Path, text: bytes) -> dict:
                 if el.get("name") is None:
                     raise RobotModelError("%s: <%s> at line %d has no name" % (path, tag, el.sourceline))
                 if tag == "link" and (tag, el.get("name")) in lines:
-                    raise RobotModelError("%s: link '%s' is defined twice (lines %d and %d)"
-                                          % (path, el.get("name"), lines[(tag, el.get("name"))], el.sourceline))
+                    raise RobotModelError(
+                        "%s: link '%s' is defined twice (lines %d and %d)"
+                        % (path, el.get("name"), lines[(tag, el.get("name"))], el.sourceline)
+                    )
                 lines.setdefault((tag, el.get("name")), el.sourceline)
     for el in root.iter("joint"):
         if el.getparent() is root:
             for part in ("parent", "child"):
                 sub = el.find(part)
                 if sub is None or sub.get("link") is None:
-                    raise RobotModelError("%s: joint '%s' (line %d) has no <%s link=...>"
-                                          % (path, el.get("name"), el.sourceline, part))
+                    raise RobotModelError(
+                        "%s: joint '%s' (line %d) has no <%s link=...>" % (path, el.get("name"), el.sourceline, part)
+                    )
     _check_numbers(path, root)
     return lines
 
@@ -362,8 +398,9 @@ def read_urdf(urdf) -> UrdfModel:
     except TypeError:
         raise RobotModelError("a URDF must be given as a path, got %r" % (urdf,)) from None
     if not is_file(path):
-        raise RobotModelError("%s: %s" % (path, "is a directory, not a URDF file" if _is_dir(path)
-                                          else "no such URDF file"))
+        raise RobotModelError(
+            "%s: %s" % (path, "is a directory, not a URDF file" if _is_dir(path) else "no such URDF file")
+        )
     path = path.resolve()
     try:
         text = path.read_bytes()
@@ -372,9 +409,14 @@ def read_urdf(urdf) -> UrdfModel:
     lines = _source_lines(path, text)
     try:
         # the bytes checked above, not the file again (it may have changed since)
-        urdf_obj = yourdfpy.URDF.load(io.BytesIO(text), build_scene_graph=False, load_meshes=False,
-                                      build_collision_scene_graph=False, load_collision_meshes=False,
-                                      filename_handler=lambda fname: fname)
+        urdf_obj = yourdfpy.URDF.load(
+            io.BytesIO(text),
+            build_scene_graph=False,
+            load_meshes=False,
+            build_collision_scene_graph=False,
+            load_collision_meshes=False,
+            filename_handler=lambda fname: fname,
+        )
     except Exception as exc:  # yourdfpy raises assorted errors for odd content
         raise RobotModelError("%s: cannot parse URDF: %s: %s" % (path, type(exc).__name__, exc)) from None
     return UrdfModel(path, urdf_obj.robot, lines)
@@ -391,6 +433,7 @@ def is_file(path: Path) -> bool:
 
 # -- meshes ---------------------------------------------------------------------
 
+
 class MeshResolver:
     """Resolve mesh URIs: ``package://`` through ``package_paths``, then
     ``ROS_PACKAGE_PATH``, then upward from the URDF's folder; ``file://`` and plain
@@ -404,7 +447,7 @@ class MeshResolver:
 
     def resolve(self, uri: str) -> Path | None:
         if uri.startswith("package://"):
-            rest = uri[len("package://"):]
+            rest = uri[len("package://") :]
             pkg, _, rel = rest.partition("/")
             for base in self.package_paths + self.ros_paths:
                 for cand in (base / pkg / rel, base / rel if base.name == pkg else None):
@@ -416,7 +459,7 @@ class MeshResolver:
                         return cand.resolve()
             return None
         if uri.startswith("file://"):
-            p = Path(uri[len("file://"):])
+            p = Path(uri[len("file://") :])
         else:
             p = Path(uri)
         if not p.is_absolute():
@@ -447,8 +490,9 @@ def load_mesh_file(file: Path, scale, *, what: str) -> Shape:
         shape = read_mesh_file(file, s, merge="parts")
     except MeshFileError as exc:
         if exc.reason == "no triangles":
-            raise RobotModelError("%s: mesh %s has no triangles (not a mesh file, or an empty one)"
-                                  % (what, file)) from None
+            raise RobotModelError(
+                "%s: mesh %s has no triangles (not a mesh file, or an empty one)" % (what, file)
+            ) from None
         if exc.reason == "non-finite":
             raise RobotModelError("%s: mesh %s has non-finite vertex coordinates" % (what, file)) from None
         raise RobotModelError("%s: cannot read mesh %s: %s" % (what, file, exc.detail)) from None
@@ -484,8 +528,10 @@ def load_shape(geometry, resolver: MeshResolver, path: Path, link: str, role: st
         uri = geometry.mesh.filename
         file = resolver.resolve(uri)
         if file is None:
-            raise RobotModelError("%s: mesh '%s' not found (searched package paths, ROS_PACKAGE_PATH and "
-                                  "the folders above the URDF)" % (what, uri))
+            raise RobotModelError(
+                "%s: mesh '%s' not found (searched package paths, ROS_PACKAGE_PATH and "
+                "the folders above the URDF)" % (what, uri)
+            )
         return load_mesh_file(file, geometry.mesh.scale, what=what)
     raise RobotModelError("%s has an empty or unsupported <geometry>" % what)
 
@@ -506,7 +552,13 @@ def load_visual(elem, resolver: MeshResolver, path: Path, link: str, link_frame:
         file = resolver.resolve(g.mesh.filename)
         if file is None:
             raise RobotModelError("%s: link '%s' visual mesh '%s' not found" % (path, link, g.mesh.filename))
-        return Visual(link, None, pose, rgba, mesh_file=file,
-                      scale=_scale3(g.mesh.scale, "%s: link '%s' visual mesh" % (path, link)))
+        return Visual(
+            link,
+            None,
+            pose,
+            rgba,
+            mesh_file=file,
+            scale=_scale3(g.mesh.scale, "%s: link '%s' visual mesh" % (path, link)),
+        )
     shape = load_shape(g, resolver, path, link, "visual")
     return Visual(link, shape, pose, rgba)

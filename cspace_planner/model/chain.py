@@ -117,8 +117,10 @@ class Chain:
         for body in self.bodies:
             if link in body.link_frames:
                 return body.index
-        raise RobotModelError("%s: link '%s' is not part of the chain's bodies (%s)"
-                              % (self.source, link, ", ".join(b.name for b in self.bodies)))
+        raise RobotModelError(
+            "%s: link '%s' is not part of the chain's bodies (%s)"
+            % (self.source, link, ", ".join(b.name for b in self.bodies))
+        )
 
     def link_pose(self, q, link: str) -> np.ndarray:
         """World pose of URDF link ``link`` through the DH model.
@@ -145,23 +147,29 @@ class Chain:
 
     def describe(self) -> str:
         """Multi-line text: active joints, DH table, locked joints, base transform."""
-        lines = ["robot %s (root %s, tip %s), %d active joints" % (
-            self.source.name if self.source else "<memory>", self.root_link, self.tip_link, self.n)]
+        lines = [
+            "robot %s (root %s, tip %s), %d active joints"
+            % (self.source.name if self.source else "<memory>", self.root_link, self.tip_link, self.n)
+        ]
         lines.append("  %-3s %-24s %-11s %12s %12s" % ("#", "joint", "kind", "lower", "upper"))
         for k, (name, kind) in enumerate(zip(self.joint_names, self.kinds)):
             unit = "m" if kind is JointKind.PRISMATIC else "rad"
-            lines.append("  %-3d %-24s %-11s %12.6g %12.6g %s" % (
-                k + 1, name, kind.value, self.lower[k], self.upper[k], unit))
-        lines.append("DH table (standard, distal: T = Rz(theta) Tz(d) Tx(a) Rx(alpha);"
-                     " variable = sign * q + offset)")
-        lines.append("  %-3s %12s %12s %12s %12s %5s  %s" % ("#", "a [m]", "alpha [rad]", "d [m]",
-                                                          "theta [rad]", "sign", "variable"))
+            lines.append(
+                "  %-3d %-24s %-11s %12.6g %12.6g %s" % (k + 1, name, kind.value, self.lower[k], self.upper[k], unit)
+            )
+        lines.append("DH table (standard, distal: T = Rz(theta) Tz(d) Tx(a) Rx(alpha); variable = sign * q + offset)")
+        lines.append(
+            "  %-3s %12s %12s %12s %12s %5s  %s"
+            % ("#", "a [m]", "alpha [rad]", "d [m]", "theta [rad]", "sign", "variable")
+        )
         t = self.dh
         clean = [np.where(np.abs(v) < 5e-13, 0.0, v) for v in (t.a, t.alpha, t.d, t.theta)]
         for k in range(self.n):
             var = "d" if t.prismatic[k] else "theta"
-            lines.append("  %-3d %12.6f %12.6f %12.6f %12.6f %+5d  %s" % (
-                k + 1, clean[0][k], clean[1][k], clean[2][k], clean[3][k], int(t.sign[k]), var))
+            lines.append(
+                "  %-3d %12.6f %12.6f %12.6f %12.6f %+5d  %s"
+                % (k + 1, clean[0][k], clean[1][k], clean[2][k], clean[3][k], int(t.sign[k]), var)
+            )
         if self.locked:
             lines.append("locked joints:")
             for name, value in self.locked.items():
@@ -173,17 +181,27 @@ class Chain:
             lines.append("  [%s]" % " ".join("%10.6f" % v for v in row))
         lines.append("bodies:")
         for b in self.bodies:
-            lines.append("  %d %-20s links: %s; %d collision shapes" % (
-                b.index, b.name, ", ".join(b.links), len(b.collisions)))
+            lines.append(
+                "  %d %-20s links: %s; %d collision shapes" % (b.index, b.name, ", ".join(b.links), len(b.collisions))
+            )
         return "\n".join(lines)
 
 
 # -- loading -------------------------------------------------------------------
 
+
 def _digest(chain: Chain) -> str:
     h = hashlib.sha256(b"cspace-planner chain v1")
-    for arr in (chain.lower, chain.upper, chain.dh.a, chain.dh.alpha, chain.dh.d, chain.dh.theta,
-                chain.dh.sign, chain.base):
+    for arr in (
+        chain.lower,
+        chain.upper,
+        chain.dh.a,
+        chain.dh.alpha,
+        chain.dh.d,
+        chain.dh.theta,
+        chain.dh.sign,
+        chain.base,
+    ):
         h.update(np.round(np.asarray(arr, dtype=float), 12).tobytes())
     h.update(repr((chain.joint_names, [k.value for k in chain.kinds])).encode())
     for b in chain.bodies:

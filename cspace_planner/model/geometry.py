@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import hashlib
 from dataclasses import dataclass, field
-from pathlib import Path
 from enum import Enum
+from pathlib import Path
 
 import numpy as np
 
@@ -71,29 +71,28 @@ class Shape:
 
     # -- constructors -----------------------------------------------------
     @classmethod
-    def box(cls, size) -> "Shape":
+    def box(cls, size) -> Shape:
         return cls(ShapeKind.BOX, size=tuple(float(s) for s in size))
 
     @classmethod
-    def sphere(cls, radius: float) -> "Shape":
+    def sphere(cls, radius: float) -> Shape:
         return cls(ShapeKind.SPHERE, radius=float(radius))
 
     @classmethod
-    def cylinder(cls, radius: float, length: float) -> "Shape":
+    def cylinder(cls, radius: float, length: float) -> Shape:
         return cls(ShapeKind.CYLINDER, radius=float(radius), length=float(length))
 
     @classmethod
-    def cone(cls, radius: float, length: float) -> "Shape":
+    def cone(cls, radius: float, length: float) -> Shape:
         return cls(ShapeKind.CONE, radius=float(radius), length=float(length))
 
     @classmethod
-    def mesh(cls, vertices, faces, *, source: str | None = None, scale=(1.0, 1.0, 1.0)) -> "Shape":
+    def mesh(cls, vertices, faces, *, source: str | None = None, scale=(1.0, 1.0, 1.0)) -> Shape:
         v = np.ascontiguousarray(vertices, dtype=float).reshape(-1, 3)
         f = np.ascontiguousarray(faces, dtype=np.int64).reshape(-1, 3)
         v.flags.writeable = False
         f.flags.writeable = False
-        return cls(ShapeKind.MESH, vertices=v, faces=f, source=source,
-                   scale=tuple(float(s) for s in scale))
+        return cls(ShapeKind.MESH, vertices=v, faces=f, source=source, scale=tuple(float(s) for s in scale))
 
     # -- queries ----------------------------------------------------------
     def half_extents(self) -> np.ndarray:
@@ -190,7 +189,11 @@ def shape_problem(shape, max_length: float = MAX_LENGTH) -> str | None:
             return "box size must be 3 numbers, got %s" % (value,)
         if not np.all((vals > 0) & (vals <= max_length)):
             return "%s %s must be positive and at most %g m, got %s" % (
-                k.value, name, max_length, " ".join("%g" % x for x in vals.reshape(-1)))
+                k.value,
+                name,
+                max_length,
+                " ".join("%g" % x for x in vals.reshape(-1)),
+            )
     return None
 
 
@@ -239,15 +242,18 @@ class Visual:
 
 # -- transforms -------------------------------------------------------------
 
+
 def rpy_to_matrix(rpy) -> np.ndarray:
     """(3, 3) rotation of fixed-axis roll-pitch-yaw (URDF): ``Rz(y) @ Ry(p) @ Rx(r)``."""
     r, p, y = (float(v) for v in rpy)
     cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
-    return np.array([
-        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-        [-sp, cp * sr, cp * cr],
-    ])
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
 
 
 def matrix_to_rpy(rot: np.ndarray) -> np.ndarray:
@@ -267,11 +273,13 @@ def quaternion_to_matrix(q_xyzw) -> np.ndarray:
     if n == 0.0:
         raise ValueError("zero quaternion")
     x, y, z, w = x / n, y / n, z / n, w / n
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 def transform(rot=None, xyz=None) -> np.ndarray:
@@ -303,8 +311,9 @@ def rotation_angle(ra: np.ndarray, rb: np.ndarray) -> np.ndarray:
     """Angle of ``ra^T rb`` in rad, for (..., 3, 3) rotations; robust near 0 and pi."""
     rel = np.swapaxes(ra, -1, -2) @ rb
     # atan2(|axis*sin|, cos) from the skew and symmetric parts: accurate everywhere
-    skew = np.stack([rel[..., 2, 1] - rel[..., 1, 2], rel[..., 0, 2] - rel[..., 2, 0],
-                     rel[..., 1, 0] - rel[..., 0, 1]], axis=-1)
+    skew = np.stack(
+        [rel[..., 2, 1] - rel[..., 1, 2], rel[..., 0, 2] - rel[..., 2, 0], rel[..., 1, 0] - rel[..., 0, 1]], axis=-1
+    )
     s = 0.5 * np.linalg.norm(skew, axis=-1)
     c = 0.5 * (np.trace(rel, axis1=-2, axis2=-1) - 1.0)
     return np.arctan2(s, c)

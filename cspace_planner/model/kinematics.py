@@ -129,8 +129,9 @@ def _signed_angle(u: np.ndarray, v: np.ndarray, axis: np.ndarray) -> float:
     return float(np.arctan2(np.dot(np.cross(u, v), axis), np.dot(u, v)))
 
 
-def dh_from_axes(points: np.ndarray, dirs: np.ndarray, prismatic: np.ndarray, *,
-                 x0_hint: np.ndarray | None = None) -> tuple[np.ndarray, DHTable, np.ndarray]:
+def dh_from_axes(
+    points: np.ndarray, dirs: np.ndarray, prismatic: np.ndarray, *, x0_hint: np.ndarray | None = None
+) -> tuple[np.ndarray, DHTable, np.ndarray]:
     """Standard DH frames for a chain of joint axes given at the zero configuration.
 
     Choices where DH leaves freedom: F_0 sits on axis 1 at the foot of its common
@@ -221,8 +222,7 @@ def _common_normal(points, z, k):
         other = foot
         # intersecting axes leave the sign of x free: point it at the next joint's
         # origin (so an arm stretched out at q = 0 has theta offsets of 0, not pi)
-        ahead = next((points[j] - foot for j in range(k + 2, n)
-                      if np.linalg.norm(points[j] - foot) > LENGTH_TOL), None)
+        ahead = next((points[j] - foot for j in range(k + 2, n) if np.linalg.norm(points[j] - foot) > LENGTH_TOL), None)
         if ahead is not None and np.dot(ahead, x) < -LENGTH_TOL:
             x = -x
     elif gap < 0:
@@ -261,6 +261,7 @@ def _frame_matrices(origins, xs, zf) -> np.ndarray:
 
 
 # -- lever geometry: distance bounds from joint axes, at every configuration ----
+
 
 @dataclass(frozen=True)
 class JointOrigins:

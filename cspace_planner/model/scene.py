@@ -22,9 +22,9 @@ import logging
 import math
 import numbers
 import reprlib
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
@@ -44,7 +44,7 @@ MAX_QUAT = 1e3  # each quaternion component (quaternions are normalised)
 MIN_QUAT_NORM = 1e-6  # a shorter quaternion has no direction: rejected
 MAX_SCALE = 1e3  # each mesh scale factor
 MAX_INCLUDE_DEPTH = 16  # nested include: levels
-MAX_COUNT = 10 ** 9  # counts in a .scene file (shapes, vertices, triangles, subframes)
+MAX_COUNT = 10**9  # counts in a .scene file (shapes, vertices, triangles, subframes)
 
 _repr = reprlib.Repr()
 _repr.maxlevel, _repr.maxstring, _repr.maxother, _repr.maxlist, _repr.maxdict = 2, 60, 60, 6, 4
@@ -67,7 +67,7 @@ def _has_area(vertices: np.ndarray, faces: np.ndarray, chunk: int = 65536) -> bo
     """Whether some triangle has non-zero area (checked in chunks: a large mesh's first
     chunk normally answers)."""
     for k in range(0, len(faces), chunk):
-        tri = vertices[faces[k:k + chunk]]
+        tri = vertices[faces[k : k + chunk]]
         if np.any(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]) != 0):
             return True
     return False
@@ -98,7 +98,10 @@ def obstacle_problem(shape, pose) -> str | None:
         dims = [v for v in (shape.size or ()) + (shape.radius, shape.length) if v is not None]
         if min(dims, default=MIN_SIZE) < MIN_SIZE:
             problem = "%s dimensions must be at least %g m, got %s" % (
-                shape.kind.value, MIN_SIZE, " ".join("%g" % v for v in dims))
+                shape.kind.value,
+                MIN_SIZE,
+                " ".join("%g" % v for v in dims),
+            )
     if problem is not None:
         return problem
     try:
@@ -108,17 +111,23 @@ def obstacle_problem(shape, pose) -> str | None:
     if pose.shape != (4, 4) or not np.all(np.isfinite(pose)):
         return "pose must be a finite (4, 4) transform, got shape %s" % (pose.shape,)
     rot = pose[:3, :3]
-    if np.abs(rot @ rot.T - np.eye(3)).max() > 1e-6 or np.linalg.det(rot) < 0 or \
-            np.abs(pose[3] - (0.0, 0.0, 0.0, 1.0)).max() > 1e-9:
+    if (
+        np.abs(rot @ rot.T - np.eye(3)).max() > 1e-6
+        or np.linalg.det(rot) < 0
+        or np.abs(pose[3] - (0.0, 0.0, 0.0, 1.0)).max() > 1e-9
+    ):
         return "pose rotation is not a proper rotation"
     far = np.abs(pose[:3, 3]).max()
     if far > MAX_POSITION:
         return "position %s is beyond %g m of the world origin" % (
-            " ".join("%.6g" % v for v in pose[:3, 3]), MAX_POSITION)
+            " ".join("%.6g" % v for v in pose[:3, 3]),
+            MAX_POSITION,
+        )
     return None
 
 
 # -- the values ----------------------------------------------------------------
+
 
 @dataclass(frozen=True, eq=False)
 class Obstacle:
@@ -163,8 +172,15 @@ def _joint_value_problem(value) -> str | None:
 def query_problem(start, goal, joints, fixed) -> str | None:
     """Why start/goal/joints/fixed do not fit together, or None."""
     for key, values in (("start", start), ("goal", goal)):
-        if not (isinstance(values, Sequence) and not isinstance(values, (str, bytes))
-                or isinstance(values, np.ndarray) and values.ndim == 1) or len(values) == 0:
+        if (
+            not (
+                isinstance(values, Sequence)
+                and not isinstance(values, (str, bytes))
+                or isinstance(values, np.ndarray)
+                and values.ndim == 1
+            )
+            or len(values) == 0
+        ):
             return "%s must be a non-empty sequence of joint values, got %s" % (key, show(values))
         for i, v in enumerate(values):
             problem = _joint_value_problem(v)
@@ -232,12 +248,16 @@ class Query:
         fixed = self.fixed or {}
         unknown = [j for j in list(self.joints or ()) + list(fixed) if j not in names]
         if unknown:
-            raise SceneError("%s: unknown joint(s) %s; the robot's active joints are %s"
-                             % (where, ", ".join(unknown), ", ".join(names)))
+            raise SceneError(
+                "%s: unknown joint(s) %s; the robot's active joints are %s"
+                % (where, ", ".join(unknown), ", ".join(names))
+            )
         planned = self.joints if self.joints is not None else tuple(j for j in names if j not in fixed)
         if len(self.start) != len(planned):
-            raise SceneError("%s: start/goal have %d values but the robot has %d planned joints (%s)"
-                             % (where, len(self.start), len(planned), ", ".join(planned)))
+            raise SceneError(
+                "%s: start/goal have %d values but the robot has %d planned joints (%s)"
+                % (where, len(self.start), len(planned), ", ".join(planned))
+            )
         return planned
 
 
@@ -267,8 +287,7 @@ class Scene:
             seen = set()
             for item in items:
                 if item.name in seen:
-                    raise SceneError("%s: two %s entries are named '%s'"
-                                     % (self.source or "<scene>", what, item.name))
+                    raise SceneError("%s: two %s entries are named '%s'" % (self.source or "<scene>", what, item.name))
                 seen.add(item.name)
 
     # -- queries --------------------------------------------------------------

@@ -18,11 +18,11 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-import numpy as np
 import meshcat.geometry as mg
+import numpy as np
 
-from . import shapes as vs
 from ..io.mapfile import BASE_LEVEL
+from . import shapes as vs
 
 # Largest number of cells drawn along one joint; finer maps are reduced by
 # blocks (a block is drawn colliding when any of its cells collides).
@@ -31,11 +31,19 @@ MAX_CELLS_3D = 64
 
 # Colours of the bodies found colliding (level 1, 2, ...): no red, which the
 # replay keeps for the obstacles.
-PALETTE = np.array([
-    (0.12, 0.47, 0.71), (1.00, 0.50, 0.05), (0.17, 0.63, 0.17), (0.58, 0.40, 0.74),
-    (0.55, 0.34, 0.29), (0.89, 0.47, 0.76), (0.74, 0.74, 0.13), (0.09, 0.75, 0.81),
-])
-BASE_COLOR = np.array((0.35, 0.35, 0.38))    # level BASE_LEVEL (255): the fixed base
+PALETTE = np.array(
+    [
+        (0.12, 0.47, 0.71),
+        (1.00, 0.50, 0.05),
+        (0.17, 0.63, 0.17),
+        (0.58, 0.40, 0.74),
+        (0.55, 0.34, 0.29),
+        (0.89, 0.47, 0.76),
+        (0.74, 0.74, 0.13),
+        (0.09, 0.75, 0.81),
+    ]
+)
+BASE_COLOR = np.array((0.35, 0.35, 0.38))  # level BASE_LEVEL (255): the fixed base
 UNKNOWN_COLOR = np.array((0.42, 0.48, 0.60))  # a map without levels
 
 
@@ -43,15 +51,15 @@ class GridMesh(NamedTuple):
     """Coloured triangles of a drawn grid, in the unit square or cube."""
 
     vertices: np.ndarray  # (V, 3) float
-    faces: np.ndarray     # (F, 3) int, indices into vertices
-    colors: np.ndarray    # (V, 3) float in [0, 1], one per vertex
+    faces: np.ndarray  # (F, 3) int, indices into vertices
+    colors: np.ndarray  # (V, 3) float in [0, 1], one per vertex
 
 
 class CSpaceView(NamedTuple):
     """What :func:`draw_cspace` returns."""
 
-    marker: np.ndarray    # (f, 3) float: the marker's position in the view's frame at every animation frame
-    lo: np.ndarray        # (3,) float: the world bounds of the view (box and labels), m
+    marker: np.ndarray  # (f, 3) float: the marker's position in the view's frame at every animation frame
+    lo: np.ndarray  # (3,) float: the world bounds of the view (box and labels), m
     hi: np.ndarray
 
 
@@ -69,13 +77,13 @@ def level_table(body_rgb=None) -> np.ndarray:
     table[BASE_LEVEL] = BASE_COLOR
     n = 0 if body_rgb is None else min(len(body_rgb) - 1, 254)
     if n > 0:
-        own = table[1:n + 1].copy()
-        for i, c in enumerate(body_rgb[1:n + 1]):
+        own = table[1 : n + 1].copy()
+        for i, c in enumerate(body_rgb[1 : n + 1]):
             if c is not None:
                 own[i] = tuple(c)[:3]
         gaps = np.linalg.norm(own[:, None] - own[None], axis=-1) + 10.0 * np.eye(n)
         if gaps.min() > 0.2:
-            table[1:n + 1] = own
+            table[1 : n + 1] = own
     return table
 
 
@@ -143,8 +151,15 @@ def quads_2d(occupied, level=None, table=None) -> GridMesh:
     x0, x1 = i / n1, (i + 1) / n1
     y0, y1 = j0 / n2, j1 / n2
     zero = np.zeros_like(x0)
-    verts = np.stack([np.stack([x0, y0, zero], -1), np.stack([x1, y0, zero], -1),
-                      np.stack([x1, y1, zero], -1), np.stack([x0, y1, zero], -1)], axis=1).reshape(-1, 3)
+    verts = np.stack(
+        [
+            np.stack([x0, y0, zero], -1),
+            np.stack([x1, y0, zero], -1),
+            np.stack([x1, y1, zero], -1),
+            np.stack([x0, y1, zero], -1),
+        ],
+        axis=1,
+    ).reshape(-1, 3)
     base = 4 * np.arange(len(i))[:, None]
     faces = np.concatenate([base + [0, 1, 2], base + [0, 2, 3]], axis=1).reshape(-1, 3)
     colors = np.repeat(level_colors(lev if level is not None else np.zeros(len(i)), table), 4, axis=0)
@@ -221,9 +236,11 @@ def unit_coordinates(q, lower, upper, wrap):
 _ROT_3D = np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]])
 # label orientations in the view's frame (columns: text right, text up, normal)
 _LABEL_ROTS_2D = [np.eye(3), np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]])]
-_LABEL_ROTS_3D = [np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]]),   # front face, along joint 1
-                  np.array([[0.0, 0, -1], [-1, 0, 0], [0, 1, 0]]),   # left face, along joint 2
-                  np.array([[0.0, -1, 0], [0, 0, -1], [1, 0, 0]])]   # right of the front, along joint 3
+_LABEL_ROTS_3D = [
+    np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]]),  # front face, along joint 1
+    np.array([[0.0, 0, -1], [-1, 0, 0], [0, 1, 0]]),  # left face, along joint 2
+    np.array([[0.0, -1, 0], [0, 0, -1], [1, 0, 0]]),
+]  # right of the front, along joint 3
 FRAME_RGB = (0.25, 0.25, 0.28)
 FREE_RGB = (0.99, 0.99, 0.99)
 
@@ -237,8 +254,9 @@ def _facing_rotation(towards) -> np.ndarray:
     return np.column_stack([right, np.cross(d, right), d])
 
 
-def draw_cspace(node, cmap, q, lo, hi, *, labels, table, path_rgb, start_rgb, marker_rgb,
-                facing=(1.0, 0.0, 0.0), size: float = 1.0) -> CSpaceView:
+def draw_cspace(
+    node, cmap, q, lo, hi, *, labels, table, path_rgb, start_rgb, marker_rgb, facing=(1.0, 0.0, 0.0), size: float = 1.0
+) -> CSpaceView:
     """Draw ``cmap`` in joint space at ``node``, beside the robot scene's +y side.
 
     node : meshcat Visualizer at the view's root
@@ -262,8 +280,7 @@ def draw_cspace(node, cmap, q, lo, hi, *, labels, table, path_rgb, start_rgb, ma
         verts, faces, colors = quads_2d(occ, level, table)
         verts = verts * size + [0.0, 0.0, 0.002 * size]
         square = np.array([[0.0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]]) * size
-        node["free"].set_object(vs.colored_mesh(square, [[0, 1, 2], [0, 2, 3]], np.tile(FREE_RGB, (4, 1)),
-                                                lit=False))
+        node["free"].set_object(vs.colored_mesh(square, [[0, 1, 2], [0, 2, 3]], np.tile(FREE_RGB, (4, 1)), lit=False))
         if len(faces):
             node["obstacles"].set_object(vs.colored_mesh(verts, faces, colors, lit=False))
         points = np.column_stack([u * size, np.full(len(u), 0.004 * size)])
@@ -302,7 +319,8 @@ def draw_cspace(node, cmap, q, lo, hi, *, labels, table, path_rgb, start_rgb, ma
     # the box and its labels, for the framing
     lo_box = np.array([-0.15, -0.15, 0.0 if d == 2 else -0.15]) * size
     hi_box = np.array([1.15, 1.15, 0.01 if d == 2 else 1.15]) * size
-    box = np.array([[x, y, z] for x in (lo_box[0], hi_box[0]) for y in (lo_box[1], hi_box[1])
-                    for z in (lo_box[2], hi_box[2])])
+    box = np.array(
+        [[x, y, z] for x in (lo_box[0], hi_box[0]) for y in (lo_box[1], hi_box[1]) for z in (lo_box[2], hi_box[2])]
+    )
     world = box @ pose[:3, :3].T + pose[:3, 3]
     return CSpaceView(marker, world.min(axis=0), world.max(axis=0))

@@ -32,11 +32,10 @@ import signal
 import subprocess
 import threading
 import time
+import warnings
 from functools import lru_cache
 from pathlib import Path
 from typing import NamedTuple
-
-import warnings
 
 import numpy as np
 import umsgpack
@@ -47,28 +46,29 @@ with warnings.catch_warnings():  # meshcat 0.3.2 imports pyzmq's deprecated even
     from meshcat.animation import Animation
     from meshcat.servers.tree import SceneTree, find_node, walk
 
-from . import cspace as vc
-from . import scene as sc
-from . import shapes as vs
 from ..errors import ViewerError
 from ..io.mapfile import BASE_LEVEL
 from ..model.kinematics import JointKind
+from . import cspace as vc
+from . import scene as sc
+from . import shapes as vs
 
 log = logging.getLogger(__name__)
 
-FPS = 30                # animation frames per second
-SPEED = 1.0             # largest joint speed along the path, rad/s (or m/s)
-MIN_DURATION = 2.0      # s — shorter paths are slowed down to this
-MAX_DURATION = 12.0     # s — longer paths are sped up to this
+FPS = 30  # animation frames per second
+SPEED = 1.0  # largest joint speed along the path, rad/s (or m/s)
+MIN_DURATION = 2.0  # s — shorter paths are slowed down to this
+MAX_DURATION = 12.0  # s — longer paths are sped up to this
 HOLD_START, HOLD_END = 0.3, 0.8  # s — pauses at the start and the goal of every loop
 # three.js plays an action `repetitions` times. Infinity (three.js's own default,
 # sent by msgpack as a float) loops for good; meshcat's `repetitions=0` or 1 plays
 # once and stops at the goal.
 LOOP_FOREVER = float("inf")
-CSPACE_SIZE = 1.0       # m — edge of the joint box of the C-space view
+CSPACE_SIZE = 1.0  # m — edge of the joint box of the C-space view
 
 
 # -- the path ----------------------------------------------------------------
+
 
 def check_path(chain, path) -> np.ndarray:
     """(m, n) float copy of ``path``; ViewerError unless it is finite with one column per joint."""
@@ -76,16 +76,26 @@ def check_path(chain, path) -> np.ndarray:
     if p.ndim == 1 and chain.n == 1:
         p = p[:, None]
     if p.ndim != 2 or p.shape[1] != chain.n or len(p) == 0:
-        raise ViewerError("path for %s must have shape (m, %d) (joints %s), got %s"
-                          % (_robot_name(chain), chain.n, ", ".join(chain.joint_names), p.shape))
+        raise ViewerError(
+            "path for %s must have shape (m, %d) (joints %s), got %s"
+            % (_robot_name(chain), chain.n, ", ".join(chain.joint_names), p.shape)
+        )
     if not np.all(np.isfinite(p)):
-        raise ViewerError("path for %s has non-finite joint values (row %d)"
-                          % (_robot_name(chain), int(np.argmax(~np.all(np.isfinite(p), axis=1)))))
+        raise ViewerError(
+            "path for %s has non-finite joint values (row %d)"
+            % (_robot_name(chain), int(np.argmax(~np.all(np.isfinite(p), axis=1))))
+        )
     return p
 
 
-def interpolate_path(path, *, fps: float = FPS, speed: float = SPEED,
-                     min_duration: float = MIN_DURATION, max_duration: float = MAX_DURATION) -> np.ndarray:
+def interpolate_path(
+    path,
+    *,
+    fps: float = FPS,
+    speed: float = SPEED,
+    min_duration: float = MIN_DURATION,
+    max_duration: float = MAX_DURATION,
+) -> np.ndarray:
     """Evenly timed animation frames along a piecewise-linear joint path.
 
     path : (m, n) float — URDF joint values, rad or m; consecutive rows are joined
@@ -121,6 +131,7 @@ def with_holds(frames: np.ndarray, fps: float = FPS) -> np.ndarray:
 
 
 # -- the serverless recorder ------------------------------------------------------
+
 
 class SceneRecorder:
     """Stands in for meshcat's server window: records commands in meshcat's ``SceneTree``.
@@ -173,8 +184,7 @@ class SceneRecorder:
     def html(self, title: str = "meshcat", caption: str = "") -> str:
         """One self-contained page: meshcat's JavaScript and every command, inlined."""
         cmds = ",\n".join('"%s"' % base64.b64encode(c).decode("ascii") for c in self.commands())
-        return _PAGE % {"title": html.escape(title), "caption": caption, "js": _meshcat_js(),
-                        "commands": cmds}
+        return _PAGE % {"title": html.escape(title), "caption": caption, "js": _meshcat_js(), "commands": cmds}
 
     def get_scene(self) -> str:  # the window interface behind Visualizer.static_html()
         return self.html()
@@ -245,9 +255,9 @@ def _check(chain, path, cmap, cspace):
 class Drawn(NamedTuple):
     """What :func:`_draw` drew, for the caption."""
 
-    frames: int       # animation frames of one loop (holds included)
-    duration: float   # s of one loop
-    waypoints: int    # rows of the path
+    frames: int  # animation frames of one loop (holds included)
+    duration: float  # s of one loop
+    waypoints: int  # rows of the path
 
 
 def _draw(vis, chain, scene, path, cmap, cspace) -> Drawn:
@@ -274,12 +284,23 @@ def _draw(vis, chain, scene, path, cmap, cspace) -> Drawn:
 
     marker = None
     if cspace:
-        labels = ["%s [%s]" % (chain.joint_names[c], "m" if chain.kinds[c] is JointKind.PRISMATIC else "rad")
-                  for c in columns]
+        labels = [
+            "%s [%s]" % (chain.joint_names[c], "m" if chain.kinds[c] is JointKind.PRISMATIC else "rad") for c in columns
+        ]
         marker, clo, chi = vc.draw_cspace(
-            vis["cspace"], cmap, q[:, columns], lo, hi, labels=labels, table=_level_table(chain),
-            path_rgb=sc.TRACE_RGB, start_rgb=sc.START_RGB, marker_rgb=sc.MARKER_RGB,
-            facing=sc.CAMERA_DIRECTION, size=CSPACE_SIZE)
+            vis["cspace"],
+            cmap,
+            q[:, columns],
+            lo,
+            hi,
+            labels=labels,
+            table=_level_table(chain),
+            path_rgb=sc.TRACE_RGB,
+            start_rgb=sc.START_RGB,
+            marker_rgb=sc.MARKER_RGB,
+            facing=sc.CAMERA_DIRECTION,
+            size=CSPACE_SIZE,
+        )
         points = np.concatenate([points, sc.corners(clo, chi)])
     sc.frame_view(vis, points, size)
 
@@ -304,16 +325,21 @@ def _cspace_columns(chain, cmap) -> list[int]:
     """Indices of the map's joints among the chain's; ViewerError unless 2 or 3 of them."""
     names = tuple(cmap.joint_names)
     if len(names) not in (2, 3) or cmap.free.ndim != len(names):
-        raise ViewerError("the C-space view of %s draws maps of 2 or 3 joints; this map has %d (%s)"
-                          % (_robot_name(chain), cmap.free.ndim, ", ".join(names)))
+        raise ViewerError(
+            "the C-space view of %s draws maps of 2 or 3 joints; this map has %d (%s)"
+            % (_robot_name(chain), cmap.free.ndim, ", ".join(names))
+        )
     missing = [nm for nm in names if nm not in chain.joint_names]
     if missing:
-        raise ViewerError("the C-space map's joint(s) %s are not active joints of %s (%s)"
-                          % (", ".join(missing), _robot_name(chain), ", ".join(chain.joint_names)))
+        raise ViewerError(
+            "the C-space map's joint(s) %s are not active joints of %s (%s)"
+            % (", ".join(missing), _robot_name(chain), ", ".join(chain.joint_names))
+        )
     return [chain.joint_names.index(nm) for nm in names]
 
 
 # -- the two ways out -------------------------------------------------------------
+
 
 def replay_html(chain, scene, path, *, cmap=None, cspace: bool = False, title: str | None = None) -> str:
     """One self-contained HTML page replaying ``path`` in a loop (no network, no server).
@@ -334,19 +360,20 @@ def replay_html(chain, scene, path, *, cmap=None, cspace: bool = False, title: s
 
 
 def _caption(title, chain, cmap, info) -> str:
-    text = "<b>%s</b><br>%d waypoints, %.1f s loop" % (
-        html.escape(title), info.waypoints, info.duration)
+    text = "<b>%s</b><br>%d waypoints, %.1f s loop" % (html.escape(title), info.waypoints, info.duration)
     if cmap is not None:
         text += "<br>C-space: %s" % html.escape(" × ".join(cmap.joint_names))
         if cmap.level is not None:
             present = np.unique(np.asarray(cmap.level)[~np.asarray(cmap.free)])
             for lev in present:
                 lev = int(lev)
-                name = "base" if lev == BASE_LEVEL else (chain.bodies[lev].name if lev < len(chain.bodies)
-                                                  else "body %d" % lev)
+                name = (
+                    "base"
+                    if lev == BASE_LEVEL
+                    else (chain.bodies[lev].name if lev < len(chain.bodies) else "body %d" % lev)
+                )
                 rgb = vc.level_colors([lev], _level_table(chain))[0]
-                text += '<span class="swatch" style="background:#%06x"></span>%s' % (
-                    vs.rgb_hex(rgb), html.escape(name))
+                text += '<span class="swatch" style="background:#%06x"></span>%s' % (vs.rgb_hex(rgb), html.escape(name))
     return '<div id="replay-caption">%s</div>' % text
 
 
@@ -454,6 +481,7 @@ def stop_on_termination():
     previous = {}
     stopping = []
     if threading.current_thread() is threading.main_thread():
+
         def stop(signum, frame):
             if not stopping:  # once: a second signal must not break into the closing of the server
                 stopping.append(signum)

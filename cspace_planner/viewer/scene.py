@@ -14,26 +14,27 @@ from __future__ import annotations
 import logging
 from typing import NamedTuple
 
-import numpy as np
 import meshcat.geometry as mg
+import numpy as np
 
 from . import shapes as vs
 
 log = logging.getLogger(__name__)
 
 OBSTACLE_RGBA = (0.85, 0.18, 0.15, 0.55)
-ROBOT_RGBA = (0.70, 0.72, 0.76, 1.0)   # bodies without a URDF colour
-TRACE_RGB = (0.80, 0.10, 0.80)          # the tool point's trace and the C-space path
+ROBOT_RGBA = (0.70, 0.72, 0.76, 1.0)  # bodies without a URDF colour
+TRACE_RGB = (0.80, 0.10, 0.80)  # the tool point's trace and the C-space path
 START_RGB = (0.15, 0.70, 0.25)
 MARKER_RGB = (0.10, 0.10, 0.10)
 BACKGROUND = ((0.97, 0.97, 0.98), (0.78, 0.81, 0.86))  # top, bottom
 CAMERA_DIRECTION = np.array([1.0, -0.32, 0.8])  # from the scene centre towards the camera
-CAMERA_FOV = 45.0       # deg, vertical field of view (meshcat's 75 deg distorts the edges)
+CAMERA_FOV = 45.0  # deg, vertical field of view (meshcat's 75 deg distorts the edges)
 CAMERA_ASPECT = 4.0 / 3.0  # width / height the framing assumes
 FLOOR_RGB = (0.62, 0.64, 0.68)
 
 
 # -- the robot and the obstacles ------------------------------------------------
+
 
 def corners(lo, hi) -> np.ndarray:
     """(8, 3) corners of the box [lo, hi]."""
@@ -78,8 +79,7 @@ def _mesh_visual(vis, cache: dict):
         try:
             cache[key] = _read_mesh(vis.mesh_file, vis.scale)
         except Exception as exc:  # any reader failure: the body falls back to its collision shapes
-            log.warning("visual mesh %s could not be read (%s); drawing collision shapes instead",
-                        vis.mesh_file, exc)
+            log.warning("visual mesh %s could not be read (%s); drawing collision shapes instead", vis.mesh_file, exc)
             cache[key] = None
     if cache[key] is None:
         return None
@@ -89,8 +89,7 @@ def _mesh_visual(vis, cache: dict):
             rgba = vis.rgba
         else:
             rgba = ROBOT_RGBA if rgb is None else tuple(rgb) + (1.0,)
-        out.append((mg.Mesh(mg.TriangularMeshGeometry(v, f), vs.material(rgba)),
-                    corners(v.min(axis=0), v.max(axis=0))))
+        out.append((mg.Mesh(mg.TriangularMeshGeometry(v, f), vs.material(rgba)), corners(v.min(axis=0), v.max(axis=0))))
     return out
 
 
@@ -128,11 +127,12 @@ def _node_name(text: str, used: set) -> str:
 
 # -- drawing ----------------------------------------------------------------------
 
+
 class DrawnRobot(NamedTuple):
     """What :func:`draw_robot` returns."""
 
-    names: list[str]    # the node name of every body, by body index (under ``vis["robot"]``)
-    swept: np.ndarray   # (k, 3) world points the bodies sweep along the animation
+    names: list[str]  # the node name of every body, by body index (under ``vis["robot"]``)
+    swept: np.ndarray  # (k, 3) world points the bodies sweep along the animation
 
 
 def draw_robot(vis, chain, frames) -> DrawnRobot:
@@ -175,7 +175,7 @@ def reach(chain) -> float:
 def draw_obstacles(vis, scene):
     """Draw the obstacles; returns [(lo, hi)] world bounds of each."""
     bounds, used = [], set()
-    for ob in (getattr(scene, "obstacles", ()) if scene is not None else ()):
+    for ob in getattr(scene, "obstacles", ()) if scene is not None else ():
         geom, corr = vs.shape_geometry(ob.shape)
         node = vis["obstacles"][_node_name(ob.name, used)]
         node.set_object(geom, vs.material(OBSTACLE_RGBA))
@@ -194,8 +194,9 @@ def draw_trace(vis, tool, size):
     vis["trace"]["goal"].set_transform(vs.translation(tool[-1]))
 
 
-def camera_distance(points, centre, direction, *, fov: float = CAMERA_FOV, aspect: float = CAMERA_ASPECT,
-                    fill: float = 0.92) -> float:
+def camera_distance(
+    points, centre, direction, *, fov: float = CAMERA_FOV, aspect: float = CAMERA_ASPECT, fill: float = 0.92
+) -> float:
     """Distance from ``centre`` (3,) at which a camera looking back along ``direction`` (3,)
     (z up) sees every one of ``points`` (k, 3), using ``fill`` of the vertical ``fov`` (deg)
     and of the horizontal one (``aspect`` = width / height). m."""
@@ -213,7 +214,7 @@ class CameraTarget(NamedTuple):
     """Where a camera looks (:func:`camera_target`)."""
 
     centre: np.ndarray  # (3,) the point it looks at, m
-    distance: float     # m from the centre, back along its direction
+    distance: float  # m from the centre, back along its direction
 
 
 def camera_target(points, direction, *, rounds: int = 4, **kwargs) -> CameraTarget:

@@ -10,8 +10,8 @@ this module.
 
 from __future__ import annotations
 
-import numpy as np
 import meshcat.geometry as mg
+import numpy as np
 
 from ..model.geometry import ShapeKind
 
@@ -74,8 +74,9 @@ def polyline(node, points, rgb, radius: float, joined=None) -> None:
     joined = np.ones(len(pts) - 1, bool) if joined is None else np.asarray(joined, dtype=bool)
     pairs = np.stack([pts[:-1][joined], pts[1:][joined]], axis=1).reshape(-1, 3)
     if len(pairs):
-        node["line"].set_object(mg.LineSegments(mg.PointsGeometry(pairs.T.astype(np.float32)),
-                                                mg.LineBasicMaterial(color=rgb_hex(rgb))))
+        node["line"].set_object(
+            mg.LineSegments(mg.PointsGeometry(pairs.T.astype(np.float32)), mg.LineBasicMaterial(color=rgb_hex(rgb)))
+        )
     verts, faces = tube(pts, radius, joined)
     if len(faces):
         node["tube"].set_object(mg.TriangularMeshGeometry(verts, faces), material(tuple(rgb)[:3] + (1.0,)))
@@ -99,7 +100,7 @@ def floor_grid(lo, hi, z: float, rgb) -> mg.LineSegments:
     """
     lo, hi = np.asarray(lo, dtype=float)[:2], np.asarray(hi, dtype=float)[:2]
     span = max(float(np.max(hi - lo)), 1e-3)
-    steps = [m * 10.0 ** e for e in range(-3, 4) for m in (1.0, 2.0, 5.0)]
+    steps = [m * 10.0**e for e in range(-3, 4) for m in (1.0, 2.0, 5.0)]
     step = next((s for s in steps if span / s <= 20.0), steps[-1])
     lo = np.floor(lo / step) * step
     hi = np.ceil(hi / step) * step
@@ -126,8 +127,9 @@ def text_label(text: str, size: float, *, font_size: int = 36):
 
     Uses meshcat's ``_text`` texture (drawn on a 256 px canvas; long text shrinks to fit).
     """
-    texture = mg.GenericTexture({"type": "_text", "text": str(text), "font_size": int(font_size),
-                                 "font_face": "sans-serif"})
+    texture = mg.GenericTexture(
+        {"type": "_text", "text": str(text), "font_size": int(font_size), "font_face": "sans-serif"}
+    )
     mat = mg.MeshBasicMaterial(map=texture, transparent=True, alphaTest=0.05)
     return mg.Mesh(_Plane(size, size), mat)
 
@@ -161,7 +163,6 @@ def tube(points, radius: float, joined=None, sides: int = 8):
     verts = np.concatenate([a[:, None, :] + ring, b[:, None, :] + ring], axis=1)  # (k, 2 sides, 3)
     s = np.arange(sides)
     t = (s + 1) % sides
-    quad = np.stack([np.stack([s, t, sides + t], -1),
-                     np.stack([s, sides + t, sides + s], -1)], 1).reshape(-1, 3)
+    quad = np.stack([np.stack([s, t, sides + t], -1), np.stack([s, sides + t, sides + s], -1)], 1).reshape(-1, 3)
     faces = (2 * sides * np.arange(len(a)))[:, None, None] + quad[None]
     return verts.reshape(-1, 3), faces.reshape(-1, 3).astype(np.int64)

@@ -30,9 +30,14 @@ def test_arena_child_writes_the_benchmark_log_and_the_planner_arena_database(tmp
     assert res == {"log": str(tmp_path / "out.log"), "summary": "2 planners x 3 runs"}
     assert (tmp_path / "out.log").read_text().startswith("OMPL version")
     with sqlite3.connect(db) as con:
-        runs = dict(con.execute("SELECT name, COUNT(*) FROM runs JOIN plannerConfigs ON plannerid = "
-                                "plannerConfigs.id GROUP BY name"))
-        solved = con.execute("SELECT SUM(solved) FROM runs JOIN plannerConfigs ON plannerid = plannerConfigs.id "
-                             "WHERE name = 'geometric_RRTConnect'").fetchone()[0]
+        runs = dict(
+            con.execute(
+                "SELECT name, COUNT(*) FROM runs JOIN plannerConfigs ON plannerid = plannerConfigs.id GROUP BY name"
+            )
+        )
+        solved = con.execute(
+            "SELECT SUM(solved) FROM runs JOIN plannerConfigs ON plannerid = plannerConfigs.id "
+            "WHERE name = 'geometric_RRTConnect'"
+        ).fetchone()[0]
     con.close()
     assert runs == {"geometric_RRTConnect": 3, "geometric_RRT": 3} and solved == 3

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
-
 from conftest import ROBOTS
+
 from cspace_planner import load_robot
 from cspace_planner.bench.plan import collides_between_checks
 from cspace_planner.collision.exact import ExactChecker
@@ -15,8 +15,9 @@ from cspace_planner.model.scene import Obstacle, Scene
 def test_a_path_through_a_thin_post_is_caught_only_by_a_fine_recheck():
     chain = load_robot(ROBOTS / "planar_2r.urdf")
     # a 2 cm post the first link sweeps through at 45 degrees; both ends of the motion are free
-    post = Obstacle("post", Shape.cylinder(0.02, 2.0), pose_from_xyz_rpy((0.25 * np.cos(np.pi / 4),
-                                                                          0.25 * np.sin(np.pi / 4), 0.0)))
+    post = Obstacle(
+        "post", Shape.cylinder(0.02, 2.0), pose_from_xyz_rpy((0.25 * np.cos(np.pi / 4), 0.25 * np.sin(np.pi / 4), 0.0))
+    )
     exact = ExactChecker(chain, Scene(obstacles=(post,), queries=(), source=None))
     path = np.array([[0.0, 0.0], [np.pi / 2, 0.0]])
     assert not exact.in_collision(path[0]) and not exact.in_collision(path[1])

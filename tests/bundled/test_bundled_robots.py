@@ -82,8 +82,7 @@ HOME_POSES = {
     "arm6": [
         {},
         {"joint_2": math.pi / 2, "joint_3": -math.pi / 2, "joint_5": -math.pi / 2},
-        {"joint_2": math.pi / 2, "joint_3": -math.pi / 2, "joint_5": -math.pi / 2,
-         "finger_left_joint": 0.04},
+        {"joint_2": math.pi / 2, "joint_3": -math.pi / 2, "joint_5": -math.pi / 2, "finger_left_joint": 0.04},
     ],
     "scara": [{}, {"joint_1": 0.5, "joint_2": -1.0, "joint_3": 0.25, "joint_4": 1.0}],
 }
@@ -103,15 +102,31 @@ FOLDED_POSES = {
 H = math.pi / 2
 DH_TABLES = {
     "planar_2r": ([(0.5, 0, 0.30, 0, "R", 1, 0), (0.4, 0, 0, 0, "R", 1, 0)], np.eye(4)),
-    "planar_3r": ([(0.45, 0, 0.30, 0, "R", 1, 0), (0.35, 0, 0, 0, "R", 1, 0),
-                   (0.30, 0, 0, 0, "R", 1, 0)], np.eye(4)),
-    "paper_arm": ([(0, H, 0, 0, "R", 1, 0), (0.5, 0, 0, 0, "R", 1, 0), (0.5, 0, 0, 0, "R", 1, 0)],
-                  np.array([[1, 0, 0, 0], [0, 0, 1, 0], [0, -1, 0, 0], [0, 0, 0, 1.0]])),
-    "arm6": ([(0, H, 0.70, 0, "R", 1, 0), (0.43, 0, -0.14, 0, "R", 1, 0), (0.02, H, 0, 0, "R", 1, H),
-              (0, -H, 0.43, 0, "R", 1, 0), (0, H, 0, 0, "R", 1, 0), (0, 0, 0.09, 0, "R", -1, 0)],
-             np.array([[0, 1, 0, 0], [-1, 0, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1.0]])),
-    "scara": ([(0.35, 0, 0.47, 0, "R", 1, 0), (0.30, math.pi, 0, 0, "R", 1, 0),
-               (0, 0, 0, 0, "P", 1, 0.12), (0, 0, 0.055, 0, "R", -1, 0)], np.eye(4)),
+    "planar_3r": ([(0.45, 0, 0.30, 0, "R", 1, 0), (0.35, 0, 0, 0, "R", 1, 0), (0.30, 0, 0, 0, "R", 1, 0)], np.eye(4)),
+    "paper_arm": (
+        [(0, H, 0, 0, "R", 1, 0), (0.5, 0, 0, 0, "R", 1, 0), (0.5, 0, 0, 0, "R", 1, 0)],
+        np.array([[1, 0, 0, 0], [0, 0, 1, 0], [0, -1, 0, 0], [0, 0, 0, 1.0]]),
+    ),
+    "arm6": (
+        [
+            (0, H, 0.70, 0, "R", 1, 0),
+            (0.43, 0, -0.14, 0, "R", 1, 0),
+            (0.02, H, 0, 0, "R", 1, H),
+            (0, -H, 0.43, 0, "R", 1, 0),
+            (0, H, 0, 0, "R", 1, 0),
+            (0, 0, 0.09, 0, "R", -1, 0),
+        ],
+        np.array([[0, 1, 0, 0], [-1, 0, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1.0]]),
+    ),
+    "scara": (
+        [
+            (0.35, 0, 0.47, 0, "R", 1, 0),
+            (0.30, math.pi, 0, 0, "R", 1, 0),
+            (0, 0, 0, 0, "P", 1, 0.12),
+            (0, 0, 0.055, 0, "R", -1, 0),
+        ],
+        np.eye(4),
+    ),
 }
 
 CLEARANCE = 0.01  # m, between non-adjacent bodies at the home poses
@@ -177,15 +192,15 @@ class Model:
     name: str
     urdf: yourdfpy.URDF
     body: dict[str, int]
-    nodes: list[str]        # collision-scene geometry node per primitive
-    links: list[str]        # link per primitive
+    nodes: list[str]  # collision-scene geometry node per primitive
+    links: list[str]  # link per primitive
     local: list[np.ndarray]  # (4, 4) primitive pose in its scene node
     objects: list[fcl.CollisionObject]
-    radius: np.ndarray      # (m,) bounding-sphere radius per primitive, m
-    pairs: np.ndarray       # (p, 2) int, primitive pairs of non-adjacent bodies
+    radius: np.ndarray  # (m,) bounding-sphere radius per primitive, m
+    pairs: np.ndarray  # (p, 2) int, primitive pairs of non-adjacent bodies
 
     @classmethod
-    def load(cls, name: str) -> "Model":
+    def load(cls, name: str) -> Model:
         urdf = load(name)
         body = body_of_links(urdf)
         disabled = srdf_disabled(name)
@@ -203,11 +218,11 @@ class Model:
             (a, b)
             for a in range(len(nodes))
             for b in range(a + 1, len(nodes))
-            if abs(body[links[a]] - body[links[b]]) > 1
-            and frozenset((links[a], links[b])) not in disabled
+            if abs(body[links[a]] - body[links[b]]) > 1 and frozenset((links[a], links[b])) not in disabled
         ]
-        return cls(name, urdf, body, nodes, links, local, objects, np.array(radius),
-                   np.array(pairs, dtype=int).reshape(-1, 2))
+        return cls(
+            name, urdf, body, nodes, links, local, objects, np.array(radius), np.array(pairs, dtype=int).reshape(-1, 2)
+        )
 
     def cfg(self, pose: dict[str, float]) -> np.ndarray:
         """Actuated-joint vector for a pose dict (missing joints 0, clamped into limits)."""
@@ -417,12 +432,17 @@ def dh_frames(rows, q) -> list[np.ndarray]:
         else:
             d = sign * qk + offset
         ct, st, ca, sa = math.cos(theta), math.sin(theta), math.cos(alpha), math.sin(alpha)
-        frames.append(frames[-1] @ np.array([
-            [ct, -st * ca, st * sa, a * ct],
-            [st, ct * ca, -ct * sa, a * st],
-            [0, sa, ca, d],
-            [0, 0, 0, 1.0],
-        ]))
+        frames.append(
+            frames[-1]
+            @ np.array(
+                [
+                    [ct, -st * ca, st * sa, a * ct],
+                    [st, ct * ca, -ct * sa, a * st],
+                    [0, sa, ca, d],
+                    [0, 0, 0, 1.0],
+                ]
+            )
+        )
     return frames
 
 

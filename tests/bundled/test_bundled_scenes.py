@@ -20,14 +20,14 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 import pytest
-
 from conftest import ROBOTS, SCENES
+from scene_factory import DELETE, GARBAGE, SCENE_TEXT_GARBAGE, refused, some, value_paths, with_value
+
 from cspace_planner.cli import main as cli
 from cspace_planner.collision.exact import ExactChecker
 from cspace_planner.io.robot import load_robot
-from cspace_planner.model.scene import Scene
 from cspace_planner.io.scene_files import load_scene
-from scene_factory import DELETE, GARBAGE, SCENE_TEXT_GARBAGE, refused, some, value_paths, with_value
+from cspace_planner.model.scene import Scene
 
 CLEARANCE = 0.05  # m, at start and goal
 STEP = 0.002  # rad or m: largest joint step of the straight-line interpolation
@@ -105,9 +105,18 @@ def dense_path(path, steps) -> np.ndarray:
 
 # -- files ------------------------------------------------------------------------------------
 
+
 def test_the_expected_scenes_are_bundled():
-    for name in ("paper_case.yaml", "planar_maze.yaml", "shelf.yaml", "clutter.yaml", "scara_bins.yaml",
-                 "tabletop.scene", "tabletop_queries.yaml", "workcell_mesh.yaml"):
+    for name in (
+        "paper_case.yaml",
+        "planar_maze.yaml",
+        "shelf.yaml",
+        "clutter.yaml",
+        "scara_bins.yaml",
+        "tabletop.scene",
+        "tabletop_queries.yaml",
+        "workcell_mesh.yaml",
+    ):
         assert name in SCENE_FILES
     assert (SCENES / "README.md").is_file()
     assert sorted(p.name for p in (SCENES / "meshes").glob("*.stl")) == ["bracket.stl", "hopper.stl"]
@@ -134,8 +143,12 @@ def test_tabletop_queries_include_the_moveit_scene():
     got = load_scene(SCENES / "tabletop_queries.yaml").obstacles
     assert [ob.name for ob in got] == [ob.name for ob in own]
     for a, b in zip(got, own):
-        assert (a.shape.kind, a.shape.size, a.shape.radius, a.shape.length) == \
-            (b.shape.kind, b.shape.size, b.shape.radius, b.shape.length)
+        assert (a.shape.kind, a.shape.size, a.shape.radius, a.shape.length) == (
+            b.shape.kind,
+            b.shape.size,
+            b.shape.radius,
+            b.shape.length,
+        )
         np.testing.assert_allclose(a.pose, b.pose, atol=1e-12)
 
 
@@ -164,8 +177,11 @@ def test_robots_of_the_queries():
     assert robots["scara_bins.yaml"] == {"scara.urdf"}
     assert robots["tabletop_queries.yaml"] == {"paper_arm.urdf"}
     shelf = load_scene(SCENES / "shelf.yaml").queries
-    locked = [q for q in shelf if q.joints == ("joint_1", "joint_2", "joint_3")
-              and set(q.fixed) == {"joint_4", "joint_5", "joint_6"}]
+    locked = [
+        q
+        for q in shelf
+        if q.joints == ("joint_1", "joint_2", "joint_3") and set(q.fixed) == {"joint_4", "joint_5", "joint_6"}
+    ]
     assert len(locked) >= 3  # the certified planner's showcase; the six-joint queries come on top
     assert any(all_six_arm6(q) for q in shelf)
 
@@ -180,6 +196,7 @@ def test_readme_describes_every_scene_and_query():
 
 
 # -- queries ----------------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("scene_name,query_name", all_queries())
 def test_query_fits_the_robot(scene_name, query_name):
@@ -199,8 +216,19 @@ def test_query_clearance(scene_name, query_name):
 
 def test_arm6_srdf_disables_the_wrist_pairs_and_no_other_non_adjacent_pair():
     # bodies of arm6 (robots/README.md): 0 base, 1..6 = link_1..link_6, body 6 also holds the gripper
-    body = {"base_link": 0, "link_1": 1, "link_2": 2, "link_3": 3, "link_4": 4, "link_5": 5,
-            "link_6": 6, "tool0": 6, "gripper_base": 6, "finger_left": 6, "finger_right": 6}
+    body = {
+        "base_link": 0,
+        "link_1": 1,
+        "link_2": 2,
+        "link_3": 3,
+        "link_4": 4,
+        "link_5": 5,
+        "link_6": 6,
+        "tool0": 6,
+        "gripper_base": 6,
+        "finger_left": 6,
+        "finger_right": 6,
+    }
     root = ET.parse(ROBOTS / "arm6.srdf").getroot()
     far = {}
     for e in root.iter("disable_collisions"):
@@ -227,10 +255,19 @@ def test_arm6_wrist_pairs_never_touch():
     # only the two wrist pairs are checked here; their relative pose depends on joint_5 and
     # joint_6 alone, so a sweep over those two joints covers every configuration
     chain = load_robot(ROBOTS / "arm6.urdf")
-    body = {"base_link": 0, "link_1": 1, "link_2": 2, "link_3": 3, "link_4": 4, "link_5": 5,
-            "link_6": 6, "gripper_base": 6, "finger_left": 6, "finger_right": 6}
-    others = [(a, b) for a in body for b in body
-              if body[b] - body[a] >= 2 and (a, b) not in ARM6_WRIST_PAIRS]
+    body = {
+        "base_link": 0,
+        "link_1": 1,
+        "link_2": 2,
+        "link_3": 3,
+        "link_4": 4,
+        "link_5": 5,
+        "link_6": 6,
+        "gripper_base": 6,
+        "finger_left": 6,
+        "finger_right": 6,
+    }
+    others = [(a, b) for a in body for b in body if body[b] - body[a] >= 2 and (a, b) not in ARM6_WRIST_PAIRS]
     checker = ExactChecker(chain, Scene(()), allowed_pairs=others)
     q5 = np.linspace(chain.lower[4], chain.upper[4], 161)
     q6 = np.linspace(chain.lower[5], chain.upper[5], 25)
@@ -254,7 +291,8 @@ def test_straight_line_is_blocked(scene_name, query_name):
 @pytest.mark.parametrize("scene_name,query_name", all_queries())
 def test_query_is_solvable(scene_name, query_name):
     ob = pytest.importorskip("ompl.base")
-    from ompl import geometric as og, util as ou
+    from ompl import geometric as og
+    from ompl import util as ou
 
     q, chain, checker = problem(scene_name, query_name)
     _, _, padded = problem(scene_name, query_name, padding=0.01)
@@ -288,6 +326,7 @@ def test_query_is_solvable(scene_name, query_name):
 
 # -- the certified planner of the command line on every query it supports ---------------------
 
+
 @pytest.fixture(scope="module")
 def map_cache(tmp_path_factory):
     """One cache folder for the module: a scene's map is built once and reused by its queries."""
@@ -302,8 +341,21 @@ def map_cache(tmp_path_factory):
 def test_query_plans_certified_at_auto_resolution(scene_name, query_name, map_cache, tmp_path, capsys):
     q, chain, checker = problem(scene_name, query_name)
     out = tmp_path / "path.json"
-    code = cli.main(["plan", str(q.robot), "--scene", str(SCENES / scene_name), "--query", query_name,
-                     "--quiet", "--seed", "1", "-o", str(out)])
+    code = cli.main(
+        [
+            "plan",
+            str(q.robot),
+            "--scene",
+            str(SCENES / scene_name),
+            "--query",
+            query_name,
+            "--quiet",
+            "--seed",
+            "1",
+            "-o",
+            str(out),
+        ]
+    )
     printed = capsys.readouterr()
     assert code == 0, printed.err
     assert re.search(r"^plan: exact .* certified yes", printed.out, flags=re.M), printed.out
@@ -324,6 +376,7 @@ def test_query_plans_certified_at_auto_resolution(scene_name, query_name, map_ca
 
 
 # -- every value of every bundled scene replaced by garbage: one SceneError, or sane numbers --
+
 
 def _small(doc):
     """The first obstacle of each shape kind and the first query: every kind of field, few loads."""
@@ -384,15 +437,15 @@ def test_every_scene_text_token_replaced_by_garbage(full, scene_copy):
     SceneError, or gives sane numbers."""
     lines = (SCENES / "tabletop.scene").read_text().splitlines()
     out = scene_copy / "fuzz.scene"
-    variants = ["\n".join(lines[:i] + lines[i + 1:]) + "\n" for i in range(len(lines))]
+    variants = ["\n".join(lines[:i] + lines[i + 1 :]) + "\n" for i in range(len(lines))]
     n = 0
     for i, line in enumerate(lines):
         toks = line.split()
         for j in range(len(toks)):
             n += 1
             for bad in some(SCENE_TEXT_GARBAGE, n, full, 2):
-                new = " ".join(toks[:j] + [bad] + toks[j + 1:])
-                variants.append("\n".join(lines[:i] + [new] + lines[i + 1:]) + "\n")
+                new = " ".join(toks[:j] + [bad] + toks[j + 1 :])
+                variants.append("\n".join(lines[:i] + [new] + lines[i + 1 :]) + "\n")
     errors = 0
     for text in variants:
         out.write_text(text)

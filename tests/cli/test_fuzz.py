@@ -26,19 +26,20 @@ import os
 import shutil
 from pathlib import Path
 
+import fuzz_inputs as fz
 import numpy as np
 import pytest
 import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-import fuzz_inputs as fz
 from cspace_planner.errors import MapError, RobotModelError, SceneError
 
 ROBOTS, SCENES = fz.ROBOTS, fz.SCENES
 LONG = os.environ.get("HYPOTHESIS_PROFILE") == "long"
-_COMMON = dict(deadline=None, derandomize=True, database=None, print_blob=False,
-               suppress_health_check=list(HealthCheck))
+_COMMON = dict(
+    deadline=None, derandomize=True, database=None, print_blob=False, suppress_health_check=list(HealthCheck)
+)
 
 
 def _long_selected(config) -> bool:
@@ -53,12 +54,14 @@ def long_run(request):
 
 def twin(n: int, n_long: int):
     """A bounded test (n examples) and a ``<name>_long`` one marked fuzz_long (n_long examples)."""
+
     def deco(fn):
         short = settings(max_examples=n, **_COMMON)(given(data=st.data())(fn))
         long_fn = settings(max_examples=n_long, **_COMMON)(given(data=st.data())(_copy(fn)))
         long_fn = pytest.mark.usefixtures("long_run")(pytest.mark.fuzz_long(long_fn))
         globals()[fn.__name__ + "_long"] = long_fn
         return short
+
     return deco
 
 
@@ -84,6 +87,7 @@ def violation(kind: str, what: str, problems: list[str], detail: str = "") -> No
 
 # -- session inputs ----------------------------------------------------------------------
 
+
 @pytest.fixture(scope="session")
 def world(tmp_path_factory):
     """A copy of robots/ and scenes/ (mutated files go beside the originals, so relative mesh,
@@ -99,8 +103,20 @@ def world(tmp_path_factory):
     mp = pytest.MonkeyPatch()
     mp.setenv("XDG_CACHE_HOME", str(base / "cache"))
     map_path = base / "maze_2r.cspace"
-    out = fz.run_main(["build", base / "robots/planar_2r.urdf", "--scene", base / "scenes/planar_maze.yaml",
-                       "--resolution", "32", "--no-cache", "--quiet", "-o", map_path])
+    out = fz.run_main(
+        [
+            "build",
+            base / "robots/planar_2r.urdf",
+            "--scene",
+            base / "scenes/planar_maze.yaml",
+            "--resolution",
+            "32",
+            "--no-cache",
+            "--quiet",
+            "-o",
+            map_path,
+        ]
+    )
     assert out.code == 0, out.report()
     cmap = CSpaceMap.load(map_path)
     labels, n = ndimage.label(cmap.free)
@@ -109,10 +125,17 @@ def world(tmp_path_factory):
     d = np.linalg.norm(cells[:, None, :] - cells[None, :, :], axis=-1)
     i, j = np.unravel_index(np.argmax(d), d.shape)
     start, goal = cmap.cell_center(tuple(cells[i])), cmap.cell_center(tuple(cells[j]))
-    w = {"base": base, "map": map_path, "map_bytes": map_path.read_bytes(), "cmap": cmap,
-         "urdf": base / "robots/planar_2r.urdf", "scene": base / "scenes/planar_maze.yaml",
-         "start": " ".join("%.9g" % v for v in start), "goal": " ".join("%.9g" % v for v in goal),
-         "work": base / "work"}
+    w = {
+        "base": base,
+        "map": map_path,
+        "map_bytes": map_path.read_bytes(),
+        "cmap": cmap,
+        "urdf": base / "robots/planar_2r.urdf",
+        "scene": base / "scenes/planar_maze.yaml",
+        "start": " ".join("%.9g" % v for v in start),
+        "goal": " ".join("%.9g" % v for v in goal),
+        "work": base / "work",
+    }
     w["work"].mkdir()
     yield w
     mp.undo()
@@ -135,17 +158,36 @@ def certified_problems(outcome, path_file: Path, chain, exact) -> list[str]:
     doc = json.loads(path_file.read_text())
     bad = fz.dense_collisions(exact, chain, doc["path"])
     if bad:
-        return ["exit 0 with a colliding path: %d dense samples collide, first at %s"
-                % (len(bad), np.array2string(np.asarray(bad[0]), precision=6))]
+        return [
+            "exit 0 with a colliding path: %d dense samples collide, first at %s"
+            % (len(bad), np.array2string(np.asarray(bad[0]), precision=6))
+        ]
     return []
 
 
 def plan_argv(world, urdf, scene, out: Path, *extra, start=None, goal=None):
-    return ["plan", urdf, "--scene", scene, "--start", start or world["start"], "--goal", goal or world["goal"],
-            "--seed", "1", "--time-limit", "2", "--quiet", "-o", out, *extra]
+    return [
+        "plan",
+        urdf,
+        "--scene",
+        scene,
+        "--start",
+        start or world["start"],
+        "--goal",
+        goal or world["goal"],
+        "--seed",
+        "1",
+        "--time-limit",
+        "2",
+        "--quiet",
+        "-o",
+        out,
+        *extra,
+    ]
 
 
 # -- sanity: the properties are not vacuous ------------------------------------------------
+
 
 def test_unchanged_inputs_plan_and_certify(world, maze_exact):
     """The valid map plans (exit 0) a path the dense exact check finds free, and the same check
@@ -162,14 +204,21 @@ def test_unchanged_inputs_plan_and_certify(world, maze_exact):
 
 # -- maps --------------------------------------------------------------------------------
 
+
 def _map_differences(a, b) -> list[str]:
     """The fields in which two maps differ (the 'file' entry of meta aside)."""
     meta = lambda m: json.dumps({k: v for k, v in m.meta.items() if k != "file"}, sort_keys=True, default=str)  # noqa
     level = lambda m: None if m.level is None else np.asarray(m.level).tobytes()  # noqa: E731
-    fields = {"shape": lambda m: tuple(m.shape), "free": lambda m: np.asarray(m.free).tobytes(),
-              "lower": lambda m: np.asarray(m.lower).tobytes(), "upper": lambda m: np.asarray(m.upper).tobytes(),
-              "wrap": lambda m: np.asarray(m.wrap).tobytes(), "joint_names": lambda m: tuple(m.joint_names),
-              "meta": meta, "level": level}
+    fields = {
+        "shape": lambda m: tuple(m.shape),
+        "free": lambda m: np.asarray(m.free).tobytes(),
+        "lower": lambda m: np.asarray(m.lower).tobytes(),
+        "upper": lambda m: np.asarray(m.upper).tobytes(),
+        "wrap": lambda m: np.asarray(m.wrap).tobytes(),
+        "joint_names": lambda m: tuple(m.joint_names),
+        "meta": meta,
+        "level": level,
+    }
     return [k for k, f in fields.items() if f(a) != f(b)]
 
 
@@ -188,12 +237,17 @@ def test_map_load_raises_only_map_error(world, data):
         violation("map load", what, ["%s: %s" % (type(exc).__name__, exc)], fz_traceback())
         return
     # a resealed file is well formed (its checksum recomputed): it may load as another valid map
-    diff = [] if mutated == world["map_bytes"] or what.startswith("resealed") else \
-        _map_differences(cmap, world["cmap"])
+    diff = [] if mutated == world["map_bytes"] or what.startswith("resealed") else _map_differences(cmap, world["cmap"])
     if diff:
-        violation("changed map loads", what, ["CSpaceMap.load accepted a changed file as a map with other %s "
-                                              "(shape %s, lower %s, upper %s, wrap %s)"
-                                              % (", ".join(diff), cmap.shape, cmap.lower, cmap.upper, cmap.wrap)])
+        violation(
+            "changed map loads",
+            what,
+            [
+                "CSpaceMap.load accepted a changed file as a map with other %s "
+                "(shape %s, lower %s, upper %s, wrap %s)"
+                % (", ".join(diff), cmap.shape, cmap.lower, cmap.upper, cmap.wrap)
+            ],
+        )
 
 
 def fz_traceback() -> str:
@@ -222,8 +276,12 @@ def test_map_cli(world, maze_exact, data):
     # recomputed), which no integrity check can tell from a real one; it must fail cleanly or
     # be refused by validation, but its cells are taken on trust
     forged = what.startswith("resealed")
-    violation("map cli", what, out.problems() + ([] if forged else certified_problems(out, out_file, chain, exact)),
-              out.report())
+    violation(
+        "map cli",
+        what,
+        out.problems() + ([] if forged else certified_problems(out, out_file, chain, exact)),
+        out.report(),
+    )
 
 
 # -- scenes ------------------------------------------------------------------------------
@@ -294,9 +352,13 @@ def test_scene_cli(world, data):
 
 # -- URDF --------------------------------------------------------------------------------
 
-_URDF_CASES = {"planar_2r.urdf": ("planar_maze.yaml", "0 0"), "planar_3r.urdf": ("planar_maze.yaml", "0 0 0"),
-               "scara.urdf": ("scara_bins.yaml", "0 0 0.1 0"), "paper_arm.urdf": ("paper_case.yaml", "0 0 0"),
-               "arm6.urdf": ("shelf.yaml", "0 0 0 0 0 0")}
+_URDF_CASES = {
+    "planar_2r.urdf": ("planar_maze.yaml", "0 0"),
+    "planar_3r.urdf": ("planar_maze.yaml", "0 0 0"),
+    "scara.urdf": ("scara_bins.yaml", "0 0 0.1 0"),
+    "paper_arm.urdf": ("paper_case.yaml", "0 0 0"),
+    "arm6.urdf": ("shelf.yaml", "0 0 0 0 0 0"),
+}
 
 
 def urdf_case(world, data, names=tuple(_URDF_CASES)) -> tuple[str, str, Path]:
@@ -349,6 +411,7 @@ def test_urdf_cli(world, data):
 
 # -- joint strings ---------------------------------------------------------------------------
 
+
 def joint_argv(world, data, out_file: Path) -> list:
     text = data.draw(fz.joint_text(), label="text")
     form = data.draw(st.sampled_from(["separate", "equals"]), label="form")
@@ -356,14 +419,28 @@ def joint_argv(world, data, out_file: Path) -> list:
     def opt(name, value):
         return ["%s=%s" % (name, value)] if form == "equals" else [name, value]
 
-    where = data.draw(st.sampled_from(["q", "start", "goal", "fix", "limit_lo", "limit_hi", "resolution",
-                                       "margin"]), label="option")
+    where = data.draw(
+        st.sampled_from(["q", "start", "goal", "fix", "limit_lo", "limit_hi", "resolution", "margin"]), label="option"
+    )
     urdf, scene = world["urdf"], world["scene"]
     if where == "q":
         return ["check", urdf, "--scene", scene, "--map", world["map"], *opt("--q", text)]
     if where in ("start", "goal"):
-        argv = ["plan", urdf, "--scene", scene, "--map", world["map"], "--seed", "1", "--time-limit", "2",
-                "--quiet", "-o", out_file]
+        argv = [
+            "plan",
+            urdf,
+            "--scene",
+            scene,
+            "--map",
+            world["map"],
+            "--seed",
+            "1",
+            "--time-limit",
+            "2",
+            "--quiet",
+            "-o",
+            out_file,
+        ]
         other = "--goal" if where == "start" else "--start"
         return argv + opt("--" + where, text) + [other, world["goal" if where == "start" else "start"]]
     if where == "fix":
@@ -383,11 +460,16 @@ def test_joint_strings_cli(world, maze_exact, data):
     out_file.unlink(missing_ok=True)
     argv = joint_argv(world, data, out_file)
     out = fz.run_main(argv, timeout=60)
-    violation("joint strings cli", repr(argv[-2:]), out.problems() + certified_problems(out, out_file, chain, exact),
-              out.report())
+    violation(
+        "joint strings cli",
+        repr(argv[-2:]),
+        out.problems() + certified_problems(out, out_file, chain, exact),
+        out.report(),
+    )
 
 
 # -- real processes: what could crash the interpreter -----------------------------------------
+
 
 @twin(4, 60)
 def test_subprocess_never_signals(world, maze_exact, data):
@@ -415,5 +497,9 @@ def test_subprocess_never_signals(world, maze_exact, data):
         argv = plan_argv(world, world["urdf"], world["scene"], out_file, "--map", f)
         check = None if what.startswith("resealed") else check
     out = fz.run_subprocess(argv, timeout=120)
-    violation("subprocess " + kind, what, out.problems() + (certified_problems(out, out_file, *check) if check else []),
-              out.report())
+    violation(
+        "subprocess " + kind,
+        what,
+        out.problems() + (certified_problems(out, out_file, *check) if check else []),
+        out.report(),
+    )

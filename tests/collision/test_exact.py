@@ -23,15 +23,15 @@ import numpy as np
 import pytest
 import trimesh
 import yourdfpy
-
 from conftest import ROBOTS, SCENES
+
 from cspace_planner.bench.exact import bench_exact
-from cspace_planner.errors import PlanningError, RobotModelError
 from cspace_planner.collision.exact import ExactChecker, quaternions_wxyz
-from cspace_planner.model.geometry import Shape, pose_from_xyz_rpy
+from cspace_planner.errors import PlanningError, RobotModelError
 from cspace_planner.io.robot import load_robot
-from cspace_planner.model.scene import Obstacle, Scene
 from cspace_planner.io.scene_files import load_scene
+from cspace_planner.model.geometry import Shape, pose_from_xyz_rpy
+from cspace_planner.model.scene import Obstacle, Scene
 
 WRIST_LOCKED = dict(joints=["joint_1", "joint_2", "joint_3"], fixed={"joint_4": 0.0, "joint_5": 0.0, "joint_6": 0.0})
 
@@ -52,6 +52,7 @@ CONTACT_BAND = 1e-3  # m: disagreements allowed only this close to contact
 
 
 # -- the independent reference ---------------------------------------------------------------
+
 
 def tessellate(kind: str, size=None, radius=None, length=None) -> trimesh.Trimesh:
     if kind == "box":
@@ -155,8 +156,14 @@ def combo(scene_file, robot, kw, self_collision=True):
     chain = load_robot(urdf, **kw)
     srdf = ROBOTS / "arm6.srdf" if robot == "arm6" else None
     exact = ExactChecker(chain, scene, srdf=srdf, self_collision=self_collision)
-    ref = Reference(urdf, chain.joint_names, kw.get("fixed", {}), scene.obstacles,
-                    srdf_pairs(srdf) if srdf else (), self_collision=self_collision)
+    ref = Reference(
+        urdf,
+        chain.joint_names,
+        kw.get("fixed", {}),
+        scene.obstacles,
+        srdf_pairs(srdf) if srdf else (),
+        self_collision=self_collision,
+    )
     return chain, exact, ref
 
 
@@ -174,21 +181,27 @@ def check_agreement(scene_file, robot, kw, m, seed):
     got, want, odd, dist = agreement(scene_file, robot, kw, m, seed)
     far = odd[np.abs(dist) > CONTACT_BAND]
     assert len(far) == 0, "%s/%s: %d disagreements farther than 1 mm from contact (distances %s)" % (
-        scene_file, robot, len(far), dist[np.abs(dist) > CONTACT_BAND][:5])
+        scene_file,
+        robot,
+        len(far),
+        dist[np.abs(dist) > CONTACT_BAND][:5],
+    )
     # both verdicts must actually occur, or the comparison says little
     assert 0.02 < want.mean() < 0.98, "%s/%s: collision fraction %.3f" % (scene_file, robot, want.mean())
     assert len(odd) <= max(2, 0.01 * m)
 
 
-@pytest.mark.parametrize("scene_file,robot,kw", COMBOS, ids=["%s-%s%s" % (s, r, "-3dof" if k else "")
-                                                             for s, r, k in COMBOS])
+@pytest.mark.parametrize(
+    "scene_file,robot,kw", COMBOS, ids=["%s-%s%s" % (s, r, "-3dof" if k else "") for s, r, k in COMBOS]
+)
 def test_agrees_with_reference_fast(scene_file, robot, kw):
     check_agreement(scene_file, robot, kw, 500, seed=11)
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("scene_file,robot,kw", COMBOS, ids=["%s-%s%s" % (s, r, "-3dof" if k else "")
-                                                             for s, r, k in COMBOS])
+@pytest.mark.parametrize(
+    "scene_file,robot,kw", COMBOS, ids=["%s-%s%s" % (s, r, "-3dof" if k else "") for s, r, k in COMBOS]
+)
 def test_agrees_with_reference_10k(scene_file, robot, kw):
     check_agreement(scene_file, robot, kw, 10_000, seed=2024)
 
@@ -206,6 +219,7 @@ def test_obstacle_distance_close_to_reference():
 
 
 # -- hand-made cases ------------------------------------------------------------------------------
+
 
 @pytest.fixture(scope="module")
 def planar_2r():
@@ -277,8 +291,9 @@ def test_planar_3r_folded_back(tmp_path):
     assert not ExactChecker(chain, Scene(()), self_collision=False).in_collision(q)
     assert not ExactChecker(chain, Scene(()), allowed_pairs=[("link_3", "link_1")]).in_collision(q)
     srdf = tmp_path / "planar_3r.srdf"
-    srdf.write_text('<robot name="planar_3r">\n'
-                    '  <disable_collisions link1="link_1" link2="link_3" reason="Never"/>\n</robot>\n')
+    srdf.write_text(
+        '<robot name="planar_3r">\n  <disable_collisions link1="link_1" link2="link_3" reason="Never"/>\n</robot>\n'
+    )
     assert not ExactChecker(chain, Scene(()), srdf=srdf).in_collision(q)
     assert ExactChecker(chain, Scene(())).in_collision_batch(np.array([q, np.zeros(3)])).tolist() == [True, False]
     with pytest.raises(RobotModelError, match="unknown link"):
@@ -286,8 +301,12 @@ def test_planar_3r_folded_back(tmp_path):
 
 
 def test_base_inside_an_obstacle(planar_2r, caplog):
-    scene = Scene((Obstacle("crate", Shape.box([0.5, 0.5, 0.2]), pose_from_xyz_rpy([0, 0, 0.1])),
-                   ball("far", [3.0, 0.0, 0.3], 0.1)))
+    scene = Scene(
+        (
+            Obstacle("crate", Shape.box([0.5, 0.5, 0.2]), pose_from_xyz_rpy([0, 0, 0.1])),
+            ball("far", [3.0, 0.0, 0.3], 0.1),
+        )
+    )
     ex = ExactChecker(planar_2r, scene)
     assert "crate" in caplog.text
     Q = planar_2r.sample(50, np.random.default_rng(0))
@@ -372,8 +391,12 @@ def test_batch_matches_single_calls_across_chunks():
 
 # -- nothing non-finite reaches python-fcl ------------------------------------------------------
 
-BAD_Q = [(0, np.nan, "is not finite"), (1, np.inf, "is not finite"), (0, -np.inf, "is not finite"),
-         (1, 1e300, "is beyond +-1e+06")]
+BAD_Q = [
+    (0, np.nan, "is not finite"),
+    (1, np.inf, "is not finite"),
+    (0, -np.inf, "is not finite"),
+    (1, 1e300, "is beyond +-1e+06"),
+]
 
 
 @pytest.mark.parametrize("method", ["in_collision", "distance", "colliding_pairs", "in_collision_batch"])
@@ -407,15 +430,18 @@ def test_wrong_joint_value_shapes_are_planning_errors(planar_2r, q):
         ex.in_collision([None, 0.0])
 
 
-@pytest.mark.parametrize("padding, message", [
-    (np.nan, "padding must be a finite number of metres, >= 0 and at most 1e+09, got nan"),
-    (np.inf, "padding must be a finite number of metres, >= 0 and at most 1e+09, got inf"),
-    (-0.01, "padding must be a finite number of metres, >= 0 and at most 1e+09, got -0.01"),
-    (1e300, "padding must be a finite number of metres, >= 0 and at most 1e+09, got 1e+300"),
-    ("0.1", "padding must be a number of metres, got '0.1'"),
-    (None, "padding must be a number of metres, got None"),
-    ([0.1], "padding must be a number of metres, got [0.1]"),
-])
+@pytest.mark.parametrize(
+    "padding, message",
+    [
+        (np.nan, "padding must be a finite number of metres, >= 0 and at most 1e+09, got nan"),
+        (np.inf, "padding must be a finite number of metres, >= 0 and at most 1e+09, got inf"),
+        (-0.01, "padding must be a finite number of metres, >= 0 and at most 1e+09, got -0.01"),
+        (1e300, "padding must be a finite number of metres, >= 0 and at most 1e+09, got 1e+300"),
+        ("0.1", "padding must be a number of metres, got '0.1'"),
+        (None, "padding must be a number of metres, got None"),
+        ([0.1], "padding must be a number of metres, got [0.1]"),
+    ],
+)
 def test_bad_padding_is_a_planning_error(planar_2r, padding, message):
     with pytest.raises(PlanningError) as info:
         ExactChecker(planar_2r, Scene(()), padding=padding)
@@ -448,44 +474,65 @@ def test_missing_python_fcl_in_a_fresh_process():
         except PlanningError as exc:
             print("refused:", exc)
     """)
-    proc = subprocess.run([sys.executable, "-c", code, str(ROBOTS / "planar_2r.urdf")], capture_output=True,
-                          text=True, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-c", code, str(ROBOTS / "planar_2r.urdf")], capture_output=True, text=True, timeout=120
+    )
     assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.strip() == ("refused: the exact checker needs the 'python-fcl' package, which cannot be "
-                                   "imported (pip install python-fcl)"), proc.stdout + proc.stderr
+    assert proc.stdout.strip() == (
+        "refused: the exact checker needs the 'python-fcl' package, which cannot be imported (pip install python-fcl)"
+    ), proc.stdout + proc.stderr
 
 
 def _duck_scene(shape, pose):
     """A scene-like object that skips the Scene/Obstacle constructors' own checks."""
     from types import SimpleNamespace
+
     return SimpleNamespace(obstacles=[SimpleNamespace(name="bad", shape=shape, pose=pose)], source=None)
 
 
-@pytest.mark.parametrize("change, error, fragment", [
-    (lambda c: replace(c, base=np.full((4, 4), np.nan)), RobotModelError, "base transform: pose has non-finite"),
-    (lambda c: replace(c, dh=replace(c.dh, d=np.array([np.inf, 0.0]))), RobotModelError, "DH table's d"),
-    (lambda c: _with_geometry(c, shape=Shape.box((1e200, 1.0, 1.0))), RobotModelError,
-     "link 'link_1' collision geometry: box size must be positive and at most 1e+09"),
-    (lambda c: _with_geometry(c, pose=np.full((4, 4), np.nan)), RobotModelError,
-     "link 'link_1' collision geometry: pose has non-finite"),
-    (lambda c: _with_geometry(c, shape=Shape.mesh(np.array([[np.nan, 0, 0], [1, 0, 0], [0, 1, 0]]), [[0, 1, 2]])),
-     RobotModelError, "non-finite vertex"),
-    (lambda c: _with_geometry(c, shape=Shape.mesh(np.eye(3), [[0, 1, 5]])), RobotModelError, "out of range"),
-])
+@pytest.mark.parametrize(
+    "change, error, fragment",
+    [
+        (lambda c: replace(c, base=np.full((4, 4), np.nan)), RobotModelError, "base transform: pose has non-finite"),
+        (lambda c: replace(c, dh=replace(c.dh, d=np.array([np.inf, 0.0]))), RobotModelError, "DH table's d"),
+        (
+            lambda c: _with_geometry(c, shape=Shape.box((1e200, 1.0, 1.0))),
+            RobotModelError,
+            "link 'link_1' collision geometry: box size must be positive and at most 1e+09",
+        ),
+        (
+            lambda c: _with_geometry(c, pose=np.full((4, 4), np.nan)),
+            RobotModelError,
+            "link 'link_1' collision geometry: pose has non-finite",
+        ),
+        (
+            lambda c: _with_geometry(
+                c, shape=Shape.mesh(np.array([[np.nan, 0, 0], [1, 0, 0], [0, 1, 0]]), [[0, 1, 2]])
+            ),
+            RobotModelError,
+            "non-finite vertex",
+        ),
+        (lambda c: _with_geometry(c, shape=Shape.mesh(np.eye(3), [[0, 1, 5]])), RobotModelError, "out of range"),
+    ],
+)
 def test_hand_made_chains_are_checked_before_fcl(planar_2r, change, error, fragment):
     with pytest.raises(error) as info:
         ExactChecker(change(planar_2r), Scene(()))
     assert fragment in str(info.value) and "planar_2r.urdf" in str(info.value), str(info.value)
 
 
-@pytest.mark.parametrize("shape, pose, fragment", [
-    (Shape.box((1e200, 1.0, 1.0)), np.eye(4), "box size must be positive"),
-    (Shape.sphere(np.nan), np.eye(4), "sphere radius"),
-    (Shape.sphere(0.1), np.full((4, 4), np.inf), "pose has non-finite"),
-    (Shape.sphere(0.1), pose_from_xyz_rpy((1e12, 0, 0)), "beyond 1e+09 m"),
-])
+@pytest.mark.parametrize(
+    "shape, pose, fragment",
+    [
+        (Shape.box((1e200, 1.0, 1.0)), np.eye(4), "box size must be positive"),
+        (Shape.sphere(np.nan), np.eye(4), "sphere radius"),
+        (Shape.sphere(0.1), np.full((4, 4), np.inf), "pose has non-finite"),
+        (Shape.sphere(0.1), pose_from_xyz_rpy((1e12, 0, 0)), "beyond 1e+09 m"),
+    ],
+)
 def test_hand_made_obstacles_are_checked_before_fcl(planar_2r, shape, pose, fragment):
     from cspace_planner.errors import SceneError
+
     with pytest.raises(SceneError, match="obstacle 'bad'") as info:
         ExactChecker(planar_2r, _duck_scene(shape, pose))
     assert fragment in str(info.value)
@@ -514,20 +561,22 @@ SUBPROCESS_CASES = {
 
 @pytest.mark.parametrize("case", sorted(SUBPROCESS_CASES))
 def test_crash_classes_in_a_subprocess(case):
-    script = "\n".join([
-        "import numpy as np",
-        "from dataclasses import replace",
-        "from pathlib import Path",
-        "from cspace_planner import load_robot, load_scene",
-        "from cspace_planner.errors import CSpaceError",
-        "from cspace_planner.collision.exact import ExactChecker",
-        "R = Path(%r)" % str(ROBOTS),
-        "scene = load_scene(%r)" % str(SCENES / "paper_case.yaml"),
-        "try:",
-        "    %s" % SUBPROCESS_CASES[case],
-        "except CSpaceError as exc:",
-        "    print(type(exc).__name__, exc)",
-    ])
+    script = "\n".join(
+        [
+            "import numpy as np",
+            "from dataclasses import replace",
+            "from pathlib import Path",
+            "from cspace_planner import load_robot, load_scene",
+            "from cspace_planner.errors import CSpaceError",
+            "from cspace_planner.collision.exact import ExactChecker",
+            "R = Path(%r)" % str(ROBOTS),
+            "scene = load_scene(%r)" % str(SCENES / "paper_case.yaml"),
+            "try:",
+            "    %s" % SUBPROCESS_CASES[case],
+            "except CSpaceError as exc:",
+            "    print(type(exc).__name__, exc)",
+        ]
+    )
     proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, (proc.returncode, proc.stderr[-2000:])
     assert proc.stdout.startswith(("PlanningError", "RobotModelError")), proc.stdout

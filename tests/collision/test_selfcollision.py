@@ -13,11 +13,11 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 import pytest
-
 from conftest import ROBOTS
+
+from cspace_planner.collision.selfcollision import SelfCollisionRules, parse_srdf
 from cspace_planner.errors import RobotModelError
 from cspace_planner.io.robot import load_robot
-from cspace_planner.collision.selfcollision import SelfCollisionRules, parse_srdf
 
 
 @pytest.fixture(scope="module")
@@ -42,6 +42,7 @@ def write(tmp_path, name, text):
 
 # -- parse_srdf -------------------------------------------------------------------------
 
+
 def test_parse_srdf_matches_elementtree():
     path = ROBOTS / "arm6.srdf"
     root = ET.parse(path).getroot()
@@ -58,23 +59,31 @@ def test_parse_srdf_missing_file(tmp_path):
 
 
 def test_parse_srdf_xml_error_names_file_and_line(tmp_path):
-    path = write(tmp_path, "bad.srdf", """
+    path = write(
+        tmp_path,
+        "bad.srdf",
+        """
         <robot name="r">
           <disable_collisions link1="a" link2="b"/>
           <disable_collisions link1="a" link2="c">
         </robot>
-        """)
+        """,
+    )
     with pytest.raises(RobotModelError, match=r"bad\.srdf:4: SRDF is not well-formed"):
         parse_srdf(path)
 
 
 def test_parse_srdf_entry_without_link_names_the_line(tmp_path):
-    path = write(tmp_path, "half.srdf", """
+    path = write(
+        tmp_path,
+        "half.srdf",
+        """
         <robot name="r">
           <disable_collisions link1="a" link2="b"/>
           <disable_collisions link1="a"/>
         </robot>
-        """)
+        """,
+    )
     with pytest.raises(RobotModelError, match=r"half\.srdf:3: <disable_collisions> needs both"):
         parse_srdf(path)
 
@@ -86,12 +95,16 @@ def test_parse_srdf_wrong_root(tmp_path):
 
 
 def test_parse_srdf_same_link_twice_is_skipped(tmp_path, caplog):
-    path = write(tmp_path, "self.srdf", """
+    path = write(
+        tmp_path,
+        "self.srdf",
+        """
         <robot name="r">
           <disable_collisions link1="a" link2="a" reason="Never"/>
           <disable_collisions link1="b" link2="a" reason="Never"/>
         </robot>
-        """)
+        """,
+    )
     with caplog.at_level(logging.WARNING):
         assert parse_srdf(path) == {frozenset(("a", "b"))}
     assert "names link 'a' twice" in caplog.text
@@ -99,13 +112,17 @@ def test_parse_srdf_same_link_twice_is_skipped(tmp_path, caplog):
 
 # -- the rules ----------------------------------------------------------------------------
 
+
 def test_planar_3r_pairs_by_hand(planar_3r):
     # bodies: 0 base_link (2 shapes), 1 link_1 (2), 2 link_2 (2), 3 link_3 (3); checked body
     # pairs are the non-adjacent ones: (0, 2), (0, 3), (1, 3)
     rules = SelfCollisionRules(planar_3r)
     pairs = rules.checked_geometry_pairs()
-    assert link_pairs(planar_3r, pairs) == {("base_link", "link_2"): 4, ("base_link", "link_3"): 6,
-                                            ("link_1", "link_3"): 6}
+    assert link_pairs(planar_3r, pairs) == {
+        ("base_link", "link_2"): 4,
+        ("base_link", "link_3"): 6,
+        ("link_1", "link_3"): 6,
+    }
     assert pairs == sorted(pairs)
     assert all(k - j >= 2 for (j, _), (k, _) in pairs)
     assert len(set(pairs)) == len(pairs) == 16
@@ -113,22 +130,30 @@ def test_planar_3r_pairs_by_hand(planar_3r):
 
 def test_allowed_pairs_remove_geometry_pairs(planar_3r):
     rules = SelfCollisionRules(planar_3r, allowed_pairs=[("link_3", "link_1")])
-    assert link_pairs(planar_3r, rules.checked_geometry_pairs()) == {("base_link", "link_2"): 4,
-                                                                     ("base_link", "link_3"): 6}
+    assert link_pairs(planar_3r, rules.checked_geometry_pairs()) == {
+        ("base_link", "link_2"): 4,
+        ("base_link", "link_3"): 6,
+    }
 
 
 def test_srdf_pairs_are_allowed_and_unknown_links_warn(planar_3r, tmp_path, caplog):
-    path = write(tmp_path, "p3.srdf", """
+    path = write(
+        tmp_path,
+        "p3.srdf",
+        """
         <robot name="planar_3r">
           <disable_collisions link1="base_link" link2="link_3" reason="Never"/>
           <disable_collisions link1="link_3" link2="camera_link" reason="Never"/>
         </robot>
-        """)
+        """,
+    )
     with caplog.at_level(logging.WARNING):
         rules = SelfCollisionRules(planar_3r, srdf=path)
     assert "camera_link" in caplog.text and "p3.srdf" in caplog.text
-    assert link_pairs(planar_3r, rules.checked_geometry_pairs()) == {("base_link", "link_2"): 4,
-                                                                     ("link_1", "link_3"): 6}
+    assert link_pairs(planar_3r, rules.checked_geometry_pairs()) == {
+        ("base_link", "link_2"): 4,
+        ("link_1", "link_3"): 6,
+    }
 
 
 def test_unknown_link_in_allowed_pairs_is_an_error(planar_3r):
@@ -140,13 +165,13 @@ def test_unknown_link_in_allowed_pairs_is_an_error(planar_3r):
 
 def test_allowed(planar_3r):
     rules = SelfCollisionRules(planar_3r, allowed_pairs=[("base_link", "link_3")])
-    assert rules.allowed("link_2", "link_2")          # the same link
-    assert rules.allowed("link_1", "link_2")          # adjacent bodies
-    assert rules.allowed("base_link", "link_1")       # adjacent (body 0 and 1)
-    assert rules.allowed("link_3", "base_link")       # listed, either order
+    assert rules.allowed("link_2", "link_2")  # the same link
+    assert rules.allowed("link_1", "link_2")  # adjacent bodies
+    assert rules.allowed("base_link", "link_1")  # adjacent (body 0 and 1)
+    assert rules.allowed("link_3", "base_link")  # listed, either order
     assert not rules.allowed("link_1", "link_3")
     assert not rules.allowed("base_link", "link_2")
-    assert rules.allowed("tool0", "link_3")           # tool0 rides on link_3's body
+    assert rules.allowed("tool0", "link_3")  # tool0 rides on link_3's body
     with pytest.raises(RobotModelError, match="unknown link 'nope'"):
         rules.allowed("nope", "link_1")
 
@@ -175,7 +200,7 @@ def test_obstacle_geometries_masks_follow_allowed_links():
     entries = {(j, gi): m for j, gi, m in rules.obstacle_geometries_for(3)}
     assert sorted(entries) == [(0, 0), (0, 1), (1, 0), (1, 1)]
     palm = np.array([ln == "gripper_base" for ln in links3])
-    for (j, gi), mask in entries.items():
+    for (j, _gi), mask in entries.items():
         np.testing.assert_array_equal(mask, ~palm if j == 1 else np.ones(11, bool))
     # consistent with the flat pair list
     flat = {(a, b) for a, b in rules.checked_geometry_pairs() if b[0] == 3}
@@ -196,12 +221,15 @@ def test_digest():
     assert len(fewer.checked_geometry_pairs()) == len(plain.checked_geometry_pairs()) - 2
 
 
-@pytest.mark.parametrize("pairs, fragment", [
-    ([(["link_1"], "link_3")], "must be two link names"),
-    ([("link_1", 3)], "must be two link names"),
-    ([("link_1",)], "must be two link names"),
-    (5, "allowed_pairs must be a list of (link, link) pairs"),
-])
+@pytest.mark.parametrize(
+    "pairs, fragment",
+    [
+        ([(["link_1"], "link_3")], "must be two link names"),
+        ([("link_1", 3)], "must be two link names"),
+        ([("link_1",)], "must be two link names"),
+        (5, "allowed_pairs must be a list of (link, link) pairs"),
+    ],
+)
 def test_allowed_pairs_of_the_wrong_type_are_errors(planar_3r, pairs, fragment):
     with pytest.raises(RobotModelError) as info:
         SelfCollisionRules(planar_3r, allowed_pairs=pairs)
@@ -234,8 +262,10 @@ def test_pairs_are_named_and_the_digest_is_stable():
     rules = SelfCollisionRules(chain)
     pairs = rules.checked_geometry_pairs()
     assert pairs and all(isinstance(p, GeometryPair) and isinstance(p.first, GeometryRef) for p in pairs)
-    assert all(p.first.body < p.second.body - 1 and p == ((p.first.body, p.first.index),
-                                                          (p.second.body, p.second.index)) for p in pairs)
+    assert all(
+        p.first.body < p.second.body - 1 and p == ((p.first.body, p.first.index), (p.second.body, p.second.index))
+        for p in pairs
+    )
     earlier = rules.obstacle_geometries_for(chain.n)
     assert earlier and all(isinstance(e, EarlierGeometry) and e.mask.dtype == bool for e in earlier)
     assert rules.digest() == "4c5c02d4f181526a8ad6cba00b3d53525cdf97a4808f1ff1b15cfd5e22bc6379"

@@ -11,12 +11,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from conftest import ROBOTS, SCENES
+from urdf_factory import joint_xml, link_xml, robot_xml
+
 from cspace_planner import EngineOptions, ExactChecker, build_cspace, load_robot, load_scene
 from cspace_planner.engine.auto import AUTO_BIN_BUDGET, ROW_BUDGET, auto_options, auto_resolution, is_auto, resolve
 from cspace_planner.model.geometry import ShapeKind
-from urdf_factory import joint_xml, link_xml, robot_xml
 
 ROBOT_CASES = {
     "planar_3r": ("planar_3r.urdf", {}),
@@ -93,9 +93,11 @@ def _three_joints(path, first_limits):
     """A 3R arm: a vertical base joint with the given limits, two parallel joints at right
     angles to it, 0.4 m links."""
     links = [link_xml("base")] + [link_xml("l%d" % i, '<box size="0.05 0.05 0.4"/>') for i in (1, 2, 3)]
-    joints = [joint_xml("j1", "revolute", "base", "l1", xyz=(0, 0, 0.1), limits=first_limits),
-              joint_xml("j2", "revolute", "l1", "l2", xyz=(0, 0, 0.4), axis=(0, 1, 0)),
-              joint_xml("j3", "revolute", "l2", "l3", xyz=(0, 0, 0.4), axis=(0, 1, 0))]
+    joints = [
+        joint_xml("j1", "revolute", "base", "l1", xyz=(0, 0, 0.1), limits=first_limits),
+        joint_xml("j2", "revolute", "l1", "l2", xyz=(0, 0, 0.4), axis=(0, 1, 0)),
+        joint_xml("j3", "revolute", "l2", "l3", xyz=(0, 0, 0.4), axis=(0, 1, 0)),
+    ]
     path.write_text(robot_xml(links, joints))
     return load_robot(path)
 

@@ -12,16 +12,17 @@ import re
 
 import numpy as np
 import pytest
-
 from conftest import ROBOTS, SCENES, example_robot_data, in_ci
-from cspace_planner import BuildError, EngineOptions, RobotModelError, load_robot, load_scene
-from cspace_planner.engine.cache import cached_map
-from cspace_planner.engine.build import build_cspace
-from cspace_planner.collision.exact import ExactChecker
-from cspace_planner.model.geometry import Shape, pose_from_xyz_rpy
-from cspace_planner.model.scene import Obstacle, Scene
 from map_checks import CASES, assert_certified, hanging_sphere_in_vault, setup
 from scene_factory import random_scene
+
+from cspace_planner import BuildError, EngineOptions, RobotModelError, load_robot, load_scene
+from cspace_planner.collision.exact import ExactChecker
+from cspace_planner.engine.build import build_cspace
+from cspace_planner.engine.cache import cached_map
+from cspace_planner.model.geometry import Shape, pose_from_xyz_rpy
+from cspace_planner.model.scene import Obstacle, Scene
+
 
 def resolution_for(chain, n_cells):
     """About ``n_cells`` cells per turn for revolute joints (two turns: twice as many), and
@@ -73,8 +74,12 @@ def test_no_missed_collisions_random_scenes(seed):
     name = ["paper_arm.urdf", "planar_3r.urdf", "arm6.urdf", "paper_arm.urdf"][seed]
     kwargs = {"joints": ["joint_1", "joint_2", "joint_3"]} if name == "arm6.urdf" else {}
     chain = load_robot(ROBOTS / name, **kwargs)
-    scene = random_scene(rng, n=10, reach=0.9 if name != "arm6.urdf" else 1.1,
-                         z_range=(0.2, 0.4) if name.startswith("planar") else (-0.8, 1.2))
+    scene = random_scene(
+        rng,
+        n=10,
+        reach=0.9 if name != "arm6.urdf" else 1.1,
+        z_range=(0.2, 0.4) if name.startswith("planar") else (-0.8, 1.2),
+    )
     cmap = build_cspace(chain, scene, resolution=48)
     assert_certified(chain, scene, cmap, rng, n_uniform=100_000, n_boundary=100_000)
 
@@ -84,10 +89,16 @@ def test_no_missed_collisions_random_scenes(seed):
 # together (the UR5's upper arm passes 6-17 mm from its base), so without the SRDF's
 # disabled pairs a certified map at these cell sizes is all colliding.
 MESH_ROBOTS = {
-    "ur5": ("ur_description/urdf/ur5_robot.urdf", "ur_description/srdf/ur5.srdf",
-            ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint"]),
-    "panda": ("panda_description/urdf/panda.urdf", "panda_description/srdf/panda.srdf",
-              ["panda_joint1", "panda_joint2", "panda_joint4"]),
+    "ur5": (
+        "ur_description/urdf/ur5_robot.urdf",
+        "ur_description/srdf/ur5.srdf",
+        ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint"],
+    ),
+    "panda": (
+        "panda_description/urdf/panda.urdf",
+        "panda_description/srdf/panda.srdf",
+        ["panda_joint1", "panda_joint2", "panda_joint4"],
+    ),
 }
 
 
@@ -123,8 +134,23 @@ def test_all_colliding_map_says_why(capsys, tmp_path, monkeypatch):
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
     empty = tmp_path / "empty.yaml"
     empty.write_text("obstacles: []\n")
-    assert main(["build", str(chain.source), "--scene", str(empty), "--joints", ",".join(chain.joint_names),
-                 "--resolution", "48", "--no-cache", "--quiet"]) == 0
+    assert (
+        main(
+            [
+                "build",
+                str(chain.source),
+                "--scene",
+                str(empty),
+                "--joints",
+                ",".join(chain.joint_names),
+                "--resolution",
+                "48",
+                "--no-cache",
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     assert "warning: every cell still free before level 2" in capsys.readouterr().out
 
 
@@ -164,8 +190,7 @@ def test_margin_and_self_collision_settings(rng):
     assert np.all(no_self.free >= base.free) and no_self.free_fraction > base.free_fraction
     allowed = build_cspace(chain, scene, resolution=32, allowed_pairs=[("link_1", "link_3")])
     assert np.all(allowed.free >= base.free)
-    assert_certified(chain, scene, allowed, rng, n_uniform=3000, n_boundary=3000,
-                     allowed_pairs=[("link_1", "link_3")])
+    assert_certified(chain, scene, allowed, rng, n_uniform=3000, n_boundary=3000, allowed_pairs=[("link_1", "link_3")])
 
 
 def brute_force_colliding(chain, scene, cmap, per_axis=8, **kwargs) -> np.ndarray:
@@ -218,7 +243,9 @@ def test_prismatic_and_continuous_joints(rng):
     assert chain3.wrap[2]
     scene3 = load_scene(SCENES / "planar_maze.yaml")
     cmap3 = build_cspace(chain3, scene3, resolution=24)
-    assert cmap3.wrap[2] and cmap3.is_free_batch(np.array([[0.0, 0.0, 7.0]]))[0] == cmap3.is_free([0.0, 0.0, 7.0 - 2 * np.pi])
+    assert cmap3.wrap[2] and cmap3.is_free_batch(np.array([[0.0, 0.0, 7.0]]))[0] == cmap3.is_free(
+        [0.0, 0.0, 7.0 - 2 * np.pi]
+    )
 
 
 def test_stats_and_progress():
@@ -259,8 +286,11 @@ def test_empty_scene_and_base_in_an_obstacle():
     chain = load_robot(ROBOTS / "planar_2r.urdf")
     empty = Scene(obstacles=(), queries=(), source=None)
     assert build_cspace(chain, empty, resolution=16, self_collision=False).free.all()  # nothing to hit
-    block = Scene(obstacles=(Obstacle("block", Shape.box((0.5, 0.5, 0.5)), pose_from_xyz_rpy((0, 0, 0.1))),),
-                  queries=(), source=None)
+    block = Scene(
+        obstacles=(Obstacle("block", Shape.box((0.5, 0.5, 0.5)), pose_from_xyz_rpy((0, 0, 0.1))),),
+        queries=(),
+        source=None,
+    )
     cmap = build_cspace(chain, block, resolution=16)
     assert not cmap.free.any()
     assert cmap.stats["base_in_collision"]
@@ -287,8 +317,10 @@ def test_tightness_improves_with_resolution(capsys):
         cmap = build_cspace(chain, scene, resolution=res)
         fractions.append(false_colliding_fraction(chain, scene, cmap, rng))
     with capsys.disabled():
-        print("\nfalse-colliding fraction of map-colliding cells, paper_arm x paper_case at 64/128/256: %s"
-              % ", ".join("%.3f" % f for f in fractions))
+        print(
+            "\nfalse-colliding fraction of map-colliding cells, paper_arm x paper_case at 64/128/256: %s"
+            % ", ".join("%.3f" % f for f in fractions)
+        )
     assert fractions[0] > fractions[1] > fractions[2]
 
 
@@ -326,13 +358,22 @@ def test_containment_decided_once_per_run_is_the_per_cell_test(tmp_path, monkeyp
     assert (without.free & ~per_cell.free).sum() > res  # many cells, over several runs
 
 
-@pytest.mark.parametrize("robot,joints,fixed,scene_name,res", [
-    ("arm6.urdf", ["joint_1", "joint_2", "joint_3"], {"joint_4": 0.0, "joint_5": 0.0, "joint_6": 0.0}, "shelf.yaml",
-     (86, 24, 34)),  # 18 targets at the last level, 2 of them carried by a robot body
-    ("scara.urdf", None, None, "scara_bins.yaml", (40, 30, 8, 20)),  # a prismatic level; carried targets
-])
-def test_containment_prefilter_keeps_every_target_the_ring_test_keeps(monkeypatch, robot, joints, fixed,
-                                                                      scene_name, res):
+@pytest.mark.parametrize(
+    "robot,joints,fixed,scene_name,res",
+    [
+        (
+            "arm6.urdf",
+            ["joint_1", "joint_2", "joint_3"],
+            {"joint_4": 0.0, "joint_5": 0.0, "joint_6": 0.0},
+            "shelf.yaml",
+            (86, 24, 34),
+        ),  # 18 targets at the last level, 2 of them carried by a robot body
+        ("scara.urdf", None, None, "scara_bins.yaml", (40, 30, 8, 20)),  # a prismatic level; carried targets
+    ],
+)
+def test_containment_prefilter_keeps_every_target_the_ring_test_keeps(
+    monkeypatch, robot, joints, fixed, scene_name, res
+):
     """The engine picks the containment targets, and their rows, worth testing in a batch of
     rows with one bound for all of them (obstacle centre to the box of the parts' reference
     circles). Reference: each target's own test, the distance from its centre to every
@@ -354,9 +395,14 @@ def test_containment_prefilter_keeps_every_target_the_ring_test_keeps(monkeypatc
             t_obj = g_inv @ (pose if j is None else frames[j] @ pose)
             centre = np.linalg.solve(to_row, np.broadcast_to(t_obj[:, 3], (len(to_row), 4))[..., None])[:, :3, 0]
             if self.level.prismatic:
-                dz = np.maximum(0.0, np.maximum(rings[None, :, 2] - centre[:, None, 2], centre[:, None, 2] - rings[None, :, 3]))
-                gap = np.sqrt((centre[:, None, 0] - rings[None, :, 0]) ** 2 + (centre[:, None, 1] - rings[None, :, 1]) ** 2
-                              + dz ** 2)
+                dz = np.maximum(
+                    0.0, np.maximum(rings[None, :, 2] - centre[:, None, 2], centre[:, None, 2] - rings[None, :, 3])
+                )
+                gap = np.sqrt(
+                    (centre[:, None, 0] - rings[None, :, 0]) ** 2
+                    + (centre[:, None, 1] - rings[None, :, 1]) ** 2
+                    + dz**2
+                )
             else:
                 rho = np.sqrt(centre[:, 0] ** 2 + centre[:, 1] ** 2)
                 gap = np.sqrt((rho[:, None] - rings[None, :, 0]) ** 2 + (centre[:, None, 2] - rings[None, :, 1]) ** 2)
@@ -371,8 +417,14 @@ def test_containment_prefilter_keeps_every_target_the_ring_test_keeps(monkeypatc
     monkeypatch.setattr(LevelRows, "near_targets", checked)
     filtered_map = build_cspace(chain, scene, resolution=res)
     assert seen["needed"] > 0 and seen["kept"] < 0.6 * seen["calls"], seen
-    monkeypatch.setattr(LevelRows, "near_targets", lambda self, frames, g_inv, to_row, live: (
-        np.arange(len(self.cand_targets)), [np.flatnonzero(live)] * len(self.cand_targets)))
+    monkeypatch.setattr(
+        LevelRows,
+        "near_targets",
+        lambda self, frames, g_inv, to_row, live: (
+            np.arange(len(self.cand_targets)),
+            [np.flatnonzero(live)] * len(self.cand_targets),
+        ),
+    )
     assert np.array_equal(build_cspace(chain, scene, resolution=res).free, filtered_map.free)
 
 
@@ -383,18 +435,26 @@ def test_a_larger_bin_budget_gives_a_tighter_certified_map(rng, tmp_path):
     res = (164, 100, 108)  # 1.8 M cells: the default budget leaves the last level's bins coarse
     loose, loose_new, loose_path = cached_map(chain, scene, resolution=res, folder=tmp_path)
     # options that only schedule the work give the same map: the same cache entry
-    same, reused, path = cached_map(chain, scene, resolution=res, folder=tmp_path,
-                                    options=EngineOptions(flush_rows=16, pair_budget=500_000, threads=2))
+    same, reused, path = cached_map(
+        chain,
+        scene,
+        resolution=res,
+        folder=tmp_path,
+        options=EngineOptions(flush_rows=16, pair_budget=500_000, threads=2),
+    )
     assert reused and path == loose_path
-    scheduled = build_cspace(chain, scene, resolution=res, options=EngineOptions(flush_rows=16, pair_budget=500_000,
-                                                                                threads=2))
+    scheduled = build_cspace(
+        chain, scene, resolution=res, options=EngineOptions(flush_rows=16, pair_budget=500_000, threads=2)
+    )
     assert np.array_equal(scheduled.free, loose.free)
-    tight, tight_new, tight_path = cached_map(chain, scene, resolution=res, folder=tmp_path,
-                                              options=EngineOptions(pairs_per_cell=24.0))
+    tight, tight_new, tight_path = cached_map(
+        chain, scene, resolution=res, folder=tmp_path, options=EngineOptions(pairs_per_cell=24.0)
+    )
     assert not loose_new and not tight_new  # two builds: the options are part of the cache key
     assert len(list(tmp_path.glob("*.cspace"))) == 2
-    again, reused, path = cached_map(chain, scene, resolution=res, folder=tmp_path,
-                                     options=EngineOptions(pairs_per_cell=24.0))
+    again, reused, path = cached_map(
+        chain, scene, resolution=res, folder=tmp_path, options=EngineOptions(pairs_per_cell=24.0)
+    )
     assert reused and path == tight_path and np.array_equal(again.free, tight.free)
     assert tight.stats["options"]["pairs_per_cell"] == 24.0 and loose.stats["options"]["pairs_per_cell"] == 6.0
     last_loose, last_tight = loose.stats["levels"][-1], tight.stats["levels"][-1]
@@ -445,37 +505,50 @@ def test_every_engine_option_is_validated():
                 EngineOptions(**{f.name: value})
         numpy_value = np.int64(3) if f.name in ints else np.float64(f.default)  # numpy numbers are numbers
         assert getattr(EngineOptions(**{f.name: numpy_value}), f.name) == numpy_value
-    assert type(EngineOptions(sub=np.int64(3)).sub) is int and type(EngineOptions(finest=np.float32(0.5)).finest) is float
+    assert (
+        type(EngineOptions(sub=np.int64(3)).sub) is int and type(EngineOptions(finest=np.float32(0.5)).finest) is float
+    )
     assert EngineOptions(merge_tolerance=0).merge_tolerance == 0
     with pytest.raises(BuildError, match="EngineOptions.finest .* must not exceed EngineOptions.coarsest"):
         EngineOptions(finest=2.5)
     with pytest.raises(BuildError, match="EngineOptions.pairs_min .* must not exceed EngineOptions.pairs_max"):
         EngineOptions(pairs_min=2e8)
     with pytest.raises(BuildError, match="oversample must be an integer in \\[1, 64\\]"):
-        EngineOptions(oversample=10 ** 6)
+        EngineOptions(oversample=10**6)
 
 
 def test_build_arguments_are_validated():
     chain = load_robot(ROBOTS / "planar_2r.urdf")
     empty = Scene(obstacles=(), queries=(), source=None)
-    bad = [({"margin": v}, "margin must be a finite non-negative distance")
-           for v in ("0.1", None, True, float("nan"), float("inf"), -0.01, 1e6)]
-    bad += [({"resolution": v}, "resolution must be") for v in
-            ([True, 8], True, [[8, 8]], [8, 8.5], None, 1e300, 2 ** 70, [8, float("nan")], [8, 1])]
-    bad += [({"self_collision": "no"}, "self_collision must be True or False"),
-            ({"options": "fast"}, "options must be an EngineOptions"),
-            ({"progress": 3}, "progress must be a callable"),
-            ({"allowed_pairs": 5}, "allowed_pairs must be pairs of link names"),
-            ({"allowed_pairs": "link_1"}, "allowed_pairs must be pairs of link names"),
-            ({"allowed_pairs": [("link_1",)]}, "allowed_pairs must be pairs of link names")]
+    bad = [
+        ({"margin": v}, "margin must be a finite non-negative distance")
+        for v in ("0.1", None, True, float("nan"), float("inf"), -0.01, 1e6)
+    ]
+    bad += [
+        ({"resolution": v}, "resolution must be")
+        for v in ([True, 8], True, [[8, 8]], [8, 8.5], None, 1e300, 2**70, [8, float("nan")], [8, 1])
+    ]
+    bad += [
+        ({"self_collision": "no"}, "self_collision must be True or False"),
+        ({"options": "fast"}, "options must be an EngineOptions"),
+        ({"progress": 3}, "progress must be a callable"),
+        ({"allowed_pairs": 5}, "allowed_pairs must be pairs of link names"),
+        ({"allowed_pairs": "link_1"}, "allowed_pairs must be pairs of link names"),
+        ({"allowed_pairs": [("link_1",)]}, "allowed_pairs must be pairs of link names"),
+    ]
     for kwargs, pattern in bad:
         kwargs = {"resolution": 8, **kwargs}
         with pytest.raises(BuildError, match=pattern):
             build_cspace(chain, empty, **kwargs)
-    ok = build_cspace(chain, empty, resolution=np.array([8, 6], np.uint8), margin=np.float64(0.01),
-                      self_collision=np.bool_(True), allowed_pairs=[["base_link", "link_2"]])
+    ok = build_cspace(
+        chain,
+        empty,
+        resolution=np.array([8, 6], np.uint8),
+        margin=np.float64(0.01),
+        self_collision=np.bool_(True),
+        allowed_pairs=[["base_link", "link_2"]],
+    )
     assert ok.shape == (8, 6) and ok.free.all()
-
 
 
 def test_cells_wider_than_a_turn(tmp_path, rng):

@@ -15,12 +15,12 @@ import zlib
 
 import numpy as np
 import pytest
-
 from conftest import ROBOTS, SCENES
+
 from cspace_planner import BuildError, load_robot, load_scene
 from cspace_planner.engine.cache import STALE_TEMP_AGE, cached_map, remove_stale_temporaries
-from cspace_planner.io.mapfile import MAGIC
 from cspace_planner.engine.cmap import CSpaceMap
+from cspace_planner.io.mapfile import MAGIC
 
 RES = 24
 
@@ -43,11 +43,11 @@ def test_a_header_flipped_entry_is_rebuilt_with_one_warning(robot, tmp_path, cap
     first, reused, path = cached_map(chain, scene, resolution=RES, folder=tmp_path)
     assert not reused and path.is_file()
     data = path.read_bytes()
-    head_len = struct.unpack("<Q", data[len(MAGIC) + 4:len(MAGIC) + 12])[0]
-    text = data[len(MAGIC) + 12:len(MAGIC) + 12 + head_len]
+    head_len = struct.unpack("<Q", data[len(MAGIC) + 4 : len(MAGIC) + 12])[0]
+    text = data[len(MAGIC) + 12 : len(MAGIC) + 12 + head_len]
     pos = len(MAGIC) + 12 + text.index(b'"upper": [') + len(b'"upper": [')  # first digit of a limit
-    assert data[pos:pos + 1].isdigit()
-    flipped = data[:pos] + (b"1" if data[pos:pos + 1] != b"1" else b"2") + data[pos + 1:]
+    assert data[pos : pos + 1].isdigit()
+    flipped = data[:pos] + (b"1" if data[pos : pos + 1] != b"1" else b"2") + data[pos + 1 :]
     path.write_bytes(flipped)
     caplog.set_level(logging.WARNING)
     again, reused, path2 = cached_map(chain, scene, resolution=RES, folder=tmp_path)
@@ -67,11 +67,15 @@ def test_a_version_1_entry_is_rebuilt_with_one_warning(robot, tmp_path, caplog):
     # the same map in the layout of format 1 (no checksum over the header), at the entry's name
     bits = np.packbits(first.free.reshape(-1)).tobytes()
     labels = zlib.compress(first.level.tobytes())
-    header = {"joint_names": list(first.joint_names), "lower": first.lower.tolist(), "upper": first.upper.tolist(),
-              "shape": list(first.shape), "wrap": first.wrap.tolist(), "meta": json.loads(json.dumps(
-                  {k: v for k, v in first.meta.items() if k != "file"})),
-              "payload": {"bits": len(bits), "labels": len(labels),
-                          "sha256": hashlib.sha256(bits + labels).hexdigest()}}
+    header = {
+        "joint_names": list(first.joint_names),
+        "lower": first.lower.tolist(),
+        "upper": first.upper.tolist(),
+        "shape": list(first.shape),
+        "wrap": first.wrap.tolist(),
+        "meta": json.loads(json.dumps({k: v for k, v in first.meta.items() if k != "file"})),
+        "payload": {"bits": len(bits), "labels": len(labels), "sha256": hashlib.sha256(bits + labels).hexdigest()},
+    }
     head = json.dumps(header, sort_keys=True).encode()
     path.write_bytes(MAGIC + struct.pack("<IQ", 1, len(head)) + head + bits + labels)
     caplog.set_level(logging.WARNING)
@@ -156,11 +160,11 @@ def reseal(path, change):
     (the checksum is unkeyed: anyone who can write the file can recompute it)."""
     data = path.read_bytes()
     fixed = len(MAGIC) + 12
-    head_len = struct.unpack("<Q", data[len(MAGIC) + 4:fixed])[0]
-    header = json.loads(data[fixed:fixed + head_len])
+    head_len = struct.unpack("<Q", data[len(MAGIC) + 4 : fixed])[0]
+    header = json.loads(data[fixed : fixed + head_len])
     change(header)
     head = json.dumps(header).encode()
-    body = MAGIC + struct.pack("<IQ", 2, len(head)) + head + data[fixed + head_len:-32]
+    body = MAGIC + struct.pack("<IQ", 2, len(head)) + head + data[fixed + head_len : -32]
     path.write_bytes(body + hashlib.sha256(body).digest())
 
 
@@ -184,8 +188,9 @@ def test_an_entry_of_another_grid_shape_is_rebuilt_with_one_warning(robot, tmp_p
     assert CSpaceMap.load(path).shape == (RES, RES)
 
 
-@pytest.mark.parametrize("kind", ["symlink to /dev/null", "symlink to a file elsewhere", "dangling symlink",
-                                  "empty folder"])
+@pytest.mark.parametrize(
+    "kind", ["symlink to /dev/null", "symlink to a file elsewhere", "dangling symlink", "empty folder"]
+)
 def test_an_entry_that_is_not_a_regular_file_is_replaced_by_one(robot, tmp_path, caplog, kind):
     """Cache entries are the cache's own regular files: a symlink (or an empty folder) at an
     entry's path is removed and the entry written there as a regular file, with one warning;
@@ -199,8 +204,13 @@ def test_an_entry_that_is_not_a_regular_file_is_replaced_by_one(robot, tmp_path,
     if kind == "empty folder":
         path.mkdir()
     else:
-        path.symlink_to({"symlink to /dev/null": "/dev/null", "symlink to a file elsewhere": str(elsewhere),
-                         "dangling symlink": str(tmp_path / "missing" / "x")}[kind])
+        path.symlink_to(
+            {
+                "symlink to /dev/null": "/dev/null",
+                "symlink to a file elsewhere": str(elsewhere),
+                "dangling symlink": str(tmp_path / "missing" / "x"),
+            }[kind]
+        )
     caplog.set_level(logging.WARNING)
     cmap, reused, out = cached_map(chain, scene, resolution=RES, folder=folder)
     warned = warnings_of(caplog)

@@ -2,23 +2,41 @@
 
 from __future__ import annotations
 
+import errno
+import hashlib
+import json
+import math
+import os
+import signal
+import stat
+import struct
+import subprocess
+import sys
+import time
+import tracemalloc
+import zlib
+from pathlib import Path
+
 import numpy as np
 import pytest
 
+import cspace_planner.io.mapfile as mapfile_mod
 from cspace_planner import MapError
+from cspace_planner.engine.cmap import LIMIT_MAX, CSpaceMap
+from cspace_planner.io.atomic import atomic_write
 from cspace_planner.io.mapfile import FORMAT_VERSION, MAGIC
-from cspace_planner.engine.cmap import CSpaceMap
 
 
 def make_map(rng, shape=(16, 12, 10), wrap=(False, True, False)):
     free = rng.random(shape) > 0.4
-    lower = np.array([-1.0, -np.pi, 0.0])[:len(shape)]
-    upper = np.array([2.0, np.pi, 0.3])[:len(shape)]
+    lower = np.array([-1.0, -np.pi, 0.0])[: len(shape)]
+    upper = np.array([2.0, np.pi, 0.3])[: len(shape)]
     level = np.where(free, 0, rng.integers(1, 4, size=shape)).astype(np.uint8)
-    levels = [{"level": 1, "joint": "a", "rows_total": 1, "rows_evaluated": 1, "rows_pruned": 0, "points": 9,
-               "time_s": 0.1}]
+    levels = [
+        {"level": 1, "joint": "a", "rows_total": 1, "rows_evaluated": 1, "rows_pruned": 0, "points": 9, "time_s": 0.1}
+    ]
     meta = {"robot_digest": "r" * 64, "scene_digest": "s" * 64, "stats": {"levels": levels}}
-    return CSpaceMap(free, ["a", "b", "c"][:len(shape)], lower, upper, wrap=wrap[:len(shape)], level=level, meta=meta)
+    return CSpaceMap(free, ["a", "b", "c"][: len(shape)], lower, upper, wrap=wrap[: len(shape)], level=level, meta=meta)
 
 
 def reference_free(cmap, q):
@@ -112,7 +130,7 @@ def test_bad_files_raise_map_error(rng, tmp_path):
         "truncated": good[: len(good) // 2],
         "truncated_header": good[: len(MAGIC) + 20],
         "corrupted_bit": good[:-40] + bytes([good[-40] ^ 0x10]) + good[-39:],
-        "other_version": MAGIC + (FORMAT_VERSION + 1).to_bytes(4, "little") + good[len(MAGIC) + 4:],
+        "other_version": MAGIC + (FORMAT_VERSION + 1).to_bytes(4, "little") + good[len(MAGIC) + 4 :],
         "padded": good + b"\0",
     }
     for name, data in cases.items():
@@ -150,32 +168,13 @@ def test_save_is_atomic(rng, tmp_path, monkeypatch):
 
 # -- integrity of the whole file ---------------------------------------------------------------
 
-import errno
-import hashlib
-import json
-import math
-import os
-import signal
-import stat
-import struct
-import subprocess
-import sys
-import time
-import tracemalloc
-import zlib
-from pathlib import Path
-
-import cspace_planner.io.mapfile as mapfile_mod
-from cspace_planner.engine.cmap import LIMIT_MAX
-from cspace_planner.io.atomic import atomic_write
-
 FIXED = len(MAGIC) + 12  # magic, uint32 version, uint64 header length
 
 
 def split_file(data: bytes):
     """(header dict, payload bytes) of a version-2 file, read by hand from the documented layout."""
-    head_len = struct.unpack("<Q", data[len(MAGIC) + 4:FIXED])[0]
-    return json.loads(data[FIXED:FIXED + head_len]), data[FIXED + head_len:-32]
+    head_len = struct.unpack("<Q", data[len(MAGIC) + 4 : FIXED])[0]
+    return json.loads(data[FIXED : FIXED + head_len]), data[FIXED + head_len : -32]
 
 
 def seal(header: dict, payload: bytes, version: int = 2) -> bytes:
@@ -191,9 +190,15 @@ def version_1_file(cmap) -> bytes:
     bits = np.packbits(cmap.free.reshape(-1)).tobytes()
     labels = zlib.compress(cmap.level.tobytes())
     payload = bits + labels
-    header = {"joint_names": list(cmap.joint_names), "lower": cmap.lower.tolist(), "upper": cmap.upper.tolist(),
-              "shape": list(cmap.shape), "wrap": cmap.wrap.tolist(), "meta": {},
-              "payload": {"bits": len(bits), "labels": len(labels), "sha256": hashlib.sha256(payload).hexdigest()}}
+    header = {
+        "joint_names": list(cmap.joint_names),
+        "lower": cmap.lower.tolist(),
+        "upper": cmap.upper.tolist(),
+        "shape": list(cmap.shape),
+        "wrap": cmap.wrap.tolist(),
+        "meta": {},
+        "payload": {"bits": len(bits), "labels": len(labels), "sha256": hashlib.sha256(payload).hexdigest()},
+    }
     head = json.dumps(header, sort_keys=True).encode()
     return MAGIC + struct.pack("<IQ", 1, len(head)) + head + payload
 
@@ -209,7 +214,7 @@ def load_error(tmp_path, data: bytes, name="bad.cspace") -> str:
 
 def test_the_file_ends_with_a_sha256_of_everything_before_it(rng, tmp_path):
     data = make_map(rng).save(tmp_path / "m.cspace").read_bytes()
-    assert FORMAT_VERSION == 2 and struct.unpack("<I", data[len(MAGIC):len(MAGIC) + 4])[0] == 2
+    assert FORMAT_VERSION == 2 and struct.unpack("<I", data[len(MAGIC) : len(MAGIC) + 4])[0] == 2
     assert hashlib.sha256(data[:-32]).digest() == data[-32:]
     header, payload = split_file(data)
     assert len(payload) == header["payload"]["bits"] + header["payload"]["labels"]
@@ -218,11 +223,11 @@ def test_the_file_ends_with_a_sha256_of_everything_before_it(rng, tmp_path):
 def test_every_changed_byte_of_header_and_payload_is_refused(rng, tmp_path):
     cmap = make_map(rng, shape=(6, 5, 4))
     data = cmap.save(tmp_path / "m.cspace").read_bytes()
-    head_end = FIXED + struct.unpack("<Q", data[len(MAGIC) + 4:FIXED])[0]
+    head_end = FIXED + struct.unpack("<Q", data[len(MAGIC) + 4 : FIXED])[0]
     path = tmp_path / "flipped.cspace"
     for pos in range(len(data)):
         for bit in (0x01, 0x80):
-            path.write_bytes(data[:pos] + bytes([data[pos] ^ bit]) + data[pos + 1:])
+            path.write_bytes(data[:pos] + bytes([data[pos] ^ bit]) + data[pos + 1 :])
             with pytest.raises(MapError) as info:
                 CSpaceMap.load(path)
             assert str(path) in str(info.value), (pos, bit)
@@ -274,6 +279,7 @@ def test_resealed_headers_with_bad_values_are_refused(rng, tmp_path):
                 h[key] = value
             else:
                 h[key][index] = value
+
         return change
 
     cases = {
@@ -288,7 +294,7 @@ def test_resealed_headers_with_bad_values_are_refused(rng, tmp_path):
         "negative_shape": (setter("shape", -16, 0), "shape"),
         "float_shape": (setter("shape", 16.0, 0), "shape"),
         "bool_shape": (setter("shape", True, 2), "shape"),
-        "absurd_shape": (setter("shape", [2 ** 40, 2 ** 40, 2 ** 40]), "cannot fit"),
+        "absurd_shape": (setter("shape", [2**40, 2**40, 2**40]), "cannot fit"),
         "same_cells_other_bits": (setter("shape", [16, 12, 5]), "bits"),
         "short_shape": (setter("shape", [16, 12]), "a map of 16 x 12 cells"),  # fewer cells: file too large
         "wrap_flip": (setter("wrap", True, 0), "joint 'a'"),  # [-1, 2] is not one turn
@@ -333,10 +339,14 @@ def test_resealed_headers_with_bad_values_are_refused(rng, tmp_path):
 def test_a_resealed_label_stream_must_match_the_grid(rng, tmp_path):
     data = make_map(rng).save(tmp_path / "m.cspace").read_bytes()
     header, payload = split_file(data)
-    bits = payload[:header["payload"]["bits"]]
+    bits = payload[: header["payload"]["bits"]]
     cells = 16 * 12 * 10
-    for name, labels in {"short": zlib.compress(bytes(cells - 1)), "long": zlib.compress(bytes(cells + 1)),
-                         "garbage": b"\x78\x9c" + bytes(40), "trailing": zlib.compress(bytes(cells)) + b"x"}.items():
+    for name, labels in {
+        "short": zlib.compress(bytes(cells - 1)),
+        "long": zlib.compress(bytes(cells + 1)),
+        "garbage": b"\x78\x9c" + bytes(40),
+        "trailing": zlib.compress(bytes(cells)) + b"x",
+    }.items():
         header["payload"]["labels"] = len(labels)
         assert "labels" in load_error(tmp_path, seal(header, bits + labels), name + ".cspace"), name
 
@@ -381,7 +391,7 @@ def bomb_file(tmp_path, shape, inflated: int, name: str):
     bomb = zlib_bomb(inflated)
     header["payload"]["labels"] = len(bomb)
     path = tmp_path / name
-    path.write_bytes(seal(header, payload[:header["payload"]["bits"]] + bomb))
+    path.write_bytes(seal(header, payload[: header["payload"]["bits"]] + bomb))
     return path, len(bomb)
 
 
@@ -415,8 +425,15 @@ def test_labels_that_inflate_to_gigabytes_fail_fast_in_bounded_memory(tmp_path):
 
 
 def test_the_constructor_refuses_bad_grids():
-    ok = dict(free=np.ones((4, 6), bool), joint_names=["a", "b"], lower=[-1.0, -np.pi], upper=[1.0, np.pi],
-              wrap=[False, True], level=None, meta={"margin": 0.01})
+    ok = dict(
+        free=np.ones((4, 6), bool),
+        joint_names=["a", "b"],
+        lower=[-1.0, -np.pi],
+        upper=[1.0, np.pi],
+        wrap=[False, True],
+        level=None,
+        meta={"margin": 0.01},
+    )
 
     def build(**change):
         kw = {**ok, **change}
@@ -460,15 +477,25 @@ def test_the_constructor_refuses_bad_grids():
         "locked_axis": dict(meta={"locked": {"a": 0.0}}),
         "locked_nan": dict(meta={"locked": {"c": float("nan")}}),
         "digest_type": dict(meta={"robot_digest": 12}),
-        "padded_too_big": dict(free=np.ones((1,) * 24, bool), joint_names=list("abcdefghijklmnopqrstuvwx"),
-                               lower=[0.0] * 24, upper=[1.0] * 24, wrap=None),
+        "padded_too_big": dict(
+            free=np.ones((1,) * 24, bool),
+            joint_names=list("abcdefghijklmnopqrstuvwx"),
+            lower=[0.0] * 24,
+            upper=[1.0] * 24,
+            wrap=None,
+        ),
     }
-    for name, change in bad.items():
+    for change in bad.values():
         with pytest.raises(MapError):
             build(**change)
     # accepted forms: 0/1 numbers, integer labels in range, a turn from 0, an old-style meta
-    m = build(free=np.ones((4, 6)), level=np.ones((4, 6), np.int64), lower=[-1.0, 0.0], upper=[1.0, 2 * np.pi],
-              meta={"margin": 0, "self_collision": False, "locked": {"c": 0.5}, "stats": {}})
+    m = build(
+        free=np.ones((4, 6)),
+        level=np.ones((4, 6), np.int64),
+        lower=[-1.0, 0.0],
+        upper=[1.0, 2 * np.pi],
+        meta={"margin": 0, "self_collision": False, "locked": {"c": 0.5}, "stats": {}},
+    )
     assert m.free.dtype == bool and m.level.dtype == np.uint8 and m.meta["locked"] == {"c": 0.5}
     assert math.isclose(float(m.upper[1] - m.lower[1]), 2 * np.pi)
 
@@ -477,6 +504,7 @@ def test_every_map_built_from_a_loaded_file_is_validated(rng, tmp_path, monkeypa
     """load goes through check_grid before allocating, and through the constructor itself."""
     calls = []
     import cspace_planner.engine.cmap as cmap_mod
+
     real = cmap_mod.check_grid
     monkeypatch.setattr(cmap_mod, "check_grid", lambda *a, **k: calls.append(k.get("where")) or real(*a, **k))
     path = make_map(rng).save(tmp_path / "m.cspace")
@@ -507,7 +535,7 @@ def test_a_map_file_is_read_in_memory_bounded_by_its_header(rng, tmp_path):
     assert "checksum" in load_error(tmp_path, at_most.read_bytes(), "at_most2.cspace")
     # a header length beyond MAX_HEADER is refused unread
     data = good.read_bytes()
-    long_head = data[:len(MAGIC) + 4] + struct.pack("<Q", mapfile_mod.MAX_HEADER + 1) + data[FIXED:]
+    long_head = data[: len(MAGIC) + 4] + struct.pack("<Q", mapfile_mod.MAX_HEADER + 1) + data[FIXED:]
     assert "header of %d bytes" % (mapfile_mod.MAX_HEADER + 1) in load_error(tmp_path, long_head, "long.cspace")
 
 
@@ -559,6 +587,7 @@ def test_a_resealed_header_must_agree_with_the_build_record(rng, tmp_path):
         def change(h):
             reshape(h)
             h["meta"].pop(key) if key != "stats.resolution" else h["meta"]["stats"].pop("resolution")
+
         return change
 
     msg = resealed_error(tmp_path, data, reshape, "reshaped")
@@ -578,8 +607,14 @@ def test_a_resealed_header_must_agree_with_the_build_record(rng, tmp_path):
     # the constructor applies the same rule to what it is given
     good = build_record_map(rng)
     with pytest.raises(MapError, match=r"grid shape \[16, 12, 10\] is not the resolution \[12, 16, 10\]"):
-        CSpaceMap(good.free, good.joint_names, good.lower, good.upper, wrap=good.wrap,
-                  meta=dict(good.meta, resolution=[12, 16, 10]))
+        CSpaceMap(
+            good.free,
+            good.joint_names,
+            good.lower,
+            good.upper,
+            wrap=good.wrap,
+            meta=dict(good.meta, resolution=[12, 16, 10]),
+        )
     with pytest.raises(MapError, match="axis 2 is joint 'c'"):
         CSpaceMap(good.free, ["a", "c", "b"], good.lower, good.upper, wrap=good.wrap, meta=good.meta)
     # a meta without a record of the build is not compared
@@ -604,7 +639,7 @@ def test_meta_must_be_json_data(rng, tmp_path):
         "array nan": ({"a": np.array([1.0, np.nan])}, "field a[1] = nan"),
         "int key": ({"d": {1: "x"}}, "field d has a key 1"),
         "bytes": ({"b": b"x"}, "field b holds a bytes"),
-        "huge int": ({"n": 10 ** 5000}, "field n: an integer of 16610 bits"),
+        "huge int": ({"n": 10**5000}, "field n: an integer of 16610 bits"),
         "string array": ({"s": np.array(["x"])}, "field s is an array"),
     }
     for name, (meta, needle) in bad.items():
@@ -612,12 +647,28 @@ def test_meta_must_be_json_data(rng, tmp_path):
             CSpaceMap(**grid, meta=meta)
         assert needle in str(info.value) and str(info.value).startswith("CSpaceMap: meta field"), (name, info.value)
     # accepted: numpy scalars and arrays, tuples, nesting as build_cspace writes it; it round-trips
-    meta = {"stats": {"levels": [], "n": np.int64(3), "t": np.float32(0.5), "v": np.arange(3), "f": np.bool_(True),
-                      "pair": ("a", "b"), "deep": [[[{"x": None}]]]}}
+    meta = {
+        "stats": {
+            "levels": [],
+            "n": np.int64(3),
+            "t": np.float32(0.5),
+            "v": np.arange(3),
+            "f": np.bool_(True),
+            "pair": ("a", "b"),
+            "deep": [[[{"x": None}]]],
+        }
+    }
     m = CSpaceMap(**grid, meta=meta)
     back = CSpaceMap.load(m.save(tmp_path / "ok.cspace")).meta["stats"]
-    assert back == {"levels": [], "n": 3, "t": 0.5, "v": [0, 1, 2], "f": True, "pair": ["a", "b"],
-                    "deep": [[[{"x": None}]]]}
+    assert back == {
+        "levels": [],
+        "n": 3,
+        "t": 0.5,
+        "v": [0, 1, 2],
+        "f": True,
+        "pair": ["a", "b"],
+        "deep": [[[{"x": None}]]],
+    }
     # a value put into meta after construction: to_bytes names it
     m.meta["later"] = {"z": object()}
     with pytest.raises(MapError, match="CSpaceMap.to_bytes: meta field later.z holds a object"):
@@ -630,6 +681,7 @@ def test_meta_must_be_json_data(rng, tmp_path):
 
 # -- atomic_write: Unix conventions -----------------------------------------------------------
 
+
 def only(folder):
     return sorted(p.name for p in folder.iterdir())
 
@@ -638,11 +690,13 @@ def only(folder):
 def renames_stay_in(tmp_path, monkeypatch):
     """os.replace / os.rename refuse any destination outside tmp_path: a writer that wrongly
     renamed over a device or /dev/stdout (these tests may run as root) fails instead."""
+
     def guarded(real):
         def rename(src, dst, *a, **k):
             if not os.path.realpath(os.path.dirname(os.path.abspath(dst))).startswith(str(tmp_path)):
                 raise PermissionError(errno.EPERM, "test guard: rename onto %s" % dst)
             return real(src, dst, *a, **k)
+
         return rename
 
     monkeypatch.setattr(os, "replace", guarded(os.replace))
@@ -758,11 +812,13 @@ def test_dev_stdout_reaches_the_pipe(tmp_path, name):
     link.symlink_to("/dev/stdout")
     where = str(link) if name == "link" else name
     # renames are refused in the child: a writer that wrongly renamed over /dev/stdout fails
-    code = ("import os\n"
-            "def refuse(*a, **k): raise PermissionError('test guard: rename %%r' %% (a,))\n"
-            "os.replace = os.rename = refuse\n"
-            "from cspace_planner.io.atomic import atomic_write\n"
-            "atomic_write(%r, b'to stdout')\n" % where)
+    code = (
+        "import os\n"
+        "def refuse(*a, **k): raise PermissionError('test guard: rename %%r' %% (a,))\n"
+        "os.replace = os.rename = refuse\n"
+        "from cspace_planner.io.atomic import atomic_write\n"
+        "atomic_write(%r, b'to stdout')\n" % where
+    )
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, timeout=60)
     assert run.returncode == 0 and run.stdout == b"to stdout", run.stderr
     assert link.is_symlink() and only(tmp_path) == ["link"]
@@ -785,7 +841,7 @@ def test_a_full_disk_leaves_nothing_half_written(tmp_path, monkeypatch, renames_
         calls.append(len(data))
         if len(calls) > 1:
             raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
-        return real_write(fd, bytes(data[:len(data) // 2]))
+        return real_write(fd, bytes(data[: len(data) // 2]))
 
     monkeypatch.setattr(mapfile_mod.os, "write", filling)
     with pytest.raises(OSError) as info:
@@ -813,15 +869,28 @@ def test_a_folder_or_a_missing_folder_is_an_os_error(tmp_path):
 
 # -- is_free of one configuration: the compiled and the Python lookup ----------------------------------
 
+
 def _lookup_cases(rng):
     """Maps with continuous and bounded joints, and configurations that probe every edge: uniform,
     exactly on cell boundaries and the limits, a hair either side of them, many turns out on the
     continuous joints, outside the limits, NaN and inf."""
-    maps = [CSpaceMap(rng.random((7, 5)) < 0.5, ["a", "b"], [-1.0, 0.0], [2.0, 0.5]),
-            CSpaceMap(rng.random((6, 4, 5)) < 0.5, ["a", "b", "c"], [-np.pi, -1.0, 0.0], [np.pi, 1.0, 3.0],
-                      wrap=[True, False, False]),
-            CSpaceMap(rng.random((3, 4, 5, 6)) < 0.5, ["a", "b", "c", "d"], [-1.0, -np.pi, 0.0, -0.3],
-                      [1.0, np.pi, 0.2, 0.3], wrap=[False, True, False, False])]
+    maps = [
+        CSpaceMap(rng.random((7, 5)) < 0.5, ["a", "b"], [-1.0, 0.0], [2.0, 0.5]),
+        CSpaceMap(
+            rng.random((6, 4, 5)) < 0.5,
+            ["a", "b", "c"],
+            [-np.pi, -1.0, 0.0],
+            [np.pi, 1.0, 3.0],
+            wrap=[True, False, False],
+        ),
+        CSpaceMap(
+            rng.random((3, 4, 5, 6)) < 0.5,
+            ["a", "b", "c", "d"],
+            [-1.0, -np.pi, 0.0, -0.3],
+            [1.0, np.pi, 0.2, 0.3],
+            wrap=[False, True, False, False],
+        ),
+    ]
     for cmap in maps:
         n, lo, hi, w = cmap.ndim, cmap.lower, cmap.upper, cmap.cell_size
         Q = [rng.uniform(lo - 0.2 * (hi - lo), hi + 0.2 * (hi - lo), (400, n))]
@@ -854,8 +923,11 @@ def test_is_free_answers_as_the_cell_of_the_configuration(compiled, rng):
                 # a continuous joint within an ulp of its seam (lower ≡ upper): the point is in the
                 # first cell and in the last, and the compiled lookup may read either
                 idx = list(cmap.cell_of(Q[k]))
-                seam = [j for j in np.flatnonzero(cmap.wrap)
-                        if abs(np.mod(Q[k][j] - cmap.lower[j] + 1e-12, 2 * np.pi)) < 1e-11]
+                seam = [
+                    j
+                    for j in np.flatnonzero(cmap.wrap)
+                    if abs(np.mod(Q[k][j] - cmap.lower[j] + 1e-12, 2 * np.pi)) < 1e-11
+                ]
                 assert compiled and seam, (Q[k], idx, got[k], expected[k])
                 for j in seam:
                     idx[j] = cmap.shape[j] - 1 - idx[j]
@@ -869,9 +941,11 @@ def test_is_free_answers_as_the_cell_of_the_configuration(compiled, rng):
             assert cmap.is_free_batch(Q[:400]).tolist() == expected[:400]
             inside = [q for q in Q[:400] if np.all((q >= cmap.lower) & (q <= cmap.upper))]
             for q in inside:
-                t = [(Fraction(float(x)) - Fraction(float(lo))) * n / (Fraction(float(hi)) - Fraction(float(lo)))
-                     for x, lo, hi, n in zip(q, cmap.lower, cmap.upper, cmap.shape)]
-                if all(abs(v - round(v)) > Fraction(1, 10 ** 6) for v in t):  # clear of every boundary
+                t = [
+                    (Fraction(float(x)) - Fraction(float(lo))) * n / (Fraction(float(hi)) - Fraction(float(lo)))
+                    for x, lo, hi, n in zip(q, cmap.lower, cmap.upper, cmap.shape)
+                ]
+                if all(abs(v - round(v)) > Fraction(1, 10**6) for v in t):  # clear of every boundary
                     assert cmap.is_free(q) == bool(cmap.free[tuple(int(v) for v in t)])
 
 

@@ -9,9 +9,9 @@ configurations inside it, not the bound's own algebra.
 import numpy as np
 import pytest
 
-from cspace_planner.io.bundled import data_dir
 from cspace_planner.engine.levels import motion_bound, plan_level
 from cspace_planner.engine.options import EngineOptions
+from cspace_planner.io.bundled import data_dir
 from cspace_planner.io.robot import load_robot
 
 
@@ -23,7 +23,7 @@ def _axes(chain, k, frames):
 def _moved(chain, k, c, deltas, local):
     """World positions (s, m, 3) of points fixed in F_{k-1} with the prefix joints at c + deltas."""
     Q = np.repeat(c[None], len(deltas), axis=0)
-    Q[:, :k - 1] += deltas
+    Q[:, : k - 1] += deltas
     fq = chain.fk(Q)[:, k - 1]
     return np.einsum("sij,mj->smi", fq[:, :3, :3], local) + fq[:, None, :3, 3]
 
@@ -54,8 +54,10 @@ def test_bound_covers_every_motion_inside_the_cell(robot, k, res):
         bound = motion_bound(level, pts, _axes(chain, k, f0))
         # the sum bound: every joint's own travel, h_j times the distance to its axis (the axis
         # distance from the point-line formula, not from the code under test)
-        l1 = sum(h[j] * (np.linalg.norm(np.cross(u, pts - a), axis=1) if level.prefix_revolute[j] else 1.0)
-                 for j, (a, u) in enumerate(_axes(chain, k, f0)))
+        l1 = sum(
+            h[j] * (np.linalg.norm(np.cross(u, pts - a), axis=1) if level.prefix_revolute[j] else 1.0)
+            for j, (a, u) in enumerate(_axes(chain, k, f0))
+        )
         tighter += int(np.sum(bound < 0.95 * l1))
         deltas = np.vstack([corners, rng.uniform(-1.0, 1.0, size=(200, k - 1))]) * h
         worst = np.linalg.norm(_moved(chain, k, c, deltas, local) - pts[None], axis=2).max(axis=0)

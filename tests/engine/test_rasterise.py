@@ -87,8 +87,9 @@ def true_surface_in_window(shape, pose, centre, radius, rng, m=30000) -> np.ndar
     pts = closest_surface_point(shape, np.vstack([ball, whole]))
     if shape.kind is ShapeKind.MESH:
         mesh = trimesh.Trimesh(shape.vertices, shape.faces, process=False)
-        pts = np.vstack([pts, trimesh.sample.sample_surface(mesh, 40 * m, seed=int(rng.integers(1 << 30)))[0],
-                         shape.vertices])
+        pts = np.vstack(
+            [pts, trimesh.sample.sample_surface(mesh, 40 * m, seed=int(rng.integers(1 << 30)))[0], shape.vertices]
+        )
     pts = pts[np.linalg.norm(pts - c_local, axis=1) <= radius]
     return pts @ pose[:3, :3].T + pose[:3, 3]
 
@@ -139,7 +140,8 @@ def test_every_surface_point_in_the_window_is_covered(name):
         worst = np.argmax(d)
         assert d[worst] <= cover * (1 + 1e-9) + 1e-12, (
             "%s trial %d: surface point %s in the window is %.4g from the nearest sample, "
-            "cover %.4g" % (name, trial, truth[worst], d[worst], cover))
+            "cover %.4g" % (name, trial, truth[worst], d[worst], cover)
+        )
         # nothing far outside the window (boxes: its bounding cube)
         reach = radius * (np.sqrt(3) if shape.kind is ShapeKind.BOX else 1.0) + cover
         assert np.linalg.norm(got - centre, axis=1).max() <= reach * (1 + 1e-9)
@@ -228,16 +230,20 @@ def test_a_1000_m_shape_in_a_1_m_window_is_cheap(name):
     assert cKDTree(got).query(truth)[0].max() <= cover * (1 + 1e-9)
 
 
-@pytest.mark.parametrize("shape", [Shape.sphere(1000.0), Shape.cylinder(1000.0, 1000.0), Shape.cone(1000.0, 1000.0),
-                                   Shape.box((1e3, 1e3, 1e3))], ids=lambda s: s.kind.value)
+@pytest.mark.parametrize(
+    "shape",
+    [Shape.sphere(1000.0), Shape.cylinder(1000.0, 1000.0), Shape.cone(1000.0, 1000.0), Shape.box((1e3, 1e3, 1e3))],
+    ids=lambda s: s.kind.value,
+)
 def test_too_much_surface_is_a_build_error_not_a_memory_error(shape):
     centre = np.array([0.0, 0.0, 0.0])
     for window in ((centre, 1000.0), None):
         with pytest.raises(BuildError, match=r"needs more than \d+ surface sample points") as err:
-            _, elapsed, peak = _measure(lambda: rasterise.surface_samples(shape, np.eye(4), 1e-3, window=window))
+            _, elapsed, peak = _measure(lambda w=window: rasterise.surface_samples(shape, np.eye(4), 1e-3, window=w))
         assert shape.kind.value in str(err.value) and "0.001 m" in str(err.value)
-    _, elapsed, peak = _measure(lambda: pytest.raises(
-        BuildError, rasterise.surface_samples, shape, np.eye(4), 1e-3, (centre, 1000.0)))
+    _, elapsed, peak = _measure(
+        lambda: pytest.raises(BuildError, rasterise.surface_samples, shape, np.eye(4), 1e-3, (centre, 1000.0))
+    )
     assert elapsed < 1.0 and peak < 50e6
 
 
@@ -263,8 +269,11 @@ def test_bundled_map_stays_certified(rng):
     assert assert_certified(chain, scene, cmap, rng, n_uniform=4000, n_boundary=4000) > 0
 
 
-@pytest.mark.parametrize("shape", [Shape.sphere(1000.0), Shape.cylinder(1000.0, 100.0), Shape.cone(1000.0, 1000.0)],
-                         ids=lambda s: s.kind.value)
+@pytest.mark.parametrize(
+    "shape",
+    [Shape.sphere(1000.0), Shape.cylinder(1000.0, 100.0), Shape.cone(1000.0, 1000.0)],
+    ids=lambda s: s.kind.value,
+)
 def test_a_map_beside_a_1000_m_obstacle(shape, rng):
     """A map build with a huge obstacle whose surface passes 0.45 m from the robot's base
     completes quickly and is certified."""

@@ -12,9 +12,9 @@ import os
 
 import numpy as np
 import pytest
+from conftest import in_ci
 
 from cspace_planner import backend
-from conftest import in_ci
 from cspace_planner.bench.suite import load
 from cspace_planner.engine.build import build_cspace
 from cspace_planner.engine.rows import bin_geometry, bin_ints
@@ -32,9 +32,11 @@ def compiled():
 
 # revolute rows and levels (paper_arm, arm6 with a twisted chain), a prismatic level and a
 # prismatic row (scara: joint 3 slides, joint 4 turns after it), self-collision pairs (arm6)
-CASES = [("paper_arm.urdf", {}, "paper_case.yaml", 64), ("arm6.urdf", {"joints": ["joint_1", "joint_2", "joint_3"]},
-                                                         "shelf.yaml", 48),
-         ("scara.urdf", {}, "scara_bins.yaml", 24)]
+CASES = [
+    ("paper_arm.urdf", {}, "paper_case.yaml", 64),
+    ("arm6.urdf", {"joints": ["joint_1", "joint_2", "joint_3"]}, "shelf.yaml", 48),
+    ("scara.urdf", {}, "scara_bins.yaml", 24),
+]
 
 
 @pytest.mark.parametrize("robot,kwargs,scene,res", CASES)
@@ -61,9 +63,22 @@ def _one_row(pts, n_fft, n_a=8, n_b=8, size=0.5, lo_b=-2.0):
     ints = bin_ints(prismatic=False, n_a=n_a, n_b=n_b, n_zb=0, n_fft=n_fft, stride=n_a * n_b, n_groups=n_a * n_b)
     table = np.arange(n_a * n_b, dtype=np.int64)  # every bin its own group
     out_bin, out_slot = np.empty(m, np.int64), np.empty(m, np.int64)
-    kept = bin_pairs(np.ascontiguousarray(pts, dtype=np.float64), np.zeros(m, np.int64), np.arange(m, dtype=np.int64),
-                     np.ones(m, np.int64), np.zeros(m, np.int64), np.zeros(1, np.int64), np.ones(1), np.zeros(1),
-                     np.zeros(1), geom, ints, table, out_bin, out_slot)
+    kept = bin_pairs(
+        np.ascontiguousarray(pts, dtype=np.float64),
+        np.zeros(m, np.int64),
+        np.arange(m, dtype=np.int64),
+        np.ones(m, np.int64),
+        np.zeros(m, np.int64),
+        np.zeros(1, np.int64),
+        np.ones(1),
+        np.zeros(1),
+        np.zeros(1),
+        geom,
+        ints,
+        table,
+        out_bin,
+        out_slot,
+    )
     return kept, out_bin[:kept], out_slot[:kept]
 
 
@@ -76,8 +91,18 @@ def test_angle_bins_match_atan2(compiled, n_fft):
     # and at 1e-7 … 1e-3 rad from every boundary, where the fast angle's error (<= 1e-5) could pick
     # the wrong bin if the guard band around the boundaries did not hand over to atan2
     near = (edges[:, None] + np.geomspace(1e-7, 1e-3, 9)[None] * np.array([[1.0], [-1.0]])[:, :, None]).ravel()
-    phi = np.concatenate([rng.uniform(0, 2 * np.pi, 20000), edges, np.nextafter(edges, 10.0),
-                          np.nextafter(edges, -10.0), edges + 1e-9, edges - 1e-9, near, np.arange(8) * np.pi / 4])
+    phi = np.concatenate(
+        [
+            rng.uniform(0, 2 * np.pi, 20000),
+            edges,
+            np.nextafter(edges, 10.0),
+            np.nextafter(edges, -10.0),
+            edges + 1e-9,
+            edges - 1e-9,
+            near,
+            np.arange(8) * np.pi / 4,
+        ]
+    )
     rho = rng.uniform(0.01, 3.9, len(phi))
     pts = np.column_stack([rho * np.cos(phi), rho * np.sin(phi), rng.uniform(-1.9, 1.9, len(phi))])
     kept, got_bin, slot = _one_row(pts, n_fft)
@@ -92,10 +117,14 @@ def test_angle_bins_match_atan2(compiled, n_fft):
 
 
 def test_pairs_outside_the_bins_are_dropped(compiled):
-    pts = np.array([[5.0, 0.0, 0.0],  # beyond the radial bins
-                    [1.0, 0.0, 2.5],  # above the axial bins
-                    [1.0, 0.0, -2.5],  # below
-                    [1.0, 0.5, 0.0]])  # kept: rho 1.12, phi 0.46 rad
+    pts = np.array(
+        [
+            [5.0, 0.0, 0.0],  # beyond the radial bins
+            [1.0, 0.0, 2.5],  # above the axial bins
+            [1.0, 0.0, -2.5],  # below
+            [1.0, 0.5, 0.0],
+        ]
+    )  # kept: rho 1.12, phi 0.46 rad
     kept, b, slot = _one_row(pts, 16)
     assert kept == 1 and b[0] == 1 and slot[0] == 2 * 8 + 4
 
@@ -109,23 +138,68 @@ def test_bad_buffers_are_refused(compiled):
     ints = bin_ints(prismatic=False, n_a=1, n_b=1, n_zb=0, n_fft=4, stride=1, n_groups=1)
     table, out = np.zeros(1, np.int64), np.empty(2, np.int64)
     with pytest.raises(TypeError, match="pts"):
-        bin_pairs(pts.astype(np.float32), i, i, i, i, np.zeros(1, np.int64), one, one, one, geom, ints, table, out,
-                  out.copy())
+        bin_pairs(
+            pts.astype(np.float32), i, i, i, i, np.zeros(1, np.int64), one, one, one, geom, ints, table, out, out.copy()
+        )
     with pytest.raises(TypeError, match="cls"):
-        bin_pairs(pts, i.astype(np.int32), i, i, i, np.zeros(1, np.int64), one, one, one, geom, ints, table, out,
-                  out.copy())
+        bin_pairs(
+            pts, i.astype(np.int32), i, i, i, np.zeros(1, np.int64), one, one, one, geom, ints, table, out, out.copy()
+        )
     with pytest.raises(IndexError):  # point 5 of 2
-        bin_pairs(pts, i, np.array([5, 0]), np.ones(2, np.int64), i, np.zeros(1, np.int64), one, one, one, geom, ints,
-                  table, out, out.copy())
+        bin_pairs(
+            pts,
+            i,
+            np.array([5, 0]),
+            np.ones(2, np.int64),
+            i,
+            np.zeros(1, np.int64),
+            one,
+            one,
+            one,
+            geom,
+            ints,
+            table,
+            out,
+            out.copy(),
+        )
     with pytest.raises(IndexError):  # rows 0..1 of a one-row parent
-        bin_pairs(pts, i, i, np.array([2, 0]), i, np.zeros(1, np.int64), one, one, one, geom, ints, table, out,
-                  out.copy())
+        bin_pairs(
+            pts, i, i, np.array([2, 0]), i, np.zeros(1, np.int64), one, one, one, geom, ints, table, out, out.copy()
+        )
     with pytest.raises(ValueError, match="too short"):
-        bin_pairs(pts, i, i, np.ones(2, np.int64), i, np.zeros(1, np.int64), one, one, one, geom, ints, table,
-                  out[:1], out[:1].copy())
+        bin_pairs(
+            pts,
+            i,
+            i,
+            np.ones(2, np.int64),
+            i,
+            np.zeros(1, np.int64),
+            one,
+            one,
+            one,
+            geom,
+            ints,
+            table,
+            out[:1],
+            out[:1].copy(),
+        )
     with pytest.raises(IndexError, match="class"):
-        bin_pairs(pts, np.array([0, 3]), i, np.ones(2, np.int64), i, np.zeros(1, np.int64), one, one, one, geom, ints,
-                  table, out, out.copy())
+        bin_pairs(
+            pts,
+            np.array([0, 3]),
+            i,
+            np.ones(2, np.int64),
+            i,
+            np.zeros(1, np.int64),
+            one,
+            one,
+            one,
+            geom,
+            ints,
+            table,
+            out,
+            out.copy(),
+        )
     spec = np.ones((3, 5), np.complex64)
     spectra = np.ones((2, 5), np.complex64)
     acc = np.empty((2, 5), np.complex64)

@@ -13,14 +13,21 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-
 from conftest import ROBOTS, SCENES
+
 from cspace_planner import CSpaceMap, ExactChecker, load_robot, load_scene
 from cspace_planner.engine import rasterise
 from cspace_planner.engine.levels import build_profiles, plan_level, set_bins
 from cspace_planner.engine.options import EngineOptions
-from cspace_planner.engine.rows import (ClassSamples, LevelRows, Region, by_owner, cull_region, gather_points,
-                                        parent_cells)
+from cspace_planner.engine.rows import (
+    ClassSamples,
+    LevelRows,
+    Region,
+    by_owner,
+    cull_region,
+    gather_points,
+    parent_cells,
+)
 
 CASES = {  # robot, load_robot keywords, scene, level k, resolution
     "planar_3r-level2": ("planar_3r.urdf", {}, "planar_maze.yaml", 2, (20, 24, 8)),
@@ -50,7 +57,7 @@ def world_rows(chain, scene, k, res, options=None):
 def evaluate_all(rows, chain, res, k):
     """Every row of level k evaluated: (hit (N_1, ..., N_k) bool, statistics)."""
     res = np.asarray(res)
-    free = np.ones(tuple(res[:k - 1]), dtype=bool)
+    free = np.ones(tuple(res[: k - 1]), dtype=bool)
     reps = [np.arange(int(n)) for n in res]
     return rows.evaluate(free, reps, chain.lower.astype(float), res)
 
@@ -61,7 +68,7 @@ def inside_cells(lo, width, cells, m, rng):
     pick = cells[rng.integers(0, len(cells), size=m)]
     u = rng.random((m, cells.shape[1]))
     snap = rng.random((m // 2, cells.shape[1])) < 0.5
-    u[:m // 2][snap] = rng.choice([0.0, 1.0, 1e-9, 1 - 1e-9], size=int(snap.sum()))
+    u[: m // 2][snap] = rng.choice([0.0, 1.0, 1e-9, 1 - 1e-9], size=int(snap.sum()))
     return lo + (pick + u) * width, pick
 
 
@@ -86,7 +93,7 @@ def test_a_rows_cells_hold_every_contact_of_body_k(case, rng):
     scene = load_scene(SCENES / scene_file)
     rows = world_rows(chain, scene, k, res)
     hit, stats = evaluate_all(rows, chain, res, k)
-    assert hit.shape == tuple(res[:k]) and stats["rows_evaluated"] == int(np.prod(res[:k - 1]))
+    assert hit.shape == tuple(res[:k]) and stats["rows_evaluated"] == int(np.prod(res[: k - 1]))
     assert 0.02 < hit.mean() < 0.98, hit.mean()
     width = (chain.upper[:k] - chain.lower[:k]) / np.asarray(res[:k])
     # free cells next to colliding ones, along any axis (no wrap: a missing neighbour is free)
@@ -112,8 +119,9 @@ def test_rows_evaluated_in_threads_and_small_batches_are_the_same(rng):
     chain = load_robot(ROBOTS / robot, **kwargs)
     scene = load_scene(SCENES / scene_file)
     one, _ = evaluate_all(world_rows(chain, scene, k, res), chain, res, k)
-    many, _ = evaluate_all(world_rows(chain, scene, k, res, EngineOptions(threads=3, flush_rows=3, pair_budget=5000)),
-                           chain, res, k)
+    many, _ = evaluate_all(
+        world_rows(chain, scene, k, res, EngineOptions(threads=3, flush_rows=3, pair_budget=5000)), chain, res, k
+    )
     assert np.array_equal(one, many)
 
 
@@ -159,10 +167,12 @@ def test_gather_points_culls_to_the_region_in_the_parent_frame(rng):
     region = Region(rho_lo=0.1, rho_hi=0.8, z_lo=-0.3, z_hi=0.6)
     got, cls = gather_points(by_owner([ClassSamples(pts, owner)]), frames, region)
     to_parent = np.linalg.inv(frames[-1])
-    want = [(to_parent @ np.append(p, 1.0))[:3] for p in world] + \
-           [(to_parent @ frames[0] @ np.append(p, 1.0))[:3] for p in carried]
-    want = np.array([p for p in want
-                     if region[0] <= np.hypot(p[0], p[1]) <= region[1] and region[2] <= p[2] <= region[3]])
+    want = [(to_parent @ np.append(p, 1.0))[:3] for p in world] + [
+        (to_parent @ frames[0] @ np.append(p, 1.0))[:3] for p in carried
+    ]
+    want = np.array(
+        [p for p in want if region[0] <= np.hypot(p[0], p[1]) <= region[1] and region[2] <= p[2] <= region[3]]
+    )
     assert 100 < len(want) < len(pts) and np.array_equal(cls, np.zeros(len(got), int))
     np.testing.assert_allclose(np.sort(got, axis=0), np.sort(want, axis=0), atol=1e-12)
 

@@ -7,12 +7,12 @@ import os
 import numpy as np
 import pytest
 import yourdfpy
-
 from conftest import ROBOTS, example_robot_data, in_ci
+from urdf_factory import joint_xml, link_xml, mutate, random_chain, robot_xml, two_joint_robot
+
 from cspace_planner import JointKind, RobotModelError, load_robot
 from cspace_planner.cli.main import main
 from cspace_planner.model.geometry import rotation_angle
-from urdf_factory import joint_xml, link_xml, mutate, random_chain, robot_xml, two_joint_robot
 
 TOL = 1e-9
 
@@ -141,10 +141,20 @@ def gripper_urdf():
         joint_xml("j3", "revolute", "l2", "l3", (0.4, 0, 0), (0, 0, 0), (0, 0, 1)),
         joint_xml("hand_mount", "fixed", "l3", "hand", (0.3, 0, 0), (0, 1.5707963267948966, 0)),
         joint_xml("tool_mount", "fixed", "hand", "tool", (0, 0, 0.1)),
-        joint_xml("finger_l_joint", "prismatic", "hand", "finger_l", (0, 0.02, 0.05), (0, 0, 0), (0, 1, 0),
-                  (0.0, 0.04)),
-        joint_xml("finger_r_joint", "prismatic", "hand", "finger_r", (0, -0.02, 0.05), (0, 0, 0), (0, -1, 0),
-                  (0.0, 0.04), mimic=("finger_l_joint", 1.0, 0.0)),
+        joint_xml(
+            "finger_l_joint", "prismatic", "hand", "finger_l", (0, 0.02, 0.05), (0, 0, 0), (0, 1, 0), (0.0, 0.04)
+        ),
+        joint_xml(
+            "finger_r_joint",
+            "prismatic",
+            "hand",
+            "finger_r",
+            (0, -0.02, 0.05),
+            (0, 0, 0),
+            (0, -1, 0),
+            (0.0, 0.04),
+            mimic=("finger_l_joint", 1.0, 0.0),
+        ),
     ]
     return robot_xml(links, joints)
 
@@ -177,17 +187,20 @@ def test_mimic_on_the_chain_with_locked_leader(tmp_path):
 
 
 @pytest.mark.skipif(example_robot_data() is None and not in_ci(), reason="example-robot-data not installed")
-@pytest.mark.parametrize("rel, tip", [
-    ("panda_description/urdf/panda.urdf", None),  # DAE visuals, STL collisions, mimic fingers
-    ("ur_description/urdf/ur5_robot.urdf", None),
-    ("ur_description/urdf/ur5_gripper.urdf", None),
-    ("kinova_description/robots/kinova.urdf", None),
-    ("xarm_description/urdf/xarm7.urdf", None),
-    ("z1_description/urdf/z1.urdf", None),
-    ("so_arm_description/urdf/so100.urdf", None),
-    ("talos_data/robots/talos_left_arm.urdf", None),
-    ("tiago_description/robots/tiago.urdf", "arm_7_link"),  # branching: needs a tip
-])
+@pytest.mark.parametrize(
+    "rel, tip",
+    [
+        ("panda_description/urdf/panda.urdf", None),  # DAE visuals, STL collisions, mimic fingers
+        ("ur_description/urdf/ur5_robot.urdf", None),
+        ("ur_description/urdf/ur5_gripper.urdf", None),
+        ("kinova_description/robots/kinova.urdf", None),
+        ("xarm_description/urdf/xarm7.urdf", None),
+        ("z1_description/urdf/z1.urdf", None),
+        ("so_arm_description/urdf/so100.urdf", None),
+        ("talos_data/robots/talos_left_arm.urdf", None),
+        ("tiago_description/robots/tiago.urdf", "arm_7_link"),  # branching: needs a tip
+    ],
+)
 def test_real_robots_with_meshes(rel, tip, rng):
     root = example_robot_data()
     assert root is not None, "example-robot-data must be installed in CI (test extra)"
@@ -247,8 +260,11 @@ BAD = {
     "planar": ("PLANAR", {}, "joint 'float' on the chain is planar"),
     "unknown_joint": ("SIMPLE", {"joints": ["j1", "nope"]}, "unknown joint 'nope'"),
     "unknown_fixed": ("SIMPLE", {"fixed": {"nope": 0.0}}, "unknown joint 'nope' in fixed"),
-    "locked_out_of_limits": ("SIMPLE", {"joints": ["j1"], "fixed": {"j2": 9.0}},
-                             "locked value 9 of joint 'j2' is outside its limits"),
+    "locked_out_of_limits": (
+        "SIMPLE",
+        {"joints": ["j1"], "fixed": {"j2": 9.0}},
+        "locked value 9 of joint 'j2' is outside its limits",
+    ),
     "missing_mesh": ("MESH", {}, "link 'l1' collision: mesh 'package://nope/m.stl' not found"),
     "unknown_tip": ("SIMPLE", {"tip_link": "zzz"}, "tip link 'zzz' is not in the URDF"),
     "order": ("SIMPLE", {"joints": ["j2", "j1"]}, "chain order"),
@@ -258,9 +274,13 @@ BAD = {
 def bad_urdf(kind):
     if kind == "BRANCH":
         links = [link_xml(n) for n in ("b", "m", "x1", "tipA", "x2", "tipB")]
-        joints = [joint_xml("j0", "revolute", "b", "m"),
-                  joint_xml("a1", "revolute", "m", "x1"), joint_xml("a2", "revolute", "x1", "tipA"),
-                  joint_xml("b1", "revolute", "m", "x2"), joint_xml("b2", "revolute", "x2", "tipB")]
+        joints = [
+            joint_xml("j0", "revolute", "b", "m"),
+            joint_xml("a1", "revolute", "m", "x1"),
+            joint_xml("a2", "revolute", "x1", "tipA"),
+            joint_xml("b1", "revolute", "m", "x2"),
+            joint_xml("b2", "revolute", "x2", "tipB"),
+        ]
         return robot_xml(links, joints)
     if kind in ("FLOATING", "PLANAR"):
         links = [link_xml(n) for n in ("b", "m", "e")]
@@ -329,7 +349,9 @@ def test_user_limits_narrow_the_chain(rng):
     et, er = max_fk_error(chain, ROBOTS / "planar_3r.urdf", 100, rng)
     assert et < TOL and er < TOL
     from ompl import base as ob
+
     from cspace_planner.planning.ompl_adapter import state_space
+
     assert isinstance(state_space(full), ob.CompoundStateSpace)  # the URDF's continuous joint: an SO2 part
     space = state_space(chain)  # all bounded now: one RealVector space with the narrowed bounds
     assert isinstance(space, ob.RealVectorStateSpace)
@@ -338,13 +360,16 @@ def test_user_limits_narrow_the_chain(rng):
     np.testing.assert_allclose([bounds.high[i] for i in range(3)], chain.upper)
 
 
-@pytest.mark.parametrize("limits, message", [
-    ({"nope": (0, 1)}, "joint 'nope' in limits is not an active joint"),
-    ({"joint_1": (1.0, -1.0)}, "limits of joint 'joint_1' must be finite with lower < upper"),
-    ({"joint_1": (0.0, np.inf)}, "limits of joint 'joint_1' must be finite"),
-    ({"joint_1": (-10.0, 0.0)}, "limits [-10, 0] of joint 'joint_1' (line"),
-    ({"joint_1": 3.0}, "limits of joint 'joint_1' must be (lower, upper)"),
-])
+@pytest.mark.parametrize(
+    "limits, message",
+    [
+        ({"nope": (0, 1)}, "joint 'nope' in limits is not an active joint"),
+        ({"joint_1": (1.0, -1.0)}, "limits of joint 'joint_1' must be finite with lower < upper"),
+        ({"joint_1": (0.0, np.inf)}, "limits of joint 'joint_1' must be finite"),
+        ({"joint_1": (-10.0, 0.0)}, "limits [-10, 0] of joint 'joint_1' (line"),
+        ({"joint_1": 3.0}, "limits of joint 'joint_1' must be (lower, upper)"),
+    ],
+)
 def test_user_limits_bad_input(limits, message):
     with pytest.raises(RobotModelError) as err:
         load_robot(ROBOTS / "planar_3r.urdf", limits=limits)
@@ -387,47 +412,74 @@ BAD_NUMBERS = {
     "limit_inf": (J1_LIMIT, 'lower="-2.5" upper="inf"', ["joint 'j1' <limit upper>", "non-finite"]),
     "limit_text": (J1_LIMIT, 'lower="abc" upper="2.5"', ["joint 'j1' <limit lower>", "'abc' is not a number"]),
     "limit_reversed": (J1_LIMIT, 'lower="1" upper="-1"', ["joint 'j1' <limit> (line", "lower 1 is above upper -1"]),
-    "limit_equal": (J1_LIMIT, 'lower="0.5" upper="0.5"', ["joint 'j1' has lower == upper == 0.5",
-                                                          "--fix j1=0.5 ", "fixed={'j1': 0.5}"]),
-    "limit_tiny_range": (J1_LIMIT, 'lower="0" upper="1e-300"', ["joint 'j1' has a range [0, 1e-300] narrower than "
-                                                               "1e-06 rad", "--fix j1=0.0 "]),
-    "limit_huge_active": (J1_LIMIT, 'lower="-1e16" upper="1e16"', ["active joint 'j1'", "beyond +-1000 rad",
-                                                                  "--limit j1=LO:HI"]),
-    "collision_xyz_nan": (L0_COLLISION, L0_COLLISION.replace('xyz="0 0 0.1"', 'xyz="nan 0 0"'),
-                          ["link 'l0' collision <origin xyz>", "non-finite"]),
-    "collision_rpy_nan": (L0_COLLISION, L0_COLLISION.replace('rpy="0 0 0"', 'rpy="0 nan 0"'),
-                          ["link 'l0' collision <origin rpy>", "non-finite"]),
+    "limit_equal": (
+        J1_LIMIT,
+        'lower="0.5" upper="0.5"',
+        ["joint 'j1' has lower == upper == 0.5", "--fix j1=0.5 ", "fixed={'j1': 0.5}"],
+    ),
+    "limit_tiny_range": (
+        J1_LIMIT,
+        'lower="0" upper="1e-300"',
+        ["joint 'j1' has a range [0, 1e-300] narrower than 1e-06 rad", "--fix j1=0.0 "],
+    ),
+    "limit_huge_active": (
+        J1_LIMIT,
+        'lower="-1e16" upper="1e16"',
+        ["active joint 'j1'", "beyond +-1000 rad", "--limit j1=LO:HI"],
+    ),
+    "collision_xyz_nan": (
+        L0_COLLISION,
+        L0_COLLISION.replace('xyz="0 0 0.1"', 'xyz="nan 0 0"'),
+        ["link 'l0' collision <origin xyz>", "non-finite"],
+    ),
+    "collision_rpy_nan": (
+        L0_COLLISION,
+        L0_COLLISION.replace('rpy="0 0 0"', 'rpy="0 nan 0"'),
+        ["link 'l0' collision <origin rpy>", "non-finite"],
+    ),
     "box_nan": (L0_BOX, '<box size="nan 1 1"/>', ["link 'l0' visual <box size>", "non-finite"]),
     "box_1e200": (L0_BOX, '<box size="1e200 1 1"/>', ["link 'l0' visual <box size>", "from 1e-09 to 1000 m"]),
     "box_zero": (L0_BOX, '<box size="0 1 1"/>', ["link 'l0' visual <box size>", "must be positive"]),
     "sphere_tiny": (L0_BOX, '<sphere radius="1e-300"/>', ["<sphere radius>", "from 1e-09 to 1000 m"]),
     "box_two_values": (L0_BOX, '<box size="1 1"/>', ["<box size>", "expected 3 numbers, got 2"]),
-    "box_no_size": (L0_BOX, '<box/>', ["link 'l0' visual <box size>", "attribute is missing"]),
+    "box_no_size": (L0_BOX, "<box/>", ["link 'l0' visual <box size>", "attribute is missing"]),
     "cylinder_no_radius": (L0_BOX, '<cylinder length="1"/>', ["<cylinder radius>", "attribute is missing"]),
     "cylinder_negative": (L0_BOX, '<cylinder radius="0.1" length="-1"/>', ["<cylinder length>", "positive"]),
     "sphere_inf": (L0_BOX, '<sphere radius="inf"/>', ["link 'l0' visual <sphere radius>", "non-finite"]),
     "mesh_scale_nan": (L0_BOX, '<mesh filename="m.obj" scale="nan 1 1"/>', ["<mesh scale>", "non-finite"]),
     "mesh_scale_zero": (L0_BOX, '<mesh filename="m.obj" scale="0 0 0"/>', ["<mesh scale>", "zero factor"]),
     "mesh_scale_two": (L0_BOX, '<mesh filename="m.obj" scale="1 1"/>', ["<mesh scale>", "expected 1 or 3 numbers"]),
-    "mesh_no_filename": (L0_BOX, '<mesh/>', ["link 'l0' visual <mesh> (line", "no filename"]),
-    "geometry_empty": (L0_BOX, '', ["link 'l0' visual <geometry>", "it holds nothing"]),
+    "mesh_no_filename": (L0_BOX, "<mesh/>", ["link 'l0' visual <mesh> (line", "no filename"]),
+    "geometry_empty": (L0_BOX, "", ["link 'l0' visual <geometry>", "it holds nothing"]),
     "geometry_two_shapes": (L0_BOX, L0_BOX + '<sphere radius="1"/>', ["<geometry>", "exactly one"]),
     "geometry_unknown": (L0_BOX, '<capsule radius="1" length="1"/>', ["unsupported shape <capsule>"]),
-    "visual_without_geometry": ('<visual><geometry>' + L0_BOX + '</geometry>', '<visual>',
-                                ["link 'l0' visual (line", "has no <geometry>"]),
+    "visual_without_geometry": (
+        "<visual><geometry>" + L0_BOX + "</geometry>",
+        "<visual>",
+        ["link 'l0' visual (line", "has no <geometry>"],
+    ),
     "rgba_nan": (L0_RGBA, 'rgba="nan 0 0 1"', ["link 'l0' visual material <color rgba>", "non-finite"]),
     "rgba_three": (L0_RGBA, 'rgba="1 0 0"', ["<color rgba>", "expected 4 numbers"]),
-    "mass_text": ('<link name="l1">', '<link name="l1"><inertial><mass value="heavy"/></inertial>',
-                  ["link 'l1' inertial <mass value>", "'heavy' is not a number"]),
-    "mimic_nan": ('</joint>\n</robot>', '<mimic joint="j1" multiplier="nan"/></joint>\n</robot>',
-                  ["joint 'j2' <mimic multiplier>", "non-finite"]),
-    "robot_without_name": ('<robot name="test_robot">', '<robot>', ["<robot> (line 2) has no name"]),
-    "joint_without_type": (' type="revolute"', '', ["joint 'j1' (line", "has no type"]),
+    "mass_text": (
+        '<link name="l1">',
+        '<link name="l1"><inertial><mass value="heavy"/></inertial>',
+        ["link 'l1' inertial <mass value>", "'heavy' is not a number"],
+    ),
+    "mimic_nan": (
+        "</joint>\n</robot>",
+        '<mimic joint="j1" multiplier="nan"/></joint>\n</robot>',
+        ["joint 'j2' <mimic multiplier>", "non-finite"],
+    ),
+    "robot_without_name": ('<robot name="test_robot">', "<robot>", ["<robot> (line 2) has no name"]),
+    "joint_without_type": (' type="revolute"', "", ["joint 'j1' (line", "has no type"]),
     "joint_unknown_type": ('type="revolute"', 'type="hinge"', ["joint 'j1'", "unknown type 'hinge'"]),
     "link_twice": ('<link name="l2">', '<link name="l1">', ["link 'l1' is defined twice (lines 4 and 5)"]),
     "joint_cycle": ('<parent link="l0"/>', '<parent link="l2"/>', ["form a cycle through links l1, l2"]),
-    "joint_self_loop": ('<parent link="l0"/><child link="l1"/>', '<parent link="l1"/><child link="l1"/>',
-                        ["form a cycle through links l1"]),
+    "joint_self_loop": (
+        '<parent link="l0"/><child link="l1"/>',
+        '<parent link="l1"/><child link="l1"/>',
+        ["form a cycle through links l1"],
+    ),
 }
 
 
@@ -451,6 +503,7 @@ def test_the_unmutated_robot_loads():
     """The base of the cases above is a valid robot (so each case tests only its own change)."""
     import tempfile
     from pathlib import Path
+
     with tempfile.TemporaryDirectory() as d:
         chain = load_robot(write(Path(d), two_joint_robot()))
     assert chain.joint_names == ("j1", "j2") and chain.n == 2
@@ -461,7 +514,7 @@ def test_overflowing_axis_components_still_give_the_direction(tmp_path):
     path = write(tmp_path, mutate(two_joint_robot(), J1_AXIS, '<axis xyz="1e308 1e308 0"/>'))
     chain = load_robot(path)
     z1 = chain.fk(np.zeros(2))[0][:3, 2]  # F_0's z axis is joint 1's axis
-    np.testing.assert_allclose(np.abs(z1), [2 ** -0.5, 2 ** -0.5, 0.0], atol=1e-15)
+    np.testing.assert_allclose(np.abs(z1), [2**-0.5, 2**-0.5, 0.0], atol=1e-15)
 
 
 def test_large_urdf_limits_of_a_locked_joint_are_fine_and_narrowing_an_active_one_works(tmp_path):
@@ -496,8 +549,9 @@ MESH_FILES = {
 def test_bad_mesh_files(case, tmp_path, capsys):
     data, fragment = MESH_FILES[case]
     (tmp_path / "m.obj").write_bytes(data)
-    path = write(tmp_path, mutate(two_joint_robot(), L0_COLLISION,
-                                  L0_COLLISION.replace(L0_BOX, '<mesh filename="m.obj"/>')))
+    path = write(
+        tmp_path, mutate(two_joint_robot(), L0_COLLISION, L0_COLLISION.replace(L0_BOX, '<mesh filename="m.obj"/>'))
+    )
     with pytest.raises(RobotModelError) as info:
         load_robot(path)
     msg = str(info.value)
@@ -512,14 +566,18 @@ def test_bad_mesh_files(case, tmp_path, capsys):
 
 def test_mesh_scale_that_overflows_the_vertices(tmp_path):
     (tmp_path / "m.obj").write_bytes(b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
-    good = mutate(two_joint_robot(), L0_COLLISION, L0_COLLISION.replace(L0_BOX, '<mesh filename="m.obj" scale="2 3 1"/>'))
+    good = mutate(
+        two_joint_robot(), L0_COLLISION, L0_COLLISION.replace(L0_BOX, '<mesh filename="m.obj" scale="2 3 1"/>')
+    )
     chain = load_robot(write(tmp_path, good))
     shape = chain.bodies[0].collisions[0].shape
     np.testing.assert_allclose(sorted(map(tuple, shape.vertices)), [(0, 0, 0), (0, 3, 0), (2, 0, 0)])
     (tmp_path / "m10.obj").write_bytes(b"v 0 0 0\nv 10 0 0\nv 0 10 0\nf 1 2 3\n")
-    for mesh, scale, fragment in (("m.obj", "1e300 1 1", "reaches 1e+300 m"),
-                                  ("m.obj", "1e-300 1e-300 1e-300", "smaller than 1e-09 m on every axis"),
-                                  ("m10.obj", "1e308 1e308 1", "non-finite vertex")):  # 10 * 1e308 = inf
+    for mesh, scale, fragment in (
+        ("m.obj", "1e300 1 1", "reaches 1e+300 m"),
+        ("m.obj", "1e-300 1e-300 1e-300", "smaller than 1e-09 m on every axis"),
+        ("m10.obj", "1e308 1e308 1", "non-finite vertex"),
+    ):  # 10 * 1e308 = inf
         bad = good.replace('m.obj" scale="2 3 1"', '%s" scale="%s"' % (mesh, scale))
         with pytest.raises(RobotModelError, match="link 'l0' collision: mesh .*%s" % mesh) as info:
             load_robot(write(tmp_path, bad, "bad.urdf"))
@@ -537,24 +595,27 @@ def test_mesh_that_is_not_a_mesh_or_not_a_file(tmp_path):
         assert fragment in str(info.value) and str(path) in str(info.value)
 
 
-@pytest.mark.parametrize("kwargs, fragment", [
-    ({"fixed": {"j2": float("nan")}}, "locked value of joint 'j2' must be finite"),
-    ({"fixed": {"j2": float("inf")}}, "locked value of joint 'j2' must be finite"),
-    ({"fixed": {"j2": "abc"}}, "locked value of joint 'j2' is not a number"),
-    ({"fixed": {"j2": [0.1]}}, "locked value of joint 'j2' is not a number"),
-    ({"fixed": {"j2": 3.0}}, "locked value 3 of joint 'j2' is outside its limits [-2.5, 2.5]"),
-    ({"fixed": [("j2", 0.0, 1.0)]}, "fixed must map joint names to values"),
-    ({"fixed": {2: 0.0}}, "fixed must map joint names to values, got key 2"),
-    ({"limits": {"j1": (float("nan"), 1.0)}}, "limits of joint 'j1' must be finite"),
-    ({"limits": {"j1": "01"}}, "limits of joint 'j1' must be (lower, upper)"),
-    ({"limits": {"j1": (-1.0, 1.0, 2.0)}}, "limits of joint 'j1' must be (lower, upper)"),
-    ({"limits": {"j1": (0.5, 0.5)}}, "lower < upper"),
-    ({"limits": {"j1": (0.5, 0.5 + 1e-9)}}, "narrower than 1e-06 rad in its given limits"),
-    ({"limits": {"j1": (-3.0, 1.0)}}, "wider than the URDF's [-2.5, 2.5]"),
-    ({"limits": 5}, "limits must map joint names to values"),
-    ({"tip_link": ["l2"]}, "tip_link must be a link name"),
-    ({"joints": [1]}, "joints must be joint names"),
-])
+@pytest.mark.parametrize(
+    "kwargs, fragment",
+    [
+        ({"fixed": {"j2": float("nan")}}, "locked value of joint 'j2' must be finite"),
+        ({"fixed": {"j2": float("inf")}}, "locked value of joint 'j2' must be finite"),
+        ({"fixed": {"j2": "abc"}}, "locked value of joint 'j2' is not a number"),
+        ({"fixed": {"j2": [0.1]}}, "locked value of joint 'j2' is not a number"),
+        ({"fixed": {"j2": 3.0}}, "locked value 3 of joint 'j2' is outside its limits [-2.5, 2.5]"),
+        ({"fixed": [("j2", 0.0, 1.0)]}, "fixed must map joint names to values"),
+        ({"fixed": {2: 0.0}}, "fixed must map joint names to values, got key 2"),
+        ({"limits": {"j1": (float("nan"), 1.0)}}, "limits of joint 'j1' must be finite"),
+        ({"limits": {"j1": "01"}}, "limits of joint 'j1' must be (lower, upper)"),
+        ({"limits": {"j1": (-1.0, 1.0, 2.0)}}, "limits of joint 'j1' must be (lower, upper)"),
+        ({"limits": {"j1": (0.5, 0.5)}}, "lower < upper"),
+        ({"limits": {"j1": (0.5, 0.5 + 1e-9)}}, "narrower than 1e-06 rad in its given limits"),
+        ({"limits": {"j1": (-3.0, 1.0)}}, "wider than the URDF's [-2.5, 2.5]"),
+        ({"limits": 5}, "limits must map joint names to values"),
+        ({"tip_link": ["l2"]}, "tip_link must be a link name"),
+        ({"joints": [1]}, "joints must be joint names"),
+    ],
+)
 def test_api_values_are_checked(kwargs, fragment, tmp_path):
     path = write(tmp_path, two_joint_robot())
     args = dict(kwargs)
@@ -575,8 +636,11 @@ def test_continuous_locked_and_mimic_values_stay_in_range(tmp_path):
         load_robot(path, joints=["j1"], fixed={"j2": float("-inf")})
     # a mimic joint whose value overflows the sane range
     links = [link_xml(n) for n in ("l0", "l1", "l2", "l3")]
-    joints = [joint_xml("j1", "revolute", "l0", "l1"), joint_xml("j2", "revolute", "l1", "l2"),
-              joint_xml("j3", "revolute", "l2", "l3", mimic=("j2", 1e300, 0.0))]
+    joints = [
+        joint_xml("j1", "revolute", "l0", "l1"),
+        joint_xml("j2", "revolute", "l1", "l2"),
+        joint_xml("j3", "revolute", "l2", "l3", mimic=("j2", 1e300, 0.0)),
+    ]
     path = write(tmp_path, robot_xml(links, joints), "mimic.urdf")
     assert load_robot(path, joints=["j1"]).locked == {"j2": 0.0, "j3": 0.0}
     with pytest.raises(RobotModelError, match="mimic joint 'j3' .*comes to 1e\\+300"):
@@ -585,8 +649,11 @@ def test_continuous_locked_and_mimic_values_stay_in_range(tmp_path):
 
 def test_mimic_of_a_fixed_joint(tmp_path):
     links = [link_xml(n) for n in ("l0", "l1", "l2", "l3")]
-    joints = [joint_xml("j1", "revolute", "l0", "l1"), joint_xml("f", "fixed", "l1", "l2"),
-              joint_xml("j3", "revolute", "l2", "l3", mimic=("f", 1.0, 0.0))]
+    joints = [
+        joint_xml("j1", "revolute", "l0", "l1"),
+        joint_xml("f", "fixed", "l1", "l2"),
+        joint_xml("j3", "revolute", "l2", "l3", mimic=("f", 1.0, 0.0)),
+    ]
     with pytest.raises(RobotModelError, match="joint 'j3' .*mimics 'f', a fixed joint"):
         load_robot(write(tmp_path, robot_xml(links, joints)))
 
@@ -595,6 +662,7 @@ def test_deep_trees_and_mimic_chains_need_no_recursion(tmp_path):
     """Longer than Python's recursion limit: a revolute joint then 1100 fixed links, and 1100
     mimic joints in a row."""
     import sys
+
     n = sys.getrecursionlimit() + 100
     links = [link_xml("l%d" % k, '<sphere radius="0.01"/>') for k in range(n + 2)]
     joints = [joint_xml("j0", "revolute", "l0", "l1")]
@@ -604,8 +672,10 @@ def test_deep_trees_and_mimic_chains_need_no_recursion(tmp_path):
     np.testing.assert_allclose(chain.link_pose([np.pi / 2], "l%d" % (n + 1))[:3, 3], [0, n * 0.001, 0], atol=1e-9)
     links = [link_xml("l%d" % k, '<sphere radius="0.01"/>') for k in range(n + 3)]
     joints = [joint_xml("j0", "revolute", "l0", "l1"), joint_xml("m0", "revolute", "l1", "l2")]
-    joints += [joint_xml("m%d" % k, "revolute", "l%d" % (k + 1), "l%d" % (k + 2), mimic=("m%d" % (k - 1), 1.0, 0.001))
-               for k in range(1, n + 1)]
+    joints += [
+        joint_xml("m%d" % k, "revolute", "l%d" % (k + 1), "l%d" % (k + 2), mimic=("m%d" % (k - 1), 1.0, 0.001))
+        for k in range(1, n + 1)
+    ]
     chain = load_robot(write(tmp_path, robot_xml(links, joints), "mimic.urdf"), joints=["j0"], fixed={"m0": 0.1})
     assert chain.locked["m%d" % n] == pytest.approx(0.1 + n * 0.001)
 
@@ -614,27 +684,45 @@ def test_deep_trees_and_mimic_chains_need_no_recursion(tmp_path):
 # infinite radius) or ended in a traceback (AssertionError in the DH conversion, ValueError on a
 # mesh scale, ZeroDivision/ValueError on a joint with lower == upper): a real subprocess, where a
 # signal shows as a negative return code.
-CRASHERS = ["collision_xyz_nan", "collision_rpy_nan", "sphere_inf", "box_1e200", "joint_rpy_nan",
-            "joint_xyz_inf", "limit_equal", "mesh_scale_nan"]
+CRASHERS = [
+    "collision_xyz_nan",
+    "collision_rpy_nan",
+    "sphere_inf",
+    "box_1e200",
+    "joint_rpy_nan",
+    "joint_xyz_inf",
+    "limit_equal",
+    "mesh_scale_nan",
+]
 
 
 @pytest.mark.parametrize("case", CRASHERS)
 def test_crash_classes_in_a_subprocess(case, tmp_path):
     import subprocess
     import sys
+
     old, new, fragments = BAD_NUMBERS[case]
     text = mutate(two_joint_robot(), old, new)
     if case == "mesh_scale_nan":  # on the collision geometry, with a real mesh behind it
         (tmp_path / "m.obj").write_bytes(b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
-        text = mutate(two_joint_robot(), L0_COLLISION,
-                      L0_COLLISION.replace(L0_BOX, '<mesh filename="m.obj" scale="nan 1 1"/>'))
+        text = mutate(
+            two_joint_robot(), L0_COLLISION, L0_COLLISION.replace(L0_BOX, '<mesh filename="m.obj" scale="nan 1 1"/>')
+        )
         fragments = ["link 'l0' collision <mesh scale>", "non-finite"]
     path = write(tmp_path, text)
     scene = tmp_path / "scene.yaml"
-    scene.write_text("obstacles:\n  - name: block\n    box: {size: [0.2, 0.2, 0.2]}\n    pose: {xyz: [0.4, 0.0, 0.1]}\n")
+    scene.write_text(
+        "obstacles:\n  - name: block\n    box: {size: [0.2, 0.2, 0.2]}\n    pose: {xyz: [0.4, 0.0, 0.1]}\n"
+    )
     for argv in (["check", str(path), "--scene", str(scene), "--q", "0.1 0.2", "--no-cache"], ["robot", str(path)]):
-        proc = subprocess.run([sys.executable, "-m", "cspace_planner.cli", *argv], capture_output=True, text=True,
-                              timeout=300, cwd=str(tmp_path), env=dict(os.environ, XDG_CACHE_HOME=str(tmp_path)))
+        proc = subprocess.run(
+            [sys.executable, "-m", "cspace_planner.cli", *argv],
+            capture_output=True,
+            text=True,
+            timeout=300,
+            cwd=str(tmp_path),
+            env=dict(os.environ, XDG_CACHE_HOME=str(tmp_path)),
+        )
         assert proc.returncode == 2, (argv, proc.returncode, proc.stderr[-2000:])
         assert proc.stdout == "" and proc.stderr.count("\n") == 1 and proc.stderr.startswith("error: " + str(path))
         for fragment in fragments:
@@ -649,11 +737,16 @@ def test_file_names_the_system_refuses(tmp_path):
         load_robot(tmp_path)
     long = "y" * 5000
     for uri in (long + ".stl", "package://%s/m.stl" % long, "file://" + long):
-        path = write(tmp_path, mutate(two_joint_robot(), L0_COLLISION, L0_COLLISION.replace(L0_BOX, '<mesh filename="%s"/>' % uri)))
+        path = write(
+            tmp_path,
+            mutate(two_joint_robot(), L0_COLLISION, L0_COLLISION.replace(L0_BOX, '<mesh filename="%s"/>' % uri)),
+        )
         with pytest.raises(RobotModelError, match="link 'l0' collision: mesh '.*' not found"):
             load_robot(path)
-    path = write(tmp_path, mutate(two_joint_robot(), L0_COLLISION,
-                                  L0_COLLISION.replace(L0_BOX, '<mesh filename="package://p/m.stl"/>')))
+    path = write(
+        tmp_path,
+        mutate(two_joint_robot(), L0_COLLISION, L0_COLLISION.replace(L0_BOX, '<mesh filename="package://p/m.stl"/>')),
+    )
     with pytest.raises(RobotModelError, match="mesh 'package://p/m.stl' not found"):
         load_robot(path, package_paths=[tmp_path / long])
 
@@ -665,8 +758,15 @@ def test_a_chains_arrays_are_read_only_and_its_hash_follows_its_content():
     from dataclasses import replace
 
     chain = load_robot(ROBOTS / "planar_2r.urdf")
-    for arr in (chain.lower, chain.upper, chain.base, chain.axis_points, chain.dh.a, chain.dh.theta,
-                chain.bodies[1].collisions[0].pose):
+    for arr in (
+        chain.lower,
+        chain.upper,
+        chain.base,
+        chain.axis_points,
+        chain.dh.a,
+        chain.dh.theta,
+        chain.bodies[1].collisions[0].pose,
+    ):
         with pytest.raises(ValueError, match="read-only"):
             arr[0] = 1.0
     narrow = replace(chain, upper=np.array([1.0, 2.9]))
@@ -689,7 +789,8 @@ def test_a_collision_mesh_with_a_non_finite_vertex_is_refused(tmp_path):
     text = (ROBOTS / "planar_2r.urdf").read_text()
     box = '<geometry><box size="0.5 0.06 0.06"/></geometry>'
     at = text.index(box, text.index(box) + 1)  # the collision box of link_1 (the first is its visual)
-    (tmp_path / "r.urdf").write_text(text[:at] + '<geometry><mesh filename="cube.stl"/></geometry>' +
-                                     text[at + len(box):])
+    (tmp_path / "r.urdf").write_text(
+        text[:at] + '<geometry><mesh filename="cube.stl"/></geometry>' + text[at + len(box) :]
+    )
     with pytest.raises(RobotModelError, match=r"link 'link_1' collision: mesh .*cube.stl has non-finite vertex"):
         load_robot(tmp_path / "r.urdf")

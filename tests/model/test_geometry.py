@@ -8,15 +8,19 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import ROOT
+
 from cspace_planner import load_robot, load_scene
 from cspace_planner.errors import RobotModelError, SceneError
-from cspace_planner.model.geometry import TWO_PI
 from cspace_planner.io.meshes import MeshFileError, read_mesh_file
+from cspace_planner.model.geometry import TWO_PI
 
-TETRA = [((0, 0, 0), (0.1, 0, 0), (0, 0.1, 0)), ((0, 0, 0), (0, 0.1, 0), (0, 0, 0.1)),
-         ((0, 0, 0), (0, 0, 0.1), (0.1, 0, 0)), ((0.1, 0, 0), (0, 0.1, 0), (0, 0, 0.1))]
+TETRA = [
+    ((0, 0, 0), (0.1, 0, 0), (0, 0.1, 0)),
+    ((0, 0, 0), (0, 0.1, 0), (0, 0, 0.1)),
+    ((0, 0, 0), (0, 0, 0.1), (0.1, 0, 0)),
+    ((0.1, 0, 0), (0, 0.1, 0), (0, 0, 0.1)),
+]
 
 
 def write_stl(path: Path, triangles) -> Path:
@@ -28,8 +32,11 @@ def write_stl(path: Path, triangles) -> Path:
 
 
 def test_two_pi_is_defined_once():
-    defs = [str(p.relative_to(ROOT)) for p in sorted((ROOT / "cspace_planner").rglob("*.py"))
-            if re.search(r"^TWO_PI\s*=", p.read_text(), re.M)]
+    defs = [
+        str(p.relative_to(ROOT))
+        for p in sorted((ROOT / "cspace_planner").rglob("*.py"))
+        if re.search(r"^TWO_PI\s*=", p.read_text(), re.M)
+    ]
     assert defs == ["cspace_planner/model/geometry.py"]
     assert TWO_PI == 2 * np.pi
 
@@ -72,7 +79,8 @@ def test_urdf_and_scene_meshes_come_from_the_same_reader(tmp_path):
     (tmp_path / "r.urdf").write_text(
         '<robot name="r"><link name="base"/><link name="l1"><collision><geometry><mesh filename="m.stl"/>'
         '</geometry></collision></link><joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>'
-        '<axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>')
+        '<axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>'
+    )
     (tmp_path / "s.yaml").write_text("obstacles:\n  - name: m\n    mesh: {file: m.stl}\n    pose: {xyz: [1, 0, 0]}\n")
     a = load_robot(tmp_path / "r.urdf").bodies[1].collisions[0].shape
     b = load_scene(tmp_path / "s.yaml").obstacles[0].shape

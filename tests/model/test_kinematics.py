@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from conftest import ROBOTS
+from urdf_factory import random_chain
+
 from cspace_planner import load_robot
 from cspace_planner.model.kinematics import JointOrigins, joint_levers, joint_origins
-from urdf_factory import random_chain
 
 
 def _chains(tmp_path, rng, count=12):
@@ -74,7 +74,7 @@ def test_joint_levers_bound_every_collision_point_distance_from_the_axes(tmp_pat
 def test_link_sum_adds_left_to_right_from_start():
     """The bounds are sums in a fixed order (maps depend on their last bit): 1 + 2^-53 + 2^-53
     added left to right is 1, where an exact or pairwise sum gives 1 + 2^-52."""
-    tiny = 2.0 ** -53
+    tiny = 2.0**-53
     o = JointOrigins(points=np.zeros((4, 3)), links=np.array([1.0, tiny, tiny]), offsets=np.array([0.5, 0.0, 0.0]))
     assert o.link_sum(0, 3) == 1.0
     assert o.link_sum(1, 3, start=1.0) == 1.0
@@ -96,6 +96,7 @@ def test_prefix_bound_and_levers_share_the_axis_bounds(name):
 
 
 # -- DH frames from joint axes, against the product of exponentials -------------------------
+
 
 def _screw(point, direction, value, prismatic):
     """(4, 4) — the rigid motion of joint value ``value`` about (or along) the axis through
@@ -154,5 +155,6 @@ def test_dh_frames_follow_the_joint_axes_at_every_configuration(style):
                     moved = moved @ _screw(points[k], dirs[k], q[k], prismatic[k])
                     theta, d = table.variables(q)
                     value = d[k] if prismatic[k] else theta[k]
-                    np.testing.assert_allclose(table.joint_transform(k, value), np.linalg.solve(got[k], got[k + 1]),
-                                               atol=1e-7)
+                    np.testing.assert_allclose(
+                        table.joint_transform(k, value), np.linalg.solve(got[k], got[k + 1]), atol=1e-7
+                    )

@@ -25,13 +25,13 @@ import numpy as np
 import pytest
 import umsgpack
 
-from cspace_planner.viewer import replay as viewer
-from cspace_planner.viewer import cspace as vc
-from cspace_planner.viewer import scene as sc
 from cspace_planner.engine.cmap import CSpaceMap
 from cspace_planner.errors import CSpaceError
-from cspace_planner.model.geometry import Shape, pose_from_xyz_rpy
 from cspace_planner.io.robot import load_robot
+from cspace_planner.model.geometry import Shape, pose_from_xyz_rpy
+from cspace_planner.viewer import cspace as vc
+from cspace_planner.viewer import replay as viewer
+from cspace_planner.viewer import scene as sc
 
 # A 3-joint arm: base (grey box), link_1 (blue box + hub), link_2 with no visual
 # (drawn from its collision box in the default grey), link_3 a green mesh visual.
@@ -81,10 +81,26 @@ ARM_URDF = """<?xml version="1.0"?>
 """
 
 # a 0.1 x 0.05 x 0.05 box from x = 0 to 0.1 (scaled by 2 along x in the URDF)
-TOOL_OBJ = "\n".join(["v %g %g %g" % (x, y, z)
-                      for x in (0, 0.1) for y in (-0.025, 0.025) for z in (-0.025, 0.025)]
-                     + ["f 1 2 4", "f 1 4 3", "f 5 7 8", "f 5 8 6", "f 1 5 6", "f 1 6 2",
-                        "f 3 4 8", "f 3 8 7", "f 1 3 7", "f 1 7 5", "f 2 6 8", "f 2 8 4"]) + "\n"
+TOOL_OBJ = (
+    "\n".join(
+        ["v %g %g %g" % (x, y, z) for x in (0, 0.1) for y in (-0.025, 0.025) for z in (-0.025, 0.025)]
+        + [
+            "f 1 2 4",
+            "f 1 4 3",
+            "f 5 7 8",
+            "f 5 8 6",
+            "f 1 5 6",
+            "f 1 6 2",
+            "f 3 4 8",
+            "f 3 8 7",
+            "f 1 3 7",
+            "f 1 7 5",
+            "f 2 6 8",
+            "f 2 8 4",
+        ]
+    )
+    + "\n"
+)
 
 PATH = np.array([[-1.3, 0.4, 0.3], [0.2, 1.0, -0.6], [1.2, -0.2, 0.5]])
 
@@ -99,12 +115,14 @@ class Scene:
         self.obstacles = obstacles
 
 
-SCENE = Scene([
-    Ob("box", Shape.box([0.15, 0.15, 0.5]), pose_from_xyz_rpy([0.45, 0.5, 0.25])),
-    Ob("ball", Shape.sphere(0.1), pose_from_xyz_rpy([-0.35, -0.45, 0.3])),
-    Ob("post", Shape.cylinder(0.04, 0.6), pose_from_xyz_rpy([-0.2, 0.6, 0.3], [0.0, 0.4, 0.0])),
-    Ob("cone", Shape.cone(0.08, 0.2), pose_from_xyz_rpy([0.6, -0.4, 0.1], [0.3, 0.0, 0.0])),
-])
+SCENE = Scene(
+    [
+        Ob("box", Shape.box([0.15, 0.15, 0.5]), pose_from_xyz_rpy([0.45, 0.5, 0.25])),
+        Ob("ball", Shape.sphere(0.1), pose_from_xyz_rpy([-0.35, -0.45, 0.3])),
+        Ob("post", Shape.cylinder(0.04, 0.6), pose_from_xyz_rpy([-0.2, 0.6, 0.3], [0.0, 0.4, 0.0])),
+        Ob("cone", Shape.cone(0.08, 0.2), pose_from_xyz_rpy([0.6, -0.4, 0.1], [0.3, 0.0, 0.0])),
+    ]
+)
 
 
 @pytest.fixture(scope="module")
@@ -124,11 +142,12 @@ def blob_map(chain, shape, levels=(1, 2, 3)):
     for lev, c in zip(levels, centres):
         inside = sum((g - ci) ** 2 for g, ci in zip(grid, c)) < 0.5
         level[inside & (level == 0)] = lev
-    names = chain.joint_names[:len(shape)]
-    return CSpaceMap(level == 0, names, chain.lower[:len(shape)], chain.upper[:len(shape)], level=level)
+    names = chain.joint_names[: len(shape)]
+    return CSpaceMap(level == 0, names, chain.lower[: len(shape)], chain.upper[: len(shape)], level=level)
 
 
 # -- decoding a page ----------------------------------------------------------------
+
 
 def page_commands(page: str) -> list[dict]:
     """The meshcat commands inlined in a replay page, decoded (independently of the recorder)."""
@@ -149,9 +168,13 @@ def by_path(cmds, kind):
 
 
 def quat_matrix(x, y, z, w) -> np.ndarray:
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 @pytest.fixture(scope="module")
@@ -161,13 +184,14 @@ def page(arm):
 
 # -- the page, without a browser -----------------------------------------------------
 
+
 def test_page_is_self_contained(page):
     assert page.lstrip().startswith("<!DOCTYPE html>")
     assert not re.search(r"<script[^>]*\bsrc\s*=", page, re.I)
     assert not re.search(r"<link\b", page, re.I)
     assert not re.search(r"""\b(src|href)\s*=\s*["']?\s*(https?:)?//""", page, re.I)
     assert not re.search(r"""(fetch|import|XMLHttpRequest|WebSocket)\s*\(\s*["']\s*(https?|wss?):""", page)
-    tail = page[page.index("var viewer = new MeshCat.Viewer"):]
+    tail = page[page.index("var viewer = new MeshCat.Viewer") :]
     assert "connect(" not in tail and "http" not in tail  # no server, no network
     assert "<title>test arm</title>" in page
 
@@ -309,8 +333,11 @@ def test_camera_distance_is_tight(rng):
         rel = pts - eye
         z = rel @ fwd
         t = np.tan(np.radians(20.0))
-        return (np.all(z > 0) and np.all(np.abs(rel @ up) <= t * z + 1e-9)
-                and np.all(np.abs(rel @ right) <= 1.5 * t * z + 1e-9))
+        return (
+            np.all(z > 0)
+            and np.all(np.abs(rel @ up) <= t * z + 1e-9)
+            and np.all(np.abs(rel @ right) <= 1.5 * t * z + 1e-9)
+        )
 
     assert fits(dist) and not fits(0.97 * dist)
 
@@ -320,12 +347,17 @@ def test_cspace_pages_hold_map_path_and_marker(arm):
         cmap = blob_map(arm, shape)
         cmds = page_commands(viewer.replay_html(arm, SCENE, PATH, cmap=cmap, cspace=True))
         objects = by_path(cmds, "set_object")
-        assert {"/meshcat/cspace/obstacles", "/meshcat/cspace/path/line", "/meshcat/cspace/marker",
-                "/meshcat/cspace/frame"} <= set(objects)
+        assert {
+            "/meshcat/cspace/obstacles",
+            "/meshcat/cspace/path/line",
+            "/meshcat/cspace/marker",
+            "/meshcat/cspace/frame",
+        } <= set(objects)
         anim = next(c for c in cmds if c["type"] == "set_animation")
         clips = {a["path"]: a["clip"] for a in anim["animations"]}
-        marker = [k["value"] for t in clips["/meshcat/cspace/marker"]["tracks"] if t["name"] == ".position"
-                  for k in t["keys"]]
+        marker = [
+            k["value"] for t in clips["/meshcat/cspace/marker"]["tracks"] if t["name"] == ".position" for k in t["keys"]
+        ]
         robot = clips["/meshcat/robot/1_link_1"]["tracks"][0]["keys"]
         assert len(marker) == len(robot)
         # the marker starts and ends at the path's ends, in the unit box scaled to CSPACE_SIZE
@@ -338,14 +370,19 @@ def test_cspace_pages_hold_map_path_and_marker(arm):
 
 def test_cspace_view_rejects_what_it_cannot_draw(arm):
     with pytest.raises(viewer.ViewerError, match="2 or 3 joints"):
-        viewer.replay_html(arm, None, PATH, cmap=CSpaceMap(np.ones((4, 4, 4, 4), bool), ["a", "b", "c", "d"],
-                                                            [0] * 4, [1] * 4), cspace=True)
+        viewer.replay_html(
+            arm,
+            None,
+            PATH,
+            cmap=CSpaceMap(np.ones((4, 4, 4, 4), bool), ["a", "b", "c", "d"], [0] * 4, [1] * 4),
+            cspace=True,
+        )
     with pytest.raises(viewer.ViewerError, match="2 or 3 joints"):
-        viewer.replay_html(arm, None, PATH, cmap=CSpaceMap(np.ones(5, bool), ["joint_1"], [0], [1]),
-                           cspace=True)
+        viewer.replay_html(arm, None, PATH, cmap=CSpaceMap(np.ones(5, bool), ["joint_1"], [0], [1]), cspace=True)
     with pytest.raises(viewer.ViewerError, match="not active joints"):
-        viewer.replay_html(arm, None, PATH, cmap=CSpaceMap(np.ones((3, 3), bool), ["joint_1", "elbow"],
-                                                            [0, 0], [1, 1]), cspace=True)
+        viewer.replay_html(
+            arm, None, PATH, cmap=CSpaceMap(np.ones((3, 3), bool), ["joint_1", "elbow"], [0, 0], [1, 1]), cspace=True
+        )
     with pytest.raises(viewer.ViewerError, match="needs a C-space map"):
         viewer.replay_html(arm, None, PATH, cspace=True)
     with pytest.raises(viewer.ViewerError, match=r"shape \(m, 3\)"):
@@ -356,6 +393,7 @@ def test_cspace_view_rejects_what_it_cannot_draw(arm):
 
 
 # -- interpolation and array geometry ------------------------------------------------
+
 
 def test_interpolation_follows_the_polyline_evenly():
     path = np.array([[0.0, 0.0], [1.0, 0.5], [1.0, 0.5], [1.0, -1.5]])
@@ -423,8 +461,8 @@ def test_exposed_faces_are_the_free_colliding_interfaces(rng):
         normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
         normal /= np.linalg.norm(normal, axis=1)[:, None]
         centre = tri.mean(axis=1)
-        inside = np.floor((centre - 0.25 * normal / n) * n).astype(int)   # the cell behind the face
-        front = np.floor((centre + 0.25 * normal / n) * n).astype(int)    # the cell in front
+        inside = np.floor((centre - 0.25 * normal / n) * n).astype(int)  # the cell behind the face
+        front = np.floor((centre + 0.25 * normal / n) * n).astype(int)  # the cell in front
         assert all(occ[tuple(c)] for c in inside)
         for c in front:
             out = np.any(c < 0) or np.any(c >= n)
@@ -480,6 +518,7 @@ def test_tube_runs_along_the_polyline():
 
 # -- files and servers ----------------------------------------------------------------
 
+
 def test_save_is_atomic(arm, tmp_path):
     out = viewer.save_replay_html(tmp_path / "replay.html", arm, SCENE, PATH)
     text = out.read_text(encoding="utf-8")
@@ -494,7 +533,6 @@ def test_save_is_atomic(arm, tmp_path):
     with pytest.raises(viewer.ViewerError, match="cannot write replay"):
         viewer.save_replay_html(tmp_path / "missing" / "replay.html", arm, SCENE, PATH)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["replay.html"]  # no temporary left
-
 
 
 def test_save_writes_through_links_and_into_devices(arm, tmp_path):
@@ -596,6 +634,7 @@ def test_sigterm_and_sighup_stop_the_server_as_ctrl_c_does():
             timer.join()
             assert fake.closed == 1
             assert signal.getsignal(sig) is signal.SIG_DFL
+
         # a second signal while the server is being closed does not interrupt the closing
         class SlowClose(Fake):
             def close(self):
@@ -647,6 +686,7 @@ def test_ctrl_c_right_after_the_url_still_stops_the_server(monkeypatch):
 
 # -- headless chromium ------------------------------------------------------------------
 
+
 def _in_ci() -> bool:
     return os.environ.get("CI", "").lower() in ("1", "true", "yes")
 
@@ -677,11 +717,25 @@ def screenshot(exe, html_file, png, budget_ms, tmp, *, size=(800, 600), attempts
     last = ""
     for attempt in range(attempts):
         profile = tmp / ("profile-%s-%d" % (png.stem, attempt))
-        cmd = [exe, "--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader",
-               "--use-angle=swiftshader", "--window-size=%d,%d" % size, "--hide-scrollbars",
-               "--virtual-time-budget=%d" % budget_ms, "--disable-background-networking",
-               "--disable-component-update", "--disable-sync", "--no-first-run", "--disable-quic",
-               "--user-data-dir=%s" % profile, "--screenshot=%s" % png, html_file.resolve().as_uri()]
+        cmd = [
+            exe,
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--enable-unsafe-swiftshader",
+            "--use-angle=swiftshader",
+            "--window-size=%d,%d" % size,
+            "--hide-scrollbars",
+            "--virtual-time-budget=%d" % budget_ms,
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            "--no-first-run",
+            "--disable-quic",
+            "--user-data-dir=%s" % profile,
+            "--screenshot=%s" % png,
+            html_file.resolve().as_uri(),
+        ]
         png.unlink(missing_ok=True)
         try:
             run = subprocess.run(cmd, capture_output=True, text=True, timeout=90)
@@ -701,15 +755,15 @@ def screenshot(exe, html_file, png, budget_ms, tmp, *, size=(800, 600), attempts
 
 def colour_mask(img, kind):
     r, g, b = (img[..., k].astype(int) for k in range(3))
-    if kind == "obstacle":   # translucent red
-        return (r - np.maximum(g, b) > 60)
-    if kind == "blue":       # link_1
-        return (b - np.maximum(r, g) > 60)
-    if kind == "green":      # link_3
-        return (g - np.maximum(r, b) > 60)
-    if kind == "magenta":    # the tool trace and the C-space path
-        return (np.minimum(r, b) - g > 60)
-    if kind == "orange":     # level 2 of the C-space map (link_2 has no colour: the palette)
+    if kind == "obstacle":  # translucent red
+        return r - np.maximum(g, b) > 60
+    if kind == "blue":  # link_1
+        return b - np.maximum(r, g) > 60
+    if kind == "green":  # link_3
+        return g - np.maximum(r, b) > 60
+    if kind == "magenta":  # the tool trace and the C-space path
+        return np.minimum(r, b) - g > 60
+    if kind == "orange":  # level 2 of the C-space map (link_2 has no colour: the palette)
         return (r > 150) & (b < 0.35 * r) & (g > 0.35 * r) & (g < 0.75 * r)
     raise ValueError(kind)
 
@@ -737,8 +791,7 @@ def test_screenshot_shows_robot_obstacles_and_trace(shots):
 def test_robot_moves_and_keeps_looping(shots):
     def moved(a, b):
         """Pixels of link_1 or link_3 (in either image) that changed."""
-        robot = (colour_mask(a, "blue") | colour_mask(a, "green")
-                 | colour_mask(b, "blue") | colour_mask(b, "green"))
+        robot = colour_mask(a, "blue") | colour_mask(a, "green") | colour_mask(b, "blue") | colour_mask(b, "green")
         changed = np.abs(a.astype(int) - b.astype(int)).sum(axis=-1) > 60
         return int((robot & changed).sum())
 
