@@ -109,7 +109,21 @@ def joint_info(joints) -> JointInfo:
         ((n,) bool) or ``kinds`` (JointKind; CONTINUOUS wraps)
     returns a :class:`JointInfo`: names (n str), lower, upper ((n,) float, rad or m),
         wrap ((n,) bool). PlanningError for a continuous joint whose range is not one turn.
+        For a ``CSpaceMap`` it is made once per map, its arrays read-only.
     """
+    if isinstance(joints, CSpaceMap):
+        return map_cached(joints, "joint_info", lambda: _read_only(_joint_info(joints)))
+    return _joint_info(joints)
+
+
+def _read_only(info: JointInfo) -> JointInfo:
+    arrays = [np.array(a) for a in info[1:]]
+    for a in arrays:
+        a.flags.writeable = False
+    return JointInfo(info.names, *arrays)
+
+
+def _joint_info(joints) -> JointInfo:
     names = tuple(joints.joint_names)
     lower = np.asarray(joints.lower, dtype=float).reshape(len(names))
     upper = np.asarray(joints.upper, dtype=float).reshape(len(names))
@@ -476,7 +490,10 @@ class _Grid:
     """Plain-number views of a map's grid, shared by the compiled and the Python checkers."""
 
     def __init__(self, cmap):
-        self.cmap = cmap
+        try:  # held weakly: a grid cached on its map (``_grid_of``) must not keep the map alive
+            self._map = weakref.ref(cmap)
+        except TypeError:  # not weak-referenceable (a duck-typed map): held, and never cached
+            self._map = lambda: cmap
         names, lower, upper, wrap = joint_info(cmap)
         self.names = names
         self.n = len(names)
@@ -500,6 +517,11 @@ class _Grid:
         self.strides_arr = np.asarray(self.strides, dtype=np.int64)
         self.flat = np.ascontiguousarray(cmap.free, dtype=bool).reshape(-1)
 
+    @property
+    def cmap(self):
+        """The map (alive while its caller holds it)."""
+        return self._map()
+
     def table(self):
         """The free bits, indexed by flat cell index to a bool: a tuple (fast to index) or, for big
         grids, a bool view of bytes (cached on the map)."""
@@ -508,21 +530,26 @@ class _Grid:
             return map_cached(self.cmap, "tuple_table", lambda: tuple(flat.tolist()))
         return map_cached(self.cmap, "bytes_table", lambda: memoryview(bytes(flat.view(np.uint8))).cast("?"))
 
-    def cell_free_scalar(self, q) -> bool:
-        """``CSpaceMap.is_free`` for one configuration, in plain Python."""
-        lin = 0
+    def cell_of(self, q) -> tuple[int, ...] | None:
+        """``CSpaceMap.cell_of`` of one configuration (n floats), in plain Python with the same
+        float operations: the cell index, or None outside the limits or not finite."""
+        cell = []
         for k in range(self.n):
             x = q[k]
             if not math.isfinite(x):
-                return False
+                return None
             lo = self.lower[k]
             if self.wrap[k]:
                 x = lo + (x - lo) % TWO_PI
             if x < lo or x > self.upper[k]:
-                return False
-            i = min(max(math.floor((x - lo) * self.scale[k]), 0), self.shape[k] - 1)
-            lin += i * self.strides[k]
-        return bool(self.flat[lin])
+                return None
+            cell.append(min(max(math.floor((x - lo) * self.scale[k]), 0), self.shape[k] - 1))
+        return tuple(cell)
+
+    def cell_free_scalar(self, q) -> bool:
+        """``CSpaceMap.is_free`` of one configuration, in plain Python."""
+        cell = self.cell_of(q)
+        return cell is not None and bool(self.flat[sum(map(operator.mul, cell, self.strides))])
 
 
 def _make_is_valid(space, slots, grid: _Grid):
@@ -574,11 +601,31 @@ def _python_is_valid(space, slots, grid: _Grid):
     return is_valid
 
 
+def _grid_of(cmap) -> _Grid:
+    """The :class:`_Grid` of ``cmap``: made once per ``CSpaceMap`` (a map never changes), afresh
+    for other (duck-typed) maps."""
+    if isinstance(cmap, CSpaceMap):
+        return map_cached(cmap, "grid", lambda: _Grid(cmap))
+    return _Grid(cmap)
+
+
+def cell_index(cmap: CSpaceMap, q: ArrayLike) -> tuple[int, ...] | None:
+    """``cmap.cell_of(q)``, the same float operations in plain Python (cheaper for one
+    configuration): the cell index, or None outside the limits or not finite."""
+    return _grid_of(cmap).cell_of(np.asarray(q, dtype=float).reshape(-1).tolist())
+
+
+def path_array(space: ob.StateSpace, path) -> np.ndarray:
+    """The joint values (m, n) of the states of an OMPL path, as :func:`state_to_q` reads them."""
+    read = _make_reader(space, state_slots(space))
+    return np.array([read(path.getState(i)) for i in range(path.getStateCount())], dtype=float)
+
+
 def _space_and_grid(si, cmap):
     """``(space, slots, grid)`` of a space information and a map, checked to match."""
     space = si.getStateSpace()
     slots = state_slots(space)
-    grid = _Grid(cmap)
+    grid = _grid_of(cmap)
     if len(slots) != grid.n:
         raise PlanningError("state space has %d dimensions, the map %d joints" % (len(slots), grid.n))
     return space, slots, grid
@@ -790,7 +837,7 @@ def cells_on_segment(cmap: CSpaceMap, q0: ArrayLike, q1: ArrayLike, *, short_way
         Cells are unique and sorted.
     A non-finite joint value, or a motion of more than 10^7 cell crossings: PlanningError.
     """
-    grid = _Grid(cmap)
+    grid = _grid_of(cmap)
     q0 = finite_joint_values(q0, grid.names, "motion start")
     q1 = finite_joint_values(q1, grid.names, "motion end")
     t0, t1 = _t_segment(grid, q0, q1, short_way)
@@ -808,7 +855,7 @@ def segment_is_free(cmap: CSpaceMap, q0: ArrayLike, q1: ArrayLike, *, short_way:
     (10^7) cell crossings (many turns of a continuous joint in the cover space): False.
     A non-finite joint value: PlanningError naming the joint.
     """
-    grid = _Grid(cmap)
+    grid = _grid_of(cmap)
     q0 = finite_joint_values(q0, grid.names, "motion start")
     q1 = finite_joint_values(q1, grid.names, "motion end")
     t0, t1 = _t_segment(grid, q0, q1, short_way)
@@ -824,7 +871,7 @@ def path_is_certified(cmap: CSpaceMap, path: ArrayLike, *, short_way: bool = Tru
         path = np.asarray(path, dtype=float)
     except (TypeError, ValueError):
         return False
-    grid = _Grid(cmap)
+    grid = _grid_of(cmap)
     if path.ndim != 2 or path.shape[1] != grid.n or len(path) == 0:
         return False
     if not np.all(np.isfinite(path)):

@@ -30,14 +30,15 @@ from .components import MAX_COVER_TURNS, cover_lifts, free_components
 from .ompl_adapter import (
     TWO_PI,
     CSpaceMotionValidator,
+    cell_index,
     finite_joint_values,
     joint_info,
+    path_array,
     path_is_certified,
     q_to_state,
     segment_is_free,
     state_slots,
     state_space,
-    state_to_q,
     validity_function,
 )
 
@@ -173,12 +174,17 @@ def check_state(cmap, q, what: str, *, require_free: bool = True) -> np.ndarray:
     """(n,) float — ``q`` after :func:`check_limits` against the map and, with
     ``require_free``, PlanningError when its cell is not certified free."""
     arr = check_limits(cmap, q, what, where=_where(cmap))
-    cell = cmap.cell_of(arr)
-    if require_free and (cell is None or not cmap.free[cell]):
-        raise PlanningError("%s%s %s is not in a certified-free cell (cell %s): it collides, or is too close "
-                            "to an obstacle for this resolution (pass exact= to attach it, or raise the resolution)"
-                            % (_where(cmap), what, np.array2string(arr, precision=4), cell))
+    if require_free:
+        cell = cmap.cell_of(arr)
+        if cell is None or not cmap.free[cell]:
+            raise _not_free(cmap, arr, what, cell)
     return arr
+
+
+def _not_free(cmap, q: np.ndarray, what: str, cell) -> PlanningError:
+    return PlanningError("%s%s %s is not in a certified-free cell (cell %s): it collides, or is too close "
+                         "to an obstacle for this resolution (pass exact= to attach it, or raise the resolution)"
+                         % (_where(cmap), what, np.array2string(q, precision=4), cell))
 
 
 def _short(v) -> str:
@@ -270,21 +276,24 @@ def _check_budget(time_limit, seed) -> tuple[float, int | None]:
 
 
 def _endpoint(cmap, q, what, exact, levers, margin):
-    """``(q_plan, attachment or None)``: q itself when its cell is certified free, else the
-    certified-free cell centre it is joined to by a bubble-certified motion (attach.py)."""
+    """``(q_plan, attachment or None, cell of q_plan or None)`` for ``q`` checked by
+    :func:`check_state`: q itself and its cell when the cell is certified free (else, without
+    ``exact``, the error of ``check_state``), or the certified-free cell centre it is joined to
+    by a bubble-certified motion (attach.py)."""
     from .attach import attach
 
-    q = check_state(cmap, q, what, require_free=exact is None)
-    cell = cmap.cell_of(q)
+    cell = cell_index(cmap, q)
     if cell is not None and cmap.free[cell]:
-        return q, None
+        return q, None, cell
+    if exact is None:
+        raise _not_free(cmap, q, what, cell)
     clearance = check_clear(exact, q, what, margin, where=_where(cmap))
     a = attach(cmap, exact, levers, q, margin=margin)
     if a is None:
         raise PlanningError("%s%s %s is collision-free (clearance %.3f m) but no certified-free cell nearby can be "
                             "reached by a certified straight motion; raise the resolution"
                             % (_where(cmap), what, np.array2string(q, precision=4), clearance))
-    return a.to, a
+    return a.to, a, None
 
 
 # -- OMPL setup helpers ----------------------------------------------------
@@ -346,11 +355,6 @@ def _split_long(path: np.ndarray, wrap: np.ndarray) -> np.ndarray:
             rows.append(a + (b - a) * (i / k))
         rows.append(b)
     return np.array(rows)
-
-
-def path_array(space, path) -> np.ndarray:
-    """The joint values (m, n) of the states of an OMPL path."""
-    return np.array([state_to_q(space, path.getState(i)) for i in range(path.getStateCount())], dtype=float)
 
 
 # -- plan ---------------------------------------------------------------------
@@ -480,8 +484,8 @@ def plan(cmap: CSpaceMap, start: ArrayLike, goal: ArrayLike, *, planner: str = "
         levers = joint_levers(exact.chain)
     q_start_user = check_state(cmap, start, "start", require_free=False)
     q_goal_user = check_state(cmap, goal, "goal", require_free=False)
-    q_start, att_start = _endpoint(cmap, q_start_user, "start", exact, levers, margin)
-    q_goal, att_goal = _endpoint(cmap, q_goal_user, "goal", exact, levers, margin)
+    q_start, att_start, cell_start = _endpoint(cmap, q_start_user, "start", exact, levers, margin)
+    q_goal, att_goal, cell_goal = _endpoint(cmap, q_goal_user, "goal", exact, levers, margin)
     if att_start is not None or att_goal is not None:
         inner = plan(cmap, q_start, q_goal, planner=planner, time_limit=time_limit, seed=seed, simplify=simplify,
                      improve=improve)
@@ -491,8 +495,8 @@ def plan(cmap: CSpaceMap, start: ArrayLike, goal: ArrayLike, *, planner: str = "
         return _verified(cmap, inner, exact)
 
     comp = free_components(cmap)
-    ls = int(comp.labels[cmap.cell_of(q_start)])
-    lg = int(comp.labels[cmap.cell_of(q_goal)])
+    ls = int(comp.labels[cell_start])
+    lg = int(comp.labels[cell_goal])
     if comp.merged[ls] != comp.merged[lg]:
         return PlanResult(np.zeros((0, len(names))), "infeasible", name, 0.0, False,
                           _INFEASIBLE + ": start and goal lie in different face-connected components of the "
@@ -509,7 +513,7 @@ def plan(cmap: CSpaceMap, start: ArrayLike, goal: ArrayLike, *, planner: str = "
         with _OMPL_LOCK:  # the seeding and every random draw of this plan, undisturbed by other threads
             seed_ompl(seed)
             solved = _solve(cmap, name, form.start, form.goals, form.cover_turns, time_limit, simplify, improve)
-    path, certified = _returned_path(cmap, solved.rows, q_start, form)
+    path, certified = _returned_path(cmap, solved.rows, q_start, form, solved.walked)
     reason = solved.reason
     if len(path) and not certified:
         reason = (reason + "; " if reason else "") + "a segment of the returned path failed the exact motion check"
@@ -576,10 +580,13 @@ def _formulate(cmap, comp, ls: int, lg: int, name: str, q_start: np.ndarray, q_g
     return _Formulation("cover(%d)" % K, start_plan, goals, K)
 
 
-def _returned_path(cmap, raw: np.ndarray, q_start: np.ndarray, form: _Formulation) -> tuple[np.ndarray, bool]:
+def _returned_path(cmap, raw: np.ndarray, q_start: np.ndarray, form: _Formulation,
+                   walked: bool = False) -> tuple[np.ndarray, bool]:
     """``(path, certified)``: the rows OMPL returned ((m, n), as planned) as the user's path, from
     ``q_start``, continuous on continuous joints, and whether every segment passes the exact
-    motion check again. An empty ``raw`` gives an empty (0, n) path, not certified."""
+    motion check again. An empty ``raw`` gives an empty (0, n) path, not certified. ``walked``:
+    ``raw`` passed that check already; without continuous joints (where the motion between two
+    rows does not depend on the formulation) a path equal to ``raw`` is not walked again."""
     _, _, _, wrap = joint_info(cmap)
     if len(raw) == 0:
         return np.zeros((0, len(wrap))), False
@@ -592,6 +599,8 @@ def _returned_path(cmap, raw: np.ndarray, q_start: np.ndarray, form: _Formulatio
         path[:, wrap] += q_start[wrap] - form.start[wrap]
         path[0] = q_start
         path = _split_long(path, wrap)
+    if walked and not wrap.any() and np.array_equal(path, raw):
+        return path, True
     return path, path_is_certified(cmap, path, short_way=False)
 
 
@@ -667,6 +676,7 @@ class _Solved(NamedTuple):
     reason: str  # why it failed or is approximate ("" otherwise)
     solve_time_s: float
     simplify_time_s: float
+    walked: bool = False  # ``rows`` passed path_is_certified as planned (the simplified path, kept)
 
 
 def _solve(cmap, name: str, start: np.ndarray, goals: list, cover_turns: int | None, time_limit: float,
@@ -722,7 +732,6 @@ def _solve(cmap, name: str, start: np.ndarray, goals: list, cover_turns: int | N
         # keep the certificate: every simplified segment must pass the exact check again
         if len(cand) >= 2 and np.array_equal(cand[0], raw[0]) and \
                 path_is_certified(cmap, cand, short_way=cover_turns is None):
-            raw = cand
-        else:
-            log.warning("%s: simplified path failed the exact motion check; keeping the planner's path", name)
+            return _Solved(cand, label, reason, t_solve, t_simp, True)
+        log.warning("%s: simplified path failed the exact motion check; keeping the planner's path", name)
     return _Solved(raw, label, reason, t_solve, t_simp)

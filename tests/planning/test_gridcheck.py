@@ -243,3 +243,17 @@ def test_checkers_without_state_serialisation(compiled, rng, monkeypatch):
             assert check_motion(s0, s1) == oa.segment_is_free(cmap, a, b), (a, b)
         else:  # NaN or inf in a state: no motion from or to it is valid
             assert check_motion(s0, s1) is False
+
+
+def test_scalar_cell_of_matches_the_map(rng):
+    """The plain-Python cell index plan() uses for its endpoints is CSpaceMap.cell_of, also on
+    cell boundaries, the limits, values to take mod 2 pi, outside the limits, NaN and inf."""
+    for cmap in maps(rng):
+        grid = oa._grid_of(cmap)
+        assert oa._grid_of(cmap) is grid  # made once per map
+        Q = states(cmap, rng, 2000)
+        Q[::7] = cmap.lower + rng.integers(0, 4, size=(len(Q[::7]), cmap.ndim)) * cmap.cell_size
+        Q[1::11] += np.where(cmap.wrap, 2 * math.pi * rng.integers(-3, 4, size=(len(Q[1::11]), cmap.ndim)), 0.0)
+        for q in Q:
+            assert grid.cell_of(q.tolist()) == cmap.cell_of(q), q
+            assert grid.cell_free_scalar(q.tolist()) is cmap.is_free(q), q
