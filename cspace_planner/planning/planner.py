@@ -24,6 +24,7 @@ from ompl import base as ob
 from ompl import geometric as og
 from ompl import util as ou
 
+from ..engine.cmap import CSpaceMap
 from ..engine.options import MAX_TIME_LIMIT
 from ..errors import MapError, PlanningError
 from .components import MAX_COVER_TURNS, cover_lifts, free_components
@@ -33,6 +34,7 @@ from .ompl_adapter import (
     cell_index,
     finite_joint_values,
     joint_info,
+    map_cached,
     path_array,
     path_is_certified,
     q_to_state,
@@ -44,7 +46,6 @@ from .ompl_adapter import (
 
 if TYPE_CHECKING:  # for the annotations only
     from ..collision.exact import ExactChecker
-    from ..engine.cmap import CSpaceMap
 
 log = logging.getLogger(__name__)
 
@@ -663,8 +664,15 @@ def planner_range(cmap) -> float:
     """Longest extension step for planners that take one: RANGE_CELLS cell diagonals.
 
     OMPL's default (a fifth of the space's extent) is far longer than the certified
-    straight motions that fit between C-obstacles, so extensions mostly fail.
+    straight motions that fit between C-obstacles, so extensions mostly fail. Computed
+    once per ``CSpaceMap``.
     """
+    if isinstance(cmap, CSpaceMap):
+        return map_cached(cmap, "planner_range", lambda: _planner_range(cmap))
+    return _planner_range(cmap)
+
+
+def _planner_range(cmap) -> float:
     return RANGE_CELLS * float(np.linalg.norm(cmap.cell_size))
 
 
@@ -690,14 +698,14 @@ def _solve(cmap, name: str, start: np.ndarray, goals: list, cover_turns: int | N
     si = ss.getSpaceInformation()
     ss.setStateValidityChecker(validity_function(si, cmap))  # = CSpaceValidityChecker, minus the trampoline
     si.setMotionValidator(CSpaceMotionValidator(si, cmap))
-    s0 = q_to_state(space, start)
+    s0 = q_to_state(space, start, check=False)  # start and goals are finite (check_limits)
     if len(goals) == 1:
-        ss.setStartAndGoalStates(s0, q_to_state(space, goals[0]))
+        ss.setStartAndGoalStates(s0, q_to_state(space, goals[0], check=False))
     else:
         ss.addStartState(s0)
         gs = ob.GoalStates(si)
         for g in goals:
-            gs.addState(q_to_state(space, g))
+            gs.addState(q_to_state(space, g, check=False))
         ss.setGoal(gs)
     obj = ob.PathLengthOptimizationObjective(si)
     if not improve:
