@@ -48,7 +48,7 @@ static int get(PyObject *obj, Py_buffer *view, char kind, int writable, const ch
 }
 
 /* atan(a) for a in [0, 1]: Abramowitz & Stegun 4.4.49, |error| <= 1e-5. Good enough to pick the bin
- * away from its boundaries; near them atan2 decides (tests/test_rowbins.py puts points at 1e-7 to
+ * away from its boundaries; near them atan2 decides (tests/engine/test_rowbins.py puts points at 1e-7 to
  * 1e-3 rad from every boundary). */
 static inline double atan_unit(double a) {
     const double a2 = a * a;

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..model.geometry import TWO_PI
 from ..model.kinematics import joint_levers
 from .options import EngineOptions
 
@@ -29,7 +30,7 @@ def auto_resolution(chain) -> list:
     half that size. Joints spanning more than a turn keep the per-turn density."""
     levers = joint_levers(chain)
     span = np.asarray(chain.upper - chain.lower, dtype=float)
-    per_turn = np.where(chain.prismatic, span, np.minimum(span, 2 * np.pi))
+    per_turn = np.where(chain.prismatic, span, np.minimum(span, TWO_PI))
     motion = per_turn * levers  # workspace motion of the farthest point over the joint's (one-turn) range
     n = chain.n
     if n == 1:

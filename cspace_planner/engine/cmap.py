@@ -1,27 +1,12 @@
 """The C-space map: a dense n-D bitmap of certified-free cells over joint limits.
 
-``CSpaceMap`` owns the grid (limits, cell counts, wrap-around of continuous
-joints), the free bits, and their file format. It knows nothing about robots
-or obstacles beyond the content hashes recorded when it was built.
-
-File format (version 2), all little-endian::
-
-    b"CSPACEMAP\\n"  magic, 10 bytes
-    uint32           format version
-    uint64           header length H
-    H bytes          header, UTF-8 JSON: grid, metadata, payload sizes
-    payload          free bits (numpy.packbits, C order, big bit order), then the
-                     first-colliding-body labels compressed with zlib (may be empty)
-    32 bytes         SHA-256 of every byte before it (magic, version, header, payload)
-
-Every byte of the file is covered by the final SHA-256: a changed, missing or
-added byte anywhere is a MapError. The checksum guards against damage, not
-against a deliberate forger, so every header value is validated as well (the
-grid through the CSpaceMap constructor, before anything is allocated, and against
-the resolution and joints the meta records of the build). Only a regular file is
-read, and only when its size is within what its header's grid allows; the labels
-are inflated only up to the size the grid implies. A file of format version 1 is
-refused with a request to rebuild the map.
+``CSpaceMap`` owns the grid (limits, cell counts, wrap-around of continuous joints), the free
+bits and the first-colliding-body labels, their lookups, and the checks of every value a map
+is made from. It knows nothing about robots or obstacles beyond the content hashes recorded
+when it was built. Its file's bytes (magic, version, header, payload, checksum) are written
+and read back by :mod:`cspace_planner.io.mapfile`; ``save`` and ``load`` here check what they
+hold: every header value goes through the constructor's checks before anything is allocated,
+and against the resolution and joints the build's meta records.
 """
 
 from __future__ import annotations

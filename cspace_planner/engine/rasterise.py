@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import BuildError
-from ..model.geometry import Shape, ShapeKind
+from ..model.geometry import TWO_PI, Shape, ShapeKind
 
 SQRT2 = np.sqrt(2.0)
 
@@ -174,7 +174,7 @@ def _sphere_surface(radius: float, cover: float, window=None, *, budget: _Budget
         cap = 4 * np.pi * radius**2
     else:
         cos_a = np.clip((radius**2 + dist**2 - r**2) / (2 * radius * max(dist, 1e-300)), -1.0, 1.0)
-        cap = 2 * np.pi * radius**2 * (1.0 - cos_a)
+        cap = TWO_PI * radius**2 * (1.0 - cos_a)
     budget.need(cap / w**2)
     out = []
     for axis in range(3):
@@ -215,7 +215,7 @@ def _arc_runs(n: np.ndarray, phi_c: float, delta: np.ndarray) -> tuple[np.ndarra
     """(start, count): per ring of n[i] equal angular cells (cell j spans [j, j + 1] * 2 pi / n),
     the run of cells start, start + 1, ... (mod n) that meets [phi_c - delta, phi_c + delta],
     with one cell to spare on each side; count 0 where delta is NaN."""
-    width = 2 * np.pi / n
+    width = TWO_PI / n
     with np.errstate(invalid="ignore"):
         first = np.floor((phi_c - delta) / width) - 1
         last = np.floor((phi_c + delta) / width) + 1
@@ -265,7 +265,7 @@ def _cylinder_surface(radius: float, length: float, cover: float, window=None, *
         window = (c, reach)
     budget.take(len(z) * count)
     cells = np.sort((start + np.arange(count)) % n)
-    phi = (cells + 0.5) * 2 * np.pi / n
+    phi = (cells + 0.5) * TWO_PI / n
     zz, pp = np.meshgrid(z, phi, indexing="ij")
     side = np.stack([radius * np.cos(pp), radius * np.sin(pp), zz], axis=-1).reshape(-1, 3)
     return np.concatenate(
@@ -313,7 +313,7 @@ def _cone_surface(radius: float, length: float, cover: float, window=None, *, bu
         budget.take(count.sum())
         ring = np.repeat(np.arange(len(idx)), count)
         k = np.arange(int(count.sum())) - np.repeat(np.cumsum(count) - count, count)
-        phi = ((start[ring] + k) % n[ring] + 0.5) * 2 * np.pi / n[ring]
+        phi = ((start[ring] + k) % n[ring] + 0.5) * TWO_PI / n[ring]
         side.append(np.column_stack([rho[ring] * np.cos(phi), rho[ring] * np.sin(phi), z[ring]]))
     side = np.concatenate(side) if side else np.zeros((0, 3))
     return np.concatenate(

@@ -136,7 +136,7 @@ def checked_shape(shape: Shape, where: Where, obstacle=None, line=None, what: st
 
 def load_mesh(file: Path, scale, where: Where, obstacle=None, line=None) -> Shape:
     """A mesh Shape from a file (STL/OBJ/DAE/... via trimesh), vertices scaled
-    (:func:`geometry.read_mesh_file`: checked finite, then merged as one mesh).
+    (:func:`cspace_planner.io.meshes.read_mesh_file`: checked finite, then merged as one mesh).
 
     file : absolute path; scale : (3,) float, each in (0, MAX_SCALE]
     The scaled mesh must be a valid obstacle shape (:func:`obstacle_problem`).

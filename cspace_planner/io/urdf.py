@@ -479,7 +479,7 @@ def _scale3(scale, what: str = "mesh") -> tuple[float, float, float]:
 
 def load_mesh_file(file: Path, scale, *, what: str) -> Shape:
     """A mesh Shape from a file (STL, OBJ, DAE, ... through trimesh), scale applied
-    (:func:`geometry.read_mesh_file`, each part merged as trimesh loads it).
+    (:func:`cspace_planner.io.meshes.read_mesh_file`, each part merged as trimesh loads it).
 
     RobotModelError (naming ``what`` and the file) for a file trimesh cannot read
     as a mesh, a mesh without triangles, a bad scale, or scaled vertices that are
