@@ -95,3 +95,28 @@ def test_user_side_ompl_example_runs(monkeypatch, capsys):
     for a, b in zip(path[:-1], path[1:]):
         steps = int(np.ceil(np.max(np.abs(b - a) / (0.002 * span)))) + 1
         assert not exact.in_collision_batch(a + np.linspace(0, 1, steps)[:, None] * (b - a)).any()
+
+
+def test_python_api_example_runs(tmp_path, monkeypatch):
+    """The README's API example runs as written (in a scratch folder that holds the checkout's
+    robots/ and scenes/): the map it saves loads back for that robot and scene, its lookups answer
+    as the map's cells, and the plan is certified and free under a dense exact check."""
+    example = next(b for b in code_blocks("python") if "cp.build_cspace" in b and "SimpleSetup" not in b)
+    for name in ("robots", "scenes"):
+        (tmp_path / name).symlink_to(ROOT / name)
+    monkeypatch.chdir(tmp_path)
+    namespace = {}
+    exec(compile(example, "README.md", "exec"), namespace)
+    chain, scene, cmap, result, Q = (namespace[k] for k in ("chain", "scene", "cmap", "result", "Q"))
+    back = CSpaceMap.load(tmp_path / "arm6_shelf.cspace", chain=chain, scene=scene)
+    assert np.array_equal(back.free, cmap.free) and cmap.shape == (256, 96, 128)
+    cells = [cmap.cell_of(q) for q in Q]
+    assert cmap.is_free_batch(Q).tolist() == [c is not None and bool(cmap.free[c]) for c in cells]
+    assert result.status == "exact" and result.certified
+    path, exact = result.path, ExactChecker(chain, scene)
+    query = scene.query("wrist_locked_lower_left_to_upper")
+    np.testing.assert_allclose(path[[0, -1]], [query.start, query.goal], atol=1e-9)
+    span = chain.upper - chain.lower
+    for a, b in zip(path[:-1], path[1:]):
+        steps = int(np.ceil(np.max(np.abs(b - a) / (0.002 * span)))) + 1
+        assert not exact.in_collision_batch(a + np.linspace(0, 1, steps)[:, None] * (b - a)).any()
