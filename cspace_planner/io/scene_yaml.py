@@ -30,6 +30,7 @@ from ..model.scene import (
     query_problem,
     show,
 )
+from .atomic import atomic_write
 from .scene_parse import (
     Where,
     is_file,
@@ -373,7 +374,7 @@ def save_scene(scene: Scene, path: str | os.PathLike) -> Path:
                 entry["fixed"] = {k: float(v) for k, v in q.fixed.items()}
             doc["queries"].append(entry)
     try:
-        path.write_text(yaml.safe_dump(doc, sort_keys=False, default_flow_style=None), encoding="utf-8")
+        atomic_write(path, yaml.safe_dump(doc, sort_keys=False, default_flow_style=None).encode("utf-8"))
     except OSError as exc:
         raise SceneError("%s: cannot write scene: %s" % (path, exc)) from exc
     return path
@@ -390,7 +391,8 @@ def _save_mesh(ob: Obstacle, path: Path) -> dict:
 
     stl = path.parent / ("%s_%s.stl" % (path.stem, re.sub(r"[^A-Za-z0-9._-]", "_", ob.name)))
     try:
-        trimesh.Trimesh(vertices=s.vertices, faces=s.faces, process=False).export(stl)
+        mesh = trimesh.Trimesh(vertices=s.vertices, faces=s.faces, process=False)
+        atomic_write(stl, mesh.export(file_type="stl"))
     except OSError as exc:
         raise SceneError("%s: obstacle '%s': cannot write mesh %s: %s" % (path, ob.name, stl, exc)) from exc
     return {"file": stl.name}
