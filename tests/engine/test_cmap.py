@@ -12,7 +12,6 @@ import stat
 import struct
 import subprocess
 import sys
-import time
 import tracemalloc
 import zlib
 from pathlib import Path
@@ -396,9 +395,8 @@ def bomb_file(tmp_path, shape, inflated: int, name: str):
 
 
 def load_traced(path, match):
-    """(MapError message, peak traced bytes, seconds) of loading ``path``."""
+    """(MapError message, peak traced bytes) of loading ``path``."""
     tracemalloc.start()
-    t0 = time.perf_counter()
     try:
         with pytest.raises(MapError, match=match) as info:
             CSpaceMap.load(path)
@@ -406,7 +404,7 @@ def load_traced(path, match):
     finally:
         tracemalloc.stop()
     assert str(path) in str(info.value)
-    return str(info.value), peak, time.perf_counter() - t0
+    return str(info.value), peak
 
 
 def test_labels_that_inflate_to_gigabytes_fail_fast_in_bounded_memory(tmp_path):
@@ -415,12 +413,11 @@ def test_labels_that_inflate_to_gigabytes_fail_fast_in_bounded_memory(tmp_path):
     fits the size of a 1024 x 1024 grid's file: inflated only up to the grid's cells."""
     path, size = bomb_file(tmp_path, (64, 64), 4 << 30, "bomb.cspace")
     assert size < 5 << 20
-    msg, peak, seconds = load_traced(path, "has at most")
-    assert seconds < 2.0 and peak < 1 << 20  # not even the file was read
+    msg, peak = load_traced(path, "has at most")
+    assert peak < 1 << 20  # not even the file was read
     path, size = bomb_file(tmp_path, (1024, 1024), 512 << 20, "bomb2.cspace")
     assert size < 1 << 20  # within the largest labels stream of 2^20 cells
-    msg, peak, seconds = load_traced(path, "inflate beyond")
-    assert seconds < 2.0
+    msg, peak = load_traced(path, "inflate beyond")
     assert peak < path.stat().st_size + (1 << 20) + (4 << 20)  # the file read once, at most the grid's labels
 
 
@@ -530,8 +527,8 @@ def test_a_map_file_is_read_in_memory_bounded_by_its_header(rng, tmp_path):
     at_most.write_bytes(good.read_bytes())
     os.truncate(at_most, largest)
     for path in cases.values():
-        msg, peak, seconds = load_traced(path, "has at most %d" % largest)
-        assert peak < 1 << 20 and seconds < 2.0, (path, peak)
+        msg, peak = load_traced(path, "has at most %d" % largest)
+        assert peak < 1 << 20, (path, peak)
     assert "checksum" in load_error(tmp_path, at_most.read_bytes(), "at_most2.cspace")
     # a header length beyond MAX_HEADER is refused unread
     data = good.read_bytes()

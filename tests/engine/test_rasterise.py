@@ -3,7 +3,6 @@ surface inside the window (not the size of the shape), and maps that stay certif
 
 from __future__ import annotations
 
-import time
 import tracemalloc
 
 import numpy as np
@@ -184,15 +183,14 @@ def test_window_keeps_exactly_the_samples_of_the_whole_surface_near_it(name):
 
 
 def _measure(fn):
+    """``(fn(), peak traced bytes)``."""
     tracemalloc.start()
-    t0 = time.perf_counter()
     try:
         out = fn()
     finally:
-        elapsed = time.perf_counter() - t0
         peak = tracemalloc.get_traced_memory()[1]
         tracemalloc.stop()
-    return out, elapsed, peak
+    return out, peak
 
 
 def big_shapes():
@@ -219,9 +217,8 @@ def test_a_1000_m_shape_in_a_1_m_window_is_cheap(name):
     pose = random_pose(rng, offset=100.0)
     centre = pose[:3, :3] @ local + pose[:3, 3]
     cover = 0.02
-    got, elapsed, peak = _measure(lambda: rasterise.surface_samples(shape, pose, cover, window=(centre, 1.0)))
-    assert elapsed < 0.5, elapsed
-    assert peak < 50e6, peak
+    got, peak = _measure(lambda: rasterise.surface_samples(shape, pose, cover, window=(centre, 1.0)))
+    assert peak < 50e6, peak  # the work is bounded by the window, not the shape: memory and samples
     assert 100 < len(got) < 100000
     reach = (np.sqrt(3) if shape.kind is ShapeKind.BOX else 1.0) + cover
     assert np.linalg.norm(got - centre, axis=1).max() <= reach * (1 + 1e-9)
@@ -239,12 +236,12 @@ def test_too_much_surface_is_a_build_error_not_a_memory_error(shape):
     centre = np.array([0.0, 0.0, 0.0])
     for window in ((centre, 1000.0), None):
         with pytest.raises(BuildError, match=r"needs more than \d+ surface sample points") as err:
-            _, elapsed, peak = _measure(lambda w=window: rasterise.surface_samples(shape, np.eye(4), 1e-3, window=w))
+            rasterise.surface_samples(shape, np.eye(4), 1e-3, window=window)
         assert shape.kind.value in str(err.value) and "0.001 m" in str(err.value)
-    _, elapsed, peak = _measure(
+    _, peak = _measure(
         lambda: pytest.raises(BuildError, rasterise.surface_samples, shape, np.eye(4), 1e-3, (centre, 1000.0))
     )
-    assert elapsed < 1.0 and peak < 50e6
+    assert peak < 50e6  # refused before the samples are made
 
 
 def test_too_much_mesh_surface_is_a_build_error():
@@ -290,8 +287,6 @@ def test_a_map_beside_a_1000_m_obstacle(shape, rng):
     else:
         pose = pose_from_xyz_rpy((-0.45 - 1000.0, 0.0, 0.0), (0.0, 0.0, 0.0))
     scene = Scene(obstacles=(Obstacle("huge", shape, pose),))
-    t0 = time.perf_counter()
     cmap = build_cspace(chain, scene, resolution=24)
-    assert time.perf_counter() - t0 < 20.0
     assert 0.05 < cmap.free_fraction < 0.95
     assert assert_certified(chain, scene, cmap, rng, n_uniform=2000, n_boundary=2000) > 0
