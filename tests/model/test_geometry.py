@@ -1,34 +1,24 @@
-"""geometry: the one mesh-file reader (both the URDF and the scene loaders use it) and TWO_PI."""
+"""model.geometry: rotations and poses against scipy's Rotation (an independent implementation),
+and TWO_PI defined once."""
 
 from __future__ import annotations
 
 import re
-import struct
-from pathlib import Path
 
 import numpy as np
 import pytest
 from conftest import ROOT
+from scipy.spatial.transform import Rotation
 
-from cspace_planner import load_robot, load_scene
-from cspace_planner.errors import RobotModelError, SceneError
-from cspace_planner.io.meshes import MeshFileError, read_mesh_file
-from cspace_planner.model.geometry import TWO_PI
-
-TETRA = [
-    ((0, 0, 0), (0.1, 0, 0), (0, 0.1, 0)),
-    ((0, 0, 0), (0, 0.1, 0), (0, 0, 0.1)),
-    ((0, 0, 0), (0, 0, 0.1), (0.1, 0, 0)),
-    ((0.1, 0, 0), (0, 0.1, 0), (0, 0, 0.1)),
-]
-
-
-def write_stl(path: Path, triangles) -> Path:
-    with open(path, "wb") as fh:
-        fh.write(b"\0" * 80 + struct.pack("<I", len(triangles)))
-        for t in triangles:
-            fh.write(struct.pack("<12fH", 0, 0, 0, *[x for v in t for x in v], 0))
-    return path
+from cspace_planner.model.geometry import (
+    TWO_PI,
+    invert,
+    matrix_to_rpy,
+    pose_from_xyz_rpy,
+    quaternion_to_matrix,
+    rotation_angle,
+    rpy_to_matrix,
+)
 
 
 def test_two_pi_is_defined_once():
@@ -41,56 +31,37 @@ def test_two_pi_is_defined_once():
     assert TWO_PI == 2 * np.pi
 
 
-@pytest.mark.parametrize("merge", ["parts", "whole"])
-def test_read_mesh_file_reads_merges_and_scales(tmp_path, merge):
-    f = write_stl(tmp_path / "t.stl", TETRA)  # 12 corners written, 4 distinct
-    shape = read_mesh_file(f, (2.0, 1.0, 0.5), merge=merge)
-    assert shape.faces.shape == (4, 3) and shape.vertices.shape == (4, 3)
-    expect = np.array([[0, 0, 0], [0.2, 0, 0], [0, 0.1, 0], [0, 0, 0.05]])
-    got = sorted(map(tuple, np.round(shape.vertices, 6)))
-    assert got == sorted(map(tuple, np.round(expect, 6)))
-    assert shape.scale == (2.0, 1.0, 0.5) and shape.source == str(f)
+@pytest.fixture
+def rpys(rng):
+    return np.vstack([rng.uniform(-np.pi, np.pi, (200, 3)), [[0, np.pi / 2, 0], [0.3, -np.pi / 2, 1.0]]])
 
 
-def test_read_mesh_file_non_finite_vertices(tmp_path):
-    """Both modes refuse a NaN vertex (trimesh's merging would drop its triangle silently)."""
-    f = write_stl(tmp_path / "nan.stl", TETRA + [((float("nan"), 0, 0), (0.1, 0.1, 0.1), (0.2, 0, 0))])
-    for merge in ("whole", "parts"):
-        with pytest.raises(MeshFileError) as err:
-            read_mesh_file(f, merge=merge)
-        assert err.value.reason == "non-finite"
-    assert read_mesh_file(write_stl(tmp_path / "ok.stl", TETRA), merge="parts").faces.shape == (4, 3)
+def test_rpy_is_urdfs_fixed_axis_roll_pitch_yaw(rpys):
+    """URDF rpy: roll about x, then pitch about y, then yaw about z, all about fixed axes."""
+    for rpy in rpys:
+        np.testing.assert_allclose(rpy_to_matrix(rpy), Rotation.from_euler("xyz", rpy).as_matrix(), atol=1e-12)
 
 
-def test_read_mesh_file_errors(tmp_path):
-    (tmp_path / "text.stl").write_text("hello world\n")
-    with pytest.raises(MeshFileError) as err:
-        read_mesh_file(tmp_path / "text.stl")
-    assert err.value.reason == "no triangles"
-    with pytest.raises(MeshFileError) as err:
-        read_mesh_file(tmp_path / "missing.stl")
-    assert err.value.reason == "unreadable" and err.value.detail
-    with pytest.raises(ValueError, match="merge"):
-        read_mesh_file(tmp_path / "text.stl", merge="all")
+def test_matrix_to_rpy_round_trips(rpys):
+    for rpy in rpys:
+        rot = Rotation.from_euler("xyz", rpy).as_matrix()
+        np.testing.assert_allclose(rpy_to_matrix(matrix_to_rpy(rot)), rot, atol=1e-9)
 
 
-def test_urdf_and_scene_meshes_come_from_the_same_reader(tmp_path):
-    f = write_stl(tmp_path / "m.stl", TETRA)
-    (tmp_path / "r.urdf").write_text(
-        '<robot name="r"><link name="base"/><link name="l1"><collision><geometry><mesh filename="m.stl"/>'
-        '</geometry></collision></link><joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>'
-        '<axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>'
-    )
-    (tmp_path / "s.yaml").write_text("obstacles:\n  - name: m\n    mesh: {file: m.stl}\n    pose: {xyz: [1, 0, 0]}\n")
-    a = load_robot(tmp_path / "r.urdf").bodies[1].collisions[0].shape
-    b = load_scene(tmp_path / "s.yaml").obstacles[0].shape
-    c = read_mesh_file(f)
-    for s in (a, b):
-        assert s.vertices.tobytes() == c.vertices.tobytes() and np.array_equal(s.faces, c.faces)
-    (tmp_path / "e.stl").write_text("hello world\n")
-    (tmp_path / "r.urdf").write_text((tmp_path / "r.urdf").read_text().replace("m.stl", "e.stl"))
-    (tmp_path / "s.yaml").write_text((tmp_path / "s.yaml").read_text().replace("m.stl", "e.stl"))
-    with pytest.raises(RobotModelError, match=r"link 'l1' collision: mesh .*e\.stl has no triangles"):
-        load_robot(tmp_path / "r.urdf")
-    with pytest.raises(SceneError, match=r"s\.yaml:3: obstacle 'm': mesh file .*e\.stl has no triangles"):
-        load_scene(tmp_path / "s.yaml")
+def test_quaternions_are_xyzw(rng):
+    for q in rng.normal(size=(200, 4)):
+        q /= np.linalg.norm(q)
+        np.testing.assert_allclose(quaternion_to_matrix(q), Rotation.from_quat(q).as_matrix(), atol=1e-12)
+
+
+def test_poses_invert_and_rotation_angles(rng):
+    for _ in range(100):
+        xyz, rpy = rng.uniform(-2, 2, 3), rng.uniform(-np.pi, np.pi, 3)
+        pose = pose_from_xyz_rpy(xyz, rpy)
+        np.testing.assert_allclose(pose[:3, 3], xyz, atol=1e-12)
+        np.testing.assert_allclose(invert(pose) @ pose, np.eye(4), atol=1e-12)
+        np.testing.assert_allclose(invert(pose), np.linalg.inv(pose), atol=1e-12)
+    a = Rotation.random(50, random_state=1)
+    b = Rotation.random(50, random_state=2)
+    expected = (a.inv() * b).magnitude()
+    np.testing.assert_allclose(rotation_angle(a.as_matrix(), b.as_matrix()), expected, atol=1e-7)
