@@ -41,6 +41,7 @@ from collections.abc import Iterable
 from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import PlanningError, RobotModelError, SceneError
 from ..model.geometry import MAX_OFFSET, ShapeKind, pose_problem, shape_problem
@@ -341,8 +342,25 @@ class ExactChecker:
         return tasks, moving
 
     # -- public queries ----------------------------------------------------------------
-    def in_collision(self, q) -> bool:
-        """True when configuration ``q`` (n,) float (rad or m) collides (or is closer than the padding)."""
+    def in_collision(self, q: ArrayLike) -> bool:
+        """Whether one configuration collides.
+
+        Parameters
+        ----------
+        q : (n,) float
+            URDF joint values of the chain's active joints, rad or m.
+
+        Returns
+        -------
+        bool
+            True when a checked pair touches or is closer than the padding (or the fixed base
+            touches an obstacle).
+
+        Raises
+        ------
+        PlanningError
+            ``q`` is not n finite numbers within ±Q_BOUND (the message names the joint).
+        """
         q = self._config(q)
         if self._base_pairs:
             return True
@@ -353,8 +371,24 @@ class ExactChecker:
             obj.setTranslation(t)
         return self._check()
 
-    def in_collision_batch(self, Q) -> np.ndarray:
-        """(m,) bool — :meth:`in_collision` of every row of ``Q`` (m, n) float."""
+    def in_collision_batch(self, Q: ArrayLike) -> np.ndarray:
+        """:meth:`in_collision` of many configurations.
+
+        Parameters
+        ----------
+        Q : (m, n) float
+            URDF joint values, one configuration per row, rad or m.
+
+        Returns
+        -------
+        (m,) bool
+
+        Raises
+        ------
+        PlanningError
+            ``Q`` is not of shape (m, n), or a value is not finite or beyond ±Q_BOUND (the
+            message names the row and the joint).
+        """
         Q = self._configs(Q)
         if self._base_pairs:
             return np.ones(len(Q), dtype=bool)
@@ -373,12 +407,25 @@ class ExactChecker:
                 out[lo + i] = check()
         return out
 
-    def distance(self, q) -> float:
-        """Minimum distance over all checked pairs at ``q`` (n,) float, m; <= 0 when touching.
+    def distance(self, q: ArrayLike) -> float:
+        """The minimum distance over all checked pairs at one configuration.
 
-        Signed (minus the penetration depth) for pairs of primitives, 0 for a
-        colliding pair that involves a mesh; +inf when nothing is checked. The
-        padding is not subtracted.
+        Parameters
+        ----------
+        q : (n,) float
+            URDF joint values, rad or m.
+
+        Returns
+        -------
+        float
+            m; <= 0 when touching: signed (minus the penetration depth) for pairs of
+            primitives, 0 for a colliding pair that involves a mesh; +inf when nothing is
+            checked. The padding is not subtracted.
+
+        Raises
+        ------
+        PlanningError
+            As :meth:`in_collision`.
         """
         frames = self._frames(self._config(q)[None])[0]
         self._place_matrices(frames)
@@ -398,11 +445,24 @@ class ExactChecker:
                 best = min(best, self._pair_distance(*self._pair_objs[p]))
         return float(best)
 
-    def colliding_pairs(self, q) -> list[tuple[str, str]]:
-        """Sorted unique name pairs in collision (or closer than the padding) at ``q`` (n,) float.
+    def colliding_pairs(self, q: ArrayLike) -> list[tuple[str, str]]:
+        """The pairs in collision (or closer than the padding) at one configuration.
 
-        Robot–obstacle pairs are (URDF link, obstacle name); self pairs are
-        (link, link) with the link of the lower body first.
+        Parameters
+        ----------
+        q : (n,) float
+            URDF joint values, rad or m.
+
+        Returns
+        -------
+        list of (str, str)
+            Sorted, unique: robot–obstacle pairs as (URDF link, obstacle name), self pairs as
+            (link, link) with the link of the lower body first.
+
+        Raises
+        ------
+        PlanningError
+            As :meth:`in_collision`.
         """
         frames = self._frames(self._config(q)[None])[0]
         self._place_matrices(frames)
