@@ -19,7 +19,7 @@ import yaml
 from ..errors import SceneError
 from ..model.geometry import Shape, quaternion_to_matrix
 from ..model.scene import MAX_QUAT, MAX_SCALE, MAX_SIZE, MIN_QUAT_NORM, MIN_SIZE, Obstacle, obstacle_problem, show
-from .meshes import MeshFileError, read_mesh_file
+from .meshes import Merge, MeshFileError, MeshProblem, read_mesh_file
 
 log = logging.getLogger(__name__)
 
@@ -151,9 +151,12 @@ def load_mesh(file: Path, scale, where: Where, obstacle=None, line=None) -> Shap
     if not is_file(file):
         raise where.error("mesh file %s not found" % file, obstacle, line)
     try:
-        shape = read_mesh_file(file, scale, merge="whole")
+        shape = read_mesh_file(file, scale, merge=Merge.WHOLE)
     except MeshFileError as exc:
-        problem = {"non-finite": "has non-finite vertex coordinates", "no triangles": "has no triangles"}
+        problem = {
+            MeshProblem.NON_FINITE: "has non-finite vertex coordinates",
+            MeshProblem.NO_TRIANGLES: "has no triangles",
+        }
         if exc.reason in problem:
             raise where.error("mesh file %s %s" % (file, problem[exc.reason]), obstacle, line) from None
         raise where.error("cannot read mesh file %s: %s" % (file, show(exc.detail)), obstacle, line) from None

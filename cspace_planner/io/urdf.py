@@ -18,7 +18,7 @@ import numpy as np
 
 from ..errors import RobotModelError
 from ..model.geometry import MAX_ANGLE, MAX_LENGTH, MIN_LENGTH, Shape, Visual, shape_problem, transform
-from .meshes import MeshFileError, read_mesh_file
+from .meshes import Merge, MeshFileError, MeshProblem, read_mesh_file
 
 log = logging.getLogger(__name__)
 
@@ -487,13 +487,13 @@ def load_mesh_file(file: Path, scale, *, what: str) -> Shape:
     """
     s = _scale3(scale, what)
     try:
-        shape = read_mesh_file(file, s, merge="parts")
+        shape = read_mesh_file(file, s, merge=Merge.PARTS)
     except MeshFileError as exc:
-        if exc.reason == "no triangles":
+        if exc.reason is MeshProblem.NO_TRIANGLES:
             raise RobotModelError(
                 "%s: mesh %s has no triangles (not a mesh file, or an empty one)" % (what, file)
             ) from None
-        if exc.reason == "non-finite":
+        if exc.reason is MeshProblem.NON_FINITE:
             raise RobotModelError("%s: mesh %s has non-finite vertex coordinates" % (what, file)) from None
         raise RobotModelError("%s: cannot read mesh %s: %s" % (what, file, exc.detail)) from None
     problem = shape_problem(shape)
