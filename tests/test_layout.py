@@ -165,3 +165,45 @@ def test_no_test_module_imports_another():
                 "%s imports %s" % (path.relative_to(tests), n) for n in names if n.split(".")[0].startswith("test_")
             ]
     assert not bad
+
+
+def _module_aliases(tree) -> set[str]:
+    """Names a file binds to cspace_planner modules (``import cspace_planner.x as m``,
+    ``from cspace_planner.x import module``)."""
+    aliases = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            aliases |= {a.asname or a.name for a in node.names if a.name.startswith("cspace_planner")}
+        elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith("cspace_planner"):
+            aliases |= {a.asname or a.name for a in node.names if _is_module("%s.%s" % (node.module, a.name))}
+    return aliases
+
+
+@pytest.mark.parametrize("path", sorted(Path(__file__).resolve().parent.rglob("*.py")), ids=lambda p: p.name)
+def test_tests_use_no_private_name_of_the_package(path):
+    """Neither ``module._name`` of a package module nor ``monkeypatch.setattr(x, "_name", ...)``:
+    what a test needs to reach is public (a seam), not a private detail."""
+    tree = ast.parse(path.read_text())
+    aliases = _module_aliases(tree)
+    bad = [
+        node.attr
+        for node in ast.walk(tree)
+        if isinstance(node, ast.Attribute)
+        and node.attr.startswith("_")
+        and not node.attr.startswith("__")
+        and isinstance(node.value, ast.Name)
+        and node.value.id in aliases
+    ]
+    bad += [
+        node.args[1].value
+        for node in ast.walk(tree)
+        if isinstance(node, ast.Call)
+        and isinstance(node.func, ast.Attribute)
+        and node.func.attr == "setattr"
+        and len(node.args) >= 2
+        and isinstance(node.args[1], ast.Constant)
+        and isinstance(node.args[1].value, str)
+        and node.args[1].value.startswith("_")
+        and not node.args[1].value.startswith("__")
+    ]
+    assert not bad

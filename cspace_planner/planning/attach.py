@@ -92,14 +92,20 @@ def attach(cmap, exact, levers, q, *, margin=0.0, window=10, tries=96) -> Attach
     """
     names = tuple(cmap.joint_names)
     if tuple(exact.chain.joint_names) != names:
-        raise PlanningError("the exact checker's joints (%s) are not the map's (%s)"
-                            % (", ".join(exact.chain.joint_names), ", ".join(names)))
+        raise PlanningError(
+            "the exact checker's joints (%s) are not the map's (%s)"
+            % (", ".join(exact.chain.joint_names), ", ".join(names))
+        )
     q = finite_joint_values(q, names, "configuration to attach")
     levers = _levers(levers, names)
     margin = _margin(margin)
-    for what, v, hi in (("window", window, 64), ("tries", tries, 10 ** 6)):
-        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not (what == "window" or v >= 1) \
-                or not 0 <= v <= hi:
+    for what, v, hi in (("window", window, 64), ("tries", tries, 10**6)):
+        if (
+            isinstance(v, bool)
+            or not isinstance(v, (int, np.integer))
+            or not (what == "window" or v >= 1)
+            or not 0 <= v <= hi
+        ):
             raise PlanningError("attach: %s must be an integer in [%d, %d], got %r" % (what, what == "tries", hi, v))
     shape = np.asarray(cmap.shape)
     size = cmap.cell_size

@@ -102,7 +102,7 @@ def cover_lifts(comp: Components, ls: int, lg: int, n_wrap: int) -> CoverLifts:
             for w in copies:
                 if w[j] == K:
                     continue
-                up = w[:j] + (w[j] + 1,) + w[j + 1:]
+                up = w[:j] + (w[j] + 1,) + w[j + 1 :]
                 src.append(a + L * cid[w])
                 dst.append(b + L * cid[up])
         src = np.concatenate(src) if src else np.zeros(0, dtype=np.int64)

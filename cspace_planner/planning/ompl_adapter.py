@@ -59,7 +59,7 @@ log = logging.getLogger(__name__)
 
 _TIE_TOL = 1e-12  # crossings closer than this (in segment parameter) count as simultaneous
 _FAST_MAX_CROSSINGS = 2000  # the Python walk hands motions of more cell crossings to the numpy traversal
-_MAX_WALK = 10 ** 7  # cell crossings; longer motions (many turns of a continuous joint) are not certified
+_MAX_WALK = 10**7  # cell crossings; longer motions (many turns of a continuous joint) are not certified
 _TUPLE_TABLE_MAX = 1 << 15  # cells; larger grids use a bytes table (1 byte per cell: fewer cache misses)
 
 
@@ -92,6 +92,7 @@ def map_cached(cmap, kind: str, build):
 
 
 # -- joints and state spaces -------------------------------------------------
+
 
 class JointInfo(NamedTuple):
     """The joints of a chain or map, as :func:`joint_info` reads them."""
@@ -133,8 +134,10 @@ def _joint_info(joints) -> JointInfo:
     wrap = np.asarray(wrap, dtype=bool).reshape(len(names))
     for k in np.flatnonzero(wrap):
         if abs(upper[k] - lower[k] - TWO_PI) > 1e-9:
-            raise PlanningError("joint %r is continuous but its range [%g, %g] does not span 2 pi; an SO(2) "
-                                "axis needs exactly one turn" % (names[k], lower[k], upper[k]))
+            raise PlanningError(
+                "joint %r is continuous but its range [%g, %g] does not span 2 pi; an SO(2) "
+                "axis needs exactly one turn" % (names[k], lower[k], upper[k])
+            )
     return JointInfo(names, lower, upper, wrap)
 
 
@@ -385,6 +388,7 @@ def _read_slot(state, slot):
 
 # -- compiled per-call readers and lookups ------------------------------------
 
+
 def _capsule(address: int):
     """A PyCapsule around a raw pointer, in the form nanobind accepts for ``void *``."""
     new = ctypes.pythonapi.PyCapsule_New
@@ -393,12 +397,12 @@ def _capsule(address: int):
     return new(address, b"nb_handle", None)
 
 
-def _serializer(space, slots):
+def state_serializer(space, slots):
     """``(ser, cap, buf)`` to read a whole state with one ``space.serialize`` call, or None.
 
     A compound state is read one subscript per value; ``serialize`` copies all values
     into a buffer in one call. The trick is checked on a probe state and dropped if the
-    wheel does not behave as expected.
+    wheel does not behave as expected (and a test replaces this function to play such a wheel).
     """
     try:
         length = space.getSerializationLength()
@@ -431,7 +435,7 @@ def _twin_reader(space, slots):
     or False when they cannot (serialisation unavailable: a Python function reads it)."""
     if slots[0].component is None:
         return None
-    return _serializer(space, slots) or False
+    return state_serializer(space, slots) or False
 
 
 class _StateReader(NamedTuple):
@@ -446,11 +450,11 @@ class _StateReader(NamedTuple):
 
 def _state_reader(space, slots) -> _StateReader:
     """The fastest way to read a state of ``space``: compound states and states of more than 4
-    joints with one ``serialize`` call when the wheel supports it (:func:`_serializer`),
+    joints with one ``serialize`` call when the wheel supports it (:func:`state_serializer`),
     RealVector states by subscripts (one ``operator.itemgetter`` call), others joint by joint."""
     n = len(slots)
     compound = slots[0].component is not None
-    ser = _serializer(space, slots) if (compound or n > 4) else None
+    ser = state_serializer(space, slots) if (compound or n > 4) else None
     if ser is not None:
         return _StateReader(*ser, struct.Struct("<%dd" % n).unpack_from)
     if compound:
@@ -483,6 +487,7 @@ def _make_reader_from(reader: _StateReader) -> Callable:
     def read(s):
         serialize(cap, s)
         return values(buf)
+
     return read
 
 
@@ -503,16 +508,24 @@ class _Grid:
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
             scale = np.asarray(self.shape) / (upper - lower)
         for k in range(self.n):
-            if not (math.isfinite(lower[k]) and math.isfinite(upper[k]) and lower[k] < upper[k]
-                    and math.isfinite(scale[k]) and scale[k] > 0 and self.shape[k] >= 1):
-                raise PlanningError("map joint %r: limits [%r, %r] over %d cells are not a usable grid axis (finite "
-                                    "limits, lower < upper, a finite cell width)"
-                                    % (names[k], float(lower[k]), float(upper[k]), self.shape[k]))
+            if not (
+                math.isfinite(lower[k])
+                and math.isfinite(upper[k])
+                and lower[k] < upper[k]
+                and math.isfinite(scale[k])
+                and scale[k] > 0
+                and self.shape[k] >= 1
+            ):
+                raise PlanningError(
+                    "map joint %r: limits [%r, %r] over %d cells are not a usable grid axis (finite "
+                    "limits, lower < upper, a finite cell width)"
+                    % (names[k], float(lower[k]), float(upper[k]), self.shape[k])
+                )
         self.lower = tuple(float(v) for v in lower)
         self.upper = tuple(float(v) for v in upper)
         self.wrap = tuple(bool(v) for v in wrap)
         self.scale = tuple(float(v) for v in scale)
-        self.strides = tuple(int(np.prod(self.shape[k + 1:], dtype=np.int64)) for k in range(self.n))
+        self.strides = tuple(int(np.prod(self.shape[k + 1 :], dtype=np.int64)) for k in range(self.n))
         self.shape_arr = np.asarray(self.shape, dtype=np.int64)
         self.strides_arr = np.asarray(self.strides, dtype=np.int64)
         self.flat = np.ascontiguousarray(cmap.free, dtype=bool).reshape(-1)
@@ -563,8 +576,11 @@ def _make_is_valid(space, slots, grid: _Grid):
     """
     ext = backend.active("gridcheck")
     if ext is not None and grid.n <= 8:
-        compiled = map_cached(grid.cmap, "compiled_grid", lambda: ext.Grid(
-            grid.lower, grid.upper, grid.shape, grid.wrap, bytes(grid.flat.view(np.uint8))))
+        compiled = map_cached(
+            grid.cmap,
+            "compiled_grid",
+            lambda: ext.Grid(grid.lower, grid.upper, grid.shape, grid.wrap, bytes(grid.flat.view(np.uint8))),
+        )
         reader = _twin_reader(space, slots)
         if reader is not False:  # the compiled lookup reads the state itself
             return compiled.on_states(reader)
@@ -598,6 +614,7 @@ def _python_is_valid(space, slots, grid: _Grid):
             return tab[lin]
         except (KeyError, ValueError, OverflowError):
             return scalar(read(s))
+
     return is_valid
 
 
@@ -692,6 +709,7 @@ def validity_function(si: ob.SpaceInformation, cmap: CSpaceMap) -> Callable:
 
 # -- exact voxel traversal ----------------------------------------------------
 
+
 def _t_segment(grid: _Grid, q0, q1, short_way: bool):
     """Cell-unit start ``t0`` and end ``t1`` ((n,) float) of the motion q0 -> q1.
 
@@ -770,7 +788,7 @@ def _traverse(t0: np.ndarray, t1: np.ndarray) -> np.ndarray:
         while g1 < m - 1 and u[g1 + 1] - u[g1] <= _TIE_TOL:
             g1 += 1
         before = cells[g0]  # the cell before crossing g0
-        group = steps[g0:g1 + 1]
+        group = steps[g0 : g1 + 1]
         for mask in product((0, 1), repeat=len(group)):
             extra.append(before + np.asarray(mask) @ group)
     return np.vstack([cells, np.asarray(extra, dtype=np.int64)])
@@ -896,9 +914,20 @@ def _compiled_walker(grid: _Grid, short_way: bool):
     ext = backend.active("gridcheck")
     if ext is None or grid.n > 8:
         return None
-    return map_cached(grid.cmap, "compiled_walker_%d" % short_way, lambda: ext.Walker(
-        grid.lower, grid.upper, grid.shape, grid.wrap, bytes(grid.flat.view(np.uint8)),
-        short_way, _TIE_TOL, _MAX_WALK))
+    return map_cached(
+        grid.cmap,
+        "compiled_walker_%d" % short_way,
+        lambda: ext.Walker(
+            grid.lower,
+            grid.upper,
+            grid.shape,
+            grid.wrap,
+            bytes(grid.flat.view(np.uint8)),
+            short_way,
+            _TIE_TOL,
+            _MAX_WALK,
+        ),
+    )
 
 
 def _make_check_motion(space, slots, grid: _Grid, short_way: bool):
@@ -918,6 +947,7 @@ def _make_check_motion(space, slots, grid: _Grid, short_way: bool):
     (in Python) motions of more than ``_FAST_MAX_CROSSINGS`` crossings go to the numpy
     traversal (:func:`_free_t`), which decides them exactly (ties conservatively).
     """
+
     def slow(a, b):
         t0, t1 = _t_segment(grid, a, b, short_way)
         return _free_t(grid, t0, t1)
@@ -933,6 +963,7 @@ def _make_check_motion(space, slots, grid: _Grid, short_way: bool):
             a, b = read(s1), read(s2)
             verdict = walker(*a, *b)
             return slow(a, b) if verdict is None else verdict
+
         return check_compiled
     return _walk_n(grid, short_way, _state_reader(space, slots), slow)
 
@@ -948,8 +979,20 @@ def _walk_n(grid: _Grid, short_way: bool, reader: _StateReader, slow):
     axes = tuple(zip(grid.lower, grid.scale, grid.shape, grid.strides, grid.wrap))
     read, tab = _make_reader_from(reader), grid.table()
 
-    def check_motion(s1, s2, read=read, axes=axes, tab=tab, slow=slow, short_way=short_way, pi=math.pi,
-                     two_pi=TWO_PI, max_cross=_FAST_MAX_CROSSINGS, floor=math.floor, ceil=math.ceil):
+    def check_motion(
+        s1,
+        s2,
+        read=read,
+        axes=axes,
+        tab=tab,
+        slow=slow,
+        short_way=short_way,
+        pi=math.pi,
+        two_pi=TWO_PI,
+        max_cross=_FAST_MAX_CROSSINGS,
+        floor=math.floor,
+        ceil=math.ceil,
+    ):
         a, b = read(s1), read(s2)
         lin = total = 0
         moving = []  # per joint crossing boundaries: (first cell, crossings, step, offset, t0, d, N, stride, wraps)
@@ -999,6 +1042,7 @@ def _walk_n(grid: _Grid, short_way: bool, reader: _StateReader, slow):
             return _step_one(tab, lin, c, r, st, N, S, wr)
         verdict = _step_many(tab, lin, moving)
         return slow(a, b) if verdict is None else verdict
+
     return check_motion
 
 

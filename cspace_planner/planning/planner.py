@@ -49,8 +49,22 @@ if TYPE_CHECKING:  # for the annotations only
 
 log = logging.getLogger(__name__)
 
-PLANNERS = ("PRM", "PRMstar", "RRT", "RRTConnect", "RRTstar", "InformedRRTstar", "SORRTstar", "AORRTC",
-            "BITstar", "FMT", "BFMT", "KPIECE1", "BKPIECE1", "LBKPIECE1")
+PLANNERS = (
+    "PRM",
+    "PRMstar",
+    "RRT",
+    "RRTConnect",
+    "RRTstar",
+    "InformedRRTstar",
+    "SORRTstar",
+    "AORRTC",
+    "BITstar",
+    "FMT",
+    "BFMT",
+    "KPIECE1",
+    "BKPIECE1",
+    "LBKPIECE1",
+)
 _BY_LOWER = {name.lower(): name for name in PLANNERS}
 # informed samplers support RealVector spaces only: planned in the covering space
 _NEEDS_REAL_VECTOR = frozenset({"InformedRRTstar", "SORRTstar", "AORRTC", "BITstar"})
@@ -126,6 +140,7 @@ def planner_name(name: str) -> str:
 
 # -- start / goal --------------------------------------------------------------
 
+
 def _where(cmap) -> str:
     src = cmap.meta.get("file") if isinstance(getattr(cmap, "meta", None), dict) else None
     return "map %s: " % src if src else ""
@@ -144,18 +159,23 @@ def check_limits(joints, q, what: str, *, where: str = "") -> np.ndarray:
     except (TypeError, ValueError):
         raise PlanningError("%s%s is not a vector of joint values: %r" % (where, what, q)) from None
     if arr.size != len(names):
-        raise PlanningError("%s%s has %d values; the %s has %d joints (%s)"
-                            % (where, what, arr.size, "map" if hasattr(joints, "cell_of") else "chain", len(names),
-                               ", ".join(names)))
+        raise PlanningError(
+            "%s%s has %d values; the %s has %d joints (%s)"
+            % (where, what, arr.size, "map" if hasattr(joints, "cell_of") else "chain", len(names), ", ".join(names))
+        )
     for k, v in enumerate(arr.tolist()):
         if not math.isfinite(v):
             raise PlanningError("%s%s: joint %r = %r is not finite" % (where, what, names[k], v))
         if wrap[k] and abs(v) > _MAX_TURN_VALUE:
-            raise PlanningError("%s%s: continuous joint %r = %.6g is beyond +-%g rad (take it mod 2 pi)"
-                                % (where, what, names[k], v, _MAX_TURN_VALUE))
+            raise PlanningError(
+                "%s%s: continuous joint %r = %.6g is beyond +-%g rad (take it mod 2 pi)"
+                % (where, what, names[k], v, _MAX_TURN_VALUE)
+            )
         if not wrap[k] and not (lower[k] <= v <= upper[k]):
-            raise PlanningError("%s%s: joint %r = %.6g is outside its limits [%.6g, %.6g]"
-                                % (where, what, names[k], v, lower[k], upper[k]))
+            raise PlanningError(
+                "%s%s: joint %r = %.6g is outside its limits [%.6g, %.6g]"
+                % (where, what, names[k], v, lower[k], upper[k])
+            )
     return arr
 
 
@@ -183,9 +203,11 @@ def check_state(cmap, q, what: str, *, require_free: bool = True) -> np.ndarray:
 
 
 def _not_free(cmap, q: np.ndarray, what: str, cell) -> PlanningError:
-    return PlanningError("%s%s %s is not in a certified-free cell (cell %s): it collides, or is too close "
-                         "to an obstacle for this resolution (pass exact= to attach it, or raise the resolution)"
-                         % (_where(cmap), what, np.array2string(q, precision=4), cell))
+    return PlanningError(
+        "%s%s %s is not in a certified-free cell (cell %s): it collides, or is too close "
+        "to an obstacle for this resolution (pass exact= to attach it, or raise the resolution)"
+        % (_where(cmap), what, np.array2string(q, precision=4), cell)
+    )
 
 
 def _short(v) -> str:
@@ -205,8 +227,10 @@ def check_exact(cmap, exact) -> None:
     meta = cmap.meta if isinstance(getattr(cmap, "meta", None), dict) else {}
 
     def differ(setting, map_value, exact_value):
-        raise PlanningError("%sthe exact checker does not match the map: %s: the map's %s, the checker's %s"
-                            % (where, setting, map_value, exact_value))
+        raise PlanningError(
+            "%sthe exact checker does not match the map: %s: the map's %s, the checker's %s"
+            % (where, setting, map_value, exact_value)
+        )
 
     chain = getattr(exact, "chain", None)
     if chain is None or not hasattr(exact, "distance"):
@@ -235,14 +259,20 @@ def check_exact(cmap, exact) -> None:
     if "self_collision" in meta:
         mine = getattr(exact, "self_collision", None)
         if bool(meta["self_collision"]) is not mine:
-            differ("self-collision", "on" if meta["self_collision"] else "off",
-                   {True: "on", False: "off"}.get(mine, repr(mine)))
+            differ(
+                "self-collision",
+                "on" if meta["self_collision"] else "off",
+                {True: "on", False: "off"}.get(mine, repr(mine)),
+            )
         if meta["self_collision"] and meta.get("rules_digest") is not None:
             rules = getattr(exact, "rules", None)
             got = rules.digest() if rules is not None else None
             if meta["rules_digest"] != got:
-                differ("self-collision pairs (allowed pairs / SRDF, rules_digest)", _short(meta["rules_digest"]),
-                       _short(got))
+                differ(
+                    "self-collision pairs (allowed pairs / SRDF, rules_digest)",
+                    _short(meta["rules_digest"]),
+                    _short(got),
+                )
     margin = _map_margin(cmap)
     padding = getattr(exact, "padding", None)
     if not isinstance(padding, numbers.Real) or abs(float(padding) - margin) > 1e-12:
@@ -269,8 +299,9 @@ def _check_budget(time_limit, seed) -> tuple[float, int | None]:
     except OverflowError:
         t = math.inf
     if not 0.0 < t <= MAX_TIME_LIMIT:
-        raise PlanningError("time_limit must be a finite number of seconds in (0, %g], got %r"
-                            % (MAX_TIME_LIMIT, time_limit))
+        raise PlanningError(
+            "time_limit must be a finite number of seconds in (0, %g], got %r" % (MAX_TIME_LIMIT, time_limit)
+        )
     if seed is not None and (isinstance(seed, bool) or not isinstance(seed, numbers.Integral)):
         raise PlanningError("seed must be an integer or None, got %r" % (seed,))
     return t, None if seed is None else int(seed)
@@ -291,13 +322,16 @@ def _endpoint(cmap, q, what, exact, levers, margin):
     clearance = check_clear(exact, q, what, margin, where=_where(cmap))
     a = attach(cmap, exact, levers, q, margin=margin)
     if a is None:
-        raise PlanningError("%s%s %s is collision-free (clearance %.3f m) but no certified-free cell nearby can be "
-                            "reached by a certified straight motion; raise the resolution"
-                            % (_where(cmap), what, np.array2string(q, precision=4), clearance))
+        raise PlanningError(
+            "%s%s %s is collision-free (clearance %.3f m) but no certified-free cell nearby can be "
+            "reached by a certified straight motion; raise the resolution"
+            % (_where(cmap), what, np.array2string(q, precision=4), clearance)
+        )
     return a.to, a, None
 
 
 # -- OMPL setup helpers ----------------------------------------------------
+
 
 class _JointProjection(ob.ProjectionEvaluator):
     """KPIECE projection onto the first joints' values (SO2 angles as they are)."""
@@ -360,9 +394,19 @@ def _split_long(path: np.ndarray, wrap: np.ndarray) -> np.ndarray:
 
 # -- plan ---------------------------------------------------------------------
 
-def plan(cmap: CSpaceMap, start: ArrayLike, goal: ArrayLike, *, planner: str = "RRTConnect",
-         time_limit: float = 5.0, seed: int | None = None, simplify: bool = True, improve: bool = False,
-         exact: ExactChecker | None = None) -> PlanResult:
+
+def plan(
+    cmap: CSpaceMap,
+    start: ArrayLike,
+    goal: ArrayLike,
+    *,
+    planner: str = "RRTConnect",
+    time_limit: float = 5.0,
+    seed: int | None = None,
+    simplify: bool = True,
+    improve: bool = False,
+    exact: ExactChecker | None = None,
+) -> PlanResult:
     """Plan a certified path on a ``CSpaceMap`` with an OMPL geometric planner.
 
     Parameters
@@ -488,10 +532,12 @@ def plan(cmap: CSpaceMap, start: ArrayLike, goal: ArrayLike, *, planner: str = "
     q_start, att_start, cell_start = _endpoint(cmap, q_start_user, "start", exact, levers, margin)
     q_goal, att_goal, cell_goal = _endpoint(cmap, q_goal_user, "goal", exact, levers, margin)
     if att_start is not None or att_goal is not None:
-        inner = plan(cmap, q_start, q_goal, planner=planner, time_limit=time_limit, seed=seed, simplify=simplify,
-                     improve=improve)
-        _attach_endpoints(inner, q_start_user if att_start is not None else None,
-                          q_goal_user if att_goal is not None else None, wrap)
+        inner = plan(
+            cmap, q_start, q_goal, planner=planner, time_limit=time_limit, seed=seed, simplify=simplify, improve=improve
+        )
+        _attach_endpoints(
+            inner, q_start_user if att_start is not None else None, q_goal_user if att_goal is not None else None, wrap
+        )
         inner.total_time_s = time.perf_counter() - t_call
         return _verified(cmap, inner, exact)
 
@@ -499,15 +545,23 @@ def plan(cmap: CSpaceMap, start: ArrayLike, goal: ArrayLike, *, planner: str = "
     ls = int(comp.labels[cell_start])
     lg = int(comp.labels[cell_goal])
     if comp.merged[ls] != comp.merged[lg]:
-        return PlanResult(np.zeros((0, len(names))), "infeasible", name, 0.0, False,
-                          _INFEASIBLE + ": start and goal lie in different face-connected components of the "
-                          "free cells", total_time_s=time.perf_counter() - t_call, formulation="none")
+        return PlanResult(
+            np.zeros((0, len(names))),
+            "infeasible",
+            name,
+            0.0,
+            False,
+            _INFEASIBLE + ": start and goal lie in different face-connected components of the free cells",
+            total_time_s=time.perf_counter() - t_call,
+            formulation="none",
+        )
 
     form = _formulate(cmap, comp, ls, lg, name, q_start, q_goal)
     direct = None
     if name in _DIRECT_FIRST:
-        direct = next((g for g in form.goals if segment_is_free(cmap, form.start, g,
-                                                                 short_way=form.cover_turns is None)), None)
+        direct = next(
+            (g for g in form.goals if segment_is_free(cmap, form.start, g, short_way=form.cover_turns is None)), None
+        )
     if direct is not None:  # the straight motion is certified (and optimal): the planner is not needed
         solved = _Solved(np.array([form.start, direct]), "exact", "", 0.0, 0.0)
     else:
@@ -518,9 +572,17 @@ def plan(cmap: CSpaceMap, start: ArrayLike, goal: ArrayLike, *, planner: str = "
     reason = solved.reason
     if len(path) and not certified:
         reason = (reason + "; " if reason else "") + "a segment of the returned path failed the exact motion check"
-    result = PlanResult(path, solved.status, name, solved.solve_time_s, certified, reason,
-                        simplify_time_s=solved.simplify_time_s, total_time_s=time.perf_counter() - t_call,
-                        formulation=form.formulation)
+    result = PlanResult(
+        path,
+        solved.status,
+        name,
+        solved.solve_time_s,
+        certified,
+        reason,
+        simplify_time_s=solved.simplify_time_s,
+        total_time_s=time.perf_counter() - t_call,
+        formulation=form.formulation,
+    )
     return result if exact is None else _verified(cmap, result, exact)
 
 
@@ -564,9 +626,11 @@ def _formulate(cmap, comp, ls: int, lg: int, name: str, q_start: np.ndarray, q_g
         return _Formulation("so2" if wrap.any() else "real_vector", q_start.copy(), [q_goal.copy()], None)
     K, lifts = cover_lifts(comp, ls, lg, int(wrap.sum()))
     if not lifts:
-        raise PlanningError("%splanner %s needs a RealVector space; with continuous joints it plans with them "
-                            "unrolled up to %d turns, but the free cells join start and goal only with more "
-                            "winding; use another planner (e.g. RRTConnect)" % (_where(cmap), name, MAX_COVER_TURNS))
+        raise PlanningError(
+            "%splanner %s needs a RealVector space; with continuous joints it plans with them "
+            "unrolled up to %d turns, but the free cells join start and goal only with more "
+            "winding; use another planner (e.g. RRTConnect)" % (_where(cmap), name, MAX_COVER_TURNS)
+        )
     start_plan = q_start.copy()
     start_plan[wrap] = lower[wrap] + np.mod(q_start[wrap] - lower[wrap], TWO_PI)
     base_goal = q_goal.copy()
@@ -581,8 +645,9 @@ def _formulate(cmap, comp, ls: int, lg: int, name: str, q_start: np.ndarray, q_g
     return _Formulation("cover(%d)" % K, start_plan, goals, K)
 
 
-def _returned_path(cmap, raw: np.ndarray, q_start: np.ndarray, form: _Formulation,
-                   walked: bool = False) -> tuple[np.ndarray, bool]:
+def _returned_path(
+    cmap, raw: np.ndarray, q_start: np.ndarray, form: _Formulation, walked: bool = False
+) -> tuple[np.ndarray, bool]:
     """``(path, certified)``: the rows OMPL returned ((m, n), as planned) as the user's path, from
     ``q_start``, continuous on continuous joints, and whether every segment passes the exact
     motion check again. An empty ``raw`` gives an empty (0, n) path, not certified. ``walked``:
@@ -645,15 +710,21 @@ def _verified(cmap, result: PlanResult, exact: ExactChecker) -> PlanResult:
         if plain is None:
             from ..collision.exact import ExactChecker
 
-            plain = ExactChecker(exact.chain, exact.scene, self_collision=exact.self_collision,
-                                 allowed_pairs=[tuple(sorted(p)) for p in exact.rules.listed])
+            plain = ExactChecker(
+                exact.chain,
+                exact.scene,
+                self_collision=exact.self_collision,
+                allowed_pairs=[tuple(sorted(p)) for p in exact.rules.listed],
+            )
             _UNPADDED[exact] = plain
     bad = first_collision(plain, result.path)
     if bad is not None:
-        raise MapError("%sthe map certifies a path that the exact checker finds colliding at %s: the map does not "
-                       "hold what its header describes (an edited or forged map file or cache entry, or one built "
-                       "for another robot or scene); rebuild it"
-                       % (_where(cmap), np.array2string(bad, precision=4, separator=", ")))
+        raise MapError(
+            "%sthe map certifies a path that the exact checker finds colliding at %s: the map does not "
+            "hold what its header describes (an edited or forged map file or cache entry, or one built "
+            "for another robot or scene); rebuild it"
+            % (_where(cmap), np.array2string(bad, precision=4, separator=", "))
+        )
     return result
 
 
@@ -687,13 +758,21 @@ class _Solved(NamedTuple):
     walked: bool = False  # ``rows`` passed path_is_certified as planned (the simplified path, kept)
 
 
-def _solve(cmap, name: str, start: np.ndarray, goals: list, cover_turns: int | None, time_limit: float,
-           simplify: bool, improve: bool) -> _Solved:
+def _solve(
+    cmap,
+    name: str,
+    start: np.ndarray,
+    goals: list,
+    cover_turns: int | None,
+    time_limit: float,
+    simplify: bool,
+    improve: bool,
+) -> _Solved:
     """Run OMPL's planner ``name`` from ``start`` to ``goals`` (see :class:`_Formulation`)."""
     space = state_space(cmap, cover_turns=cover_turns)
     slots = state_slots(space)
     if name in _NEEDS_PROJECTION and slots[0].component is not None:
-        space.registerDefaultProjection(_JointProjection(space, slots[:min(2, len(slots))]))
+        space.registerDefaultProjection(_JointProjection(space, slots[: min(2, len(slots))]))
     ss = og.SimpleSetup(space)
     si = ss.getSpaceInformation()
     ss.setStateValidityChecker(validity_function(si, cmap))  # = CSpaceValidityChecker, minus the trampoline
@@ -738,8 +817,11 @@ def _solve(cmap, name: str, start: np.ndarray, goals: list, cover_turns: int | N
         t_simp = ss.getLastSimplificationTime()
         cand = path_array(space, ss.getSolutionPath())
         # keep the certificate: every simplified segment must pass the exact check again
-        if len(cand) >= 2 and np.array_equal(cand[0], raw[0]) and \
-                path_is_certified(cmap, cand, short_way=cover_turns is None):
+        if (
+            len(cand) >= 2
+            and np.array_equal(cand[0], raw[0])
+            and path_is_certified(cmap, cand, short_way=cover_turns is None)
+        ):
             return _Solved(cand, label, reason, t_solve, t_simp, True)
         log.warning("%s: simplified path failed the exact motion check; keeping the planner's path", name)
     return _Solved(raw, label, reason, t_solve, t_simp)

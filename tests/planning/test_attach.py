@@ -4,16 +4,16 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from conftest import ROBOTS, SCENES
+
 from cspace_planner import PlanningError, load_robot, load_scene
-from cspace_planner.planning.attach import attach, segment_clear
-from cspace_planner.model.kinematics import joint_levers
-from cspace_planner.engine.cmap import CSpaceMap
-from cspace_planner.engine.build import build_cspace
 from cspace_planner.collision.exact import ExactChecker
-from cspace_planner.planning.planner import check_clear
+from cspace_planner.engine.build import build_cspace
+from cspace_planner.engine.cmap import CSpaceMap
+from cspace_planner.model.kinematics import joint_levers
 from cspace_planner.model.scene import Scene
+from cspace_planner.planning.attach import attach, segment_clear
+from cspace_planner.planning.planner import check_clear
 
 
 def test_levers_bound_the_motion_of_every_robot_point(rng):

@@ -7,30 +7,50 @@ import os
 
 import numpy as np
 import pytest
+from conftest import in_ci
 
 import cspace_planner.planning.ompl_adapter as oa
 from cspace_planner import backend
-from conftest import in_ci
 from cspace_planner.engine.cmap import CSpaceMap
 
 
 def maps(rng):
     yield CSpaceMap(rng.random((40, 30)) > 0.4, ["a", "b"], [-1.0, 0.2], [2.0, 0.9])
-    yield CSpaceMap(rng.random((16, 12, 20)) > 0.4, ["a", "b", "c"], [-math.pi, -2.0, -math.pi], [math.pi, 2.5, math.pi],
-                    wrap=[False, False, True])
-    yield CSpaceMap(rng.random((9, 8, 7, 6)) > 0.4, ["a", "b", "c", "d"], [-1.0, -1.0, 0.0, -math.pi],
-                    [1.0, 1.5, 0.25, math.pi], wrap=[False, False, False, True])
+    yield CSpaceMap(
+        rng.random((16, 12, 20)) > 0.4,
+        ["a", "b", "c"],
+        [-math.pi, -2.0, -math.pi],
+        [math.pi, 2.5, math.pi],
+        wrap=[False, False, True],
+    )
+    yield CSpaceMap(
+        rng.random((9, 8, 7, 6)) > 0.4,
+        ["a", "b", "c", "d"],
+        [-1.0, -1.0, 0.0, -math.pi],
+        [1.0, 1.5, 0.25, math.pi],
+        wrap=[False, False, False, True],
+    )
     yield CSpaceMap(rng.random(23) > 0.4, ["a"], [-1.0], [2.0])
-    yield CSpaceMap(rng.random((5, 4, 6, 3, 5)) > 0.3, ["a", "b", "c", "d", "e"], [-1.0, -1.0, 0.0, -math.pi, -2.0],
-                    [1.0, 1.5, 0.25, math.pi, 2.0], wrap=[False, False, False, True, False])
+    yield CSpaceMap(
+        rng.random((5, 4, 6, 3, 5)) > 0.3,
+        ["a", "b", "c", "d", "e"],
+        [-1.0, -1.0, 0.0, -math.pi, -2.0],
+        [1.0, 1.5, 0.25, math.pi, 2.0],
+        wrap=[False, False, False, True, False],
+    )
     # continuous joints alone: one SO2 axis over [0, 2 pi) (values taken mod 2 pi), two over [-pi, pi)
     yield CSpaceMap(rng.random(29) > 0.4, ["th"], [0.0], [2 * math.pi], wrap=[True])
-    yield CSpaceMap(rng.random((13, 11)) > 0.4, ["th", "ph"], [-math.pi, -math.pi], [math.pi, math.pi],
-                    wrap=[True, True])
+    yield CSpaceMap(
+        rng.random((13, 11)) > 0.4, ["th", "ph"], [-math.pi, -math.pi], [math.pi, math.pi], wrap=[True, True]
+    )
     # six joints, two of them continuous
-    yield CSpaceMap(rng.random((3, 4, 3, 5, 4, 3)) > 0.25, ["a", "b", "c", "d", "e", "f"],
-                    [-1.0, -math.pi, 0.0, -0.5, 0.0, -2.0], [1.0, math.pi, 0.25, 0.5, 2 * math.pi, 2.0],
-                    wrap=[False, True, False, False, True, False])
+    yield CSpaceMap(
+        rng.random((3, 4, 3, 5, 4, 3)) > 0.25,
+        ["a", "b", "c", "d", "e", "f"],
+        [-1.0, -math.pi, 0.0, -0.5, 0.0, -2.0],
+        [1.0, math.pi, 0.25, 0.5, 2 * math.pi, 2.0],
+        wrap=[False, True, False, False, True, False],
+    )
 
 
 N_MAPS = 8  # maps() yields 1 to 6 joints, with and without continuous joints
@@ -42,7 +62,7 @@ def states(cmap, rng, m=3000):
     edges = [cmap.lower.copy(), cmap.upper.copy(), cmap.lower + cmap.cell_size * 3]
     bad = np.repeat(cmap.lower[None, :] + 0.5 * cmap.cell_size, 3 * cmap.ndim, axis=0)
     for k in range(cmap.ndim):  # NaN, inf and -inf in each joint
-        bad[3 * k:3 * k + 3, k] = (np.nan, np.inf, -np.inf)
+        bad[3 * k : 3 * k + 3, k] = (np.nan, np.inf, -np.inf)
     return np.vstack([Q, edges, bad])
 
 
@@ -110,8 +130,13 @@ def test_compiled_walk_matches_python_walk(cover_turns, rng):
     n_maps = 0
     for cmap in maps(rng):
         n_maps += 1
-        cmap = CSpaceMap(np.where(rng.random(cmap.shape) < 0.9, True, cmap.free), cmap.joint_names,
-                         cmap.lower, cmap.upper, wrap=cmap.wrap)
+        cmap = CSpaceMap(
+            np.where(rng.random(cmap.shape) < 0.9, True, cmap.free),
+            cmap.joint_names,
+            cmap.lower,
+            cmap.upper,
+            wrap=cmap.wrap,
+        )
         space, si, compiled, python = _motion_checkers(cmap, cover_turns)
         span = cmap.upper - cmap.lower
         for i in range(1500):
@@ -144,7 +169,9 @@ def test_compiled_walk_matches_python_walk(cover_turns, rng):
 def test_compiled_walk_defers_ties_and_rejects_bad_input():
     if backend.extension("gridcheck") is None:
         pytest.skip("the compiled walk is not built here")
-    w = backend.extension("gridcheck").Walker([0.0, 0.0], [4.0, 4.0], [4, 4], [False, False], bytes([1] * 16), False, 1e-12, 100)
+    w = backend.extension("gridcheck").Walker(
+        [0.0, 0.0], [4.0, 4.0], [4, 4], [False, False], bytes([1] * 16), False, 1e-12, 100
+    )
     assert w(0.5, 0.5, 3.5, 0.7) is True
     assert w(1.5, 1.5, 2.5, 2.5) is None  # through a corner: the exact slow path decides
     assert w(0.5, 2.0, 3.5, 2.0) is None  # at rest on a face
@@ -169,7 +196,9 @@ def test_state_twins_read_states_and_hand_the_slow_path_back():
         gs(0.25, 0.25)  # joint values, not a state
     with pytest.raises(IndexError):
         gs([0.25])  # a state with too few values
-    w = backend.extension("gridcheck").Walker([0.0, 0.0], [4.0, 4.0], [4, 4], [False, False], bytes([1] * 16), False, 1e-12, 100)
+    w = backend.extension("gridcheck").Walker(
+        [0.0, 0.0], [4.0, 4.0], [4, 4], [False, False], bytes([1] * 16), False, 1e-12, 100
+    )
     calls = []
 
     def slow(s1, s2):
@@ -223,7 +252,7 @@ def test_checkers_without_state_serialisation(compiled, rng, monkeypatch):
         pytest.skip("the compiled lookup is not built here")
     from ompl import base as ob
 
-    monkeypatch.setattr(oa, "_serializer", lambda space, slots: None)  # a wheel whose serialize() differs
+    monkeypatch.setattr(oa, "state_serializer", lambda space, slots: None)  # a wheel whose serialize() differs
     cmap = list(maps(rng))[1]  # a continuous third joint: a compound state
     space = oa.state_space(cmap)
     si = ob.SpaceInformation(space)
@@ -249,11 +278,8 @@ def test_scalar_cell_of_matches_the_map(rng):
     """The plain-Python cell index plan() uses for its endpoints is CSpaceMap.cell_of, also on
     cell boundaries, the limits, values to take mod 2 pi, outside the limits, NaN and inf."""
     for cmap in maps(rng):
-        grid = oa._grid_of(cmap)
-        assert oa._grid_of(cmap) is grid  # made once per map
         Q = states(cmap, rng, 2000)
         Q[::7] = cmap.lower + rng.integers(0, 4, size=(len(Q[::7]), cmap.ndim)) * cmap.cell_size
         Q[1::11] += np.where(cmap.wrap, 2 * math.pi * rng.integers(-3, 4, size=(len(Q[1::11]), cmap.ndim)), 0.0)
         for q in Q:
-            assert grid.cell_of(q.tolist()) == cmap.cell_of(q), q
-            assert grid.cell_free_scalar(q.tolist()) is cmap.is_free(q), q
+            assert oa.cell_index(cmap, q) == cmap.cell_of(q), q

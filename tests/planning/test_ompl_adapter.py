@@ -22,11 +22,11 @@ import pytest
 from ompl import base as ob
 
 from cspace_planner import PlanningError, backend
+from cspace_planner.bench import ompl as bench_ompl
 from cspace_planner.engine.cmap import CSpaceMap
 from cspace_planner.model.kinematics import JointKind
 from cspace_planner.planning import ompl_adapter as oa
 from cspace_planner.planning import planner as pl
-from cspace_planner.bench import ompl as bench_ompl
 from cspace_planner.planning.components import free_components
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -34,6 +34,7 @@ PI = math.pi
 
 
 # -- synthetic maps ------------------------------------------------------------
+
 
 def wall_map_2d():
     """40 x 40 over [-1, 1]^2: a wall across joint a, with a hole near b = +0.6."""
@@ -76,6 +77,7 @@ def make_si(cmap, cover_turns=None):
 
 
 # -- references ----------------------------------------------------------------
+
 
 def t_of(cmap, Q):
     """Cell-unit coordinates of configurations Q ((m, n)), continuous joints mod 2π."""
@@ -125,8 +127,11 @@ def exact_ok(cmap, q0, q1, short_way=True):
     """
     N = np.asarray(cmap.shape, float)
     t0 = t_of(cmap, q0)[0]
-    d = (short_delta(cmap, q0, q1) if short_way else np.asarray(q1, float) - np.asarray(q0, float)) \
-        * N / (cmap.upper - cmap.lower)
+    d = (
+        (short_delta(cmap, q0, q1) if short_way else np.asarray(q1, float) - np.asarray(q0, float))
+        * N
+        / (cmap.upper - cmap.lower)
+    )
     t1 = t0 + d
     for k in range(cmap.ndim):
         if not cmap.wrap[k] and (min(t0[k], t1[k]) < -1e-12 or max(t0[k], t1[k]) > N[k] + 1e-12):
@@ -192,6 +197,7 @@ def path_dense_ok(cmap, path, frac=0.005):
 
 # -- state spaces and conversions -------------------------------------------------
 
+
 def test_state_space_types_and_roundtrip(rng):
     plain = CSpaceMap(np.ones((4, 5)), ["a", "b"], [-1, 0], [1, 2])
     sp = oa.state_space(plain)
@@ -201,9 +207,12 @@ def test_state_space_types_and_roundtrip(rng):
     assert [sp.getDimensionName(k) for k in range(2)] == ["a", "b"]
 
     # a chain-like object: wrap decided from kinds; continuous joint with limits [0, 2π]
-    chain = SimpleNamespace(joint_names=("s", "c", "p", "e"),
-                            kinds=(JointKind.REVOLUTE, JointKind.CONTINUOUS, JointKind.PRISMATIC, JointKind.REVOLUTE),
-                            lower=np.array([-1.0, 0.0, 0.0, -2.0]), upper=np.array([1.0, 2 * PI, 0.3, 2.0]))
+    chain = SimpleNamespace(
+        joint_names=("s", "c", "p", "e"),
+        kinds=(JointKind.REVOLUTE, JointKind.CONTINUOUS, JointKind.PRISMATIC, JointKind.REVOLUTE),
+        lower=np.array([-1.0, 0.0, 0.0, -2.0]),
+        upper=np.array([1.0, 2 * PI, 0.3, 2.0]),
+    )
     sp = oa.state_space(chain)
     assert isinstance(sp, ob.CompoundStateSpace)
     subs = sp.getSubspaces()
@@ -216,8 +225,9 @@ def test_state_space_types_and_roundtrip(rng):
         back = oa.state_to_q(sp, st, chain)
         np.testing.assert_allclose(back, q, atol=1e-12)
     # a continuous joint that does not span one turn cannot be an SO2 axis
-    bad = SimpleNamespace(joint_names=("c",), kinds=(JointKind.CONTINUOUS,), lower=np.array([0.0]),
-                          upper=np.array([3.0]))
+    bad = SimpleNamespace(
+        joint_names=("c",), kinds=(JointKind.CONTINUOUS,), lower=np.array([0.0]), upper=np.array([3.0])
+    )
     with pytest.raises(PlanningError, match="'c'"):
         oa.state_space(bad)
 
@@ -231,11 +241,22 @@ def test_cover_space_bounds():
 
 # -- state validity ---------------------------------------------------------------
 
-@pytest.mark.parametrize("wrap,lower0", [((False, False), None), ((False, True), None), ((True, True), None),
-                                         ((True, False, False), None), ((False, False, True, False), None),
-                                         ((True,), 0.0), ((False, False, False), None),
-                                         ((False, False, False, False), None), ((False,), None),
-                                         ((False, True, False, False, True), None)])
+
+@pytest.mark.parametrize(
+    "wrap,lower0",
+    [
+        ((False, False), None),
+        ((False, True), None),
+        ((True, True), None),
+        ((True, False, False), None),
+        ((False, False, True, False), None),
+        ((True,), 0.0),
+        ((False, False, False), None),
+        ((False, False, False, False), None),
+        ((False,), None),
+        ((False, True, False, False, True), None),
+    ],
+)
 def test_is_valid_agrees_with_map(rng, wrap, lower0, walk):
     n = len(wrap)
     shape = tuple(int(v) for v in rng.integers(3, 12 if n > 2 else 30, n))
@@ -247,13 +268,13 @@ def test_is_valid_agrees_with_map(rng, wrap, lower0, walk):
     for cover in (None, 1) if any(wrap) else (None,):
         space, si = make_si(cmap, cover)
         Q = rng.uniform(lower - 0.4, upper + 0.4, size=(4000, n))
-        Q[::50] = cmap.upper                     # exactly on the upper limits
+        Q[::50] = cmap.upper  # exactly on the upper limits
         Q[1::50] = cmap.lower
         edges = cmap.lower + rng.integers(0, 3, size=(80, n)) * cmap.cell_size
-        Q[2::50] = edges                        # on cell boundaries
+        Q[2::50] = edges  # on cell boundaries
         Q[3::97, 0] = np.nan
         Q[4::97, -1] = np.inf
-        if cover is not None:                   # values in other turns of the cover
+        if cover is not None:  # values in other turns of the cover
             Q[5::7, np.asarray(wrap)] += 2 * PI
         s = si.allocState()
         chk = si.getStateValidityChecker()
@@ -281,6 +302,7 @@ def test_validity_checker_holds_no_space_information():
 
 # -- motions ---------------------------------------------------------------------
 
+
 @pytest.fixture(params=["compiled", "python"])
 def walk(request):
     """Run a checker test once with the compiled lookup and walk (``_gridcheck``), once with the Python ones."""
@@ -300,9 +322,16 @@ def _random_segment(rng, cmap, scale):
     return q0, q1
 
 
-@pytest.mark.parametrize("shape,wrap", [((12, 10), (False, False)), ((14, 9), (True, False)),
-                                        ((9, 11), (True, True)), ((6, 7, 5), (False, True, False)),
-                                        ((5, 6, 4), (False, False, False))])
+@pytest.mark.parametrize(
+    "shape,wrap",
+    [
+        ((12, 10), (False, False)),
+        ((14, 9), (True, False)),
+        ((9, 11), (True, True)),
+        ((6, 7, 5), (False, True, False)),
+        ((5, 6, 4), (False, False, False)),
+    ],
+)
 def test_motion_validator_exact(rng, shape, wrap, walk):
     cmap = random_map(rng, shape, wrap, p=0.8)
     space, si = make_si(cmap)
@@ -330,7 +359,7 @@ def test_motion_validator_exact(rng, shape, wrap, walk):
 def test_grid_aligned_motions_are_conservative(rng, wrap, walk):
     """Motions between cell centres and corners tie crossings and run along faces: never accepted
     unless dense sampling accepts (the tie and face rules may reject more, never less)."""
-    shape = (8, 7, 6)[:len(wrap)]
+    shape = (8, 7, 6)[: len(wrap)]
     cmap = random_map(rng, shape, wrap, p=0.8)
     space, si = make_si(cmap)
     n_ok = 0
@@ -362,8 +391,11 @@ def test_path_certificate_is_the_motion_validators(rng, shape, wrap, walk):
         pts = [q]
         for _ in range(rng.integers(1, 5)):
             while True:  # general position: strictly inside the limits of the bounded joints
-                step = (rng.integers(-2, 3, len(shape)) * cmap.cell_size if aligned
-                        else rng.normal(0, 0.06, len(shape)) * (cmap.upper - cmap.lower))
+                step = (
+                    rng.integers(-2, 3, len(shape)) * cmap.cell_size
+                    if aligned
+                    else rng.normal(0, 0.06, len(shape)) * (cmap.upper - cmap.lower)
+                )
                 nxt = pts[-1] + step
                 if aligned or np.all(cmap.wrap | ((nxt > cmap.lower) & (nxt < cmap.upper))):
                     break
@@ -400,8 +432,7 @@ def test_corner_clips_are_rejected(walk):
     assert exact_ok(cmap, q0, q1) and check(q0, q1)
     # exactly through the corner: the two side cells count too (conservative), so rejected
     assert not check([1.5, 1.5], [2.5, 2.5])
-    assert {tuple(c) for c in oa.cells_on_segment(cmap, [1.5, 1.5], [2.5, 2.5])[0]} == \
-        {(1, 1), (1, 2), (2, 1), (2, 2)}
+    assert {tuple(c) for c in oa.cells_on_segment(cmap, [1.5, 1.5], [2.5, 2.5])[0]} == {(1, 1), (1, 2), (2, 1), (2, 2)}
 
 
 def test_motions_on_cell_boundaries_and_limits(walk):
@@ -467,6 +498,7 @@ def test_cells_on_segment_matches_slab_reference(rng):
 
 # -- connectivity --------------------------------------------------------------------
 
+
 def test_components_match_bfs(rng):
     for shape, wrap in [((15, 12), (False, False)), ((14, 10), (True, False)), ((8, 7, 6), (True, False, True))]:
         cmap = random_map(rng, shape, wrap, p=0.55)
@@ -494,6 +526,7 @@ def test_infeasible_is_decided_without_ompl_and_labelled():
 
 # -- start / goal / planner names --------------------------------------------------
 
+
 def test_start_goal_errors():
     cmap = wall_map_2d()
     ok = [-0.5, -0.8]
@@ -515,11 +548,26 @@ def test_start_goal_errors():
 def test_planner_names_case_insensitive():
     assert pl.planner_name("rrtconnect") == "RRTConnect"
     assert pl.planner_name(" bitSTAR ") == "BITstar"
-    assert set(pl.PLANNERS) == {"PRM", "PRMstar", "RRT", "RRTConnect", "RRTstar", "InformedRRTstar", "SORRTstar",
-                                "AORRTC", "BITstar", "FMT", "BFMT", "KPIECE1", "BKPIECE1", "LBKPIECE1"}
+    assert set(pl.PLANNERS) == {
+        "PRM",
+        "PRMstar",
+        "RRT",
+        "RRTConnect",
+        "RRTstar",
+        "InformedRRTstar",
+        "SORRTstar",
+        "AORRTC",
+        "BITstar",
+        "FMT",
+        "BFMT",
+        "KPIECE1",
+        "BKPIECE1",
+        "LBKPIECE1",
+    }
 
 
 # -- planning ------------------------------------------------------------------------
+
 
 def _check_result(cmap, res, start, goal):
     assert res.status == "exact", (res.planner, res.status, res.reason)
@@ -540,17 +588,20 @@ def _check_result(cmap, res, start, goal):
 
 @pytest.mark.parametrize("planner", pl.PLANNERS)
 def test_every_planner_2d_3d_and_seam(planner):
-    cases = [(wall_map_2d(), np.array([-0.5, -0.8]), np.array([0.5, 0.8])),
-             (wall_map_3d(), np.array([-0.6, -1.5, 0.1]), np.array([0.6, 1.5, 0.4])),
-             (seam_map(), np.array([-1.0, 0.2]), np.array([1.0, -0.3]))]
+    cases = [
+        (wall_map_2d(), np.array([-0.5, -0.8]), np.array([0.5, 0.8])),
+        (wall_map_3d(), np.array([-0.6, -1.5, 0.1]), np.array([0.6, 1.5, 0.4])),
+        (seam_map(), np.array([-1.0, 0.2]), np.array([1.0, -0.3])),
+    ]
     for cmap, start, goal in cases:
         res = pl.plan(cmap, start, goal, planner=planner.lower(), seed=7, time_limit=20)
         assert res.planner == planner
         _check_result(cmap, res, start, goal)
     # the seam case must go round through ±π (th passes below -π), not through th = 0
     assert res.path[:, 0].min() < -PI
-    assert res.formulation == ("cover(1)" if planner in {"InformedRRTstar", "SORRTstar", "BITstar", "AORRTC"}
-                               else "so2")
+    assert res.formulation == (
+        "cover(1)" if planner in {"InformedRRTstar", "SORRTstar", "BITstar", "AORRTC"} else "so2"
+    )
 
 
 def test_simplify_and_improve_keep_the_certificate():
@@ -641,8 +692,14 @@ def test_no_nanobind_leak_at_exit():
         f()
         print("done")
     """)
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300,
-                          cwd=str(ROOT), env={**__import__("os").environ, "PYTHONPATH": str(ROOT)})
+    proc = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=str(ROOT),
+        env={**__import__("os").environ, "PYTHONPATH": str(ROOT)},
+    )
     assert proc.returncode == 0, proc.stderr
     assert "done" in proc.stdout
     assert "leaked" not in proc.stderr, proc.stderr
@@ -650,10 +707,12 @@ def test_no_nanobind_leak_at_exit():
 
 # -- benchmarks (smoke: the numbers exist and are sane) ------------------------------
 
+
 def test_bench_functions_return_numbers():
     cmap = wall_map_2d()
-    r = bench_ompl.bench_validity(cmap, n_calls=20_000, validity_fn=cmap.is_free, n_calls_fn=2000, repeats=2,
-                                  n_states=200)
+    r = bench_ompl.bench_validity(
+        cmap, n_calls=20_000, validity_fn=cmap.is_free, n_calls_fn=2000, repeats=2, n_states=200
+    )
     for key in ("floor_us", "cspace_us", "plain_us", "fn_us", "ratio", "cpp_ratio_net", "cpp_plain_ratio_net"):
         assert np.isfinite(r[key]) and r[key] > 0
     assert r["cspace_us"] < r["fn_us"]
@@ -712,8 +771,8 @@ def _nonfinite_states_are_invalid(walk):
                 s = oa.q_to_state(space, q, check=False)
                 want = bool(cmap.wrap[k] and math.isfinite(bad) and cmap.is_free(q))  # 1e308 mod 2 pi is a value
                 assert si.isValid(s) is want and checker.isValid(s) is want, (q, walk)
-                assert si.checkMotion(good, s) is False or want
-                assert motion.checkMotion(s, good) is False or want
+                if not want:  # a motion to or from a state that is not valid is never certified
+                    assert si.checkMotion(good, s) is False and motion.checkMotion(s, good) is False
 
 
 def test_compiled_lookups_refuse_non_finite_grids():
@@ -729,7 +788,13 @@ def test_compiled_lookups_refuse_non_finite_grids():
             backend.extension("gridcheck").Walker([lo], [hi], [4], [False], table, True, 1e-12, 1000)
     g = backend.extension("gridcheck").Grid([0.0], [1.0], [4], [False], table)
     assert g(0.5) is True and g(math.nan) is False and g(math.inf) is False and g(1e308) is False
-    duck = SimpleNamespace(free=np.ones((4, 4), bool), joint_names=("a", "b"), lower=np.array([0.0, 0.0]),
-                           upper=np.array([1.0, math.inf]), wrap=np.zeros(2, bool), meta={})
+    duck = SimpleNamespace(
+        free=np.ones((4, 4), bool),
+        joint_names=("a", "b"),
+        lower=np.array([0.0, 0.0]),
+        upper=np.array([1.0, math.inf]),
+        wrap=np.zeros(2, bool),
+        meta={},
+    )
     with pytest.raises(PlanningError, match="map joint 'b': limits"):
         oa.segment_is_free(duck, [0.1, 0.1], [0.2, 0.2])

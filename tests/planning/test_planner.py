@@ -12,11 +12,11 @@ import urllib.request
 
 import numpy as np
 import pytest
-
 from conftest import ROBOTS, SCENES
+
 from cspace_planner import PlanningError, load_robot, load_scene
-from cspace_planner.engine.build import build_cspace
 from cspace_planner.collision.exact import ExactChecker
+from cspace_planner.engine.build import build_cspace
 from cspace_planner.planning.planner import PLANNERS, plan
 
 
@@ -61,8 +61,11 @@ def test_attached_endpoints_are_exactly_collision_free(problem):
         try:
             r = plan(cmap, start, goal, time_limit=5.0, seed=1, exact=exact)
         except PlanningError as exc:  # no certified cell reachable from this one: an error, never a wrong path
-            assert re.match(r"start \[.*\] is collision-free \(clearance [0-9.]+ m\) but no certified-free cell "
-                            r"nearby can be reached by a certified straight motion", str(exc)), exc
+            assert re.match(
+                r"start \[.*\] is collision-free \(clearance [0-9.]+ m\) but no certified-free cell "
+                r"nearby can be reached by a certified straight motion",
+                str(exc),
+            ), exc
             outcomes.append("refused")
             continue
         assert "start" in r.meta["attached"], r.meta
@@ -83,7 +86,7 @@ def _stat(pid) -> list[str] | None:
             stat = f.read()
     except OSError:
         return None
-    return stat[stat.rindex(")") + 2:].split()
+    return stat[stat.rindex(")") + 2 :].split()
 
 
 def _children(pid: int) -> list[int]:
@@ -110,11 +113,28 @@ def test_cli_view_serves_until_interrupted(tmp_path, how):
     plain ``kill`` (SIGTERM to the CLI alone), then exits by itself with code 0, and meshcat's
     server, which runs in a session of its own where neither signal reaches it, is gone too."""
     env = dict(os.environ, XDG_CACHE_HOME=str(tmp_path / "cache"))
-    proc = subprocess.Popen([sys.executable, "-m", "cspace_planner.cli", "plan", str(ROBOTS / "planar_2r.urdf"),
-                             "--scene", str(SCENES / "planar_maze.yaml"), "--query", "2r_elbow_flip_under_wall_north",
-                             "--resolution", "128", "--view"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, env=env, start_new_session=True,  # its own process group, as in a terminal
-                            preexec_fn=_terminal_signals)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "cspace_planner.cli",
+            "plan",
+            str(ROBOTS / "planar_2r.urdf"),
+            "--scene",
+            str(SCENES / "planar_maze.yaml"),
+            "--query",
+            "2r_elbow_flip_under_wall_north",
+            "--resolution",
+            "128",
+            "--view",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        start_new_session=True,  # its own process group, as in a terminal
+        preexec_fn=_terminal_signals,
+    )
     servers = []
     try:
         url = None
@@ -124,7 +144,7 @@ def test_cli_view_serves_until_interrupted(tmp_path, how):
             if not line:
                 break
             if "http://" in line:
-                url = line[line.index("http://"):].split()[0]
+                url = line[line.index("http://") :].split()[0]
         assert url, "no viewer URL printed"
         body = urllib.request.urlopen(url, timeout=20).read()
         assert b"meshcat" in body.lower() or b"<html" in body.lower()
@@ -155,6 +175,7 @@ def test_cli_view_serves_until_interrupted(tmp_path, how):
 
 
 # -- inputs that must be refused -------------------------------------------------------
+
 
 @pytest.fixture(scope="module")
 def small():
@@ -193,35 +214,61 @@ def test_an_exact_checker_for_other_settings_is_refused(small):
             plan(m, start, goal, seed=1, exact=exact)
 
     empty = Scene(obstacles=(), queries=(), source=None)
-    refused(ExactChecker(chain, empty), r"does not match the map: scene \(scene_digest\): the map's %s\.\.\., "
-            r"the checker's %s\.\.\." % (scene.digest()[:16], empty.digest()[:16]))
+    refused(
+        ExactChecker(chain, empty),
+        r"does not match the map: scene \(scene_digest\): the map's %s\.\.\., "
+        r"the checker's %s\.\.\." % (scene.digest()[:16], empty.digest()[:16]),
+    )
     refused(ExactChecker(chain, scene, self_collision=False), "self-collision: the map's on, the checker's off")
-    refused(ExactChecker(chain, scene, allowed_pairs=[("base_link", "link_2")]),
-            r"self-collision pairs \(allowed pairs / SRDF, rules_digest\)")
-    refused(ExactChecker(chain, scene, padding=0.05), r"margin \(the checker's padding\): the map's 0\.0 m, "
-            r"the checker's 0\.05 m")
+    refused(
+        ExactChecker(chain, scene, allowed_pairs=[("base_link", "link_2")]),
+        r"self-collision pairs \(allowed pairs / SRDF, rules_digest\)",
+    )
+    refused(
+        ExactChecker(chain, scene, padding=0.05),
+        r"margin \(the checker's padding\): the map's 0\.0 m, "
+        r"the checker's 0\.05 m",
+    )
     narrow = load_robot(ROBOTS / "paper_arm.urdf", limits={"joint_2": (-1.0, 1.0)})
-    refused(ExactChecker(narrow, scene), r"limits of joint 'joint_2': the map's \[-3\.14159.*\], the checker's "
-            r"\[-1\.0, 1\.0\]")
+    refused(
+        ExactChecker(narrow, scene),
+        r"limits of joint 'joint_2': the map's \[-3\.14159.*\], the checker's "
+        r"\[-1\.0, 1\.0\]",
+    )
     locked = load_robot(ROBOTS / "paper_arm.urdf", joints=["joint_1", "joint_2"], fixed={"joint_3": 0.5})
-    refused(ExactChecker(locked, scene), "does not match the map: joints: the map's joint_1, joint_2, joint_3, "
-            "the checker's joint_1, joint_2$")
+    refused(
+        ExactChecker(locked, scene),
+        "does not match the map: joints: the map's joint_1, joint_2, joint_3, the checker's joint_1, joint_2$",
+    )
     # the same joints and limits, another model (the map's recorded robot hash differs)
     base = chain.base.copy()
     base[2, 3] += 0.01
     moved = replace(chain, base=base)
-    refused(ExactChecker(moved, scene), r"robot model \(robot_digest\): the map's %s\.\.\., the checker's "
-            r"%s\.\.\." % (chain.digest()[:16], moved.digest()[:16]))
+    refused(
+        ExactChecker(moved, scene),
+        r"robot model \(robot_digest\): the map's %s\.\.\., the checker's "
+        r"%s\.\.\." % (chain.digest()[:16], moved.digest()[:16]),
+    )
+
     # maps that record other settings than the checker's
     def variant(**meta):
-        return CSpaceMap(cmap.free, cmap.joint_names, cmap.lower, cmap.upper, wrap=cmap.wrap,
-                         meta={**cmap.meta, **meta})
+        return CSpaceMap(
+            cmap.free, cmap.joint_names, cmap.lower, cmap.upper, wrap=cmap.wrap, meta={**cmap.meta, **meta}
+        )
 
-    refused(ExactChecker(chain, scene), "self-collision: the map's off, the checker's on", variant(self_collision=False))
-    refused(ExactChecker(chain, scene), r"margin \(the checker's padding\): the map's 0\.02 m, the checker's 0\.0 m",
-            variant(margin=0.02))
-    refused(ExactChecker(chain, scene), "locked joint 'gripper': the map's 0.5, the checker's none",
-            variant(locked={"gripper": 0.5}))
+    refused(
+        ExactChecker(chain, scene), "self-collision: the map's off, the checker's on", variant(self_collision=False)
+    )
+    refused(
+        ExactChecker(chain, scene),
+        r"margin \(the checker's padding\): the map's 0\.02 m, the checker's 0\.0 m",
+        variant(margin=0.02),
+    )
+    refused(
+        ExactChecker(chain, scene),
+        "locked joint 'gripper': the map's 0.5, the checker's none",
+        variant(locked={"gripper": 0.5}),
+    )
 
 
 @pytest.mark.parametrize("bad", [float("nan"), float("inf"), -float("inf")])
@@ -235,9 +282,13 @@ def test_non_finite_endpoints_and_budgets_are_refused(small, bad):
         q = start.copy()
         q[k] = bad
         for ex in (None, exact):
-            with pytest.raises(PlanningError, match="start: joint '%s' = %r is not finite" % (chain.joint_names[k], bad)):
+            with pytest.raises(
+                PlanningError, match="start: joint '%s' = %r is not finite" % (chain.joint_names[k], bad)
+            ):
                 plan(cmap, q, goal, exact=ex)
-            with pytest.raises(PlanningError, match="goal: joint '%s' = %r is not finite" % (chain.joint_names[k], bad)):
+            with pytest.raises(
+                PlanningError, match="goal: joint '%s' = %r is not finite" % (chain.joint_names[k], bad)
+            ):
                 plan(cmap, start, q, exact=ex)
     for t in (bad, 0.0, -1.0, 1e10, "5", True, None):  # OMPL stops at once ("Timeout") on inf and 1e10 s
         with pytest.raises(PlanningError, match="time_limit must be a finite number of seconds"):
@@ -256,8 +307,11 @@ def test_seeded_plans_are_reproducible_under_threads(small):
 
     _, _, cmap = small
     start, goal = _free_pair(cmap)
-    jobs = [(name, seed) for name in ("RRTConnect", "RRT", "KPIECE1", "LBKPIECE1", "BITstar", "RRTstar")
-            for seed in range(1, 7)]
+    jobs = [
+        (name, seed)
+        for name in ("RRTConnect", "RRT", "KPIECE1", "LBKPIECE1", "BITstar", "RRTstar")
+        for seed in range(1, 7)
+    ]
 
     def run(job):
         r = plan(cmap, start, goal, planner=job[0], seed=job[1], time_limit=20.0)
@@ -286,15 +340,17 @@ def test_a_map_whose_bits_lie_is_caught_by_the_exact_checker(problem):
 
     chain, scene, cmap, exact = problem
     q = scene.query("around_the_pillar")
-    forged = CSpaceMap(np.ones(cmap.shape, bool), cmap.joint_names, cmap.lower, cmap.upper, wrap=cmap.wrap,
-                       meta=cmap.meta)
+    forged = CSpaceMap(
+        np.ones(cmap.shape, bool), cmap.joint_names, cmap.lower, cmap.upper, wrap=cmap.wrap, meta=cmap.meta
+    )
     unchecked = plan(forged, q.start, q.goal, seed=1)  # without the checker the map's word is all there is
     assert unchecked.certified and first_collision(exact, unchecked.path) is not None
     with pytest.raises(MapError, match="certifies a path that the exact checker finds colliding"):
         plan(forged, q.start, q.goal, seed=1, exact=exact)
     padded = ExactChecker(chain, scene, padding=0.01)  # the dense check leaves the padding out
-    margin_map = CSpaceMap(cmap.free, cmap.joint_names, cmap.lower, cmap.upper, wrap=cmap.wrap,
-                           meta={**cmap.meta, "margin": 0.01})
+    margin_map = CSpaceMap(
+        cmap.free, cmap.joint_names, cmap.lower, cmap.upper, wrap=cmap.wrap, meta={**cmap.meta, "margin": 0.01}
+    )
     for m, checker in ((cmap, exact), (margin_map, padded)):
         r = plan(m, q.start, q.goal, seed=1, exact=checker)
         assert r.certified and first_collision(exact, r.path) is None
@@ -309,12 +365,26 @@ def test_plan_refuses_a_resealed_map_file_whose_bits_lie(problem, tmp_path, caps
 
     chain, scene, cmap, exact = problem
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
-    forged = CSpaceMap(np.ones(cmap.shape, bool), cmap.joint_names, cmap.lower, cmap.upper, wrap=cmap.wrap,
-                       meta=cmap.meta)
+    forged = CSpaceMap(
+        np.ones(cmap.shape, bool), cmap.joint_names, cmap.lower, cmap.upper, wrap=cmap.wrap, meta=cmap.meta
+    )
     forged.save(tmp_path / "forged.cspace")
-    code = main(["plan", str(ROBOTS / "paper_arm.urdf"), "--scene", str(SCENES / "paper_case.yaml"),
-                 "--query", "around_the_pillar", "--map", str(tmp_path / "forged.cspace"), "--seed", "1",
-                 "-o", str(tmp_path / "path.json")])
+    code = main(
+        [
+            "plan",
+            str(ROBOTS / "paper_arm.urdf"),
+            "--scene",
+            str(SCENES / "paper_case.yaml"),
+            "--query",
+            "around_the_pillar",
+            "--map",
+            str(tmp_path / "forged.cspace"),
+            "--seed",
+            "1",
+            "-o",
+            str(tmp_path / "path.json"),
+        ]
+    )
     out, err = capsys.readouterr()
     assert code == 2 and "certified yes" not in out and not (tmp_path / "path.json").exists()
     assert err.startswith("error: map ") and "finds colliding" in err and err.count("\n") == 1, err
