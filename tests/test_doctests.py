@@ -22,6 +22,7 @@ PUBLIC_MODULES = (
     "engine.build",
     "engine.cmap",
     "collision.exact",
+    "io.moveit",
     "planning.planner",
     "planning.ompl_adapter",
     "engine.options",

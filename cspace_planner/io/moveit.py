@@ -42,6 +42,7 @@ __all__ = [
 ]
 
 MAX_REQUEST_BYTES = 16 * 2**20  # a MotionPlanRequest is a few kB; a larger file is not one
+MAX_SCENE_BYTES = 1 << 30  # a PlanningScene with meshes inline may be large
 POSE_CONSTRAINTS = ("position_constraints", "orientation_constraints", "visibility_constraints")
 
 
@@ -176,7 +177,28 @@ def _goal(constraints, where: Where, line) -> tuple[JointGoal, ...]:
     return tuple(out)
 
 
-def load_request(path) -> MotionRequest:
+def _read_yaml(path, what: str, limit: int):
+    """``(path, where, document)`` of a YAML file of at most ``limit`` bytes; PlanningError naming
+    the file (and the line) when it is missing, too large, not UTF-8 or not YAML."""
+    try:
+        path = Path(path).expanduser()
+    except TypeError:
+        raise PlanningError("a %s must be given as a path, got %r" % (what, path)) from None
+    where = _RequestWhere(path)
+    if not is_file(path):
+        raise where.error("%s file not found" % what)
+    try:
+        if path.stat().st_size > limit:
+            raise where.error("larger than %d bytes: not a MoveIt %s" % (limit, what))
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError:
+        raise where.error("not UTF-8 text") from None
+    except OSError as exc:
+        raise where.error("cannot read: %s" % exc) from None
+    return path, where, parse_yaml(text, where)
+
+
+def load_request(path: str | Path) -> MotionRequest:
     """Read a MoveIt MotionPlanRequest YAML file.
 
     Parameters
@@ -196,23 +218,25 @@ def load_request(path) -> MotionRequest:
         state's names and positions do not pair up or a position is not a finite number
         within ±MAX_JOINT_VALUE; the goal has pose constraints, no joint constraints, or
         more than one goal; a joint is constrained twice or a tolerance is negative.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> from cspace_planner import load_request
+    >>> folder = pathlib.Path(tempfile.mkdtemp())
+    >>> _ = (folder / "request.yaml").write_text(
+    ...     "group_name: manipulator\\n"
+    ...     "start_state: {joint_state: {name: [joint_1, joint_2], position: [0.0, 0.5]}}\\n"
+    ...     "goal_constraints:\\n"
+    ...     "  - joint_constraints:\\n"
+    ...     "      - {joint_name: joint_1, position: 1.0}\\n"
+    ...     "      - {joint_name: joint_2, position: -0.5}\\n")
+    >>> request = load_request(folder / "request.yaml")
+    >>> request.group, dict(request.start), [(g.name, g.position) for g in request.goal]
+    ('manipulator', {'joint_1': 0.0, 'joint_2': 0.5}, [('joint_1', 1.0), ('joint_2', -0.5)])
+    >>> import shutil; shutil.rmtree(folder)
     """
-    try:
-        path = Path(path).expanduser()
-    except TypeError:
-        raise PlanningError("a request must be given as a path, got %r" % (path,)) from None
-    where = _RequestWhere(path)
-    if not is_file(path):
-        raise where.error("request file not found")
-    try:
-        if path.stat().st_size > MAX_REQUEST_BYTES:
-            raise where.error("larger than %d bytes: not a MotionPlanRequest" % MAX_REQUEST_BYTES)
-        text = path.read_bytes().decode("utf-8")
-    except UnicodeDecodeError:
-        raise where.error("not UTF-8 text") from None
-    except OSError as exc:
-        raise where.error("cannot read: %s" % exc) from None
-    doc = parse_yaml(text, where)
+    path, where, doc = _read_yaml(path, "request", MAX_REQUEST_BYTES)
     if not isinstance(doc, dict):
         raise where.error("a MotionPlanRequest must be a YAML mapping, got %s" % show(doc))
     if "goal_constraints" not in doc:
@@ -366,7 +390,7 @@ def _acm(acm, where: Where, line) -> frozenset:
     return frozenset(pairs)
 
 
-def read_scene_robot(path) -> SceneRobot:
+def read_scene_robot(path: str | Path) -> SceneRobot:
     """The ``robot_state`` and ``allowed_collision_matrix`` of a MoveIt PlanningScene YAML.
 
     Parameters
@@ -386,19 +410,7 @@ def read_scene_robot(path) -> SceneRobot:
         positions do not pair up; the matrix is not square booleans, names an entry twice, or
         is not symmetric.
     """
-    path = Path(path).expanduser()
-    where = _RequestWhere(path)
-    if not is_file(path):
-        raise where.error("scene file not found")
-    try:
-        if path.stat().st_size > 64 * MAX_REQUEST_BYTES:
-            raise where.error("too large to read")
-        text = path.read_bytes().decode("utf-8")
-    except UnicodeDecodeError:
-        raise where.error("not UTF-8 text") from None
-    except OSError as exc:
-        raise where.error("cannot read: %s" % exc) from None
-    doc = parse_yaml(text, where)
+    path, where, doc = _read_yaml(path, "scene", MAX_SCENE_BYTES)
     if not isinstance(doc, dict):
         return SceneRobot({}, frozenset())
     robot_state = _mapping(doc.get("robot_state"), "robot_state", where, line_of(doc, "robot_state"))
