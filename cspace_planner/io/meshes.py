@@ -1,7 +1,9 @@
-"""The one mesh loader: STL, OBJ, DAE, PLY... files read through trimesh into a mesh ``Shape``.
+"""The one mesh loader: STL, OBJ, DAE, PLY... files read through trimesh.
 
-The URDF reader and every scene format load meshes here; the callers check the scale and
-the vertices it returns and name the file in their errors.
+``read_mesh_file`` gives a mesh ``Shape`` (collision geometry: the URDF reader and every scene
+format load meshes here; the callers check the scale and the vertices it returns and name the
+file in their errors); ``read_mesh_colour_parts`` gives a visual mesh's triangles grouped by
+colour, for the viewer.
 """
 
 from __future__ import annotations
@@ -90,3 +92,55 @@ def read_mesh_file(file, scale=(1.0, 1.0, 1.0), *, merge: Merge = Merge.PARTS) -
     with np.errstate(all="ignore"):
         scaled = vertices * s
     return Shape.mesh(scaled, faces, source=str(file), scale=s)
+
+
+def read_mesh_colour_parts(file, scale=(1.0, 1.0, 1.0)) -> list[tuple[np.ndarray, np.ndarray, np.ndarray | None]]:
+    """The triangles of a mesh file grouped by colour, for drawing (a visual mesh).
+
+    Parameters
+    ----------
+    file : path
+    scale : 3 floats, applied to the vertices as given
+
+    Returns
+    -------
+    list of (vertices (V, 3) float m, faces (F, 3) int, rgb (3,) float in [0, 1] or None)
+        Colours come from the file's materials (COLLADA, OBJ with MTL, glTF); a part without
+        one (any STL) has None.
+
+    Raises
+    ------
+    MeshFileError
+        The file cannot be read (UNREADABLE), a vertex is not finite (NON_FINITE), or it holds
+        no triangles (NO_TRIANGLES).
+    """
+    import warnings
+
+    try:
+        import trimesh
+
+        with warnings.catch_warnings(), np.errstate(all="ignore"):
+            warnings.simplefilter("ignore")
+            loaded = trimesh.load(str(file), process=False)
+    except Exception as exc:  # trimesh raises many kinds for bad files
+        raise MeshFileError(MeshProblem.UNREADABLE, str(exc)) from None
+    parts = loaded.dump() if isinstance(loaded, trimesh.Scene) else [loaded]
+    groups: dict = {}
+    for m in parts:
+        if not hasattr(m, "faces") or not len(m.faces):
+            continue
+        if not np.all(np.isfinite(np.asarray(m.vertices, dtype=float))):
+            raise MeshFileError(MeshProblem.NON_FINITE)
+        material = getattr(getattr(m, "visual", None), "material", None)
+        color = getattr(material, "main_color", None)
+        key = None if color is None else tuple(int(c) for c in np.asarray(color)[:3])
+        groups.setdefault(key, []).append(m)
+    if not groups:
+        raise MeshFileError(MeshProblem.NO_TRIANGLES)
+    out = []
+    for key, meshes in groups.items():
+        offsets = np.cumsum([0] + [len(m.vertices) for m in meshes[:-1]])
+        v = np.concatenate([np.asarray(m.vertices, dtype=float) for m in meshes]) * np.asarray(scale, dtype=float)
+        f = np.concatenate([np.asarray(m.faces, dtype=np.int64) + o for m, o in zip(meshes, offsets)])
+        out.append((v, f, None if key is None else np.asarray(key, dtype=float) / 255.0))
+    return out

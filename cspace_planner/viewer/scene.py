@@ -1,7 +1,7 @@
 """The 3-D scene of the browser replay: robot bodies, obstacles, tool trace, floor and camera.
 
 Draws into any meshcat Visualizer (the serverless recorder or a live server):
-every body's URDF visuals with their colours (mesh files read with trimesh,
+every body's URDF visuals with their colours (mesh files read by io.meshes,
 keeping the file's own material colours when the URDF gives none), or its
 collision shapes in a default grey when it has no visual; the obstacles in
 translucent red; the trace of the tool point as a line and a thin tube; a floor
@@ -17,6 +17,7 @@ from typing import NamedTuple
 import meshcat.geometry as mg
 import numpy as np
 
+from ..io.meshes import read_mesh_colour_parts
 from . import shapes as vs
 
 log = logging.getLogger(__name__)
@@ -41,34 +42,6 @@ def corners(lo, hi) -> np.ndarray:
     return np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
 
 
-def _read_mesh(file, scale) -> list:
-    """The triangles of a mesh file, grouped by colour: [(vertices (V, 3) m, faces (F, 3) int,
-    rgb (3,) in [0, 1] or None)]. Colours come from the file's materials (COLLADA, OBJ with
-    MTL, glTF); a part without one (any STL) has None."""
-    import trimesh
-
-    loaded = trimesh.load(str(file), process=False)
-    parts = loaded.dump() if isinstance(loaded, trimesh.Scene) else [loaded]
-    groups: dict = {}
-    for m in parts:
-        if not hasattr(m, "faces") or not len(m.faces):
-            continue
-        material = getattr(getattr(m, "visual", None), "material", None)
-        color = getattr(material, "main_color", None)
-        key = None if color is None else tuple(int(c) for c in np.asarray(color)[:3])
-        groups.setdefault(key, []).append(m)
-    if not groups:
-        raise ValueError("no triangles")
-    out = []
-    for key, meshes in groups.items():
-        offsets = np.cumsum([0] + [len(m.vertices) for m in meshes[:-1]])
-        v = np.concatenate([np.asarray(m.vertices, dtype=float) for m in meshes])
-        v = v * np.asarray(scale, dtype=float)
-        f = np.concatenate([np.asarray(m.faces, dtype=np.int64) + o for m, o in zip(meshes, offsets)])
-        out.append((v, f, None if key is None else np.asarray(key, dtype=float) / 255.0))
-    return out
-
-
 def _mesh_visual(vis, cache: dict):
     """[(meshcat object, (8, 3) corners in the mesh frame)] of a mesh visual, or None if unreadable.
 
@@ -77,7 +50,7 @@ def _mesh_visual(vis, cache: dict):
     key = (str(vis.mesh_file), tuple(vis.scale))
     if key not in cache:
         try:
-            cache[key] = _read_mesh(vis.mesh_file, vis.scale)
+            cache[key] = read_mesh_colour_parts(vis.mesh_file, vis.scale)
         except Exception as exc:  # any reader failure: the body falls back to its collision shapes
             log.warning("visual mesh %s could not be read (%s); drawing collision shapes instead", vis.mesh_file, exc)
             cache[key] = None

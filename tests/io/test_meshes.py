@@ -10,7 +10,7 @@ import pytest
 
 from cspace_planner import load_robot, load_scene
 from cspace_planner.errors import RobotModelError, SceneError
-from cspace_planner.io.meshes import MeshFileError, read_mesh_file
+from cspace_planner.io.meshes import MeshFileError, MeshProblem, read_mesh_colour_parts, read_mesh_file
 
 TETRA = [
     ((0, 0, 0), (0.1, 0, 0), (0, 0.1, 0)),
@@ -81,3 +81,28 @@ def test_urdf_and_scene_meshes_come_from_the_same_reader(tmp_path):
         load_robot(tmp_path / "r.urdf")
     with pytest.raises(SceneError, match=r"s\.yaml:3: obstacle 'm': mesh file .*e\.stl has no triangles"):
         load_scene(tmp_path / "s.yaml")
+
+
+def test_visual_meshes_are_read_by_colour_through_the_same_checks(tmp_path):
+    """The viewer's reader: an STL is one part without a colour, its triangles as the file
+    writes them (scaled); a coloured OBJ (with its MTL) keeps its colour; bad files are the same
+    MeshFileErrors as for collision meshes."""
+    f = write_stl(tmp_path / "m.stl", TETRA)
+    [(v, faces, rgb)] = read_mesh_colour_parts(f, (2.0, 1.0, 1.0))
+    assert rgb is None and faces.shape == (4, 3)
+    expected = np.array([p for t in TETRA for p in t], dtype=float) * (2.0, 1.0, 1.0)
+    assert {tuple(np.round(p, 6)) for p in v} == {tuple(np.round(p, 6)) for p in expected}  # STL: float32
+    (tmp_path / "c.mtl").write_text("newmtl red\nKd 1.0 0.0 0.0\n")
+    (tmp_path / "c.obj").write_text(
+        "mtllib c.mtl\nv 0 0 0\nv 0.1 0 0\nv 0 0.1 0\nv 0 0 0.1\nusemtl red\nf 1 2 3\nf 1 3 4\nf 1 4 2\nf 2 4 3\n"
+    )
+    [(_, _, rgb)] = read_mesh_colour_parts(tmp_path / "c.obj")
+    np.testing.assert_allclose(rgb, [1.0, 0.0, 0.0], atol=0.01)
+    bad = list(TETRA)
+    bad[0] = ((float("nan"), 0, 0), (0.1, 0, 0), (0, 0.1, 0))
+    with pytest.raises(MeshFileError) as err:
+        read_mesh_colour_parts(write_stl(tmp_path / "nan.stl", bad))
+    assert err.value.reason is MeshProblem.NON_FINITE
+    (tmp_path / "text.stl").write_text("hello world\n")
+    with pytest.raises(MeshFileError):
+        read_mesh_colour_parts(tmp_path / "text.stl")
