@@ -555,19 +555,8 @@ def plan(
             total_time_s=time.perf_counter() - t_call,
             formulation="none",
         )
-
     form = _formulate(cmap, comp, ls, lg, name, q_start, q_goal)
-    direct = None
-    if name in _DIRECT_FIRST:
-        direct = next(
-            (g for g in form.goals if segment_is_free(cmap, form.start, g, short_way=form.cover_turns is None)), None
-        )
-    if direct is not None:  # the straight motion is certified (and optimal): the planner is not needed
-        solved = _Solved(np.array([form.start, direct]), "exact", "", 0.0, 0.0)
-    else:
-        with _OMPL_LOCK:  # the seeding and every random draw of this plan, undisturbed by other threads
-            seed_ompl(seed)
-            solved = _solve(cmap, name, form.start, form.goals, form.cover_turns, time_limit, simplify, improve)
+    solved = _search(cmap, name, form, seed, time_limit, simplify, improve)
     path, certified = _returned_path(cmap, solved.rows, q_start, form, solved.walked)
     reason = solved.reason
     if len(path) and not certified:
@@ -584,6 +573,19 @@ def plan(
         formulation=form.formulation,
     )
     return result if exact is None else _verified(cmap, result, exact)
+
+
+def _search(cmap, name: str, form: _Formulation, seed, time_limit, simplify, improve) -> _Solved:
+    """The straight motion to a goal when the planner takes it first and it is certified (it
+    is optimal: no planner is needed), else the seeded OMPL solve."""
+    if name in _DIRECT_FIRST:
+        short_way = form.cover_turns is None
+        direct = next((g for g in form.goals if segment_is_free(cmap, form.start, g, short_way=short_way)), None)
+        if direct is not None:
+            return _Solved(np.array([form.start, direct]), "exact", "", 0.0, 0.0)
+    with _OMPL_LOCK:  # the seeding and every random draw of this plan, undisturbed by other threads
+        seed_ompl(seed)
+        return _solve(cmap, name, form.start, form.goals, form.cover_turns, time_limit, simplify, improve)
 
 
 def _attach_endpoints(inner: PlanResult, start_row, goal_row, wrap: np.ndarray) -> None:
