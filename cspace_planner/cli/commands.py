@@ -1057,6 +1057,11 @@ def register(sub) -> None:
     p.add_argument("-o", "--output", help="also write the map to this file ('-': standard output)")
     p.set_defaults(func=cmd_build)
 
+    _register_plan(sub)
+    _register_view_info_bench(sub)
+
+
+def _register_plan(sub) -> None:
     p = sub.add_parser("plan", help="plan a certified path and write it (JSON, HTML replay, live view)")
     add_robot_options(p)
     add_scene_option(p)
@@ -1083,6 +1088,8 @@ def register(sub) -> None:
     p.add_argument("--view", action="store_true", help="serve a live meshcat view until Ctrl-C")
     p.set_defaults(func=cmd_plan)
 
+
+def _register_view_info_bench(sub) -> None:
     p = sub.add_parser("view", help="replay a saved path")
     add_robot_options(p)
     add_scene_option(p)
