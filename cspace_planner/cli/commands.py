@@ -806,6 +806,8 @@ def cmd_check(args, out) -> int:
         )
     if cmap is not None:
         cmap.check_matches(chain=chain, scene=scene, where=str(args.map))
+    elif not args.no_map:
+        _check_map_joints(chain)  # before any output: the map's verdict cannot follow the exact one
     exact = settings.exact_checker(chain, scene, padding=settings.margin)
     print(settings_line(settings, taken), file=out)
     print("configuration: %s" % "  ".join("%s=%.6g" % (n, v) for n, v in zip(chain.joint_names, q)), file=out)
@@ -837,6 +839,18 @@ def cmd_check(args, out) -> int:
             file=out,
         )
     return EXIT_OK
+
+
+def _check_map_joints(chain) -> None:
+    """UsageError when a map of ``chain`` cannot be built for its number of active joints."""
+    from ..engine.build import MAX_JOINTS
+
+    if chain.n > MAX_JOINTS:
+        raise UsageError(
+            "the dense C-space map supports up to %d active joints; %s has %d (%s): lock joints with --fix "
+            "NAME=VALUE or choose them with --joints a,b,c, or give --no-map for the exact verdict alone"
+            % (MAX_JOINTS, chain.source.name if chain.source else "the chain", chain.n, ", ".join(chain.joint_names))
+        )
 
 
 def cmd_build(args, out) -> int:

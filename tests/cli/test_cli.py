@@ -1105,3 +1105,15 @@ def test_a_path_file_must_be_a_bounded_regular_file(tmp_path, capsys):
         assert res.returncode == 2 and source in res.stderr and "not a regular file" in res.stderr, res.stderr
         assert res.stderr.count("\n") == 1
     assert not html.exists()
+
+
+def test_check_on_a_robot_too_big_for_a_map_says_so_before_any_output(capsys, tmp_path, monkeypatch):
+    """Six active joints: no verdict printed before the error (the map's cannot follow); with
+    --no-map the exact verdict alone."""
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    code, out, err = run(["check", "arm6", "--scene", "shelf", "--q", "0 0 0 0 0 0"], capsys)
+    assert code == 2 and out == "" and "supports up to 4 active joints" in err and "--no-map" in err
+    one_error_line(err)
+    code, out, err = run(["check", "arm6", "--scene", "shelf", "--q", "0 0 0 0 0 0", "--no-map"], capsys)
+    assert code == 0 and "exact: free" in out and "map:" not in out, err
+    assert not list(tmp_path.rglob("*.cspace"))
