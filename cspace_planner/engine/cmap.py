@@ -133,6 +133,7 @@ class CSpaceMap:
         self._bscale = self._scale * (1.0 - 2.0**-50)  # the upper limit lands just inside the last cell
         self._boffset = 1.0 - self.lower * self._bscale
         self._lookup = None  # is_free's one-configuration lookup, made on first use
+        self._compiled = None  # the compiled lookup (_gridcheck.Grid), made on first use
 
     # -- grid -------------------------------------------------------------
     @property
@@ -287,19 +288,20 @@ class CSpaceMap:
         compiled ``_gridcheck.Grid`` (bits packed, as the OMPL checker uses it) when that extension
         is built and switched on (:mod:`cspace_planner.backend`), else the same float operations
         in Python. TypeError for another number of values or a value that is not a number."""
-        ext = backend.active("gridcheck")
-        if ext is not None and self.ndim <= COMPILED_MAX_JOINTS:
-            lookup = ext.Grid(
-                self.lower,
-                self.upper,
-                self.shape,
-                self.wrap,
-                bytes(np.ascontiguousarray(self.free).reshape(-1).view(np.uint8)),
-            )
-        else:
-            lookup = _python_lookup(self)
-        self._lookup = lookup
+        lookup = self.compiled_lookup() if backend.active("gridcheck") is not None else None
+        self._lookup = lookup = lookup or _python_lookup(self)
         return lookup
+
+    def compiled_lookup(self):
+        """The compiled ``_gridcheck.Grid`` of this map (one per map, shared by :meth:`is_free`
+        and the OMPL checkers), or None when the extension is not built or the map has more
+        than COMPILED_MAX_JOINTS joints. Callers that honour the backend switch ask
+        :func:`cspace_planner.backend.active` first."""
+        ext = backend.extension("gridcheck")
+        if self._compiled is None and ext is not None and self.ndim <= COMPILED_MAX_JOINTS:
+            table = bytes(np.ascontiguousarray(self.free).reshape(-1).view(np.uint8))
+            self._compiled = ext.Grid(self.lower, self.upper, self.shape, self.wrap, table)
+        return self._compiled
 
     def is_free_batch(self, Q: ArrayLike) -> np.ndarray:
         """:meth:`is_free` of many configurations at once.
@@ -808,29 +810,45 @@ def _labels(level, shape) -> np.ndarray | None:
     return arr
 
 
+def cell_of_values(q, lower, upper, wrap, scale, shape) -> tuple[int, ...] | None:
+    """:meth:`CSpaceMap.cell_of` of one configuration in plain Python floats, with the same float
+    operations (``lower + (q - lower) mod 2π`` on continuous joints, the limits test,
+    ``floor((q - lower) · scale)`` clamped into the grid): cheaper than numpy for one
+    configuration. ``q`` holds n numbers; the grid is given as n-tuples of floats, bools and
+    ints. None outside the limits or not finite."""
+    cell = []
+    for value, lo, hi, wraps, per, cells in zip(q, lower, upper, wrap, scale, shape):
+        x = float(value)
+        if wraps:
+            x = lo + (x - lo) % TWO_PI
+        if not lo <= x <= hi:  # NaN fails too
+            return None
+        i = math.floor((x - lo) * per)
+        cell.append(cells - 1 if i >= cells else i)
+    return tuple(cell)
+
+
 def _python_lookup(cmap: CSpaceMap):
-    """:meth:`CSpaceMap.is_free` of n separate values in plain Python floats: the float operations
-    of :meth:`CSpaceMap.cell_of` (``lower + (q - lower) mod 2π`` on continuous joints, the limits
-    test, ``floor((q - lower) · scale)`` clamped into the grid) and one read."""
+    """:meth:`CSpaceMap.is_free` of n separate values: :func:`cell_of_values` and one read."""
     n, flat = cmap.ndim, np.ascontiguousarray(cmap.free).reshape(-1)
-    strides = [int(np.prod(cmap.shape[k + 1 :])) for k in range(n)]
-    axes = tuple(
-        zip(cmap.lower.tolist(), cmap.upper.tolist(), cmap._scale.tolist(), cmap.wrap.tolist(), cmap.shape, strides)
+    grid = (
+        tuple(cmap.lower.tolist()),
+        tuple(cmap.upper.tolist()),
+        tuple(cmap.wrap.tolist()),
+        tuple(cmap._scale.tolist()),
+        cmap.shape,
     )
-    floor = math.floor
+    strides = tuple(int(np.prod(cmap.shape[k + 1 :])) for k in range(n))
 
     def lookup(*q) -> bool:
         if len(q) != n:
             raise TypeError("expected %d joint values" % n)
+        cell = cell_of_values(q, *grid)
+        if cell is None:
+            return False
         lin = 0
-        for value, (lo, hi, scale, wraps, cells, stride) in zip(q, axes):
-            x = float(value)
-            if wraps:
-                x = lo + (x - lo) % TWO_PI
-            if not lo <= x <= hi:  # NaN fails too
-                return False
-            i = floor((x - lo) * scale)
-            lin += stride * (cells - 1 if i >= cells else i)
+        for i, stride in zip(cell, strides):
+            lin += i * stride
         return bool(flat[lin])
 
     return lookup

@@ -46,7 +46,7 @@ import numpy as np
 from ompl import base as ob
 
 from .. import backend
-from ..engine.cmap import CSpaceMap
+from ..engine.cmap import CSpaceMap, cell_of_values
 from ..errors import PlanningError
 from ..model.geometry import TWO_PI
 
@@ -546,18 +546,7 @@ class _Grid:
     def cell_of(self, q) -> tuple[int, ...] | None:
         """``CSpaceMap.cell_of`` of one configuration (n floats), in plain Python with the same
         float operations: the cell index, or None outside the limits or not finite."""
-        cell = []
-        for k in range(self.n):
-            x = q[k]
-            if not math.isfinite(x):
-                return None
-            lo = self.lower[k]
-            if self.wrap[k]:
-                x = lo + (x - lo) % TWO_PI
-            if x < lo or x > self.upper[k]:
-                return None
-            cell.append(min(max(math.floor((x - lo) * self.scale[k]), 0), self.shape[k] - 1))
-        return tuple(cell)
+        return cell_of_values(q, self.lower, self.upper, self.wrap, self.scale, self.shape)
 
     def cell_free_scalar(self, q) -> bool:
         """``CSpaceMap.is_free`` of one configuration, in plain Python."""
@@ -576,11 +565,14 @@ def _make_is_valid(space, slots, grid: _Grid):
     """
     ext = backend.active("gridcheck")
     if ext is not None and grid.n <= 8:
-        compiled = map_cached(
-            grid.cmap,
-            "compiled_grid",
-            lambda: ext.Grid(grid.lower, grid.upper, grid.shape, grid.wrap, bytes(grid.flat.view(np.uint8))),
-        )
+        cmap = grid.cmap
+        compiled = cmap.compiled_lookup() if isinstance(cmap, CSpaceMap) else None
+        if compiled is None:  # a duck-typed map: its own, cached by its bits
+            compiled = map_cached(
+                cmap,
+                "compiled_grid",
+                lambda: ext.Grid(grid.lower, grid.upper, grid.shape, grid.wrap, bytes(grid.flat.view(np.uint8))),
+            )
         reader = _twin_reader(space, slots)
         if reader is not False:  # the compiled lookup reads the state itself
             return compiled.on_states(reader)
