@@ -15,7 +15,6 @@ constrains a joint outside the group, and a group missing from the SRDF are each
 from __future__ import annotations
 
 import logging
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,7 +24,7 @@ import numpy as np
 from ..errors import PlanningError
 from ..model.geometry import MAX_JOINT_VALUE
 from ..model.scene import show
-from .scene_parse import Where, is_file, line_of, parse_yaml
+from .scene_parse import Where, is_file, line_of, parse_yaml, to_float
 from .srdf import group_joints, read_srdf_groups
 from .urdf import MOVABLE, read_urdf
 
@@ -101,15 +100,11 @@ class _RequestWhere(Where):
 
 
 def _number(value, what: str, where: Where, line, *, least=None) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, str)):
-        raise where.error("%s must be a number, got %s" % (what, show(value)), line=line)
-    try:
-        out = float(value)
-    except (ValueError, OverflowError):
-        raise where.error("%s must be a number, got %s" % (what, show(value)), line=line) from None
-    if not math.isfinite(out) or abs(out) > MAX_JOINT_VALUE or (least is not None and out < least):
-        bound = "within +-%g" % MAX_JOINT_VALUE if least is None else "from %g to %g" % (least, MAX_JOINT_VALUE)
-        raise where.error("%s must be finite and %s, got %s" % (what, bound, show(value)), line=line)
+    """A finite number within ±MAX_JOINT_VALUE (the scene parsers' ``to_float``), at least ``least``
+    when given; PlanningError naming the file and line."""
+    out = to_float(value, what, where, line=line, bound=MAX_JOINT_VALUE)
+    if least is not None and out < least:
+        raise where.error("%s must be from %g to %g, got %s" % (what, least, MAX_JOINT_VALUE, show(value)), line=line)
     return out
 
 
