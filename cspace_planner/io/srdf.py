@@ -94,7 +94,6 @@ def read_srdf_groups(path) -> dict[str, SrdfGroup]:
         Naming the file and line: the file is missing, unreadable or not XML; a group has
         no name or is defined twice; a member lacks the attribute that names it.
     """
-    path = Path(path).expanduser() if isinstance(path, (str, Path)) else path
     tags = _tags(path)
     groups: dict[str, SrdfGroup] = {}
     i = 0
