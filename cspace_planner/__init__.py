@@ -1,7 +1,8 @@
 """cspace-planner: certified C-space bitmaps by per-link FFT deconstruction, served to OMPL.
 
 The pipeline: ``load_robot`` (URDF → DH ``Chain``), ``load_scene`` (obstacles),
-``build_cspace`` (the deconstruction engine → ``CSpaceMap``), and the OMPL
+``build_cspace`` (the deconstruction engine → ``CSpaceMap``, or a ``LevelTree`` for more
+than 4 joints), and the OMPL
 adapter (``state_space``, ``CSpaceValidityChecker``, ``CSpaceMotionValidator``,
 ``plan``). Heavy modules are imported lazily, so ``import cspace_planner`` stays cheap.
 """
@@ -36,6 +37,8 @@ _LAZY = {
     "Query": "model.scene",
     "ExactChecker": "collision.exact",
     "build_cspace": "engine.build",
+    "build_tree": "engine.build",
+    "LevelTree": "engine.tree",
     "EngineOptions": "engine.options",
     "state_space": "planning.ompl_adapter",
     "CSpaceValidityChecker": "planning.ompl_adapter",

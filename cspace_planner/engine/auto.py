@@ -47,6 +47,30 @@ def auto_resolution(chain) -> list:
     return out
 
 
+def tree_resolution(chain, dense: int) -> list:
+    """Cells per joint of an 'auto' level tree whose first ``dense`` levels are dense: the
+    dense joints as :func:`auto_resolution` gives them for a chain of ``dense`` joints (the
+    same lever-arm balance and row budget), and every deeper joint at the same workspace
+    motion per cell, the last joint at half of it."""
+    levers = joint_levers(chain)
+    span = np.asarray(chain.upper - chain.lower, dtype=float)
+    per_turn = np.where(chain.prismatic, span, np.minimum(span, TWO_PI))
+    motion = per_turn * levers
+    m = max(1, min(dense, chain.n))
+    if m == 1:
+        eps = motion[0] / 2048
+    else:
+        eps = (float(np.prod(motion[: m - 1])) / ROW_BUDGET.get(m, 250_000)) ** (1.0 / (m - 1))
+    cells = motion / eps
+    cells[-1] *= 2.0
+    out = []
+    for k in range(chain.n):
+        turns = span[k] / per_turn[k] if not chain.prismatic[k] else 1.0
+        c = int(np.clip(np.round(cells[k]), 8, 1024))
+        out.append(int(2 * round(c * turns / 2)) if turns > 1 else c)
+    return out
+
+
 def auto_options(chain) -> EngineOptions | None:
     """The engine options of an 'auto' map without ``--bin-budget`` (AUTO_BIN_BUDGET), or None
     for the engine's defaults."""
@@ -64,9 +88,12 @@ def is_auto(resolution) -> bool:
     return resolution is None or (isinstance(resolution, str) and resolution.strip().lower() == "auto")
 
 
-def resolve(chain, resolution, options):
+def resolve(chain, resolution, options, *, dense: int | None = None):
     """``(resolution, options)`` with 'auto' replaced by its cells and, unless options are
-    given, its bin budget; anything else is returned as it is."""
+    given, its bin budget; anything else is returned as it is. ``dense``: the dense levels of
+    a level tree (:func:`tree_resolution`; its options stay the engine's defaults)."""
     if resolution is not None and is_auto(resolution):
+        if dense is not None:
+            return tree_resolution(chain, dense), options
         return auto_resolution(chain), options if options is not None else auto_options(chain)
     return resolution, options

@@ -30,7 +30,8 @@ from . import rasterise
 from .cmap import CSpaceMap, memory_budget
 from .levels import Level, Window, WorkBudget, build_profiles, plan_level, profile_work, set_bins
 from .options import MAX_MARGIN, EngineOptions
-from .rows import ClassSamples, LevelRows, estimate_row_points
+from .rows import ClassSamples, LevelRows, estimate_row_points, row_points
+from .tree import LevelTree
 
 if TYPE_CHECKING:  # for the annotations only
     from ..collision.selfcollision import SelfCollisionRules
@@ -54,6 +55,16 @@ class _Class:
     mask: np.ndarray
     extra: float  # margin added to the dilation
     sources: list  # [(j or None, shape, pose in body j's frame / world)]
+
+
+def count_arg(value, lo: int, hi: int | None, what: str) -> int:
+    """``value`` as an int in [lo, hi] (no upper bound when hi is None); BuildError naming
+    ``what`` otherwise (bools and non-integers included)."""
+    ok = isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
+    if not ok or value < lo or (hi is not None and value > hi):
+        span = "from %d to %d" % (lo, hi) if hi is not None else "of at least %d" % lo
+        raise BuildError("%s must be an integer %s, got %r" % (what, span, value))
+    return int(value)
 
 
 def resolution_of(chain, resolution) -> np.ndarray:
@@ -116,8 +127,12 @@ def _pairs_of(allowed_pairs) -> tuple:
     return pairs
 
 
-def _check_size(chain, res) -> None:
-    if chain.n > MAX_JOINTS:
+def _check_size(chain, res, dense=None) -> None:
+    """BuildError when the dense grid (of all joints, or of the first ``dense`` joints of a
+    level tree) has too many joints or needs more memory than the budget."""
+    if dense is not None:
+        res = res[:dense]
+    elif chain.n > MAX_JOINTS:
         raise BuildError(
             "the dense C-space map supports up to %d active joints; %s has %d (%s). Lock joints with "
             "fixed={name: value} (CLI: --fix name=value) or choose joints=[...] (--joints a,b,c)"
@@ -159,8 +174,12 @@ def build_cspace(
     srdf: str | os.PathLike | None = None,
     progress: Callable[[int, int, int], object] | None = None,
     options: EngineOptions | None = None,
-) -> CSpaceMap:
-    """Build the certified C-space bitmap of ``chain`` among ``scene``'s obstacles.
+    tree: bool | None = None,
+    dense_levels: int | None = None,
+    eager_levels: int | None = None,
+    memory_limit: int | None = None,
+) -> CSpaceMap | LevelTree:
+    """Build the certified C-space map of ``chain`` among ``scene``'s obstacles.
 
     Level k (k = 1 … n) evaluates body k for every prefix cell (q_1 … q_{k-1}) still free
     after the earlier levels; a cell left free is collision-free for every configuration
@@ -169,8 +188,9 @@ def build_cspace(
     Parameters
     ----------
     chain : Chain
-        The robot, at most MAX_JOINTS (4) active joints; its limits (finite, lower <
-        upper) are tiled by the cells.
+        The robot; its limits (finite, lower < upper) are tiled by the cells. Up to
+        MAX_JOINTS (4) active joints the map is one dense grid; with more (or ``tree=True``)
+        it is a level tree (:class:`engine.tree.LevelTree`, see :func:`build_tree`).
     scene : Scene
         The obstacles, poses in the world frame (the URDF root link's), m.
     resolution : int, sequence of n int, (n,) int array, or "auto"
@@ -193,10 +213,16 @@ def build_cspace(
     options : EngineOptions, optional
         The engine's knobs (default ``EngineOptions()``, or the auto budget with
         ``resolution="auto"``).
+    tree : bool, optional
+        True: a level tree whatever the number of joints; False: a dense grid (BuildError
+        beyond MAX_JOINTS joints); None (default): a tree beyond MAX_JOINTS joints.
+    dense_levels, eager_levels, memory_limit : int, optional
+        A level tree's dense levels, the levels computed eagerly, and the bytes of rows it
+        keeps (:func:`build_tree`); ignored for a dense grid.
 
     Returns
     -------
-    CSpaceMap
+    CSpaceMap or LevelTree
         ``free`` ((N_1, …, N_n) bool): True where every configuration of the cell is
         collision-free; ``level`` ((N_1, …, N_n) uint8): 0 where free, else the first
         body found in collision (255: the fixed base touches an obstacle, and every
@@ -207,8 +233,8 @@ def build_cspace(
     ------
     BuildError
         ``resolution`` is not "auto", one int or n ints, or gives fewer than 2 or more
-        than MAX_AXIS_CELLS cells on an axis; the chain has more than MAX_JOINTS active
-        joints; the grid needs more memory than half of this machine's; ``margin`` is
+        than MAX_AXIS_CELLS cells on an axis; ``tree=False`` with more than MAX_JOINTS
+        active joints; the grid needs more memory than half of this machine's; ``margin`` is
         not a finite number in [0, MAX_MARGIN]; ``self_collision`` is not a bool;
         ``allowed_pairs`` are not pairs of str; ``progress`` is not callable;
         ``options`` is not an EngineOptions; a joint's limits are not finite with lower
@@ -243,8 +269,25 @@ def build_cspace(
     ...
     cspace_planner.errors.BuildError: resolution must be at least 2 cells per joint, got [1, 1]
     """
+    if tree is not None and not isinstance(tree, (bool, np.bool_)):
+        raise BuildError("tree must be True, False or None, got %r" % (tree,))
+    if tree or (tree is None and getattr(chain, "n", 0) > MAX_JOINTS):
+        return build_tree(
+            chain,
+            scene,
+            resolution=resolution,
+            margin=margin,
+            self_collision=self_collision,
+            allowed_pairs=allowed_pairs,
+            srdf=srdf,
+            progress=progress,
+            options=options,
+            dense_levels=dense_levels,
+            eager_levels=eager_levels,
+            memory_limit=memory_limit,
+        )
     t_start = time.perf_counter()
-    settings = _settings(chain, scene, resolution, margin, self_collision, allowed_pairs, srdf, progress, options)
+    settings = build_settings(chain, scene, resolution, margin, self_collision, allowed_pairs, srdf, progress, options)
     stats = {
         "levels": [],
         "engine_version": ENGINE_VERSION,
@@ -254,10 +297,10 @@ def build_cspace(
         "obstacles": len(scene.obstacles),
         "options": asdict(settings.options),
     }
-    base_hits = _base_collisions(chain, scene, settings.margin)
+    base_hits = base_collisions(chain, scene, settings.margin)
     if base_hits:
         return _base_in_collision(chain, scene, settings, stats, base_hits, t_start)
-    free, level_map = _run_levels(chain, scene, settings, stats, progress)
+    free, level_map = run_levels(chain, scene, settings, stats, progress)
     stats["time_s"] = time.perf_counter() - t_start
     stats["free_fraction"] = float(free.mean())
     free.flags.writeable = False  # handed over: the map adopts an array it owns without a copy
@@ -268,11 +311,11 @@ def build_cspace(
         settings.upper,
         wrap=chain.wrap,
         level=level_map,
-        meta=_meta(chain, scene, settings.rules, stats),
+        meta=map_meta(chain, scene, settings.rules, stats),
     )
 
 
-class _Settings(NamedTuple):
+class Settings(NamedTuple):
     """The arguments of a build, checked and resolved (see :func:`_settings`)."""
 
     res: np.ndarray  # (n,) int64 cells per joint
@@ -281,21 +324,25 @@ class _Settings(NamedTuple):
     rules: SelfCollisionRules | None  # None: no self-collision checks
     lower: np.ndarray  # (n,) float joint limits the cells tile
     upper: np.ndarray
+    dense: int  # the levels built as one dense grid (n for a dense map; fewer for a level tree)
 
 
-def _settings(chain, scene, resolution, margin, self_collision, allowed_pairs, srdf, progress, options) -> _Settings:
+def build_settings(
+    chain, scene, resolution, margin, self_collision, allowed_pairs, srdf, progress, options, dense=None
+) -> Settings:
     """The arguments of :func:`build_cspace` checked (BuildError, in the order its docstring
-    lists them) and resolved: 'auto', the default options, the self-collision rules."""
+    lists them) and resolved: 'auto', the default options, the self-collision rules. ``dense``:
+    the levels a level tree builds densely (``engine.tree``; None for a dense map)."""
     from ..collision.exact import check_geometry
     from ..collision.selfcollision import SelfCollisionRules
     from .auto import resolve
 
     if options is not None and not isinstance(options, EngineOptions):
         raise BuildError("options must be an EngineOptions or None, got %r" % (options,))
-    resolution, options = resolve(chain, resolution, options)
+    resolution, options = resolve(chain, resolution, options, dense=dense)
     options = options or EngineOptions()
     res = resolution_of(chain, resolution)
-    _check_size(chain, res)
+    _check_size(chain, res, dense)
     margin = margin_of(margin)
     if not isinstance(self_collision, (bool, np.bool_)):
         raise BuildError("self_collision must be True or False, got %r" % (self_collision,))
@@ -310,10 +357,18 @@ def _settings(chain, scene, resolution, margin, self_collision, allowed_pairs, s
             raise BuildError(
                 "joint %s: the limits [%r, %r] must be finite with lower < upper" % (name, float(lo), float(hi))
             )
-    return _Settings(res=res, margin=margin, options=options, rules=rules, lower=lower, upper=upper)
+    return Settings(
+        res=res,
+        margin=margin,
+        options=options,
+        rules=rules,
+        lower=lower,
+        upper=upper,
+        dense=chain.n if dense is None else dense,
+    )
 
 
-def _base_in_collision(chain, scene, settings: _Settings, stats, base_hits, t_start) -> CSpaceMap:
+def _base_in_collision(chain, scene, settings: Settings, stats, base_hits, t_start) -> CSpaceMap:
     """The map of a robot whose fixed base touches an obstacle: every cell collides (label BASE_LEVEL, 255)."""
     stats["base_in_collision"] = [list(p) for p in base_hits]
     stats["time_s"] = time.perf_counter() - t_start
@@ -330,15 +385,16 @@ def _base_in_collision(chain, scene, settings: _Settings, stats, base_hits, t_st
         settings.upper,
         wrap=chain.wrap,
         level=level_map,
-        meta=_meta(chain, scene, settings.rules, stats),
+        meta=map_meta(chain, scene, settings.rules, stats),
     )
 
 
-def _run_levels(chain, scene, settings: _Settings, stats, progress) -> tuple[np.ndarray, np.ndarray]:
-    """Levels 1 … n in order, each on the prefix cells the earlier ones left free (pruning),
-    with their statistics appended to ``stats["levels"]``. Returns the full grid's ``free``
-    (bool) and ``level`` (uint8: the first colliding body, 0 where free)."""
-    n, res, lower = chain.n, settings.res, settings.lower
+def run_levels(chain, scene, settings: Settings, stats, progress, stop=None) -> tuple[np.ndarray, np.ndarray]:
+    """Levels 1 … ``stop`` (default n) in order, each on the prefix cells the earlier ones left
+    free (pruning), with their statistics appended to ``stats["levels"]``. Returns the grid of
+    joints 1 … stop: its ``free`` (bool) and ``level`` (uint8: the first colliding body, 0 where
+    free)."""
+    n, res, lower = chain.n if stop is None else stop, settings.res, settings.lower
     canon, reps = zip(*(_canonical(chain, j, int(res[j])) for j in range(n)))
     free_red = np.ones((), dtype=bool)  # free prefix cells on the reduced grid
     collided = []  # per level: (reduced prefix..., N_k) bool, newly colliding at that level
@@ -379,11 +435,11 @@ def _run_levels(chain, scene, settings: _Settings, stats, progress) -> tuple[np.
         if free_red.any() and not new_free.any():
             _note_all_colliding(stats, chain, k, any(c.key != "world" for c in classes))
         free_red = new_free if k == n else new_free[..., reps[k - 1]]
-    return _expand(free_red, collided, canon, res)
+    return _expand(free_red, collided, canon, res[:n])
 
 
 def _evaluate_level(
-    chain, scene, level, classes, free_red, reps, settings: _Settings, sample_cache, rows_todo, progress
+    chain, scene, level, classes, free_red, reps, settings: Settings, sample_cache, rows_todo, progress
 ) -> tuple[np.ndarray, dict]:
     """Level k on the free prefix cells: ``(hit (reduced prefix..., N_k) bool, statistics)``.
     A body without geometry collides nowhere; with no obstacle surface in its reach window the
@@ -442,7 +498,7 @@ def _note_all_colliding(stats, chain, k, self_checked) -> None:
     log.warning("%s", msg)
 
 
-def _meta(chain, scene, rules, stats) -> dict:
+def map_meta(chain, scene, rules, stats) -> dict:
     """What a map file records about how it was built (hashes checked when it is reused)."""
     return {
         "engine_version": ENGINE_VERSION,
@@ -462,7 +518,7 @@ def _meta(chain, scene, rules, stats) -> dict:
     }
 
 
-def _base_collisions(chain, scene, margin) -> list:
+def base_collisions(chain, scene, margin) -> list:
     """Obstacles the fixed base (body 0) touches: every configuration collides then."""
     if not chain.bodies[0].collisions or not scene.obstacles:
         return []
@@ -529,7 +585,7 @@ def _reach_window(chain, level: Level, margin: float) -> Window:
     return Window(origins.points[0].copy(), radius + pad + 2.0 * level.size)
 
 
-def _choose_bins(chain, scene, level: Level, classes, free_red, reps, settings: _Settings, cache, rows_todo) -> None:
+def _choose_bins(chain, scene, level: Level, classes, free_red, reps, settings: Settings, cache, rows_todo) -> None:
     """Bin size and obstacle-sample cover for a level, as fine as its work budget allows.
 
     The defaults are fractions of the level's inherent slack (prefix motion plus the
@@ -542,15 +598,31 @@ def _choose_bins(chain, scene, level: Level, classes, free_red, reps, settings: 
     occupancy's distance evaluations, is not lifted: on mesh links those evaluations are costly.
     Sets ``level``'s bins and cover (:func:`set_bins`), its ``window`` and its ``budget``.
     """
-    lower, res, margin, options = settings.lower, settings.res, settings.margin, settings.options
+    _default_bins(chain, level, settings)
+    samples = _samples(classes, scene, level, cache)
+    per_row = estimate_row_points(chain, level, samples, free_red, reps, settings.lower, settings.res)
+    cells = float(np.prod(settings.res[: settings.dense].astype(float)))
+    scale_bins(chain, level, settings, rows_todo, per_row, cells)
+
+
+def _default_bins(chain, level: Level, settings: Settings) -> tuple[float, float]:
+    """Set the level's default bins and cover (fractions of its inherent slack) and its window;
+    returns them as ``(size, cover)``."""
+    options = settings.options
     inherent = max(level.inherent, options.min_size)
     cover_t = max(options.min_size, options.cover_scale * inherent)
     size_t = max(options.min_size, options.bin_scale * inherent)
-    set_bins(level, size_t, cover_t, margin)
-    level.window = _reach_window(chain, level, margin)
-    samples = _samples(classes, scene, level, cache)
-    per_row = estimate_row_points(chain, level, samples, free_red, reps, lower, res)
-    cells = float(np.prod(res.astype(float)))
+    set_bins(level, size_t, cover_t, settings.margin)
+    level.window = _reach_window(chain, level, settings.margin)
+    return size_t, cover_t
+
+
+def scale_bins(chain, level: Level, settings: Settings, rows_todo: int, per_row: float, cells: float) -> None:
+    """Bins and cover of a level for ``rows_todo`` rows of ``per_row`` obstacle points each (at
+    the default cover), on a grid of ``cells`` cells: the defaults scaled by
+    sqrt(rows * points / budget), within [finest, coarsest] (see :func:`_choose_bins`)."""
+    margin, options = settings.margin, settings.options
+    size_t, cover_t = _default_bins(chain, level, settings)
     raised = options.budget_ratio()  # a larger bin budget also lifts the limits of the work
     finest = options.finest / np.sqrt(raised)
     budget = float(np.clip(options.pairs_per_cell * cells, options.pairs_min, options.pairs_max * raised))
@@ -564,3 +636,136 @@ def _choose_bins(chain, scene, level: Level, classes, free_red, reps, settings: 
         set_bins(level, size, cover, margin)
     level.window = _reach_window(chain, level, margin)
     level.budget = WorkBudget(pairs=budget, points_per_row=per_row, scale=scale)
+
+
+# the rows a level tree's deeper level sizes its bins for (``scale_bins``): the same work per
+# level as the last level of an 'auto' map of 3 joints, however few rows a query reaches
+TREE_LEVEL_ROWS = 1_000
+DEFAULT_DENSE_LEVELS = 3  # the dense levels of a level tree, unless asked otherwise
+TREE_SAMPLE_PARENTS = 16  # parents the obstacle points per row are counted on, to size the bins
+
+
+@dataclass
+class DeepLevel:
+    """A level below a level tree's dense part, planned once and evaluated row by row.
+
+    ``rows`` evaluates the rows a query reaches (``LevelRows.evaluate_parents``); when it is
+    None, every row of the level is ``constant``: False when body k has no geometry or no
+    obstacle surface lies in its reach (free), True when its whole reach lies inside an
+    obstacle (colliding).
+    """
+
+    k: int
+    level: Level
+    rows: LevelRows | None
+    constant: bool = False
+
+
+def deep_level(chain, scene, k: int, settings: Settings, sample_cache: dict) -> DeepLevel:
+    """Plan level k of a level tree: bins sized for TREE_LEVEL_ROWS rows, from the obstacle
+    points counted on TREE_SAMPLE_PARENTS parents spread over the prefix cells by a fixed
+    sequence (so the level, and every row of it, is the same whichever rows are asked first),
+    profiles and spectra built, ready for :meth:`LevelRows.evaluate_parents`."""
+    res, options = settings.res, settings.options
+    level = plan_level(chain, k, settings.lower, settings.upper, res, options)
+    if level.empty:
+        return DeepLevel(k, level, None, False)
+    classes = _point_classes(chain, k, settings.rules, settings.margin)
+    _default_bins(chain, level, settings)
+    samples = _samples(classes, scene, level, sample_cache)
+    rng = np.random.default_rng(k)
+    cells = rng.integers(0, res[: k - 2], size=(TREE_SAMPLE_PARENTS, k - 2)) if k > 2 else None
+    widths = (settings.upper - settings.lower) / res
+    parent_q = settings.lower[: k - 2] + (cells + 0.5) * widths[: k - 2] if cells is not None else np.zeros((1, 0))
+    per_row = row_points(chain, level, samples, parent_q) if k >= 2 else 0.0
+    scale_bins(chain, level, settings, TREE_LEVEL_ROWS, per_row, float(TREE_LEVEL_ROWS * int(res[k - 1])))
+    samples = _samples(classes, scene, level, sample_cache)
+    if sum(len(s.points) for s in samples) == 0:
+        inside = any(
+            rasterise.contains(ob.shape, ob.pose, level.window.centre[None])[0]
+            for ob in scene.obstacles
+            if rasterise.can_enclose(ob.shape)
+        )
+        return DeepLevel(k, level, None, bool(inside))
+    build_profiles(level, chain, [(c.key, c.mask, c.extra) for c in classes], options)
+    rows = LevelRows(chain, scene, level, classes, samples, options)
+    rows.relative_self = True
+    return DeepLevel(k, level, rows)
+
+
+def build_tree(
+    chain: Chain,
+    scene: Scene,
+    *,
+    resolution: int | Sequence[int] | np.ndarray | str = "auto",
+    margin: float = 0.0,
+    self_collision: bool = True,
+    allowed_pairs: Iterable[tuple[str, str]] = (),
+    srdf: str | os.PathLike | None = None,
+    progress: Callable[[int, int, int], object] | None = None,
+    options: EngineOptions | None = None,
+    dense_levels: int | None = None,
+    eager_levels: int | None = None,
+    memory_limit: int | None = None,
+) -> LevelTree:
+    """Build the level tree of ``chain`` among ``scene``'s obstacles.
+
+    Parameters
+    ----------
+    chain, scene, resolution, margin, self_collision, allowed_pairs, srdf, progress, options
+        As for ``build_cspace``; "auto" resolution is ``auto.tree_resolution``.
+    dense_levels : int, optional
+        The levels built as one dense grid (1 … min(n, MAX_JOINTS); default
+        min(n, DEFAULT_DENSE_LEVELS)).
+    eager_levels : int, optional
+        Compute every node down to this level now (:meth:`LevelTree.deepen`).
+    memory_limit : int, optional
+        Bytes of memoised nodes (default: a quarter of ``memory_budget()``).
+
+    Returns
+    -------
+    LevelTree
+
+    Raises
+    ------
+    BuildError
+        As ``build_cspace`` for the shared arguments; ``dense_levels``, ``eager_levels`` or
+        ``memory_limit`` out of range.
+    """
+    top = min(chain.n, MAX_JOINTS)
+    dense_levels = min(chain.n, DEFAULT_DENSE_LEVELS) if dense_levels is None else dense_levels
+    dense_levels = count_arg(dense_levels, 1, top, "dense_levels")
+    memory_limit = memory_budget() // 4 if memory_limit is None else memory_limit
+    memory_limit = count_arg(memory_limit, 0, None, "memory_limit (bytes)")
+    t_start = time.perf_counter()
+    settings = build_settings(
+        chain, scene, resolution, margin, self_collision, allowed_pairs, srdf, progress, options, int(dense_levels)
+    )
+    stats = {
+        "levels": [],
+        "resolution": settings.res.tolist(),
+        "dense_levels": int(dense_levels),
+        "margin": float(settings.margin),
+        "self_collision": bool(self_collision),
+        "obstacles": len(scene.obstacles),
+    }
+    if base_collisions(chain, scene, settings.margin):
+        dense_free = np.zeros(tuple(settings.res[:dense_levels]), dtype=bool)
+        stats["base_in_collision"] = True
+    else:
+        dense_free, _ = run_levels(chain, scene, settings, stats, progress, stop=int(dense_levels))
+        dense_free = np.ascontiguousarray(dense_free)
+    stats["time_s"] = time.perf_counter() - t_start
+    samples: dict = {}
+    tree = LevelTree(
+        chain,
+        scene,
+        settings,
+        dense_free,
+        map_meta(chain, scene, settings.rules, stats),
+        memory_limit,
+        lambda k: deep_level(chain, scene, k, settings, samples),
+    )
+    if eager_levels is not None:
+        tree.deepen(eager_levels, progress)
+    return tree

@@ -194,6 +194,7 @@ def cached_map(
         srdf=srdf,
         progress=progress,
         options=options,
+        tree=False,  # the cache holds dense maps (a level tree grows as it is used)
     )
     cmap.meta["cache_key"] = key
     if not use_cache:

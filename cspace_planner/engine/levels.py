@@ -380,7 +380,7 @@ def merge_groups(rows: np.ndarray, tolerance: float) -> tuple[np.ndarray, np.nda
     return group, uniq[keep]
 
 
-def motion_bound(level: Level, pts: np.ndarray, axes) -> np.ndarray:
+def motion_bound(level: Level, pts: np.ndarray, axes, first=None) -> np.ndarray:
     """(m,) float — prefix motion to cover near obstacle points ``pts`` (m, 3), from the prefix
     joints' axes ``axes`` (k-1 pairs (a_j, u_j): a point of the axis and its unit direction, in the
     points' frame, at the row's centre configuration).
@@ -402,10 +402,18 @@ def motion_bound(level: Level, pts: np.ndarray, axes) -> np.ndarray:
     |Σ s_j h_j w_j|² <= that sum), and w_j(x) - w_j(p) adds D |x - p| as before; the
     second-order part adds ``level.bound_d2`` |x - p| (the thresholds divide by
     1 - D - bound_d2). The smaller of the two bounds is returned.
+
+    ``first`` (m,) int, optional: for a point of an earlier body j, j — the stages 0 … j - 1
+    (joints 1 … j) move body j and body k together and leave their relative pose unchanged,
+    so only the stages from j on count for it (the D and second-order terms of the
+    thresholds are those of all stages, which only over-covers).
     """
     if len(axes) == 0:
         return np.full(len(pts), level.motion_floor)
     h, rev = level.halves, level.prefix_revolute
+    if first is not None:
+        counts = np.arange(len(axes))[None, :] >= np.asarray(first)[:, None]  # (m, k-1)
+        return _relative_bound(level, pts, axes, counts)
     turns = np.empty((len(axes), 3, len(pts)))  # h_j w_j(p), per component
     dist = np.zeros((len(pts), len(axes)))  # d_j(p) = |w_j(p)| (revolute joints; unused otherwise)
     for j, (a, u) in enumerate(axes):
@@ -424,6 +432,32 @@ def motion_bound(level: Level, pts: np.ndarray, axes) -> np.ndarray:
         for j in range(i + 1, len(axes)):
             gram += 2.0 * np.abs((turns[i] * turns[j]).sum(axis=0))
     second = dist[:, rev] @ level.second_order[rev] + float(level.second_order[~rev].sum())
+    return np.minimum(l1, np.sqrt(gram) + second)
+
+
+def _relative_bound(level: Level, pts, axes, counts) -> np.ndarray:
+    """:func:`motion_bound` with only the stages ``counts`` (m, k-1) bool of each point."""
+    h, rev = level.halves, level.prefix_revolute
+    turns = np.zeros((len(axes), 3, len(pts)))
+    dist = np.zeros((len(pts), len(axes)))
+    for j, (a, u) in enumerate(axes):
+        on = counts[:, j]
+        if rev[j]:
+            v = pts - a
+            w = np.stack(
+                [u[1] * v[:, 2] - u[2] * v[:, 1], u[2] * v[:, 0] - u[0] * v[:, 2], u[0] * v[:, 1] - u[1] * v[:, 0]]
+            )
+            dist[:, j] = np.sqrt((w * w).sum(axis=0)) * on
+            turns[j] = h[j] * w * on
+        else:
+            turns[j] = (h[j] * np.asarray(u, float))[:, None] * on
+    floor = counts[:, ~rev] @ h[~rev] if (~rev).any() else np.zeros(len(pts))
+    l1 = dist[:, rev] @ h[rev] + floor
+    gram = (turns * turns).sum(axis=(0, 1))
+    for i in range(len(axes)):
+        for j in range(i + 1, len(axes)):
+            gram += 2.0 * np.abs((turns[i] * turns[j]).sum(axis=0))
+    second = dist[:, rev] @ level.second_order[rev] + counts[:, ~rev] @ level.second_order[~rev]
     return np.minimum(l1, np.sqrt(gram) + second)
 
 

@@ -170,6 +170,9 @@ class _Sweep:
     progress: Callable[[int, int, int], object] | None
     done: int = 0
     lock: threading.Lock = field(default_factory=threading.Lock)
+    # the joint values of the parents at their cell centres, (P, k - 2), when the parents are a
+    # list (:meth:`LevelRows.evaluate_parents`) rather than the whole reduced grid
+    parent_q: np.ndarray | None = None
 
     def report(self, k: int, rows_evaluated: int, points: int) -> None:
         """Add a finished block's counts to the statistics and call ``progress``."""
@@ -204,6 +207,9 @@ class LevelRows:
     def __init__(self, chain, scene, level: Level, classes, samples, options):
         self.chain, self.level, self.options = chain, level, options
         self.classes = classes
+        # True: an earlier body's points are dilated only by the joints between it and body k
+        # (those before it move both rigidly); the level tree's deeper levels set it
+        self.relative_self = False
         self.rowbins = backend.active("rowbins")  # the compiled binning, or None: numpy
         self.grouped = by_owner(samples)
         self.k = level.k
@@ -325,6 +331,54 @@ class LevelRows:
                     f.result()
         return hit, stats
 
+    def evaluate_parents(self, parent_q, rows_free, lower, res):
+        """The colliding cells of chosen rows of the level, for parents given as a list.
+
+        The rows of one parent are its cells of joint k - 1; the result is the same as
+        :meth:`evaluate` gives for the same rows (the level's bins are fixed before either is
+        called). The level tree (``engine.tree``) asks for the rows a query reaches.
+
+        Parameters
+        ----------
+        parent_q : (P, k - 2) float
+            The parents' joint values q_1 … q_{k-2} at their cell centres (k >= 2).
+        rows_free : (P, N_{k-1}) bool
+            Per parent, the cells of joint k - 1 whose rows are wanted.
+        lower : (n,) float
+            The grid's lower limits.
+        res : (n,) int
+            Cells per joint.
+
+        Returns
+        -------
+        hit : (P, N_{k-1}, N_k) bool
+            True where the cell of joint k collides in that row (False in rows not wanted).
+        stats : dict
+            As :meth:`evaluate`.
+        """
+        chain, level, k = self.chain, self.level, self.k
+        if k < 2:
+            raise ValueError("evaluate_parents needs a level k >= 2")
+        parent_q = np.asarray(parent_q, dtype=float).reshape(len(rows_free), k - 2)
+        rows_free = np.asarray(rows_free, dtype=bool)
+        hit = np.zeros(rows_free.shape + (level.n_cells,), dtype=bool)
+        stats = {"rows_evaluated": 0, "points": 0, "containment_pairs": len(self.cands)}
+        reps = tuple(np.arange(int(r)) for r in res)
+        sweep = _Sweep(
+            free_red=rows_free,
+            reps=reps,
+            lower=lower,
+            widths=cell_widths(chain.lower, chain.upper, res),
+            hit=hit,
+            stats=stats,
+            total_rows=int(rows_free.sum()),
+            progress=None,
+            parent_q=parent_q,
+        )
+        for block in self._parent_blocks(np.flatnonzero(rows_free.any(axis=1))):
+            self._run_block(sweep, block)
+        return hit, stats
+
     def _evaluate_base_row(self, hit, stats):
         """Level 1: its one row, with the points in F_0."""
         chain = self.chain
@@ -369,8 +423,10 @@ class LevelRows:
         for each parent of the block with free rows in its part: the rows' reduced cells of
         joint k - 1 and the DH variable at their centres."""
         dh, jr = self.chain.dh, self.k - 2
-        parents_shape = sweep.free_red.shape[:-1]
-        idx, qp = parent_cells(block.ids, parents_shape, sweep.reps, sweep.lower, sweep.widths)
+        if sweep.parent_q is not None:  # a list of parents: index the result by position
+            idx, qp = block.ids[:, None], sweep.parent_q[block.ids]
+        else:
+            idx, qp = parent_cells(block.ids, sweep.free_red.shape[:-1], sweep.reps, sweep.lower, sweep.widths)
         frames = forward(self.chain.base, self.parent_table, qp)  # (b, k - 1, 4, 4): F_0 … F_{k-2}
         for b in range(len(block.ids)):
             pidx = tuple(int(i) for i in idx[b])
@@ -410,21 +466,24 @@ class LevelRows:
         Returns (points (m, 3), class id (m,)): class index * motion levels + the level of the
         prefix motion each point needs covered (levels.motion_bound).
         """
-        pts, ci = gather_points(self.grouped, frames, region)
+        pts, ci, owner = gather_points(self.grouped, frames, region, owners=True)
         cls = ci * self.n_levels
         if self.n_levels > 1 and len(pts):
-            cls += self._motion_level(pts, frames, invert(frames[-1]))
+            first = np.maximum(owner, 0) if self.relative_self else None
+            cls += self._motion_level(pts, frames, invert(frames[-1]), first)
         # C-contiguous float64 / int64, as the compiled binning reads them
         return np.ascontiguousarray(pts, dtype=np.float64), np.ascontiguousarray(cls, dtype=np.int64)
 
-    def _motion_level(self, pts, frames, inv):
+    def _motion_level(self, pts, frames, inv, first=None):
         """(m,) int — the motion level each point (in F_{k-2}) needs: distances to the prefix
-        axes are the same in every row of the parent (the rows turn about axis k-1)."""
+        axes are the same in every row of the parent (the rows turn about axis k-1). ``first``
+        (m,) int: the first prefix stage (0-based joint) that moves each point relative to
+        body k (see :func:`levels.motion_bound`); None: every stage."""
         axes = []
         for jj in range(self.k - 1):
             t = inv @ frames[jj]  # F_jj in F_{k-2}
             axes.append((t[:3, :3] @ self.chain.axis_points[jj] + t[:3, 3], t[:3, 2]))
-        m = motion_bound(self.level, pts, axes)
+        m = motion_bound(self.level, pts, axes, first)
         return np.minimum(np.searchsorted(self.level.motion_levels, m, side="left"), self.n_levels - 1)
 
     def _windows(self, pts) -> RowWindows:
@@ -949,18 +1008,18 @@ def by_owner(samples) -> list:
     return out
 
 
-def gather_points(grouped, frames, region):
+def gather_points(grouped, frames, region, owners=False):
     """Obstacle points of every class in the frame ``frames[-1]`` (F_{k-2}), culled to ``region``.
 
     grouped : per class, a list of (owner, points (m, 3)) (see :func:`by_owner`): world points
         (owner -1) or points in body ``owner``'s frame, placed with ``frames[owner]``
     region : Region about the frame's z axis (:func:`cull_region`), or None
-    returns (points (p, 3), class index (p,))
+    returns (points (p, 3), class index (p,)), and with ``owners`` the owner of each point (p,)
     """
     inv = invert(frames[-1])
     if region is not None:
         rho_lo, rho_hi, z_lo, z_hi = region
-    out, cls_ids = [], []
+    out, cls_ids, own = [], [], []
     for ci, parts in enumerate(grouped):
         for j, pts in parts:
             t = inv if j < 0 else inv @ frames[j]
@@ -971,9 +1030,11 @@ def gather_points(grouped, frames, region):
                 local = local[keep]
             out.append(local)
             cls_ids.append(np.full(len(local), ci, dtype=np.int64))
+            own.append(np.full(len(local), j, dtype=np.int64))
     if not out:
-        return np.zeros((0, 3)), np.zeros(0, np.int64)
-    return np.concatenate(out), np.concatenate(cls_ids)
+        return (np.zeros((0, 3)), np.zeros(0, np.int64)) + ((np.zeros(0, np.int64),) if owners else ())
+    found = np.concatenate(out), np.concatenate(cls_ids)
+    return found + (np.concatenate(own),) if owners else found
 
 
 def reduced_centres(j: int, cells, reps, lower, widths) -> np.ndarray:
@@ -1009,20 +1070,23 @@ def parent_cells(ids, parents_shape, reps, lower, widths) -> tuple[np.ndarray, n
 def estimate_row_points(chain, level: Level, samples, free_red, reps, lower, res, *, n_parents: int = 8) -> float:
     """Mean number of obstacle points a row of this level sees after culling, from a few
     parents spread over the free ones (an upper bound: binning drops more)."""
-    k = level.k
-    grouped = by_owner(samples)
-    if k == 1:
-        return float(len(gather_points(grouped, chain.base[None], None)[0]))
-    region = cull_region(chain, level)
-    parents_shape = free_red.shape[:-1]
+    if level.k == 1:
+        return float(len(gather_points(by_owner(samples), chain.base[None], None)[0]))
     ids = free_parents(free_red)
     if len(ids) == 0:
         return 0.0
     ids = ids[np.linspace(0, len(ids) - 1, min(n_parents, len(ids))).astype(int)]
-    widths = cell_widths(chain.lower, chain.upper, res)
-    _, qp = parent_cells(ids, parents_shape, reps, lower, widths)
-    frames = forward(chain.base, sub_table(chain.dh, k - 2), qp)
-    return float(np.mean([len(gather_points(grouped, frames[b], region)[0]) for b in range(len(ids))]))
+    _, qp = parent_cells(ids, free_red.shape[:-1], reps, lower, cell_widths(chain.lower, chain.upper, res))
+    return row_points(chain, level, samples, qp)
+
+
+def row_points(chain, level: Level, samples, parent_q) -> float:
+    """Mean number of obstacle points a row of level k >= 2 sees after culling, over parents
+    given by their (b, k - 2) joint values ``parent_q``."""
+    grouped = by_owner(samples)
+    region = cull_region(chain, level)
+    frames = forward(chain.base, sub_table(chain.dh, level.k - 2), np.asarray(parent_q, dtype=float))
+    return float(np.mean([len(gather_points(grouped, frames[b], region)[0]) for b in range(len(frames))]))
 
 
 def _group_candidates(cands: list[Candidate], chain, level: Level) -> list[Target]:

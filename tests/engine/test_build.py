@@ -279,7 +279,9 @@ def test_bad_settings_raise_build_error():
             build_cspace(chain, scene, resolution=8, options=EngineOptions(pairs_per_cell=bad))
     arm6 = load_robot(ROBOTS / "arm6.urdf")
     with pytest.raises(BuildError, match="up to 4 active joints.*--fix"):
-        build_cspace(arm6, scene, resolution=8)
+        build_cspace(arm6, scene, resolution=8, tree=False)
+    with pytest.raises(BuildError, match="tree must be"):
+        build_cspace(arm6, scene, resolution=8, tree="yes")
 
 
 def test_empty_scene_and_base_in_an_obstacle():

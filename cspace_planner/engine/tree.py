@@ -1,0 +1,320 @@
+"""The level tree: certified C-space maps of chains with more joints than a dense grid holds.
+
+Level k of the method (docs/design.md, "The level tree") is a table over the prefix cells
+(i_1 … i_k); a colliding prefix has no children. The first ``dense`` levels are one dense
+bit grid, built eagerly exactly as a dense map's levels are (``build.run_levels``). Each
+deeper level k is planned once (``build.deep_level``: bins, profiles, spectra) and its rows
+are computed when a query first reaches them, by the same FFT row machinery, and memoised.
+
+The unit of work and storage is a *node*: a parent prefix (i_1 … i_{k-2}) of level k and all
+its rows, one per cell i_{k-1} still free through level k - 1, evaluated in one batch. A node
+holds the (N_{k-1}, N_k) bits "free through level k" of the cells (parent, i_{k-1}, i_k). A
+configuration is free when its cell is free at the dense levels and in the node of every
+deeper level on its path; every bit is certified as a dense map's is (the prefix motion of
+all k - 1 earlier joints within their cells is covered at level k), so a free cell is free
+throughout.
+
+Memory: nodes are memoised up to ``memory_limit`` bytes; past it, a node that is computed
+answers the query that asked for it and is not kept (``stats`` counts these). ``deepen``
+computes every node down to a given level at once (the eager mode).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ..errors import BuildError
+from ..model.geometry import TWO_PI
+from .cmap import cell_of_values
+
+NODE_BATCH = 2048  # parents evaluated in one call when many are missing (deepen, is_free_batch)
+_CHUNK = 8192  # configurations per block of is_free_batch
+
+
+class LevelTree:
+    """A certified C-space map stored as a tree of levels, deepened lazily (:func:`build_tree`).
+
+    It answers the questions a :class:`CSpaceMap` answers — ``is_free``, ``is_free_batch``,
+    ``cell_of``, ``cell_center``, ``cell_bounds``, ``shape``, ``joint_names``, ``lower``,
+    ``upper`` — and computes the rows a query reaches on first use. Build it with
+    :func:`build_tree` (or ``build_cspace`` on a chain of more than MAX_JOINTS joints); it
+    keeps the chain and scene it was built for, which its lazy rows are computed from.
+    """
+
+    def __init__(self, chain, scene, settings, dense_free, meta, memory_limit, plan_level):
+        self.chain, self.scene, self._settings = chain, scene, settings
+        self._plan_level = plan_level  # k -> DeepLevel (build.deep_level with this tree's settings)
+        self.joint_names = tuple(chain.joint_names)
+        self.lower = settings.lower.copy()
+        self.upper = settings.upper.copy()
+        self.wrap = np.asarray(chain.wrap, dtype=bool).copy()
+        for a in (self.lower, self.upper, self.wrap):
+            a.flags.writeable = False
+        self.dense = settings.dense
+        self.meta = meta
+        dense_free.flags.writeable = False
+        self._dense = dense_free
+        self._shape = tuple(int(v) for v in settings.res)
+        self._scale = np.asarray(self._shape) / (self.upper - self.lower)
+        self._grid = (
+            tuple(self.lower.tolist()),
+            tuple(self.upper.tolist()),
+            tuple(self.wrap.tolist()),
+            tuple(self._scale.tolist()),
+            self._shape,
+        )
+        n = len(self._shape)
+        self._nodes = {k: {} for k in range(self.dense + 1, n + 1)}
+        self._levels: dict = {}  # k -> build.DeepLevel, planned on first use
+        self.memory_limit = int(memory_limit)
+        self._memory = 0
+        self._counts = {
+            k: {"nodes": 0, "rows": 0, "hits": 0, "misses": 0, "dropped": 0, "free": 0, "time_s": 0.0}
+            for k in self._nodes
+        }
+
+    # -- the grid -------------------------------------------------------------
+    @property
+    def shape(self) -> tuple[int, ...]:
+        """``(N_1, ..., N_n)`` — cells per joint."""
+        return self._shape
+
+    @property
+    def ndim(self) -> int:
+        """n — the number of joints."""
+        return len(self._shape)
+
+    @property
+    def cell_size(self) -> np.ndarray:
+        """(n,) float — cell widths, rad or m."""
+        return (self.upper - self.lower) / np.asarray(self._shape)
+
+    @property
+    def dense_free(self) -> np.ndarray:
+        """(N_1, ..., N_dense) bool, read-only — the dense levels: True where the prefix cell is
+        free at every level up to ``dense``."""
+        return self._dense
+
+    def cell_of(self, q: ArrayLike) -> tuple[int, ...] | None:
+        """Cell index of configuration ``q`` (n values; continuous joints mod 2π); None outside
+        the limits or not finite. ValueError when ``q`` does not hold n values."""
+        q = np.asarray(q, dtype=float).reshape(self.ndim)
+        return cell_of_values(q.tolist(), *self._grid)
+
+    def cell_center(self, index: Sequence[int] | np.ndarray) -> np.ndarray:
+        """(n,) float — the configuration at the centre of a cell."""
+        return self.lower + (np.asarray(index, dtype=float) + 0.5) * self.cell_size
+
+    def cell_bounds(self, index: Sequence[int] | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(lo, hi)`` — the closed box of a cell."""
+        lo = self.lower + np.asarray(index, dtype=float) * self.cell_size
+        return lo, lo + self.cell_size
+
+    # -- queries --------------------------------------------------------------
+    def is_free(self, q: ArrayLike) -> bool:
+        """Whether configuration ``q`` lies in a certified-free cell (computing the rows its
+        path through the tree reaches); False outside the limits or not finite. ValueError
+        when ``q`` does not hold n values."""
+        if isinstance(q, (list, tuple)) and len(q) == self.ndim:
+            try:
+                cell = cell_of_values(q, *self._grid)
+            except (TypeError, ValueError):
+                cell = self.cell_of(q)
+        else:
+            cell = self.cell_of(q)
+        return cell is not None and self.cell_free(cell)
+
+    def cell_free(self, cell: Sequence[int]) -> bool:
+        """Whether the cell ``cell`` (n ints within the grid) is certified free."""
+        cell = tuple(int(i) for i in cell)
+        d = self.dense
+        if not self._dense[cell[:d]]:
+            return False
+        for k in range(d + 1, self.ndim + 1):
+            if not self._node(k, cell[: k - 2])[cell[k - 2], cell[k - 1]]:
+                return False
+        return True
+
+    def is_free_batch(self, Q: ArrayLike) -> np.ndarray:
+        """:meth:`is_free` of (m, n) configurations: (m,) bool. The rows the batch reaches
+        are computed together, a few thousand parents per call. ValueError when ``Q`` is not
+        of shape (m, n)."""
+        Q = np.asarray(Q, dtype=float)
+        if Q.ndim != 2 or Q.shape[1] != self.ndim:
+            raise ValueError("Q must have shape (m, %d), got %s" % (self.ndim, Q.shape))
+        out = np.zeros(len(Q), dtype=bool)
+        for s in range(0, len(Q), _CHUNK):
+            out[s : s + _CHUNK] = self._batch(Q[s : s + _CHUNK])
+        return out
+
+    def cells_of(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(cells (m, n) int64, inside (m,) bool)`` of (m, n) configurations: the cell of each
+        (by the float operations of :meth:`cell_of`), and whether it lies within the limits."""
+        q = np.array(Q, dtype=float)
+        w = self.wrap
+        if w.any():
+            with np.errstate(invalid="ignore"):
+                q[:, w] = self.lower[w] + np.mod(q[:, w] - self.lower[w], TWO_PI)
+        with np.errstate(invalid="ignore"):
+            inside = np.all((q >= self.lower) & (q <= self.upper), axis=1)
+            raw = np.floor((np.where(inside[:, None], q, self.lower) - self.lower) * self._scale)
+        cells = np.minimum(raw.astype(np.int64), np.asarray(self._shape) - 1)
+        return cells, inside
+
+    def _batch(self, Q):
+        cells, alive = self.cells_of(Q)
+        d = self.dense
+        alive &= self._dense[tuple(cells[:, :d].T)]
+        for k in range(d + 1, self.ndim + 1):
+            rows = np.flatnonzero(alive)
+            if len(rows) == 0:
+                break
+            parents, inverse = np.unique(cells[rows, : k - 2], axis=0, return_inverse=True)
+            inverse = inverse.reshape(-1)
+            keys = [tuple(p) for p in parents.tolist()]
+            store = self._nodes[k]
+            missing = [key for key in keys if key not in store]
+            computed = self._compute(k, missing) if missing else {}
+            nodes = [store.get(key) if key in store else computed[key] for key in keys]
+            counts = self._counts[k]
+            counts["hits"] += len(keys) - len(missing)
+            counts["misses"] += len(missing)
+            ok = np.empty(len(rows), dtype=bool)
+            a, b = cells[rows, k - 2], cells[rows, k - 1]
+            for u, node in enumerate(nodes):
+                sel = np.flatnonzero(inverse == u) if len(nodes) > 1 else np.arange(len(rows))
+                ok[sel] = node[a[sel], b[sel]]
+            alive[rows] = ok
+        return alive
+
+    # -- the lazy rows ----------------------------------------------------------
+    def _node(self, k: int, parent: tuple) -> np.ndarray:
+        """The (N_{k-1}, N_k) bool node of level k under ``parent`` (k - 2 cell indices),
+        computed and memoised on first use."""
+        node = self._nodes[k].get(parent)
+        counts = self._counts[k]
+        if node is not None:
+            counts["hits"] += 1
+            return node
+        counts["misses"] += 1
+        return self._compute(k, [parent])[parent]
+
+    def _rows_free(self, k: int, parent: tuple) -> np.ndarray:
+        """(N_{k-1},) bool — the cells (parent, i_{k-1}) free through level k - 1."""
+        if k - 1 == self.dense:
+            return self._dense[parent]
+        return self._node(k - 1, parent[:-1])[parent[-1]]
+
+    def _level(self, k: int):
+        lv = self._levels.get(k)
+        if lv is None:
+            lv = self._levels[k] = self._plan_level(k)
+        return lv
+
+    def _compute(self, k: int, parents: list) -> dict:
+        """The nodes of level k under ``parents`` (tuples of k - 2 cell indices), evaluated in
+        batches of NODE_BATCH parents; memoised while the memory limit allows. Returns them."""
+        t0 = time.perf_counter()
+        lv = self._level(k)
+        counts = self._counts[k]
+        out = {}
+        widths = self.cell_size
+        n_k = self._shape[k - 1]
+        for s in range(0, len(parents), NODE_BATCH):
+            part = parents[s : s + NODE_BATCH]
+            rows_free = np.array([self._rows_free(k, p) for p in part], dtype=bool).reshape(len(part), -1)
+            if lv.rows is None:
+                free = np.repeat(rows_free[:, :, None], n_k, axis=2) & (not lv.constant)
+            else:
+                idx = np.array(part, dtype=np.int64).reshape(len(part), k - 2)
+                parent_q = self.lower[: k - 2] + (idx + 0.5) * widths[: k - 2]
+                hit, _ = lv.rows.evaluate_parents(parent_q, rows_free, self.lower, np.asarray(self._shape))
+                free = rows_free[:, :, None] & ~hit
+            counts["nodes"] += len(part)
+            counts["rows"] += int(rows_free.sum())
+            counts["free"] += int(free.sum())
+            store = self._nodes[k]
+            for p, node in zip(part, free):
+                node.flags.writeable = False
+                out[p] = node
+                if self._memory + node.nbytes <= self.memory_limit:
+                    store[p] = node
+                    self._memory += node.nbytes
+                else:
+                    counts["dropped"] += 1
+        counts["time_s"] += time.perf_counter() - t0
+        return out
+
+    def deepen(self, levels: int, progress: Callable[[int, int, int], object] | None = None) -> None:
+        """Compute every node of the levels dense + 1 … ``levels`` whose parent is free (the
+        eager mode, for a scene that will be queried many times); ``progress(level, done,
+        total)`` after each batch. BuildError for a level outside dense … n."""
+        if (
+            isinstance(levels, bool)
+            or not isinstance(levels, (int, np.integer))
+            or not self.dense <= levels <= self.ndim
+        ):
+            raise BuildError("levels must be an integer from %d to %d, got %r" % (self.dense, self.ndim, levels))
+        for k in range(self.dense + 1, int(levels) + 1):
+            parents = self._free_parents(k)
+            store = self._nodes[k]
+            todo = [p for p in parents if p not in store]
+            for s in range(0, len(todo), NODE_BATCH):
+                self._compute(k, todo[s : s + NODE_BATCH])
+                if progress is not None:
+                    progress(k, min(s + NODE_BATCH, len(todo)), len(todo))
+
+    def _free_parents(self, k: int) -> list:
+        """The parents (i_1 … i_{k-2}) of level k free through level k - 2 … with a free row:
+        every prefix whose cells free through level k - 1 are not all colliding."""
+        if k - 1 == self.dense:
+            cells = np.argwhere(self._dense.reshape(self._dense.shape).any(axis=-1))
+            return [tuple(c) for c in cells.tolist()]
+        out = []
+        for parent, node in list(self._nodes[k - 1].items()):
+            for i in np.flatnonzero(node.any(axis=1)):
+                out.append(parent + (int(i),))
+        return out
+
+    # -- what it holds ----------------------------------------------------------
+    @property
+    def memory(self) -> int:
+        """Bytes held by the memoised nodes."""
+        return self._memory
+
+    @property
+    def stats(self) -> dict:
+        """Build statistics of the dense levels (as a dense map's, ``levels``) and, per deeper
+        level (``tree``): nodes and rows computed, hits and misses of node lookups, nodes
+        computed but not kept (memory limit), free cells among the rows computed, bytes held
+        and seconds spent."""
+        tree = []
+        for k, c in self._counts.items():
+            store = self._nodes[k]
+            tree.append(
+                dict(
+                    c,
+                    level=k,
+                    joint=self.joint_names[k - 1],
+                    kept=len(store),
+                    bytes=int(sum(v.nbytes for v in store.values())),
+                )
+            )
+        return dict(self.meta.get("stats", {}), tree=tree, memory=self._memory, memory_limit=self.memory_limit)
+
+    @property
+    def free_fraction(self) -> float:
+        """An estimate of the fraction of free cells: the dense levels' exact fraction times,
+        per deeper level, the fraction of cells left free in the rows computed so far (rows
+        reached by queries are not a uniform sample: near obstacles they are more often
+        colliding). 1 per level where no row was computed yet."""
+        f = float(self._dense.mean())
+        for k in self._nodes:
+            c = self._counts[k]
+            if c["rows"]:
+                f *= c["free"] / (c["rows"] * self._shape[k - 1])
+        return f
