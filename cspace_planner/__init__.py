@@ -39,6 +39,7 @@ _LAZY = {
     "build_cspace": "engine.build",
     "build_tree": "engine.build",
     "LevelTree": "engine.tree",
+    "load_map": "engine.treefile",
     "EngineOptions": "engine.options",
     "state_space": "planning.ompl_adapter",
     "CSpaceValidityChecker": "planning.ompl_adapter",

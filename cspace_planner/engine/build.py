@@ -743,8 +743,11 @@ def build_tree(
     )
     stats = {
         "levels": [],
+        "kind": "level_tree",
+        "engine_version": ENGINE_VERSION,
         "resolution": settings.res.tolist(),
         "dense_levels": int(dense_levels),
+        "options": asdict(settings.options),
         "margin": float(settings.margin),
         "self_collision": bool(self_collision),
         "obstacles": len(scene.obstacles),
@@ -756,16 +759,16 @@ def build_tree(
         dense_free, _ = run_levels(chain, scene, settings, stats, progress, stop=int(dense_levels))
         dense_free = np.ascontiguousarray(dense_free)
     stats["time_s"] = time.perf_counter() - t_start
-    samples: dict = {}
-    tree = LevelTree(
-        chain,
-        scene,
-        settings,
-        dense_free,
-        map_meta(chain, scene, settings.rules, stats),
-        memory_limit,
-        lambda k: deep_level(chain, scene, k, settings, samples),
-    )
+    tree = make_tree(chain, scene, settings, dense_free, map_meta(chain, scene, settings.rules, stats), memory_limit)
     if eager_levels is not None:
         tree.deepen(eager_levels, progress)
     return tree
+
+
+def make_tree(chain, scene, settings: Settings, dense_free, meta, memory_limit: int) -> LevelTree:
+    """A LevelTree over these dense levels, its deeper levels planned on first use by
+    :func:`deep_level` with ``settings`` (one obstacle-sample cache for all of them)."""
+    samples: dict = {}
+    return LevelTree(
+        chain, scene, settings, dense_free, meta, memory_limit, lambda k: deep_level(chain, scene, k, settings, samples)
+    )

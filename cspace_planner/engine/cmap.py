@@ -511,25 +511,30 @@ class CSpaceMap:
         MapError
             Built for another robot model, other joints, or another scene.
         """
-        if chain is not None:
-            want = self.meta.get("robot_digest")
-            if want != chain.digest():
-                raise MapError(
-                    "%s: built for another robot model (robot hash %s..., this one %s...)"
-                    % (where, str(want)[:12], chain.digest()[:12])
-                )
-            if tuple(self.joint_names) != tuple(chain.joint_names):
-                raise MapError(
-                    "%s: built for joints %s, the chain has %s"
-                    % (where, ", ".join(self.joint_names), ", ".join(chain.joint_names))
-                )
-        if scene is not None:
-            want = self.meta.get("scene_digest")
-            if want != scene.digest():
-                raise MapError(
-                    "%s: built for another scene (scene hash %s..., this one %s...)"
-                    % (where, str(want)[:12], scene.digest()[:12])
-                )
+        check_digests(self.meta, self.joint_names, chain, scene, where)
+
+
+def check_digests(meta: dict, joint_names, chain=None, scene=None, where: str = "map") -> None:
+    """:meth:`CSpaceMap.check_matches` of a map's ``meta`` and joints (a level tree's too)."""
+    if chain is not None:
+        want = meta.get("robot_digest")
+        if want != chain.digest():
+            raise MapError(
+                "%s: built for another robot model (robot hash %s..., this one %s...)"
+                % (where, str(want)[:12], chain.digest()[:12])
+            )
+        if tuple(joint_names) != tuple(chain.joint_names):
+            raise MapError(
+                "%s: built for joints %s, the chain has %s"
+                % (where, ", ".join(joint_names), ", ".join(chain.joint_names))
+            )
+    if scene is not None:
+        want = meta.get("scene_digest")
+        if want != scene.digest():
+            raise MapError(
+                "%s: built for another scene (scene hash %s..., this one %s...)"
+                % (where, str(want)[:12], scene.digest()[:12])
+            )
 
 
 def memory_budget() -> int:
@@ -558,9 +563,9 @@ def _numbers(values, n, what, where) -> np.ndarray:
     return arr.astype(float).reshape(n)
 
 
-def _check_shape(shape, where) -> tuple[int, ...]:
+def _check_shape(shape, where, stored: bool = True) -> tuple[int, ...]:
     """``shape`` as a tuple of int after checking it: n >= 1 axes of at least one cell each,
-    with no more cells (padded copy included) than fit in memory."""
+    with (when ``stored``) no more cells (padded copy included) than fit in memory."""
     shape = tuple(shape)
     if len(shape) < 1 or not all(
         isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_)) for v in shape
@@ -569,7 +574,7 @@ def _check_shape(shape, where) -> tuple[int, ...]:
     if any(v < 1 for v in shape):
         raise MapError("%s: the grid shape %s has an axis of fewer than one cell" % (where, list(map(int, shape))))
     limit = max_cells()
-    if math.prod(int(v) for v in shape) > limit or math.prod(int(v) + 2 for v in shape) > limit:
+    if stored and (math.prod(int(v) for v in shape) > limit or math.prod(int(v) + 2 for v in shape) > limit):
         raise MapError(
             "%s: a grid of %s cells cannot fit in this machine's memory (%d cells at most)"
             % (where, " x ".join(str(int(v)) for v in shape), limit)
@@ -587,7 +592,9 @@ class Grid(NamedTuple):
     meta: dict  # a checked copy
 
 
-def check_grid(joint_names, lower, upper, shape, wrap=None, meta=None, *, where="CSpaceMap") -> Grid:
+def check_grid(
+    joint_names, lower, upper, shape, wrap=None, meta=None, *, where="CSpaceMap", stored: bool = True
+) -> Grid:
     """The validated :class:`Grid` of ``shape`` cells with these axes.
 
     Checks, before anything is allocated: a shape of n >= 1 axes of at least one cell each,
@@ -597,9 +604,10 @@ def check_grid(joint_names, lower, upper, shape, wrap=None, meta=None, *, where=
     spanning exactly 2 pi (its cells tile one turn, the last neighbouring the first); and the
     build settings in ``meta`` that are read back (margin, self_collision, locked values,
     allowed pairs, content hashes, the typed fields of the build statistics). MapError names
-    ``where`` and the joint or field.
+    ``where`` and the joint or field. ``stored=False``: the grid is not held in memory as a
+    whole (a level tree's), so its cells are not counted against the memory.
     """
-    shape = _check_shape(shape, where)
+    shape = _check_shape(shape, where, stored)
     n = len(shape)
     if isinstance(joint_names, (str, bytes)) or not hasattr(joint_names, "__iter__"):
         raise MapError("%s: joint_names must be a sequence of names, got %r" % (where, joint_names))

@@ -21,13 +21,18 @@ computes every node down to a given level at once (the eager mode).
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Callable, Sequence
+from pathlib import Path
+from types import MappingProxyType
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from ..errors import BuildError
+from ..io.atomic import atomic_write
+from ..io.mapfile import jsonable, tree_bytes
 from ..model.geometry import TWO_PI
 from .cmap import cell_of_values
 
@@ -203,7 +208,7 @@ class LevelTree:
         counts["misses"] += 1
         return self._compute(k, [parent])[parent]
 
-    def _rows_free(self, k: int, parent: tuple) -> np.ndarray:
+    def rows_free(self, k: int, parent: tuple) -> np.ndarray:
         """(N_{k-1},) bool — the cells (parent, i_{k-1}) free through level k - 1."""
         if k - 1 == self.dense:
             return self._dense[parent]
@@ -219,21 +224,11 @@ class LevelTree:
         """The nodes of level k under ``parents`` (tuples of k - 2 cell indices), evaluated in
         batches of NODE_BATCH parents; memoised while the memory limit allows. Returns them."""
         t0 = time.perf_counter()
-        lv = self._level(k)
         counts = self._counts[k]
         out = {}
-        widths = self.cell_size
-        n_k = self._shape[k - 1]
         for s in range(0, len(parents), NODE_BATCH):
             part = parents[s : s + NODE_BATCH]
-            rows_free = np.array([self._rows_free(k, p) for p in part], dtype=bool).reshape(len(part), -1)
-            if lv.rows is None:
-                free = np.repeat(rows_free[:, :, None], n_k, axis=2) & (not lv.constant)
-            else:
-                idx = np.array(part, dtype=np.int64).reshape(len(part), k - 2)
-                parent_q = self.lower[: k - 2] + (idx + 0.5) * widths[: k - 2]
-                hit, _ = lv.rows.evaluate_parents(parent_q, rows_free, self.lower, np.asarray(self._shape))
-                free = rows_free[:, :, None] & ~hit
+            rows_free, free = self._evaluate(k, part)
             counts["nodes"] += len(part)
             counts["rows"] += int(rows_free.sum())
             counts["free"] += int(free.sum())
@@ -248,6 +243,23 @@ class LevelTree:
                     counts["dropped"] += 1
         counts["time_s"] += time.perf_counter() - t0
         return out
+
+    def _evaluate(self, k: int, part: list) -> tuple[np.ndarray, np.ndarray]:
+        """``(rows_free (P, N_{k-1}), free (P, N_{k-1}, N_k))`` of the nodes of level k under
+        the parents ``part``: the rows their parents left free, evaluated in one call."""
+        lv = self._level(k)
+        rows_free = np.array([self.rows_free(k, p) for p in part], dtype=bool).reshape(len(part), -1)
+        if lv.rows is None:
+            return rows_free, np.repeat(rows_free[:, :, None], self._shape[k - 1], axis=2) & (not lv.constant)
+        idx = np.array(part, dtype=np.int64).reshape(len(part), k - 2)
+        parent_q = self.lower[: k - 2] + (idx + 0.5) * self.cell_size[: k - 2]
+        hit, _ = lv.rows.evaluate_parents(parent_q, rows_free, self.lower, np.asarray(self._shape))
+        return rows_free, rows_free[:, :, None] & ~hit
+
+    def recompute(self, k: int, parent: tuple) -> np.ndarray:
+        """The node of level k under ``parent`` computed afresh (not memoised, not counted):
+        what a loaded file's stored node is compared with."""
+        return self._evaluate(k, [tuple(parent)])[1][0]
 
     def deepen(self, levels: int, progress: Callable[[int, int, int], object] | None = None) -> None:
         """Compute every node of the levels dense + 1 … ``levels`` whose parent is free (the
@@ -279,6 +291,49 @@ class LevelTree:
             for i in np.flatnonzero(node.any(axis=1)):
                 out.append(parent + (int(i),))
         return out
+
+    # -- the rows it holds ------------------------------------------------------
+    def nodes(self, k: int) -> dict:
+        """The memoised nodes of level k (dense < k <= n): a read-only view ``{parent (k - 2
+        ints): (N_{k-1}, N_k) bool "free through level k"}``."""
+        return MappingProxyType(self._nodes[k])
+
+    def adopt(self, k: int, parent: tuple, node: np.ndarray) -> None:
+        """Keep ``node`` as the node of level k under ``parent`` (a file's rows, read back by
+        ``engine.treefile.load_tree``, which checks them first); counted in memory."""
+        node = np.array(node, dtype=bool)
+        node.flags.writeable = False
+        old = self._nodes[k].get(parent)
+        self._memory += node.nbytes - (old.nbytes if old is not None else 0)
+        self._nodes[k][parent] = node
+
+    def to_bytes(self) -> bytes:
+        """The level-tree file's bytes (``io.mapfile.tree_bytes``, format version 3): the grid,
+        the build record, the dense levels' bits and every memoised node. MapError when
+        ``meta`` holds something that is not JSON data."""
+        header = {
+            "joint_names": list(self.joint_names),
+            "lower": self.lower.tolist(),
+            "upper": self.upper.tolist(),
+            "shape": list(self.shape),
+            "wrap": self.wrap.tolist(),
+            "dense_levels": self.dense,
+            "meta": jsonable(dict(self.meta, file=None), "LevelTree.to_bytes"),
+        }
+        levels = []
+        for k, store in self._nodes.items():
+            keys = sorted(store)
+            kb = np.array(keys, dtype="<i4").reshape(len(keys), k - 2).tobytes()
+            bb = b"".join(np.packbits(store[key].reshape(-1)).tobytes() for key in keys)
+            levels.append((k, kb, bb, len(keys)))
+        return tree_bytes(header, np.packbits(self._dense.reshape(-1)).tobytes(), levels)
+
+    def save(self, path: str | os.PathLike) -> Path:
+        """Write the tree file (:meth:`to_bytes`) to ``path`` atomically: a reader, or a second
+        writer, sees one complete file or the other, never a mixture. Returns ``path``."""
+        path = Path(path)
+        atomic_write(path, self.to_bytes())
+        return path
 
     # -- what it holds ----------------------------------------------------------
     @property

@@ -31,7 +31,8 @@ import numpy as np
 from ..errors import MapError
 
 MAGIC = b"CSPACEMAP\n"
-FORMAT_VERSION = 2
+FORMAT_VERSION = 2  # a dense map
+TREE_FORMAT_VERSION = 3  # a level tree (engine.tree): its dense levels and the rows computed so far
 _DIGEST_LEN = 32  # the SHA-256 that ends the file
 
 MAX_HEADER = 64 << 20  # bytes: a map header is a few kB of JSON; a longer one is refused unread
@@ -148,6 +149,9 @@ def read_map_file(path, check_shape) -> MapFileBytes:
     return MapFileBytes(head.header, grid, body, start)
 
 
+_KIND = {FORMAT_VERSION: "dense", TREE_FORMAT_VERSION: "level-tree"}
+
+
 class _Head(NamedTuple):
     """The first part of a map file: what :func:`_read_head` read."""
 
@@ -156,7 +160,22 @@ class _Head(NamedTuple):
     header: dict  # the header, parsed
 
 
-def _read_head(fh, size: int, path) -> _Head:
+def file_version(path) -> int:
+    """The format version of the map file at ``path`` (FORMAT_VERSION: a dense map,
+    TREE_FORMAT_VERSION: a level tree); MapError when it cannot be read or is not a map file."""
+    try:
+        with open(path, "rb") as fh:
+            lead = fh.read(len(MAGIC) + 4)
+    except OSError as exc:
+        raise MapError("%s: cannot read map file: %s" % (path, exc.strerror or exc)) from None
+    if not lead.startswith(MAGIC):
+        raise MapError("%s: not a cspace-planner map file" % path)
+    if len(lead) < len(MAGIC) + 4:
+        raise MapError("%s: truncated map file" % path)
+    return struct.unpack("<I", lead[len(MAGIC) :])[0]
+
+
+def _read_head(fh, size: int, path, version_wanted: int = FORMAT_VERSION) -> _Head:
     """The fixed part and the header of the map file ``fh`` of ``size`` bytes; MapError for
     another file, another format version, or a header that is too long, truncated or not JSON."""
     fixed = len(MAGIC) + 12
@@ -171,10 +190,15 @@ def _read_head(fh, size: int, path) -> _Head:
             "%s: map format version 1, written by an older cspace-planner without header "
             "protection; rebuild the map" % path
         )
-    if version != FORMAT_VERSION:
+    if version != version_wanted:
+        if {version, version_wanted} == {FORMAT_VERSION, TREE_FORMAT_VERSION}:
+            raise MapError(
+                "%s: a %s map file (format version %d), not a %s one; load it with cspace_planner.load_map"
+                % (path, _KIND[version], version, _KIND[version_wanted])
+            )
         raise MapError(
-            "%s: map format version %d, this cspace-planner reads version %d; rebuild the map"
-            % (path, version, FORMAT_VERSION)
+            "%s: map format version %d, this cspace-planner reads versions %d and %d; rebuild the map"
+            % (path, version, FORMAT_VERSION, TREE_FORMAT_VERSION)
         )
     if head_len > MAX_HEADER:
         raise MapError(
@@ -311,3 +335,71 @@ def jsonable(obj, where, field="meta", depth=0):
         "%s: meta field %s holds a %s, not JSON data (dict, list, str, int, float, bool or None)"
         % (where, field, type(obj).__name__)
     )
+
+
+def tree_bytes(header: dict, dense_bits: bytes, levels: list) -> bytes:
+    """The bytes of a level-tree map file (format TREE_FORMAT_VERSION)::
+
+        MAGIC, uint32 version, uint64 header length, header JSON
+        the dense levels' free bits, packed (C order)
+        per deeper level, in order: its node keys (int32 little-endian, nodes x (k - 2)), then
+        its nodes' bits (each node's (N_{k-1}, N_k) bits packed on their own, C order)
+        SHA-256 of everything before it
+
+    ``levels``: per deeper level, ``(k, keys bytes, bits bytes, node count)``; the header's
+    ``payload`` (sizes) is set here."""
+    header = dict(
+        header,
+        payload={
+            "dense_bits": len(dense_bits),
+            "levels": [{"level": k, "nodes": m, "keys": len(kb), "bits": len(bb)} for k, kb, bb, m in levels],
+        },
+    )
+    head = json.dumps(header, sort_keys=True, allow_nan=False).encode()
+    parts = [MAGIC, struct.pack("<IQ", TREE_FORMAT_VERSION, len(head)), head, dense_bits]
+    for _, kb, bb, _ in levels:
+        parts += [kb, bb]
+    body = b"".join(parts)
+    return body + hashlib.sha256(body).digest()
+
+
+class TreeFileBytes(NamedTuple):
+    """What :func:`read_tree_file` returns."""
+
+    header: dict  # the JSON header (types of the grid fields checked)
+    body: memoryview  # the file's bytes before the trailing SHA-256 (checked)
+    start: int  # the offset of the payload in ``body``
+
+
+def read_tree_file(path, max_bytes: int) -> TreeFileBytes:
+    """The header, body and payload offset of the level-tree file at ``path``: a regular file
+    of at most ``max_bytes`` bytes (checked before the rest is read), the magic, the version,
+    the header's JSON and grid field types, and the checksum. MapError names the file."""
+    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0)
+    try:
+        fd = os.open(path, flags)
+    except OSError as exc:
+        raise MapError("%s: cannot read map file: %s" % (path, exc.strerror or exc)) from None
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            raise MapError(
+                "%s: not a regular file (a %s); a map file must be a regular file" % (path, _file_kind(st.st_mode))
+            )
+    except BaseException:
+        os.close(fd)
+        raise
+    try:
+        with open(fd, "rb", buffering=0) as fh:
+            size = st.st_size
+            if size > max_bytes:
+                raise MapError("%s: a level-tree file of %d bytes, more than the %d allowed" % (path, size, max_bytes))
+            head = _read_head(fh, size, path, TREE_FORMAT_VERSION)
+            header_grid(dict(head.header, payload={"bits": 0, "labels": 0}), path)
+            view = _read_rest(fh, head, size, path)
+    except OSError as exc:
+        raise MapError("%s: cannot read map file: %s" % (path, exc.strerror or exc)) from None
+    body = view[:-_DIGEST_LEN]
+    if hashlib.sha256(body).digest() != view[-_DIGEST_LEN:]:
+        raise MapError("%s: corrupted, truncated or padded map file (checksum mismatch)" % path)
+    return TreeFileBytes(head.header, body, len(head.lead) + len(head.text))

@@ -1,0 +1,174 @@
+"""Reading level-tree files back (format version 3, ``io.mapfile.tree_bytes``), and
+``load_map``, which reads either kind of map file.
+
+A tree file holds the dense levels and the rows computed so far; the rows a loaded tree has
+not got are computed on demand, which needs the robot and the scene it was built for. So a
+tree is loaded with its chain and scene: their content hashes must be the file's, and the
+settings it records (resolution, margin, self-collision rules, engine options, dense levels)
+rebuild the same deeper levels — bins, profiles, spectra — that computed the stored rows.
+Before the stored rows are used, every node is checked against its parent (a node's free
+cells lie in rows its parent left free), and a few nodes per level, chosen from the file's
+checksum, are recomputed and must match bit for bit: a file from another engine version,
+or edited and resealed, is refused.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import BuildError, CSpaceError, MapError
+from ..io.mapfile import TREE_FORMAT_VERSION, file_version, read_tree_file
+from .build import ENGINE_VERSION, MAX_JOINTS, build_settings, make_tree
+from .cmap import CSpaceMap, check_digests, check_grid, memory_budget
+from .options import EngineOptions
+from .tree import LevelTree
+
+SPOT_CHECKS = 3  # nodes per level recomputed when a tree file is loaded
+
+
+def load_map(path: str | os.PathLike, *, chain=None, scene=None) -> CSpaceMap | LevelTree:
+    """Read a map file of either kind: a dense map (``CSpaceMap.load``; ``chain`` and ``scene``
+    optional, checked when given) or a level tree (:func:`load_tree`; ``chain`` and ``scene``
+    required). MapError names the file."""
+    if file_version(path) == TREE_FORMAT_VERSION:
+        if chain is None or scene is None:
+            raise MapError(
+                "%s: a level-tree map computes its missing rows from the robot and the scene it was built "
+                "for; load it with both (chain=..., scene=...)" % path
+            )
+        return load_tree(path, chain=chain, scene=scene)
+    return CSpaceMap.load(path, chain=chain, scene=scene)
+
+
+def load_tree(path: str | os.PathLike, *, chain, scene, memory_limit: int | None = None) -> LevelTree:
+    """Read a tree written by ``LevelTree.save``, for the chain and scene it was built for.
+
+    Raises
+    ------
+    MapError
+        Naming the file: unreadable, not a regular file, larger than the memory budget, not a
+        tree file, truncated, padded or corrupted (checksum), header values that do not make
+        a valid grid or node table, built for another robot, joints or scene, by another
+        engine version or with settings this engine cannot rebuild, or stored rows that
+        disagree with their parents or with the rows recomputed from the inputs.
+    """
+    path = Path(path)
+    where = str(path)
+    header, body, start = read_tree_file(path, memory_budget())
+    grid = check_grid(
+        header["joint_names"], header["lower"], header["upper"], header["shape"], header["wrap"],
+        header.get("meta", {}), where=where, stored=False,
+    )  # fmt: skip
+    meta, shape, n = grid.meta, tuple(header["shape"]), len(header["shape"])
+    dense = header.get("dense_levels")
+    if isinstance(dense, bool) or not isinstance(dense, int) or not 1 <= dense <= min(n, MAX_JOINTS):
+        raise MapError("%s: corrupted tree header: dense_levels = %.40r" % (where, dense))
+    check_digests(meta, grid.joint_names, chain, scene, where)
+    stats = meta.get("stats", {})
+    if stats.get("engine_version") != ENGINE_VERSION:
+        raise MapError(
+            "%s: written by engine version %s, this is %s; rebuild the tree"
+            % (where, stats.get("engine_version"), ENGINE_VERSION)
+        )
+    settings = _settings(chain, scene, meta, shape, dense, where)
+    limit = memory_budget() // 4 if memory_limit is None else memory_limit
+    dense_free, levels = _payload(header, body, start, shape, dense, where)
+    tree = make_tree(chain, scene, settings, dense_free, meta, limit)
+    tree.meta["file"] = where
+    for k, keys, nodes in levels:
+        _adopt_level(tree, k, keys, nodes, where)
+    _spot_check(tree, levels, bytes(body[-32:]) if len(body) >= 32 else bytes(body), where)
+    return tree
+
+
+def _settings(chain, scene, meta, shape, dense, where):
+    """The build settings the file records, checked by ``build.build_settings`` and against the
+    recorded self-collision rules."""
+    stats = meta.get("stats", {})
+    try:
+        options = EngineOptions(**stats.get("options", {}))
+        settings = build_settings(
+            chain, scene, list(shape), meta.get("margin", 0.0), bool(meta.get("self_collision", True)),
+            [tuple(p) for p in meta.get("allowed_pairs", [])], None, None, options, dense,
+        )  # fmt: skip
+    except (BuildError, TypeError, CSpaceError) as exc:
+        raise MapError("%s: the tree's recorded settings cannot be rebuilt: %s" % (where, exc)) from None
+    got = settings.rules.digest() if settings.rules is not None else None
+    if got != meta.get("rules_digest"):
+        raise MapError("%s: built with other self-collision rules; rebuild the tree" % where)
+    return settings
+
+
+def _payload(header, body, start, shape, dense, where):
+    """The dense bits and, per deeper level, its (keys (m, k - 2) int, nodes (m, N_{k-1}, N_k)
+    bool), after checking every size the header gives against the grid and the file."""
+    pay = header.get("payload")
+    n = len(shape)
+    if not isinstance(pay, dict) or not isinstance(pay.get("levels"), list):
+        raise MapError("%s: corrupted tree header: payload = %.80r" % (where, pay))
+    cells = math.prod(shape[:dense])
+    if pay.get("dense_bits") != (cells + 7) // 8:
+        raise MapError("%s: corrupted tree header (dense bits for %d cells)" % (where, cells))
+    entries = pay["levels"]
+    if [e.get("level") if isinstance(e, dict) else None for e in entries] != list(range(dense + 1, n + 1)):
+        raise MapError("%s: corrupted tree header: levels %.80r" % (where, entries))
+    data = body[start:]
+    offset = (cells + 7) // 8
+    if len(data) < offset:
+        raise MapError("%s: truncated tree file" % where)
+    dense_free = np.unpackbits(np.frombuffer(data, np.uint8, count=offset), count=cells).astype(bool)
+    levels = []
+    for e in entries:
+        k, m = e["level"], e.get("nodes")
+        per = (shape[k - 2] * shape[k - 1] + 7) // 8
+        if isinstance(m, bool) or not isinstance(m, int) or m < 0 or e.get("keys") != m * (k - 2) * 4:
+            raise MapError("%s: corrupted tree header: level %d = %.80r" % (where, k, e))
+        if e.get("bits") != m * per or offset + e["keys"] + e["bits"] > len(data):
+            raise MapError("%s: corrupted tree header: level %d = %.80r" % (where, k, e))
+        keys = np.frombuffer(data, "<i4", count=m * (k - 2), offset=offset).reshape(m, k - 2).astype(np.int64)
+        offset += e["keys"]
+        raw = np.frombuffer(data, np.uint8, count=m * per, offset=offset).reshape(m, per)
+        offset += e["bits"]
+        nodes = np.unpackbits(raw, axis=1, count=shape[k - 2] * shape[k - 1]).astype(bool)
+        if m and (keys.min() < 0 or np.any(keys >= np.asarray(shape[: k - 2]))):
+            raise MapError("%s: corrupted tree file: level %d has a node outside the grid" % (where, k))
+        if len({tuple(r) for r in keys.tolist()}) != m:
+            raise MapError("%s: corrupted tree file: level %d lists a node twice" % (where, k))
+        levels.append((k, keys, nodes.reshape(m, shape[k - 2], shape[k - 1])))
+    if offset != len(data):
+        raise MapError("%s: corrupted tree file (%d bytes after the last level)" % (where, len(data) - offset))
+    return dense_free.reshape(shape[:dense]), levels
+
+
+def _adopt_level(tree: LevelTree, k, keys, nodes, where) -> None:
+    """Keep a level's stored nodes after checking each against its parent's free rows."""
+    for key, node in zip(keys.tolist(), nodes):
+        parent = tuple(key)
+        rows_free = tree.rows_free(k, parent)
+        if np.any(node & ~rows_free[:, None]):
+            raise MapError(
+                "%s: corrupted tree file: level %d node %s has free cells in rows its parent collides in"
+                % (where, k, parent)
+            )
+        tree.adopt(k, parent, node)
+
+
+def _spot_check(tree: LevelTree, levels, seed_bytes: bytes, where) -> None:
+    """Recompute SPOT_CHECKS stored nodes per level (chosen from the file's checksum) and
+    compare them bit for bit."""
+    rng = np.random.default_rng(int.from_bytes(seed_bytes[:8].ljust(8, b"\0"), "little"))
+    for k, keys, nodes in levels:
+        if not len(keys):
+            continue
+        for i in rng.choice(len(keys), size=min(SPOT_CHECKS, len(keys)), replace=False):
+            parent = tuple(keys[i].tolist())
+            again = tree.recompute(k, parent)
+            if not np.array_equal(again, nodes[i]):
+                raise MapError(
+                    "%s: the stored rows of level %d node %s differ from the rows this engine computes for "
+                    "the same inputs (an edited file, or another engine); rebuild the tree" % (where, k, parent)
+                )
