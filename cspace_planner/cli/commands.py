@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 import os
 import stat
 import sys
@@ -370,10 +371,18 @@ def _check_grid_settings(args, chain, cmap, where) -> None:
 
 
 def read_map_arg(args):
-    """The ``--map`` file, read and integrity-checked (not yet matched to a chain), or None."""
+    """The ``--map`` file, read and integrity-checked (not yet matched to a chain), or None. A
+    level-tree file is read as its header (``engine.treefile.TreeHeader``): its rows are
+    loaded by :func:`obtain_map`, once the chain and scene are known."""
     from ..engine.cmap import CSpaceMap
+    from ..engine.treefile import read_tree_header
+    from ..io.mapfile import TREE_FORMAT_VERSION, file_version
 
-    return CSpaceMap.load(args.map) if getattr(args, "map", None) else None
+    if not getattr(args, "map", None):
+        return None
+    if file_version(args.map) == TREE_FORMAT_VERSION:
+        return read_tree_header(args.map)
+    return CSpaceMap.load(args.map)
 
 
 class MapChain(NamedTuple):
@@ -515,6 +524,10 @@ def obtain_map(args, chain, scene, settings, cmap=None) -> CachedMap:
     from ..engine.cache import CachedMap, cached_map
 
     if cmap is not None:
+        from ..engine.treefile import TreeHeader, load_tree
+
+        if isinstance(cmap, TreeHeader):
+            cmap = load_tree(args.map, chain=chain, scene=scene)
         return CachedMap(cmap, True, Path(args.map))
     res = resolution_arg(args.resolution, chain)
     return cached_map(
@@ -733,17 +746,21 @@ def message_stream(out, *targets):
 
 def map_summary(cmap, out, *, reused=False, where=None) -> None:
     st = cmap.stats
-    cells = int(np.prod(cmap.shape))
+    tree = is_tree(cmap)
     print(
-        "map: %s cells (%s), free %.1f%%%s"
+        "map: %s%s cells (%s), free %s%.1f%%%s"
         % (
-            format(cells, ","),
+            "level tree, " if tree else "",
+            format(math.prod(cmap.shape), ","),
             " x ".join("%d %s" % (n, j) for n, j in zip(cmap.shape, cmap.joint_names)),
+            "~" if tree else "",
             100 * cmap.free_fraction,
             "" if not where else ", %s %s" % ("reused" if reused else "saved to", where),
         ),
         file=out,
     )
+    if tree:
+        _tree_summary(cmap, out)
     if st:
         budget = st.get("options", {}).get("pairs_per_cell")
         print(
@@ -785,6 +802,32 @@ def map_summary(cmap, out, *, reused=False, where=None) -> None:
             )
 
 
+def _tree_summary(tree, out) -> None:
+    """The level tree's part of :func:`map_summary`: how its free fraction is estimated, and per
+    deeper level the rows computed so far."""
+    print(
+        "levels 1-%d dense; deeper rows are computed when a query first reaches them and kept (%s of %s MiB); "
+        "free fraction estimated from the rows computed so far"
+        % (tree.dense, format(tree.memory / 2**20, ".1f"), format(tree.memory_limit / 2**20, ".0f")),
+        file=out,
+    )
+    print("  %-5s %-22s %10s %12s %8s %10s" % ("level", "joint", "nodes", "rows", "free %", "time s"), file=out)
+    for lv in tree.stats["tree"]:
+        cells = lv["rows"] * tree.shape[lv["level"] - 1]
+        print(
+            "  %-5d %-22s %10d %12d %8s %10.2f"
+            % (
+                lv["level"],
+                lv["joint"],
+                lv["kept"],
+                lv["rows"],
+                "%.1f" % (100.0 * lv["free"] / cells) if cells else "-",
+                lv["time_s"],
+            ),
+            file=out,
+        )
+
+
 # -- commands ---------------------------------------------------------------------
 
 
@@ -806,8 +849,6 @@ def cmd_check(args, out) -> int:
         )
     if cmap is not None:
         cmap.check_matches(chain=chain, scene=scene, where=str(args.map))
-    elif not args.no_map:
-        _check_map_joints(chain)  # before any output: the map's verdict cannot follow the exact one
     exact = settings.exact_checker(chain, scene, padding=settings.margin)
     print(settings_line(settings, taken), file=out)
     print("configuration: %s" % "  ".join("%s=%.6g" % (n, v) for n, v in zip(chain.joint_names, q)), file=out)
@@ -824,10 +865,20 @@ def cmd_check(args, out) -> int:
     for a, b in pairs:
         print("  %s - %s" % (a, b), file=out)
     if not args.no_map:
-        cmap, reused, where = obtain_map(args, chain, scene, settings, cmap)
+        cached = obtain_map(args, chain, scene, settings, cmap)
+        cmap, reused = cached.cmap, cached.reused
+        tree = is_tree(cmap)
         cell = cmap.cell_of(q)
         if cell is None:
             verdict = "not free (outside the map's limits)"
+        elif tree:
+            refused = cmap.refusing_level(cell)
+            verdict = (
+                "free (certified: the whole cell %s is collision-free)" % (cell,)
+                if refused is None
+                else "not free (cell %s; level %d, body %s, collides)" % (cell, refused, chain.bodies[refused].name)
+            )
+            store_grown(cached)
         elif cmap.free[cell]:
             verdict = "free (certified: the whole cell %s is collision-free)" % (cell,)
         else:
@@ -835,22 +886,30 @@ def cmd_check(args, out) -> int:
             name = "base" if body == BASE_LEVEL else (chain.bodies[body].name if 0 < body < len(chain.bodies) else "?")
             verdict = "not free (cell %s; first colliding body %s)" % (cell, name)
         print(
-            "map:   %s [%s map, %s]" % (verdict, "x".join(map(str, cmap.shape)), "reused" if reused else "built"),
+            "map:   %s [%s %s, %s]"
+            % (
+                verdict,
+                "x".join(map(str, cmap.shape)),
+                "level tree" if is_tree(cmap) else "map",
+                "reused" if reused else "built",
+            ),
             file=out,
         )
     return EXIT_OK
 
 
-def _check_map_joints(chain) -> None:
-    """UsageError when a map of ``chain`` cannot be built for its number of active joints."""
-    from ..engine.build import MAX_JOINTS
+def is_tree(cmap) -> bool:
+    """True for a level-tree map (``engine.tree.LevelTree``)."""
+    from ..engine.tree import LevelTree
 
-    if chain.n > MAX_JOINTS:
-        raise UsageError(
-            "the dense C-space map supports up to %d active joints; %s has %d (%s): lock joints with --fix "
-            "NAME=VALUE or choose them with --joints a,b,c, or give --no-map for the exact verdict alone"
-            % (MAX_JOINTS, chain.source.name if chain.source else "the chain", chain.n, ", ".join(chain.joint_names))
-        )
+    return isinstance(cmap, LevelTree)
+
+
+def store_grown(cached) -> None:
+    """Write a cached level tree back when it has grown (``engine.cache.store_grown``)."""
+    from ..engine.cache import store_grown as store
+
+    store(cached)
 
 
 def cmd_build(args, out) -> int:
@@ -870,8 +929,10 @@ def cmd_build(args, out) -> int:
 
 def cmd_info(args, out) -> int:
     from ..engine.cmap import CSpaceMap
-    from ..io.mapfile import FORMAT_VERSION
+    from ..io.mapfile import FORMAT_VERSION, TREE_FORMAT_VERSION, file_version
 
+    if file_version(args.map) == TREE_FORMAT_VERSION:
+        return _tree_info(args, out)
     cmap = CSpaceMap.load(args.map)
     m = cmap.meta
     print("map file %s: format %d, engine %s" % (args.map, FORMAT_VERSION, m.get("engine_version")), file=out)
@@ -882,6 +943,42 @@ def cmd_info(args, out) -> int:
     if m.get("locked"):
         print("locked: %s" % ", ".join("%s=%g" % kv for kv in m["locked"].items()), file=out)
     map_summary(cmap, out)
+    return EXIT_OK
+
+
+def _tree_info(args, out) -> int:
+    """``info`` of a level-tree file: its grid and build record, and the nodes it holds per level
+    (read from the header; the rows are loaded only with the robot and scene)."""
+    from ..engine.treefile import read_tree_header
+    from ..io.mapfile import TREE_FORMAT_VERSION
+
+    head = read_tree_header(args.map)
+    m = head.meta
+    st = m.get("stats", {})
+    print(
+        "map file %s: format %d (level tree), engine %s" % (args.map, TREE_FORMAT_VERSION, st.get("engine_version")),
+        file=out,
+    )
+    print("robot %s (hash %s...)" % (m.get("robot"), str(m.get("robot_digest"))[:16]), file=out)
+    print("scene %s (hash %s...)" % (m.get("scene"), str(m.get("scene_digest"))[:16]), file=out)
+    for name, lo, hi, n, w in zip(head.joint_names, head.lower, head.upper, head.shape, head.wrap):
+        print("  %-22s [%10.5g, %10.5g]  %5d cells%s" % (name, lo, hi, n, "  (continuous)" if w else ""), file=out)
+    if m.get("locked"):
+        print("locked: %s" % ", ".join("%s=%g" % kv for kv in m["locked"].items()), file=out)
+    print(
+        "levels 1-%d dense (%s cells, built in %.2f s, margin %g m, self-collision %s)"
+        % (
+            head.dense,
+            format(math.prod(head.shape[: head.dense]), ","),
+            st.get("time_s", 0.0),
+            m.get("margin", 0.0),
+            "on" if m.get("self_collision", True) else "off",
+        ),
+        file=out,
+    )
+    for lv in head.header["payload"]["levels"]:
+        k = lv["level"]
+        print("  level %d (%s): %d nodes stored" % (k, head.joint_names[k - 1], lv["nodes"]), file=out)
     return EXIT_OK
 
 
@@ -947,7 +1044,8 @@ def cmd_plan(args, out) -> int:
         cmap.check_matches(chain=chain, scene=scene, where=str(args.map))
     exact = settings.exact_checker(chain, scene, padding=settings.margin)  # as plan(exact=) requires
     _check_endpoints(chain, exact, start, goal, settings.margin)  # before any map is built
-    cmap, reused, where = obtain_map(args, chain, scene, settings, cmap)
+    cached = obtain_map(args, chain, scene, settings, cmap)
+    cmap, reused, where = cached
     print(settings_line(settings, setup.taken), file=out)
     print(
         "map: %s cells, free %.1f%% (%s)"
@@ -959,6 +1057,7 @@ def cmd_plan(args, out) -> int:
         file=out,
     )
     result = plan(cmap, start, goal, planner=args.planner, time_limit=args.time_limit, seed=args.seed, exact=exact)
+    store_grown(cached)  # a level tree keeps the rows this plan computed
     attached = result.meta.get("attached") or []
     print(
         "plan: %s with %s in %.3f s, %d waypoints, certified %s%s%s"

@@ -752,23 +752,29 @@ def build_tree(
         "self_collision": bool(self_collision),
         "obstacles": len(scene.obstacles),
     }
-    if base_collisions(chain, scene, settings.margin):
+    base_hits = base_collisions(chain, scene, settings.margin)
+    if base_hits:
+        stats["base_in_collision"] = [list(p) for p in base_hits]
         dense_free = np.zeros(tuple(settings.res[:dense_levels]), dtype=bool)
-        stats["base_in_collision"] = True
+        labels = np.full(dense_free.shape, BASE_LEVEL, dtype=np.uint8)
     else:
-        dense_free, _ = run_levels(chain, scene, settings, stats, progress, stop=int(dense_levels))
+        dense_free, labels = run_levels(chain, scene, settings, stats, progress, stop=int(dense_levels))
         dense_free = np.ascontiguousarray(dense_free)
     stats["time_s"] = time.perf_counter() - t_start
-    tree = make_tree(chain, scene, settings, dense_free, map_meta(chain, scene, settings.rules, stats), memory_limit)
+    meta = map_meta(chain, scene, settings.rules, stats)
+    tree = make_tree(chain, scene, settings, dense_free, meta, memory_limit, labels)
     if eager_levels is not None:
         tree.deepen(eager_levels, progress)
     return tree
 
 
-def make_tree(chain, scene, settings: Settings, dense_free, meta, memory_limit: int) -> LevelTree:
-    """A LevelTree over these dense levels, its deeper levels planned on first use by
-    :func:`deep_level` with ``settings`` (one obstacle-sample cache for all of them)."""
+def make_tree(chain, scene, settings: Settings, dense_free, meta, memory_limit: int, labels=None) -> LevelTree:
+    """A LevelTree over these dense levels (and their ``labels``, when known), its deeper levels
+    planned on first use by :func:`deep_level` with ``settings`` (one obstacle-sample cache
+    for all of them)."""
     samples: dict = {}
-    return LevelTree(
-        chain, scene, settings, dense_free, meta, memory_limit, lambda k: deep_level(chain, scene, k, settings, samples)
-    )
+
+    def plan(k):
+        return deep_level(chain, scene, k, settings, samples)
+
+    return LevelTree(chain, scene, settings, dense_free, meta, memory_limit, plan, labels)

@@ -24,7 +24,7 @@ import numpy as np
 
 from ..errors import BuildError, MapError
 from ..io.atomic import TEMP_SUFFIX
-from ..io.mapfile import FORMAT_VERSION
+from ..io.mapfile import FORMAT_VERSION, TREE_FORMAT_VERSION
 from .cmap import CSpaceMap
 
 log = logging.getLogger(__name__)
@@ -97,11 +97,13 @@ def _make_room(path) -> None:
         os.unlink(path)
 
 
-def build_key(chain, scene, *, resolution, margin, self_collision, rules_digest, options=None) -> str:
-    """Content hash naming the map these inputs build (``options``: EngineOptions, None = defaults)."""
+def build_key(chain, scene, *, resolution, margin, self_collision, rules_digest, options=None, dense=None) -> str:
+    """Content hash naming the map these inputs build (``options``: EngineOptions, None = defaults;
+    ``dense``: the dense levels of a level tree, None for a dense map)."""
     from .build import ENGINE_VERSION
     from .options import EngineOptions
 
+    tree = {} if dense is None else {"kind": "level_tree", "dense_levels": int(dense), "format": TREE_FORMAT_VERSION}
     spec = {
         "robot": chain.digest(),
         "scene": scene.digest(),
@@ -112,6 +114,7 @@ def build_key(chain, scene, *, resolution, margin, self_collision, rules_digest,
         "engine": ENGINE_VERSION,
         "format": FORMAT_VERSION,
         "options": (options or EngineOptions()).map_settings(),
+        **tree,
     }
     return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()
 
@@ -147,9 +150,10 @@ def cached_map(
     """
     from ..collision.selfcollision import SelfCollisionRules
     from .auto import resolve
-    from .build import build_cspace, margin_of, resolution_of
+    from .build import DEFAULT_DENSE_LEVELS, MAX_JOINTS, build_cspace, margin_of, resolution_of
 
-    resolution, options = resolve(chain, resolution, options)
+    dense = min(chain.n, DEFAULT_DENSE_LEVELS) if chain.n > MAX_JOINTS else None  # a level tree
+    resolution, options = resolve(chain, resolution, options, dense=dense)
     res = resolution_of(chain, resolution)
     margin = margin_of(margin)  # checked before it enters the key
     if not isinstance(self_collision, (bool, np.bool_)):
@@ -164,13 +168,14 @@ def cached_map(
         self_collision=self_collision,
         rules_digest=rules.digest() if rules is not None else None,
         options=options,
+        dense=dense,
     )
     path = Path(folder or cache_dir()) / ("%s.cspace" % key[:32])
     if use_cache:
         remove_stale_temporaries(path.parent)
     if use_cache and _is_entry_file(path):
         try:
-            cmap = CSpaceMap.load(path, chain=chain, scene=scene)
+            cmap = _load_entry(path, chain, scene, dense is not None)
             if cmap.meta.get("cache_key") != key:
                 log.warning("%s: cache entry does not match its key; rebuilding", path)
             elif list(cmap.shape) != [int(r) for r in res]:
@@ -194,7 +199,7 @@ def cached_map(
         srdf=srdf,
         progress=progress,
         options=options,
-        tree=False,  # the cache holds dense maps (a level tree grows as it is used)
+        tree=dense is not None,
     )
     cmap.meta["cache_key"] = key
     if not use_cache:
@@ -207,3 +212,44 @@ def cached_map(
         log.warning("cannot write the map cache %s: %s", path, exc)
         return CachedMap(cmap, False, None)
     return CachedMap(cmap, False, path)
+
+
+def _load_entry(path, chain, scene, tree: bool):
+    """A cache entry read back: a dense map, or a level tree for this chain and scene."""
+    if tree:
+        from .treefile import load_tree
+
+        return load_tree(path, chain=chain, scene=scene)
+    return CSpaceMap.load(path, chain=chain, scene=scene)
+
+
+def store_grown(cached: CachedMap) -> bool:
+    """Write a cached level tree back after use, when it holds rows its cache file lacks: the
+    file's own nodes (another process may have grown it meanwhile) are merged in first, and
+    the file is replaced atomically, so a concurrent reader or writer never sees a mixture
+    (of two writers, the later one's rows win; the other's are computed again when needed).
+    Returns True when the file was written; a cache that cannot be read or written is logged
+    and left as it is. Dense maps never change: nothing to do."""
+    from .tree import LevelTree
+    from .treefile import load_tree
+
+    tree, path = cached.cmap, cached.path
+    if not isinstance(tree, LevelTree) or path is None or tree.node_count() == tree.saved_nodes:
+        return False
+    try:
+        if _is_entry_file(path):
+            try:
+                other = load_tree(path, chain=tree.chain, scene=tree.scene, memory_limit=0)
+                for k in range(tree.dense + 1, tree.ndim + 1):
+                    mine = tree.nodes(k)
+                    for parent, node in other.nodes(k).items():
+                        if parent not in mine and tree.memory + node.nbytes <= tree.memory_limit:
+                            tree.adopt(k, parent, node)
+            except MapError as exc:
+                log.warning("%s; replacing it", exc)
+        _make_room(path)
+        tree.save(path)
+    except OSError as exc:
+        log.warning("cannot write the map cache %s: %s", path, exc)
+        return False
+    return True

@@ -50,7 +50,7 @@ class LevelTree:
     keeps the chain and scene it was built for, which its lazy rows are computed from.
     """
 
-    def __init__(self, chain, scene, settings, dense_free, meta, memory_limit, plan_level):
+    def __init__(self, chain, scene, settings, dense_free, meta, memory_limit, plan_level, dense_level=None):
         self.chain, self.scene, self._settings = chain, scene, settings
         self._plan_level = plan_level  # k -> DeepLevel (build.deep_level with this tree's settings)
         self.joint_names = tuple(chain.joint_names)
@@ -63,6 +63,9 @@ class LevelTree:
         self.meta = meta
         dense_free.flags.writeable = False
         self._dense = dense_free
+        # the dense levels' labels: the first level each prefix cell collides at (0: free); None
+        # when not known (a tree read from a file keeps the bits alone)
+        self._dense_level = dense_level
         self._shape = tuple(int(v) for v in settings.res)
         self._scale = np.asarray(self._shape) / (self.upper - self.lower)
         self._grid = (
@@ -76,6 +79,7 @@ class LevelTree:
         self._nodes = {k: {} for k in range(self.dense + 1, n + 1)}
         self._levels: dict = {}  # k -> build.DeepLevel, planned on first use
         self.memory_limit = int(memory_limit)
+        self.saved_nodes = 0  # the nodes of the file last written or read (save, treefile.load_tree)
         self._memory = 0
         self._counts = {
             k: {"nodes": 0, "rows": 0, "hits": 0, "misses": 0, "dropped": 0, "free": 0, "time_s": 0.0}
@@ -143,6 +147,20 @@ class LevelTree:
             if not self._node(k, cell[: k - 2])[cell[k - 2], cell[k - 1]]:
                 return False
         return True
+
+    def refusing_level(self, cell: Sequence[int]) -> int | None:
+        """The first level at which the cell ``cell`` collides (None: the cell is free). At the
+        dense levels, the level of the labels when the tree has them, else the last dense
+        level (the first level that refuses is then somewhere from 1 to ``dense``)."""
+        cell = tuple(int(i) for i in cell)
+        d = self.dense
+        if not self._dense[cell[:d]]:
+            label = int(self._dense_level[cell[:d]]) if self._dense_level is not None else 0
+            return label if 0 < label <= d else d
+        for k in range(d + 1, self.ndim + 1):
+            if not self._node(k, cell[: k - 2])[cell[k - 2], cell[k - 1]]:
+                return k
+        return None
 
     def is_free_batch(self, Q: ArrayLike) -> np.ndarray:
         """:meth:`is_free` of (m, n) configurations: (m,) bool. The rows the batch reaches
@@ -307,6 +325,10 @@ class LevelTree:
         self._memory += node.nbytes - (old.nbytes if old is not None else 0)
         self._nodes[k][parent] = node
 
+    def node_count(self) -> int:
+        """The number of memoised nodes, all levels together."""
+        return sum(len(store) for store in self._nodes.values())
+
     def to_bytes(self) -> bytes:
         """The level-tree file's bytes (``io.mapfile.tree_bytes``, format version 3): the grid,
         the build record, the dense levels' bits and every memoised node. MapError when
@@ -332,7 +354,9 @@ class LevelTree:
         """Write the tree file (:meth:`to_bytes`) to ``path`` atomically: a reader, or a second
         writer, sees one complete file or the other, never a mixture. Returns ``path``."""
         path = Path(path)
+        count = self.node_count()
         atomic_write(path, self.to_bytes())
+        self.saved_nodes = count
         return path
 
     # -- what it holds ----------------------------------------------------------

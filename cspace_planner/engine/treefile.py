@@ -7,8 +7,8 @@ tree is loaded with its chain and scene: their content hashes must be the file's
 settings it records (resolution, margin, self-collision rules, engine options, dense levels)
 rebuild the same deeper levels — bins, profiles, spectra — that computed the stored rows.
 Before the stored rows are used, every node is checked against its parent (a node's free
-cells lie in rows its parent left free), and a few nodes per level, chosen from the file's
-checksum, are recomputed and must match bit for bit: a file from another engine version,
+cells lie in rows its parent left free), and a few nodes per level, chosen by the file's
+content, are recomputed and must match bit for bit: a file from another engine version,
 or edited and resealed, is refused.
 """
 
@@ -44,6 +44,41 @@ def load_map(path: str | os.PathLike, *, chain=None, scene=None) -> CSpaceMap | 
     return CSpaceMap.load(path, chain=chain, scene=scene)
 
 
+class TreeHeader:
+    """A level-tree file's grid and build record, read and checked without the chain and scene
+    (what the command line matches them against before it loads the rows, ``load_tree``)."""
+
+    def __init__(self, path, header, grid):
+        self.path = Path(path)
+        self.joint_names, self.lower, self.upper, self.wrap, self.meta = grid
+        self.shape = tuple(int(v) for v in header["shape"])
+        self.dense = header.get("dense_levels")
+        self.header = header
+
+    def check_matches(self, *, chain=None, scene=None, where: str = "map") -> None:
+        """As ``CSpaceMap.check_matches``: MapError unless built for this chain and scene."""
+        check_digests(self.meta, self.joint_names, chain, scene, where)
+
+
+def read_tree_header(path: str | os.PathLike) -> TreeHeader:
+    """The :class:`TreeHeader` of the level-tree file at ``path`` (the file read whole and its
+    checksum checked, as :func:`load_tree` does); MapError names the file."""
+    header, _, _ = read_tree_file(Path(path), memory_budget())
+    return TreeHeader(path, header, _grid(header, str(path)))
+
+
+def _grid(header, where):
+    grid = check_grid(
+        header["joint_names"], header["lower"], header["upper"], header["shape"], header["wrap"],
+        header.get("meta", {}), where=where, stored=False,
+    )  # fmt: skip
+    n = len(header["shape"])
+    dense = header.get("dense_levels")
+    if isinstance(dense, bool) or not isinstance(dense, int) or not 1 <= dense <= min(n, MAX_JOINTS):
+        raise MapError("%s: corrupted tree header: dense_levels = %.40r" % (where, dense))
+    return grid
+
+
 def load_tree(path: str | os.PathLike, *, chain, scene, memory_limit: int | None = None) -> LevelTree:
     """Read a tree written by ``LevelTree.save``, for the chain and scene it was built for.
 
@@ -59,14 +94,8 @@ def load_tree(path: str | os.PathLike, *, chain, scene, memory_limit: int | None
     path = Path(path)
     where = str(path)
     header, body, start = read_tree_file(path, memory_budget())
-    grid = check_grid(
-        header["joint_names"], header["lower"], header["upper"], header["shape"], header["wrap"],
-        header.get("meta", {}), where=where, stored=False,
-    )  # fmt: skip
-    meta, shape, n = grid.meta, tuple(header["shape"]), len(header["shape"])
-    dense = header.get("dense_levels")
-    if isinstance(dense, bool) or not isinstance(dense, int) or not 1 <= dense <= min(n, MAX_JOINTS):
-        raise MapError("%s: corrupted tree header: dense_levels = %.40r" % (where, dense))
+    grid = _grid(header, where)
+    meta, shape, dense = grid.meta, tuple(header["shape"]), header["dense_levels"]
     check_digests(meta, grid.joint_names, chain, scene, where)
     stats = meta.get("stats", {})
     if stats.get("engine_version") != ENGINE_VERSION:
@@ -82,6 +111,7 @@ def load_tree(path: str | os.PathLike, *, chain, scene, memory_limit: int | None
     for k, keys, nodes in levels:
         _adopt_level(tree, k, keys, nodes, where)
     _spot_check(tree, levels, bytes(body[-32:]) if len(body) >= 32 else bytes(body), where)
+    tree.saved_nodes = tree.node_count()
     return tree
 
 
@@ -158,7 +188,7 @@ def _adopt_level(tree: LevelTree, k, keys, nodes, where) -> None:
 
 
 def _spot_check(tree: LevelTree, levels, seed_bytes: bytes, where) -> None:
-    """Recompute SPOT_CHECKS stored nodes per level (chosen from the file's checksum) and
+    """Recompute SPOT_CHECKS stored nodes per level (chosen by the file's last bytes) and
     compare them bit for bit."""
     rng = np.random.default_rng(int.from_bytes(seed_bytes[:8].ljust(8, b"\0"), "little"))
     for k, keys, nodes in levels:

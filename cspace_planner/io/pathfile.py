@@ -48,7 +48,10 @@ def path_document(chain, scene, result, cmap) -> dict:
 def hash_of_map(cmap) -> str:
     import hashlib
 
-    return hashlib.sha256(np.packbits(cmap.free.reshape(-1)).tobytes()).hexdigest()
+    free = getattr(cmap, "free", None)
+    if free is None:  # a level tree: its dense levels' bits (the deeper rows grow as it is used)
+        free = cmap.dense_free
+    return hashlib.sha256(np.packbits(free.reshape(-1)).tobytes()).hexdigest()
 
 
 def read_bounded(path: Path, limit: int, what: str) -> bytes:

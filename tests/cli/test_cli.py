@@ -1107,13 +1107,24 @@ def test_a_path_file_must_be_a_bounded_regular_file(tmp_path, capsys):
     assert not html.exists()
 
 
-def test_check_on_a_robot_too_big_for_a_map_says_so_before_any_output(capsys, tmp_path, monkeypatch):
-    """Six active joints: no verdict printed before the error (the map's cannot follow); with
-    --no-map the exact verdict alone."""
+def test_check_on_six_joints_answers_from_a_level_tree_that_grows_in_the_cache(capsys, tmp_path, monkeypatch):
+    """Six active joints: the map is a level tree (no --fix needed). A configuration the exact
+    checker finds colliding is never free in it; the tree is cached as a format-3 file, reused
+    and grown by the next query, and ``info`` reads it; --no-map gives the exact verdict alone."""
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
-    code, out, err = run(["check", "arm6", "--scene", "shelf", "--q", "0 0 0 0 0 0"], capsys)
-    assert code == 2 and out == "" and "supports up to 4 active joints" in err and "--no-map" in err
-    one_error_line(err)
+    into_floor = "0.7 -1.3 0 -2.4 -0.1 0.2"  # the wrist in the floor: colliding
+    code, out, err = run(["check", "arm6", "--scene", "shelf", "--q", into_floor], capsys)
+    assert code == 0 and "exact: IN COLLISION" in out, (out, err)
+    assert "map:   not free" in out and "level tree, built" in out, out
+    (entry,) = tmp_path.rglob("*.cspace")
+    assert entry.read_bytes()[10:14] == (3).to_bytes(4, "little")  # format version 3
+    code, out, err = run(["check", "arm6", "--scene", "shelf", "--q", "0.1 0.2 0.3 0.1 0.5 0.2"], capsys)
+    assert code == 0 and "level tree, reused" in out, (out, err)
+    verdict = [line for line in out.splitlines() if line.startswith("map:")][0]
+    if "exact: IN COLLISION" in out:
+        assert "not free" in verdict
+    code, out, err = run(["info", str(entry)], capsys)
+    assert code == 0 and "format 3 (level tree)" in out and "levels 1-3 dense" in out, (out, err)
+    assert "level 6 (joint_6)" in out
     code, out, err = run(["check", "arm6", "--scene", "shelf", "--q", "0 0 0 0 0 0", "--no-map"], capsys)
-    assert code == 0 and "exact: free" in out and "map:" not in out, err
-    assert not list(tmp_path.rglob("*.cspace"))
+    assert code == 0 and "exact:" in out and "map:" not in out, err
