@@ -993,11 +993,61 @@ class PlanSetup(NamedTuple):
     taken: list[str]  # what chain_for_map took from the --map
 
 
+def _moveit_setup(args):
+    """``--request`` / ``--group`` as a MoveIt user means them: the request's (or ``--group``'s)
+    SRDF group is active, the other joints are locked at the start state's values (or the
+    PlanningScene's ``robot_state``) unless ``--fix``/``--joints`` say otherwise, and the
+    scene's allowed-collision entries between two links of the robot are allowed pairs.
+    Returns ``(start, goal)`` from the request, or None with ``--group`` alone."""
+    from ..io.moveit import bind_request, load_request, read_scene_robot
+    from ..io.srdf import group_joints
+    from ..io.urdf import read_urdf
+
+    urdf = bundled(args.urdf, "robots")
+    scene_path = bundled(args.scene, "scenes")
+    robot = read_scene_robot(scene_path) if scene_path.suffix.lower() in (".yaml", ".yml") else None
+    model = read_urdf(urdf)
+    if args.request:
+        setup = bind_request(
+            load_request(args.request),
+            urdf,
+            srdf=args.srdf,
+            group=args.group,
+            robot_state=robot.state if robot else None,
+        )
+        joints, fixed, ends = setup.joints, dict(setup.fixed), (setup.start, setup.goal)
+    else:
+        if args.srdf is None:
+            raise UsageError("--group %s needs the robot's SRDF (--srdf)" % args.group)
+        joints = group_joints(args.srdf, args.group, model)
+        state = dict(robot.state) if robot else {}
+        fixed = {n: v for n, v in state.items() if n in model.movable_order and n not in joints}
+        ends = None
+    if args.joints is None:
+        args.joints = ",".join(joints)
+    if not args.fix and fixed:
+        args.fix = ["%s=%r" % kv for kv in fixed.items() if kv[0] not in joints and kv[0] in model.movable_order]
+    if robot and robot.allowed:
+        links = set(model.links)
+        args.allow = list(args.allow) + sorted(
+            ",".join(sorted(pair)) for pair in robot.allowed if len(pair) == 2 and pair <= links
+        )
+    return ends
+
+
 def _query_setup(args, cmap=None) -> PlanSetup:
-    """The chain, scene, start and goal of ``plan`` (``--query`` or ``--start``/``--goal``)."""
+    """The chain, scene, start and goal of ``plan`` (``--query``, ``--request``, or
+    ``--start``/``--goal`` with ``--group`` optional)."""
     scene = load_scene_arg(args)
     query = None
-    if args.query:
+    ends = None
+    if args.request and (args.query or args.start or args.goal):
+        raise UsageError("give one of --request, --query or --start/--goal")
+    if args.request or args.group:
+        ends = _moveit_setup(args)
+    if ends is not None:
+        pass
+    elif args.query:
         if args.start or args.goal:
             raise UsageError("give either --query or --start/--goal, not both")
         query = scene.query(args.query)
@@ -1006,9 +1056,11 @@ def _query_setup(args, cmap=None) -> PlanSetup:
         if not args.fix and query.fixed:
             args.fix = ["%s=%r" % kv for kv in query.fixed.items()]
     elif not (args.start and args.goal):
-        raise UsageError("give --start and --goal (joint values), or --query NAME")
+        raise UsageError("give --start and --goal (joint values), --query NAME or --request FILE")
     chain, taken = chain_for_map(args, cmap, str(getattr(args, "map", None)))
-    if query is not None:
+    if ends is not None:
+        start, goal = (np.asarray(v, float) for v in ends)
+    elif query is not None:
         start, goal = np.asarray(query.start, float), np.asarray(query.goal, float)
     else:
         start, goal = parse_values(args.start, what="--start"), parse_values(args.goal, what="--goal")
@@ -1181,6 +1233,12 @@ def _register_plan(sub) -> None:
     p.add_argument("--start", help="start joint values (rad or m; deg suffix allowed)")
     p.add_argument("--goal", help="goal joint values")
     p.add_argument("--query", help="a named query of the scene file instead of --start/--goal")
+    p.add_argument(
+        "--request",
+        help="a MoveIt MotionPlanRequest YAML instead of --start/--goal: its group (from the --srdf) is "
+        "planned, its start state locks the other joints, its joint constraints are the goal",
+    )
+    p.add_argument("--group", help="the SRDF group to plan (default: the request's); with --start/--goal, its joints")
     p.add_argument("--map", help="a saved map to use (must match robot and scene)")
     add_build_options(p)
     p.add_argument("--planner", default="RRTConnect", help="OMPL planner (default RRTConnect)")
