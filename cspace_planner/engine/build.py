@@ -31,6 +31,7 @@ from .cmap import CSpaceMap, memory_budget
 from .levels import Level, Window, WorkBudget, build_profiles, plan_level, profile_work, set_bins
 from .options import MAX_MARGIN, EngineOptions
 from .rows import ClassSamples, LevelRows, estimate_row_points, row_points
+from .selftable import NearSelfTable
 from .tree import LevelTree
 
 if TYPE_CHECKING:  # for the annotations only
@@ -42,6 +43,7 @@ log = logging.getLogger(__name__)
 
 ENGINE_VERSION = "1.1"  # recorded in every map's meta
 MAX_JOINTS = 4
+DENSE_RESOLUTION = 64  # cells per joint of a dense map built without a resolution
 MAX_AXIS_CELLS = 1 << 20  # cells on one joint (the memory check bounds the grid as a whole)
 BYTES_PER_CELL = 24  # peak memory of a build per cell of the grid
 BASE_BYTES = 256 << 20  # rows, samples and link profiles that do not grow with the grid
@@ -167,7 +169,7 @@ def build_cspace(
     chain: Chain,
     scene: Scene,
     *,
-    resolution: int | Sequence[int] | np.ndarray | str = 64,
+    resolution: int | Sequence[int] | np.ndarray | str | None = None,
     margin: float = 0.0,
     self_collision: bool = True,
     allowed_pairs: Iterable[tuple[str, str]] = (),
@@ -193,11 +195,11 @@ def build_cspace(
         it is a level tree (:class:`engine.tree.LevelTree`, see :func:`build_tree`).
     scene : Scene
         The obstacles, poses in the world frame (the URDF root link's), m.
-    resolution : int, sequence of n int, (n,) int array, or "auto"
+    resolution : int, sequence of n int, (n,) int array, or "auto", optional
         Cells per joint (2 to MAX_AXIS_CELLS each; one int for every joint). "auto" (any
         case): the cells balanced by lever arm and, unless ``options`` are given, the
         bin budget that goes with them (auto.py; what the command line builds by
-        default).
+        default). Default: 64 for a dense map, "auto" for a level tree.
     margin : float
         Extra clearance around every obstacle of the scene, m, in [0, MAX_MARGIN]
         (self-collision pairs are checked without it).
@@ -275,7 +277,7 @@ def build_cspace(
         return build_tree(
             chain,
             scene,
-            resolution=resolution,
+            resolution="auto" if resolution is None else resolution,
             margin=margin,
             self_collision=self_collision,
             allowed_pairs=allowed_pairs,
@@ -287,6 +289,7 @@ def build_cspace(
             memory_limit=memory_limit,
         )
     t_start = time.perf_counter()
+    resolution = DENSE_RESOLUTION if resolution is None else resolution
     settings = build_settings(chain, scene, resolution, margin, self_collision, allowed_pairs, srdf, progress, options)
     stats = {
         "levels": [],
@@ -325,6 +328,7 @@ class Settings(NamedTuple):
     lower: np.ndarray  # (n,) float joint limits the cells tile
     upper: np.ndarray
     dense: int  # the levels built as one dense grid (n for a dense map; fewer for a level tree)
+    near_self: bool  # body k against body k - 2 by a NearSelfTable (a level tree), not by the rows
 
 
 def build_settings(
@@ -365,6 +369,7 @@ def build_settings(
         lower=lower,
         upper=upper,
         dense=chain.n if dense is None else dense,
+        near_self=dense is not None and rules is not None,
     )
 
 
@@ -401,7 +406,8 @@ def run_levels(chain, scene, settings: Settings, stats, progress, stop=None) -> 
     sample_cache = {}
     for k in range(1, n + 1):
         t0 = time.perf_counter()
-        classes = _point_classes(chain, k, settings.rules, settings.margin)
+        near = _near_table(chain, k, settings) if settings.near_self else None
+        classes = _point_classes(chain, k, settings.rules, settings.margin, skip_owner=k - 2 if near else None)
         rows_todo = int(free_red.sum())
         level = plan_level(chain, k, lower, settings.upper, res, settings.options)
         rows_total = int(np.prod(res[: k - 1])) if k > 1 else 1
@@ -409,6 +415,8 @@ def run_levels(chain, scene, settings: Settings, stats, progress, stop=None) -> 
         hit, lstats = _evaluate_level(
             chain, scene, level, classes, free_red, reps, settings, sample_cache, rows_todo, progress
         )
+        if near is not None:  # body k against body k - 2, on the kept cells of joint k - 1
+            hit = hit | near.rows(reps[k - 2])
         new_free = free_red[..., None] & ~hit
         collided.append(hit & free_red[..., None])
         lstats.update(
@@ -530,14 +538,17 @@ def base_collisions(chain, scene, margin) -> list:
     return [p for p in checker.colliding_pairs(q) if p[0] in base_links or p[1] in base_links]
 
 
-def _point_classes(chain, k, rules, margin) -> list:
-    """Obstacle point classes of level k: the world (with margin) and earlier bodies."""
+def _point_classes(chain, k, rules, margin, skip_owner=None) -> list:
+    """Obstacle point classes of level k: the world (with margin) and earlier bodies (but body
+    ``skip_owner``, whose pairs a NearSelfTable answers)."""
     body = chain.bodies[k]
     nk = len(body.collisions)
     world = _Class("world", np.ones(nk, dtype=bool), float(margin), [])
     classes = {"world": world}
     if rules is not None:
         for j, gi, mask in rules.obstacle_geometries_for(k):
+            if j == skip_owner:
+                continue
             key = "self:" + "".join("1" if m else "0" for m in mask)
             cls = classes.setdefault(key, _Class(key, np.asarray(mask, bool), 0.0, []))
             g = chain.bodies[j].collisions[gi]
@@ -659,6 +670,7 @@ class DeepLevel:
     level: Level
     rows: LevelRows | None
     constant: bool = False
+    near: NearSelfTable | None = None  # body k against body k - 2, when the rules check them
 
 
 def deep_level(chain, scene, k: int, settings: Settings, sample_cache: dict) -> DeepLevel:
@@ -670,7 +682,8 @@ def deep_level(chain, scene, k: int, settings: Settings, sample_cache: dict) -> 
     level = plan_level(chain, k, settings.lower, settings.upper, res, options)
     if level.empty:
         return DeepLevel(k, level, None, False)
-    classes = _point_classes(chain, k, settings.rules, settings.margin)
+    near = _near_table(chain, k, settings)
+    classes = _point_classes(chain, k, settings.rules, settings.margin, skip_owner=k - 2 if near else None)
     _default_bins(chain, level, settings)
     samples = _samples(classes, scene, level, sample_cache)
     rng = np.random.default_rng(k)
@@ -686,11 +699,11 @@ def deep_level(chain, scene, k: int, settings: Settings, sample_cache: dict) -> 
             for ob in scene.obstacles
             if rasterise.can_enclose(ob.shape)
         )
-        return DeepLevel(k, level, None, bool(inside))
+        return DeepLevel(k, level, None, bool(inside), near)
     build_profiles(level, chain, [(c.key, c.mask, c.extra) for c in classes], options)
     rows = LevelRows(chain, scene, level, classes, samples, options)
     rows.relative_self = True
-    return DeepLevel(k, level, rows)
+    return DeepLevel(k, level, rows, False, near)
 
 
 def build_tree(
@@ -766,6 +779,17 @@ def build_tree(
     if eager_levels is not None:
         tree.deepen(eager_levels, progress)
     return tree
+
+
+def _near_table(chain, k: int, settings: Settings) -> NearSelfTable | None:
+    """The NearSelfTable of body k against body k - 2 when the rules check any of their pairs
+    (k >= 2 and body k has geometry), else None."""
+    if settings.rules is None or k < 2 or not chain.bodies[k].collisions:
+        return None
+    pairs = [(gi, mask) for j, gi, mask in settings.rules.obstacle_geometries_for(k) if j == k - 2]
+    if not pairs:
+        return None
+    return NearSelfTable(chain, k, pairs, settings.lower, settings.upper, settings.res)
 
 
 def make_tree(chain, scene, settings: Settings, dense_free, meta, memory_limit: int, labels=None) -> LevelTree:

@@ -268,11 +268,18 @@ class LevelTree:
         lv = self._level(k)
         rows_free = np.array([self.rows_free(k, p) for p in part], dtype=bool).reshape(len(part), -1)
         if lv.rows is None:
-            return rows_free, np.repeat(rows_free[:, :, None], self._shape[k - 1], axis=2) & (not lv.constant)
-        idx = np.array(part, dtype=np.int64).reshape(len(part), k - 2)
-        parent_q = self.lower[: k - 2] + (idx + 0.5) * self.cell_size[: k - 2]
-        hit, _ = lv.rows.evaluate_parents(parent_q, rows_free, self.lower, np.asarray(self._shape))
-        return rows_free, rows_free[:, :, None] & ~hit
+            free = np.repeat(rows_free[:, :, None], self._shape[k - 1], axis=2) & (not lv.constant)
+        else:
+            idx = np.array(part, dtype=np.int64).reshape(len(part), k - 2)
+            parent_q = self.lower[: k - 2] + (idx + 0.5) * self.cell_size[: k - 2]
+            hit, _ = lv.rows.evaluate_parents(parent_q, rows_free, self.lower, np.asarray(self._shape))
+            free = rows_free[:, :, None] & ~hit
+        if lv.near is not None:  # body k against body k - 2: the same table for every parent
+            used = np.flatnonzero(rows_free.any(axis=0))
+            touch = np.zeros((rows_free.shape[1], self._shape[k - 1]), dtype=bool)
+            touch[used] = lv.near.rows(used)
+            free &= ~touch[None]
+        return rows_free, free
 
     def recompute(self, k: int, parent: tuple) -> np.ndarray:
         """The node of level k under ``parent`` computed afresh (not memoised, not counted):
