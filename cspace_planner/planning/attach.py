@@ -7,21 +7,31 @@ exact clearance at q is δ, every q' with Σ_j |q'_j - q_j| R_j < δ is collisio
 where R_j bounds how far any point of the robot can be from joint j's axis (1 for a
 prismatic joint) — moving the joints one at a time, no point moves further than
 that sum, and no gap of δ can close. The motion is walked bubble by bubble.
+
+The candidate cells are the free cells near q, nearest first. A dense map's are read from its
+grid at once (:func:`_dense_candidates`); a level tree's are visited nearest first and asked in
+growing batches (:func:`_tree_candidates`), so only the rows near q are computed.
 """
 
 from __future__ import annotations
 
+import heapq
 import logging
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
+from itertools import islice
 
 import numpy as np
 
 from ..errors import PlanningError
 from ..model.geometry import TWO_PI
-from .ompl_adapter import finite_joint_values
+from .ompl_adapter import finite_joint_values, is_lazy_map
 
 log = logging.getLogger(__name__)
+
+TREE_SCAN_CELLS = 1 << 16  # cells of a level tree's window visited at most, nearest first
+_TREE_BATCH = (64, 4096)  # first and largest batch of cells a level tree is asked at once
 
 
 def _margin(margin) -> float:
@@ -87,8 +97,10 @@ def attach(cmap, exact, levers, q, *, margin=0.0, window=10, tries=96) -> Attach
     """The nearest certified-free cell centre joined to ``q`` by a bubble-certified motion, or None.
 
     Candidates are the free cells within ``window`` cells of q's cell on every axis,
-    nearest first in the workspace-motion metric Σ_j R_j |Δq_j|. ``q`` must be finite (PlanningError
-    naming the joint), of the map's joints, which must be the checker's.
+    nearest first in the workspace-motion metric Σ_j R_j |Δq_j|; the first ``tries`` of
+    them are tried. On a level tree (a map that answers cell by cell) the window is visited
+    nearest first, at most ``TREE_SCAN_CELLS`` cells of it. ``q`` must be finite
+    (PlanningError naming the joint), of the map's joints, which must be the checker's.
     """
     names = tuple(cmap.joint_names)
     if tuple(exact.chain.joint_names) != names:
@@ -113,6 +125,28 @@ def attach(cmap, exact, levers, q, *, margin=0.0, window=10, tries=96) -> Attach
     if cmap.wrap.any():
         t = np.where(cmap.wrap, np.mod(t, shape), t)
     base = np.clip(np.floor(t).astype(int), 0, shape - 1)
+    find = _tree_candidates if is_lazy_map(cmap) else _dense_candidates
+    for centre, cell in islice(find(cmap, q, levers, base, int(window)), int(tries)):
+        if _segment_clear(exact, levers, q, centre, margin, 1e-6, 20000):
+            return Attachment(q=q, to=centre, cell=cell)
+    return None
+
+
+def _centres(cmap, q, grid: np.ndarray) -> np.ndarray:
+    """(m, n) float — the centres of the cells ``grid`` ((m, n) unwrapped indices: they may run
+    past the seam of a continuous joint) in q's own unwrapped coordinates (on q's turn)."""
+    centres = cmap.lower + (grid + 0.5) * cmap.cell_size
+    if cmap.wrap.any():
+        turns = np.floor((q - cmap.lower) / TWO_PI) * TWO_PI
+        centres = centres + np.where(cmap.wrap, turns, 0.0)
+    return centres
+
+
+def _dense_candidates(cmap, q, levers, base, window) -> Iterator[tuple[np.ndarray, tuple]]:
+    """``(centre, cell)`` of the free cells of a dense map within ``window`` cells of ``base`` on
+    every axis, nearest first (Σ_j R_j |Δq_j|; equal costs in grid order): the centre
+    (:func:`_centres`) and the wrapped index."""
+    shape = np.asarray(cmap.shape)
     ranges = [np.arange(b - window, b + window + 1) for b in base]
     grid = np.array(np.meshgrid(*ranges, indexing="ij")).reshape(len(base), -1).T
     wrapped = np.where(cmap.wrap, np.mod(grid, shape), grid)
@@ -121,14 +155,57 @@ def attach(cmap, exact, levers, q, *, margin=0.0, window=10, tries=96) -> Attach
     free = cmap.free[tuple(wrapped.T)]
     grid, wrapped = grid[free], wrapped[free]
     if len(grid) == 0:
-        return None
-    # centres in q's own unwrapped coordinates (grid indices may run past the seam)
-    centres = cmap.lower + (grid + 0.5) * size
-    if cmap.wrap.any():
-        turns = np.floor((q - cmap.lower) / TWO_PI) * TWO_PI
-        centres = centres + np.where(cmap.wrap, turns, 0.0)
+        return
+    centres = _centres(cmap, q, grid)
     cost = np.abs(centres - q) @ levers
-    for i in np.argsort(cost, kind="stable")[:tries]:
-        if _segment_clear(exact, levers, q, centres[i], margin, 1e-6, 20000):
-            return Attachment(q=q, to=centres[i], cell=tuple(int(v) for v in wrapped[i]))
-    return None
+    for i in np.argsort(cost, kind="stable"):
+        yield centres[i], tuple(int(v) for v in wrapped[i])
+
+
+def _tree_candidates(cmap, q, levers, base, window) -> Iterator[tuple[np.ndarray, tuple]]:
+    """``(centre, cell)`` of the free cells of a level tree within ``window`` cells of ``base`` on
+    every axis, nearest first in the metric of :func:`_dense_candidates` (equal costs in a
+    fixed order), among the first ``TREE_SCAN_CELLS`` cells of the window in that order.
+
+    The cost Σ_j R_j |Δq_j| is a sum of one term per axis, so the cells come in cost order from
+    a best-first walk over the axes' offsets, each axis's sorted by its term (each cell reached
+    once: from the cell one step back on its last axis stepped). They are asked in batches
+    (``is_free_batch`` of their centres, which computes the rows a batch reaches together),
+    the first small and each next one four times larger.
+    """
+    shape, wrap = np.asarray(cmap.shape), np.asarray(cmap.wrap, bool)
+    n = len(base)
+    ranges = [np.arange(b - window, b + window + 1) for b in base]
+    axis_centres = _centres(cmap, q, np.array(ranges).T)  # (2 window + 1, n): every axis' centres
+    costs, cells = [], []  # per axis: the terms in increasing order, and the unwrapped indices they go with
+    for j in range(n):
+        g, c = ranges[j], axis_centres[:, j]
+        if not wrap[j]:
+            keep = (g >= 0) & (g < shape[j])
+            g, c = g[keep], c[keep]
+        term = np.abs(c - q[j]) * levers[j]
+        order = np.lexsort((g, term))
+        costs.append(term[order].tolist())
+        cells.append(g[order].tolist())
+
+    def cost(idx):
+        return sum(c[i] for c, i in zip(costs, idx))
+
+    heap = [(cost((0,) * n), (0,) * n, 0)]
+    batch, scanned = _TREE_BATCH[0], 0
+    while heap and scanned < TREE_SCAN_CELLS:
+        picked = []
+        while heap and len(picked) < min(batch, TREE_SCAN_CELLS - scanned):
+            _, idx, last = heapq.heappop(heap)
+            picked.append([cells[j][i] for j, i in enumerate(idx)])
+            for k in range(last, n):
+                if idx[k] + 1 < len(costs[k]):
+                    step = idx[:k] + (idx[k] + 1,) + idx[k + 1 :]
+                    heapq.heappush(heap, (cost(step), step, k))
+        scanned += len(picked)
+        batch = min(4 * batch, _TREE_BATCH[1])
+        grid = np.array(picked, dtype=np.int64).reshape(-1, n)
+        wrapped = np.where(wrap, np.mod(grid, shape), grid)
+        free = cmap.is_free_batch(cmap.cell_center(wrapped))  # a centre lies in its own cell
+        for centre, w in zip(_centres(cmap, q, grid[free]), wrapped[free]):
+            yield centre, tuple(int(v) for v in w)

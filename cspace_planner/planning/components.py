@@ -2,7 +2,8 @@
 joined, and the lifts of a goal reachable in the cover unrolled a few turns.
 
 ``plan`` uses them to answer "no certified path" before any planner runs, and to pick the
-turns of the continuous joints a path may take.
+turns of the continuous joints a path may take. They need a dense grid (``cmap.free``); on a
+level tree ``plan`` plans without them.
 """
 
 from __future__ import annotations
@@ -15,7 +16,8 @@ import numpy as np
 from scipy import ndimage, sparse
 from scipy.sparse import csgraph
 
-from .ompl_adapter import map_cached
+from ..errors import PlanningError
+from .ompl_adapter import is_lazy_map, map_cached
 
 MAX_COVER_TURNS = 3
 
@@ -59,7 +61,15 @@ def free_components(cmap) -> Components:
     between them exists through that face. Motions through an edge or a corner need
     the surrounding cells too (the motion validator treats such ties conservatively),
     so face connectivity is the honest notion. Cached per map content.
+
+    The labels need the whole grid: a level tree (a map that answers cell by cell,
+    ``ompl_adapter.is_lazy_map``) has none, and is refused with a PlanningError.
     """
+    if is_lazy_map(cmap):
+        raise PlanningError(
+            "connected components need the dense grid of free cells; a level tree computes its "
+            "cells on demand and has none (plan() skips this check on a tree)"
+        )
     return map_cached(cmap, "components", lambda: _components(cmap))
 
 

@@ -1,4 +1,4 @@
-"""The OMPL adapter: serves a ``CSpaceMap`` to OMPL.
+"""The OMPL adapter: serves a ``CSpaceMap`` or a ``LevelTree`` to OMPL.
 
 This module owns the correspondence between URDF joint values and OMPL states
 (``state_space``, ``state_to_q``, ``q_to_state``), the O(1) bitmap
@@ -9,6 +9,13 @@ they rest on (``cells_on_segment``, ``segment_is_free``, ``path_is_certified``).
 the compiled lookup and walk (``_gridcheck``) or their Python forms are used is
 chosen by :mod:`cspace_planner.backend`; the Python forms are ordinary closures, one
 for every joint count (:func:`_python_is_valid`, :func:`_walk_n`).
+
+Maps that answer cell by cell. A level tree (``engine.tree.LevelTree``; duck-typed: a map
+with ``cell_free`` and no ``free`` array, :func:`is_lazy_map`) has no bit grid to read: its
+validity test is ``tree.is_free`` of the state's joint values, and the motion validator runs
+the same walk and traversal as for a dense map (:func:`_walk_n`, :func:`_traverse`,
+:func:`_alternatives`) with each cell answered by ``tree.cell_free`` (:class:`_CellTable`),
+which computes the tree's rows on first use. The compiled lookup and walk serve dense maps only.
 
 Conventions. ``t = (q - lower) * scale`` is a joint value in cell units
 (``scale = N / (upper - lower)``); cell ``i`` of an axis is the closed interval
@@ -53,6 +60,7 @@ from ..model.geometry import TWO_PI
 if TYPE_CHECKING:  # for the annotations only
     from numpy.typing import ArrayLike
 
+    from ..engine.tree import LevelTree
     from ..model.chain import Chain
 
 log = logging.getLogger(__name__)
@@ -69,12 +77,13 @@ _CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 def map_cached(cmap, kind: str, build):
     """``build()`` once per map: cached on the map object (weakly) under ``kind``.
 
-    A ``CSpaceMap`` never changes (its free bits are a read-only snapshot), so its entries
-    are keyed by the map alone; any other object with a ``free`` array (duck-typed maps)
-    is keyed by a digest of its bits, so bits changed in place are recomputed. Used for
-    lookup tables and component labels.
+    A ``CSpaceMap`` never changes (its free bits are a read-only snapshot), and a map that
+    answers cell by cell (:func:`is_lazy_map`, a level tree) gives every cell the same answer
+    each time it is asked, so their entries are keyed by the map alone; any other object with
+    a ``free`` array (duck-typed maps) is keyed by a digest of its bits, so bits changed in
+    place are recomputed. Used for lookup tables and component labels.
     """
-    if isinstance(cmap, CSpaceMap):
+    if isinstance(cmap, CSpaceMap) or is_lazy_map(cmap):
         key = True
     else:
         free = np.ascontiguousarray(cmap.free, dtype=bool)
@@ -89,6 +98,32 @@ def map_cached(cmap, kind: str, build):
     value = build()
     entry[kind] = (key, value)
     return value
+
+
+def is_lazy_map(cmap) -> bool:
+    """Whether ``cmap`` answers cell by cell instead of holding a bit grid.
+
+    Parameters
+    ----------
+    cmap : object
+        A map: a ``CSpaceMap`` (or any object with a ``free`` array), or a level tree.
+
+    Returns
+    -------
+    bool
+        True for an object with ``cell_free`` (one cell index -> bool) and no ``free`` array,
+        such as ``engine.tree.LevelTree``, whose rows are computed on first use.
+    """
+    return not hasattr(cmap, "free") and callable(getattr(cmap, "cell_free", None))
+
+
+def cell_is_free(cmap, cell) -> bool:
+    """Whether the cell ``cell`` (n ints inside the grid) of a dense map or a level tree is
+    certified free: ``cmap.free[cell]``, or ``cmap.cell_free(cell)`` for a map that answers cell
+    by cell (:func:`is_lazy_map`)."""
+    if is_lazy_map(cmap):
+        return bool(cmap.cell_free(tuple(cell)))
+    return bool(cmap.free[tuple(cell)])
 
 
 # -- joints and state spaces -------------------------------------------------
@@ -110,9 +145,9 @@ def joint_info(joints) -> JointInfo:
         ((n,) bool) or ``kinds`` (JointKind; CONTINUOUS wraps)
     returns a :class:`JointInfo`: names (n str), lower, upper ((n,) float, rad or m),
         wrap ((n,) bool). PlanningError for a continuous joint whose range is not one turn.
-        For a ``CSpaceMap`` it is made once per map, its arrays read-only.
+        For a ``CSpaceMap`` or a level tree it is made once per map, its arrays read-only.
     """
-    if isinstance(joints, CSpaceMap):
+    if isinstance(joints, CSpaceMap) or is_lazy_map(joints):
         return map_cached(joints, "joint_info", lambda: _read_only(_joint_info(joints)))
     return _joint_info(joints)
 
@@ -141,12 +176,12 @@ def _joint_info(joints) -> JointInfo:
     return JointInfo(names, lower, upper, wrap)
 
 
-def state_space(joints: Chain | CSpaceMap, *, cover_turns: int | None = None) -> ob.StateSpace:
+def state_space(joints: Chain | CSpaceMap | LevelTree, *, cover_turns: int | None = None) -> ob.StateSpace:
     """The OMPL state space of a chain or map, one dimension per joint in joint order.
 
     Parameters
     ----------
-    joints : Chain or CSpaceMap
+    joints : Chain, CSpaceMap or LevelTree
         Anything with ``joint_names``, ``lower``, ``upper`` and ``wrap`` or ``kinds``
         (see :func:`joint_info`).
     cover_turns : int, optional
@@ -249,7 +284,7 @@ def state_slots(space) -> tuple[StateSlot, ...]:
     return tuple(out)
 
 
-def state_to_q(space: ob.StateSpace, state, joints: Chain | CSpaceMap | None = None) -> np.ndarray:
+def state_to_q(space: ob.StateSpace, state, joints: Chain | CSpaceMap | LevelTree | None = None) -> np.ndarray:
     """The joint values held in an OMPL state.
 
     Parameters
@@ -491,8 +526,31 @@ def _make_reader_from(reader: _StateReader) -> Callable:
     return read
 
 
+class _CellTable:
+    """The free bits of a map that answers cell by cell (a level tree), indexed by flat cell
+    index as the dense tables are (``table[lin]`` -> bool): the index is split into the cell's
+    n indices by the grid's strides and the cell answered by ``cell_free``."""
+
+    __slots__ = ("_cell_free", "_strides")
+
+    def __init__(self, cell_free: Callable, strides: tuple[int, ...]) -> None:
+        self._cell_free = cell_free
+        self._strides = strides
+
+    def __getitem__(self, lin: int) -> bool:
+        cell = []
+        for stride in self._strides:
+            i, lin = divmod(lin, stride)
+            cell.append(i)
+        return self._cell_free(cell)
+
+
 class _Grid:
-    """Plain-number views of a map's grid, shared by the compiled and the Python checkers."""
+    """Plain-number views of a map's grid, shared by the compiled and the Python checkers.
+
+    For a dense map ``flat`` holds its free bits; for a map that answers cell by cell
+    (:func:`is_lazy_map`) ``flat`` is None and :meth:`table` asks the map.
+    """
 
     def __init__(self, cmap):
         try:  # held weakly: a grid cached on its map (``_grid_of``) must not keep the map alive
@@ -502,7 +560,8 @@ class _Grid:
         names, lower, upper, wrap = joint_info(cmap)
         self.names = names
         self.n = len(names)
-        self.shape = tuple(int(v) for v in cmap.free.shape)
+        self.lazy = is_lazy_map(cmap)
+        self.shape = tuple(int(v) for v in (cmap.shape if self.lazy else cmap.free.shape))
         if len(self.shape) != self.n:
             raise PlanningError("map grid is %d-D but has %d joints" % (len(self.shape), self.n))
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
@@ -528,7 +587,7 @@ class _Grid:
         self.strides = tuple(int(np.prod(self.shape[k + 1 :], dtype=np.int64)) for k in range(self.n))
         self.shape_arr = np.asarray(self.shape, dtype=np.int64)
         self.strides_arr = np.asarray(self.strides, dtype=np.int64)
-        self.flat = np.ascontiguousarray(cmap.free, dtype=bool).reshape(-1)
+        self.flat = None if self.lazy else np.ascontiguousarray(cmap.free, dtype=bool).reshape(-1)
 
     @property
     def cmap(self):
@@ -537,7 +596,10 @@ class _Grid:
 
     def table(self):
         """The free bits, indexed by flat cell index to a bool: a tuple (fast to index) or, for big
-        grids, a bool view of bytes (cached on the map)."""
+        grids, a bool view of bytes (cached on the map); for a map that answers cell by cell, a
+        :class:`_CellTable` asking it (it holds the map: made afresh, not cached on it)."""
+        if self.lazy:
+            return _CellTable(self.cmap.cell_free, self.strides)
         flat = self.flat
         if flat.size <= _TUPLE_TABLE_MAX:
             return map_cached(self.cmap, "tuple_table", lambda: tuple(flat.tolist()))
@@ -549,9 +611,21 @@ class _Grid:
         return cell_of_values(q, self.lower, self.upper, self.wrap, self.scale, self.shape)
 
     def cell_free_scalar(self, q) -> bool:
-        """``CSpaceMap.is_free`` of one configuration, in plain Python."""
+        """``is_free`` of one configuration, in plain Python: its cell (:meth:`cell_of`), then one
+        bit of the dense map or the tree's ``cell_free`` of that cell."""
         cell = self.cell_of(q)
-        return cell is not None and bool(self.flat[sum(map(operator.mul, cell, self.strides))])
+        if cell is None:
+            return False
+        if self.lazy:
+            return bool(self.cmap.cell_free(cell))
+        return bool(self.flat[sum(map(operator.mul, cell, self.strides))])
+
+    def cells_free(self, lin: np.ndarray) -> bool:
+        """Whether every cell at the flat indices ``lin`` (int64, inside the grid) is free; a map
+        that answers cell by cell is asked in the order given, up to the first blocked cell."""
+        if self.lazy:
+            return all(map(self.table().__getitem__, lin.tolist()))
+        return bool(self.flat[lin].all())
 
 
 def _make_is_valid(space, slots, grid: _Grid):
@@ -561,8 +635,11 @@ def _make_is_valid(space, slots, grid: _Grid):
     compiler is there) the compiled lookup's state twin is returned itself: it reads the
     state in C (``state[k]``, or one ``serialize`` call on compound spaces), with no Python
     frame per check; where serialisation is unavailable a Python function reads the joint
-    values and makes one call. Without the compiled lookup, :func:`_python_is_valid`.
+    values and makes one call. Without the compiled lookup, :func:`_python_is_valid`. For a map
+    that answers cell by cell, :func:`_lazy_is_valid`.
     """
+    if grid.lazy:
+        return _lazy_is_valid(space, slots, grid)
     ext = backend.active("gridcheck")
     if ext is not None and grid.n <= 8:
         cmap = grid.cmap
@@ -610,6 +687,18 @@ def _python_is_valid(space, slots, grid: _Grid):
     return is_valid
 
 
+def _lazy_is_valid(space, slots, grid: _Grid):
+    """``isValid(state) -> bool`` of a map that answers cell by cell: ``cmap.is_free`` of the
+    state's joint values as read (SO2 values in [-π, π), cover values unrolled; the map takes
+    continuous joints mod 2π). The function holds the map."""
+    read, is_free = _make_reader(space, slots), grid.cmap.is_free
+
+    def is_valid(s, read=read, is_free=is_free):
+        return is_free(read(s))
+
+    return is_valid
+
+
 def _grid_of(cmap) -> _Grid:
     """The :class:`_Grid` of ``cmap``: made once per ``CSpaceMap`` (a map never changes), afresh
     for other (duck-typed) maps."""
@@ -618,7 +707,7 @@ def _grid_of(cmap) -> _Grid:
     return _Grid(cmap)
 
 
-def cell_index(cmap: CSpaceMap, q: ArrayLike) -> tuple[int, ...] | None:
+def cell_index(cmap: CSpaceMap | LevelTree, q: ArrayLike) -> tuple[int, ...] | None:
     """``cmap.cell_of(q)``, the same float operations in plain Python (cheaper for one
     configuration): the cell index, or None outside the limits or not finite."""
     return _grid_of(cmap).cell_of(np.asarray(q, dtype=float).reshape(-1).tolist())
@@ -641,11 +730,14 @@ def _space_and_grid(si, cmap):
 
 
 class CSpaceValidityChecker(ob.StateValidityChecker):
-    """OMPL state validity from a ``CSpaceMap``: quantise the state, read one bit.
+    """OMPL state validity from a ``CSpaceMap`` or a ``LevelTree``: quantise the state, read one bit.
 
     A state is valid iff ``cmap.is_free`` of its joint values (continuous joints mod
-    2π; outside the limits, NaN or inf: invalid). O(1): no kinematics, no geometry.
-    Holds no reference to ``si``; on compound spaces it holds the state space's
+    2π; outside the limits, NaN or inf: invalid). O(1) on a dense map: no kinematics, no
+    geometry. On a level tree (:func:`is_lazy_map`) it is ``tree.is_free`` of the joint
+    values, which computes the rows the state's cell reaches the first time they are
+    asked for (milliseconds to a tenth of a second per new node) and reads memoised bits
+    after that. Holds no reference to ``si``; on compound spaces it holds the state space's
     ``serialize`` method to read a state in one call. :func:`validity_function` is the
     same test as a plain function.
 
@@ -654,7 +746,7 @@ class CSpaceValidityChecker(ob.StateValidityChecker):
     si : ompl.base.SpaceInformation
         Its state space must be :func:`state_space` of the map (RealVector, compound
         with SO2 parts, or the RealVector cover).
-    cmap : CSpaceMap
+    cmap : CSpaceMap or LevelTree
         The map whose free cells are the valid states.
 
     Raises
@@ -679,7 +771,7 @@ class CSpaceValidityChecker(ob.StateValidityChecker):
     (True, False)
     """
 
-    def __init__(self, si: ob.SpaceInformation, cmap: CSpaceMap) -> None:
+    def __init__(self, si: ob.SpaceInformation, cmap: CSpaceMap | LevelTree) -> None:
         super().__init__(si)
         space, slots, grid = _space_and_grid(si, cmap)
         fast = _make_is_valid(space, slots, grid)
@@ -690,7 +782,7 @@ class CSpaceValidityChecker(ob.StateValidityChecker):
         return self._is_valid(state)
 
 
-def validity_function(si: ob.SpaceInformation, cmap: CSpaceMap) -> Callable:
+def validity_function(si: ob.SpaceInformation, cmap: CSpaceMap | LevelTree) -> Callable:
     """The test of :class:`CSpaceValidityChecker` as a plain function ``state -> bool``.
 
     For ``si.setStateValidityChecker(fn)``: OMPL then calls it without the subclass
@@ -808,7 +900,7 @@ def _alternatives(grid: _Grid, t0: np.ndarray, t1: np.ndarray):
 def _cells_free(grid: _Grid, cells: np.ndarray) -> bool:
     if cells.min() < 0 or np.any(cells >= grid.shape_arr):
         return False
-    return bool(grid.flat[cells @ grid.strides_arr].all())
+    return grid.cells_free(cells @ grid.strides_arr)
 
 
 def _walk_refusal(grid: _Grid, t0: np.ndarray, t1: np.ndarray):
@@ -830,10 +922,12 @@ def _free_t(grid: _Grid, t0: np.ndarray, t1: np.ndarray) -> bool:
     return any(_cells_free(grid, cells) for cells in _alternatives(grid, t0, t1))
 
 
-def cells_on_segment(cmap: CSpaceMap, q0: ArrayLike, q1: ArrayLike, *, short_way: bool = True) -> list[np.ndarray]:
+def cells_on_segment(
+    cmap: CSpaceMap | LevelTree, q0: ArrayLike, q1: ArrayLike, *, short_way: bool = True
+) -> list[np.ndarray]:
     """The grid cells the straight motion ``q0 -> q1`` passes through (exact traversal).
 
-    cmap : CSpaceMap
+    cmap : CSpaceMap or LevelTree (only its grid is read: no rows of a tree are computed)
     q0, q1 : (n,) float — URDF joint values, rad or m
     short_way : continuous joints move the short way round (|Δ| <= π, as OMPL's SO2
         interpolation); False: linearly in the given (unwrapped) values
@@ -858,12 +952,13 @@ def cells_on_segment(cmap: CSpaceMap, q0: ArrayLike, q1: ArrayLike, *, short_way
     return [np.unique(cells, axis=0) for cells in _alternatives(grid, t0, t1)]
 
 
-def segment_is_free(cmap: CSpaceMap, q0: ArrayLike, q1: ArrayLike, *, short_way: bool = True) -> bool:
+def segment_is_free(cmap: CSpaceMap | LevelTree, q0: ArrayLike, q1: ArrayLike, *, short_way: bool = True) -> bool:
     """True when every point of the straight motion ``q0 -> q1`` lies in a free closed cell.
 
     See :func:`cells_on_segment` for the arguments. A motion of more than ``_MAX_WALK``
     (10^7) cell crossings (many turns of a continuous joint in the cover space): False.
-    A non-finite joint value: PlanningError naming the joint.
+    A non-finite joint value: PlanningError naming the joint. On a level tree each cell is
+    answered by ``tree.cell_free``, in traversal order up to the first blocked cell.
     """
     grid = _grid_of(cmap)
     q0 = finite_joint_values(q0, grid.names, "motion start")
@@ -872,9 +967,10 @@ def segment_is_free(cmap: CSpaceMap, q0: ArrayLike, q1: ArrayLike, *, short_way:
     return _free_t(grid, t0, t1)
 
 
-def path_is_certified(cmap: CSpaceMap, path: ArrayLike, *, short_way: bool = True) -> bool:
+def path_is_certified(cmap: CSpaceMap | LevelTree, path: ArrayLike, *, short_way: bool = True) -> bool:
     """True when every segment of ``path`` ((m, n) float, joint values) passes :func:`segment_is_free`:
-    the motion validator's walk (compiled when built), the numpy traversal for what it leaves.
+    the motion validator's walk (compiled when built, for dense maps), the numpy traversal for
+    what it leaves and for a level tree.
     A path that is not an (m, n) array: False; a non-finite value: PlanningError naming the row
     and the joint."""
     try:
@@ -902,9 +998,9 @@ def path_is_certified(cmap: CSpaceMap, path: ArrayLike, *, short_way: bool = Tru
 
 def _compiled_walker(grid: _Grid, short_way: bool):
     """The compiled cell walk of the map (``_gridcheck.Walker``, one per map and interpolation),
-    or None without the extension or beyond 8 joints."""
+    or None without the extension, beyond 8 joints or for a map that answers cell by cell."""
     ext = backend.active("gridcheck")
-    if ext is None or grid.n > 8:
+    if ext is None or grid.n > 8 or grid.lazy:
         return None
     return map_cached(
         grid.cmap,
@@ -928,8 +1024,8 @@ def _make_check_motion(space, slots, grid: _Grid, short_way: bool):
     With the compiled extension (``_gridcheck.Walker``) the walker's state twin is returned
     itself: it reads the states in C, as the lookup's does, and calls the numpy traversal for
     the motions it leaves; where serialisation is unavailable a Python function reads the
-    states and calls the walker. Without it, the walk runs in Python (:func:`_walk_n`, any
-    number of joints).
+    states and calls the walker. Without it, and for a map that answers cell by cell (its
+    table a :class:`_CellTable`), the walk runs in Python (:func:`_walk_n`, any number of joints).
 
     The walk (Amanatides–Woo), per joint: the first and last cell, the direction, and the
     parameter of the next boundary crossing (computed from its index, not accumulated). A
@@ -1093,21 +1189,24 @@ def _step_many(tab, lin: int, moving: list, tie: float = _TIE_TOL, inf: float = 
 
 
 class CSpaceMotionValidator(ob.MotionValidator):
-    """OMPL motion validity from a ``CSpaceMap``, exact at the map's resolution.
+    """OMPL motion validity from a ``CSpaceMap`` or a ``LevelTree``, exact at the map's resolution.
 
     ``checkMotion(s1, s2)`` is True iff every point of the motion, interpolated as the
     space interpolates (continuous joints the short way round on SO2 axes, linearly in
     the RealVector cover), lies in a free closed cell: an exact voxel traversal, not
     sampling (see :func:`segment_is_free`). Motions of more than 10^7 cell crossings
     are refused (False). The ``lastValid`` overload is not served by the bindings
-    (planners get True/False only). Holds no reference to ``si``.
+    (planners get True/False only). Holds no reference to ``si``. On a level tree the
+    walk is the Python one (:func:`_walk_n`) and each cell it reaches is answered by
+    ``tree.cell_free`` (rows computed on first use); the walk stops at the first blocked
+    cell.
 
     Parameters
     ----------
     si : ompl.base.SpaceInformation
         Its state space must be :func:`state_space` of the map (SO2 axes: motions go the
         short way round; the RealVector cover: straight in the unrolled values).
-    cmap : CSpaceMap
+    cmap : CSpaceMap or LevelTree
         The map whose free cells the motions must stay in.
 
     Raises
@@ -1133,7 +1232,7 @@ class CSpaceMotionValidator(ob.MotionValidator):
     True
     """
 
-    def __init__(self, si: ob.SpaceInformation, cmap: CSpaceMap) -> None:
+    def __init__(self, si: ob.SpaceInformation, cmap: CSpaceMap | LevelTree) -> None:
         super().__init__(si)
         space, slots, grid = _space_and_grid(si, cmap)
         short_way = any(slot.so2 for slot in slots)

@@ -1,10 +1,10 @@
-"""Planning on a ``CSpaceMap`` with OMPL: ``plan`` and its ``PlanResult``.
+"""Planning on a ``CSpaceMap`` or a ``LevelTree`` with OMPL: ``plan`` and its ``PlanResult``.
 
 Owns the planner registry (every geometric planner of the OMPL wheel, by name),
 the start/goal checks, the millisecond infeasibility test (connected components
-of the free cells), the covering-space formulation for planners that need a
-RealVector space, and the certification of the returned path. The state space,
-validity checker and motion validator come from ``ompl_adapter``.
+of the free cells, dense maps only), the covering-space formulation for planners
+that need a RealVector space, and the certification of the returned path. The
+state space, validity checker and motion validator come from ``ompl_adapter``.
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ import threading
 import time
 import weakref
 from dataclasses import dataclass, field
+from itertools import product
 from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
@@ -27,12 +28,14 @@ from ompl import util as ou
 from ..engine.cmap import CSpaceMap
 from ..engine.options import MAX_TIME_LIMIT
 from ..errors import MapError, PlanningError
-from .components import MAX_COVER_TURNS, cover_lifts, free_components
+from .components import MAX_COVER_TURNS, Components, cover_lifts, free_components
 from .ompl_adapter import (
     TWO_PI,
     CSpaceMotionValidator,
     cell_index,
+    cell_is_free,
     finite_joint_values,
+    is_lazy_map,
     joint_info,
     map_cached,
     path_array,
@@ -46,6 +49,7 @@ from .ompl_adapter import (
 
 if TYPE_CHECKING:  # for the annotations only
     from ..collision.exact import ExactChecker
+    from ..engine.tree import LevelTree
 
 log = logging.getLogger(__name__)
 
@@ -76,6 +80,9 @@ _SINGLE_GOAL = frozenset({"AORRTC", "PRM"})
 _DIRECT_FIRST = frozenset({"AORRTC"})
 _INFEASIBLE = "no certified path at this resolution"
 _MAX_TURN_VALUE = 1e6  # rad: a continuous joint's value beyond this loses the precision of a cell
+# turns of the cover a RealVector-only planner gets on a level tree (no components to choose them)
+TREE_COVER_TURNS = 1
+_NO_COMPONENTS = "not checked: a level tree has no dense grid of free cells to label"
 _log_quiet = False
 # OMPL seeds every random generator it creates from one process-wide generator (ou.RNG.setSeed
 # reseeds it): the seeding and every use of OMPL that may create generators (planner, samplers,
@@ -115,7 +122,8 @@ class PlanResult:
         OMPL not run).
     meta : dict
         ``attached``: the endpoints joined to the certified cells by a
-        clearance-certified motion (see ``plan(exact=...)``).
+        clearance-certified motion (see ``plan(exact=...)``). ``components``, on a
+        level tree only: why the connected-components pre-check was not run.
     """
 
     path: np.ndarray
@@ -197,7 +205,7 @@ def check_state(cmap, q, what: str, *, require_free: bool = True) -> np.ndarray:
     arr = check_limits(cmap, q, what, where=_where(cmap))
     if require_free:
         cell = cmap.cell_of(arr)
-        if cell is None or not cmap.free[cell]:
+        if cell is None or not cell_is_free(cmap, cell):
             raise _not_free(cmap, arr, what, cell)
     return arr
 
@@ -315,7 +323,7 @@ def _endpoint(cmap, q, what, exact, levers, margin):
     from .attach import attach
 
     cell = cell_index(cmap, q)
-    if cell is not None and cmap.free[cell]:
+    if cell is not None and cell_is_free(cmap, cell):
         return q, None, cell
     if exact is None:
         raise _not_free(cmap, q, what, cell)
@@ -396,7 +404,7 @@ def _split_long(path: np.ndarray, wrap: np.ndarray) -> np.ndarray:
 
 
 def plan(
-    cmap: CSpaceMap,
+    cmap: CSpaceMap | LevelTree,
     start: ArrayLike,
     goal: ArrayLike,
     *,
@@ -407,13 +415,14 @@ def plan(
     improve: bool = False,
     exact: ExactChecker | None = None,
 ) -> PlanResult:
-    """Plan a certified path on a ``CSpaceMap`` with an OMPL geometric planner.
+    """Plan a certified path on a ``CSpaceMap`` or a ``LevelTree`` with an OMPL geometric planner.
 
     Parameters
     ----------
-    cmap : CSpaceMap
+    cmap : CSpaceMap or LevelTree
         The map; its free cells are the valid states, and a motion is valid when it
-        lies in free closed cells (exact voxel traversal).
+        lies in free closed cells (exact voxel traversal). A level tree computes the
+        rows the planner reaches on first use (see Notes).
     start, goal : (n,) float
         URDF joint values of ``cmap.joint_names``, rad or m: finite; continuous joints
         within ±1e6 rad, the others within their limits.
@@ -480,6 +489,19 @@ def plan(
     when the straight start-goal motion is certified (the wheel's AORRTC fails on
     exactly that case); the straight path is returned.
 
+    Level trees. A tree has no dense grid to label, so that pre-check is skipped
+    (``meta["components"]`` says so): a problem without a certified path is not
+    reported "infeasible" but runs until ``time_limit`` and "failed". The validity
+    checker is ``tree.is_free`` and the motion validator answers each cell it walks
+    with ``tree.cell_free``; both compute the tree's rows the first time a state or a
+    motion reaches them, which is where most of the time of a plan on a fresh tree goes.
+    OMPL tests ``time_limit`` between its steps, and one step that reaches many new rows
+    takes long, so on a fresh tree the solve and the simplification can each overrun the
+    limit (by seconds). Attachment, simplification and the re-check of the returned path
+    keep the certificate exactly as on a dense map. A RealVector-only planner on a tree
+    with continuous joints plans in the cover unrolled ``TREE_COVER_TURNS`` (1) turn each
+    way, towards every lift of the goal in it (AORRTC: the one nearest the start).
+
     Reproducibility. OMPL draws the seed of every random generator it creates (planner,
     samplers, path simplifier) from one process-wide generator, which ``seed`` resets.
     Every plan() holds a process-wide lock from that reset (or, unseeded, from its first
@@ -541,10 +563,15 @@ def plan(
         inner.total_time_s = time.perf_counter() - t_call
         return _verified(cmap, inner, exact)
 
-    comp = free_components(cmap)
-    ls = int(comp.labels[cell_start])
-    lg = int(comp.labels[cell_goal])
-    if comp.merged[ls] != comp.merged[lg]:
+    meta = {}
+    if is_lazy_map(cmap):  # no dense grid to label: the planner runs without the pre-check
+        comp, ls, lg = None, 0, 0
+        meta["components"] = _NO_COMPONENTS
+    else:
+        comp = free_components(cmap)
+        ls = int(comp.labels[cell_start])
+        lg = int(comp.labels[cell_goal])
+    if comp is not None and comp.merged[ls] != comp.merged[lg]:
         return PlanResult(
             np.zeros((0, len(names))),
             "infeasible",
@@ -571,6 +598,7 @@ def plan(
         simplify_time_s=solved.simplify_time_s,
         total_time_s=time.perf_counter() - t_call,
         formulation=form.formulation,
+        meta=meta,
     )
     return result if exact is None else _verified(cmap, result, exact)
 
@@ -593,9 +621,15 @@ def _attach_endpoints(inner: PlanResult, start_row, goal_row, wrap: np.ndarray) 
 
     ``start_row`` / ``goal_row`` ((n,) float, or None for an endpoint that was not attached) are
     put before and after the path (the goal on the same turn of the continuous joints as the
-    path's last row); ``meta["attached"]`` names the attached endpoints.
+    path's last row); ``meta["attached"]`` names the attached endpoints. The goal's attachment
+    starts at the attached cell centre, so it is put after an exact path only: an approximate
+    path ends short of that centre, and stays approximate, with the goal not attached.
     """
     rows = [inner.path]
+    if goal_row is not None and inner.status != "exact":
+        goal_row = None
+        if len(inner.path):
+            inner.reason += " (from the certified-free cell the goal would be attached to)"
     if len(inner.path):
         if start_row is not None:
             rows.insert(0, start_row[None])
@@ -618,15 +652,23 @@ class _Formulation(NamedTuple):
     cover_turns: int | None  # K for the covering space, None for the map's own space
 
 
-def _formulate(cmap, comp, ls: int, lg: int, name: str, q_start: np.ndarray, q_goal: np.ndarray) -> _Formulation:
+def _formulate(
+    cmap, comp: Components | None, ls: int, lg: int, name: str, q_start: np.ndarray, q_goal: np.ndarray
+) -> _Formulation:
     """The formulation of planner ``name``: the covering space for a RealVector-only planner on a
     map with continuous joints (start and goal in components ``ls`` and ``lg`` of ``comp``),
     else the map's own space. PlanningError when the components join start and goal only
-    with more than ``MAX_COVER_TURNS`` turns of winding."""
+    with more than ``MAX_COVER_TURNS`` turns of winding. Without components (``comp`` None, a
+    level tree) the cover unrolls ``TREE_COVER_TURNS`` turns and every lift of the goal in it
+    is a goal."""
     _, lower, _, wrap = joint_info(cmap)
     if not (wrap.any() and name in _NEEDS_REAL_VECTOR):
         return _Formulation("so2" if wrap.any() else "real_vector", q_start.copy(), [q_goal.copy()], None)
-    K, lifts = cover_lifts(comp, ls, lg, int(wrap.sum()))
+    if comp is None:
+        K = TREE_COVER_TURNS
+        lifts = list(product(range(-K, K + 1), repeat=int(wrap.sum())))
+    else:
+        K, lifts = cover_lifts(comp, ls, lg, int(wrap.sum()))
     if not lifts:
         raise PlanningError(
             "%splanner %s needs a RealVector space; with continuous joints it plans with them "
