@@ -700,9 +700,9 @@ def _lazy_is_valid(space, slots, grid: _Grid):
 
 
 def _grid_of(cmap) -> _Grid:
-    """The :class:`_Grid` of ``cmap``: made once per ``CSpaceMap`` (a map never changes), afresh
-    for other (duck-typed) maps."""
-    if isinstance(cmap, CSpaceMap):
+    """The :class:`_Grid` of ``cmap``: made once per ``CSpaceMap`` (a map never changes) and per
+    map that answers cell by cell (its grid never changes), afresh for other (duck-typed) maps."""
+    if isinstance(cmap, CSpaceMap) or is_lazy_map(cmap):
         return map_cached(cmap, "grid", lambda: _Grid(cmap))
     return _Grid(cmap)
 
