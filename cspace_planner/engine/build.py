@@ -750,6 +750,8 @@ def build_tree(
     dense_levels = count_arg(dense_levels, 1, top, "dense_levels")
     memory_limit = memory_budget() // 4 if memory_limit is None else memory_limit
     memory_limit = count_arg(memory_limit, 0, None, "memory_limit (bytes)")
+    if eager_levels is not None:  # checked before the dense levels are built
+        eager_levels = count_arg(eager_levels, dense_levels, chain.n, "eager_levels")
     t_start = time.perf_counter()
     settings = build_settings(
         chain, scene, resolution, margin, self_collision, allowed_pairs, srdf, progress, options, int(dense_levels)
