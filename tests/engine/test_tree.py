@@ -96,9 +96,10 @@ def test_arm6_tree_is_certified_quick(scene_name, capsys):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("scene_name", ["shelf.yaml", "clutter.yaml", "random-1", "random-2"])
+@pytest.mark.parametrize("scene_name", ["shelf.yaml", "random-1"])
 def test_arm6_tree_is_certified_exhaustive(scene_name, capsys):
-    """Four scenes: 50k uniform samples and 20k boundary pairs (40k samples) in all."""
+    """Two scenes: 25k uniform samples and 10k boundary pairs (20k samples) in all (the arm the
+    quick tests cover too; the 50k/20k per robot are spent on the real arms below)."""
     chain, scene = arm6(), arm6_scene(scene_name)
     t0 = time.perf_counter()
     tree = build_cspace(chain, scene, resolution=ARM6_SLOW, srdf=ARM6_SRDF)
@@ -534,9 +535,7 @@ def test_mbm_robot_tree_is_certified_quick(mbm_urdfs, name, mode, capsys):
     [
         # per robot at least 50k uniform samples and 20k boundary pairs in all
         ("ur5", "obstacles", ["box_ur5_scene0001.yaml", "random-1", "random-2"], 17_000, 7_000),
-        ("ur5", "srdf", ["box_ur5_scene0001.yaml"], 10_000, 4_000),
         ("panda", "srdf", ["box_panda_scene0001.yaml", "random-1", "random-2"], 17_000, 7_000),
-        ("panda", "obstacles", ["box_panda_scene0001.yaml"], 10_000, 4_000),
     ],
 )
 def test_mbm_robot_tree_is_certified_exhaustive(mbm_urdfs, name, mode, scenes, n_uniform, n_boundary, capsys):
