@@ -623,13 +623,13 @@ def _attach_endpoints(inner: PlanResult, start_row, goal_row, wrap: np.ndarray) 
     put before and after the path (the goal on the same turn of the continuous joints as the
     path's last row); ``meta["attached"]`` names the attached endpoints. The goal's attachment
     starts at the attached cell centre, so it is put after an exact path only: an approximate
-    path ends short of that centre, and stays approximate, with the goal not attached.
+    path ends short of that centre, and stays approximate, with the goal not attached (and not
+    named).
     """
     rows = [inner.path]
-    if goal_row is not None and inner.status != "exact":
+    if goal_row is not None and len(inner.path) and inner.status != "exact":
         goal_row = None
-        if len(inner.path):
-            inner.reason += " (from the certified-free cell the goal would be attached to)"
+        inner.reason += " (from the certified-free cell the goal would be attached to)"
     if len(inner.path):
         if start_row is not None:
             rows.insert(0, start_row[None])

@@ -256,6 +256,10 @@ def test_an_approximate_path_gets_no_goal_attachment():
     pl._attach_endpoints(exact, None, np.array([1.2, 1.0]), wrap)
     np.testing.assert_array_equal(exact.path, [[0.0, 0.0], [1.0, 1.0], [1.2, 1.0]])
     assert exact.meta["attached"] == ["goal"]
+    failed = pl.PlanResult(np.zeros((0, 2)), "failed", "RRT", 1.0, False, "timeout")
+    pl._attach_endpoints(failed, np.array([-0.1, 0.0]), np.array([3.0, 3.0]), wrap)
+    assert failed.path.shape == (0, 2) and failed.meta["attached"] == ["start", "goal"]
+    assert failed.reason == "timeout"
 
 
 # -- arm6 in the shelf ----------------------------------------------------------------------
