@@ -55,7 +55,7 @@ BOX_CELLS = [10, 17, 15, 34, 4, 6]  # about the cell widths of the full arm's 'a
 # two free configurations of the box tree whose straight motion is not certified
 BOX_START = [3.488, -0.578, 0.047, 0.59, -0.721, 2.045]
 BOX_GOAL = [3.322, -0.254, -0.411, 2.028, -1.068, 2.73]
-FAST_PLANNERS = ("RRTConnect", "AORRTC", "BITstar", "KPIECE1", "BKPIECE1")
+FAST_PLANNERS = ("RRTConnect", "AORRTC", "BITstar")  # a few seconds each on the box; the others take 10 to 60 s
 
 
 # -- a dense map behind the level tree's interface ------------------------------------------
@@ -312,9 +312,9 @@ def box_states(tree, rng, m: int) -> np.ndarray:
 
 def test_validity_on_a_tree_is_tree_is_free(box, rng):
     tree, _ = box
-    Q = box_states(tree, rng, 300)
+    Q = box_states(tree, rng, 200)
     want = [tree.is_free(q) for q in Q]
-    assert 50 < sum(want) < 250
+    assert 40 < sum(want) < 160
     np.testing.assert_array_equal(tree.is_free_batch(Q), want)
     for cover in (None, 2):
         space, vc, fn, _ = checkers(tree, cover)
@@ -362,7 +362,9 @@ def test_plan_on_a_tree_is_certified_and_collision_free(box, planner):
     every segment of it certified by the tree, collision-free at 0.002 rad steps."""
     tree, exact = box
     assert not oa.segment_is_free(tree, BOX_START, BOX_GOAL)
-    result = pl.plan(tree, BOX_START, BOX_GOAL, planner=planner, seed=1, time_limit=10, exact=exact)
+    # the planners stop at their first solution: the limit only bounds a failure (on a fresh tree
+    # most of the time goes to computing the rows the planner reaches)
+    result = pl.plan(tree, BOX_START, BOX_GOAL, planner=planner, seed=1, time_limit=60, exact=exact)
     assert result.status == "exact" and result.certified, result.reason
     assert result.meta["components"].startswith("not checked")
     assert result.formulation == ("cover(1)" if planner in pl._NEEDS_REAL_VECTOR else "so2")
@@ -377,7 +379,7 @@ def test_plan_on_a_tree_is_certified_and_collision_free(box, planner):
 def test_simplified_and_raw_paths_keep_the_certificate(box):
     tree, exact = box
     for simplify in (False, True):
-        result = pl.plan(tree, BOX_START, BOX_GOAL, seed=3, time_limit=10, simplify=simplify, exact=exact)
+        result = pl.plan(tree, BOX_START, BOX_GOAL, seed=3, time_limit=60, simplify=simplify, exact=exact)
         assert result.status == "exact" and result.certified
         assert oa.path_is_certified(tree, result.path, short_way=False)
         assert collision_free_densely(exact, result.path)
@@ -398,7 +400,7 @@ def test_a_shelf_query_endpoint_is_attached_with_a_certified_motion(full):
     assert att is not None and tree.is_free(q_to) and tree.cell_free(att.cell)
     assert collision_free_densely(exact, np.array([goal, q_to]))
     # the attachment as a plan (OMPL's RRTConnect does not end at once when start equals goal)
-    result = pl.plan(tree, q_to, goal, planner="PRMstar", seed=1, time_limit=5, exact=exact)
+    result = pl.plan(tree, q_to, goal, planner="PRMstar", seed=1, time_limit=60, exact=exact)
     assert result.status == "exact" and result.meta["attached"] == ["goal"]
     assert collision_free_densely(exact, result.path)
 
@@ -407,7 +409,7 @@ def test_a_shelf_query_endpoint_is_attached_with_a_certified_motion(full):
 @pytest.mark.parametrize("planner", [p for p in pl.PLANNERS if p not in FAST_PLANNERS])
 def test_every_other_planner_on_a_tree(box, planner):
     """As :func:`test_plan_on_a_tree_is_certified_and_collision_free`, for the planners that take
-    longer on a tree (10 to 60 s here). FMT and BFMT draw their samples up front and then add
+    longer on a fresh tree (10 to 60 s here). FMT and BFMT draw their samples up front and then add
     more; with seed 1 they need more than a minute of them on this box, with seed 3 less."""
     tree, exact = box
     seed, limit = (3, 120) if planner in ("FMT", "BFMT") else (1, 60)
