@@ -557,7 +557,7 @@ def plan(
         inner = plan(
             cmap, q_start, q_goal, planner=planner, time_limit=time_limit, seed=seed, simplify=simplify, improve=improve
         )
-        _attach_endpoints(
+        attach_endpoints(
             inner, q_start_user if att_start is not None else None, q_goal_user if att_goal is not None else None, wrap
         )
         inner.total_time_s = time.perf_counter() - t_call
@@ -616,15 +616,30 @@ def _search(cmap, name: str, form: _Formulation, seed, time_limit, simplify, imp
         return _solve(cmap, name, form.start, form.goals, form.cover_turns, time_limit, simplify, improve)
 
 
-def _attach_endpoints(inner: PlanResult, start_row, goal_row, wrap: np.ndarray) -> None:
+def attach_endpoints(
+    inner: PlanResult, start_row: np.ndarray | None, goal_row: np.ndarray | None, wrap: np.ndarray
+) -> None:
     """Extend ``inner`` (the plan between the attached endpoints) to the user's endpoints, in place.
 
-    ``start_row`` / ``goal_row`` ((n,) float, or None for an endpoint that was not attached) are
-    put before and after the path (the goal on the same turn of the continuous joints as the
-    path's last row); ``meta["attached"]`` names the attached endpoints. The goal's attachment
-    starts at the attached cell centre, so it is put after an exact path only: an approximate
-    path ends short of that centre, and stays approximate, with the goal not attached (and not
-    named).
+    Parameters
+    ----------
+    inner : PlanResult
+        The plan between the attached cell centres; its ``path``, ``reason`` and ``meta`` are
+        updated.
+    start_row, goal_row : (n,) float or None
+        The user's start and goal where they were attached, None for an endpoint that was
+        not. They are put before and after the path (the goal on the same turn of the
+        continuous joints as the path's last row). The goal's attachment starts at its
+        attached cell centre, so it is put after an exact path only: an approximate path
+        ends short of that centre and stays approximate, the goal not attached (and not named
+        in ``meta["attached"]``; ``reason`` says the distance is to that cell). An empty path
+        stays empty.
+    wrap : (n,) bool
+        The continuous joints.
+
+    Notes
+    -----
+    ``meta["attached"]`` names the attached endpoints ("start", "goal").
     """
     rows = [inner.path]
     if goal_row is not None and len(inner.path) and inner.status != "exact":

@@ -37,6 +37,7 @@ from cspace_planner.engine.tree import LevelTree
 from cspace_planner.model.kinematics import joint_levers
 from cspace_planner.planning import ompl_adapter as oa
 from cspace_planner.planning import planner as pl
+from cspace_planner.planning.attach import attach
 from cspace_planner.planning.components import free_components
 
 PI = math.pi
@@ -55,6 +56,7 @@ BOX_CELLS = [10, 17, 15, 34, 4, 6]  # about the cell widths of the full arm's 'a
 # two free configurations of the box tree whose straight motion is not certified
 BOX_START = [3.488, -0.578, 0.047, 0.59, -0.721, 2.045]
 BOX_GOAL = [3.322, -0.254, -0.411, 2.028, -1.068, 2.73]
+REAL_VECTOR_ONLY = ("InformedRRTstar", "SORRTstar", "AORRTC", "BITstar")  # planned in the cover (plan's Notes)
 FAST_PLANNERS = ("RRTConnect", "AORRTC", "BITstar")  # a few seconds each on the box; the others take 10 to 60 s
 
 
@@ -249,15 +251,15 @@ def test_an_approximate_path_gets_no_goal_attachment():
     reach: it is not appended (the segment from the path's end to the goal was never certified)."""
     wrap = np.array([False, False])
     inner = pl.PlanResult(np.array([[0.0, 0.0], [1.0, 1.0]]), "approximate", "RRT", 1.0, True, "short")
-    pl._attach_endpoints(inner, np.array([-0.1, 0.0]), np.array([3.0, 3.0]), wrap)
+    pl.attach_endpoints(inner, np.array([-0.1, 0.0]), np.array([3.0, 3.0]), wrap)
     np.testing.assert_array_equal(inner.path, [[-0.1, 0.0], [0.0, 0.0], [1.0, 1.0]])
     assert inner.meta["attached"] == ["start"] and "attached to" in inner.reason
     exact = pl.PlanResult(np.array([[0.0, 0.0], [1.0, 1.0]]), "exact", "RRT", 1.0, True)
-    pl._attach_endpoints(exact, None, np.array([1.2, 1.0]), wrap)
+    pl.attach_endpoints(exact, None, np.array([1.2, 1.0]), wrap)
     np.testing.assert_array_equal(exact.path, [[0.0, 0.0], [1.0, 1.0], [1.2, 1.0]])
     assert exact.meta["attached"] == ["goal"]
     failed = pl.PlanResult(np.zeros((0, 2)), "failed", "RRT", 1.0, False, "timeout")
-    pl._attach_endpoints(failed, np.array([-0.1, 0.0]), np.array([3.0, 3.0]), wrap)
+    pl.attach_endpoints(failed, np.array([-0.1, 0.0]), np.array([3.0, 3.0]), wrap)
     assert failed.path.shape == (0, 2) and failed.meta["attached"] == ["start", "goal"]
     assert failed.reason == "timeout"
 
@@ -367,7 +369,7 @@ def test_plan_on_a_tree_is_certified_and_collision_free(box, planner):
     result = pl.plan(tree, BOX_START, BOX_GOAL, planner=planner, seed=1, time_limit=60, exact=exact)
     assert result.status == "exact" and result.certified, result.reason
     assert result.meta["components"].startswith("not checked")
-    assert result.formulation == ("cover(1)" if planner in pl._NEEDS_REAL_VECTOR else "so2")
+    assert result.formulation == ("cover(1)" if planner in REAL_VECTOR_ONLY else "so2")
     path = result.path
     np.testing.assert_allclose(path[0], BOX_START)
     goal = np.array(BOX_GOAL)
@@ -395,9 +397,10 @@ def test_a_shelf_query_endpoint_is_attached_with_a_certified_motion(full):
     with pytest.raises(PlanningError, match="not in a certified-free cell"):
         pl.plan(tree, goal, goal)
     t0 = time.perf_counter()
-    q_to, att, _ = pl._endpoint(tree, goal, "goal", exact, joint_levers(exact.chain), 0.0)
+    att = attach(tree, exact, joint_levers(exact.chain), goal)
     assert time.perf_counter() - t0 < 30
-    assert att is not None and tree.is_free(q_to) and tree.cell_free(att.cell)
+    assert att is not None and tree.is_free(att.to) and tree.cell_free(att.cell)
+    q_to = att.to
     assert collision_free_densely(exact, np.array([goal, q_to]))
     # the attachment as a plan (OMPL's RRTConnect does not end at once when start equals goal)
     result = pl.plan(tree, q_to, goal, planner="PRMstar", seed=1, time_limit=60, exact=exact)
