@@ -324,10 +324,11 @@ def _level_table(chain) -> np.ndarray:
 def _cspace_columns(chain, cmap) -> list[int]:
     """Indices of the map's joints among the chain's; ViewerError unless 2 or 3 of them."""
     names = tuple(cmap.joint_names)
-    if len(names) not in (2, 3) or cmap.free.ndim != len(names):
+    free = getattr(cmap, "free", None)  # a level tree has none: its cells are computed on demand
+    if len(names) not in (2, 3) or free is None or free.ndim != len(names):
         raise ViewerError(
-            "the C-space view of %s draws maps of 2 or 3 joints; this map has %d (%s)"
-            % (_robot_name(chain), cmap.free.ndim, ", ".join(names))
+            "the C-space view of %s draws dense maps of 2 or 3 joints; this map has %d (%s)%s"
+            % (_robot_name(chain), len(names), ", ".join(names), "" if free is not None else ", a level tree")
         )
     missing = [nm for nm in names if nm not in chain.joint_names]
     if missing:

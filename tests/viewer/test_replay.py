@@ -379,6 +379,14 @@ def test_cspace_view_rejects_what_it_cannot_draw(arm):
         )
     with pytest.raises(viewer.ViewerError, match="2 or 3 joints"):
         viewer.replay_html(arm, None, PATH, cmap=CSpaceMap(np.ones(5, bool), ["joint_1"], [0], [1]), cspace=True)
+
+    class TreeLike:  # a level tree's grid: cells answered on demand, no free array
+        joint_names = ("joint_1", "joint_2", "joint_3")
+        lower, upper, wrap = np.zeros(3), np.ones(3), np.zeros(3, bool)
+        shape = (4, 4, 4)
+
+    with pytest.raises(viewer.ViewerError, match="dense maps of 2 or 3 joints.*a level tree"):
+        viewer.replay_html(arm, None, PATH, cmap=TreeLike(), cspace=True)
     with pytest.raises(viewer.ViewerError, match="not active joints"):
         viewer.replay_html(
             arm, None, PATH, cmap=CSpaceMap(np.ones((3, 3), bool), ["joint_1", "elbow"], [0, 0], [1, 1]), cspace=True
