@@ -528,7 +528,7 @@ def test_build_arguments_are_validated():
     ]
     bad += [
         ({"resolution": v}, "resolution must be")
-        for v in ([True, 8], True, [[8, 8]], [8, 8.5], None, 1e300, 2**70, [8, float("nan")], [8, 1])
+        for v in ([True, 8], True, [[8, 8]], [8, 8.5], 1e300, 2**70, [8, float("nan")], [8, 1])
     ]
     bad += [
         ({"self_collision": "no"}, "self_collision must be True or False"),
@@ -542,6 +542,7 @@ def test_build_arguments_are_validated():
         kwargs = {"resolution": 8, **kwargs}
         with pytest.raises(BuildError, match=pattern):
             build_cspace(chain, empty, **kwargs)
+    assert build_cspace(chain, empty, resolution=None).shape == (64, 64)  # the dense default
     ok = build_cspace(
         chain,
         empty,
