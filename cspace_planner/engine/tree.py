@@ -139,14 +139,7 @@ class LevelTree:
 
     def cell_free(self, cell: Sequence[int]) -> bool:
         """Whether the cell ``cell`` (n ints within the grid) is certified free."""
-        cell = tuple(int(i) for i in cell)
-        d = self.dense
-        if not self._dense[cell[:d]]:
-            return False
-        for k in range(d + 1, self.ndim + 1):
-            if not self._node(k, cell[: k - 2])[cell[k - 2], cell[k - 1]]:
-                return False
-        return True
+        return self.refusing_level(cell) is None
 
     def refusing_level(self, cell: Sequence[int]) -> int | None:
         """The first level at which the cell ``cell`` collides (None: the cell is free). At the

@@ -99,19 +99,9 @@ def map_bytes(header: dict, bits: bytes, labels: bytes) -> bytes:
     return body + hashlib.sha256(body).digest()
 
 
-def read_map_file(path, check_shape) -> MapFileBytes:
-    """The header, grid, body and payload offset of the map file at ``path``: its JSON header
-    (parsed), its grid fields (type-checked, :func:`header_grid`), the file's bytes before the
-    trailing SHA-256 (which is checked), and the offset of the payload in them. ``check_shape(shape, where)`` checks the
-    header's grid shape and returns it as a tuple of ints.
-
-    Memory stays about the file's size, whatever the file: ``path`` must be a regular file
-    (opened without blocking, so a FIFO is refused rather than waited on); the fixed part and
-    the header (at most MAX_HEADER bytes) are read first; the file's size (``os.fstat``) must
-    not exceed what the header's grid shape allows (header, packed bits, the largest zlib
-    stream of the labels, the digest), and only then is the rest read, into one buffer of that
-    size. MapError names the file.
-    """
+def _open_regular(path) -> tuple[int, os.stat_result]:
+    """``(fd, stat)`` of the map file at ``path``, opened without blocking (a FIFO is refused, not
+    waited on); MapError unless it opens and is a regular file (the fd is then closed)."""
     flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0)
     try:
         fd = os.open(path, flags)
@@ -126,6 +116,23 @@ def read_map_file(path, check_shape) -> MapFileBytes:
     except BaseException:
         os.close(fd)
         raise
+    return fd, st
+
+
+def read_map_file(path, check_shape) -> MapFileBytes:
+    """The header, grid, body and payload offset of the map file at ``path``: its JSON header
+    (parsed), its grid fields (type-checked, :func:`header_grid`), the file's bytes before the
+    trailing SHA-256 (which is checked), and the offset of the payload in them. ``check_shape(shape, where)`` checks the
+    header's grid shape and returns it as a tuple of ints.
+
+    Memory stays about the file's size, whatever the file: ``path`` must be a regular file
+    (opened without blocking, so a FIFO is refused rather than waited on); the fixed part and
+    the header (at most MAX_HEADER bytes) are read first; the file's size (``os.fstat``) must
+    not exceed what the header's grid shape allows (header, packed bits, the largest zlib
+    stream of the labels, the digest), and only then is the rest read, into one buffer of that
+    size. MapError names the file.
+    """
+    fd, st = _open_regular(path)
     try:
         with open(fd, "rb", buffering=0) as fh:
             size = st.st_size
@@ -375,20 +382,7 @@ def read_tree_file(path, max_bytes: int) -> TreeFileBytes:
     """The header, body and payload offset of the level-tree file at ``path``: a regular file
     of at most ``max_bytes`` bytes (checked before the rest is read), the magic, the version,
     the header's JSON and grid field types, and the checksum. MapError names the file."""
-    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0)
-    try:
-        fd = os.open(path, flags)
-    except OSError as exc:
-        raise MapError("%s: cannot read map file: %s" % (path, exc.strerror or exc)) from None
-    try:
-        st = os.fstat(fd)
-        if not stat.S_ISREG(st.st_mode):
-            raise MapError(
-                "%s: not a regular file (a %s); a map file must be a regular file" % (path, _file_kind(st.st_mode))
-            )
-    except BaseException:
-        os.close(fd)
-        raise
+    fd, st = _open_regular(path)
     try:
         with open(fd, "rb", buffering=0) as fh:
             size = st.st_size
