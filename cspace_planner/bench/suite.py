@@ -1,4 +1,4 @@
-"""Benchmarks behind ``cspace-plan bench exact|build|plan``: runnable, printing ratios
+"""Benchmarks behind ``cspace-plan bench exact|build|plan|mbm``: runnable, printing ratios
 against a baseline measured in the same run (medians of repeats).
 
 - exact: the cost of one ExactChecker check on every bundled robot × scene — the
@@ -7,7 +7,8 @@ against a baseline measured in the same run (medians of repeats).
   paper arm at 64³, 128³, 256³ and a 4-joint case at 64⁴, against the brute-force
   alternative (ExactChecker at every cell centre, timed on a sample, extrapolated);
 - plan: validity-check cost through ``si.isValid``, batch lookup throughput, and
-  planning with the map versus ExactChecker on every bundled query (:mod:`.plan`).
+  planning with the map versus ExactChecker on every bundled query (:mod:`.plan`);
+- mbm: the MotionBenchMaker problems of a folder, exact, cold, warm and VAMP (:mod:`.mbm`).
 """
 
 from __future__ import annotations
@@ -174,6 +175,19 @@ def print_build(out, repeats, quick) -> None:
 def run(args, out) -> int:
     """Run the benchmark ``cspace-plan bench`` names in ``args``, printing its tables on ``out``."""
     repeats = int(args.repeats)  # >= 1: the command line refuses less
+    if args.what == "mbm":
+        from .mbm import print_mbm
+
+        return print_mbm(
+            out,
+            args.dir,
+            problems=int(args.problems),
+            queries_per_scene=int(args.queries_per_scene),
+            time_limit=float(args.time_limit),
+            urdf=args.robot,
+            srdf=args.srdf,
+            json_path=args.json,
+        )
     if args.what == "exact":
         print_exact(out, repeats, args.quick)
     elif args.what == "build":

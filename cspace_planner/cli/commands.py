@@ -1191,6 +1191,32 @@ def cmd_view(args, out) -> int:
 def cmd_bench(args, out) -> int:
     from ..bench import suite as bench
 
+    mbm_only = {
+        "DIR": args.dir,
+        "--problems": args.problems,
+        "--queries-per-scene": args.queries_per_scene,
+        "--time-limit": args.time_limit,
+        "--robot": args.robot,
+        "--srdf": args.srdf,
+        "--json": args.json,
+    }
+    if args.what == "mbm":  # the folder, robot files and output checked before any work; defaults filled in
+        if args.dir is None:
+            raise UsageError("bench mbm needs the folder of the problems (DIR)")
+        if not Path(args.dir).is_dir():
+            raise UsageError("bench mbm: %s is not a folder" % args.dir)
+        if args.arena is not None or args.interleaved:
+            raise UsageError("--arena and --interleaved go with bench plan")
+        for option, value in (("--robot", args.robot), ("--srdf", args.srdf)):
+            if value is not None and not Path(value).is_file():
+                raise UsageError("%s %s: no such file" % (option, value))
+        args.problems = 3 if args.problems is None else args.problems
+        args.queries_per_scene = 3 if args.queries_per_scene is None else args.queries_per_scene
+        args.time_limit = 10.0 if args.time_limit is None else args.time_limit
+        if args.json is not None:
+            args.json = str(check_output(args.json, "--json file", stdout_ok=False))
+    elif any(v is not None for v in mbm_only.values()):
+        raise UsageError("%s: only with bench mbm" % ", ".join(k for k, v in mbm_only.items() if v is not None))
     if args.arena is not None:
         if args.what != "plan" or args.interleaved:
             raise UsageError("--arena goes with bench plan (without --interleaved)")
@@ -1277,8 +1303,35 @@ def _register_view_info_bench(sub) -> None:
     p.add_argument("map", metavar="MAP")
     p.set_defaults(func=cmd_info)
 
-    p = sub.add_parser("bench", help="benchmarks: exact checker, map build, planning")
-    p.add_argument("what", choices=["exact", "build", "plan"])
+    p = sub.add_parser("bench", help="benchmarks: exact checker, map build, planning, MotionBenchMaker")
+    p.add_argument("what", choices=["exact", "build", "plan", "mbm"])
+    p.add_argument(
+        "dir",
+        nargs="?",
+        metavar="DIR",
+        help="mbm: a MotionBenchMaker family folder (sceneNNNN.yaml + requestNNNN.yaml) or a folder of them. "
+        "The robot is the family name's last part (box_ur5: ur5): the first ur5/ur5.urdf or ur5.urdf in the "
+        "family folder or a folder above it (MotionBenchMaker's layout: problems/box_ur5/ beside ur5/ur5.urdf), "
+        "with ur5.srdf beside it; or --robot/--srdf",
+    )
+    p.add_argument(
+        "--problems",
+        type=number_type("--problems", integer=True, minimum=1),
+        help="mbm: the first N problems of each family (default 3)",
+    )
+    p.add_argument(
+        "--queries-per-scene",
+        type=number_type("--queries-per-scene", integer=True, minimum=1),
+        help="mbm: warm queries per scene on the grown tree (default 3)",
+    )
+    p.add_argument(
+        "--time-limit",
+        type=number_type("--time-limit", positive=True, maximum=MAX_TIME_LIMIT),
+        help="mbm: planning time limit per query, s (default 10)",
+    )
+    p.add_argument("--robot", metavar="URDF", help="mbm: the robot's URDF instead of the one the family names")
+    p.add_argument("--srdf", metavar="SRDF", help="mbm: the robot's SRDF (default: the URDF's name with .srdf)")
+    p.add_argument("--json", metavar="FILE", help="mbm: also write every run as JSON to this file")
     p.add_argument(
         "--repeats",
         type=number_type("--repeats", integer=True, minimum=1),
