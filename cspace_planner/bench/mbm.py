@@ -214,14 +214,14 @@ def warm_queries(chain, exact, setup: Setup, others: list, m: int, seed: int) ->
 # -- the exact planner and VAMP ----------------------------------------------------------
 
 
-def run_exact(chain, exact, start, goal, time_limit, seed) -> tuple[str, float, bool | None]:
-    """(status, solve ms, colliding on the dense re-check) of the exact planner."""
+def run_exact(chain, exact, start, goal, time_limit, seed) -> tuple[str, float, bool | None, str]:
+    """(status, solve ms, colliding on the dense re-check, reason) of the exact planner."""
     from .plan import collides_between_checks, plan_with_exact
 
     r = plan_with_exact(chain, exact, start, goal, planner=PLANNER, time_limit=time_limit, seed=seed)
     if r.status != "exact":
-        return "failed", 1e3 * r.solve_s, None
-    return "exact", 1e3 * r.solve_s, bool(collides_between_checks(chain, exact, r.path))
+        return "failed", 1e3 * r.solve_s, None, "no exact solution within %g s" % time_limit
+    return "exact", 1e3 * r.solve_s, bool(collides_between_checks(chain, exact, r.path)), ""
 
 
 def vamp_module():
@@ -415,7 +415,8 @@ def run_product(problem: Problem, robot: Robot, setup: Setup, queries: list, tim
                 ev = lines.next(t_start + kill_after)
                 if ev is None:
                     waited = time.monotonic() - t_start + (build_s if i == 0 else 0.0)
-                    run(i, "killed", 1e3 * waited, "still running %.0f s after plan() began: killed" % kill_after)
+                    why = "still running %.0f s after plan() began: killed" % kill_after
+                    run(i, "killed", 1e3 * waited, why + (" (tree built in %.1f s)" % build_s if i == 0 else ""))
                     i += 1
                     break
                 done = ev
@@ -484,8 +485,8 @@ def bench_mbm(folder, *, problems=3, queries_per_scene=3, time_limit=10.0, urdf=
             seed = p.index
             runs = []
             for i, (a, b) in enumerate(queries):
-                status, ms, col = run_exact(chain, exact, a, b, time_limit, seed)
-                runs.append(Run(family, p.index, i, "exact", status, ms, col))
+                status, ms, col, why = run_exact(chain, exact, a, b, time_limit, seed)
+                runs.append(Run(family, p.index, i, "exact", status, ms, col, why))
             if vamp is not None:
                 env = vamp_environment(vamp, scene, family)
                 name = robot_name(family)
@@ -677,7 +678,7 @@ def _print_failures(out, res) -> None:
     lines = ["skipped %s %04d: %s" % s for s in res["skipped"]]
     seen = {}
     for r in res["runs"]:
-        if r.status != "exact" and r.method != "exact":
+        if r.status != "exact":
             k = (r.family, r.method, r.status, _short(re.sub(r"\[[^\]]*\]", "[...]", r.reason), 160))
             seen[k] = seen.get(k, 0) + 1
     for (family, method, status, reason), n in seen.items():

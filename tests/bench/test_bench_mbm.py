@@ -105,7 +105,7 @@ def test_bench_mbm_on_the_bundled_box_panda_problem(tmp_path, monkeypatch, capsy
 def test_an_invalid_start_is_skipped_and_vamp_may_be_absent(tmp_path, monkeypatch, capsys):
     """A start outside the limits is skipped (no failure); without vamp its rows are left out
     with one note."""
-    problems = mbm_folder(tmp_path, start=("position: [0, -0.785, 0, -2.356", "position: [2.95, -0.785, 0, -2.356"))
+    problems = mbm_folder(tmp_path, start=("position: [0, -0.785, 0, -2.356", "position: [3.1, -0.785, 0, -2.356"))
     monkeypatch.setattr(mbm, "vamp_module", lambda: None)
     assert main(["bench", "mbm", str(problems), "--problems", "1", "--time-limit", "1"]) == 0
     out = capsys.readouterr().out
