@@ -335,12 +335,12 @@ def child_main() -> None:
 
 
 def tree_counts(tree) -> dict:
-    """Memory, nodes kept and, over the deeper levels, rows computed and node lookups answered
+    """Memory, rows kept and, over the deeper levels, rows computed and row lookups answered
     from stored rows (hits) or computed (misses)."""
     levels = tree.stats["tree"]
     return {
         "memory": int(tree.memory),
-        "nodes": int(tree.node_count()),
+        "kept": int(tree.row_count()),
         "rows": int(sum(d["rows"] for d in levels)),
         "hits": int(sum(d["hits"] for d in levels)),
         "misses": int(sum(d["misses"] for d in levels)),
@@ -560,7 +560,7 @@ def print_mbm(out, folder, *, problems, queries_per_scene, time_limit, urdf=None
     runs = res["runs"]
     print(
         "\n| family | method | solved | skipped | median ms | mean ms | colliding on dense re-check | "
-        "tree MiB | rows / nodes | lookups from stored rows |",
+        "tree MiB | rows computed / kept | lookups from stored rows |",
         file=out,
     )
     print("|---|---|---|---|---|---|---|---|---|---|", file=out)
@@ -587,7 +587,7 @@ def print_mbm(out, folder, *, problems, queries_per_scene, time_limit, urdf=None
                     tree_txt = "%.1f" % mem
                     rows_txt = "%d / %d" % (
                         int(_median([v["rows"] for v in last.values()])),
-                        int(_median([v["nodes"] for v in last.values()])),
+                        int(_median([v["kept"] for v in last.values()])),
                     )
                 hits = sum(r.tree.get("hits", 0) for r in rs)
                 misses = sum(r.tree.get("misses", 0) for r in rs)
@@ -617,7 +617,7 @@ def print_mbm(out, folder, *, problems, queries_per_scene, time_limit, urdf=None
     print(
         "\nsolved = exact solution within the time limit, of the queries run (a plan() that returns late is a "
         "failure); median and mean over the solved ones; tree MiB: the largest tree after its scene's last query; "
-        "rows / nodes: median per scene; lookups from stored rows: node lookups of the deeper levels answered "
+        "rows computed / kept: median per scene; lookups from stored rows: row lookups of the deeper levels answered "
         "from rows already computed (tree.stats hits / (hits + misses); per level of a state, not per isValid call)",
         file=out,
     )

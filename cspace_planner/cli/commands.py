@@ -811,7 +811,7 @@ def _tree_summary(tree, out) -> None:
         % (tree.dense, format(tree.memory / 2**20, ".1f"), format(tree.memory_limit / 2**20, ".0f")),
         file=out,
     )
-    print("  %-5s %-22s %10s %12s %8s %10s" % ("level", "joint", "nodes", "rows", "free %", "time s"), file=out)
+    print("  %-5s %-22s %10s %12s %8s %10s" % ("level", "joint", "kept", "computed", "free %", "time s"), file=out)
     for lv in tree.stats["tree"]:
         cells = lv["rows"] * tree.shape[lv["level"] - 1]
         print(
@@ -947,7 +947,7 @@ def cmd_info(args, out) -> int:
 
 
 def _tree_info(args, out) -> int:
-    """``info`` of a level-tree file: its grid and build record, and the nodes it holds per level
+    """``info`` of a level-tree file: its grid and build record, and the rows it holds per level
     (read from the header; the rows are loaded only with the robot and scene)."""
     from ..engine.treefile import read_tree_header
     from ..io.mapfile import TREE_FORMAT_VERSION
@@ -978,7 +978,7 @@ def _tree_info(args, out) -> int:
     )
     for lv in head.header["payload"]["levels"]:
         k = lv["level"]
-        print("  level %d (%s): %d nodes stored" % (k, head.joint_names[k - 1], lv["nodes"]), file=out)
+        print("  level %d (%s): %d rows stored" % (k, head.joint_names[k - 1], lv["rows"]), file=out)
     return EXIT_OK
 
 

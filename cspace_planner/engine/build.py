@@ -42,6 +42,7 @@ if TYPE_CHECKING:  # for the annotations only
 log = logging.getLogger(__name__)
 
 ENGINE_VERSION = "1.1"  # recorded in every map's meta
+TREE_METHOD = 2  # a level tree's rows: recorded in its meta, part of its cache key (2: exact-distance self tables)
 MAX_JOINTS = 4
 DENSE_RESOLUTION = 64  # cells per joint of a dense map built without a resolution
 MAX_AXIS_CELLS = 1 << 20  # cells on one joint (the memory check bounds the grid as a whole)
@@ -406,8 +407,8 @@ def run_levels(chain, scene, settings: Settings, stats, progress, stop=None) -> 
     sample_cache = {}
     for k in range(1, n + 1):
         t0 = time.perf_counter()
-        near = _near_table(chain, k, settings) if settings.near_self else None
-        classes = _point_classes(chain, k, settings.rules, settings.margin, skip_owner=k - 2 if near else None)
+        near = _near_tables(chain, k, settings, gaps=(2,)) if settings.near_self else []
+        classes = _point_classes(chain, k, settings.rules, settings.margin, skip_owners={t.j for t in near})
         rows_todo = int(free_red.sum())
         level = plan_level(chain, k, lower, settings.upper, res, settings.options)
         rows_total = int(np.prod(res[: k - 1])) if k > 1 else 1
@@ -415,8 +416,8 @@ def run_levels(chain, scene, settings: Settings, stats, progress, stop=None) -> 
         hit, lstats = _evaluate_level(
             chain, scene, level, classes, free_red, reps, settings, sample_cache, rows_todo, progress
         )
-        if near is not None:  # body k against body k - 2, on the kept cells of joint k - 1
-            hit = hit | near.rows(reps[k - 2])
+        for table in near:  # body k against body k - 2, on the kept cells of joint k - 1
+            hit = hit | table.rows(reps[k - 2])
         new_free = free_red[..., None] & ~hit
         collided.append(hit & free_red[..., None])
         lstats.update(
@@ -538,16 +539,16 @@ def base_collisions(chain, scene, margin) -> list:
     return [p for p in checker.colliding_pairs(q) if p[0] in base_links or p[1] in base_links]
 
 
-def _point_classes(chain, k, rules, margin, skip_owner=None) -> list:
-    """Obstacle point classes of level k: the world (with margin) and earlier bodies (but body
-    ``skip_owner``, whose pairs a NearSelfTable answers)."""
+def _point_classes(chain, k, rules, margin, skip_owners=frozenset()) -> list:
+    """Obstacle point classes of level k: the world (with margin) and earlier bodies (but the
+    bodies ``skip_owners``, whose pairs NearSelfTables answer)."""
     body = chain.bodies[k]
     nk = len(body.collisions)
     world = _Class("world", np.ones(nk, dtype=bool), float(margin), [])
     classes = {"world": world}
     if rules is not None:
         for j, gi, mask in rules.obstacle_geometries_for(k):
-            if j == skip_owner:
+            if j in skip_owners:
                 continue
             key = "self:" + "".join("1" if m else "0" for m in mask)
             cls = classes.setdefault(key, _Class(key, np.asarray(mask, bool), 0.0, []))
@@ -670,7 +671,7 @@ class DeepLevel:
     level: Level
     rows: LevelRows | None
     constant: bool = False
-    near: NearSelfTable | None = None  # body k against body k - 2, when the rules check them
+    near: tuple[NearSelfTable, ...] = ()  # body k against the earlier bodies the rules check it with
 
 
 def deep_level(chain, scene, k: int, settings: Settings, sample_cache: dict) -> DeepLevel:
@@ -682,8 +683,8 @@ def deep_level(chain, scene, k: int, settings: Settings, sample_cache: dict) -> 
     level = plan_level(chain, k, settings.lower, settings.upper, res, options)
     if level.empty:
         return DeepLevel(k, level, None, False)
-    near = _near_table(chain, k, settings)
-    classes = _point_classes(chain, k, settings.rules, settings.margin, skip_owner=k - 2 if near else None)
+    near = tuple(_near_tables(chain, k, settings))
+    classes = _point_classes(chain, k, settings.rules, settings.margin, skip_owners={t.j for t in near})
     _default_bins(chain, level, settings)
     samples = _samples(classes, scene, level, sample_cache)
     rng = np.random.default_rng(k)
@@ -760,6 +761,7 @@ def build_tree(
         "levels": [],
         "kind": "level_tree",
         "engine_version": ENGINE_VERSION,
+        "tree_method": TREE_METHOD,
         "resolution": settings.res.tolist(),
         "dense_levels": int(dense_levels),
         "options": asdict(settings.options),
@@ -783,15 +785,19 @@ def build_tree(
     return tree
 
 
-def _near_table(chain, k: int, settings: Settings) -> NearSelfTable | None:
-    """The NearSelfTable of body k against body k - 2 when the rules check any of their pairs
-    (k >= 2 and body k has geometry), else None."""
+def _near_tables(chain, k: int, settings: Settings, gaps=None) -> list[NearSelfTable]:
+    """The NearSelfTables of body k against each earlier body j the rules check it with, for
+    k - j in ``gaps`` (default: every j <= k - 2), when body k has geometry."""
     if settings.rules is None or k < 2 or not chain.bodies[k].collisions:
-        return None
-    pairs = [(gi, mask) for j, gi, mask in settings.rules.obstacle_geometries_for(k) if j == k - 2]
-    if not pairs:
-        return None
-    return NearSelfTable(chain, k, pairs, settings.lower, settings.upper, settings.res)
+        return []
+    by_body: dict[int, list] = {}
+    for j, gi, mask in settings.rules.obstacle_geometries_for(k):
+        if j <= k - 2 and (gaps is None or k - j in gaps):
+            by_body.setdefault(j, []).append((gi, mask))
+    return [
+        NearSelfTable(chain, k, j, pairs, settings.lower, settings.upper, settings.res)
+        for j, pairs in sorted(by_body.items())
+    ]
 
 
 def make_tree(chain, scene, settings: Settings, dense_free, meta, memory_limit: int, labels=None) -> LevelTree:

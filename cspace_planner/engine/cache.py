@@ -100,10 +100,12 @@ def _make_room(path) -> None:
 def build_key(chain, scene, *, resolution, margin, self_collision, rules_digest, options=None, dense=None) -> str:
     """Content hash naming the map these inputs build (``options``: EngineOptions, None = defaults;
     ``dense``: the dense levels of a level tree, None for a dense map)."""
-    from .build import ENGINE_VERSION
+    from .build import ENGINE_VERSION, TREE_METHOD
     from .options import EngineOptions
 
-    tree = {} if dense is None else {"kind": "level_tree", "dense_levels": int(dense), "format": TREE_FORMAT_VERSION}
+    tree = {}
+    if dense is not None:
+        tree = {"kind": "level_tree", "dense_levels": int(dense), "format": TREE_FORMAT_VERSION, "method": TREE_METHOD}
     spec = {
         "robot": chain.digest(),
         "scene": scene.digest(),
@@ -225,26 +227,26 @@ def _load_entry(path, chain, scene, tree: bool):
 
 def store_grown(cached: CachedMap) -> bool:
     """Write a cached level tree back after use, when it holds rows its cache file lacks: the
-    file's own nodes (another process may have grown it meanwhile) are merged in first, and
+    file's own rows (another process may have grown it meanwhile) are merged in first, and
     the file is replaced atomically, so a concurrent reader or writer never sees a mixture
     (of two writers, the later one's rows win; the other's are computed again when needed).
     Returns True when the file was written; a cache that cannot be read or written is logged
     and left as it is. Dense maps never change: nothing to do."""
-    from .tree import LevelTree
+    from .tree import ROW_OVERHEAD, LevelTree
     from .treefile import load_tree
 
     tree, path = cached.cmap, cached.path
-    if not isinstance(tree, LevelTree) or path is None or tree.node_count() == tree.saved_nodes:
+    if not isinstance(tree, LevelTree) or path is None or tree.row_count() == tree.saved_rows:
         return False
     try:
         if _is_entry_file(path):
             try:
                 other = load_tree(path, chain=tree.chain, scene=tree.scene, memory_limit=0)
                 for k in range(tree.dense + 1, tree.ndim + 1):
-                    mine = tree.nodes(k)
-                    for parent, node in other.nodes(k).items():
-                        if parent not in mine and tree.memory + node.nbytes <= tree.memory_limit:
-                            tree.adopt(k, parent, node)
+                    mine = tree.rows(k)
+                    for prefix, row in other.rows(k).items():
+                        if prefix not in mine and tree.memory + row.nbytes + ROW_OVERHEAD <= tree.memory_limit:
+                            tree.adopt(k, prefix, row)
             except MapError as exc:
                 log.warning("%s; replacing it", exc)
         _make_room(path)

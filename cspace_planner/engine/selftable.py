@@ -1,22 +1,32 @@
-"""Near self-collision pairs of a level tree's deeper levels: body k against body k - 2.
+"""Self-collision pairs of a level tree answered by the exact distance: body k against an earlier body j.
 
-The relative pose of body k in the frame of body k - 2 depends on q_{k-1} and q_k alone
-(the joints before them move both rigidly), so whether the two touch anywhere in a cell is
-one table over (i_{k-1}, i_k), the same for every prefix. Such bodies sit close together by
-design (a wrist's links, a hand and the link before its flange): the FFT rows, whose bins
-and obstacle cover are sized for the level's whole prefix motion, would dilate the gap shut.
-The table certifies each cell instead by the exact distance at its centre. Move joint k - 1
-from the centre within its half-width h_{k-1} (joint k at its centre), then joint k within
-h_k: a point x of body k moves relative to body k - 2 by at most h_{k-1} r_{k-1}(x) +
-h_k r_k(x), r_{k-1}(x) its distance from axis k - 1 at the centre configuration and r_k(x)
-from axis k (which joint k - 1 does not change); a prismatic joint moves it by h. Body k's
-geometry is cut into chunks of about CHUNK metres (a mesh's faces by their centroids; a
-primitive is one chunk), each with its own bound (the largest r of its vertices, or of its
-box's corners: a distance to a line is largest at a vertex of a convex hull), so the part of
-a link next to the other body is dilated by its own small motion, not by the motion of the
-link's far end. A cell is free for the pair when every chunk's distance at the centre
-exceeds its bound plus DISTANCE_TOLERANCE (docs/design.md, "The level tree"). Rows of the
-table are computed on first use, per cell of joint k - 1.
+The pose of body k relative to body j (j <= k - 2) depends on the joints between them alone,
+q_{j+1} … q_k (joints 1 … j move both rigidly), so whether the two touch anywhere in a cell is
+one table over (i_{j+1}, …, i_k), the same for every prefix i_1 … i_j. The FFT rows, whose bins
+and obstacle cover are sized for the level's whole prefix motion and which dilate all of body j
+by the largest motion of any of its points, would close the gap of bodies that sit close by
+design (a wrist's links, a hand beside the forearm, a UR5's upper arm above its base). The table
+certifies each cell instead by the exact distance at a configuration inside it.
+
+The bound. From the cell's centre c, move joint j+1 to any value within its half-width h_{j+1},
+then joint j+2, …, then joint k. Moving joint i rotates everything after it rigidly about axis
+i, so a point x of body k moves relative to body j by at most h_i r_i(x), r_i(x) its distance
+from axis i with joints i+1 … k at the centre (joints before i move axis i and x together and
+do not change it); a prismatic joint moves it by h_i. Body k's geometry is cut into chunks of
+about CHUNK metres (a mesh's faces by their centroids; a primitive is one chunk), each with its
+own bound (the largest r over its box's corners: a distance to a line is largest at a vertex of
+a convex hull, and the box holds the chunk), so the part of a link next to the other body is
+dilated by its own small motion, not by the motion of the link's far end. A (sub)cell is free
+for the pair when every chunk's FCL distance at its centre exceeds its bound plus
+DISTANCE_TOLERANCE.
+
+Refinement. A cell that fails the test but whose centre does not touch, with the failing
+distance at least REFINE_FROM of its bound, is split in two along the joint whose term
+dominates the failing chunk's bound, each half tested with its own centre and half-width, and
+so on, up to REFINE_TESTS tests per cell: the cell is free when every leaf passes, and may touch
+when a leaf's centre touches, a leaf fails by more, or the budget runs out. Rows of the table
+(all cells of joint k for one cell of each of joints j+1 … k-1) are computed on first use and
+kept (docs/design.md, "The level tree").
 """
 
 from __future__ import annotations
@@ -29,18 +39,45 @@ from .levels import cell_centres, cell_widths
 
 DISTANCE_TOLERANCE = 1e-4  # m: FCL's distance for separated pairs is accurate to well below this
 CHUNK = 0.05  # m: the size of the pieces body k's meshes are cut into, each with its own motion bound
+REFINE_TESTS = 32  # exact tests one cell may spend on halving before it is called touching
+REFINE_FROM = 0.25  # a (sub)cell is halved only when the failing distance is at least this share of its bound
+PREFILTER_SIZE = 1_000_000  # chunk positions the vectorised ball prefilter holds at once
+
+_FREE, _NEAR, _TOUCH = 0, 1, 2  # a (sub)cell's test: passed, failed, its centre touches
 
 
 class Chunk:
-    """A piece of one of body k's geometries: its FCL object, its points in the geometry's frame
-    (vertices, or a primitive's box corners) and a ball holding them."""
+    """A piece of a geometry: its FCL object (a mesh piece's convex hull, see :func:`convex_of`;
+    a primitive itself), its points in the geometry's frame (vertices, or a primitive's box
+    corners), the corners of their box and a ball holding them."""
 
     def __init__(self, fcl, shape: Shape, points: np.ndarray):
-        self.obj = fcl.CollisionObject(fcl_geometry(shape), fcl.Transform())
+        hull = convex_of(fcl, points) if shape.kind is ShapeKind.MESH else None
+        self.obj = fcl.CollisionObject(hull if hull is not None else fcl_geometry(shape), fcl.Transform())
         self.points = np.c_[points, np.ones(len(points))]  # homogeneous
         lo, hi = points.min(axis=0), points.max(axis=0)
+        self.corners = np.c_[np.array(np.meshgrid(*zip(lo, hi), indexing="ij")).reshape(3, -1).T, np.ones(8)]
         self.centre = (lo + hi) / 2.0
         self.radius = float(np.linalg.norm(points - self.centre, axis=1).max())
+
+
+def convex_of(fcl, points: np.ndarray):
+    """An FCL convex polytope of the convex hull of ``points`` (None when they span no volume:
+    the piece then stays a mesh). The hull holds the piece, so its distance to anything is at
+    most the piece's and it touches whatever the piece touches: a test that passes for the
+    hull passes for the piece. GJK on a hull costs microseconds; a mesh piece of a detailed
+    mesh (thousands of faces) costs a BVH traversal."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    try:
+        hull = ConvexHull(points)
+    except (QhullError, ValueError):
+        return None
+    used, faces = np.unique(hull.simplices, return_inverse=True)
+    faces = faces.reshape(-1, 3)
+    return fcl.Convex(
+        np.ascontiguousarray(points[used], dtype=float), len(faces), np.c_[np.full(len(faces), 3), faces].reshape(-1)
+    )
 
 
 def chunks_of(fcl, shape: Shape, size: float = CHUNK) -> list[Chunk]:
@@ -64,120 +101,233 @@ def chunks_of(fcl, shape: Shape, size: float = CHUNK) -> list[Chunk]:
 
 
 class _Pack:
-    """One geometry's chunks as arrays: their points (V, 4) homogeneous, where each chunk's
-    points start, their balls' centres (C, 3) and radii (C,), and r2 (C,): each chunk's largest
-    distance from axis k (``t_ref``: the geometry's frame in F_{k-1}, at any q_k)."""
+    """Body k's chunks, all its geometries together, as arrays in F_k: their box corners (C, 8, 4)
+    and balls' centres (C, 4), homogeneous, their balls' radii (C,), and each chunk's geometry
+    (C,) with the geometries' poses (G, 4, 4)."""
 
-    def __init__(self, chunks: list[Chunk], t_ref: np.ndarray):
-        if not chunks:
-            return
-        self.points = np.concatenate([c.points for c in chunks])
-        self.starts = np.cumsum([0] + [len(c.points) for c in chunks[:-1]])
-        self.centres = np.array([c.centre for c in chunks])
+    def __init__(self, geometries, fcl):
+        per = [chunks_of(fcl, g.shape) for g in geometries]
+        self.chunks = [c for cs in per for c in cs]
+        self.geometry = np.array([gi for gi, cs in enumerate(per) for _ in cs], dtype=np.int64)
+        self.poses = np.array([g.pose for g in geometries]).reshape(-1, 4, 4)
+        pose = self.poses[self.geometry]  # (C, 4, 4)
+        self.corners = np.einsum("cij,cvj->cvi", pose, np.array([c.corners for c in self.chunks]).reshape(-1, 8, 4))
+        local = np.c_[np.array([c.centre for c in self.chunks]).reshape(-1, 3), np.ones(len(self.chunks))]
+        self.centres = np.einsum("cij,cj->ci", pose, local)
+        self.radii = np.array([c.radius for c in self.chunks])
+
+
+class _Target:
+    """A checked geometry of body j cut into chunks placed in F_j: their FCL objects, their balls'
+    centres (C, 3) and radii (C,), and the geometries of body k it is checked against."""
+
+    def __init__(self, fcl, geometry, body_k):
+        chunks = chunks_of(fcl, geometry.shape)
+        place = _transform(fcl, geometry.pose)
+        for c in chunks:
+            c.obj.setTransform(place)
+        self.objs = [c.obj for c in chunks]
+        self.centres = np.array([geometry.pose[:3, :3] @ c.centre + geometry.pose[:3, 3] for c in chunks]).reshape(
+            -1, 3
+        )
+        self.corners = np.array([c.corners @ geometry.pose.T for c in chunks]).reshape(-1, 8, 4)[..., :3]
         self.radii = np.array([c.radius for c in chunks])
-        self.r2 = np.array([np.hypot(*(t_ref[:2] @ c.points.T)).max() for c in chunks])
+        lo, hi = geometry.shape.aabb(geometry.pose)
+        self.centre = (lo + hi) / 2.0  # the whole geometry's ball, for the vectorised prefilter
+        self.radius = float(np.linalg.norm(hi - lo) / 2.0)
+        self.body_k = body_k  # (G,) bool: body k's geometries it is checked against
 
 
 class NearSelfTable:
-    """The cells (i_{k-1}, i_k) where body k may touch body k - 2 (see the module's docstring).
+    """The cells (i_{j+1}, …, i_k) where body k may touch body j (see the module's docstring).
 
     Parameters
     ----------
     chain : Chain
     k : int
-        The level (2 … n): body k against body k - 2.
+        The level (2 … n).
+    j : int
+        The earlier body (0 … k - 2).
     pairs : list of (int, (n_k,) bool)
-        Geometry ``gi`` of body k - 2 and the mask of body k's geometries it is checked
-        against (``SelfCollisionRules.obstacle_geometries_for``).
+        Geometry ``gi`` of body j and the mask of body k's geometries it is checked against
+        (``SelfCollisionRules.obstacle_geometries_for``).
     lower, upper, res : (n,) arrays
         The grid.
     """
 
-    def __init__(self, chain, k: int, pairs, lower, upper, res):
-        self.k = k
+    def __init__(self, chain, k: int, j: int, pairs, lower, upper, res):
+        if not 0 <= j <= k - 2:
+            raise ValueError("body %d is not two or more bodies before body %d" % (j, k))
+        self.k, self.j = k, j
         self.chain = chain
         fcl = self._fcl = import_fcl()
-        widths = cell_widths(lower, upper, res)
-        j1, j2 = k - 2, k - 1  # 0-based joints k - 1 and k
-        self.n_a, self.n_b = int(res[j1]), int(res[j2])
         dh = chain.dh
-        qa = cell_centres(lower[j1], widths[j1], np.arange(self.n_a))
-        qb = cell_centres(lower[j2], widths[j2], np.arange(self.n_b))
-        self._va = dh.sign[j1] * qa + (dh.d[j1] if dh.prismatic[j1] else dh.theta[j1])
-        self._vb = dh.sign[j2] * qb + (dh.d[j2] if dh.prismatic[j2] else dh.theta[j2])
-        self._h1, self._h2 = widths[j1] / 2.0, widths[j2] / 2.0
-        self._prismatic = bool(dh.prismatic[j1]), bool(dh.prismatic[j2])
-        earlier, body = chain.bodies[k - 2].collisions, chain.bodies[k].collisions
-        self._chunks = [chunks_of(fcl, g.shape) for g in body]
-        self._whole = [fcl.CollisionObject(fcl_geometry(g.shape), fcl.Transform()) for g in body]
-        self._poses_k = [g.pose for g in body]
-        t_ref = dh.joint_transform(k - 1, self._vb[0])  # F_k in F_{k-1}: r_k does not depend on q_k
-        self._packs = [_Pack(chunks, t_ref @ pose) for pose, chunks in zip(self._poses_k, self._chunks)]
-        self._pairs = []
-        for gi, mask in pairs:
-            g = earlier[gi]
-            obj = fcl.CollisionObject(fcl_geometry(g.shape), _transform(fcl, g.pose))
-            lo, hi = g.shape.aabb(g.pose)
-            self._pairs.append((obj, (lo + hi) / 2.0, float(np.linalg.norm(hi - lo) / 2.0), np.flatnonzero(mask)))
+        widths = cell_widths(lower, upper, res)
+        self.joints = np.arange(j, k)  # 0-based joints j+1 … k, the ones between the bodies
+        self.n_k = int(res[k - 1])
+        self._values = []  # per joint between: the DH variable at each cell's centre
+        for i in self.joints:
+            q = cell_centres(lower[i], widths[i], np.arange(int(res[i])))
+            self._values.append(dh.sign[i] * q + (dh.d[i] if dh.prismatic[i] else dh.theta[i]))
+        self._halves = widths[self.joints] / 2.0
+        self._prismatic = np.asarray(dh.prismatic, bool)[self.joints]
+        self._pack = _Pack(chain.bodies[k].collisions, fcl)
+        earlier = chain.bodies[j].collisions
+        self._targets = [_Target(fcl, earlier[gi], np.asarray(mask, bool)) for gi, mask in pairs]
+        for t in self._targets:
+            t.chunks = np.flatnonzero(t.body_k[self._pack.geometry])  # body k's chunks checked against it
         self._creq = fcl.CollisionRequest()
         self._dreq = fcl.DistanceRequest()
-        self._rows: dict[int, np.ndarray] = {}
+        self._rows: dict[tuple, np.ndarray] = {}
+        self.tests = 0  # exact (sub)cell tests so far
+        self.refined = 0  # cells freed by halving
 
-    def rows(self, cells) -> np.ndarray:
-        """(len(cells), N_k) bool — True where the cell (i_{k-1}, i_k) may touch, for the cells
-        ``cells`` of joint k - 1 (each row computed once)."""
-        out = np.empty((len(cells), self.n_b), dtype=bool)
-        for r, a in enumerate(cells):
-            row = self._rows.get(int(a))
+    @property
+    def key_joints(self) -> np.ndarray:
+        """The 0-based joints a row is keyed by: j+1 … k-1 (1-based)."""
+        return self.joints[:-1]
+
+    @property
+    def nbytes(self) -> int:
+        return len(self._rows) * self.n_k
+
+    def rows(self, keys) -> np.ndarray:
+        """(len(keys), N_k) bool — True where the cell may touch, for the rows ``keys`` ((R, k-j-1)
+        ints: cells of joints j+1 … k-1; a 1-D sequence when k - j = 2), each computed once."""
+        keys = np.asarray(keys, dtype=np.int64).reshape(-1, len(self.joints) - 1)
+        out = np.empty((len(keys), self.n_k), dtype=bool)
+        todo = {}
+        for r, key in enumerate(map(tuple, keys.tolist())):
+            row = self._rows.get(key)
             if row is None:
-                row = self._rows[int(a)] = self._row(int(a))
-            out[r] = row
+                todo.setdefault(key, []).append(r)
+            else:
+                out[r] = row
+        missing = list(todo)
+        batch = max(1, PREFILTER_SIZE // (self.n_k * max(len(self._pack.chunks), 1) * len(self.joints)))
+        for s in range(0, len(missing), batch):
+            part = missing[s : s + batch]
+            for key, row in zip(part, self._compute(np.array(part, dtype=np.int64).reshape(len(part), -1))):
+                row.flags.writeable = False
+                self._rows[key] = row
+                out[todo[key]] = row
         return out
 
-    def _bound(self, r1, r2):
-        """The motion bound of points at distances ``r1``, ``r2`` (arrays) from axes k - 1, k."""
-        p1, p2 = self._prismatic
-        return (self._h1 if p1 else self._h1 * r1) + (self._h2 if p2 else self._h2 * r2) + DISTANCE_TOLERANCE
+    # -- the frames of a cell ---------------------------------------------------------------
 
-    def _row(self, a: int) -> np.ndarray:
-        """Row ``a`` of the table: every cell of joint k for cell ``a`` of joint k - 1. The chunks'
-        bounds and ball tests are vectorised over the row; FCL is asked only about the chunks
-        whose ball comes within their bound of a checked geometry's ball."""
-        fcl, dh = self._fcl, self.chain.dh
-        t_a = dh.joint_transform(self.k - 2, self._va[a])  # F_{k-1} in F_{k-2}
-        t_ab = t_a @ dh.joint_transform(self.k - 1, self._vb)  # (N_k, 4, 4): F_k in F_{k-2}
-        hit = np.zeros(self.n_b, dtype=bool)
-        for gk, (pose, chunks) in enumerate(zip(self._poses_k, self._chunks)):
-            targets = [(obj, c, rad) for obj, c, rad, ks in self._pairs if gk in ks]
-            if not targets or not chunks:
-                continue
-            pack = self._packs[gk]
-            m = t_ab @ pose  # (N_k, 4, 4): the geometry's frame in F_{k-2}
-            xy = np.einsum("bij,vj->bvi", m[:, :2], pack.points)  # x, y in F_{k-2}
-            r1 = np.maximum.reduceat(np.hypot(xy[..., 0], xy[..., 1]), pack.starts, axis=1)  # (N_k, C)
-            need = self._bound(r1, pack.r2[None, :])
-            centres = np.einsum("bij,cj->bci", m[:, :3, :3], pack.centres) + m[:, None, :3, 3]  # (N_k, C, 3)
-            whole = self._whole[gk]
-            for obj, c, rad in targets:
-                near = np.linalg.norm(centres - c, axis=2) - rad - pack.radii[None, :] <= need
-                for b in np.flatnonzero(near.any(axis=1) & ~hit):
-                    cand = np.flatnonzero(near[b])
-                    place = _transform(fcl, m[b])
-                    whole.setTransform(place)
-                    if fcl.distance(whole, obj, self._dreq) > need[b, cand].max():
-                        continue  # the whole geometry is farther than any candidate chunk's bound
-                    hit[b] = self._chunks_touch(chunks, cand, place, obj, need[b])
-        return hit
+    def _suffixes(self, values) -> list:
+        """For DH variables ``values`` (one array per joint between, broadcast together): per joint
+        i between, the frame of body k in F_i, ``A_i … A_k`` (..., 4, 4); the first is F_k in F_j."""
+        dh = self.chain.dh
+        out = [None] * len(self.joints)
+        acc = None
+        for t in range(len(self.joints) - 1, -1, -1):
+            a = dh.joint_transform(int(self.joints[t]), values[t])
+            acc = a if acc is None else a @ acc
+            out[t] = acc
+        return out
 
-    def _chunks_touch(self, chunks, cand, place, obj, need) -> bool:
-        """Whether one of the chunks ``cand``, placed at ``place``, is within its bound of ``obj``."""
+    def _compute(self, keys: np.ndarray) -> np.ndarray:
+        """(R, N_k) bool — the rows ``keys``: a ball prefilter vectorised over the rows' cells,
+        then the exact test (with refinement) of the cells it leaves."""
+        r_n = len(keys)
+        values = [self._values[t][keys[:, t]][:, None] for t in range(len(self.joints) - 1)]
+        values.append(self._values[-1][None, :])
+        values = list(np.broadcast_arrays(*values))  # each (R, N_k)
+        frames = self._suffixes(values)
+        suspect = np.zeros((r_n, self.n_k), dtype=bool)
+        pack = self._pack
+        if pack.chunks:
+            # ball centres in the frame of each joint between: (m, R, N_k, C, 3)
+            centres = np.stack([np.einsum("rbij,cj->rbci", f, pack.centres)[..., :3] for f in frames])
+            reach = np.hypot(centres[..., 0], centres[..., 1]) + pack.radii  # largest distance from each axis
+            reach[self._prismatic] = 1.0  # a prismatic joint moves every point by its half-width
+            need = np.einsum("m,mrbc->rbc", self._halves, reach) + DISTANCE_TOLERANCE  # (R, N_k, C)
+            for t in self._targets:
+                c = t.chunks
+                gap = np.linalg.norm(centres[0][:, :, c] - t.centre, axis=-1) - t.radius - pack.radii[c]
+                suspect |= (gap <= need[:, :, c]).any(axis=-1)
+        out = np.zeros((r_n, self.n_k), dtype=bool)
+        for r, b in zip(*np.nonzero(suspect)):
+            vals = np.array([v[r, b] for v in values])
+            out[r, b] = not self._cell_free(vals, self._halves.copy())
+        return out
+
+    # -- one cell ---------------------------------------------------------------------------
+
+    def _cell_free(self, vals: np.ndarray, halves: np.ndarray) -> bool:
+        """Whether the cell of DH variables ``vals`` ± ``halves`` keeps the bodies apart: its test,
+        and failing that the tests of its halves (see the module's docstring)."""
+        stack = [(vals, halves)]
+        spent = 0
+        while stack:
+            v, h = stack.pop()
+            spent += 1
+            status, dominant, share = self._test(v, h)
+            if status == _TOUCH:
+                return False
+            if status == _NEAR:
+                if share < REFINE_FROM or spent + len(stack) + 2 > REFINE_TESTS:
+                    return False
+                i = int(np.argmax(dominant))
+                h = h.copy()
+                h[i] /= 2.0
+                for side in (-1.0, 1.0):
+                    w = v.copy()
+                    w[i] += side * h[i]
+                    stack.append((w, h))
+        if spent > 1:
+            self.refined += 1
+        return True
+
+    def _test(self, vals: np.ndarray, halves: np.ndarray):
+        """``(status, dominant, share)`` of the (sub)cell ``vals`` ± ``halves``: _FREE when every
+        chunk is farther from body j than its bound, _TOUCH when a chunk touches at the centre,
+        else _NEAR with ``dominant`` (m,), the terms of the failing chunk's bound per joint, and
+        ``share``, its distance over its bound."""
+        self.tests += 1
         fcl = self._fcl
-        for ci in cand:
-            o = chunks[ci].obj
-            o.setTransform(place)
-            if fcl.collide(o, obj, self._creq) or fcl.distance(o, obj, self._dreq) <= need[ci]:
-                return True
-        return False
+        frames = self._suffixes(list(vals))
+        dominant = np.zeros(len(self.joints))
+        pack = self._pack
+        if not pack.chunks:
+            return _FREE, dominant, 1.0
+        reach = np.stack([np.hypot(*np.einsum("ij,cvj->icv", f[:2], pack.corners)).max(axis=-1) for f in frames])
+        terms = np.where(self._prismatic[:, None], 1.0, reach) * halves[:, None]  # (m, C)
+        need = terms.sum(axis=0) + DISTANCE_TOLERANCE
+        in_j = frames[0]  # F_k in F_j
+        centres = (pack.centres @ in_j.T)[:, :3]
+        places = {}
+        for t in self._targets:
+            c = t.chunks
+            gap = np.linalg.norm(centres[c, None] - t.centres[None], axis=2) - pack.radii[c, None] - t.radii[None]
+            ci, ti = np.nonzero(gap <= need[c, None])
+            if len(ci) == 0:
+                continue
+            ci = c[ci]
+            # a separating-axis bound along the line of the balls' centres: the two chunks' boxes
+            # (which hold them) project onto it with this gap at least
+            box_k = (pack.corners[ci] @ in_j.T)[..., :3]  # (P, 8, 3) in F_j
+            axis = t.centres[ti] - centres[ci]
+            axis /= np.maximum(np.linalg.norm(axis, axis=1, keepdims=True), 1e-12)
+            lower = np.einsum("pvi,pi->pv", t.corners[ti], axis).min(axis=1) - np.einsum("pvi,pi->pv", box_k, axis).max(
+                axis=1
+            )
+            keep = lower <= need[ci]
+            ci, ti, lower = ci[keep], ti[keep], lower[keep]
+            for pi in np.argsort(lower, kind="stable"):
+                g = int(pack.geometry[ci[pi]])
+                place = places.get(g)
+                if place is None:
+                    place = places[g] = _transform(fcl, in_j @ pack.poses[g])
+                a, b = pack.chunks[ci[pi]].obj, t.objs[ti[pi]]
+                a.setTransform(place)
+                if fcl.collide(a, b, self._creq):
+                    return _TOUCH, dominant, 0.0
+                d = fcl.distance(a, b, self._dreq)
+                if d <= need[ci[pi]]:  # halving goes on from the first failing chunk
+                    return _NEAR, terms[:, ci[pi]], d / need[ci[pi]]
+        return _FREE, dominant, 1.0
 
 
 def _transform(fcl, m):

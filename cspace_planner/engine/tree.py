@@ -6,17 +6,18 @@ bit grid, built eagerly exactly as a dense map's levels are (``build.run_levels`
 deeper level k is planned once (``build.deep_level``: bins, profiles, spectra) and its rows
 are computed when a query first reaches them, by the same FFT row machinery, and memoised.
 
-The unit of work and storage is a *node*: a parent prefix (i_1 … i_{k-2}) of level k and all
-its rows, one per cell i_{k-1} still free through level k - 1, evaluated in one batch. A node
-holds the (N_{k-1}, N_k) bits "free through level k" of the cells (parent, i_{k-1}, i_k). A
-configuration is free when its cell is free at the dense levels and in the node of every
-deeper level on its path; every bit is certified as a dense map's is (the prefix motion of
-all k - 1 earlier joints within their cells is covered at level k), so a free cell is free
+The unit of work and storage is a *row*: a prefix (i_1 … i_{k-1}) free through level k - 1
+and its N_k bits "free through level k" of the cells (i_1 … i_{k-1}, i_k), computed when a query
+first reaches it (rows missing together are evaluated in one batch, grouped by their parent
+i_1 … i_{k-2}). A configuration is free when its cell is free at the dense levels and in the row
+of every deeper level on its path; every bit is certified as a dense map's is (the prefix motion
+of all k - 1 earlier joints within their cells is covered at level k), so a free cell is free
 throughout.
 
-Memory: nodes are memoised up to ``memory_limit`` bytes; past it, a node that is computed
-answers the query that asked for it and is not kept (``stats`` counts these). ``deepen``
-computes every node down to a given level at once (the eager mode).
+Memory: rows are memoised up to ``memory_limit`` bytes (each counted with ROW_OVERHEAD for its
+Python objects); past it, a row that is computed answers the query that asked for it and is not
+kept (``stats`` counts these). ``deepen`` computes every row down to a given level at once (the
+eager mode).
 """
 
 from __future__ import annotations
@@ -36,7 +37,8 @@ from ..io.mapfile import jsonable, tree_bytes
 from ..model.geometry import TWO_PI
 from .cmap import cell_of_values
 
-NODE_BATCH = 2048  # parents evaluated in one call when many are missing (deepen, is_free_batch)
+NODE_BATCH = 2048  # parents (i_1 … i_{k-2}) evaluated in one call when many rows are missing
+ROW_OVERHEAD = 200  # bytes counted per memoised row beyond its bits: its key, array and dict entry
 _CHUNK = 8192  # configurations per block of is_free_batch
 
 
@@ -76,14 +78,14 @@ class LevelTree:
             self._shape,
         )
         n = len(self._shape)
-        self._nodes = {k: {} for k in range(self.dense + 1, n + 1)}
+        self._rows = {k: {} for k in range(self.dense + 1, n + 1)}
         self._levels: dict = {}  # k -> build.DeepLevel, planned on first use
         self.memory_limit = int(memory_limit)
-        self.saved_nodes = 0  # the nodes of the file last written or read (save, treefile.load_tree)
+        self.saved_rows = 0  # the rows of the file last written or read (save, treefile.load_tree)
         self._memory = 0
         self._counts = {
-            k: {"nodes": 0, "rows": 0, "hits": 0, "misses": 0, "dropped": 0, "free": 0, "time_s": 0.0}
-            for k in self._nodes
+            k: {"rows": 0, "calls": 0, "hits": 0, "misses": 0, "dropped": 0, "free": 0, "time_s": 0.0}
+            for k in self._rows
         }
 
     # -- the grid -------------------------------------------------------------
@@ -151,7 +153,7 @@ class LevelTree:
             label = int(self._dense_level[cell[:d]]) if self._dense_level is not None else 0
             return label if 0 < label <= d else d
         for k in range(d + 1, self.ndim + 1):
-            if not self._node(k, cell[: k - 2])[cell[k - 2], cell[k - 1]]:
+            if not self._row(k, cell[: k - 1])[cell[k - 1]]:
                 return k
         return None
 
@@ -189,41 +191,36 @@ class LevelTree:
             rows = np.flatnonzero(alive)
             if len(rows) == 0:
                 break
-            parents, inverse = np.unique(cells[rows, : k - 2], axis=0, return_inverse=True)
+            prefixes, inverse = np.unique(cells[rows, : k - 1], axis=0, return_inverse=True)
             inverse = inverse.reshape(-1)
-            keys = [tuple(p) for p in parents.tolist()]
-            store = self._nodes[k]
+            keys = [tuple(p) for p in prefixes.tolist()]
+            store = self._rows[k]
             missing = [key for key in keys if key not in store]
             computed = self._compute(k, missing) if missing else {}
-            nodes = [store.get(key) if key in store else computed[key] for key in keys]
+            table = np.array([store[key] if key in store else computed[key] for key in keys], dtype=bool)
             counts = self._counts[k]
             counts["hits"] += len(keys) - len(missing)
             counts["misses"] += len(missing)
-            ok = np.empty(len(rows), dtype=bool)
-            a, b = cells[rows, k - 2], cells[rows, k - 1]
-            for u, node in enumerate(nodes):
-                sel = np.flatnonzero(inverse == u) if len(nodes) > 1 else np.arange(len(rows))
-                ok[sel] = node[a[sel], b[sel]]
-            alive[rows] = ok
+            alive[rows] = table[inverse, cells[rows, k - 1]]
         return alive
 
     # -- the lazy rows ----------------------------------------------------------
-    def _node(self, k: int, parent: tuple) -> np.ndarray:
-        """The (N_{k-1}, N_k) bool node of level k under ``parent`` (k - 2 cell indices),
-        computed and memoised on first use."""
-        node = self._nodes[k].get(parent)
+    def _row(self, k: int, prefix: tuple) -> np.ndarray:
+        """The (N_k,) bool row of level k under ``prefix`` (k - 1 cell indices, free through
+        level k - 1), computed and memoised on first use."""
+        row = self._rows[k].get(prefix)
         counts = self._counts[k]
-        if node is not None:
+        if row is not None:
             counts["hits"] += 1
-            return node
+            return row
         counts["misses"] += 1
-        return self._compute(k, [parent])[parent]
+        return self._compute(k, [prefix])[prefix]
 
-    def rows_free(self, k: int, parent: tuple) -> np.ndarray:
-        """(N_{k-1},) bool — the cells (parent, i_{k-1}) free through level k - 1."""
-        if k - 1 == self.dense:
-            return self._dense[parent]
-        return self._node(k - 1, parent[:-1])[parent[-1]]
+    def prefix_free(self, k: int, prefix: tuple) -> bool:
+        """Whether the prefix cell (i_1 … i_k) (``prefix``, k ints) is free through level k."""
+        if k == self.dense:
+            return bool(self._dense[prefix])
+        return bool(self._row(k, prefix[:-1])[prefix[-1]])
 
     def _level(self, k: int):
         lv = self._levels.get(k)
@@ -231,56 +228,73 @@ class LevelTree:
             lv = self._levels[k] = self._plan_level(k)
         return lv
 
-    def _compute(self, k: int, parents: list) -> dict:
-        """The nodes of level k under ``parents`` (tuples of k - 2 cell indices), evaluated in
-        batches of NODE_BATCH parents; memoised while the memory limit allows. Returns them."""
+    def _compute(self, k: int, prefixes: list) -> dict:
+        """The rows of level k under ``prefixes`` (tuples of k - 1 cell indices), evaluated by
+        parent (i_1 … i_{k-2}), NODE_BATCH parents per call; memoised while the memory limit
+        allows. Returns them."""
         t0 = time.perf_counter()
         counts = self._counts[k]
+        by_parent: dict = {}
+        for prefix in prefixes:
+            by_parent.setdefault(prefix[:-1], []).append(prefix[-1])
+        parents = list(by_parent)
         out = {}
+        store = self._rows[k]
         for s in range(0, len(parents), NODE_BATCH):
             part = parents[s : s + NODE_BATCH]
-            rows_free, free = self._evaluate(k, part)
-            counts["nodes"] += len(part)
-            counts["rows"] += int(rows_free.sum())
-            counts["free"] += int(free.sum())
-            store = self._nodes[k]
-            for p, node in zip(part, free):
-                node.flags.writeable = False
-                out[p] = node
-                if self._memory + node.nbytes <= self.memory_limit:
-                    store[p] = node
-                    self._memory += node.nbytes
-                else:
-                    counts["dropped"] += 1
+            mask = np.zeros((len(part), self._shape[k - 2]), dtype=bool)
+            for r, parent in enumerate(part):
+                cells = np.array(by_parent[parent], dtype=np.int64)
+                mask[r, cells] = [self.prefix_free(k - 1, parent + (int(i),)) for i in cells]
+            free = self._evaluate(k, part, mask)
+            counts["calls"] += 1
+            for r, parent in enumerate(part):
+                for i in by_parent[parent]:
+                    row = free[r, i].copy()
+                    row.flags.writeable = False
+                    out[parent + (i,)] = row
+                    counts["rows"] += 1
+                    counts["free"] += int(row.sum())
+                    size = row.nbytes + ROW_OVERHEAD
+                    if self._memory + size <= self.memory_limit:
+                        store[parent + (i,)] = row
+                        self._memory += size
+                    else:
+                        counts["dropped"] += 1
         counts["time_s"] += time.perf_counter() - t0
         return out
 
-    def _evaluate(self, k: int, part: list) -> tuple[np.ndarray, np.ndarray]:
-        """``(rows_free (P, N_{k-1}), free (P, N_{k-1}, N_k))`` of the nodes of level k under
-        the parents ``part``: the rows their parents left free, evaluated in one call."""
+    def _evaluate(self, k: int, part: list, mask: np.ndarray) -> np.ndarray:
+        """(P, N_{k-1}, N_k) bool — "free through level k" of the rows ``mask`` (P, N_{k-1}) of
+        the parents ``part`` (prefix cells free through level k - 1; False elsewhere), evaluated
+        in one call."""
         lv = self._level(k)
-        rows_free = np.array([self.rows_free(k, p) for p in part], dtype=bool).reshape(len(part), -1)
+        n_k = self._shape[k - 1]
         if lv.rows is None:
-            free = np.repeat(rows_free[:, :, None], self._shape[k - 1], axis=2) & (not lv.constant)
+            free = np.repeat(mask[:, :, None], n_k, axis=2) & (not lv.constant)
         else:
             idx = np.array(part, dtype=np.int64).reshape(len(part), k - 2)
             parent_q = self.lower[: k - 2] + (idx + 0.5) * self.cell_size[: k - 2]
-            hit, _ = lv.rows.evaluate_parents(parent_q, rows_free, self.lower, np.asarray(self._shape))
-            free = rows_free[:, :, None] & ~hit
-        if lv.near is not None:  # body k against body k - 2: the same table for every parent
-            used = np.flatnonzero(rows_free.any(axis=0))
-            touch = np.zeros((rows_free.shape[1], self._shape[k - 1]), dtype=bool)
-            touch[used] = lv.near.rows(used)
-            free &= ~touch[None]
-        return rows_free, free
+            hit, _ = lv.rows.evaluate_parents(parent_q, mask, self.lower, np.asarray(self._shape))
+            free = mask[:, :, None] & ~hit
+        if lv.near:  # body k against earlier bodies: tables keyed by the joints between
+            p_idx, i_idx = np.nonzero(mask)
+            idx = np.array(part, dtype=np.int64).reshape(len(part), k - 2)
+            for table in lv.near:
+                keys = np.c_[idx[p_idx, table.j :], i_idx]
+                free[p_idx, i_idx] &= ~table.rows(keys)
+        return free
 
-    def recompute(self, k: int, parent: tuple) -> np.ndarray:
-        """The node of level k under ``parent`` computed afresh (not memoised, not counted):
-        what a loaded file's stored node is compared with."""
-        return self._evaluate(k, [tuple(parent)])[1][0]
+    def recompute(self, k: int, prefix: tuple) -> np.ndarray:
+        """The row of level k under ``prefix`` computed afresh (not memoised, not counted):
+        what a loaded file's stored row is compared with."""
+        prefix = tuple(int(i) for i in prefix)
+        mask = np.zeros((1, self._shape[k - 2]), dtype=bool)
+        mask[0, prefix[-1]] = self.prefix_free(k - 1, prefix)
+        return self._evaluate(k, [prefix[:-1]], mask)[0, prefix[-1]]
 
     def deepen(self, levels: int, progress: Callable[[int, int, int], object] | None = None) -> None:
-        """Compute every node of the levels dense + 1 … ``levels`` whose parent is free (the
+        """Compute every row of the levels dense + 1 … ``levels`` whose prefix is free (the
         eager mode, for a scene that will be queried many times); ``progress(level, done,
         total)`` after each batch. BuildError for a level outside dense … n."""
         if (
@@ -290,48 +304,45 @@ class LevelTree:
         ):
             raise BuildError("levels must be an integer from %d to %d, got %r" % (self.dense, self.ndim, levels))
         for k in range(self.dense + 1, int(levels) + 1):
-            parents = self._free_parents(k)
-            store = self._nodes[k]
-            todo = [p for p in parents if p not in store]
-            for s in range(0, len(todo), NODE_BATCH):
-                self._compute(k, todo[s : s + NODE_BATCH])
+            store = self._rows[k]
+            todo = [p for p in self._free_prefixes(k) if p not in store]
+            step = NODE_BATCH * 8
+            for s in range(0, len(todo), step):
+                self._compute(k, todo[s : s + step])
                 if progress is not None:
-                    progress(k, min(s + NODE_BATCH, len(todo)), len(todo))
+                    progress(k, min(s + step, len(todo)), len(todo))
 
-    def _free_parents(self, k: int) -> list:
-        """The parents (i_1 … i_{k-2}) of level k free through level k - 2 … with a free row:
-        every prefix whose cells free through level k - 1 are not all colliding."""
+    def _free_prefixes(self, k: int) -> list:
+        """The prefixes (i_1 … i_{k-1}) free through level k - 1: the rows level k has."""
         if k - 1 == self.dense:
-            cells = np.argwhere(self._dense.reshape(self._dense.shape).any(axis=-1))
-            return [tuple(c) for c in cells.tolist()]
+            return [tuple(c) for c in np.argwhere(self._dense).tolist()]
         out = []
-        for parent, node in list(self._nodes[k - 1].items()):
-            for i in np.flatnonzero(node.any(axis=1)):
-                out.append(parent + (int(i),))
+        for prefix, row in list(self._rows[k - 1].items()):
+            out.extend(prefix + (int(i),) for i in np.flatnonzero(row))
         return out
 
     # -- the rows it holds ------------------------------------------------------
-    def nodes(self, k: int) -> dict:
-        """The memoised nodes of level k (dense < k <= n): a read-only view ``{parent (k - 2
-        ints): (N_{k-1}, N_k) bool "free through level k"}``."""
-        return MappingProxyType(self._nodes[k])
+    def rows(self, k: int) -> dict:
+        """The memoised rows of level k (dense < k <= n): a read-only view ``{prefix (k - 1
+        ints): (N_k,) bool "free through level k"}``."""
+        return MappingProxyType(self._rows[k])
 
-    def adopt(self, k: int, parent: tuple, node: np.ndarray) -> None:
-        """Keep ``node`` as the node of level k under ``parent`` (a file's rows, read back by
+    def adopt(self, k: int, prefix: tuple, row: np.ndarray) -> None:
+        """Keep ``row`` as the row of level k under ``prefix`` (a file's rows, read back by
         ``engine.treefile.load_tree``, which checks them first); counted in memory."""
-        node = np.array(node, dtype=bool)
-        node.flags.writeable = False
-        old = self._nodes[k].get(parent)
-        self._memory += node.nbytes - (old.nbytes if old is not None else 0)
-        self._nodes[k][parent] = node
+        row = np.array(row, dtype=bool).reshape(self._shape[k - 1])
+        row.flags.writeable = False
+        if prefix not in self._rows[k]:
+            self._memory += row.nbytes + ROW_OVERHEAD
+        self._rows[k][prefix] = row
 
-    def node_count(self) -> int:
-        """The number of memoised nodes, all levels together."""
-        return sum(len(store) for store in self._nodes.values())
+    def row_count(self) -> int:
+        """The number of memoised rows, all levels together."""
+        return sum(len(store) for store in self._rows.values())
 
     def to_bytes(self) -> bytes:
-        """The level-tree file's bytes (``io.mapfile.tree_bytes``, format version 3): the grid,
-        the build record, the dense levels' bits and every memoised node. MapError when
+        """The level-tree file's bytes (``io.mapfile.tree_bytes``, format version 4): the grid,
+        the build record, the dense levels' bits and every memoised row. MapError when
         ``meta`` holds something that is not JSON data."""
         header = {
             "joint_names": list(self.joint_names),
@@ -343,44 +354,44 @@ class LevelTree:
             "meta": jsonable(dict(self.meta, file=None), "LevelTree.to_bytes"),
         }
         levels = []
-        for k, store in self._nodes.items():
+        for k, store in self._rows.items():
             keys = sorted(store)
-            kb = np.array(keys, dtype="<i4").reshape(len(keys), k - 2).tobytes()
-            bb = b"".join(np.packbits(store[key].reshape(-1)).tobytes() for key in keys)
-            levels.append((k, kb, bb, len(keys)))
+            kb = np.array(keys, dtype="<i4").reshape(len(keys), k - 1).tobytes()
+            bits = np.array([store[key] for key in keys], dtype=bool).reshape(len(keys), self._shape[k - 1])
+            levels.append((k, kb, np.packbits(bits, axis=1).tobytes(), len(keys)))
         return tree_bytes(header, np.packbits(self._dense.reshape(-1)).tobytes(), levels)
 
     def save(self, path: str | os.PathLike) -> Path:
         """Write the tree file (:meth:`to_bytes`) to ``path`` atomically: a reader, or a second
         writer, sees one complete file or the other, never a mixture. Returns ``path``."""
         path = Path(path)
-        count = self.node_count()
+        count = self.row_count()
         atomic_write(path, self.to_bytes())
-        self.saved_nodes = count
+        self.saved_rows = count
         return path
 
     # -- what it holds ----------------------------------------------------------
     @property
     def memory(self) -> int:
-        """Bytes held by the memoised nodes."""
+        """Bytes counted for the memoised rows (their bits and ROW_OVERHEAD each)."""
         return self._memory
 
     @property
     def stats(self) -> dict:
         """Build statistics of the dense levels (as a dense map's, ``levels``) and, per deeper
-        level (``tree``): nodes and rows computed, hits and misses of node lookups, nodes
-        computed but not kept (memory limit), free cells among the rows computed, bytes held
-        and seconds spent."""
+        level (``tree``): rows computed and evaluation calls, hits and misses of row lookups,
+        rows computed but not kept (memory limit), free cells among the rows computed, rows
+        kept, bytes counted and seconds spent."""
         tree = []
         for k, c in self._counts.items():
-            store = self._nodes[k]
+            store = self._rows[k]
             tree.append(
                 dict(
                     c,
                     level=k,
                     joint=self.joint_names[k - 1],
                     kept=len(store),
-                    bytes=int(sum(v.nbytes for v in store.values())),
+                    bytes=len(store) * (self._shape[k - 1] + ROW_OVERHEAD),
                 )
             )
         return dict(self.meta.get("stats", {}), tree=tree, memory=self._memory, memory_limit=self.memory_limit)
@@ -392,7 +403,7 @@ class LevelTree:
         reached by queries are not a uniform sample: near obstacles they are more often
         colliding). 1 per level where no row was computed yet."""
         f = float(self._dense.mean())
-        for k in self._nodes:
+        for k in self._rows:
             c = self._counts[k]
             if c["rows"]:
                 f *= c["free"] / (c["rows"] * self._shape[k - 1])

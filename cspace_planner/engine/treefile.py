@@ -1,4 +1,4 @@
-"""Reading level-tree files back (format version 3, ``io.mapfile.tree_bytes``), and
+"""Reading level-tree files back (format version 4, ``io.mapfile.tree_bytes``), and
 ``load_map``, which reads either kind of map file.
 
 A tree file holds the dense levels and the rows computed so far; the rows a loaded tree has
@@ -6,9 +6,9 @@ not got are computed on demand, which needs the robot and the scene it was built
 tree is loaded with its chain and scene: their content hashes must be the file's, and the
 settings it records (resolution, margin, self-collision rules, engine options, dense levels)
 rebuild the same deeper levels — bins, profiles, spectra — that computed the stored rows.
-Before the stored rows are used, every node is checked against its parent (a node's free
-cells lie in rows its parent left free), and a few nodes per level, chosen by the file's
-content, are recomputed and must match bit for bit: a file from another engine version,
+Before the stored rows are used, every row is checked against the level before (its prefix
+cell must be free there), and a few rows per level, chosen by the file's content, are
+recomputed and must match bit for bit: a file from another engine version,
 or edited and resealed, is refused.
 """
 
@@ -22,12 +22,12 @@ import numpy as np
 
 from ..errors import BuildError, CSpaceError, MapError
 from ..io.mapfile import TREE_FORMAT_VERSION, file_version, read_tree_file
-from .build import ENGINE_VERSION, MAX_JOINTS, build_settings, make_tree
+from .build import ENGINE_VERSION, MAX_JOINTS, TREE_METHOD, build_settings, make_tree
 from .cmap import CSpaceMap, check_digests, check_grid, memory_budget
 from .options import EngineOptions
 from .tree import LevelTree
 
-SPOT_CHECKS = 3  # nodes per level recomputed when a tree file is loaded
+SPOT_CHECKS = 3  # rows per level recomputed when a tree file is loaded
 
 
 def load_map(path: str | os.PathLike, *, chain=None, scene=None) -> CSpaceMap | LevelTree:
@@ -87,7 +87,7 @@ def load_tree(path: str | os.PathLike, *, chain, scene, memory_limit: int | None
     MapError
         Naming the file: unreadable, not a regular file, larger than the memory budget, not a
         tree file, truncated, padded or corrupted (checksum), header values that do not make
-        a valid grid or node table, built for another robot, joints or scene, by another
+        a valid grid or row table, built for another robot, joints or scene, by another
         engine version or with settings this engine cannot rebuild, or stored rows that
         disagree with their parents or with the rows recomputed from the inputs.
     """
@@ -103,15 +103,20 @@ def load_tree(path: str | os.PathLike, *, chain, scene, memory_limit: int | None
             "%s: written by engine version %s, this is %s; rebuild the tree"
             % (where, stats.get("engine_version"), ENGINE_VERSION)
         )
+    if stats.get("tree_method") != TREE_METHOD:
+        raise MapError(
+            "%s: its rows were computed by tree method %s, this is %s; rebuild the tree"
+            % (where, stats.get("tree_method"), TREE_METHOD)
+        )
     settings = _settings(chain, scene, meta, shape, dense, where)
     limit = memory_budget() // 4 if memory_limit is None else memory_limit
     dense_free, levels = _payload(header, body, start, shape, dense, where)
     tree = make_tree(chain, scene, settings, dense_free, meta, limit)
     tree.meta["file"] = where
-    for k, keys, nodes in levels:
-        _adopt_level(tree, k, keys, nodes, where)
+    for k, keys, rows in levels:
+        _adopt_level(tree, k, keys, rows, where)
     _spot_check(tree, levels, bytes(body[-32:]) if len(body) >= 32 else bytes(body), where)
-    tree.saved_nodes = tree.node_count()
+    tree.saved_rows = tree.row_count()
     return tree
 
 
@@ -134,7 +139,7 @@ def _settings(chain, scene, meta, shape, dense, where):
 
 
 def _payload(header, body, start, shape, dense, where):
-    """The dense bits and, per deeper level, its (keys (m, k - 2) int, nodes (m, N_{k-1}, N_k)
+    """The dense bits and, per deeper level, its (keys (m, k - 1) int, rows (m, N_k)
     bool), after checking every size the header gives against the grid and the file."""
     pay = header.get("payload")
     n = len(shape)
@@ -153,52 +158,52 @@ def _payload(header, body, start, shape, dense, where):
     dense_free = np.unpackbits(np.frombuffer(data, np.uint8, count=offset), count=cells).astype(bool)
     levels = []
     for e in entries:
-        k, m = e["level"], e.get("nodes")
-        per = (shape[k - 2] * shape[k - 1] + 7) // 8
-        if isinstance(m, bool) or not isinstance(m, int) or m < 0 or e.get("keys") != m * (k - 2) * 4:
+        k, m = e["level"], e.get("rows")
+        per = (shape[k - 1] + 7) // 8
+        if isinstance(m, bool) or not isinstance(m, int) or m < 0 or e.get("keys") != m * (k - 1) * 4:
             raise MapError("%s: corrupted tree header: level %d = %.80r" % (where, k, e))
         if e.get("bits") != m * per or offset + e["keys"] + e["bits"] > len(data):
             raise MapError("%s: corrupted tree header: level %d = %.80r" % (where, k, e))
-        keys = np.frombuffer(data, "<i4", count=m * (k - 2), offset=offset).reshape(m, k - 2).astype(np.int64)
+        keys = np.frombuffer(data, "<i4", count=m * (k - 1), offset=offset).reshape(m, k - 1).astype(np.int64)
         offset += e["keys"]
         raw = np.frombuffer(data, np.uint8, count=m * per, offset=offset).reshape(m, per)
         offset += e["bits"]
-        nodes = np.unpackbits(raw, axis=1, count=shape[k - 2] * shape[k - 1]).astype(bool)
-        if m and (keys.min() < 0 or np.any(keys >= np.asarray(shape[: k - 2]))):
-            raise MapError("%s: corrupted tree file: level %d has a node outside the grid" % (where, k))
+        rows = np.unpackbits(raw, axis=1, count=shape[k - 1]).astype(bool)
+        if m and (keys.min() < 0 or np.any(keys >= np.asarray(shape[: k - 1]))):
+            raise MapError("%s: corrupted tree file: level %d has a row outside the grid" % (where, k))
         if len({tuple(r) for r in keys.tolist()}) != m:
-            raise MapError("%s: corrupted tree file: level %d lists a node twice" % (where, k))
-        levels.append((k, keys, nodes.reshape(m, shape[k - 2], shape[k - 1])))
+            raise MapError("%s: corrupted tree file: level %d lists a row twice" % (where, k))
+        levels.append((k, keys, rows.reshape(m, shape[k - 1])))
     if offset != len(data):
         raise MapError("%s: corrupted tree file (%d bytes after the last level)" % (where, len(data) - offset))
     return dense_free.reshape(shape[:dense]), levels
 
 
-def _adopt_level(tree: LevelTree, k, keys, nodes, where) -> None:
-    """Keep a level's stored nodes after checking each against its parent's free rows."""
-    for key, node in zip(keys.tolist(), nodes):
-        parent = tuple(key)
-        rows_free = tree.rows_free(k, parent)
-        if np.any(node & ~rows_free[:, None]):
+def _adopt_level(tree: LevelTree, k, keys, rows, where) -> None:
+    """Keep a level's stored rows after checking that each one's prefix is free through the
+    level before (a row of a colliding prefix is not one the tree computes)."""
+    for key, row in zip(keys.tolist(), rows):
+        prefix = tuple(key)
+        if not tree.prefix_free(k - 1, prefix):
             raise MapError(
-                "%s: corrupted tree file: level %d node %s has free cells in rows its parent collides in"
-                % (where, k, parent)
+                "%s: corrupted tree file: level %d row %s lies under a prefix cell that collides"
+                % (where, k, prefix)
             )
-        tree.adopt(k, parent, node)
+        tree.adopt(k, prefix, row)
 
 
 def _spot_check(tree: LevelTree, levels, seed_bytes: bytes, where) -> None:
-    """Recompute SPOT_CHECKS stored nodes per level (chosen by the file's last bytes) and
+    """Recompute SPOT_CHECKS stored rows per level (chosen by the file's last bytes) and
     compare them bit for bit."""
     rng = np.random.default_rng(int.from_bytes(seed_bytes[:8].ljust(8, b"\0"), "little"))
-    for k, keys, nodes in levels:
+    for k, keys, rows in levels:
         if not len(keys):
             continue
         for i in rng.choice(len(keys), size=min(SPOT_CHECKS, len(keys)), replace=False):
-            parent = tuple(keys[i].tolist())
-            again = tree.recompute(k, parent)
-            if not np.array_equal(again, nodes[i]):
+            prefix = tuple(keys[i].tolist())
+            again = tree.recompute(k, prefix)
+            if not np.array_equal(again, rows[i]):
                 raise MapError(
-                    "%s: the stored rows of level %d node %s differ from the rows this engine computes for "
-                    "the same inputs (an edited file, or another engine); rebuild the tree" % (where, k, parent)
+                    "%s: the stored row of level %d under %s differs from the row this engine computes for "
+                    "the same inputs (an edited file, or another engine); rebuild the tree" % (where, k, prefix)
                 )

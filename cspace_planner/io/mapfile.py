@@ -32,7 +32,7 @@ from ..errors import MapError
 
 MAGIC = b"CSPACEMAP\n"
 FORMAT_VERSION = 2  # a dense map
-TREE_FORMAT_VERSION = 3  # a level tree (engine.tree): its dense levels and the rows computed so far
+TREE_FORMAT_VERSION = 4  # a level tree (engine.tree): its dense levels and the rows computed so far
 _DIGEST_LEN = 32  # the SHA-256 that ends the file
 
 MAX_HEADER = 64 << 20  # bytes: a map header is a few kB of JSON; a longer one is refused unread
@@ -349,17 +349,17 @@ def tree_bytes(header: dict, dense_bits: bytes, levels: list) -> bytes:
 
         MAGIC, uint32 version, uint64 header length, header JSON
         the dense levels' free bits, packed (C order)
-        per deeper level, in order: its node keys (int32 little-endian, nodes x (k - 2)), then
-        its nodes' bits (each node's (N_{k-1}, N_k) bits packed on their own, C order)
+        per deeper level, in order: its row keys (int32 little-endian, rows x (k - 1): the
+        prefix cells), then its rows' bits (each row's N_k bits packed on their own)
         SHA-256 of everything before it
 
-    ``levels``: per deeper level, ``(k, keys bytes, bits bytes, node count)``; the header's
+    ``levels``: per deeper level, ``(k, keys bytes, bits bytes, row count)``; the header's
     ``payload`` (sizes) is set here."""
     header = dict(
         header,
         payload={
             "dense_bits": len(dense_bits),
-            "levels": [{"level": k, "nodes": m, "keys": len(kb), "bits": len(bb)} for k, kb, bb, m in levels],
+            "levels": [{"level": k, "rows": m, "keys": len(kb), "bits": len(bb)} for k, kb, bb, m in levels],
         },
     )
     head = json.dumps(header, sort_keys=True, allow_nan=False).encode()

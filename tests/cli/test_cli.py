@@ -1109,7 +1109,7 @@ def test_a_path_file_must_be_a_bounded_regular_file(tmp_path, capsys):
 
 def test_check_on_six_joints_answers_from_a_level_tree_that_grows_in_the_cache(capsys, tmp_path, monkeypatch):
     """Six active joints: the map is a level tree (no --fix needed). A configuration the exact
-    checker finds colliding is never free in it; the tree is cached as a format-3 file, reused
+    checker finds colliding is never free in it; the tree is cached as a format-4 file, reused
     and grown by the next query, and ``info`` reads it; --no-map gives the exact verdict alone."""
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
     into_floor = "0.7 -1.3 0 -2.4 -0.1 0.2"  # the wrist in the floor: colliding
@@ -1117,14 +1117,14 @@ def test_check_on_six_joints_answers_from_a_level_tree_that_grows_in_the_cache(c
     assert code == 0 and "exact: IN COLLISION" in out, (out, err)
     assert "map:   not free" in out and "level tree, built" in out, out
     (entry,) = tmp_path.rglob("*.cspace")
-    assert entry.read_bytes()[10:14] == (3).to_bytes(4, "little")  # format version 3
+    assert entry.read_bytes()[10:14] == (4).to_bytes(4, "little")  # format version 4
     code, out, err = run(["check", "arm6", "--scene", "shelf", "--q", "0.1 0.2 0.3 0.1 0.5 0.2"], capsys)
     assert code == 0 and "level tree, reused" in out, (out, err)
     verdict = [line for line in out.splitlines() if line.startswith("map:")][0]
     if "exact: IN COLLISION" in out:
         assert "not free" in verdict
     code, out, err = run(["info", str(entry)], capsys)
-    assert code == 0 and "format 3 (level tree)" in out and "levels 1-3 dense" in out, (out, err)
+    assert code == 0 and "format 4 (level tree)" in out and "levels 1-3 dense" in out, (out, err)
     assert "level 6 (joint_6)" in out
     code, out, err = run(["check", "arm6", "--scene", "shelf", "--q", "0 0 0 0 0 0", "--no-map"], capsys)
     assert code == 0 and "exact:" in out and "map:" not in out, err

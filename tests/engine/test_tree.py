@@ -10,7 +10,7 @@ so they lie on the C-obstacle boundary next to the tree's free cells). Each run 
 line: the samples per kind, the free fractions (tree / exact), how many samples every level said
 free for (all n levels consulted) and the level that refused the others.
 
-Besides: a tree queried lazily (batch and single queries, in different orders) holds the nodes
+Besides: a tree queried lazily (batch and single queries, in different orders) holds the rows
 an eagerly deepened one holds, bit for bit; a 3-joint tree against the dense map; the tree's own
 arguments; a memory limit of 0; the MotionBenchMaker UR5 and Panda (mesh geometry).
 """
@@ -27,7 +27,7 @@ from scene_factory import random_scene
 from tree_checks import MBM, Colliding, certify, collision_only_urdf
 
 from cspace_planner import BuildError, ExactChecker, build_cspace, load_robot, load_scene
-from cspace_planner.engine.tree import LevelTree
+from cspace_planner.engine.tree import ROW_OVERHEAD, LevelTree
 
 ARM6_SRDF = ROBOTS / "arm6.srdf"
 # arm6 grids: joints 4 and 5 need about 20 cells or more, joint 6 about 40, before level 6 frees
@@ -206,12 +206,12 @@ def _queries_reaching_deep_levels(tree, m, rng):
 
 LAZY_CASES = {
     # 6 joints, self-collision off, four primitives: every level has free cells at this grid;
-    # full deepening computes ~10k nodes in ~10 s
+    # full deepening computes ~10k nodes' rows in ~10 s
     "no-self": dict(resolution=(32, 16, 16, 16, 16, 16), self_collision=False, scene="random-sparse"),
-    # the shelf with the SRDF's self-collision pairs (near tables, earlier bodies' relative motion):
-    # levels 4 and 5 computed, level 5 leaves nothing free at this grid
-    "self": dict(resolution=(24, 16, 32, 24, 16, 16), srdf=ARM6_SRDF, scene="shelf.yaml"),
-    # as "no-self" on a coarser grid: ~1400 nodes in ~1 s
+    # the shelf with the SRDF's self-collision pairs (the exact-distance tables of every checked
+    # pair, earlier bodies' relative motion): full deepening computes ~90k rows in ~35 s
+    "self": dict(resolution=(24, 16, 32, 8, 6, 6), srdf=ARM6_SRDF, scene="shelf.yaml"),
+    # as "no-self" on a coarser grid: about a second
     "small": dict(resolution=(24, 16, 16, 12, 12, 12), self_collision=False, scene="random-sparse"),
 }
 
@@ -227,16 +227,16 @@ def _lazy_case(name):
 
 
 @pytest.mark.parametrize("name", ["no-self", "self"])
-def test_lazy_queries_give_the_eager_nodes(name):
+def test_lazy_queries_give_the_eager_rows(name):
     chain, scene, kw = _lazy_case(name)
     eager = build_cspace(chain, scene, eager_levels=6, **kw)
-    computed = {r["level"]: r["nodes"] for r in eager.stats["tree"]}
-    assert sum(computed.values()) == eager.node_count() > 0
+    computed = {r["level"]: r["rows"] for r in eager.stats["tree"]}
+    assert sum(computed.values()) == eager.row_count() > 0
     rng = np.random.default_rng(len(name))
     Q = _queries_reaching_deep_levels(eager, 3000, rng)
     want = eager.is_free_batch(Q)
-    # the eager tree had every node the queries reach: nothing computed afresh
-    assert {r["level"]: r["nodes"] for r in eager.stats["tree"]} == computed
+    # the eager tree had every row the queries reach: nothing computed afresh
+    assert {r["level"]: r["rows"] for r in eager.stats["tree"]} == computed
 
     # lazy A: a batch in one order, then single queries (list, array) in the reverse order
     lazy_a = build_cspace(chain, scene, **kw)
@@ -258,30 +258,30 @@ def test_lazy_queries_give_the_eager_nodes(name):
     assert np.array_equal(single, want[singles])
     assert want.sum() > 0 or name == "self"
 
-    # every node a lazy tree computed is the eager tree's, bit for bit (LevelTree.nodes)
+    # every row a lazy tree computed is the eager tree's, bit for bit (LevelTree.rows)
     for lazy in (lazy_a, lazy_b):
         for k in range(lazy.dense + 1, lazy.ndim + 1):
-            mine, ref = lazy.nodes(k), eager.nodes(k)
+            mine, ref = lazy.rows(k), eager.rows(k)
             assert set(mine) <= set(ref)
-            for parent, node in mine.items():
-                assert np.array_equal(node, ref[parent]), "level %d node %s differs" % (k, parent)
-        assert 0 < lazy.node_count() < eager.node_count()
+            for prefix, row in mine.items():
+                assert np.array_equal(row, ref[prefix]), "level %d row %s differs" % (k, prefix)
+        assert 0 < lazy.row_count() < eager.row_count()
 
-    # cell_free over random cells and over every cell under the nodes the lazy trees touched
+    # cell_free over random cells and over cells beside the rows the lazy trees touched
     cells = np.column_stack([rng.integers(0, n, 2000) for n in eager.shape])
     k6 = eager.ndim
-    for parent in list(lazy_a.nodes(k6))[:40]:
+    for prefix in list(lazy_a.rows(k6))[:40]:
         for a in range(eager.shape[k6 - 2]):
-            cells = np.vstack([cells, [list(parent) + [a, rng.integers(eager.shape[k6 - 1])]]])
+            cells = np.vstack([cells, [list(prefix[:-1]) + [a, rng.integers(eager.shape[k6 - 1])]]])
     fresh = build_cspace(chain, scene, **kw)
     for c in cells.tolist():
         assert fresh.cell_free(c) == eager.cell_free(c), c
 
-    # one parent on its own (LevelTree.recompute) against the nodes computed in batches of 2048
+    # one row on its own (LevelTree.recompute) against the rows computed in batches
     for k in range(eager.dense + 1, eager.ndim + 1):
-        nodes = eager.nodes(k)
-        for parent in list(nodes)[:: max(1, len(nodes) // 25)]:
-            assert np.array_equal(eager.recompute(k, parent), nodes[parent]), (k, parent)
+        rows = eager.rows(k)
+        for prefix in list(rows)[:: max(1, len(rows) // 25)]:
+            assert np.array_equal(eager.recompute(k, prefix), rows[prefix]), (k, prefix)
 
 
 def test_deepen_in_steps_and_twice_changes_nothing():
@@ -293,9 +293,9 @@ def test_deepen_in_steps_and_twice_changes_nothing():
         steps.deepen(level, progress=lambda *a: calls.append(a))
     assert {c[0] for c in calls} == {4, 5, 6} and all(done <= total for _, done, total in calls)
     for k in range(4, 7):
-        assert set(steps.nodes(k)) == set(once.nodes(k))
-        for parent, node in once.nodes(k).items():
-            assert np.array_equal(steps.nodes(k)[parent], node)
+        assert set(steps.rows(k)) == set(once.rows(k))
+        for prefix, row in once.rows(k).items():
+            assert np.array_equal(steps.rows(k)[prefix], row)
 
 
 # -- 3. three joints: the tree against the dense map ------------------------------------------
@@ -396,7 +396,7 @@ def test_tree_arguments_in_range():
         tree = build_cspace(chain, scene, resolution=8, dense_levels=dense)
         assert tree.dense == int(dense) and tree.dense_free.shape == (8,) * int(dense)
     tree = build_cspace(chain, scene, resolution=8, eager_levels=3)  # the dense levels: nothing to deepen
-    assert tree.node_count() == 0
+    assert tree.row_count() == 0
     for limit in (0, 7, np.int64(1 << 20)):
         assert build_cspace(chain, scene, resolution=8, memory_limit=limit).memory_limit == int(limit)
     paper = load_robot(ROBOTS / "paper_arm.urdf")
@@ -424,15 +424,15 @@ def test_memory_limit_zero_keeps_nothing_and_answers_the_same(eager):
     assert np.array_equal(none.is_free_batch(Q), want)
     assert [none.is_free(q) for q in Q[:60]] == want[:60].tolist()
     stats = none.stats
-    assert none.memory == 0 and none.node_count() == 0 and stats["memory"] == 0 and stats["memory_limit"] == 0
+    assert none.memory == 0 and none.row_count() == 0 and stats["memory"] == 0 and stats["memory_limit"] == 0
     for level in stats["tree"]:
         assert level["kept"] == 0 and level["bytes"] == 0
-        assert level["dropped"] == level["nodes"] > 0, level
-    # a limit of a few nodes: some kept, the rest dropped, the same answers
-    node_bytes = 12 * 12  # a (N_{k-1}, N_k) bool node of levels 5 and 6 (level 4: 16 x 12)
-    some = build_cspace(chain, scene, memory_limit=10 * node_bytes, **kw)
+        assert level["dropped"] == level["rows"] > 0, level
+    # a limit of a few rows: some kept, the rest dropped, the same answers
+    row_bytes = 12 + ROW_OVERHEAD  # a row of N_k = 12 cells, with its Python objects
+    some = build_cspace(chain, scene, memory_limit=10 * row_bytes, **kw)
     assert np.array_equal(some.is_free_batch(Q), want)
-    assert some.memory <= 10 * node_bytes and 0 < some.node_count() <= 10
+    assert some.memory <= 10 * row_bytes and 0 < some.row_count() <= 10
     assert sum(level["dropped"] for level in some.stats["tree"]) > 0
 
 
@@ -472,11 +472,11 @@ def test_mbm_urdf_needs_its_visual_meshes():
 
 
 # per robot: its scene and the grid of each mode. UR5: its SRDF leaves pairs checked that sit
-# within 1-5 cm of each other at every configuration (base - upper arm 6-17 mm and forearm -
-# wrist_2 14-15 mm: near tables, which need 48 cells on joints 1-2 and 4-5; forearm - wrist_3 /
-# FT sensor about 5 cm, two bodies apart: FFT rows); with the SRDF the tree is certified but
-# level 6 frees no cell at any grid a test can afford (docs/design.md, section 11, "Limits"), so
-# its free cells are tested without self-collision. Panda: its SRDF's tree has free cells here.
+# within 1-5 cm of each other at every configuration (base - upper arm 6-17 mm, forearm - wrist_2
+# 14-15 mm, forearm - wrist_3 / FT sensor about 5 cm): the exact-distance tables certify them
+# (engine.selftable), with halving where the gap is narrow. The exhaustive run tests the UR5
+# against the obstacles alone (its tables' first rows cost too much for 50k samples in a test),
+# the quick run with its SRDF too. Panda: with its SRDF.
 MBM_ROBOTS = {
     "ur5": dict(
         scene="box_ur5_scene0001.yaml",
@@ -510,7 +510,7 @@ def _mbm_case(mbm_urdfs, name, mode, scene_name):
     return chain, tree, exact, built
 
 
-@pytest.mark.parametrize("name,mode", [("ur5", "obstacles"), ("panda", "srdf")])
+@pytest.mark.parametrize("name,mode", [("ur5", "obstacles"), ("ur5", "srdf"), ("panda", "srdf")])
 def test_mbm_robot_tree_is_certified_quick(mbm_urdfs, name, mode, capsys):
     chain, tree, exact, built = _mbm_case(mbm_urdfs, name, mode, MBM_ROBOTS[name]["scene"])
     rng = np.random.default_rng(sum(map(ord, name + mode)))
@@ -554,10 +554,7 @@ def test_mbm_robot_tree_is_certified_exhaustive(mbm_urdfs, name, mode, scenes, n
         )
         report(capsys, out, "; grid %s, build %.1fs" % ("x".join(map(str, tree.shape)), built))
         assert_no_miss(out)
-        if mode == "srdf" and name == "ur5":
-            assert out.reached[tree.ndim] > 0  # level 6 consulted (it refuses every cell there)
-        else:
-            assert_reaches_every_level(out, tree, deep_refusals=False)
+        assert_reaches_every_level(out, tree, deep_refusals=False)
 
 
 def test_arm6_without_its_srdf_wrist_pairs(capsys):
