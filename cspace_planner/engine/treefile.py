@@ -186,8 +186,7 @@ def _adopt_level(tree: LevelTree, k, keys, rows, where) -> None:
         prefix = tuple(key)
         if not tree.prefix_free(k - 1, prefix):
             raise MapError(
-                "%s: corrupted tree file: level %d row %s lies under a prefix cell that collides"
-                % (where, k, prefix)
+                "%s: corrupted tree file: level %d row %s lies under a prefix cell that collides" % (where, k, prefix)
             )
         tree.adopt(k, prefix, row)
 
