@@ -132,9 +132,6 @@ class _Target:
         )
         self.corners = np.array([c.corners @ geometry.pose.T for c in chunks]).reshape(-1, 8, 4)[..., :3]
         self.radii = np.array([c.radius for c in chunks])
-        lo, hi = geometry.shape.aabb(geometry.pose)
-        self.centre = (lo + hi) / 2.0  # the whole geometry's ball, for the vectorised prefilter
-        self.radius = float(np.linalg.norm(hi - lo) / 2.0)
         self.body_k = body_k  # (G,) bool: body k's geometries it is checked against
 
 
@@ -228,8 +225,9 @@ class NearSelfTable:
         return out
 
     def _compute(self, keys: np.ndarray) -> np.ndarray:
-        """(R, N_k) bool — the rows ``keys``: a ball prefilter vectorised over the rows' cells,
-        then the exact test (with refinement) of the cells it leaves."""
+        """(R, N_k) bool — the rows ``keys``: a prefilter of chunk balls against the target's chunk
+        balls vectorised over the rows' cells, then the exact test (with refinement) of the cells
+        it leaves."""
         r_n = len(keys)
         values = [self._values[t][keys[:, t]][:, None] for t in range(len(self.joints) - 1)]
         values.append(self._values[-1][None, :])
@@ -245,8 +243,11 @@ class NearSelfTable:
             need = np.einsum("m,mrbc->rbc", self._halves, reach) + DISTANCE_TOLERANCE  # (R, N_k, C)
             for t in self._targets:
                 c = t.chunks
-                gap = np.linalg.norm(centres[0][:, :, c] - t.centre, axis=-1) - t.radius - pack.radii[c]
-                suspect |= (gap <= need[:, :, c]).any(axis=-1)
+                near_c = centres[0][:, :, c]  # (R, N_k, C_t-checked, 3)
+                slack = need[:, :, c] + pack.radii[c]
+                for centre, radius in zip(t.centres, t.radii):  # the target's chunk balls
+                    gap = np.linalg.norm(near_c - centre, axis=-1) - radius
+                    suspect |= (gap <= slack).any(axis=-1)
         out = np.zeros((r_n, self.n_k), dtype=bool)
         for r, b in zip(*np.nonzero(suspect)):
             vals = np.array([v[r, b] for v in values])
