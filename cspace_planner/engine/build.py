@@ -42,6 +42,7 @@ if TYPE_CHECKING:  # for the annotations only
 log = logging.getLogger(__name__)
 
 ENGINE_VERSION = "1.1"  # recorded in every map's meta
+NEAR_GAP = 3  # a tree's deeper levels: pairs of bodies at most this many joints apart go to exact-distance tables
 TREE_METHOD = 2  # a level tree's rows: recorded in its meta, part of its cache key (2: exact-distance self tables)
 MAX_JOINTS = 4
 DENSE_RESOLUTION = 64  # cells per joint of a dense map built without a resolution
@@ -683,7 +684,7 @@ def deep_level(chain, scene, k: int, settings: Settings, sample_cache: dict) -> 
     level = plan_level(chain, k, settings.lower, settings.upper, res, options)
     if level.empty:
         return DeepLevel(k, level, None, False)
-    near = tuple(_near_tables(chain, k, settings))
+    near = tuple(_near_tables(chain, k, settings, gaps=range(2, NEAR_GAP + 1)))
     classes = _point_classes(chain, k, settings.rules, settings.margin, skip_owners={t.j for t in near})
     _default_bins(chain, level, settings)
     samples = _samples(classes, scene, level, sample_cache)
@@ -787,7 +788,10 @@ def build_tree(
 
 def _near_tables(chain, k: int, settings: Settings, gaps=None) -> list[NearSelfTable]:
     """The NearSelfTables of body k against each earlier body j the rules check it with, for
-    k - j in ``gaps`` (default: every j <= k - 2), when body k has geometry."""
+    k - j in ``gaps`` (default: every j <= k - 2), when body k has geometry. The deeper levels of
+    a tree use them for k - j <= NEAR_GAP: bodies a few joints apart are the ones that sit close
+    by design, where the FFT rows' dilation closes the gap; bodies farther apart rarely come
+    close, and their table rows would cost exact tests wherever their reach overlaps."""
     if settings.rules is None or k < 2 or not chain.bodies[k].collisions:
         return []
     by_body: dict[int, list] = {}

@@ -12,12 +12,14 @@ The bound. From the cell's centre c, move joint j+1 to any value within its half
 then joint j+2, …, then joint k. Moving joint i rotates everything after it rigidly about axis
 i, so a point x of body k moves relative to body j by at most h_i r_i(x), r_i(x) its distance
 from axis i with joints i+1 … k at the centre (joints before i move axis i and x together and
-do not change it); a prismatic joint moves it by h_i. Body k's geometry is cut into chunks of
-about CHUNK metres (a mesh's faces by their centroids; a primitive is one chunk), each with its
+do not change it); a prismatic joint moves it by h_i. Both bodies' geometry is cut into chunks of
+about CHUNK metres (a mesh's faces by their centroids, pieces of more than CHUNK_FACES faces cut
+finer; a primitive is one chunk), each of body k's with its
 own bound (the largest r over its box's corners: a distance to a line is largest at a vertex of
 a convex hull, and the box holds the chunk), so the part of a link next to the other body is
 dilated by its own small motion, not by the motion of the link's far end. A (sub)cell is free
-for the pair when every chunk's FCL distance at its centre exceeds its bound plus
+for the pair when, at its centre, the FCL distance of every pair of chunks (triangle to triangle
+for mesh pieces, as the exact checker measures) exceeds the body-k chunk's bound plus
 DISTANCE_TOLERANCE.
 
 Refinement. A cell that fails the test but whose centre does not touch, with the failing
@@ -38,7 +40,9 @@ from ..model.geometry import Shape, ShapeKind
 from .levels import cell_centres, cell_widths
 
 DISTANCE_TOLERANCE = 1e-4  # m: FCL's distance for separated pairs is accurate to well below this
-CHUNK = 0.05  # m: the size of the pieces body k's meshes are cut into, each with its own motion bound
+CHUNK = 0.05  # m: the size of the pieces meshes are cut into, each with its own motion bound
+CHUNK_FACES = 256  # a piece of more faces is cut again, by cubes of half the size ...
+MIN_CHUNK = 0.005  # m: ... down to this size
 REFINE_TESTS = 32  # exact tests one cell may spend on halving before it is called touching
 REFINE_FROM = 0.25  # a (sub)cell is halved only when the failing distance is at least this share of its bound
 PREFILTER_SIZE = 1_000_000  # chunk positions the vectorised ball prefilter holds at once
@@ -47,13 +51,13 @@ _FREE, _NEAR, _TOUCH = 0, 1, 2  # a (sub)cell's test: passed, failed, its centre
 
 
 class Chunk:
-    """A piece of a geometry: its FCL object (a mesh piece's convex hull, see :func:`convex_of`;
-    a primitive itself), its points in the geometry's frame (vertices, or a primitive's box
-    corners), the corners of their box and a ball holding them."""
+    """A piece of a geometry: its FCL object (a mesh piece as a mesh of its own faces, whose
+    distances FCL computes triangle by triangle, as the exact checker's; a primitive itself),
+    its points in the geometry's frame (vertices, or a primitive's box corners), the corners of
+    their box and a ball holding them."""
 
     def __init__(self, fcl, shape: Shape, points: np.ndarray):
-        hull = convex_of(fcl, points) if shape.kind is ShapeKind.MESH else None
-        self.obj = fcl.CollisionObject(hull if hull is not None else fcl_geometry(shape), fcl.Transform())
+        self.obj = fcl.CollisionObject(fcl_geometry(shape), fcl.Transform())
         self.points = np.c_[points, np.ones(len(points))]  # homogeneous
         lo, hi = points.min(axis=0), points.max(axis=0)
         self.corners = np.c_[np.array(np.meshgrid(*zip(lo, hi), indexing="ij")).reshape(3, -1).T, np.ones(8)]
@@ -61,28 +65,10 @@ class Chunk:
         self.radius = float(np.linalg.norm(points - self.centre, axis=1).max())
 
 
-def convex_of(fcl, points: np.ndarray):
-    """An FCL convex polytope of the convex hull of ``points`` (None when they span no volume:
-    the piece then stays a mesh). The hull holds the piece, so its distance to anything is at
-    most the piece's and it touches whatever the piece touches: a test that passes for the
-    hull passes for the piece. GJK on a hull costs microseconds; a mesh piece of a detailed
-    mesh (thousands of faces) costs a BVH traversal."""
-    from scipy.spatial import ConvexHull, QhullError
-
-    try:
-        hull = ConvexHull(points)
-    except (QhullError, ValueError):
-        return None
-    used, faces = np.unique(hull.simplices, return_inverse=True)
-    faces = faces.reshape(-1, 3)
-    return fcl.Convex(
-        np.ascontiguousarray(points[used], dtype=float), len(faces), np.c_[np.full(len(faces), 3), faces].reshape(-1)
-    )
-
-
-def chunks_of(fcl, shape: Shape, size: float = CHUNK) -> list[Chunk]:
+def chunks_of(fcl, shape: Shape, size: float = CHUNK, max_faces: int = CHUNK_FACES) -> list[Chunk]:
     """``shape`` cut into chunks: a mesh's faces grouped by the cube of ``size`` their centroid
-    lies in, each group a mesh of its own; a primitive whole, with its box's 8 corners."""
+    lies in, a group of more than ``max_faces`` faces cut again by cubes of half the size (down
+    to MIN_CHUNK), each group a mesh of its own; a primitive whole, with its box's 8 corners."""
     if shape.kind is not ShapeKind.MESH:
         lo, hi = shape.aabb(np.eye(4))
         corners = np.array(np.meshgrid(*zip(lo, hi), indexing="ij")).reshape(3, -1).T
@@ -90,13 +76,20 @@ def chunks_of(fcl, shape: Shape, size: float = CHUNK) -> list[Chunk]:
     v, f = np.asarray(shape.vertices, float), np.asarray(shape.faces, np.int64)
     if len(f) == 0:
         return []
-    cube = np.floor(v[f].mean(axis=1) / size).astype(np.int64)
-    _, group = np.unique(cube, axis=0, return_inverse=True)
     out = []
-    for g in range(int(group.max()) + 1):
-        faces = f[group.reshape(-1) == g]
-        used, local = np.unique(faces, return_inverse=True)
-        out.append(Chunk(fcl, Shape.mesh(v[used], local.reshape(-1, 3)), v[used]))
+    todo = [(f, size)]
+    while todo:
+        faces, edge = todo.pop()
+        cube = np.floor(v[faces].mean(axis=1) / edge).astype(np.int64)
+        _, group = np.unique(cube, axis=0, return_inverse=True)
+        group = group.reshape(-1)
+        for g in range(int(group.max()) + 1):
+            part = faces[group == g]
+            if len(part) > max_faces and edge / 2.0 >= MIN_CHUNK:
+                todo.append((part, edge / 2.0))
+                continue
+            used, local = np.unique(part, return_inverse=True)
+            out.append(Chunk(fcl, Shape.mesh(v[used], local.reshape(-1, 3)), v[used]))
     return out
 
 

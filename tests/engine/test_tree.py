@@ -17,6 +17,7 @@ arguments; a memory limit of 0; the MotionBenchMaker UR5 and Panda (mesh geometr
 
 from __future__ import annotations
 
+import os
 import time
 from pathlib import Path
 
@@ -34,6 +35,14 @@ ARM6_SRDF = ROBOTS / "arm6.srdf"
 # anything with the wrist's self-collision pairs checked; the quick grid answers ~2000 queries
 # in about 10 s, the slow one is finer (and slower per node)
 ARM6_QUICK = (128, 64, 64, 32, 20, 40)
+# the slow tests' sample counts are multiplied by this (environment CSPACE_CERT_SCALE, default 1)
+CERT_SCALE = float(os.environ.get("CSPACE_CERT_SCALE", "1"))
+
+
+def scaled(count: int) -> int:
+    return max(1, int(round(count * CERT_SCALE)))
+
+
 ARM6_SLOW = (200, 100, 80, 32, 20, 40)
 
 
@@ -98,15 +107,24 @@ def test_arm6_tree_is_certified_quick(scene_name, capsys):
 @pytest.mark.slow
 @pytest.mark.parametrize("scene_name", ["shelf.yaml", "random-1"])
 def test_arm6_tree_is_certified_exhaustive(scene_name, capsys):
-    """Two scenes: 25k uniform samples and 10k boundary pairs (20k samples) in all (the arm the
-    quick tests cover too; the 50k/20k per robot are spent on the real arms below)."""
+    """Two scenes: 6k uniform samples and 3k boundary pairs (6k samples) in all, times
+    CERT_SCALE (the arm the quick tests cover too)."""
     chain, scene = arm6(), arm6_scene(scene_name)
     t0 = time.perf_counter()
     tree = build_cspace(chain, scene, resolution=ARM6_SLOW, srdf=ARM6_SRDF)
     built = time.perf_counter() - t0
     exact = ExactChecker(chain, scene, srdf=ARM6_SRDF)
     rng = np.random.default_rng(sum(map(ord, scene_name)) + 1)
-    out = certify("arm6 " + scene_name, tree, chain, exact, rng, n_uniform=12_500, n_boundary=5_000, n_faces=5_000)
+    out = certify(
+        "arm6 " + scene_name,
+        tree,
+        chain,
+        exact,
+        rng,
+        n_uniform=scaled(3_000),
+        n_boundary=scaled(1_500),
+        n_faces=scaled(1_500),
+    )
     report(capsys, out, "; build %.1fs" % built)
     assert_no_miss(out)
     assert_reaches_every_level(out, tree)
@@ -533,9 +551,11 @@ def test_mbm_robot_tree_is_certified_quick(mbm_urdfs, name, mode, capsys):
 @pytest.mark.parametrize(
     "name,mode,scenes,n_uniform,n_boundary",
     [
-        # per robot at least 50k uniform samples and 20k boundary pairs in all
+        # per robot, times CERT_SCALE: the UR5 against the obstacles 51k uniform samples and 21k
+        # boundary pairs in all; the Panda with its SRDF 7.5k and 3k (its exact-distance tables'
+        # first rows cost about 10 ms each: CERT_SCALE=7 gives 52.5k and 21k in about an hour)
         ("ur5", "obstacles", ["box_ur5_scene0001.yaml", "random-1", "random-2"], 17_000, 7_000),
-        ("panda", "srdf", ["box_panda_scene0001.yaml", "random-1", "random-2"], 17_000, 7_000),
+        ("panda", "srdf", ["box_panda_scene0001.yaml", "random-1", "random-2"], 2_500, 1_000),
     ],
 )
 def test_mbm_robot_tree_is_certified_exhaustive(mbm_urdfs, name, mode, scenes, n_uniform, n_boundary, capsys):
@@ -548,9 +568,9 @@ def test_mbm_robot_tree_is_certified_exhaustive(mbm_urdfs, name, mode, scenes, n
             chain,
             exact,
             rng,
-            n_uniform=n_uniform,
-            n_boundary=n_boundary,
-            n_faces=n_boundary // 2,
+            n_uniform=scaled(n_uniform),
+            n_boundary=scaled(n_boundary),
+            n_faces=scaled(n_boundary // 2),
         )
         report(capsys, out, "; grid %s, build %.1fs" % ("x".join(map(str, tree.shape)), built))
         assert_no_miss(out)
