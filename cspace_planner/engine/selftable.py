@@ -58,7 +58,7 @@ class Chunk:
 
     def __init__(self, fcl, shape: Shape, points: np.ndarray):
         self.obj = fcl.CollisionObject(fcl_geometry(shape), fcl.Transform())
-        self.points = np.c_[points, np.ones(len(points))]  # homogeneous
+        self.points = points
         lo, hi = points.min(axis=0), points.max(axis=0)
         self.corners = np.c_[np.array(np.meshgrid(*zip(lo, hi), indexing="ij")).reshape(3, -1).T, np.ones(8)]
         self.centre = (lo + hi) / 2.0
@@ -94,9 +94,9 @@ def chunks_of(fcl, shape: Shape, size: float = CHUNK, max_faces: int = CHUNK_FAC
 
 
 class _Pack:
-    """Body k's chunks, all its geometries together, as arrays in F_k: their box corners (C, 8, 4)
-    and balls' centres (C, 4), homogeneous, their balls' radii (C,), and each chunk's geometry
-    (C,) with the geometries' poses (G, 4, 4)."""
+    """Geometries' chunks, all together, as arrays in the frame the geometries' poses are given
+    in: their box corners (C, 8, 4) and balls' centres (C, 4), homogeneous, their balls' radii
+    (C,), and each chunk's geometry (C,) with the geometries' poses (G, 4, 4)."""
 
     def __init__(self, geometries, fcl):
         per = [chunks_of(fcl, g.shape) for g in geometries]
@@ -111,20 +111,18 @@ class _Pack:
 
 
 class _Target:
-    """A checked geometry of body j cut into chunks placed in F_j: their FCL objects, their balls'
-    centres (C, 3) and radii (C,), and the geometries of body k it is checked against."""
+    """A checked geometry of body j cut into chunks placed in F_j (a :class:`_Pack` of it, its
+    FCL objects set at its pose), and the geometries of body k it is checked against."""
 
     def __init__(self, fcl, geometry, body_k):
-        chunks = chunks_of(fcl, geometry.shape)
+        pack = _Pack([geometry], fcl)
         place = _transform(fcl, geometry.pose)
-        for c in chunks:
+        for c in pack.chunks:
             c.obj.setTransform(place)
-        self.objs = [c.obj for c in chunks]
-        self.centres = np.array([geometry.pose[:3, :3] @ c.centre + geometry.pose[:3, 3] for c in chunks]).reshape(
-            -1, 3
-        )
-        self.corners = np.array([c.corners @ geometry.pose.T for c in chunks]).reshape(-1, 8, 4)[..., :3]
-        self.radii = np.array([c.radius for c in chunks])
+        self.objs = [c.obj for c in pack.chunks]
+        self.centres = pack.centres[:, :3]
+        self.corners = pack.corners[..., :3]
+        self.radii = pack.radii
         self.body_k = body_k  # (G,) bool: body k's geometries it is checked against
 
 
@@ -171,15 +169,6 @@ class NearSelfTable:
         self._rows: dict[tuple, np.ndarray] = {}
         self.tests = 0  # exact (sub)cell tests so far
         self.refined = 0  # cells freed by halving
-
-    @property
-    def key_joints(self) -> np.ndarray:
-        """The 0-based joints a row is keyed by: j+1 … k-1 (1-based)."""
-        return self.joints[:-1]
-
-    @property
-    def nbytes(self) -> int:
-        return len(self._rows) * self.n_k
 
     def rows(self, keys) -> np.ndarray:
         """(len(keys), N_k) bool — True where the cell may touch, for the rows ``keys`` ((R, k-j-1)

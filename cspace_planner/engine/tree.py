@@ -270,16 +270,15 @@ class LevelTree:
         in one call."""
         lv = self._level(k)
         n_k = self._shape[k - 1]
+        idx = np.array(part, dtype=np.int64).reshape(len(part), k - 2)
         if lv.rows is None:
             free = np.repeat(mask[:, :, None], n_k, axis=2) & (not lv.constant)
         else:
-            idx = np.array(part, dtype=np.int64).reshape(len(part), k - 2)
             parent_q = self.lower[: k - 2] + (idx + 0.5) * self.cell_size[: k - 2]
             hit, _ = lv.rows.evaluate_parents(parent_q, mask, self.lower, np.asarray(self._shape))
             free = mask[:, :, None] & ~hit
         if lv.near:  # body k against earlier bodies: tables keyed by the joints between
             p_idx, i_idx = np.nonzero(mask)
-            idx = np.array(part, dtype=np.int64).reshape(len(part), k - 2)
             for table in lv.near:
                 keys = np.c_[idx[p_idx, table.j :], i_idx]
                 free[p_idx, i_idx] &= ~table.rows(keys)

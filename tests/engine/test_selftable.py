@@ -124,7 +124,7 @@ def test_chunks_cover_the_mesh_they_cut():
     shape = Shape.mesh(v, f)
     chunks = chunks_of(import_fcl(), shape, size=0.05)
     assert len(chunks) > 1
-    got = np.unique(np.concatenate([c.points[:, :3] for c in chunks]), axis=0)
+    got = np.unique(np.concatenate([c.points for c in chunks]), axis=0)
     assert np.array_equal(got, np.unique(v[np.unique(f)], axis=0))
     for c in chunks:
-        assert np.all(np.linalg.norm(c.points[:, :3] - c.centre, axis=1) <= c.radius + 1e-12)
+        assert np.all(np.linalg.norm(c.points - c.centre, axis=1) <= c.radius + 1e-12)
