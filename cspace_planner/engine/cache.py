@@ -232,7 +232,7 @@ def store_grown(cached: CachedMap) -> bool:
     (of two writers, the later one's rows win; the other's are computed again when needed).
     Returns True when the file was written; a cache that cannot be read or written is logged
     and left as it is. Dense maps never change: nothing to do."""
-    from .tree import ROW_OVERHEAD, LevelTree
+    from .tree import LevelTree
     from .treefile import load_tree
 
     tree, path = cached.cmap, cached.path
@@ -245,7 +245,7 @@ def store_grown(cached: CachedMap) -> bool:
                 for k in range(tree.dense + 1, tree.ndim + 1):
                     mine = tree.rows(k)
                     for prefix, row in other.rows(k).items():
-                        if prefix not in mine and tree.memory + row.nbytes + ROW_OVERHEAD <= tree.memory_limit:
+                        if prefix not in mine and tree.memory + tree.row_bytes(k) <= tree.memory_limit:
                             tree.adopt(k, prefix, row)
             except MapError as exc:
                 log.warning("%s; replacing it", exc)

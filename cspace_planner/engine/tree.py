@@ -255,7 +255,7 @@ class LevelTree:
                     out[parent + (i,)] = row
                     counts["rows"] += 1
                     counts["free"] += int(row.sum())
-                    size = row.nbytes + ROW_OVERHEAD
+                    size = self.row_bytes(k)
                     if self._memory + size <= self.memory_limit:
                         store[parent + (i,)] = row
                         self._memory += size
@@ -332,8 +332,12 @@ class LevelTree:
         row = np.array(row, dtype=bool).reshape(self._shape[k - 1])
         row.flags.writeable = False
         if prefix not in self._rows[k]:
-            self._memory += row.nbytes + ROW_OVERHEAD
+            self._memory += self.row_bytes(k)
         self._rows[k][prefix] = row
+
+    def row_bytes(self, k: int) -> int:
+        """Bytes counted for one memoised row of level k: its N_k bits (a byte each) and ROW_OVERHEAD."""
+        return self._shape[k - 1] + ROW_OVERHEAD
 
     def row_count(self) -> int:
         """The number of memoised rows, all levels together."""
@@ -390,7 +394,7 @@ class LevelTree:
                     level=k,
                     joint=self.joint_names[k - 1],
                     kept=len(store),
-                    bytes=len(store) * (self._shape[k - 1] + ROW_OVERHEAD),
+                    bytes=len(store) * self.row_bytes(k),
                 )
             )
         return dict(self.meta.get("stats", {}), tree=tree, memory=self._memory, memory_limit=self.memory_limit)
