@@ -110,6 +110,13 @@ class LevelTree:
         free at every level up to ``dense``."""
         return self._dense
 
+    @property
+    def dense_labels(self) -> np.ndarray | None:
+        """(N_1, ..., N_dense) uint8 or None — the dense levels' labels: the first level each
+        prefix cell collides at (0: free); None when not known (a tree read from a file keeps
+        the bits alone)."""
+        return self._dense_level
+
     def cell_of(self, q: ArrayLike) -> tuple[int, ...] | None:
         """Cell index of configuration ``q`` (n values; continuous joints mod 2π); None outside
         the limits or not finite. ValueError when ``q`` does not hold n values."""
