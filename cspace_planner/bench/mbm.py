@@ -6,7 +6,10 @@ planned four ways in one run with the same planner (RRTConnect), seeds and time 
    allowed-collision pairs) and OMPL's discrete motion validation (:func:`.plan.plan_with_exact`);
 2. cold: this product from nothing for the scene — scene loaded, level tree built (its dense
    levels eagerly), lazy rows and planning, all in the time (the robot's URDF is loaded first,
-   outside it, as it is the same for every scene);
+   outside it, as it is the same for every scene). The robot's self-collision tables do not
+   depend on the scene (``engine.selftable``): as the map cache keeps them for a user, one
+   folder of the run keeps them, so a robot's first problem computes the rows it needs and
+   the later problems reuse them (the tables start empty in every run);
 3. warm: further queries in the same scene on the tree the cold query grew (start/goal pairs
    from the family's other requests that are valid in this scene for the exact checker, else
    seeded random valid pairs);
@@ -298,6 +301,7 @@ def child_main() -> None:
 
     from ..collision.exact import ExactChecker
     from ..engine.build import build_cspace
+    from ..engine.selftable import save_tables
     from ..io.robot import load_robot
     from ..io.scene_files import load_scene
     from ..planning.planner import plan
@@ -309,7 +313,9 @@ def child_main() -> None:
     scene = load_scene(spec["scene"])
     pairs = [tuple(p) for p in spec["allowed"]]
     exact = ExactChecker(chain, scene, srdf=spec["srdf"], allowed_pairs=pairs)
-    tree = build_cspace(chain, scene, resolution="auto", srdf=spec["srdf"], allowed_pairs=pairs)
+    tree = build_cspace(
+        chain, scene, resolution="auto", srdf=spec["srdf"], allowed_pairs=pairs, table_cache=spec["tables"]
+    )
     build_s = time.perf_counter() - t0
     emit(event="built", build_s=build_s, shape=list(tree.shape), dense_free=float(tree.dense_free.mean()))
     for i, (start, goal) in enumerate(spec["queries"]):
@@ -329,6 +335,7 @@ def child_main() -> None:
             status = "failed"
         total = dt + (build_s if i == 0 else 0.0)
         emit(event="done", query=i, status=status, time_s=total, reason=reason, tree=tree_counts(tree))
+        save_tables()  # for the later scenes of this robot, after the timed part
         if status == "exact":  # the dense re-check, after the timed part
             colliding = bool(collides_between_checks(chain, exact, path))
         emit(event="checked", query=i, colliding=colliding)
@@ -370,10 +377,14 @@ class _Lines:
         return json.loads(line)
 
 
-def run_product(problem: Problem, robot: Robot, setup: Setup, queries: list, time_limit: float, seed: int) -> list:
+def run_product(
+    problem: Problem, robot: Robot, setup: Setup, queries: list, time_limit: float, seed: int, tables: str
+) -> list:
     """The cold and warm runs of one scene (``queries[0]`` the problem's own), in a child process
-    killed when a plan() overruns the time limit by far (KILL_FACTOR, KILL_SLACK_S)."""
+    killed when a plan() overruns the time limit by far (KILL_FACTOR, KILL_SLACK_S); ``tables``:
+    the folder of the robot's self-collision tables, shared by the run's scenes."""
     spec = {
+        "tables": tables,
         "urdf": str(robot.urdf),
         "srdf": None if robot.srdf is None else str(robot.srdf),
         "joints": list(setup.joints),
@@ -453,54 +464,60 @@ def bench_mbm(folder, *, problems=3, queries_per_scene=3, time_limit=10.0, urdf=
     queries) and by VAMP. Returns ``{"runs": [Run...], "skipped": [(family, problem, why)],
     "families": {family: robot}, "vamp": bool, "built": {(family, problem): build info}}``.
     ``log``: a stream for one line per problem (progress), or None."""
+    vamp = vamp_module()
+    families = find_families(Path(folder))
+    out = {"runs": [], "skipped": [], "families": {}, "vamp": vamp is not None, "time_limit": time_limit}
+    with tempfile.TemporaryDirectory(prefix="cspace-bench-tables-") as tables:
+        for family, probs in families.items():
+            _bench_family(out, family, probs, tables, vamp, problems, queries_per_scene, time_limit, urdf, srdf, log)
+    return out
+
+
+def _bench_family(out, family, probs, tables, vamp, problems, queries_per_scene, time_limit, urdf, srdf, log):
+    """One family's problems into ``out`` (see :func:`bench_mbm`)."""
     from ..collision.exact import ExactChecker
     from ..io.robot import load_robot
     from ..io.scene_files import load_scene
 
-    vamp = vamp_module()
-    families = find_families(Path(folder))
-    out = {"runs": [], "skipped": [], "families": {}, "vamp": vamp is not None, "time_limit": time_limit}
-    for family, probs in families.items():
-        robot = robot_of(family, probs, urdf, srdf)
-        out["families"][family] = {"urdf": str(robot.urdf), "srdf": str(robot.srdf) if robot.srdf else None}
-        setups = {p.index: problem_setup(p, robot) for p in probs}
-        chains = {}
-        for p in probs[:problems]:
-            s = setups[p.index]
-            key = (s.joints, tuple(sorted(s.fixed.items())))
-            if key not in chains:
-                chains[key] = load_robot(robot.urdf, joints=list(s.joints), fixed=s.fixed)
-            chain = chains[key]
-            scene = load_scene(p.scene)
-            exact = ExactChecker(chain, scene, srdf=robot.srdf, allowed_pairs=s.allowed)
-            bad = [(w, endpoint_problem(chain, exact, q)) for w, q in (("start", s.start), ("goal", s.goal))]
-            bad = ["%s %s" % (w, why) for w, why in bad if why]
-            if bad:
-                out["skipped"].append((family, p.index, "; ".join(bad)))
-                if log is not None:
-                    print("%s %04d: skipped (%s)" % (family, p.index, "; ".join(bad)), file=log, flush=True)
-                continue
-            others = [setups[q.index] for q in probs if q.index != p.index]
-            queries = [(s.start, s.goal)] + warm_queries(chain, exact, s, others, queries_per_scene, seed=p.index)
-            seed = p.index
-            runs = []
-            for i, (a, b) in enumerate(queries):
-                status, ms, col, why = run_exact(chain, exact, a, b, time_limit, seed)
-                runs.append(Run(family, p.index, i, "exact", status, ms, col, why))
-            if vamp is not None:
-                env = vamp_environment(vamp, scene, family)
-                name = robot_name(family)
-                for i, (a, b) in enumerate(queries):
-                    if env is None or name not in vamp.robots:
-                        runs.append(Run(family, p.index, i, "vamp", "error", math.nan, None, "no VAMP model"))
-                        continue
-                    status, ms, col, why = run_vamp(vamp, name, env, chain, exact, a, b)
-                    runs.append(Run(family, p.index, i, "vamp", status, ms, col, why))
-            runs += run_product(p, robot, s, queries, time_limit, seed)
-            out["runs"] += runs
+    robot = robot_of(family, probs, urdf, srdf)
+    out["families"][family] = {"urdf": str(robot.urdf), "srdf": str(robot.srdf) if robot.srdf else None}
+    setups = {p.index: problem_setup(p, robot) for p in probs}
+    chains = {}
+    for p in probs[:problems]:
+        s = setups[p.index]
+        key = (s.joints, tuple(sorted(s.fixed.items())))
+        if key not in chains:
+            chains[key] = load_robot(robot.urdf, joints=list(s.joints), fixed=s.fixed)
+        chain = chains[key]
+        scene = load_scene(p.scene)
+        exact = ExactChecker(chain, scene, srdf=robot.srdf, allowed_pairs=s.allowed)
+        bad = [(w, endpoint_problem(chain, exact, q)) for w, q in (("start", s.start), ("goal", s.goal))]
+        bad = ["%s %s" % (w, why) for w, why in bad if why]
+        if bad:
+            out["skipped"].append((family, p.index, "; ".join(bad)))
             if log is not None:
-                print("%s %04d: %s" % (family, p.index, progress_text(runs)), file=log, flush=True)
-    return out
+                print("%s %04d: skipped (%s)" % (family, p.index, "; ".join(bad)), file=log, flush=True)
+            continue
+        others = [setups[q.index] for q in probs if q.index != p.index]
+        queries = [(s.start, s.goal)] + warm_queries(chain, exact, s, others, queries_per_scene, seed=p.index)
+        seed = p.index
+        runs = []
+        for i, (a, b) in enumerate(queries):
+            status, ms, col, why = run_exact(chain, exact, a, b, time_limit, seed)
+            runs.append(Run(family, p.index, i, "exact", status, ms, col, why))
+        if vamp is not None:
+            env = vamp_environment(vamp, scene, family)
+            name = robot_name(family)
+            for i, (a, b) in enumerate(queries):
+                if env is None or name not in vamp.robots:
+                    runs.append(Run(family, p.index, i, "vamp", "error", math.nan, None, "no VAMP model"))
+                    continue
+                status, ms, col, why = run_vamp(vamp, name, env, chain, exact, a, b)
+                runs.append(Run(family, p.index, i, "vamp", status, ms, col, why))
+        runs += run_product(p, robot, s, queries, time_limit, seed, tables)
+        out["runs"] += runs
+        if log is not None:
+            print("%s %04d: %s" % (family, p.index, progress_text(runs)), file=log, flush=True)
 
 
 def progress_text(runs) -> str:
@@ -541,7 +558,9 @@ def print_mbm(out, folder, *, problems, queries_per_scene, time_limit, urdf=None
     )
     print(
         "exact: OMPL + ExactChecker (python-fcl on the meshes, SRDF + the scene's ACM), OMPL's default range, "
-        "discrete motion checks every 0.5 % of the space extent; cold: scene + tree build + lazy rows + plan(); "
+        "discrete motion checks every 0.5 % of the space extent; cold: scene + tree build + lazy rows + plan() "
+        "(the robot's self-collision tables, which no scene changes, start empty and are shared by the run's "
+        "later scenes, as the map cache shares them); "
         "warm: plan() on the grown tree; VAMP: planning + simplification as VAMP times them",
         file=out,
     )

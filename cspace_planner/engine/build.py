@@ -31,7 +31,7 @@ from .cmap import CSpaceMap, memory_budget
 from .levels import Level, Window, WorkBudget, build_profiles, plan_level, profile_work, set_bins
 from .options import MAX_MARGIN, EngineOptions
 from .rows import ClassSamples, LevelRows, estimate_row_points, row_points
-from .selftable import NearSelfTable
+from .selftable import NearSelfTable, shared_table
 from .tree import LevelTree
 
 if TYPE_CHECKING:  # for the annotations only
@@ -182,6 +182,7 @@ def build_cspace(
     dense_levels: int | None = None,
     eager_levels: int | None = None,
     memory_limit: int | None = None,
+    table_cache: str | os.PathLike | None = None,
 ) -> CSpaceMap | LevelTree:
     """Build the certified C-space map of ``chain`` among ``scene``'s obstacles.
 
@@ -223,6 +224,9 @@ def build_cspace(
     dense_levels, eager_levels, memory_limit : int, optional
         A level tree's dense levels, the levels computed eagerly, and the bytes of rows it
         keeps (:func:`build_tree`); ignored for a dense grid.
+    table_cache : str or os.PathLike, optional
+        A level tree's folder for the files of its self-collision tables (:func:`build_tree`);
+        ignored for a dense grid.
 
     Returns
     -------
@@ -289,6 +293,7 @@ def build_cspace(
             dense_levels=dense_levels,
             eager_levels=eager_levels,
             memory_limit=memory_limit,
+            table_cache=table_cache,
         )
     t_start = time.perf_counter()
     resolution = DENSE_RESOLUTION if resolution is None else resolution
@@ -331,14 +336,16 @@ class Settings(NamedTuple):
     upper: np.ndarray
     dense: int  # the levels built as one dense grid (n for a dense map; fewer for a level tree)
     near_self: bool  # body k against body k - 2 by a NearSelfTable (a level tree), not by the rows
+    tables: str | None = None  # the folder of the tables' files (selftable.shared_table), None: none
 
 
 def build_settings(
-    chain, scene, resolution, margin, self_collision, allowed_pairs, srdf, progress, options, dense=None
+    chain, scene, resolution, margin, self_collision, allowed_pairs, srdf, progress, options, dense=None, tables=None
 ) -> Settings:
     """The arguments of :func:`build_cspace` checked (BuildError, in the order its docstring
     lists them) and resolved: 'auto', the default options, the self-collision rules. ``dense``:
-    the levels a level tree builds densely (``engine.tree``; None for a dense map)."""
+    the levels a level tree builds densely (``engine.tree``; None for a dense map); ``tables``:
+    the folder of its self-collision tables' files (``table_cache``)."""
     from ..collision.exact import check_geometry
     from ..collision.selfcollision import SelfCollisionRules
     from .auto import resolve
@@ -372,7 +379,22 @@ def build_settings(
         upper=upper,
         dense=chain.n if dense is None else dense,
         near_self=dense is not None and rules is not None,
+        tables=_folder_of(tables),
     )
+
+
+def _folder_of(folder) -> str | None:
+    """``table_cache`` checked: None, or a str or os.PathLike naming a folder (which need not
+    exist yet: it is made when a table is first written)."""
+    if folder is None:
+        return None
+    try:
+        path = os.fspath(folder)
+    except TypeError:
+        raise BuildError("table_cache must be a folder path or None, got %r" % (folder,)) from None
+    if isinstance(path, bytes) or not path or "\0" in path or os.path.exists(path) and not os.path.isdir(path):
+        raise BuildError("table_cache must name a folder, got %r" % (folder,))
+    return path
 
 
 def _base_in_collision(chain, scene, settings: Settings, stats, base_hits, t_start) -> CSpaceMap:
@@ -722,6 +744,7 @@ def build_tree(
     dense_levels: int | None = None,
     eager_levels: int | None = None,
     memory_limit: int | None = None,
+    table_cache: str | os.PathLike | None = None,
 ) -> LevelTree:
     """Build the level tree of ``chain`` among ``scene``'s obstacles.
 
@@ -736,6 +759,12 @@ def build_tree(
         Compute every node down to this level now (:meth:`LevelTree.deepen`).
     memory_limit : int, optional
         Bytes of memoised nodes (default: a quarter of ``memory_budget()``).
+    table_cache : str or os.PathLike, optional
+        A folder for the exact-distance self-collision tables (``engine.selftable``). They
+        depend on the robot, its rules and the grid of the joints they span, not on the
+        scene: every tree of the process shares them anyway; with a folder, a table's rows
+        are also read from its file there and written back by ``selftable.save_tables()``
+        (``cached_map`` and the command line keep them under the map cache).
 
     Returns
     -------
@@ -745,7 +774,7 @@ def build_tree(
     ------
     BuildError
         As ``build_cspace`` for the shared arguments; ``dense_levels``, ``eager_levels`` or
-        ``memory_limit`` out of range.
+        ``memory_limit`` out of range; ``table_cache`` not a folder path.
     """
     top = min(chain.n, MAX_JOINTS)
     dense_levels = min(chain.n, DEFAULT_DENSE_LEVELS) if dense_levels is None else dense_levels
@@ -756,8 +785,9 @@ def build_tree(
         eager_levels = count_arg(eager_levels, dense_levels, chain.n, "eager_levels")
     t_start = time.perf_counter()
     settings = build_settings(
-        chain, scene, resolution, margin, self_collision, allowed_pairs, srdf, progress, options, int(dense_levels)
-    )
+        chain, scene, resolution, margin, self_collision, allowed_pairs, srdf, progress, options, int(dense_levels),
+        table_cache,
+    )  # fmt: skip
     stats = {
         "levels": [],
         "kind": "level_tree",
@@ -799,7 +829,7 @@ def _near_tables(chain, k: int, settings: Settings, gaps=None) -> list[NearSelfT
         if j <= k - 2 and (gaps is None or k - j in gaps):
             by_body.setdefault(j, []).append((gi, mask))
     return [
-        NearSelfTable(chain, k, j, pairs, settings.lower, settings.upper, settings.res)
+        shared_table(chain, k, j, pairs, settings.lower, settings.upper, settings.res, settings.tables)
         for j, pairs in sorted(by_body.items())
     ]
 

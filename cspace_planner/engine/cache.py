@@ -26,11 +26,16 @@ from ..errors import BuildError, MapError
 from ..io.atomic import TEMP_SUFFIX
 from ..io.mapfile import FORMAT_VERSION, TREE_FORMAT_VERSION
 from .cmap import CSpaceMap
+from .selftable import TABLE_SUFFIX, save_tables
 
 log = logging.getLogger(__name__)
 
 STALE_TEMP_AGE = 3600.0  # s: a live write renews its temporary's mtime within seconds
 _ENTRY_TEMP = re.compile(r"\.[0-9a-f]{32}\.cspace\.\w+%s\Z" % re.escape(TEMP_SUFFIX))
+_TABLE_TEMP = re.compile(r"\.[0-9a-f]{32}%s\.\w+%s\Z" % (re.escape(TABLE_SUFFIX), re.escape(TEMP_SUFFIX)))
+
+
+TABLES_FOLDER = "selftables"  # beside the entries: the level trees' self-collision tables, shared by every scene
 
 
 def cache_dir() -> Path:
@@ -39,9 +44,10 @@ def cache_dir() -> Path:
     return Path(base).expanduser() / "cspace-planner"
 
 
-def remove_stale_temporaries(folder, *, max_age: float = STALE_TEMP_AGE) -> list[Path]:
-    """Remove the temporaries of cache writes that never finished (``.KEY.cspace.XXXX.tmp``,
-    left by a process killed while writing) from ``folder``; returns the removed paths.
+def remove_stale_temporaries(folder, *, max_age: float = STALE_TEMP_AGE, pattern=_ENTRY_TEMP) -> list[Path]:
+    """Remove the temporaries of cache writes that never finished (``.KEY.cspace.XXXX.tmp``, or
+    what ``pattern`` matches, left by a process killed while writing) from ``folder``; returns
+    the removed paths.
 
     Only regular files named like a cache entry's temporary that were last modified more
     than ``max_age`` seconds ago are removed: a concurrent writer's live temporary is younger
@@ -55,7 +61,7 @@ def remove_stale_temporaries(folder, *, max_age: float = STALE_TEMP_AGE) -> list
     except OSError:
         return removed
     for name in names:
-        if not _ENTRY_TEMP.match(name):
+        if not pattern.match(name):
             continue
         path = Path(folder) / name
         try:
@@ -173,11 +179,14 @@ def cached_map(
         dense=dense,
     )
     path = Path(folder or cache_dir()) / ("%s.cspace" % key[:32])
+    tables = path.parent / TABLES_FOLDER if use_cache and dense is not None else None
     if use_cache:
         remove_stale_temporaries(path.parent)
+        if tables is not None:
+            remove_stale_temporaries(tables, pattern=_TABLE_TEMP)
     if use_cache and _is_entry_file(path):
         try:
-            cmap = _load_entry(path, chain, scene, dense is not None)
+            cmap = _load_entry(path, chain, scene, tables)
             if cmap.meta.get("cache_key") != key:
                 log.warning("%s: cache entry does not match its key; rebuilding", path)
             elif list(cmap.shape) != [int(r) for r in res]:
@@ -202,6 +211,7 @@ def cached_map(
         progress=progress,
         options=options,
         tree=dense is not None,
+        table_cache=tables,
     )
     cmap.meta["cache_key"] = key
     if not use_cache:
@@ -213,15 +223,18 @@ def cached_map(
     except OSError as exc:  # a read-only cache is not an error: the map is still good
         log.warning("cannot write the map cache %s: %s", path, exc)
         return CachedMap(cmap, False, None)
+    if tables is not None:
+        save_tables()  # the dense levels' tables, for the next scene of this robot
     return CachedMap(cmap, False, path)
 
 
-def _load_entry(path, chain, scene, tree: bool):
-    """A cache entry read back: a dense map, or a level tree for this chain and scene."""
-    if tree:
+def _load_entry(path, chain, scene, tables):
+    """A cache entry read back: a dense map (``tables`` None), or a level tree for this chain
+    and scene whose self-collision tables' files are in the folder ``tables``."""
+    if tables is not None:
         from .treefile import load_tree
 
-        return load_tree(path, chain=chain, scene=scene)
+        return load_tree(path, chain=chain, scene=scene, table_cache=tables)
     return CSpaceMap.load(path, chain=chain, scene=scene)
 
 
@@ -236,7 +249,10 @@ def store_grown(cached: CachedMap) -> bool:
     from .treefile import load_tree
 
     tree, path = cached.cmap, cached.path
-    if not isinstance(tree, LevelTree) or path is None or tree.row_count() == tree.saved_rows:
+    if not isinstance(tree, LevelTree) or path is None:
+        return False
+    save_tables()  # the rows of its self-collision tables, for the next scene of this robot
+    if tree.row_count() == tree.saved_rows:
         return False
     try:
         if _is_entry_file(path):

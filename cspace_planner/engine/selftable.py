@@ -29,15 +29,38 @@ so on, up to REFINE_TESTS tests per cell: the cell is free when every leaf passe
 when a leaf's centre touches, a leaf fails by more, or the budget runs out. Rows of the table
 (all cells of joint k for one cell of each of joints j+1 … k-1) are computed on first use and
 kept (docs/design.md, "The level tree").
+
+Sharing. A table depends on the robot, the pairs it checks and the grid of the joints between
+the two bodies — not on the scene, the joints before them, or the grid of the others. So
+:func:`shared_table` hands every tree of a process one table per content hash (kept while a
+tree uses it, and the KEEP_RECENT last made besides), and a table made with a ``folder`` reads
+the rows a file there holds (``<hash>.selftable``) and :func:`save_tables` writes the rows it
+has computed since back to it, merged with what the file holds by then, atomically. A file is
+trusted only after its format, hash, shapes and TABLE_SPOT_CHECKS of its rows recomputed agree;
+else it is ignored, with a warning, and its rows are computed again.
 """
 
 from __future__ import annotations
 
+import hashlib
+import io
+import json
+import logging
+import os
+import threading
+import weakref
+import zipfile
+from collections import OrderedDict
+from pathlib import Path
+
 import numpy as np
 
 from ..collision.exact import fcl_geometry, import_fcl
+from ..io.atomic import atomic_write
 from ..model.geometry import Shape, ShapeKind
 from .levels import cell_centres, cell_widths
+
+log = logging.getLogger(__name__)
 
 DISTANCE_TOLERANCE = 1e-4  # m: FCL's distance for separated pairs is accurate to well below this
 CHUNK = 0.05  # m: the size of the pieces meshes are cut into, each with its own motion bound
@@ -46,6 +69,11 @@ MIN_CHUNK = 0.005  # m: ... down to this size
 REFINE_TESTS = 32  # exact tests one cell may spend on halving before it is called touching
 REFINE_FROM = 0.25  # a (sub)cell is halved only when the failing distance is at least this share of its bound
 PREFILTER_SIZE = 1_000_000  # chunk positions the vectorised ball prefilter holds at once
+
+TABLE_VERSION = 1  # of the bits a table holds: raised whenever the test that decides them changes
+KEEP_RECENT = 32  # tables shared_table keeps alive after the last tree using them is gone
+TABLE_SPOT_CHECKS = 2  # rows of a table file recomputed and compared before it is trusted
+TABLE_SUFFIX = ".selftable"
 
 _FREE, _NEAR, _TOUCH = 0, 1, 2  # a (sub)cell's test: passed, failed, its centre touches
 
@@ -169,6 +197,21 @@ class NearSelfTable:
         self._rows: dict[tuple, np.ndarray] = {}
         self.tests = 0  # exact (sub)cell tests so far
         self.refined = 0  # cells freed by halving
+        self.digest = table_digest(chain, k, j, pairs, lower, upper, res)
+        self._key_cells = np.asarray(res, dtype=np.int64)[self.joints[:-1]]
+        self.folder = None  # where its file is (shared_table), None: not kept on disk
+        self.stored = 0  # rows read from or written to its file
+        self._distrusted = False  # its file failed the spot checks: the next save replaces it
+
+    @property
+    def row_count(self) -> int:
+        """Rows computed or read so far."""
+        return len(self._rows)
+
+    @property
+    def path(self) -> Path | None:
+        """Its file, when it has a folder."""
+        return None if self.folder is None else Path(self.folder) / (self.digest[:32] + TABLE_SUFFIX)
 
     def rows(self, keys) -> np.ndarray:
         """(len(keys), N_k) bool — True where the cell may touch, for the rows ``keys`` ((R, k-j-1)
@@ -191,6 +234,98 @@ class NearSelfTable:
                 self._rows[key] = row
                 out[todo[key]] = row
         return out
+
+    # -- its file ---------------------------------------------------------------------------
+
+    def to_bytes(self, extra: dict | None = None) -> bytes:
+        """The file of its rows (and the rows ``extra``, key -> row, it lacks): an uncompressed
+        npz of its format version, content hash, keys (R, k - j - 1) int32 and rows packed
+        to bits (R, ceil(N_k / 8)) uint8."""
+        rows = dict(extra or {})
+        rows.update(self._rows)
+        keys = np.array(list(rows), dtype=np.int32).reshape(len(rows), len(self.joints) - 1)
+        bits = np.packbits(np.array(list(rows.values()), dtype=bool).reshape(len(rows), self.n_k), axis=1)
+        buf = io.BytesIO()
+        np.savez(buf, version=np.int64(TABLE_VERSION), digest=np.array(self.digest), keys=keys, bits=bits)
+        return buf.getvalue()
+
+    def read_file(self) -> dict:
+        """The rows of its file, key -> (N_k,) bool, checked: {} when there is none; ValueError
+        naming what is wrong with one that does not hold this table's rows."""
+        path = self.path
+        if path is None or not path.is_file():
+            return {}
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                if sorted(z.files) != ["bits", "digest", "keys", "version"]:
+                    raise ValueError("its fields are %s" % ", ".join(sorted(z.files)))
+                version, digest, keys, bits = z["version"], z["digest"], z["keys"], z["bits"]
+        except (OSError, EOFError, KeyError, zipfile.BadZipFile) as exc:
+            raise ValueError("it cannot be read (%s)" % exc) from None
+        if version.shape != () or version.dtype.kind != "i" or int(version) != TABLE_VERSION:
+            raise ValueError("it is of another format (version %s, this build reads %d)" % (version, TABLE_VERSION))
+        if digest.shape != () or str(digest) != self.digest:
+            raise ValueError("it holds another table (content hash %.16s…)" % digest)
+        m = len(self.joints) - 1
+        width = (self.n_k + 7) // 8
+        if keys.dtype != np.int32 or keys.ndim != 2 or keys.shape[1] != m:
+            raise ValueError("its keys are %s %s, not (R, %d) int32" % (keys.dtype, keys.shape, m))
+        if bits.dtype != np.uint8 or bits.shape != (len(keys), width):
+            raise ValueError("its rows are %s %s, not (%d, %d) uint8" % (bits.dtype, bits.shape, len(keys), width))
+        if len(keys) and ((keys < 0).any() or (keys >= self._key_cells).any()):
+            raise ValueError("a key lies outside the grid %s" % self._key_cells.tolist())
+        if len(np.unique(keys, axis=0)) != len(keys):
+            raise ValueError("a key appears twice")
+        rows = np.unpackbits(bits, axis=1, count=self.n_k).astype(bool)
+        if len(rows) and np.packbits(rows, axis=1).tobytes() != bits.tobytes():
+            raise ValueError("the padding bits of its rows are not zero")
+        return {tuple(key): row for key, row in zip(keys.tolist(), rows)}
+
+    def load(self) -> None:
+        """Adopt the rows of its file after TABLE_SPOT_CHECKS of them, recomputed, agree; a file
+        that is unreadable, of another table or disagrees is ignored with a warning."""
+        try:
+            rows = self.read_file()
+        except ValueError as exc:
+            log.warning("%s: %s; its rows are computed again", self.path, exc)
+            return
+        if not rows:
+            return
+        keys = list(rows)
+        rng = np.random.default_rng(len(keys))
+        picks = rng.choice(len(keys), size=min(TABLE_SPOT_CHECKS, len(keys)), replace=False)
+        check = np.array([keys[i] for i in picks], dtype=np.int64)
+        for key, row in zip(map(tuple, check.tolist()), self._compute(check)):
+            if not np.array_equal(row, rows[key]):
+                log.warning("%s: row %s differs from the row computed now; its rows are computed again", self.path, key)
+                self._distrusted = True
+                return
+        for key, row in rows.items():
+            row.flags.writeable = False
+            self._rows.setdefault(key, row)
+        self.stored = len(rows)
+
+    def save(self) -> bool:
+        """Write its rows to its file when it holds rows the file lacks, merged with the rows
+        the file holds by then (checked as :meth:`read_file` checks them; a file that fails, or
+        failed the spot checks when read, is replaced), atomically. Returns whether it wrote;
+        OSError when it cannot."""
+        if self.folder is None or len(self._rows) <= self.stored:
+            return False
+        try:
+            theirs = {} if self._distrusted else self.read_file()
+        except ValueError as exc:
+            log.warning("%s: %s; replacing it", self.path, exc)
+            theirs = {}
+        extra = {key: row for key, row in theirs.items() if key not in self._rows}
+        if not extra and len(theirs) == len(self._rows) and not self._distrusted:
+            self.stored = len(self._rows)
+            return False
+        os.makedirs(self.folder, exist_ok=True)
+        atomic_write(self.path, self.to_bytes(extra))
+        self.stored = len(self._rows)
+        self._distrusted = False
+        return True
 
     # -- the frames of a cell ---------------------------------------------------------------
 
@@ -315,3 +450,69 @@ class NearSelfTable:
 
 def _transform(fcl, m):
     return fcl.Transform(np.ascontiguousarray(m[:3, :3]), np.ascontiguousarray(m[:3, 3]))
+
+
+# -- one table per content, shared --------------------------------------------------------------
+
+_LIVE: weakref.WeakValueDictionary = weakref.WeakValueDictionary()  # digest -> table some tree uses
+_RECENT: OrderedDict = OrderedDict()  # digest -> table: the KEEP_RECENT last asked for, kept alive
+_LOCK = threading.Lock()
+
+
+def table_digest(chain, k: int, j: int, pairs, lower, upper, res) -> str:
+    """Content hash of what the table of body k against body j decides its bits from: the
+    robot (geometry, DH table), the pairs checked, the grid of joints j+1 … k, the test's
+    constants and TABLE_VERSION."""
+    span = range(j, k)
+    spec = {
+        "robot": chain.digest(),
+        "k": int(k),
+        "j": int(j),
+        "pairs": [[int(gi), np.asarray(mask, bool).astype(int).tolist()] for gi, mask in pairs],
+        "lower": [float(lower[i]).hex() for i in span],
+        "upper": [float(upper[i]).hex() for i in span],
+        "res": [int(res[i]) for i in span],
+        "test": [DISTANCE_TOLERANCE, CHUNK, CHUNK_FACES, MIN_CHUNK, REFINE_TESTS, REFINE_FROM, TABLE_VERSION],
+    }
+    return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()
+
+
+def shared_table(chain, k: int, j: int, pairs, lower, upper, res, folder=None) -> NearSelfTable:
+    """The :class:`NearSelfTable` of these arguments, one per content hash in this process:
+    the one a tree made earlier when it is still alive, else a new one — which reads the rows
+    of its file in ``folder`` (a str or path; None: no file) when there is one. A table found
+    alive without a folder takes ``folder``."""
+    digest = table_digest(chain, k, j, pairs, lower, upper, res)
+    with _LOCK:
+        table = _LIVE.get(digest)
+        if table is None:
+            table = NearSelfTable(chain, k, j, pairs, lower, upper, res)
+            _LIVE[digest] = table
+            fresh = True
+        else:
+            fresh = False
+        _RECENT[digest] = table
+        _RECENT.move_to_end(digest)
+        while len(_RECENT) > KEEP_RECENT:
+            _RECENT.popitem(last=False)
+        if folder is not None and table.folder is None:
+            table.folder = os.fspath(folder)
+            fresh = True
+    if fresh and table.folder is not None:
+        table.load()
+    return table
+
+
+def save_tables() -> int:
+    """Write back every shared table with a folder that holds rows its file lacks
+    (:meth:`NearSelfTable.save`); returns how many files were written. A folder that cannot
+    be written is logged and skipped: the tables are still good."""
+    with _LOCK:
+        tables = list(_LIVE.values())
+    written = 0
+    for table in tables:
+        try:
+            written += table.save()
+        except OSError as exc:
+            log.warning("cannot write the self-collision table %s: %s", table.path, exc)
+    return written

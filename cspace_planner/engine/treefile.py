@@ -79,8 +79,9 @@ def _grid(header, where):
     return grid
 
 
-def load_tree(path: str | os.PathLike, *, chain, scene, memory_limit: int | None = None) -> LevelTree:
-    """Read a tree written by ``LevelTree.save``, for the chain and scene it was built for.
+def load_tree(path: str | os.PathLike, *, chain, scene, memory_limit: int | None = None, table_cache=None) -> LevelTree:
+    """Read a tree written by ``LevelTree.save``, for the chain and scene it was built for
+    (``table_cache``: the folder of its self-collision tables' files, as ``build_tree`` takes it).
 
     Raises
     ------
@@ -108,7 +109,7 @@ def load_tree(path: str | os.PathLike, *, chain, scene, memory_limit: int | None
             "%s: its rows were computed by tree method %s, this is %s; rebuild the tree"
             % (where, stats.get("tree_method"), TREE_METHOD)
         )
-    settings = _settings(chain, scene, meta, shape, dense, where)
+    settings = _settings(chain, scene, meta, shape, dense, where, table_cache)
     limit = memory_budget() // 4 if memory_limit is None else memory_limit
     dense_free, levels = _payload(header, body, start, shape, dense, where)
     tree = make_tree(chain, scene, settings, dense_free, meta, limit)
@@ -120,7 +121,7 @@ def load_tree(path: str | os.PathLike, *, chain, scene, memory_limit: int | None
     return tree
 
 
-def _settings(chain, scene, meta, shape, dense, where):
+def _settings(chain, scene, meta, shape, dense, where, tables=None):
     """The build settings the file records, checked by ``build.build_settings`` and against the
     recorded self-collision rules."""
     stats = meta.get("stats", {})
@@ -128,7 +129,7 @@ def _settings(chain, scene, meta, shape, dense, where):
         options = EngineOptions(**stats.get("options", {}))
         settings = build_settings(
             chain, scene, list(shape), meta.get("margin", 0.0), bool(meta.get("self_collision", True)),
-            [tuple(p) for p in meta.get("allowed_pairs", [])], None, None, options, dense,
+            [tuple(p) for p in meta.get("allowed_pairs", [])], None, None, options, dense, tables,
         )  # fmt: skip
     except (BuildError, TypeError, CSpaceError) as exc:
         raise MapError("%s: the tree's recorded settings cannot be rebuilt: %s" % (where, exc)) from None

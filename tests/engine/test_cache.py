@@ -235,3 +235,42 @@ def test_an_entry_path_that_cannot_be_cleared_is_skipped_with_a_warning(robot, t
     assert out is None and not reused and cmap.shape == (RES, RES)
     assert any("cannot write the map cache" in r.getMessage() for r in warnings_of(caplog))
     assert (path / "user-file").read_bytes() == b"x"
+
+
+def test_a_level_trees_self_collision_tables_are_kept_beside_the_entries(tmp_path, monkeypatch):
+    """cached_map of a level tree writes its self-collision tables to ``selftables/`` beside the
+    entries; a new process (an empty registry) building the same robot in another scene reads
+    them instead of computing them, and store_grown writes the rows its queries added."""
+    import weakref
+    from collections import OrderedDict
+
+    from cspace_planner.engine import selftable
+    from cspace_planner.engine.cache import TABLES_FOLDER, store_grown
+    from cspace_planner.model.scene import Scene
+
+    def new_process():
+        monkeypatch.setattr(selftable, "_LIVE", weakref.WeakValueDictionary())
+        monkeypatch.setattr(selftable, "_RECENT", OrderedDict())
+
+    new_process()
+    chain = load_robot(ROBOTS / "arm6.urdf")
+    res = (96, 48, 48, 32, 20, 40)  # fine enough that half the configurations are free at level 6
+    first = cached_map(chain, Scene(), resolution=res, folder=tmp_path)
+    folder = tmp_path / TABLES_FOLDER
+    written = sorted(folder.iterdir())
+    assert written and all(p.suffix == selftable.TABLE_SUFFIX for p in written)  # the dense levels' tables
+    Q = np.random.default_rng(5).uniform(chain.lower, chain.upper, (100, 6))
+    want = first.cmap.is_free_batch(Q)
+    assert store_grown(first)
+    rows = {p.name: len(np.load(p)["keys"]) for p in folder.iterdir()}
+    assert len(rows) > len(written)  # the deeper levels' tables too
+    new_process()
+    again = cached_map(chain, Scene(), resolution=res, folder=tmp_path)
+    assert again.reused
+    assert np.array_equal(again.cmap.is_free_batch(Q), want) and 0.2 < want.mean() < 0.9
+    tables = list(selftable._LIVE.values())
+    # the deeper levels' tables read back (the dense levels come from the entry: their tables are not needed)
+    assert tables and all(t.stored == rows[t.path.name] > 0 for t in tables)
+    assert all(
+        t.tests <= selftable.TABLE_SPOT_CHECKS * selftable.REFINE_TESTS * t.n_k for t in tables
+    )  # read, not computed

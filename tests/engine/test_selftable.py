@@ -128,3 +128,163 @@ def test_chunks_cover_the_mesh_they_cut():
     assert np.array_equal(got, np.unique(v[np.unique(f)], axis=0))
     for c in chunks:
         assert np.all(np.linalg.norm(c.points - c.centre, axis=1) <= c.radius + 1e-12)
+
+
+# -- sharing and the tables' files --------------------------------------------------------------
+
+
+@pytest.fixture
+def fresh_registry(monkeypatch):
+    """An empty registry of shared tables, as in a new process."""
+    import weakref
+    from collections import OrderedDict
+
+    from cspace_planner.engine import selftable
+
+    monkeypatch.setattr(selftable, "_LIVE", weakref.WeakValueDictionary())
+    monkeypatch.setattr(selftable, "_RECENT", OrderedDict())
+    return selftable
+
+
+def _arm6_table_args():
+    chain = load_robot(ROBOTS / "arm6.urdf")
+    res = np.array([8, 8, 8, 16, 12, 16])
+    k, j = 6, 4
+    pairs = [(gi, m) for jj, gi, m in SelfCollisionRules(chain).obstacle_geometries_for(k) if jj == j]
+    return chain, (chain, k, j, pairs, chain.lower, chain.upper, res), np.arange(res[4])
+
+
+def test_one_table_per_content_in_a_process(fresh_registry, tmp_path):
+    """Same robot, pairs and grid of the joints between: the same table, whatever the grid of
+    the other joints; another grid of a joint between or other pairs: another table."""
+    st = fresh_registry
+    chain, args, keys = _arm6_table_args()
+    a = st.shared_table(*args)
+    rows = a.rows(keys)
+    tests = a.tests
+    res2 = args[6].copy()
+    res2[0] = 20  # joint 1 is not between bodies 4 and 6
+    b = st.shared_table(*args[:6], res2)
+    assert b is a
+    assert np.array_equal(b.rows(keys), rows) and a.tests == tests  # answered from its rows
+    res3 = args[6].copy()
+    res3[5] = 17
+    assert st.shared_table(*args[:6], res3) is not a
+    fewer = [(gi, np.zeros_like(mask)) for gi, mask in args[3]]  # the same geometries, no pair checked
+    assert st.shared_table(*args[:3], fewer, *args[4:]) is not a
+
+
+def test_table_file_round_trip_is_bit_identical(fresh_registry, tmp_path):
+    """Rows written by save_tables are read back by a table of a new process (after their spot
+    checks) and equal the rows a table without a file computes."""
+    st = fresh_registry
+    chain, args, keys = _arm6_table_args()
+    a = st.shared_table(*args, folder=tmp_path)
+    rows = a.rows(keys)
+    assert st.save_tables() == 1 and st.save_tables() == 0  # nothing new the second time
+    assert a.path.is_file() and a.path.parent == tmp_path
+    plain = NearSelfTable(*args).rows(keys)
+    assert np.array_equal(rows, plain)
+    st._LIVE.clear()
+    st._RECENT.clear()
+    b = st.shared_table(*args, folder=tmp_path)
+    assert b is not a and b.row_count == len(keys) and b.stored == len(keys)
+    assert b.tests <= st.TABLE_SPOT_CHECKS * st.REFINE_TESTS * len(rows[0])  # the spot checks only
+    tests = b.tests
+    assert np.array_equal(b.rows(keys), plain) and b.tests == tests
+
+
+def _write_table(path, **fields):
+    import io
+
+    buf = io.BytesIO()
+    np.savez(buf, **fields)
+    path.write_bytes(buf.getvalue())
+
+
+@pytest.mark.parametrize(
+    "bad",
+    ["garbage", "truncated", "other digest", "other version", "key outside", "twice", "wide rows", "flipped", "field"],
+)
+def test_a_bad_table_file_is_ignored_and_recomputed(fresh_registry, tmp_path, bad, caplog):
+    """A table file that is not this table's rows is ignored with a warning; the rows are
+    computed again and equal the true ones; the next save replaces the file."""
+    st = fresh_registry
+    chain, args, keys = _arm6_table_args()
+    a = st.shared_table(*args, folder=tmp_path)
+    truth = a.rows(keys)
+    st.save_tables()
+    path = a.path
+    good = path.read_bytes()
+    with np.load(path) as z:
+        f = {name: z[name] for name in z.files}
+    if bad == "garbage":
+        path.write_bytes(b"\x00" * 100)
+    elif bad == "truncated":
+        path.write_bytes(good[: len(good) // 2])
+    elif bad == "other digest":
+        _write_table(path, **dict(f, digest=np.array("0" * 64)))
+    elif bad == "other version":
+        _write_table(path, **dict(f, version=np.int64(st.TABLE_VERSION + 1)))
+    elif bad == "key outside":
+        f["keys"][0, 0] = 99
+        _write_table(path, **f)
+    elif bad == "twice":
+        f["keys"][1] = f["keys"][0]
+        _write_table(path, **f)
+    elif bad == "wide rows":
+        _write_table(path, **dict(f, bits=np.c_[f["bits"], f["bits"]]))
+    elif bad == "flipped":  # a consistent file of wrong bits: the spot checks see it
+        _write_table(path, **dict(f, bits=~f["bits"] & np.packbits(np.ones(truth.shape[1], bool))[None]))
+    elif bad == "field":
+        _write_table(path, **dict(f, extra=np.zeros(3)))
+    st._LIVE.clear()
+    st._RECENT.clear()
+    with caplog.at_level("WARNING", logger="cspace_planner.engine.selftable"):
+        b = st.shared_table(*args, folder=tmp_path)
+    assert b.row_count == 0 and b.stored == 0
+    assert str(path) in caplog.text and "computed again" in caplog.text
+    assert np.array_equal(b.rows(keys), truth)
+    assert st.save_tables() == 1
+    assert b.read_file().keys() == {tuple(key) for key in np.asarray(keys).reshape(-1, 1).tolist()}
+
+
+def test_tables_are_shared_by_the_trees_of_every_scene(fresh_registry, tmp_path):
+    """Two scenes, one robot: the second tree's tables are the first's (no exact test again for
+    the same cells), and its rows equal a tree's built alone."""
+    from cspace_planner import build_cspace
+    from cspace_planner.model.geometry import Shape
+    from cspace_planner.model.scene import Obstacle
+
+    chain = load_robot(ROBOTS / "arm6.urdf")
+    res = (96, 48, 48, 32, 20, 40)  # fine enough that half the configurations are free at level 6
+    far = np.eye(4)
+    far[:3, 3] = (0.6, 0.0, 0.2)
+    scenes = [Scene(), Scene([Obstacle("box", Shape.box((0.2, 0.2, 0.2)), far)])]
+    rng = np.random.default_rng(3)
+    first = build_cspace(chain, scenes[0], resolution=res, tree=True, table_cache=tmp_path)
+    Q = rng.uniform(chain.lower, chain.upper, (200, 6))
+    first.is_free_batch(Q)
+    tables = list(fresh_registry._LIVE.values())
+    assert tables
+    tests = [t.tests for t in tables]
+    second = build_cspace(chain, scenes[1], resolution=res, tree=True, table_cache=tmp_path)
+    got = second.is_free_batch(Q)
+    assert [t.tests for t in tables] == tests  # every table row it needed was there
+    assert 0.2 < got.mean() < 0.9  # the tables decide: many configurations reach level 6 free
+    fresh_registry._LIVE.clear()
+    fresh_registry._RECENT.clear()
+    alone = build_cspace(chain, scenes[1], resolution=res, tree=True)
+    assert np.array_equal(alone.is_free_batch(Q), got)
+
+
+@pytest.mark.parametrize("bad", [3, "", "file"])
+def test_bad_table_cache(bad, tmp_path):
+    from cspace_planner import BuildError, build_cspace
+
+    if bad == "file":
+        bad = tmp_path / "a-file"
+        bad.write_text("x")
+    chain = load_robot(ROBOTS / "arm6.urdf")
+    with pytest.raises(BuildError, match="table_cache"):
+        build_cspace(chain, Scene(), resolution=8, tree=True, table_cache=bad)
