@@ -175,8 +175,7 @@ def problem_setup(problem: Problem, robot: Robot) -> Setup:
 
     scene_robot = read_scene_robot(problem.scene)
     s = bind_request(load_request(problem.request), robot.urdf, srdf=robot.srdf, robot_state=scene_robot.state)
-    links = set(read_urdf(robot.urdf).links)
-    allowed = sorted(tuple(sorted(p)) for p in scene_robot.allowed if len(p) == 2 and p <= links)
+    allowed = scene_robot.link_pairs(read_urdf(robot.urdf).links)
     return Setup(tuple(s.joints), dict(s.fixed), np.asarray(s.start, float), np.asarray(s.goal, float), allowed)
 
 

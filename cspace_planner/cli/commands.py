@@ -1028,10 +1028,7 @@ def _moveit_setup(args):
     if not args.fix and fixed:
         args.fix = ["%s=%r" % kv for kv in fixed.items() if kv[0] not in joints and kv[0] in model.movable_order]
     if robot and robot.allowed:
-        links = set(model.links)
-        args.allow = list(args.allow) + sorted(
-            ",".join(sorted(pair)) for pair in robot.allowed if len(pair) == 2 and pair <= links
-        )
+        args.allow = list(args.allow) + [",".join(pair) for pair in robot.link_pairs(model.links)]
     return ends
 
 

@@ -349,6 +349,12 @@ class SceneRobot:
     state: Mapping[str, float]
     allowed: frozenset
 
+    def link_pairs(self, links) -> list[tuple[str, str]]:
+        """The allowed pairs of two of ``links`` (the robot's link names), each sorted, in order:
+        the ACM's robot–robot entries, as allowed self-collision pairs."""
+        links = set(links)
+        return sorted(tuple(sorted(p)) for p in self.allowed if len(p) == 2 and p <= links)
+
 
 def _acm(acm, where: Where, line) -> frozenset:
     acm = _mapping(acm, "allowed_collision_matrix", where, line)
