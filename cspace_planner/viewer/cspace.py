@@ -1,14 +1,22 @@
-"""The joint-space view of a 2- or 3-joint C-space map, for the browser replay.
+"""The joint-space view of a C-space map, for the browser replay: a 2- or 3-joint map whole, a
+larger one as its projection onto its first two or three joints.
 
-This module owns how a ``CSpaceMap`` is drawn beside the robot: a box about
-1 m wide in which joint i runs from its lower limit (0) to its upper limit (1);
-the C-obstacle cells coloured by the body found colliding (``CSpaceMap.level``);
+This module owns how a map is drawn beside the robot: a box about 1 m wide in
+which joint i runs from its lower limit (0) to its upper limit (1); the
+C-obstacle cells coloured by the body found colliding (``CSpaceMap.level``);
 the path as a line; and a marker at the current configuration, moved by the
 replay's animation. To keep the page light, 2 joints are drawn as one flat
 layer of quads (a quad per run of colliding cells along a row) and 3 joints as
 the faces between colliding and free cells only (translucent, with the faces
 where C-obstacles meet the joint limits drawn fainter still); maps finer than
 ``MAX_CELLS_2D`` / ``MAX_CELLS_3D`` cells per joint are reduced by blocks.
+
+What is drawn is a :class:`ViewGrid` (:func:`view_grid`). A dense map of 2 or 3 joints is drawn
+whole. A level tree (``engine.tree.LevelTree``) is drawn through its dense levels: the grid of
+its first ``dense`` joints (normally 3) free for bodies 1 … dense, which the distal joints do not
+move — a *projection*, which says nothing of the distal bodies. A dense map of 4 joints with its
+levels projects onto its first three in the same way (a prefix cell that bodies 1–3 hit is
+labelled 1–3 along the whole fourth axis).
 
 The grid geometry is pure numpy (``quads_2d``, ``exposed_faces_3d``, ...,
 each returning a :class:`GridMesh`); :func:`draw_cspace` turns it into meshcat objects.
@@ -21,6 +29,7 @@ from typing import NamedTuple
 import meshcat.geometry as mg
 import numpy as np
 
+from ..errors import ViewerError
 from ..io.mapfile import BASE_LEVEL
 from . import shapes as vs
 
@@ -61,6 +70,125 @@ class CSpaceView(NamedTuple):
     marker: np.ndarray  # (f, 3) float: the marker's position in the view's frame at every animation frame
     lo: np.ndarray  # (3,) float: the world bounds of the view (box and labels), m
     hi: np.ndarray
+
+
+class ViewGrid(NamedTuple):
+    """The grid the C-space view draws (:func:`view_grid`): d = 2 or 3 joints."""
+
+    free: np.ndarray  # (N_1, ..., N_d) bool: True where the drawn cell is free
+    level: np.ndarray | None  # (N_1, ..., N_d) uint8: first body colliding (0 free, 255 the base), or None
+    joint_names: tuple[str, ...]  # the d joints drawn, the map's first d
+    lower: np.ndarray  # (d,) float — their limits, rad or m
+    upper: np.ndarray  # (d,) float
+    wrap: np.ndarray  # (d,) bool — continuous joints
+    hidden: tuple[str, ...]  # the map's joints not drawn: () when the map is drawn whole
+
+    @property
+    def projection(self) -> bool:
+        """True when the grid is a projection (bodies 1 … d only), not the map's whole C-space."""
+        return bool(self.hidden)
+
+
+VIEW_JOINTS = 3  # a larger map is projected onto its first VIEW_JOINTS joints
+
+
+def view_grid(cmap, *, robot: str = "the robot") -> ViewGrid:
+    """What the C-space view draws of ``cmap``.
+
+    cmap : CSpaceMap (``free`` (N_1, ..., N_n) bool, ``level`` uint8 or None) or level tree
+        (``dense_free`` (N_1, ..., N_dense) bool, ``dense_labels`` uint8 or None); both with
+        ``joint_names``, ``lower``, ``upper``, ``wrap`` ((n,) each)
+    robot : the robot's name, for the messages
+    Returns the map whole for a dense map of 2 or 3 joints; the tree's dense levels for a level
+    tree of 2 or 3 dense levels (a projection when the tree has more joints); the projection onto
+    the first three joints of a dense map (or of a tree's dense levels) of 4 or more joints, which
+    needs the levels.
+    Raises ViewerError for a map of 1 joint, a tree of 1 dense level, a grid of 4 or more joints
+    without levels (or with levels that vary along the joints the projection drops), or an
+    object that is neither kind.
+    """
+    names = tuple(cmap.joint_names)
+    lower, upper = np.asarray(cmap.lower, dtype=float), np.asarray(cmap.upper, dtype=float)
+    wrap = np.asarray(getattr(cmap, "wrap", np.zeros(len(names), bool)), dtype=bool)
+    free = getattr(cmap, "free", None)
+    if free is not None:
+        grid, level, what = np.asarray(free, dtype=bool), cmap.level, "dense map"
+    elif getattr(cmap, "dense_free", None) is not None:
+        grid, level, what = np.asarray(cmap.dense_free, dtype=bool), cmap.dense_labels, "level tree's dense levels"
+        if grid.ndim < 2:
+            raise ViewerError(
+                "the C-space view of %s draws a level tree's dense levels, at least 2 of them; this tree has %d "
+                "(%s): build it with dense_levels=2 or more" % (robot, grid.ndim, ", ".join(names[: grid.ndim]))
+            )
+    else:
+        raise ViewerError(
+            "the C-space view of %s draws dense maps and level trees; this map has neither a free grid nor dense "
+            "levels (%d joints: %s)" % (robot, len(names), ", ".join(names))
+        )
+    d = grid.ndim
+    if d > len(names) or (free is not None and d != len(names)) or d < 2:
+        raise ViewerError(
+            "the C-space view of %s draws dense maps of 2 or 3 joints (and projects larger maps onto their first "
+            "three); this map has %d (%s)" % (robot, len(names), ", ".join(names))
+        )
+    if d > VIEW_JOINTS:
+        if level is None:
+            raise ViewerError(
+                "the C-space view of %s projects a %s of %d joints (%s) onto its first %d only with its levels "
+                "(the first body colliding in each cell); this map has none%s"
+                % (
+                    robot,
+                    what,
+                    d,
+                    ", ".join(names[:d]),
+                    VIEW_JOINTS,
+                    ""
+                    if free is not None
+                    else " (a tree read from a file keeps its dense bits alone: rebuild it, or build it with "
+                    "dense_levels=3)",
+                )
+            )
+        grid, level = project_levels(grid, level, VIEW_JOINTS, robot=robot)
+        d = VIEW_JOINTS
+    return ViewGrid(
+        grid,
+        None if level is None else np.asarray(level, dtype=np.uint8),
+        names[:d],
+        lower[:d],
+        upper[:d],
+        wrap[:d],
+        names[d:],
+    )
+
+
+def project_levels(free, level, keep: int, *, robot: str = "the robot") -> tuple[np.ndarray, np.ndarray]:
+    """The grid of the first ``keep`` joints, free for bodies 1 … keep, from a grid of more joints.
+
+    free : (N_1, ..., N_n) bool; level : same shape, uint8 — the first body colliding in each
+        cell (0 free, 255 the base), as ``build_cspace`` labels them; keep < n
+    A prefix cell (i_1 … i_keep) that a body 1 … keep (or the base) hits is labelled so in every
+    cell below it; the others are free for bodies 1 … keep, whatever the later joints do.
+    Returns ``(free, level)`` of shape (N_1, ..., N_keep).
+    Raises ViewerError when the labels do not have that form (they vary along the later joints,
+    or a free cell carries one).
+    """
+    free = np.asarray(free, dtype=bool)
+    lev = np.asarray(level)
+    early = ((lev >= 1) & (lev <= keep)) | (lev == BASE_LEVEL)
+    later = tuple(range(keep, lev.ndim))
+    every, some = early.all(axis=later), early.any(axis=later)
+    first = lev[(slice(None),) * keep + (0,) * len(later)]
+    if (
+        not np.array_equal(every, some)
+        or (free & early).any()
+        or not np.all((lev == first[(...,) + (None,) * len(later)]) | ~early)
+    ):
+        raise ViewerError(
+            "the C-space map of %s cannot be projected onto its first %d joints: its levels are not a build's "
+            "(a prefix cell hit by bodies 1-%d must carry that level along every later joint, and no free cell a level)"
+            % (robot, keep, keep)
+        )
+    return ~every, np.where(every, first, 0).astype(np.uint8)
 
 
 def level_table(body_rgb=None) -> np.ndarray:
@@ -243,6 +371,10 @@ _LABEL_ROTS_3D = [
 ]  # right of the front, along joint 3
 FRAME_RGB = (0.25, 0.25, 0.28)
 FREE_RGB = (0.99, 0.99, 0.99)
+# the title lines above a projection: label squares of edge TITLE_SIZE (the text shrinks to fit
+# their width), TITLE_STEP apart, in units of the view's size
+TITLE_SIZE = 1.3
+TITLE_STEP = 0.1
 
 
 def _facing_rotation(towards) -> np.ndarray:
@@ -255,28 +387,43 @@ def _facing_rotation(towards) -> np.ndarray:
 
 
 def draw_cspace(
-    node, cmap, q, lo, hi, *, labels, table, path_rgb, start_rgb, marker_rgb, facing=(1.0, 0.0, 0.0), size: float = 1.0
+    node,
+    grid: ViewGrid,
+    q,
+    lo,
+    hi,
+    *,
+    labels,
+    table,
+    path_rgb,
+    start_rgb,
+    marker_rgb,
+    title=(),
+    facing=(1.0, 0.0, 0.0),
+    size: float = 1.0,
 ) -> CSpaceView:
-    """Draw ``cmap`` in joint space at ``node``, beside the robot scene's +y side.
+    """Draw ``grid`` in joint space at ``node``, beside the robot scene's +y side.
 
     node : meshcat Visualizer at the view's root
-    cmap : CSpaceMap of 2 or 3 joints (checked by the caller)
-    q : (f, d) float — the replay's animation frames, the map's joints only, rad or m
+    grid : ViewGrid of 2 or 3 joints (:func:`view_grid`)
+    q : (f, d) float — the replay's animation frames, the grid's joints only, rad or m
     lo, hi : (3,) float — world bounds of the robot scene, m
     labels : d str — axis captions; table : (256, 3) level colours (:func:`level_table`)
+    title : str lines written above the view, top first (a projection says what it leaves out);
+        none for a map drawn whole
     facing : (3,) float — direction towards the camera: a 2-joint view is turned square to it
     Returns the marker's position in the view's frame at every frame (for the animation)
     and the view's world bounds.
     """
-    d = cmap.free.ndim
-    occ = ~np.asarray(cmap.free, dtype=bool)
-    u, joined = unit_coordinates(q, cmap.lower, cmap.upper, cmap.wrap)
+    d = grid.free.ndim
+    occ = ~np.asarray(grid.free, dtype=bool)
+    u, joined = unit_coordinates(q, grid.lower, grid.upper, grid.wrap)
     gap = 0.25 * size
     pose = np.eye(4)
     if d == 2:
         pose[:3, :3] = _facing_rotation(facing)
         pose[:3, 3] = [0.5 * (lo[0] + hi[0]), hi[1] + gap, lo[2]]
-        occ, level = coarsen(occ, cmap.level, MAX_CELLS_2D)
+        occ, level = coarsen(occ, grid.level, MAX_CELLS_2D)
         verts, faces, colors = quads_2d(occ, level, table)
         verts = verts * size + [0.0, 0.0, 0.002 * size]
         square = np.array([[0.0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]]) * size
@@ -288,10 +435,12 @@ def draw_cspace(
         node["frame"].set_object(vs.box_edges([0, 0, 0.003 * size], [size, size, 0.003 * size], FRAME_RGB))
         label_at = [[0.5, -0.1, 0.003], [-0.1, 0.5, 0.003]]
         label_rots = _LABEL_ROTS_2D
+        title_rot = np.eye(3)  # in the panel's plane, square to the camera
+        title_base = np.array([0.5, 1.1, 0.003])
     else:
         pose[:3, :3] = _ROT_3D
         pose[:3, 3] = [0.5 * (lo[0] + hi[0]) + 0.5 * size, hi[1] + gap, lo[2]]
-        occ, level = coarsen(occ, cmap.level, MAX_CELLS_3D)
+        occ, level = coarsen(occ, grid.level, MAX_CELLS_3D)
         verts, faces, colors = exposed_faces_3d(occ, level, table)
         if len(faces):
             node["obstacles"].set_object(vs.colored_mesh(verts * size, faces, colors, opacity=0.6))
@@ -304,23 +453,37 @@ def draw_cspace(
         node["frame"].set_object(vs.box_edges([0, 0, 0], [size] * 3, FRAME_RGB))
         label_at = [[0.5, 0.0, -0.1], [0.0, 0.5, -0.1], [1.1, 0.0, 0.5]]
         label_rots = _LABEL_ROTS_3D
+        title_rot = _ROT_3D.T @ _facing_rotation(facing)  # square to the camera, above the box
+        title_base = np.array([0.5, 0.5, 1.3])
     node.set_transform(pose)
     vs.polyline(node["path"], points, path_rgb, 0.006 * size, joined)
     node["start"].set_object(mg.Sphere(0.015 * size), vs.material(tuple(start_rgb) + (1.0,)))
     node["start"].set_transform(vs.translation(points[0]))
     node["marker"].set_object(mg.Sphere(0.03 * size), vs.material(tuple(marker_rgb) + (1.0,)))
     node["marker"].set_transform(vs.translation(marker[0]))
-    for k, (text, at, rot) in enumerate(zip(labels, label_at, label_rots)):
+    # the title's lines, bottom line first at title_base, stacked along the text's up direction
+    title_at = [title_base + TITLE_STEP * k * title_rot[:, 1] for k in range(len(title))][::-1]
+    texts = [
+        ("label%d" % (k + 1), text, at, rot, 0.8) for k, (text, at, rot) in enumerate(zip(labels, label_at, label_rots))
+    ]
+    texts += [
+        ("title%d" % (k + 1), text, at, title_rot, TITLE_SIZE) for k, (text, at) in enumerate(zip(title, title_at))
+    ]
+    for name, text, at, rot, edge in texts:
         t = np.eye(4)
         t[:3, :3] = rot
         t[:3, 3] = np.asarray(at) * size
-        node["label%d" % (k + 1)].set_object(vs.text_label(text, 0.8 * size))
-        node["label%d" % (k + 1)].set_transform(t)
-    # the box and its labels, for the framing
+        node[name].set_object(vs.text_label(text, edge * size))
+        node[name].set_transform(t)
+    # the box and its labels (and the title's lines, end to end), for the framing
     lo_box = np.array([-0.15, -0.15, 0.0 if d == 2 else -0.15]) * size
     hi_box = np.array([1.15, 1.15, 0.01 if d == 2 else 1.15]) * size
     box = np.array(
         [[x, y, z] for x in (lo_box[0], hi_box[0]) for y in (lo_box[1], hi_box[1]) for z in (lo_box[2], hi_box[2])]
     )
+    half = 0.5 * TITLE_SIZE * title_rot[:, 0]
+    ends = [np.asarray(at) + sign * half + 0.05 * title_rot[:, 1] for at in title_at for sign in (-1.0, 1.0)]
+    if ends:
+        box = np.concatenate([box, np.array(ends) * size])
     world = box @ pose[:3, :3].T + pose[:3, 3]
     return CSpaceView(marker, world.min(axis=0), world.max(axis=0))

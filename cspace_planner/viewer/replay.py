@@ -3,9 +3,11 @@
 This module owns what the user sees in the browser: the robot (its URDF visuals
 with their colours, or its collision shapes when a body has no visual), the
 obstacles (semi-transparent red), the path animated in a loop, the trace of the
-tool point (the origin of ``chain.tip_link``), the camera, and — for 2 or 3
-joints — the C-space map drawn beside the robot in joint space, with the path
-and a marker that moves with the robot. Two ways out:
+tool point (the origin of ``chain.tip_link``), the camera, and, with ``cspace=True``,
+the C-space view beside the robot in joint space, with the path and a marker that
+moves with the robot: a map of 2 or 3 joints whole; for a level tree (or a dense
+map of 4 joints) its projection onto the first three joints (bodies 1–3 only),
+labelled so in the page's caption and above the view. Two ways out:
 
 * :func:`replay_html` / :func:`save_replay_html` — one HTML file that needs no
   network and no server. A small recorder stands in for meshcat's server
@@ -212,6 +214,7 @@ html, body { margin: 0; height: 100%%; overflow: hidden; }
 #replay-caption { position: absolute; left: 8px; top: 6px; font: 13px/1.4 sans-serif; color: #222;
   background: rgba(255, 255, 255, 0.8); padding: 4px 8px; border-radius: 4px; pointer-events: none; }
 #replay-caption .swatch { display: inline-block; width: 10px; height: 10px; margin: 0 4px 0 10px; }
+#replay-caption .projection { display: inline-block; max-width: 30em; }
 </style>
 </head>
 <body>
@@ -245,11 +248,12 @@ def _robot_name(chain) -> str:
 
 
 def _check(chain, path, cmap, cspace):
-    """(waypoints (m, n), the map's columns or None); ViewerError for what cannot be drawn."""
+    """(waypoints (m, n), the C-space view's grid and its columns among the chain's joints, or
+    None); ViewerError for what cannot be drawn."""
     waypoints = check_path(chain, path)
     if cspace and cmap is None:
         raise ViewerError("the C-space view of %s needs a C-space map (cmap)" % _robot_name(chain))
-    return waypoints, (_cspace_columns(chain, cmap) if cspace else None)
+    return waypoints, (_cspace_grid(chain, cmap) if cspace else None)
 
 
 class Drawn(NamedTuple):
@@ -258,11 +262,12 @@ class Drawn(NamedTuple):
     frames: int  # animation frames of one loop (holds included)
     duration: float  # s of one loop
     waypoints: int  # rows of the path
+    grid: vc.ViewGrid | None  # what the C-space view drew, or None
 
 
 def _draw(vis, chain, scene, path, cmap, cspace) -> Drawn:
     """Draw everything into ``vis`` (a Visualizer at /meshcat)."""
-    waypoints, columns = _check(chain, path, cmap, cspace)
+    waypoints, view = _check(chain, path, cmap, cspace)
     q = with_holds(interpolate_path(waypoints))
     frames = chain.fk(q)
     tool = chain.link_pose(q, chain.tip_link)[:, :3, 3]
@@ -283,13 +288,14 @@ def _draw(vis, chain, scene, path, cmap, cspace) -> Drawn:
     sc.draw_trace(vis, tool, size)
 
     marker = None
-    if cspace:
+    if view is not None:
+        grid, columns = view
         labels = [
             "%s [%s]" % (chain.joint_names[c], "m" if chain.kinds[c] is JointKind.PRISMATIC else "rad") for c in columns
         ]
         marker, clo, chi = vc.draw_cspace(
             vis["cspace"],
-            cmap,
+            grid,
             q[:, columns],
             lo,
             hi,
@@ -298,6 +304,7 @@ def _draw(vis, chain, scene, path, cmap, cspace) -> Drawn:
             path_rgb=sc.TRACE_RGB,
             start_rgb=sc.START_RGB,
             marker_rgb=sc.MARKER_RGB,
+            title=_projection_title(grid),
             facing=sc.CAMERA_DIRECTION,
             size=CSPACE_SIZE,
         )
@@ -312,7 +319,7 @@ def _draw(vis, chain, scene, path, cmap, cspace) -> Drawn:
         if marker is not None:
             frame["cspace"]["marker"].set_transform(vs.translation(marker[f]))
     vis.set_animation(anim, play=True, repetitions=LOOP_FOREVER)
-    return Drawn(len(q), (len(q) - 1) / FPS, len(waypoints))
+    return Drawn(len(q), (len(q) - 1) / FPS, len(waypoints), None if view is None else view[0])
 
 
 def _level_table(chain) -> np.ndarray:
@@ -321,22 +328,57 @@ def _level_table(chain) -> np.ndarray:
     return vc.level_table(body_rgb)
 
 
-def _cspace_columns(chain, cmap) -> list[int]:
-    """Indices of the map's joints among the chain's; ViewerError unless 2 or 3 of them."""
+def _cspace_grid(chain, cmap) -> tuple[vc.ViewGrid, list[int]]:
+    """The grid the C-space view draws of ``cmap`` and the indices of its joints among the chain's;
+    ViewerError unless the map is for this chain's joints and can be drawn (:func:`cspace.view_grid`)."""
     names = tuple(cmap.joint_names)
-    free = getattr(cmap, "free", None)  # a level tree has none: its cells are computed on demand
-    if len(names) not in (2, 3) or free is None or free.ndim != len(names):
-        raise ViewerError(
-            "the C-space view of %s draws dense maps of 2 or 3 joints; this map has %d (%s)%s"
-            % (_robot_name(chain), len(names), ", ".join(names), "" if free is not None else ", a level tree")
-        )
     missing = [nm for nm in names if nm not in chain.joint_names]
     if missing:
         raise ViewerError(
             "the C-space map's joint(s) %s are not active joints of %s (%s)"
             % (", ".join(missing), _robot_name(chain), ", ".join(chain.joint_names))
         )
-    return [chain.joint_names.index(nm) for nm in names]
+    grid = vc.view_grid(cmap, robot=_robot_name(chain))
+    if grid.projection and names != tuple(chain.joint_names):
+        # the projection keeps bodies 1 … d: the map's levels must be the chain's bodies
+        raise ViewerError(
+            "the C-space projection of %s needs a map of its active joints in chain order (%s); this map has %s"
+            % (_robot_name(chain), ", ".join(chain.joint_names), ", ".join(names))
+        )
+    return grid, [chain.joint_names.index(nm) for nm in grid.joint_names]
+
+
+def _body_names(chain, first: int, last: int) -> str:
+    return ", ".join(chain.bodies[k].name for k in range(first, min(last, len(chain.bodies) - 1) + 1))
+
+
+def _projection_label(chain, grid) -> str:
+    """The caption's sentence for a projection: which joints and bodies it shows and which not."""
+    d, n = len(grid.joint_names), len(grid.joint_names) + len(grid.hidden)
+    return (
+        "C-space projection onto %s: bodies 1–%d only (%s); the distal joints (%s) and bodies (%s) are not in "
+        "this view — a point outside the drawn obstacles can still collide"
+        % (
+            " × ".join(grid.joint_names),
+            d,
+            _body_names(chain, 1, d),
+            ", ".join(grid.hidden),
+            _body_names(chain, d + 1, n),
+        )
+    )
+
+
+def _projection_title(grid) -> list[str]:
+    """The lines written above a projection in the scene (none for a map drawn whole)."""
+    if not grid.projection:
+        return []
+    d, n = len(grid.joint_names), len(grid.joint_names) + len(grid.hidden)
+    distal = "joint %d" % n if n == d + 1 else "joints %d–%d" % (d + 1, n)
+    return [
+        "C-space projection onto joints 1–%d:" % d,
+        "bodies 1–%d only, %s not shown;" % (d, distal),
+        "a point outside can still collide",
+    ]
 
 
 # -- the two ways out -------------------------------------------------------------
@@ -347,8 +389,11 @@ def replay_html(chain, scene, path, *, cmap=None, cspace: bool = False, title: s
 
     chain : Chain; scene : anything with ``.obstacles`` (each with ``.name``, ``.shape``,
         ``.pose`` (4, 4) world) or None; path : (m, n) float — URDF joint values, rad or m
-    cmap : CSpaceMap, optional — needed for ``cspace=True``, which draws the map's
-        C-obstacles in joint space beside the robot (2 or 3 joints)
+    cmap : CSpaceMap or LevelTree, optional — needed for ``cspace=True``, which draws the
+        map's C-obstacles in joint space beside the robot: a dense map of 2 or 3 joints whole;
+        a level tree's dense levels (2 or 3 of them; 4 with their labels), or a dense map of 4
+        joints with its levels, as the projection onto the first three joints (bodies 1–3 only,
+        labelled so: the distal bodies are not in it); see :func:`cspace.view_grid`
     title : page title (default: the robot's file name)
     Returns the page as a str (about 1 MB: meshcat's JavaScript is inlined).
     Raises ViewerError for a path or map that cannot be drawn.
@@ -357,15 +402,18 @@ def replay_html(chain, scene, path, *, cmap=None, cspace: bool = False, title: s
     vis = meshcat.Visualizer(window=recorder)
     info = _draw(vis, chain, scene, path, cmap, cspace)
     title = title or "%s — path replay" % _robot_name(chain)
-    return recorder.html(title, _caption(title, chain, cmap if cspace else None, info))
+    return recorder.html(title, _caption(title, chain, info.grid, info))
 
 
-def _caption(title, chain, cmap, info) -> str:
+def _caption(title, chain, grid, info) -> str:
     text = "<b>%s</b><br>%d waypoints, %.1f s loop" % (html.escape(title), info.waypoints, info.duration)
-    if cmap is not None:
-        text += "<br>C-space: %s" % html.escape(" × ".join(cmap.joint_names))
-        if cmap.level is not None:
-            present = np.unique(np.asarray(cmap.level)[~np.asarray(cmap.free)])
+    if grid is not None:
+        if grid.projection:
+            text += '<br><span class="projection">%s</span><br>' % html.escape(_projection_label(chain, grid))
+        else:
+            text += "<br>C-space: %s" % html.escape(" × ".join(grid.joint_names))
+        if grid.level is not None:
+            present = np.unique(np.asarray(grid.level)[~np.asarray(grid.free)])
             for lev in present:
                 lev = int(lev)
                 name = (

@@ -4,14 +4,20 @@ viewer.cspace, viewer.shapes).
 Without a browser: the page is self-contained; its decoded meshcat commands put the
 robot where yourdfpy's forward kinematics says, loop the animation, and draw the
 obstacles, the trace and the C-space view; the array geometry matches brute-force
-references; errors, atomic saving and the live server behave. With headless
-chromium (``@pytest.mark.browser``): screenshots show the robot, the obstacles, the
-trace and the C-space map, and the robot moves and keeps looping.
+references; errors, atomic saving and the live server behave. The C-space view of
+a six-joint level tree (and of a four-joint dense map) is the projection onto the
+first three joints: its drawn faces are those of the tree's dense levels, which equal
+the dense map of the arm cut after link_3 and contain every configuration the exact
+checker finds colliding for bodies 1-3; it is labelled a projection, and the command
+line writes it. With headless chromium (``@pytest.mark.browser``): screenshots show the
+robot, the obstacles, the trace and the C-space map, the robot moves and keeps looping,
+and a six-joint page renders with no script error.
 """
 
 from __future__ import annotations
 
 import base64
+import html
 import logging
 import os
 import re
@@ -20,14 +26,21 @@ import subprocess
 import threading
 import time
 import urllib.request
+import xml.etree.ElementTree as ET
 
 import numpy as np
 import pytest
 import umsgpack
+from conftest import ROBOTS, SCENES
 
+from cspace_planner.collision.exact import ExactChecker
+from cspace_planner.engine.build import build_cspace
 from cspace_planner.engine.cmap import CSpaceMap
+from cspace_planner.engine.tree import LevelTree
+from cspace_planner.engine.treefile import load_map
 from cspace_planner.errors import CSpaceError
 from cspace_planner.io.robot import load_robot
+from cspace_planner.io.scene_files import load_scene
 from cspace_planner.model.geometry import Shape, pose_from_xyz_rpy
 from cspace_planner.viewer import cspace as vc
 from cspace_planner.viewer import replay as viewer
@@ -369,7 +382,7 @@ def test_cspace_pages_hold_map_path_and_marker(arm):
 
 
 def test_cspace_view_rejects_what_it_cannot_draw(arm):
-    with pytest.raises(viewer.ViewerError, match="2 or 3 joints"):
+    with pytest.raises(viewer.ViewerError, match="not active joints"):
         viewer.replay_html(
             arm,
             None,
@@ -380,12 +393,17 @@ def test_cspace_view_rejects_what_it_cannot_draw(arm):
     with pytest.raises(viewer.ViewerError, match="2 or 3 joints"):
         viewer.replay_html(arm, None, PATH, cmap=CSpaceMap(np.ones(5, bool), ["joint_1"], [0], [1]), cspace=True)
 
-    class TreeLike:  # a level tree's grid: cells answered on demand, no free array
+    class GridLike:  # cells answered on demand, neither a free array nor dense levels
         joint_names = ("joint_1", "joint_2", "joint_3")
         lower, upper, wrap = np.zeros(3), np.ones(3), np.zeros(3, bool)
         shape = (4, 4, 4)
 
-    with pytest.raises(viewer.ViewerError, match="dense maps of 2 or 3 joints.*a level tree"):
+    class TreeLike(GridLike):  # a level tree of one dense level
+        dense_free, dense_labels = np.ones(4, bool), None
+
+    with pytest.raises(viewer.ViewerError, match="dense maps and level trees; this map has neither"):
+        viewer.replay_html(arm, None, PATH, cmap=GridLike(), cspace=True)
+    with pytest.raises(viewer.ViewerError, match="dense levels, at least 2 of them; this tree has 1 .joint_1."):
         viewer.replay_html(arm, None, PATH, cmap=TreeLike(), cspace=True)
     with pytest.raises(viewer.ViewerError, match="not active joints"):
         viewer.replay_html(
@@ -692,6 +710,358 @@ def test_ctrl_c_right_after_the_url_still_stops_the_server(monkeypatch):
     assert not escaped  # and the stop is the normal one, as inside wait_forever
 
 
+# -- the C-space projection of six joints (a level tree) --------------------------------
+
+# Cells of arm6's level tree: the dense levels (joints 1-3) fine enough to show structure, the
+# distal joints coarse (they are not drawn); builds in about 0.3 s.
+SIX_CELLS = [32, 24, 24, 8, 6, 6]
+SIX_PATH = np.array(
+    [[0.18, -0.35, 0.32, 0.0, 0.0, 0.0], [-0.14, 0.55, -0.35, 1.57, 0.0, 0.0], [-0.42, -0.2, 0.1, -0.6, 0.0, 0.2]]
+)
+# a box of arm6's joint space in front of the shelf where planning takes a fraction of a second,
+# with two free configurations of its tree, and its build options (the command line's spelling)
+SIX_BOX = {
+    "joint_1": (-0.5, 0.5),
+    "joint_2": (-0.8, 0.8),
+    "joint_3": (-0.8, 0.8),
+    "joint_4": (-0.2, 0.2),
+    "joint_5": (-0.2, 0.2),
+    "joint_6": (-0.2, 0.2),
+}
+SIX_BOX_CELLS = [12, 16, 16, 4, 4, 4]
+SIX_BOX_START = [-0.014, 0.623, 0.694, -0.057, 0.029, -0.071]
+SIX_BOX_GOAL = [-0.351, 0.756, 0.624, 0.129, -0.008, -0.107]
+SIX_BOX_ARGS = [a for name, (lo, hi) in SIX_BOX.items() for a in ("--limit", "%s=%g:%g" % (name, lo, hi))] + [
+    "--srdf",
+    str(ROBOTS / "arm6.srdf"),
+    "--resolution",
+    ",".join(map(str, SIX_BOX_CELLS)),
+]
+PROJECTION_LABEL = (
+    "C-space projection onto joint_1 × joint_2 × joint_3: bodies 1–3 only (link_1, link_2, link_3); the distal "
+    "joints (joint_4, joint_5, joint_6) and bodies (link_4, link_5, link_6) are not in this view — a point outside "
+    "the drawn obstacles can still collide"
+)
+
+
+@pytest.fixture(scope="module")
+def six():
+    """``(chain, scene, tree)``: arm6 in the shelf and its level tree (three dense levels, with labels)."""
+    chain = load_robot(ROBOTS / "arm6.urdf")
+    scene = load_scene(SCENES / "shelf.yaml")
+    tree = build_cspace(chain, scene, resolution=SIX_CELLS)
+    assert isinstance(tree, LevelTree) and tree.dense == 3 and tree.dense_labels is not None
+    assert 0.1 < tree.dense_free.mean() < 0.9  # free and colliding cells both drawn
+    return chain, scene, tree
+
+
+def truncated_urdf(source, keep_links, target):
+    """``target``: the URDF ``source`` with only the links ``keep_links`` and the joints between them."""
+    root = ET.parse(source).getroot()
+    for el in list(root):
+        if el.tag == "link" and el.get("name") not in keep_links:
+            root.remove(el)
+        elif el.tag == "joint" and el.find("child").get("link") not in keep_links:
+            root.remove(el)
+    ET.ElementTree(root).write(target)
+    return target
+
+
+def caption_of(page) -> str:
+    return re.search(r'<div id="replay-caption">(.*?)</div>', page, re.S).group(1)
+
+
+_ARRAY_TYPES = {"Float32Array": np.float32, "Uint32Array": np.uint32, "Uint16Array": np.uint16}
+
+
+def mesh_of(cmds, path):
+    """(vertices (V, 3), faces (F, 3), colours (V, 3)) of the mesh a page draws at ``path``."""
+    data = by_path(cmds, "set_object")[path][-1]["object"]["geometries"][0]["data"]
+
+    def array(a):
+        return np.frombuffer(a["array"].data, dtype=_ARRAY_TYPES[a["type"]]).reshape(-1, a["itemSize"])
+
+    attrs = data["attributes"]
+    return array(attrs["position"]).astype(float), array(data["index"]).reshape(-1, 3), array(attrs["color"])
+
+
+def drawn_faces(cmds, path, shape):
+    """The cell faces a page draws at ``path`` (a 3-D view's mesh), as {(cell, axis, outward side)},
+    each face with the colour of its triangles, read from the triangles' geometry alone."""
+    verts, faces, colours = mesh_of(cmds, path)
+    n = np.asarray(shape)
+    tri = verts[faces] / viewer.CSPACE_SIZE
+    normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    normal /= np.linalg.norm(normal, axis=1)[:, None]
+    behind = np.floor((tri.mean(axis=1) - 0.25 * normal / n) * n).astype(int)  # the cell the face belongs to
+    out = {}
+    for cell, nrm, col in zip(behind, normal, colours[faces[:, 0]]):
+        axis = int(np.argmax(np.abs(nrm)))
+        key = (tuple(cell.tolist()), axis, bool(nrm[axis] > 0))
+        assert out.setdefault(key, tuple(col.tolist())) == tuple(col.tolist())  # both triangles alike
+    return out
+
+
+def grid_faces(occupied, *, border):
+    """The faces of the occupied cells of a 3-D grid, brute force: toward a free cell (border=False)
+    or toward the outside of the grid (border=True), as {(cell, axis, outward side)}."""
+    occ = np.asarray(occupied, dtype=bool)
+    out = set()
+    for idx in zip(*np.nonzero(occ)):
+        for a in range(3):
+            for side in (False, True):
+                nb = list(idx)
+                nb[a] += 1 if side else -1
+                outside = not 0 <= nb[a] < occ.shape[a]
+                if outside if border else not outside and not occ[tuple(nb)]:
+                    out.add((tuple(int(i) for i in idx), a, side))
+    return out
+
+
+def texts_of(cmds, prefix):
+    """The texts of the labels a page writes at paths starting with ``prefix``, by path."""
+    out = {}
+    for path, cs in by_path(cmds, "set_object").items():
+        if path.startswith(prefix):
+            out[path] = [t["text"] for t in cs[-1]["object"].get("textures", []) if t.get("type") == "_text"][0]
+    return out
+
+
+def test_six_joint_cspace_view_draws_the_trees_dense_levels_labelled_as_a_projection(six):
+    chain, scene, tree = six
+    page = viewer.replay_html(chain, scene, SIX_PATH, cmap=tree, cspace=True)
+    cmds = page_commands(page)
+    occupied = ~tree.dense_free  # 32 x 24 x 24 cells: drawn without reduction (MAX_CELLS_3D = 64)
+    # the drawn surface is exactly that of the tree's colliding prefix cells (joints 1-3)
+    inner = drawn_faces(cmds, "/meshcat/cspace/obstacles", occupied.shape)
+    limits = drawn_faces(cmds, "/meshcat/cspace/limits", occupied.shape)
+    assert set(inner) == grid_faces(occupied, border=False) and inner
+    assert set(limits) == grid_faces(occupied, border=True) and limits
+    # coloured by the tree's labels: one colour per level, different levels apart
+    colour_of = {}
+    for (cell, _, _), col in list(inner.items()) + list(limits.items()):
+        colour_of.setdefault(int(tree.dense_labels[cell]), set()).add(col)
+    assert set(colour_of) == set(np.unique(tree.dense_labels[occupied]).tolist()) and len(colour_of) >= 2
+    assert all(len(c) == 1 for c in colour_of.values())
+    assert len({c.pop() for c in colour_of.values()}) == len(colour_of)
+    # the marker follows the path's projection onto joints 1-3
+    anim = next(c for c in cmds if c["type"] == "set_animation")
+    clips = {a["path"]: a["clip"] for a in anim["animations"]}
+    marker = [
+        k["value"] for t in clips["/meshcat/cspace/marker"]["tracks"] if t["name"] == ".position" for k in t["keys"]
+    ]
+    assert len(marker) == len(clips["/meshcat/robot/6_link_6"]["tracks"][0]["keys"])
+    span = tree.upper[:3] - tree.lower[:3]
+    for got, q in ((marker[0], SIX_PATH[0]), (marker[-1], SIX_PATH[-1])):
+        np.testing.assert_allclose(got, (q[:3] - tree.lower[:3]) / span * viewer.CSPACE_SIZE, atol=1e-9)
+    # labelled as a projection, in the caption and above the view; never called the C-space
+    caption = html.unescape(caption_of(page))
+    assert PROJECTION_LABEL in caption and "C-space: " not in caption
+    assert "link_2" in caption and "link_3" in caption  # the colour key
+    axes = texts_of(cmds, "/meshcat/cspace/label")
+    assert sorted(axes.values()) == ["joint_1 [rad]", "joint_2 [rad]", "joint_3 [rad]"]
+    title = [t for _, t in sorted(texts_of(cmds, "/meshcat/cspace/title").items())]
+    assert title == [
+        "C-space projection onto joints 1–3:",
+        "bodies 1–3 only, joints 4–6 not shown;",
+        "a point outside can still collide",
+    ]
+
+
+def test_six_joint_projection_is_the_cspace_of_the_first_three_links(six, tmp_path):
+    """The projection against two references that do not read the tree: the dense map of arm6 cut
+    after link_3 (bit for bit, labels too, without self-collision, where both builds run the same
+    checks), and the exact checker on bodies 1-3: no configuration of joints 1-3 that collides
+    there lies in a drawn-free cell (uniform samples and samples bisected onto the boundary)."""
+    chain, scene, tree = six
+    urdf = truncated_urdf(ROBOTS / "arm6.urdf", {"base_link", "link_1", "link_2", "link_3"}, tmp_path / "arm3.urdf")
+    arm3 = load_robot(urdf)
+    assert arm3.joint_names == chain.joint_names[:3] and [b.name for b in arm3.bodies] == [
+        b.name for b in chain.bodies[:4]
+    ]
+    grid = vc.view_grid(tree)
+    assert grid.projection and grid.hidden == ("joint_4", "joint_5", "joint_6")
+    np.testing.assert_array_equal(grid.free, tree.dense_free)
+    np.testing.assert_array_equal(grid.level, tree.dense_labels)
+
+    plain = vc.view_grid(build_cspace(chain, scene, resolution=SIX_CELLS, self_collision=False))
+    cut = build_cspace(arm3, scene, resolution=SIX_CELLS[:3], self_collision=False)
+    np.testing.assert_array_equal(plain.free, cut.free)
+    np.testing.assert_array_equal(plain.level, cut.level)
+
+    exact = ExactChecker(arm3, scene)  # self-collision on, as the tree's
+    rng = np.random.default_rng(7)
+    q = rng.uniform(arm3.lower, arm3.upper, size=(3000, 3))
+    hit = exact.in_collision_batch(q)
+    a, b = q[~hit][:200], q[hit][:200]
+    assert len(b) >= 50
+    a = a[: len(b)]
+    for _ in range(12):  # bisect onto the boundary, keeping b colliding
+        m = 0.5 * (a + b)
+        h = exact.in_collision_batch(m)
+        a, b = np.where(h[:, None], a, m), np.where(h[:, None], m, b)
+    colliding = np.concatenate([q[hit], b])
+    cells = np.minimum(
+        ((colliding - grid.lower) / (grid.upper - grid.lower) * grid.free.shape).astype(int),
+        np.array(grid.free.shape) - 1,
+    )
+    assert not grid.free[tuple(cells.T)].any()
+    assert grid.free.any() and (~grid.free).any()
+
+
+def test_two_dense_levels_a_tree_from_a_file_and_a_four_joint_map(six, tmp_path):
+    chain, scene, _ = six
+    # two dense levels: the 2-D view of joints 1-2, labelled as their projection
+    tree2 = build_cspace(chain, scene, resolution=SIX_CELLS, dense_levels=2)
+    page = viewer.replay_html(chain, scene, SIX_PATH, cmap=tree2, cspace=True)
+    caption = html.unescape(caption_of(page))
+    assert "C-space projection onto joint_1 × joint_2: bodies 1–2 only (link_1, link_2); the distal joints " in caption
+    assert "(joint_3, joint_4, joint_5, joint_6) and bodies (link_3, link_4, link_5, link_6)" in caption
+    cmds = page_commands(page)
+    assert "/meshcat/cspace/free" in by_path(cmds, "set_object")
+    assert "bodies 1–2 only, joints 3–6 not shown;" in texts_of(cmds, "/meshcat/cspace/title").values()
+    # a tree read from a file keeps the dense bits alone: drawn, in the colour of unknown levels
+    tree = build_cspace(chain, scene, resolution=SIX_CELLS)
+    tree.save(tmp_path / "six.cspace")
+    back = load_map(tmp_path / "six.cspace", chain=chain, scene=scene)
+    assert back.dense_labels is None
+    page = viewer.replay_html(chain, scene, SIX_PATH, cmap=back, cspace=True)
+    assert PROJECTION_LABEL in html.unescape(caption_of(page)) and "swatch" not in caption_of(page)
+    cmds = page_commands(page)
+    faces = drawn_faces(cmds, "/meshcat/cspace/obstacles", back.dense_free.shape)
+    assert set(faces) == grid_faces(~back.dense_free, border=False)
+    assert set(faces.values()) == {tuple(np.float32(vc.UNKNOWN_COLOR).tolist())}
+    # one dense level: nothing to draw; four without their labels: not projected
+    with pytest.raises(viewer.ViewerError, match="at least 2 of them; this tree has 1 .joint_1.: build it with"):
+        viewer.replay_html(
+            chain, scene, SIX_PATH, cmap=build_cspace(chain, scene, resolution=SIX_CELLS, dense_levels=1), cspace=True
+        )
+    tree4 = build_cspace(chain, scene, resolution=[16, 12, 12, 6, 6, 6], dense_levels=4)
+    np.testing.assert_array_equal(
+        vc.view_grid(tree4).free, build_cspace(chain, scene, resolution=[16, 12, 12, 6, 6, 6]).dense_free
+    )
+    tree4.save(tmp_path / "six4.cspace")
+    back4 = load_map(tmp_path / "six4.cspace", chain=chain, scene=scene)
+    with pytest.raises(viewer.ViewerError, match="onto its first 3 only with its levels.*a tree read from a file"):
+        viewer.replay_html(chain, scene, SIX_PATH, cmap=back4, cspace=True)
+
+
+def test_four_joint_dense_map_projects_onto_its_first_three():
+    """A dense map of 4 joints with its levels: the projection is the tree's dense levels (three)
+    on the same grid; without levels, or with levels no build writes, it is refused."""
+    chain = load_robot(ROBOTS / "scara.urdf")
+    scene = load_scene(SCENES / "scara_bins.yaml")
+    cells = [24, 20, 10, 8]
+    cmap = build_cspace(chain, scene, resolution=cells)
+    tree = build_cspace(chain, scene, resolution=cells, tree=True)
+    assert tree.dense == 3
+    grid = vc.view_grid(cmap)
+    assert grid.hidden == ("joint_4",) and grid.joint_names == ("joint_1", "joint_2", "joint_3")
+    np.testing.assert_array_equal(grid.free, tree.dense_free)
+    np.testing.assert_array_equal(grid.level, tree.dense_labels)
+    assert grid.free.any() and (~grid.free).any() and (grid.free & ~cmap.free.all(axis=-1)).any()
+    path = np.array([chain.lower * 0.7 + chain.upper * 0.3, chain.lower * 0.2 + chain.upper * 0.8])
+    caption = html.unescape(caption_of(viewer.replay_html(chain, scene, path, cmap=cmap, cspace=True)))
+    assert (
+        "C-space projection onto joint_1 × joint_2 × joint_3: bodies 1–3 only (link_1, link_2, link_3); the " in caption
+    )
+    assert "distal joints (joint_4) and bodies (link_4)" in caption
+    bare = CSpaceMap(cmap.free, cmap.joint_names, cmap.lower, cmap.upper)
+    with pytest.raises(viewer.ViewerError, match="dense map of 4 joints .* onto its first 3 only with its levels"):
+        viewer.replay_html(chain, scene, path, cmap=bare, cspace=True)
+    level = cmap.level.copy()
+    prefix = tuple(np.argwhere((level[..., 0] >= 1) & (level[..., 0] <= 3))[0])
+    level[prefix + (1,)] = 4  # a prefix cell hit by bodies 1-3 whose label varies along joint 4
+    odd = CSpaceMap(level == 0, cmap.joint_names, cmap.lower, cmap.upper, level=level)
+    with pytest.raises(viewer.ViewerError, match="levels are not a build's"):
+        viewer.replay_html(chain, scene, path, cmap=odd, cspace=True)
+
+
+def test_serve_shows_the_six_joint_projection_and_checks_before_starting(six, monkeypatch):
+    chain, scene, tree = six
+    v = viewer.serve(chain, scene, SIX_PATH, cmap=tree, cspace=True)
+    try:
+        assert v.running
+    finally:
+        v.close()
+
+    def no_server(*a, **k):
+        raise AssertionError("a server was started")
+
+    flat = build_cspace(chain, scene, resolution=SIX_CELLS, dense_levels=1)
+    monkeypatch.setattr(viewer.meshcat, "Visualizer", no_server)
+    with pytest.raises(viewer.ViewerError, match="at least 2 of them"):
+        viewer.serve(chain, scene, SIX_PATH, cmap=flat, cspace=True)
+
+
+def test_six_joint_box_planned_and_viewed_from_the_command_line(tmp_path, monkeypatch, capsys):
+    """``plan ... --cspace --html`` and ``view ... --cspace --html`` on six joints write the
+    projection; the tree's free configurations lie outside its drawn obstacles; a map the view
+    cannot draw is one error line, exit 2, and no page."""
+    from cspace_planner.cli.main import main
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+
+    def run(argv):
+        capsys.readouterr()
+        code = main(argv)
+        return (code, *capsys.readouterr())
+
+    page, path_file = tmp_path / "plan.html", tmp_path / "path.json"
+    base = ["arm6", "--scene", "shelf", *SIX_BOX_ARGS]
+    code, out, err = run(
+        ["plan", *base, "--start", " ".join(map(str, SIX_BOX_START)), "--goal", " ".join(map(str, SIX_BOX_GOAL))]
+        + ["--seed", "1", "--cspace", "--html", str(page), "-o", str(path_file)]
+    )
+    assert code == 0 and "certified yes" in out, (out, err)
+    assert PROJECTION_LABEL in html.unescape(caption_of(page.read_text(encoding="utf-8")))
+    viewed = tmp_path / "view.html"
+    code, out, err = run(["view", *base, "--path", str(path_file), "--cspace", "--html", str(viewed)])
+    assert code == 0 and "replay written to" in out, (out, err)
+    cmds = page_commands(viewed.read_text(encoding="utf-8"))
+    assert "/meshcat/cspace/title1" in by_path(cmds, "set_object")
+
+    # the box's tree: what its drawn obstacles cover is never free in it (6-D samples)
+    chain = load_robot(ROBOTS / "arm6.urdf", limits=SIX_BOX)
+    scene = load_scene(SCENES / "shelf.yaml")
+    tree = build_cspace(chain, scene, srdf=ROBOTS / "arm6.srdf", resolution=SIX_BOX_CELLS)
+    grid = vc.view_grid(tree)
+    q = np.random.default_rng(3).uniform(chain.lower, chain.upper, size=(400, 6))
+    free = tree.is_free_batch(q)
+    cells = np.minimum(
+        ((q[:, :3] - grid.lower) / (grid.upper - grid.lower) * grid.free.shape).astype(int),
+        np.array(grid.free.shape) - 1,
+    )
+    assert free.any() and grid.free[tuple(cells[free].T)].all()
+
+    # a tree of one dense level, given as --map: refused before any page is written
+    flat = build_cspace(chain, scene, srdf=ROBOTS / "arm6.srdf", resolution=SIX_BOX_CELLS, dense_levels=1)
+    flat.save(tmp_path / "flat.cspace")
+    bad = tmp_path / "bad.html"
+    code, out, err = run(
+        [
+            "view",
+            *base,
+            "--map",
+            str(tmp_path / "flat.cspace"),
+            "--path",
+            str(path_file),
+            "--cspace",
+            "--html",
+            str(bad),
+        ]
+    )
+    assert code == 2 and err.startswith("error: ") and err.count("\n") == 1 and "Traceback" not in err, err
+    assert "at least 2 of them" in err and not bad.exists()
+    # a map of one joint: no C-space view either
+    code, out, err = run(
+        ["plan", "planar_2r", "--scene", "planar_maze", "--joints", "joint_1", "--resolution", "128"]
+        + ["--start", "0.9", "--goal", "1.05", "--cspace", "--html", str(bad)]
+    )
+    assert code == 2 and err.count("\n") == 1 and "draws dense maps of 2 or 3 joints" in err, (out, err)
+    assert not bad.exists()
+
+
 # -- headless chromium ------------------------------------------------------------------
 
 
@@ -718,13 +1088,18 @@ def chromium():
     return exe
 
 
-def screenshot(exe, html_file, png, budget_ms, tmp, *, size=(800, 600), attempts=3):
-    """(h, w, 3) uint8 screenshot of ``html_file`` after ``budget_ms`` of virtual time."""
+def screenshot(exe, html_file, png, budget_ms, tmp, *, size=(800, 600), attempts=3, console=None):
+    """(h, w, 3) uint8 screenshot of ``html_file`` after ``budget_ms`` of virtual time.
+
+    console : a list, optional — receives the page's console messages (uncaught errors
+        included) of the run that gave the screenshot
+    """
     from PIL import Image  # a meshcat dependency
 
     last = ""
     for attempt in range(attempts):
         profile = tmp / ("profile-%s-%d" % (png.stem, attempt))
+        logging_flags = [] if console is None else ["--enable-logging=stderr", "--v=0"]
         cmd = [
             exe,
             "--headless",
@@ -742,12 +1117,14 @@ def screenshot(exe, html_file, png, budget_ms, tmp, *, size=(800, 600), attempts
             "--disable-quic",
             "--user-data-dir=%s" % profile,
             "--screenshot=%s" % png,
+            *logging_flags,
             html_file.resolve().as_uri(),
         ]
         png.unlink(missing_ok=True)
         try:
             run = subprocess.run(cmd, capture_output=True, text=True, timeout=90)
             last = run.stderr[-2000:]
+            messages = [line for line in run.stderr.splitlines() if ":CONSOLE" in line]
         except subprocess.TimeoutExpired:
             last = "timed out"
             continue
@@ -756,6 +1133,8 @@ def screenshot(exe, html_file, png, budget_ms, tmp, *, size=(800, 600), attempts
         if png.exists() and png.stat().st_size > 0:
             img = np.asarray(Image.open(png).convert("RGB"))
             if img.shape[:2] == size[::-1] and img.reshape(-1, 3).std(axis=0).max() > 5:  # not blank
+                if console is not None:
+                    console.extend(messages)
                 return img
             last = "blank screenshot"
     pytest.fail("chromium gave no usable screenshot of %s: %s" % (html_file.name, last))
@@ -825,3 +1204,21 @@ def test_screenshot_of_cspace_view(arm, chromium, tmp_path, shape):
     # the map stands beside the robot's scene, to its right on screen
     scene_x = np.argwhere(colour_mask(img, "obstacle"))[:, 1].mean()
     assert np.argwhere(orange)[:, 1].mean() > scene_x + 100
+
+
+@pytest.mark.browser
+def test_six_joint_projection_renders_without_errors(six, chromium, tmp_path):
+    """A six-joint page with its C-space projection: no script error or message in the console
+    (beyond the software GL driver's notes), and the projection's link_3 voxels drawn beside the
+    scene."""
+    chain, scene, tree = six
+    page = viewer.save_replay_html(tmp_path / "six.html", chain, scene, SIX_PATH, cmap=tree, cspace=True)
+    console = []
+    img = screenshot(chromium, page, tmp_path / "six.png", 1000, tmp_path, console=console)
+    errors = [line for line in console if "GL Driver Message" not in line]
+    assert not errors, errors
+    blue = colour_mask(img, "blue")  # link_3 (URDF forearm_blue): the voxels it hits, and the forearm
+    blue[:160] = False  # the caption and its colour key
+    scene_x = np.argwhere(colour_mask(img, "obstacle"))[:, 1].mean()
+    right = np.argwhere(blue)[:, 1] > scene_x + 150
+    assert right.sum() > 500, int(right.sum())
