@@ -1095,6 +1095,10 @@ def cmd_plan(args, out) -> int:
     _check_endpoints(chain, exact, start, goal, settings.margin)  # before any map is built
     cached = obtain_map(args, chain, scene, settings, cmap)
     cmap, reused, where = cached
+    if args.cspace:  # a map the view cannot draw: refused before planning, nothing written
+        from ..viewer.replay import check_cspace_view
+
+        check_cspace_view(chain, cmap)
     print(settings_line(settings, setup.taken), file=out)
     print(
         "map: %s cells, free %.1f%% (%s)"
@@ -1174,7 +1178,10 @@ def cmd_view(args, out) -> int:
     protect_loaded_inputs([(html_out, "replay file")], chain, scene)
     path = read_path_file(args.path, chain)
     if args.cspace:
+        from ..viewer.replay import check_cspace_view
+
         cmap, _, _ = obtain_map(args, chain, scene, settings, cmap)
+        check_cspace_view(chain, cmap)
     if cmap is not None:
         print(settings_line(settings, taken), file=out)
     if html_out is not None:
@@ -1278,7 +1285,11 @@ def _register_plan(sub) -> None:
     )
     p.add_argument("-o", "--output", help="write the path as JSON ('-': standard output)")
     p.add_argument("--html", help="write a self-contained replay page ('-': standard output)")
-    p.add_argument("--cspace", action="store_true", help="draw the C-space view too (2 or 3 joints)")
+    p.add_argument(
+        "--cspace",
+        action="store_true",
+        help="draw the C-space view too (of more than 3 joints: its projection on the first 3)",
+    )
     p.add_argument("--view", action="store_true", help="serve a live meshcat view until Ctrl-C")
     p.set_defaults(func=cmd_plan)
 

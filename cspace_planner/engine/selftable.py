@@ -503,12 +503,25 @@ def shared_table(chain, k: int, j: int, pairs, lower, upper, res, folder=None) -
     return table
 
 
+def live_tables() -> list[NearSelfTable]:
+    """The shared tables alive in this process (used by a tree, or among the KEEP_RECENT last)."""
+    with _LOCK:
+        return list(_LIVE.values())
+
+
+def forget_tables() -> None:
+    """Drop this process's shared tables (trees holding one keep it): the next
+    :func:`shared_table` makes a new table, reading its file again — what a new process sees."""
+    with _LOCK:
+        _LIVE.clear()
+        _RECENT.clear()
+
+
 def save_tables() -> int:
     """Write back every shared table with a folder that holds rows its file lacks
     (:meth:`NearSelfTable.save`); returns how many files were written. A folder that cannot
     be written is logged and skipped: the tables are still good."""
-    with _LOCK:
-        tables = list(_LIVE.values())
+    tables = live_tables()
     written = 0
     for table in tables:
         try:

@@ -328,6 +328,12 @@ def _level_table(chain) -> np.ndarray:
     return vc.level_table(body_rgb)
 
 
+def check_cspace_view(chain, cmap) -> None:
+    """ViewerError unless ``cmap``'s C-space view can be drawn beside ``chain`` (what
+    ``cspace=True`` needs): a command checks it before it plans."""
+    _cspace_grid(chain, cmap)
+
+
 def _cspace_grid(chain, cmap) -> tuple[vc.ViewGrid, list[int]]:
     """The grid the C-space view draws of ``cmap`` and the indices of its joints among the chain's;
     ViewerError unless the map is for this chain's joints and can be drawn (:func:`cspace.view_grid`)."""

@@ -237,21 +237,15 @@ def test_an_entry_path_that_cannot_be_cleared_is_skipped_with_a_warning(robot, t
     assert (path / "user-file").read_bytes() == b"x"
 
 
-def test_a_level_trees_self_collision_tables_are_kept_beside_the_entries(tmp_path, monkeypatch):
+def test_a_level_trees_self_collision_tables_are_kept_beside_the_entries(tmp_path):
     """cached_map of a level tree writes its self-collision tables to ``selftables/`` beside the
     entries; a new process (an empty registry) building the same robot in another scene reads
     them instead of computing them, and store_grown writes the rows its queries added."""
-    import weakref
-    from collections import OrderedDict
-
     from cspace_planner.engine import selftable
     from cspace_planner.engine.cache import TABLES_FOLDER, store_grown
     from cspace_planner.model.scene import Scene
 
-    def new_process():
-        monkeypatch.setattr(selftable, "_LIVE", weakref.WeakValueDictionary())
-        monkeypatch.setattr(selftable, "_RECENT", OrderedDict())
-
+    new_process = selftable.forget_tables
     new_process()
     chain = load_robot(ROBOTS / "arm6.urdf")
     res = (96, 48, 48, 32, 20, 40)  # fine enough that half the configurations are free at level 6
@@ -268,9 +262,10 @@ def test_a_level_trees_self_collision_tables_are_kept_beside_the_entries(tmp_pat
     again = cached_map(chain, Scene(), resolution=res, folder=tmp_path)
     assert again.reused
     assert np.array_equal(again.cmap.is_free_batch(Q), want) and 0.2 < want.mean() < 0.9
-    tables = list(selftable._LIVE.values())
+    tables = selftable.live_tables()
     # the deeper levels' tables read back (the dense levels come from the entry: their tables are not needed)
     assert tables and all(t.stored == rows[t.path.name] > 0 for t in tables)
     assert all(
         t.tests <= selftable.TABLE_SPOT_CHECKS * selftable.REFINE_TESTS * t.n_k for t in tables
     )  # read, not computed
+    new_process()  # no table of this folder left for later tests

@@ -134,16 +134,13 @@ def test_chunks_cover_the_mesh_they_cut():
 
 
 @pytest.fixture
-def fresh_registry(monkeypatch):
-    """An empty registry of shared tables, as in a new process."""
-    import weakref
-    from collections import OrderedDict
-
+def fresh_registry():
+    """No shared table, as in a new process (and none left behind for later tests)."""
     from cspace_planner.engine import selftable
 
-    monkeypatch.setattr(selftable, "_LIVE", weakref.WeakValueDictionary())
-    monkeypatch.setattr(selftable, "_RECENT", OrderedDict())
-    return selftable
+    selftable.forget_tables()
+    yield selftable
+    selftable.forget_tables()
 
 
 def _arm6_table_args():
@@ -185,8 +182,7 @@ def test_table_file_round_trip_is_bit_identical(fresh_registry, tmp_path):
     assert a.path.is_file() and a.path.parent == tmp_path
     plain = NearSelfTable(*args).rows(keys)
     assert np.array_equal(rows, plain)
-    st._LIVE.clear()
-    st._RECENT.clear()
+    st.forget_tables()
     b = st.shared_table(*args, folder=tmp_path)
     assert b is not a and b.row_count == len(keys) and b.stored == len(keys)
     assert b.tests <= st.TABLE_SPOT_CHECKS * st.REFINE_TESTS * len(rows[0])  # the spot checks only
@@ -238,8 +234,7 @@ def test_a_bad_table_file_is_ignored_and_recomputed(fresh_registry, tmp_path, ba
         _write_table(path, **dict(f, bits=~f["bits"] & np.packbits(np.ones(truth.shape[1], bool))[None]))
     elif bad == "field":
         _write_table(path, **dict(f, extra=np.zeros(3)))
-    st._LIVE.clear()
-    st._RECENT.clear()
+    st.forget_tables()
     with caplog.at_level("WARNING", logger="cspace_planner.engine.selftable"):
         b = st.shared_table(*args, folder=tmp_path)
     assert b.row_count == 0 and b.stored == 0
@@ -265,15 +260,14 @@ def test_tables_are_shared_by_the_trees_of_every_scene(fresh_registry, tmp_path)
     first = build_cspace(chain, scenes[0], resolution=res, tree=True, table_cache=tmp_path)
     Q = rng.uniform(chain.lower, chain.upper, (200, 6))
     first.is_free_batch(Q)
-    tables = list(fresh_registry._LIVE.values())
+    tables = fresh_registry.live_tables()
     assert tables
     tests = [t.tests for t in tables]
     second = build_cspace(chain, scenes[1], resolution=res, tree=True, table_cache=tmp_path)
     got = second.is_free_batch(Q)
     assert [t.tests for t in tables] == tests  # every table row it needed was there
     assert 0.2 < got.mean() < 0.9  # the tables decide: many configurations reach level 6 free
-    fresh_registry._LIVE.clear()
-    fresh_registry._RECENT.clear()
+    fresh_registry.forget_tables()
     alone = build_cspace(chain, scenes[1], resolution=res, tree=True)
     assert np.array_equal(alone.is_free_batch(Q), got)
 

@@ -1053,6 +1053,14 @@ def test_six_joint_box_planned_and_viewed_from_the_command_line(tmp_path, monkey
     )
     assert code == 2 and err.startswith("error: ") and err.count("\n") == 1 and "Traceback" not in err, err
     assert "at least 2 of them" in err and not bad.exists()
+    # ... and by plan before it plans: no path file either
+    refused = tmp_path / "refused.json"
+    code, out, err = run(
+        ["plan", *base, "--map", str(tmp_path / "flat.cspace"), "--cspace", "-o", str(refused)]
+        + ["--start", " ".join(map(str, SIX_BOX_START)), "--goal", " ".join(map(str, SIX_BOX_GOAL))]
+    )
+    assert code == 2 and err.count("\n") == 1 and "at least 2 of them" in err, (out, err)
+    assert not refused.exists() and "plan:" not in out
     # a map of one joint: no C-space view either
     code, out, err = run(
         ["plan", "planar_2r", "--scene", "planar_maze", "--joints", "joint_1", "--resolution", "128"]
