@@ -18,10 +18,21 @@ Memory: rows are memoised up to ``memory_limit`` bytes (each counted with ROW_OV
 Python objects); past it, a row that is computed answers the query that asked for it and is not
 kept (``stats`` counts these). ``deepen`` computes every row down to a given level at once (the
 eager mode).
+
+Compiled lookups: with the ``gridcheck`` extension built, the tree's dense bits and memoised rows
+are also held in C (``_gridcheck.TreeRows``, :meth:`LevelTree.compiled_rows`), and ``is_free`` and
+the OMPL checkers descend the tree there (:meth:`LevelTree.compiled_lookup`): a lookup whose rows
+are memoised runs without a Python frame; a missing row is asked of the tree (``_row``), which
+computes it, counts the miss and memoises it. ``_rows`` stays the source of truth (files, stats,
+the memory limit): every row enters through one method (``_keep``), which puts it in both, so a
+row the memory limit drops is held by neither. The lookups answered in C are counted there and
+added into ``stats`` when it is read. Without the extension, or with it switched off
+(:mod:`cspace_planner.backend`), the same lookups run in Python with the same answers.
 """
 
 from __future__ import annotations
 
+import math
 import os
 import time
 from collections.abc import Callable, Sequence
@@ -31,15 +42,17 @@ from types import MappingProxyType
 import numpy as np
 from numpy.typing import ArrayLike
 
+from .. import backend
 from ..errors import BuildError
 from ..io.atomic import atomic_write
 from ..io.mapfile import jsonable, tree_bytes
 from ..model.geometry import TWO_PI
-from .cmap import cell_of_values
+from .cmap import COMPILED_MAX_JOINTS, cell_of_values
 
 NODE_BATCH = 2048  # parents (i_1 … i_{k-2}) evaluated in one call when many rows are missing
 ROW_OVERHEAD = 200  # bytes counted per memoised row beyond its bits: its key, array and dict entry
 _CHUNK = 8192  # configurations per block of is_free_batch
+_KEY_SPACE = 1 << 62  # the compiled rows key a prefix by its linear index: prefix grids up to this many cells
 
 
 class LevelTree:
@@ -87,6 +100,9 @@ class LevelTree:
             k: {"rows": 0, "calls": 0, "hits": 0, "misses": 0, "dropped": 0, "free": 0, "time_s": 0.0}
             for k in self._rows
         }
+        self._native = None  # the compiled rows (compiled_rows), made on first use
+        self._compiled = None  # the compiled lookup over them (compiled_lookup)
+        self._lookup = None  # is_free's one-configuration lookup, made on first use
 
     # -- the grid -------------------------------------------------------------
     @property
@@ -136,15 +152,73 @@ class LevelTree:
     def is_free(self, q: ArrayLike) -> bool:
         """Whether configuration ``q`` lies in a certified-free cell (computing the rows its
         path through the tree reaches); False outside the limits or not finite. ValueError
-        when ``q`` does not hold n values."""
-        if isinstance(q, (list, tuple)) and len(q) == self.ndim:
+        when ``q`` does not hold n values.
+
+        One call of the compiled lookup (:meth:`compiled_lookup`) when the extension is built
+        and switched on when the tree is first asked, else :func:`cell_of_values` and
+        :meth:`cell_free` in Python; the same answers."""
+        lookup = self._lookup or self._make_lookup()
+        kind = type(q)
+        if kind is list or kind is tuple or (kind is np.ndarray and q.ndim == 1):
             try:
-                cell = cell_of_values(q, *self._grid)
-            except (TypeError, ValueError):
-                cell = self.cell_of(q)
-        else:
-            cell = self.cell_of(q)
+                return lookup(*(q.tolist() if kind is np.ndarray else q))
+            except TypeError:
+                pass  # not n numbers (or numbers as strings): cell_of says what is wrong
+        cell = self.cell_of(q)
         return cell is not None and self.cell_free(cell)
+
+    def _make_lookup(self):
+        """``lookup(q_1, ..., q_n) -> bool``: :meth:`compiled_lookup` when the ``gridcheck``
+        extension is built and switched on (:mod:`cspace_planner.backend`), else the same
+        float operations and descent in Python. TypeError for another number of values or a
+        value that is not a number."""
+        lookup = self.compiled_lookup() if backend.active("gridcheck") is not None else None
+        if lookup is None:
+            n, grid, cell_free = self.ndim, self._grid, self.cell_free
+
+            def lookup(*q) -> bool:
+                if len(q) != n:
+                    raise TypeError("expected %d joint values" % n)
+                cell = cell_of_values(q, *grid)
+                return cell is not None and cell_free(cell)
+
+        self._lookup = lookup
+        return lookup
+
+    def compiled_rows(self):
+        """The tree's bits held in C (``_gridcheck.TreeRows``, made once, on first use): the dense
+        levels' bits and every memoised row, kept in step with :meth:`rows` (a row that is
+        kept enters both); a row it does not hold is asked of the tree, which computes it.
+        ``rows.get(k, prefix)`` reads a held row, ``rows.count(k)`` counts them. None when the
+        extension is not built (whatever the switch), the tree has more than
+        COMPILED_MAX_JOINTS joints, or its prefix cells are too many to key."""
+        ext = backend.extension("gridcheck")
+        if (
+            self._native is None
+            and ext is not None
+            and self.ndim <= COMPILED_MAX_JOINTS
+            and math.prod(self._shape[:-1]) <= _KEY_SPACE
+        ):
+            table = bytes(np.ascontiguousarray(self._dense, dtype=bool).reshape(-1).view(np.uint8))
+            native = ext.TreeRows(self._shape, self.dense, table, self._row)
+            for k, store in self._rows.items():
+                for prefix, row in store.items():
+                    native.insert(k, prefix, row)
+            self._native = native
+        return self._native
+
+    def compiled_lookup(self):
+        """The compiled lookup of this tree (``_gridcheck.Grid`` over :meth:`compiled_rows`, one
+        per tree, shared by :meth:`is_free`; the OMPL checkers take its state twins):
+        ``lookup(q_1, ..., q_n) -> bool``, :meth:`is_free` of n joint values. None when there are
+        no compiled rows. Callers that honour the backend switch ask
+        :func:`cspace_planner.backend.active` first."""
+        if self._compiled is None:
+            rows = self.compiled_rows()
+            if rows is not None:
+                grid = backend.extension("gridcheck").Grid
+                self._compiled = grid(self.lower, self.upper, self._shape, self.wrap, rows)
+        return self._compiled
 
     def cell_free(self, cell: Sequence[int]) -> bool:
         """Whether the cell ``cell`` (n ints within the grid) is certified free."""
@@ -246,7 +320,6 @@ class LevelTree:
             by_parent.setdefault(prefix[:-1], []).append(prefix[-1])
         parents = list(by_parent)
         out = {}
-        store = self._rows[k]
         for s in range(0, len(parents), NODE_BATCH):
             part = parents[s : s + NODE_BATCH]
             mask = np.zeros((len(part), self._shape[k - 2]), dtype=bool)
@@ -262,10 +335,8 @@ class LevelTree:
                     out[parent + (i,)] = row
                     counts["rows"] += 1
                     counts["free"] += int(row.sum())
-                    size = self.row_bytes(k)
-                    if self._memory + size <= self.memory_limit:
-                        store[parent + (i,)] = row
-                        self._memory += size
+                    if self._memory + self.row_bytes(k) <= self.memory_limit:
+                        self._keep(k, parent + (i,), row)
                     else:
                         counts["dropped"] += 1
         counts["time_s"] += time.perf_counter() - t0
@@ -338,9 +409,18 @@ class LevelTree:
         ``engine.treefile.load_tree``, which checks them first); counted in memory."""
         row = np.array(row, dtype=bool).reshape(self._shape[k - 1])
         row.flags.writeable = False
-        if prefix not in self._rows[k]:
+        self._keep(k, prefix, row)
+
+    def _keep(self, k: int, prefix: tuple, row: np.ndarray) -> None:
+        """The one place a row enters the tree (computed, deepened, adopted from a file): memoised
+        in ``_rows`` (counted in memory when new) and in the compiled rows when they exist, so
+        the two hold the same rows."""
+        store = self._rows[k]
+        if prefix not in store:
             self._memory += self.row_bytes(k)
-        self._rows[k][prefix] = row
+        store[prefix] = row
+        if self._native is not None:
+            self._native.insert(k, prefix, row)
 
     def row_bytes(self, k: int) -> int:
         """Bytes counted for one memoised row of level k: its N_k bits (a byte each) and ROW_OVERHEAD."""
@@ -393,11 +473,13 @@ class LevelTree:
         rows computed but not kept (memory limit), free cells among the rows computed, rows
         kept, bytes counted and seconds spent."""
         tree = []
-        for k, c in self._counts.items():
+        compiled = self._native.hits() if self._native is not None else (0,) * len(self._counts)
+        for (k, c), c_hits in zip(self._counts.items(), compiled):
             store = self._rows[k]
             tree.append(
                 dict(
                     c,
+                    hits=c["hits"] + c_hits,  # the lookups answered in C count as the Python ones do
                     level=k,
                     joint=self.joint_names[k - 1],
                     kept=len(store),

@@ -11,11 +11,15 @@ chosen by :mod:`cspace_planner.backend`; the Python forms are ordinary closures,
 for every joint count (:func:`_python_is_valid`, :func:`_walk_n`).
 
 Maps that answer cell by cell. A level tree (``engine.tree.LevelTree``; duck-typed: a map
-with ``cell_free`` and no ``free`` array, :func:`is_lazy_map`) has no bit grid to read: its
-validity test is ``tree.is_free`` of the state's joint values, and the motion validator runs
-the same walk and traversal as for a dense map (:func:`_walk_n`, :func:`_traverse`,
-:func:`_alternatives`) with each cell answered by ``tree.cell_free`` (:class:`_CellTable`),
-which computes the tree's rows on first use. The compiled lookup and walk serve dense maps only.
+with ``cell_free`` and no ``free`` array, :func:`is_lazy_map`) has no bit grid to read. With the
+compiled extension, the validity checker is the state twin of the tree's compiled lookup
+(``tree.compiled_lookup()``) and the motion validator a compiled walker over the tree's compiled
+rows (``tree.compiled_rows()``): each cell descends the tree in C, and only a row the tree has
+not computed yet calls back into Python (the tree computes and memoises it). Without it (or for
+a duck-typed map without those methods) the validity test is the cell of the state's joint
+values answered by ``cell_free``, and the motion validator runs the same walk and traversal
+as for a dense map (:func:`_walk_n`, :func:`_traverse`, :func:`_alternatives`) with each cell
+answered by ``cell_free`` (:class:`_CellTable`); the same answers, in Python.
 
 Conventions. ``t = (q - lower) * scale`` is a joint value in cell units
 (``scale = N / (upper - lower)``); cell ``i`` of an axis is the closed interval
@@ -636,11 +640,16 @@ def _make_is_valid(space, slots, grid: _Grid):
     state in C (``state[k]``, or one ``serialize`` call on compound spaces), with no Python
     frame per check; where serialisation is unavailable a Python function reads the joint
     values and makes one call. Without the compiled lookup, :func:`_python_is_valid`. For a map
-    that answers cell by cell, :func:`_lazy_is_valid`.
+    that answers cell by cell, its own compiled lookup (a level tree's ``compiled_lookup()``,
+    which descends the tree in C) in the same way, or without one :func:`_lazy_is_valid`.
     """
-    if grid.lazy:
-        return _lazy_is_valid(space, slots, grid)
     ext = backend.active("gridcheck")
+    if grid.lazy:
+        own = getattr(grid.cmap, "compiled_lookup", None) if ext is not None else None
+        compiled = own() if own is not None else None
+        if compiled is None:
+            return _lazy_is_valid(space, slots, grid)
+        return _compiled_is_valid(space, slots, compiled)
     if ext is not None and grid.n <= 8:
         cmap = grid.cmap
         compiled = cmap.compiled_lookup() if isinstance(cmap, CSpaceMap) else None
@@ -650,12 +659,19 @@ def _make_is_valid(space, slots, grid: _Grid):
                 "compiled_grid",
                 lambda: ext.Grid(grid.lower, grid.upper, grid.shape, grid.wrap, bytes(grid.flat.view(np.uint8))),
             )
-        reader = _twin_reader(space, slots)
-        if reader is not False:  # the compiled lookup reads the state itself
-            return compiled.on_states(reader)
-        read = _make_reader(space, slots)
-        return lambda s: compiled(*read(s))
+        return _compiled_is_valid(space, slots, compiled)
     return _python_is_valid(space, slots, grid)
+
+
+def _compiled_is_valid(space, slots, compiled):
+    """``isValid(state)`` of a compiled lookup (``_gridcheck.Grid``): its state twin, which reads
+    the state in C, or where serialisation is unavailable a Python function that reads the
+    joint values and makes one call."""
+    reader = _twin_reader(space, slots)
+    if reader is not False:  # the compiled lookup reads the state itself
+        return compiled.on_states(reader)
+    read = _make_reader(space, slots)
+    return lambda s: compiled(*read(s))
 
 
 def _python_is_valid(space, slots, grid: _Grid):
@@ -688,13 +704,14 @@ def _python_is_valid(space, slots, grid: _Grid):
 
 
 def _lazy_is_valid(space, slots, grid: _Grid):
-    """``isValid(state) -> bool`` of a map that answers cell by cell: ``cmap.is_free`` of the
-    state's joint values as read (SO2 values in [-π, π), cover values unrolled; the map takes
-    continuous joints mod 2π). The function holds the map."""
-    read, is_free = _make_reader(space, slots), grid.cmap.is_free
+    """``isValid(state) -> bool`` of a map that answers cell by cell, in Python: the cell of the
+    state's joint values as read (SO2 values in [-π, π), cover values unrolled; continuous joints
+    taken mod 2π as ``cmap.is_free`` takes them), answered by ``cmap.cell_free``
+    (:meth:`_Grid.cell_free_scalar`). The function holds the map."""
+    read, scalar = _make_reader(space, slots), grid.cell_free_scalar
 
-    def is_valid(s, read=read, is_free=is_free):
-        return is_free(read(s))
+    def is_valid(s, read=read, scalar=scalar):
+        return scalar(read(s))
 
     return is_valid
 
@@ -736,10 +753,11 @@ class CSpaceValidityChecker(ob.StateValidityChecker):
     2π; outside the limits, NaN or inf: invalid). O(1) on a dense map: no kinematics, no
     geometry. On a level tree (:func:`is_lazy_map`) it is ``tree.is_free`` of the joint
     values, which computes the rows the state's cell reaches the first time they are
-    asked for (milliseconds to a tenth of a second per new node) and reads memoised bits
-    after that. Holds no reference to ``si``; on compound spaces it holds the state space's
-    ``serialize`` method to read a state in one call. :func:`validity_function` is the
-    same test as a plain function.
+    asked for (milliseconds to a tenth of a second per new row) and reads memoised bits
+    after that (in C, with no Python frame, when the extension is built). Holds no
+    reference to ``si``; on compound spaces it holds the state space's ``serialize`` method
+    to read a state in one call. :func:`validity_function` is the same test as a plain
+    function.
 
     Parameters
     ----------
@@ -969,8 +987,8 @@ def segment_is_free(cmap: CSpaceMap | LevelTree, q0: ArrayLike, q1: ArrayLike, *
 
 def path_is_certified(cmap: CSpaceMap | LevelTree, path: ArrayLike, *, short_way: bool = True) -> bool:
     """True when every segment of ``path`` ((m, n) float, joint values) passes :func:`segment_is_free`:
-    the motion validator's walk (compiled when built, for dense maps), the numpy traversal for
-    what it leaves and for a level tree.
+    the motion validator's walk (compiled when built, over a level tree's compiled rows too),
+    the numpy traversal for what it leaves.
     A path that is not an (m, n) array: False; a non-finite value: PlanningError naming the row
     and the joint."""
     try:
@@ -997,11 +1015,19 @@ def path_is_certified(cmap: CSpaceMap | LevelTree, path: ArrayLike, *, short_way
 
 
 def _compiled_walker(grid: _Grid, short_way: bool):
-    """The compiled cell walk of the map (``_gridcheck.Walker``, one per map and interpolation),
-    or None without the extension, beyond 8 joints or for a map that answers cell by cell."""
+    """The compiled cell walk of the map (``_gridcheck.Walker``, one per dense map and
+    interpolation; for a map that answers cell by cell, a new one over its compiled rows,
+    ``compiled_rows()``, each time: cached on the map it would keep the map alive), or None
+    without the extension, beyond 8 joints or for a map without compiled rows."""
     ext = backend.active("gridcheck")
-    if ext is None or grid.n > 8 or grid.lazy:
+    if ext is None or grid.n > 8:
         return None
+    if grid.lazy:
+        own = getattr(grid.cmap, "compiled_rows", None)
+        rows = own() if own is not None else None
+        if rows is None:
+            return None
+        return ext.Walker(grid.lower, grid.upper, grid.shape, grid.wrap, rows, short_way, _TIE_TOL, _MAX_WALK)
     return map_cached(
         grid.cmap,
         "compiled_walker_%d" % short_way,
@@ -1024,8 +1050,10 @@ def _make_check_motion(space, slots, grid: _Grid, short_way: bool):
     With the compiled extension (``_gridcheck.Walker``) the walker's state twin is returned
     itself: it reads the states in C, as the lookup's does, and calls the numpy traversal for
     the motions it leaves; where serialisation is unavailable a Python function reads the
-    states and calls the walker. Without it, and for a map that answers cell by cell (its
-    table a :class:`_CellTable`), the walk runs in Python (:func:`_walk_n`, any number of joints).
+    states and calls the walker. On a level tree the walker asks the tree's compiled rows for
+    each cell (a missing row computed through the tree). Without it, and for a map that answers
+    cell by cell without compiled rows (its table a :class:`_CellTable`), the walk runs in
+    Python (:func:`_walk_n`, any number of joints).
 
     The walk (Amanatides–Woo), per joint: the first and last cell, the direction, and the
     parameter of the next boundary crossing (computed from its index, not accumulated). A
@@ -1196,10 +1224,10 @@ class CSpaceMotionValidator(ob.MotionValidator):
     the RealVector cover), lies in a free closed cell: an exact voxel traversal, not
     sampling (see :func:`segment_is_free`). Motions of more than 10^7 cell crossings
     are refused (False). The ``lastValid`` overload is not served by the bindings
-    (planners get True/False only). Holds no reference to ``si``. On a level tree the
-    walk is the Python one (:func:`_walk_n`) and each cell it reaches is answered by
-    ``tree.cell_free`` (rows computed on first use); the walk stops at the first blocked
-    cell.
+    (planners get True/False only). Holds no reference to ``si``. On a level tree each
+    cell the walk reaches is answered by the tree (in C over ``tree.compiled_rows()`` when the
+    extension is built, else by ``tree.cell_free``; rows computed on first use); the walk
+    stops at the first blocked cell.
 
     Parameters
     ----------

@@ -21,6 +21,7 @@ where the work is local (attaching a shelf query's endpoints, refusing a start).
 from __future__ import annotations
 
 import math
+import sys
 import time
 from pathlib import Path
 
@@ -326,6 +327,112 @@ def test_validity_on_a_tree_is_tree_is_free(box, rng):
         assert [fn(s) for s in states] == want
     space, vc, _, _ = checkers(tree)
     assert not vc.isValid(oa.q_to_state(space, [3.3, float("nan"), 0, 0, -1, 2.4], check=False))
+
+
+def _short_motions(tree, rng, free, m):
+    """``m`` motions from free configurations: short ones in general position (most certified),
+    longer ones, and ones from a cell centre along a cell diagonal (tied crossings: the slow path)."""
+    out = []
+    for i in range(m):
+        q0 = free[i % len(free)]
+        if i % 4 == 3:
+            q0 = tree.cell_center(tree.cell_of(q0))
+            step = np.zeros(6)
+            step[rng.choice(6, 2, replace=False)] = rng.choice([-1, 1], 2)
+            q1 = q0 + step * tree.cell_size * rng.integers(1, 3)
+        else:
+            q1 = q0 + rng.normal(0, 1, 6) * tree.cell_size * [0.5, 2, 6][i % 4]
+        out.append((q0, q1))
+    return out
+
+
+def test_compiled_checkers_on_a_lazy_tree_answer_as_the_python_ones(box, rng):
+    """With the compiled extension a tree's checkers are the compiled lookup's and walker's state
+    twins over the tree's compiled rows; they answer as the Python checkers (made with it switched
+    off), called directly and through OMPL's SpaceInformation, in the SO(2) space and the cover;
+    path_is_certified (the compiled walk) as its Python form."""
+    from cspace_planner import backend
+
+    ext = backend.extension("gridcheck")
+    if ext is None:
+        pytest.skip("the compiled lookup is not built here")
+    tree, _ = box
+    Q = box_states(tree, rng, 400)
+    free = Q[tree.is_free_batch(Q)]
+    motions = _short_motions(tree, rng, free, 240)
+    for cover in (None, 2):
+        space = oa.state_space(tree, cover_turns=cover)
+        si = ob.SpaceInformation(space)
+        fast_valid, fast_mv = oa.validity_function(si, tree), oa.CSpaceMotionValidator(si, tree)
+        with backend.compiled(False, "gridcheck"):
+            slow_valid, slow_motion = oa.validity_function(si, tree), oa.CSpaceMotionValidator(si, tree).checkMotion
+        assert isinstance(fast_valid, ext.Grid) and isinstance(fast_mv.checkMotion, ext.Walker)
+        assert not isinstance(slow_valid, ext.Grid) and not isinstance(slow_motion, ext.Walker)
+        si.setStateValidityChecker(fast_valid)
+        si.setMotionValidator(fast_mv)
+        si.setup()
+        states = [oa.q_to_state(space, q) for q in Q]
+        want = [tree.is_free(q) for q in Q]
+        assert [si.isValid(s) for s in states] == [slow_valid(s) for s in states] == want
+        verdicts = []
+        for q0, q1 in motions:
+            s0, s1 = oa.q_to_state(space, q0), oa.q_to_state(space, q1, check=False)
+            verdicts.append(si.checkMotion(s0, s1))
+            assert verdicts[-1] == slow_motion(s0, s1), (q0.tolist(), q1.tolist())
+        assert 0 < sum(verdicts) < len(verdicts)
+    paths = [np.array([q0, q1, q0]) for q0, q1 in motions[:60]]
+    fast = [oa.path_is_certified(tree, p) for p in paths]
+    with backend.compiled(False, "gridcheck"):
+        assert [oa.path_is_certified(tree, p) for p in paths] == fast
+
+
+def test_a_warm_lazy_tree_answers_ompl_without_a_python_frame(box, rng):
+    """Once the rows a state or a motion reaches are computed, OMPL's isValid and checkMotion on a
+    tree run no Python function (the profiler sees no call); a state in rows not computed yet calls
+    back into the tree, which computes them."""
+    from cspace_planner import backend
+
+    if backend.extension("gridcheck") is None:
+        pytest.skip("the compiled lookup is not built here")
+    tree, _ = box
+    space = oa.state_space(tree)
+    si = ob.SpaceInformation(space)
+    si.setStateValidityChecker(oa.CSpaceValidityChecker(si, tree))
+    si.setMotionValidator(oa.CSpaceMotionValidator(si, tree))
+    si.setup()
+    Q = box_states(tree, rng, 300)
+    free = Q[tree.is_free_batch(Q)]
+    motions = [  # no tied crossings (every fourth motion): those take the Python slow path
+        (oa.q_to_state(space, a), oa.q_to_state(space, b, check=False))
+        for i, (a, b) in enumerate(_short_motions(tree, rng, free, 160))
+        if i % 4 != 3
+    ]
+    states = [oa.q_to_state(space, q) for q in Q]
+    want = [si.isValid(s) for s in states]
+    moves = [si.checkMotion(a, b) for a, b in motions]
+    assert any(want) and any(moves)
+    calls = []
+    sys.setprofile(lambda frame, event, arg: calls.append(frame.f_code.co_name) if event == "call" else None)
+    try:
+        again = []
+        for s in states:
+            again.append(si.isValid(s))
+        for a, b in motions:
+            again.append(si.checkMotion(a, b))
+    finally:
+        sys.setprofile(None)
+    assert again == want + moves
+    assert calls == []
+    # a state under a dense prefix no query reached: its rows are computed through the tree
+    reached = {p[:3] for p in tree.rows(4)}
+    cell = next(tuple(c) for c in np.argwhere(tree.dense_free).tolist() if tuple(c) not in reached)
+    cold = oa.q_to_state(space, tree.cell_center(list(cell) + [0, 0, 0]))
+    sys.setprofile(lambda frame, event, arg: calls.append(frame.f_code.co_name) if event == "call" else None)
+    try:
+        verdict = si.isValid(cold)
+    finally:
+        sys.setprofile(None)
+    assert "_row" in calls and verdict == tree.is_free(tree.cell_center(list(cell) + [0, 0, 0]))
 
 
 def test_no_motion_into_a_cell_whose_centre_collides(full, rng):
