@@ -20,7 +20,7 @@ import weakref
 
 import numpy as np
 import pytest
-from conftest import ROBOTS
+from conftest import ROBOTS, ROOT
 from scene_factory import random_scene
 
 from cspace_planner import backend, build_cspace, load_robot
@@ -315,3 +315,103 @@ def test_a_dense_maps_compiled_lookup_quantises_as_the_lazy_trees():
     assert cmap.cell_of([below]) == (7,)
     assert cmap.compiled_lookup()(below) is True
     assert cmap.is_free_batch(np.array([[below]])).tolist() == [True]
+
+
+# -- the measurement (not a test): python tests/engine/test_tree_lookup.py -------------------------
+
+
+def _per_call_us(fn, args, calls: int = 200_000, block: int = 1000, pairs: bool = False) -> float:
+    """Median over blocks of ``block`` calls of ``fn(a)`` (``fn(a, b)`` with ``pairs``; ``a`` or
+    ``(a, b)`` cycling through ``args``), µs per call, ``calls`` calls in all (the loop's own cost
+    included)."""
+    import time
+
+    args = (list(args) * (block // len(args) + 1))[:block]
+    times = []
+    for _ in range(calls // block):
+        t0 = time.perf_counter()
+        if pairs:
+            for a, b in args:
+                fn(a, b)
+        else:
+            for a in args:
+                fn(a)
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times)) / block * 1e6
+
+
+def measure(calls: int = 200_000) -> None:
+    """Warm ``is_free`` and OMPL ``isValid`` per call on arm6's six-joint tree in the shelf (the
+    certification grid; the Python lookup on a copy of the tree read back with the extension
+    switched off) against the dense three-joint map of paper_arm in paper_case, in one run."""
+    import tempfile
+    from pathlib import Path
+
+    from ompl import base as ob
+
+    from cspace_planner import load_scene
+    from cspace_planner.planning import ompl_adapter as oa
+
+    scene = load_scene(ROOT / "scenes" / "shelf.yaml")
+    chain = load_robot(ROBOTS / "arm6.urdf")
+    tree = build_cspace(chain, scene, resolution=(128, 64, 64, 32, 20, 40), srdf=ROBOTS / "arm6.srdf")
+    rng = np.random.default_rng(0)
+    uniform = chain.sample(2000, rng)
+    tree.is_free_batch(uniform)  # the rows these reach
+    free = uniform[tree.is_free_batch(uniform)]
+    with tempfile.TemporaryDirectory() as tmp, backend.compiled(False, "gridcheck"):
+        python = load_tree(tree.save(Path(tmp) / "t.cspace"), chain=chain, scene=scene)
+        python.is_free(uniform[0])  # its lookup made with the extension off: Python
+    paper = load_robot(ROBOTS / "paper_arm.urdf")
+    dense = build_cspace(paper, load_scene(ROOT / "scenes" / "paper_case.yaml"))
+    with backend.compiled(False, "gridcheck"):
+        dense_py = build_cspace(paper, load_scene(ROOT / "scenes" / "paper_case.yaml"))
+        dense_py.is_free(dense_py.lower)
+    dense_q = paper.sample(2000, rng)
+    rows = []
+
+    def add(what, fn, qs, pairs=False):
+        rows.append((what, _per_call_us(fn, qs, calls, pairs=pairs)))
+
+    add("empty loop (lambda q: True)", lambda q: True, free.tolist())
+    add("dense 3-joint map, is_free, compiled", dense.is_free, dense_q.tolist())
+    add("dense 3-joint map, is_free, Python", dense_py.is_free, dense_q.tolist())
+    add("tree 6 joints, is_free, compiled, free (all 6 levels)", tree.is_free, free.tolist())
+    add("tree 6 joints, is_free, Python, free (all 6 levels)", python.is_free, free.tolist())
+    add("tree 6 joints, is_free, compiled, uniform", tree.is_free, uniform.tolist())
+    add("tree 6 joints, is_free, Python, uniform", python.is_free, uniform.tolist())
+    for name, cmap, qs in (("dense 3-joint map", dense, dense_q), ("tree 6 joints, free", tree, free)):
+        space = oa.state_space(cmap)
+        si = ob.SpaceInformation(space)
+        si.setStateValidityChecker(lambda s: True)
+        si.setup()
+        states = [oa.q_to_state(space, q) for q in qs]
+        add("%s, si.isValid, Python lambda s: True" % name, si.isValid, states)
+        si.setStateValidityChecker(oa.CSpaceValidityChecker(si, cmap))
+        add("%s, si.isValid, CSpaceValidityChecker compiled" % name, si.isValid, states)
+        with backend.compiled(False, "gridcheck"):
+            other = python if cmap is tree else dense_py
+            si.setStateValidityChecker(oa.CSpaceValidityChecker(si, other))
+        add("%s, si.isValid, CSpaceValidityChecker Python" % name, si.isValid, states)
+        # short motions from these states (a few cells on every joint), their rows computed first
+        ends = qs + rng.normal(0, 1, qs.shape) * cmap.cell_size * 2
+        pairs = [(a, oa.q_to_state(space, b, check=False)) for a, b in zip(states, ends)]
+        fast = oa.CSpaceMotionValidator(si, cmap).checkMotion
+        with backend.compiled(False, "gridcheck"):
+            slow = oa.CSpaceMotionValidator(si, other).checkMotion
+        certified = sum(fast(a, b) for a, b in pairs)
+        assert certified == sum(slow(a, b) for a, b in pairs)
+        add("%s, checkMotion (%d of %d certified), compiled" % (name, certified, len(pairs)), fast, pairs, True)
+        add("%s, checkMotion, Python" % name, slow, pairs, True)
+        del si
+    hits = sum(s["hits"] for s in tree.stats["tree"])
+    print("arm6 shelf tree %s: %d rows, %d free of 2000 uniform; %d calls per figure (median of blocks of 1000)"
+          % ("x".join(map(str, tree.shape)), tree.row_count(), len(free), calls))  # fmt: skip
+    print("tree hits counted: %d" % hits)
+    base = dict(rows)["dense 3-joint map, is_free, compiled"]
+    for what, us in rows:
+        print("%-70s %7.3f us  %5.2fx the dense map's is_free" % (what, us, us / base))
+
+
+if __name__ == "__main__":  # PYTHONPATH=tests python tests/engine/test_tree_lookup.py
+    measure()
