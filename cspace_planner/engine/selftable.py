@@ -67,6 +67,8 @@ CHUNK = 0.05  # m: the size of the pieces meshes are cut into, each with its own
 CHUNK_FACES = 256  # a piece of more faces is cut again, by cubes of half the size ...
 MIN_CHUNK = 0.005  # m: ... down to this size
 REFINE_TESTS = 32  # exact tests one cell may spend on halving before it is called touching
+WHOLE_FROM = 8  # a geometry of body k with this many chunk pairs left is first measured whole ...
+WHOLE_TRIES, WHOLE_SHARE = 32, 0.05  # ... unless after this many tries less than this share succeeded
 REFINE_FROM = 0.25  # a (sub)cell is halved only when the failing distance is at least this share of its bound
 PREFILTER_SIZE = 1_000_000  # chunk positions the vectorised ball prefilter holds at once
 
@@ -147,6 +149,8 @@ class _Target:
         place = _transform(fcl, geometry.pose)
         for c in pack.chunks:
             c.obj.setTransform(place)
+        self.whole = fcl.CollisionObject(fcl_geometry(geometry.shape), place)  # the geometry whole
+        self.whole_score: dict[int, list] = {}  # body k's geometry -> [whole tests, successes]
         self.objs = [c.obj for c in pack.chunks]
         self.centres = pack.centres[:, :3]
         self.corners = pack.corners[..., :3]
@@ -188,6 +192,7 @@ class NearSelfTable:
         self._halves = widths[self.joints] / 2.0
         self._prismatic = np.asarray(dh.prismatic, bool)[self.joints]
         self._pack = _Pack(chain.bodies[k].collisions, fcl)
+        self._whole = [fcl.CollisionObject(fcl_geometry(g.shape), fcl.Transform()) for g in chain.bodies[k].collisions]
         earlier = chain.bodies[j].collisions
         self._targets = [_Target(fcl, earlier[gi], np.asarray(mask, bool)) for gi, mask in pairs]
         for t in self._targets:
@@ -433,11 +438,29 @@ class NearSelfTable:
             )
             keep = lower <= need[ci]
             ci, ti, lower = ci[keep], ti[keep], lower[keep]
+            # a geometry of body k with many such pairs: one distance between it whole and the
+            # target first; when it exceeds every bound of its chunks, none of its pairs fails
+            # (a piece is no closer than the whole), and they are left out — which changes
+            # neither the verdict nor the first failing pair
+            # (tried while it pays: a pair of geometries that stay close, like a UR5's base and
+            # upper arm, is measured whole only until WHOLE_TRIES show it seldom succeeds)
+            geom = pack.geometry[ci]
+            for g in np.unique(geom):
+                mine = geom == g
+                score = t.whole_score.setdefault(int(g), [0, 0])  # tries, successes
+                if mine.sum() < WHOLE_FROM or (score[0] >= WHOLE_TRIES and score[1] < WHOLE_SHARE * score[0]):
+                    continue
+                score[0] += 1
+                whole = self._whole[g]
+                whole.setTransform(self._place(places, g, in_j))
+                if fcl.collide(whole, t.whole, self._creq):
+                    continue
+                if fcl.distance(whole, t.whole, self._dreq) > need[ci[mine]].max():
+                    score[1] += 1
+                    ci, ti, lower, geom = ci[~mine], ti[~mine], lower[~mine], geom[~mine]
             for pi in np.argsort(lower, kind="stable"):
                 g = int(pack.geometry[ci[pi]])
-                place = places.get(g)
-                if place is None:
-                    place = places[g] = _transform(fcl, in_j @ pack.poses[g])
+                place = self._place(places, g, in_j)
                 a, b = pack.chunks[ci[pi]].obj, t.objs[ti[pi]]
                 a.setTransform(place)
                 if fcl.collide(a, b, self._creq):
@@ -446,6 +469,13 @@ class NearSelfTable:
                 if d <= need[ci[pi]]:  # halving goes on from the first failing chunk
                     return _NEAR, terms[:, ci[pi]], d / need[ci[pi]]
         return _FREE, dominant, 1.0
+
+    def _place(self, places: dict, g: int, in_j: np.ndarray):
+        """The FCL transform of body k's geometry ``g`` in F_j (memoised in ``places``)."""
+        place = places.get(g)
+        if place is None:
+            place = places[g] = _transform(self._fcl, in_j @ self._pack.poses[g])
+        return place
 
 
 def _transform(fcl, m):
