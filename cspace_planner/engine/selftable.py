@@ -140,6 +140,24 @@ class _Pack:
         self.radii = np.array([c.radius for c in self.chunks])
 
 
+_PACKS: OrderedDict = OrderedDict()  # (robot digest, k) -> _Pack of body k: the KEEP_RECENT last
+_COMPUTING = threading.RLock()  # held while a table computes rows (its tests set shared transforms)
+
+
+def _pack_of(chain, k: int, fcl) -> _Pack:
+    """Body k's chunks (a :class:`_Pack` of its geometries), made once for the tables of a robot
+    that share body k (its tables against several earlier bodies, and every tree's)."""
+    key = (chain.digest(), int(k))
+    with _COMPUTING:
+        pack = _PACKS.get(key)
+        if pack is None:
+            pack = _PACKS[key] = _Pack(chain.bodies[k].collisions, fcl)
+        _PACKS.move_to_end(key)
+        while len(_PACKS) > KEEP_RECENT:
+            _PACKS.popitem(last=False)
+        return pack
+
+
 class _Target:
     """A checked geometry of body j cut into chunks placed in F_j (a :class:`_Pack` of it, its
     FCL objects set at its pose), and the geometries of body k it is checked against."""
@@ -191,7 +209,7 @@ class NearSelfTable:
             self._values.append(dh.sign[i] * q + (dh.d[i] if dh.prismatic[i] else dh.theta[i]))
         self._halves = widths[self.joints] / 2.0
         self._prismatic = np.asarray(dh.prismatic, bool)[self.joints]
-        self._pack = _Pack(chain.bodies[k].collisions, fcl)
+        self._pack = _pack_of(chain, k, fcl)
         self._whole = [fcl.CollisionObject(fcl_geometry(g.shape), fcl.Transform()) for g in chain.bodies[k].collisions]
         earlier = chain.bodies[j].collisions
         self._targets = [_Target(fcl, earlier[gi], np.asarray(mask, bool)) for gi, mask in pairs]
@@ -347,6 +365,13 @@ class NearSelfTable:
         return out
 
     def _compute(self, keys: np.ndarray) -> np.ndarray:
+        """:meth:`_evaluate` under the lock of every table's computations: tables share their
+        FCL objects (:func:`_pack_of`), whose transforms a test sets, so two threads never test
+        at once."""
+        with _COMPUTING:
+            return self._evaluate(keys)
+
+    def _evaluate(self, keys: np.ndarray) -> np.ndarray:
         """(R, N_k) bool — the rows ``keys``: a prefilter of chunk balls against the target's chunk
         balls vectorised over the rows' cells, then the exact test (with refinement) of the cells
         it leaves."""
@@ -542,9 +567,10 @@ def live_tables() -> list[NearSelfTable]:
 def forget_tables() -> None:
     """Drop this process's shared tables (trees holding one keep it): the next
     :func:`shared_table` makes a new table, reading its file again — what a new process sees."""
-    with _LOCK:
+    with _LOCK, _COMPUTING:
         _LIVE.clear()
         _RECENT.clear()
+        _PACKS.clear()
 
 
 def save_tables() -> int:
