@@ -9,8 +9,13 @@ prismatic joint) — moving the joints one at a time, no point moves further tha
 that sum, and no gap of δ can close. The motion is walked bubble by bubble.
 
 The candidate cells are the free cells near q, nearest first. A dense map's are read from its
-grid at once (:func:`_dense_candidates`); a level tree's are visited nearest first and asked in
-growing batches (:func:`_tree_candidates`), so only the rows near q are computed.
+grid at once (:func:`_dense_candidates`); a level tree's are visited nearest first and asked one
+at a time as they are tried (:func:`_tree_candidates`), so only the rows of the cells visited
+before a candidate connects are computed.
+
+A deadline (a ``time.perf_counter()`` value) bounds the search: it is read before each cell is
+asked and before each bubble, so the search ends past it by at most one cell's missing rows (one
+per deeper level of a tree) or one exact distance.
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ from __future__ import annotations
 import heapq
 import logging
 import math
+import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from itertools import islice
@@ -26,12 +32,11 @@ import numpy as np
 
 from ..errors import PlanningError
 from ..model.geometry import TWO_PI
-from .ompl_adapter import finite_joint_values, is_lazy_map
+from .ompl_adapter import cell_is_free, finite_joint_values, is_lazy_map
 
 log = logging.getLogger(__name__)
 
 TREE_SCAN_CELLS = 1 << 16  # cells of a level tree's window visited at most, nearest first
-_TREE_BATCH = (64, 4096)  # first and largest batch of cells a level tree is asked at once
 
 
 def _margin(margin) -> float:
@@ -51,25 +56,32 @@ def _levers(levers, names) -> np.ndarray:
     return arr
 
 
-def segment_clear(exact, levers, q0, q1, *, margin=0.0, min_step=1e-6, max_checks=20000) -> bool:
+def segment_clear(
+    exact, levers, q0, q1, *, margin=0.0, min_step=1e-6, max_checks=20000, deadline: float | None = None
+) -> bool:
     """True when the straight motion q0 → q1 is certified collision-free (with ``margin``)
     by clearance bubbles of the exact checker.
 
     q0, q1 : (n,) float, joint values of ``exact.chain``; levers : (n,) float >= 0 (joint_levers);
-    a non-finite value or a wrong length is a PlanningError naming the joint."""
+    a non-finite value or a wrong length is a PlanningError naming the joint. ``deadline``: a
+    ``time.perf_counter()`` value; past it no further bubble is checked and the motion is not
+    certified (False)."""
     names = tuple(exact.chain.joint_names)
     q0 = finite_joint_values(q0, names, "motion start")
     q1 = finite_joint_values(q1, names, "motion end")
-    return _segment_clear(exact, _levers(levers, names), q0, q1, _margin(margin), min_step, max_checks)
+    return _segment_clear(exact, _levers(levers, names), q0, q1, _margin(margin), min_step, max_checks, deadline)
 
 
-def _segment_clear(exact, levers, q0, q1, margin, min_step, max_checks) -> bool:
+def _segment_clear(exact, levers, q0, q1, margin, min_step, max_checks, deadline=None) -> bool:
     d = q1 - q0
     cost = float(np.dot(np.abs(d), levers))  # workspace motion bound of the whole segment
     if cost == 0.0:
         return exact.distance(q0) > margin
     t = 0.0
+    clock = time.perf_counter
     for _ in range(max_checks):
+        if deadline is not None and clock() >= deadline:
+            return False
         q = q0 + t * d
         gap = exact.distance(q) - margin
         if gap <= 0.0:
@@ -93,14 +105,23 @@ class Attachment:
     cell: tuple
 
 
-def attach(cmap, exact, levers, q, *, margin=0.0, window=10, tries=96) -> Attachment | None:
+def attach(
+    cmap, exact, levers, q, *, margin=0.0, window=10, tries=96, deadline: float | None = None
+) -> Attachment | None:
     """The nearest certified-free cell centre joined to ``q`` by a bubble-certified motion, or None.
 
     Candidates are the free cells within ``window`` cells of q's cell on every axis,
     nearest first in the workspace-motion metric Σ_j R_j |Δq_j|; the first ``tries`` of
     them are tried. On a level tree (a map that answers cell by cell) the window is visited
-    nearest first, at most ``TREE_SCAN_CELLS`` cells of it. ``q`` must be finite
-    (PlanningError naming the joint), of the map's joints, which must be the checker's.
+    nearest first, at most ``TREE_SCAN_CELLS`` cells of it, each cell asked when the search
+    reaches it. ``q`` must be finite (PlanningError naming the joint), of the map's joints,
+    which must be the checker's.
+
+    ``deadline`` (a ``time.perf_counter()`` value, optional) stops the search: past it no
+    further cell is asked and no further bubble checked, and the result is None, as when no
+    candidate connects; a caller tells the two apart by the clock (a search that ran out of
+    candidates returns before the deadline). It ends past the deadline by at most one cell's
+    missing rows (one per deeper level of a tree) or one exact distance.
     """
     names = tuple(cmap.joint_names)
     if tuple(exact.chain.joint_names) != names:
@@ -125,10 +146,15 @@ def attach(cmap, exact, levers, q, *, margin=0.0, window=10, tries=96) -> Attach
     if cmap.wrap.any():
         t = np.where(cmap.wrap, np.mod(t, shape), t)
     base = np.clip(np.floor(t).astype(int), 0, shape - 1)
-    find = _tree_candidates if is_lazy_map(cmap) else _dense_candidates
-    for centre, cell in islice(find(cmap, q, levers, base, int(window)), int(tries)):
-        if _segment_clear(exact, levers, q, centre, margin, 1e-6, 20000):
+    if is_lazy_map(cmap):
+        found = _tree_candidates(cmap, q, levers, base, int(window), deadline)
+    else:
+        found = _dense_candidates(cmap, q, levers, base, int(window))
+    for centre, cell in islice(found, int(tries)):
+        if _segment_clear(exact, levers, q, centre, margin, 1e-6, 20000, deadline):
             return Attachment(q=q, to=centre, cell=cell)
+        if deadline is not None and time.perf_counter() >= deadline:
+            break
     return None
 
 
@@ -162,22 +188,24 @@ def _dense_candidates(cmap, q, levers, base, window) -> Iterator[tuple[np.ndarra
         yield centres[i], tuple(int(v) for v in wrapped[i])
 
 
-def _tree_candidates(cmap, q, levers, base, window) -> Iterator[tuple[np.ndarray, tuple]]:
+def _tree_candidates(cmap, q, levers, base, window, deadline=None) -> Iterator[tuple[np.ndarray, tuple]]:
     """``(centre, cell)`` of the free cells of a level tree within ``window`` cells of ``base`` on
     every axis, nearest first in the metric of :func:`_dense_candidates` (equal costs in a
-    fixed order), among the first ``TREE_SCAN_CELLS`` cells of the window in that order.
+    fixed order), among the first ``TREE_SCAN_CELLS`` cells of the window in that order; it
+    ends when ``deadline`` (a ``time.perf_counter()`` value, optional) has passed.
 
     The cost Σ_j R_j |Δq_j| is a sum of one term per axis, so the cells come in cost order from
     a best-first walk over the axes' offsets, each axis's sorted by its term (each cell reached
-    once: from the cell one step back on its last axis stepped). They are asked in batches
-    (``is_free_batch`` of their centres, which computes the rows a batch reaches together),
-    the first small and each next one four times larger.
+    once: from the cell one step back on its last axis stepped). Each cell is asked of the tree
+    (``cell_free``, which computes the rows it reaches) when the walk reaches it, so the rows
+    computed are those of the cells visited before the caller stops asking, and the clock is
+    read between two cells.
     """
     shape, wrap = np.asarray(cmap.shape), np.asarray(cmap.wrap, bool)
     n = len(base)
     ranges = [np.arange(b - window, b + window + 1) for b in base]
     axis_centres = _centres(cmap, q, np.array(ranges).T)  # (2 window + 1, n): every axis' centres
-    costs, cells = [], []  # per axis: the terms in increasing order, and the unwrapped indices they go with
+    costs, cells, centres = [], [], []  # per axis, in increasing order of the term: the terms, indices, centres
     for j in range(n):
         g, c = ranges[j], axis_centres[:, j]
         if not wrap[j]:
@@ -187,25 +215,22 @@ def _tree_candidates(cmap, q, levers, base, window) -> Iterator[tuple[np.ndarray
         order = np.lexsort((g, term))
         costs.append(term[order].tolist())
         cells.append(g[order].tolist())
+        centres.append(c[order].tolist())
+    sizes = shape.tolist()
 
     def cost(idx):
         return sum(c[i] for c, i in zip(costs, idx))
 
     heap = [(cost((0,) * n), (0,) * n, 0)]
-    batch, scanned = _TREE_BATCH[0], 0
-    while heap and scanned < TREE_SCAN_CELLS:
-        picked = []
-        while heap and len(picked) < min(batch, TREE_SCAN_CELLS - scanned):
-            _, idx, last = heapq.heappop(heap)
-            picked.append([cells[j][i] for j, i in enumerate(idx)])
-            for k in range(last, n):
-                if idx[k] + 1 < len(costs[k]):
-                    step = idx[:k] + (idx[k] + 1,) + idx[k + 1 :]
-                    heapq.heappush(heap, (cost(step), step, k))
-        scanned += len(picked)
-        batch = min(4 * batch, _TREE_BATCH[1])
-        grid = np.array(picked, dtype=np.int64).reshape(-1, n)
-        wrapped = np.where(wrap, np.mod(grid, shape), grid)
-        free = cmap.is_free_batch(cmap.cell_center(wrapped))  # a centre lies in its own cell
-        for centre, w in zip(_centres(cmap, q, grid[free]), wrapped[free]):
-            yield centre, tuple(int(v) for v in w)
+    clock = time.perf_counter
+    for _ in range(TREE_SCAN_CELLS):
+        if not heap or (deadline is not None and clock() >= deadline):
+            return
+        _, idx, last = heapq.heappop(heap)
+        for k in range(last, n):
+            if idx[k] + 1 < len(costs[k]):
+                step = idx[:k] + (idx[k] + 1,) + idx[k + 1 :]
+                heapq.heappush(heap, (cost(step), step, k))
+        cell = tuple(cells[j][i] % sizes[j] if wrap[j] else cells[j][i] for j, i in enumerate(idx))
+        if cell_is_free(cmap, cell):
+            yield np.array([centres[j][i] for j, i in enumerate(idx)]), cell

@@ -3,8 +3,9 @@
 Owns the planner registry (every geometric planner of the OMPL wheel, by name),
 the start/goal checks, the millisecond infeasibility test (connected components
 of the free cells, dense maps only), the covering-space formulation for planners
-that need a RealVector space, and the certification of the returned path. The
-state space, validity checker and motion validator come from ``ompl_adapter``.
+that need a RealVector space, the time limit of the whole call, and the certification
+of the returned path. The state space, validity checker and motion validator come from
+``ompl_adapter``.
 """
 
 from __future__ import annotations
@@ -44,6 +45,7 @@ from .ompl_adapter import (
     segment_is_free,
     state_slots,
     state_space,
+    state_to_q,
     validity_function,
 )
 
@@ -124,6 +126,9 @@ class PlanResult:
         ``attached``: the endpoints joined to the certified cells by a
         clearance-certified motion (see ``plan(exact=...)``). ``components``, on a
         level tree only: why the connected-components pre-check was not run.
+        ``simplification``, only when the simplifier was asked for and its path is not
+        returned because of the time limit: why (not run, or stopped at the limit: the
+        planner's own certified path is returned).
     """
 
     path: np.ndarray
@@ -315,11 +320,16 @@ def _check_budget(time_limit, seed) -> tuple[float, int | None]:
     return t, None if seed is None else int(seed)
 
 
-def _endpoint(cmap, q, what, exact, levers, margin):
-    """``(q_plan, attachment or None, cell of q_plan or None)`` for ``q`` checked by
-    :func:`check_state`: q itself and its cell when the cell is certified free (else, without
-    ``exact``, the error of ``check_state``), or the certified-free cell centre it is joined to
-    by a bubble-certified motion (attach.py)."""
+class _TimeUp(Exception):
+    """The time limit ran out before ``plan`` could start its planner (its message says where)."""
+
+
+def _endpoint(cmap, q, what, exact, levers, margin, deadline: float, time_limit: float):
+    """``(q_plan, attachment or None, cell of q_plan)`` for ``q`` checked by :func:`check_state`:
+    q itself and its cell when the cell is certified free (else, without ``exact``, the error
+    of ``check_state``), or the certified-free cell centre it is joined to by a bubble-certified
+    motion (attach.py), searched until ``deadline`` (a ``time.perf_counter()`` value; past it,
+    :class:`_TimeUp`)."""
     from .attach import attach
 
     cell = cell_index(cmap, q)
@@ -328,14 +338,20 @@ def _endpoint(cmap, q, what, exact, levers, margin):
     if exact is None:
         raise _not_free(cmap, q, what, cell)
     clearance = check_clear(exact, q, what, margin, where=_where(cmap))
-    a = attach(cmap, exact, levers, q, margin=margin)
+    a = attach(cmap, exact, levers, q, margin=margin, deadline=deadline)
+    if a is None and time.perf_counter() >= deadline:
+        raise _TimeUp(
+            "%sthe time limit of %g s ran out while attaching the %s %s (collision-free, clearance %.3f m, "
+            "not in a certified-free cell) to a certified-free cell"
+            % (_where(cmap), time_limit, what, np.array2string(q, precision=4), clearance)
+        )
     if a is None:
         raise PlanningError(
             "%s%s %s is collision-free (clearance %.3f m) but no certified-free cell nearby can be "
             "reached by a certified straight motion; raise the resolution"
             % (_where(cmap), what, np.array2string(q, precision=4), clearance)
         )
-    return a.to, a, None
+    return a.to, a, a.cell
 
 
 # -- OMPL setup helpers ----------------------------------------------------
@@ -429,8 +445,8 @@ def plan(
     planner : str
         One of ``PLANNERS``, case-insensitive.
     time_limit : float
-        Planning budget, s, finite in (0, 1e6] (simplification gets the same budget
-        again).
+        The budget of the whole call, s, finite in (0, 1e6]: attaching the endpoints,
+        the planner's solve and the simplification share it (see Notes, "Time limit").
     seed : int, optional
         Seeds OMPL's random numbers (as ``seed mod (2**32-1) + 1``); see Notes.
     simplify : bool
@@ -489,18 +505,36 @@ def plan(
     when the straight start-goal motion is certified (the wheel's AORRTC fails on
     exactly that case); the straight path is returned.
 
+    Time limit. ``time_limit`` counts from the call. Attachment searches until it runs out
+    (then the result is "failed", its ``reason`` saying that the time ran out while
+    attaching that endpoint); the planner gets what is left (with ``improve`` and
+    ``simplify``, nine tenths of it: the simplifier gets the rest), and the simplifier what
+    is left after the solve. A simplification that is not run or is stopped by the limit
+    returns the planner's own certified path (``meta["simplification"]`` says so): a path
+    simplified up to the limit is not returned. Past the limit the call finishes the work in
+    hand: one exact distance of the attachment, one round of the simplifier on a dense map,
+    the check of a level tree in hand (below), then the re-check of the returned path (on a
+    tree its rows are all computed by then) and, with ``exact``, its dense exact re-check
+    (which grows with the path's length). The start's and goal's own cells are always
+    answered (on a tree, up to one row per deeper level each).
+
     Level trees. A tree has no dense grid to label, so that pre-check is skipped
     (``meta["components"]`` says so): a problem without a certified path is not
     reported "infeasible" but runs until ``time_limit`` and "failed". The validity
-    checker is ``tree.is_free`` and the motion validator answers each cell it walks
-    with ``tree.cell_free``; both compute the tree's rows the first time a state or a
-    motion reaches them, which is where most of the time of a plan on a fresh tree goes.
-    OMPL tests ``time_limit`` between its steps, and one step that reaches many new rows
-    takes long, so on a fresh tree the solve and the simplification can each overrun the
-    limit (by seconds). Attachment, simplification and the re-check of the returned path
-    keep the certificate exactly as on a dense map. A RealVector-only planner on a tree
-    with continuous joints plans in the cover unrolled ``TREE_COVER_TURNS`` (1) turn each
-    way, towards every lift of the goal in it (AORRTC: the one nearest the start).
+    checker and the motion validator answer each cell through the tree, which computes
+    its rows the first time a state or a motion reaches them; that is where most of the
+    time of a plan on a fresh tree goes. Within ``plan`` they ask the tree until the time
+    limit only: past it no row is computed, and a cell is free only when the rows the
+    tree holds already certify it (a conservative answer, never kept). A state check
+    computes at most one row per deeper level. A motion check is the adapter's (compiled
+    when built) until one takes a millisecond, which means it computed rows; after that
+    check, motions are walked cell by cell with the clock read before each cell. So the
+    check in hand at the limit computes at most one cell's rows, unless it is the plan's
+    first motion check to compute rows: that one runs to its end. Attachment,
+    simplification and the re-check of the returned path keep the certificate exactly as
+    on a dense map. A RealVector-only planner on a tree with continuous joints plans in the
+    cover unrolled ``TREE_COVER_TURNS`` (1) turn each way, towards every lift of the goal
+    in it (AORRTC: the one nearest the start).
 
     Reproducibility. OMPL draws the seed of every random generator it creates (planner,
     samplers, path simplifier) from one process-wide generator, which ``seed`` resets.
@@ -542,6 +576,7 @@ def plan(
     name = planner_name(planner)
     names, lower, upper, wrap = joint_info(cmap)
     time_limit, seed = _check_budget(time_limit, seed)
+    deadline = t_call + time_limit
     margin = _map_margin(cmap)
     levers = None
     if exact is not None:
@@ -551,18 +586,43 @@ def plan(
         levers = joint_levers(exact.chain)
     q_start_user = check_state(cmap, start, "start", require_free=False)
     q_goal_user = check_state(cmap, goal, "goal", require_free=False)
-    q_start, att_start, cell_start = _endpoint(cmap, q_start_user, "start", exact, levers, margin)
-    q_goal, att_goal, cell_goal = _endpoint(cmap, q_goal_user, "goal", exact, levers, margin)
+    attached = []
+    try:
+        q_start, att_start, cell_start = _endpoint(
+            cmap, q_start_user, "start", exact, levers, margin, deadline, time_limit
+        )
+        if att_start is not None:
+            attached.append("start")
+        q_goal, att_goal, cell_goal = _endpoint(cmap, q_goal_user, "goal", exact, levers, margin, deadline, time_limit)
+    except _TimeUp as out:
+        return PlanResult(
+            np.zeros((0, len(names))),
+            "failed",
+            name,
+            0.0,
+            False,
+            str(out),
+            total_time_s=time.perf_counter() - t_call,
+            formulation="none",
+            meta={"attached": attached},
+        )
+    result = _plan_cells(
+        cmap, name, q_start, q_goal, cell_start, cell_goal, seed, time_limit, deadline, simplify, improve
+    )
     if att_start is not None or att_goal is not None:
-        inner = plan(
-            cmap, q_start, q_goal, planner=planner, time_limit=time_limit, seed=seed, simplify=simplify, improve=improve
-        )
         attach_endpoints(
-            inner, q_start_user if att_start is not None else None, q_goal_user if att_goal is not None else None, wrap
+            result, q_start_user if att_start is not None else None, q_goal_user if att_goal is not None else None, wrap
         )
-        inner.total_time_s = time.perf_counter() - t_call
-        return _verified(cmap, inner, exact)
+    result.total_time_s = time.perf_counter() - t_call
+    return result if exact is None else _verified(cmap, result, exact)
 
+
+def _plan_cells(
+    cmap, name: str, q_start, q_goal, cell_start, cell_goal, seed, time_limit, deadline, simplify, improve
+) -> PlanResult:
+    """The plan between two configurations in the certified-free cells ``cell_start`` and
+    ``cell_goal``: the components pre-check (dense maps), the formulation, the search until
+    ``deadline`` and the re-check of the returned path. ``total_time_s`` is set by the caller."""
     meta = {}
     if is_lazy_map(cmap):  # no dense grid to label: the planner runs without the pre-check
         comp, ls, lg = None, 0, 0
@@ -573,22 +633,23 @@ def plan(
         lg = int(comp.labels[cell_goal])
     if comp is not None and comp.merged[ls] != comp.merged[lg]:
         return PlanResult(
-            np.zeros((0, len(names))),
+            np.zeros((0, len(q_start))),
             "infeasible",
             name,
             0.0,
             False,
             _INFEASIBLE + ": start and goal lie in different face-connected components of the free cells",
-            total_time_s=time.perf_counter() - t_call,
             formulation="none",
         )
     form = _formulate(cmap, comp, ls, lg, name, q_start, q_goal)
-    solved = _search(cmap, name, form, seed, time_limit, simplify, improve)
+    solved = _search(cmap, name, form, seed, time_limit, deadline, simplify, improve)
     path, certified = _returned_path(cmap, solved.rows, q_start, form, solved.walked)
     reason = solved.reason
     if len(path) and not certified:
         reason = (reason + "; " if reason else "") + "a segment of the returned path failed the exact motion check"
-    result = PlanResult(
+    if solved.simplification:
+        meta["simplification"] = solved.simplification
+    return PlanResult(
         path,
         solved.status,
         name,
@@ -596,24 +657,23 @@ def plan(
         certified,
         reason,
         simplify_time_s=solved.simplify_time_s,
-        total_time_s=time.perf_counter() - t_call,
         formulation=form.formulation,
         meta=meta,
     )
-    return result if exact is None else _verified(cmap, result, exact)
 
 
-def _search(cmap, name: str, form: _Formulation, seed, time_limit, simplify, improve) -> _Solved:
+def _search(cmap, name: str, form: _Formulation, seed, time_limit, deadline, simplify, improve) -> _Solved:
     """The straight motion to a goal when the planner takes it first and it is certified (it
-    is optimal: no planner is needed), else the seeded OMPL solve."""
+    is optimal: no planner is needed), else the seeded OMPL solve, until ``deadline``."""
     if name in _DIRECT_FIRST:
         short_way = form.cover_turns is None
-        direct = next((g for g in form.goals if segment_is_free(cmap, form.start, g, short_way=short_way)), None)
+        seen = _UntilDeadline(cmap, deadline) if is_lazy_map(cmap) else cmap  # walked cell by cell
+        direct = next((g for g in form.goals if segment_is_free(seen, form.start, g, short_way=short_way)), None)
         if direct is not None:
             return _Solved(np.array([form.start, direct]), "exact", "", 0.0, 0.0)
     with _OMPL_LOCK:  # the seeding and every random draw of this plan, undisturbed by other threads
         seed_ompl(seed)
-        return _solve(cmap, name, form.start, form.goals, form.cover_turns, time_limit, simplify, improve)
+        return _solve(cmap, name, form, time_limit, deadline, simplify, improve)
 
 
 def attach_endpoints(
@@ -815,35 +875,193 @@ class _Solved(NamedTuple):
     solve_time_s: float
     simplify_time_s: float
     walked: bool = False  # ``rows`` passed path_is_certified as planned (the simplified path, kept)
+    simplification: str = ""  # why the simplifier's path is not returned, when the time limit is why
 
 
-def _solve(
-    cmap,
-    name: str,
-    start: np.ndarray,
-    goals: list,
-    cover_turns: int | None,
-    time_limit: float,
-    simplify: bool,
-    improve: bool,
-) -> _Solved:
-    """Run OMPL's planner ``name`` from ``start`` to ``goals`` (see :class:`_Formulation`)."""
+SIMPLIFY_SHARE = 0.1  # of the time left, kept for the simplifier when an anytime planner may use its budget
+
+
+SLOW_CHECK_S = 0.001  # s: a motion check of a level tree that took this long computed rows
+
+
+class _UntilDeadline:
+    """A level tree as one ``plan`` may ask it: the tree's answers until ``deadline`` (a
+    ``time.perf_counter()`` value, read before each cell); after it, no row is computed any more:
+    a cell is free when the rows the tree holds already certify it, and not free when they do
+    not or when it would need a row not computed yet (every cell, for a map without ``rows``).
+
+    The answer after the deadline is conservative (a free cell may be refused, a blocked one is
+    never accepted) and is never kept: the tree itself is unchanged. A lookup begun before the
+    deadline computes at most one row per deeper level after it.
+    """
+
+    def __init__(self, tree, deadline: float) -> None:
+        self._tree = tree
+        self._deadline = deadline
+        self._rows = getattr(tree, "rows", None)  # LevelTree.rows(k): the rows it holds
+        self.joint_names = tree.joint_names
+        self.lower, self.upper, self.wrap = tree.lower, tree.upper, tree.wrap
+        self.shape, self.ndim, self.cell_size = tree.shape, tree.ndim, tree.cell_size
+        self.meta = getattr(tree, "meta", {})
+
+    def cell_of(self, q) -> tuple[int, ...] | None:
+        return self._tree.cell_of(q)
+
+    def cell_center(self, index) -> np.ndarray:
+        return self._tree.cell_center(index)
+
+    def is_free(self, q) -> bool:
+        if time.perf_counter() < self._deadline:
+            return bool(self._tree.is_free(q))
+        try:
+            cell = self._tree.cell_of(q)
+        except ValueError:
+            return False
+        return cell is not None and self._held_free(cell)
+
+    def cell_free(self, cell) -> bool:
+        if time.perf_counter() < self._deadline:
+            return bool(self._tree.cell_free(cell))
+        return self._held_free(cell)
+
+    def _held_free(self, cell) -> bool:
+        """Whether the rows the tree holds certify ``cell`` (False where a row is missing)."""
+        if self._rows is None:
+            return False
+        cell = tuple(int(i) for i in cell)
+        d = self._tree.dense
+        if not self._tree.dense_free[cell[:d]]:
+            return False
+        for k in range(d + 1, len(cell) + 1):
+            row = self._rows(k).get(cell[: k - 1])
+            if row is None or not row[cell[k - 1]]:
+                return False
+        return True
+
+
+def _timed_checkers(space, si, tree, deadline: float) -> tuple:
+    """``(is_valid, motion validator)`` of a level tree for one ``plan``, answering until
+    ``deadline`` (a ``time.perf_counter()`` value) as the adapter's checkers on the tree do and
+    after it as :class:`_UntilDeadline` does (the rows held, nothing computed).
+
+    A state check begun before the deadline computes at most one row per deeper level. A motion
+    is checked by the adapter's walk on the tree (compiled when built: a warm check runs no
+    Python frame but this one) until one check takes ``SLOW_CHECK_S`` or more, which means it
+    computed rows: from then on, and after the deadline, this plan's motions are decided by
+    ``segment_is_free`` on :class:`_UntilDeadline` (the same exact traversal), which reads the
+    clock before each cell. So the motion check that straddles the deadline computes at most one
+    cell's rows after it, unless it is the plan's first to compute rows.
+    """
+    seen = _UntilDeadline(tree, deadline)
+    fast_valid = validity_function(si, tree)
+    short_way = any(slot.so2 for slot in state_slots(space))  # as the space interpolates
+    clock = time.perf_counter
+
+    def is_valid(s):
+        if clock() < deadline:
+            return fast_valid(s)
+        return seen.is_free(state_to_q(space, s))
+
+    def walk(s1, s2):
+        try:
+            return segment_is_free(seen, state_to_q(space, s1), state_to_q(space, s2), short_way=short_way)
+        except PlanningError:  # a state that is not finite: not a certified motion
+            return False
+
+    return is_valid, _TimedMotionValidator(si, CSpaceMotionValidator(si, tree), walk, deadline)
+
+
+class _TimedMotionValidator(ob.MotionValidator):
+    """The motion validator of :func:`_timed_checkers`: ``fast`` (the adapter's validator on the
+    tree) until one of its checks takes ``SLOW_CHECK_S`` or the deadline passes, ``walk(s1, s2)``
+    after. Holds ``fast`` (no ``SpaceInformation``)."""
+
+    def __init__(self, si, fast, walk, deadline: float) -> None:
+        super().__init__(si)
+        self._fast = fast  # the adapter's validator, whose compiled walk ``fast_check`` is
+        fast_check, clock = fast.checkMotion, time.perf_counter
+        walked = [False]  # a check has computed rows: every later one is walked cell by cell
+
+        def check_motion(s1, s2):
+            if walked[0]:
+                return walk(s1, s2)
+            t = clock()
+            if t >= deadline:
+                return walk(s1, s2)
+            ok = fast_check(s1, s2)
+            if clock() - t >= SLOW_CHECK_S:
+                walked[0] = True
+            return ok
+
+        self._check = check_motion
+        self.checkMotion = check_motion  # found first by the trampoline: no bound-method call
+
+    def checkMotion(self, s1, s2) -> bool:  # noqa: D102 (as the instance attribute)
+        return self._check(s1, s2)
+
+
+class _Setup(NamedTuple):
+    """The OMPL objects of one map and formulation."""
+
+    space: ob.StateSpace
+    slots: tuple  # state_slots(space)
+    ss: og.SimpleSetup  # with the validity checker and motion validator set
+    si: ob.SpaceInformation
+    start: object  # a state of ``space``, rewritten by each call
+    goal: object  # another
+
+
+def _make_setup(cmap, cover_turns: int | None, projection: bool, deadline: float) -> _Setup:
+    """Fresh OMPL objects for ``cmap`` planned as ``cover_turns`` says, with the map's validity
+    checker and motion validator (on a level tree, :func:`_timed_checkers` until ``deadline``);
+    with ``projection``, the KPIECE projection on the first joints registered on the space."""
     space = state_space(cmap, cover_turns=cover_turns)
     slots = state_slots(space)
-    if name in _NEEDS_PROJECTION and slots[0].component is not None:
+    if projection:
         space.registerDefaultProjection(_JointProjection(space, slots[: min(2, len(slots))]))
     ss = og.SimpleSetup(space)
     si = ss.getSpaceInformation()
-    ss.setStateValidityChecker(validity_function(si, cmap))  # = CSpaceValidityChecker, minus the trampoline
-    si.setMotionValidator(CSpaceMotionValidator(si, cmap))
-    s0 = q_to_state(space, start, check=False)  # start and goals are finite (check_limits)
-    if len(goals) == 1:
-        ss.setStartAndGoalStates(s0, q_to_state(space, goals[0], check=False))
+    if is_lazy_map(cmap):
+        is_valid, motions = _timed_checkers(space, si, cmap, deadline)
     else:
+        is_valid, motions = validity_function(si, cmap), CSpaceMotionValidator(si, cmap)
+    ss.setStateValidityChecker(is_valid)  # a plain function: no subclass trampoline
+    si.setMotionValidator(motions)
+    return _Setup(space, slots, ss, si, space.allocState(), space.allocState())
+
+
+def _solve(
+    cmap, name: str, form: _Formulation, time_limit: float, deadline: float, simplify: bool, improve: bool
+) -> _Solved:
+    """Run OMPL's planner ``name`` from ``form.start`` to ``form.goals`` (see :class:`_Formulation`)
+    until ``deadline`` (a ``time.perf_counter()`` value; ``time_limit`` is the call's, for the
+    messages). Called under ``_OMPL_LOCK``, after seeding."""
+    n = len(form.start)
+    left = deadline - time.perf_counter()
+    if left <= 0.0:
+        reason = "%s not run: the time limit of %g s ran out before it started" % (name, time_limit)
+        return _Solved(np.zeros((0, n)), "failed", reason, 0.0, 0.0)
+    _, _, _, wrap = joint_info(cmap)
+    projection = name in _NEEDS_PROJECTION and form.cover_turns is None and bool(wrap.any())
+    setup = _make_setup(cmap, form.cover_turns, projection, deadline)
+    return _run(setup, cmap, name, form, time_limit, deadline, simplify, improve)
+
+
+def _run(setup: _Setup, cmap, name, form, time_limit, deadline, simplify, improve) -> _Solved:
+    """The OMPL run of :func:`_solve` on ``setup``."""
+    n = len(form.start)
+    space, ss, si = setup.space, setup.ss, setup.si
+    s0 = q_to_state(space, form.start, setup.start, check=False)  # start and goals are finite (check_limits)
+    if len(form.goals) == 1:
+        ss.setStartAndGoalStates(s0, q_to_state(space, form.goals[0], setup.goal, check=False))
+    else:
+        pdef = ss.getProblemDefinition()
+        pdef.clearStartStates()
+        pdef.clearSolutionPaths()
         ss.addStartState(s0)
         gs = ob.GoalStates(si)
-        for g in goals:
-            gs.addState(q_to_state(space, g, check=False))
+        for g in form.goals:
+            gs.addState(q_to_state(space, g, setup.goal, check=False))  # copied by GoalStates
         ss.setGoal(gs)
     obj = ob.PathLengthOptimizationObjective(si)
     if not improve:
@@ -854,7 +1072,10 @@ def _solve(
         planner.setRange(planner_range(cmap))
     ss.setPlanner(planner)
     ss.setup()
-    ptc = ob.timedPlannerTerminationCondition(float(time_limit))
+    budget = deadline - time.perf_counter()
+    if improve and simplify:
+        budget *= 1.0 - SIMPLIFY_SHARE
+    ptc = ob.timedPlannerTerminationCondition(max(budget, 0.0))
     if not improve:  # also stops planners that ignore the cost threshold (AORRTC)
         ptc = ob.plannerOrTerminationCondition(ptc, ob.exactSolnPlannerTerminationCondition(ss.getProblemDefinition()))
     status = ss.solve(ptc)
@@ -868,19 +1089,27 @@ def _solve(
         reason = "approximate solution: the path ends %.4g from the goal" % gap
     else:
         reason = "%s: %s within %g s" % (name, status.asString(), time_limit)
-        return _Solved(np.zeros((0, len(slots))), "failed", reason, t_solve, 0.0)
+        return _Solved(np.zeros((0, n)), "failed", reason, t_solve, 0.0)
     raw = path_array(space, ss.getSolutionPath())
-    t_simp = 0.0
-    if simplify and len(raw) > 2:
-        ss.simplifySolution(ob.timedPlannerTerminationCondition(float(time_limit)))
-        t_simp = ss.getLastSimplificationTime()
-        cand = path_array(space, ss.getSolutionPath())
-        # keep the certificate: every simplified segment must pass the exact check again
-        if (
-            len(cand) >= 2
-            and np.array_equal(cand[0], raw[0])
-            and path_is_certified(cmap, cand, short_way=cover_turns is None)
-        ):
-            return _Solved(cand, label, reason, t_solve, t_simp, True)
-        log.warning("%s: simplified path failed the exact motion check; keeping the planner's path", name)
+    if not simplify or len(raw) <= 2:
+        return _Solved(raw, label, reason, t_solve, 0.0)
+    left = deadline - time.perf_counter()
+    if left <= 0.0:  # OMPL's simplifier runs one round even when its condition is already met
+        return _Solved(raw, label, reason, t_solve, 0.0, False, "not run: the time limit ran out in the solve")
+    ss.simplifySolution(ob.timedPlannerTerminationCondition(left))
+    t_simp = ss.getLastSimplificationTime()
+    if time.perf_counter() >= deadline:
+        return _Solved(raw, label, reason, t_solve, t_simp, False, _SIMPLIFY_STOPPED)
+    cand = path_array(space, ss.getSolutionPath())
+    # keep the certificate: every simplified segment must pass the exact check again
+    if (
+        len(cand) >= 2
+        and np.array_equal(cand[0], raw[0])
+        and path_is_certified(cmap, cand, short_way=form.cover_turns is None)
+    ):
+        return _Solved(cand, label, reason, t_solve, t_simp, True)
+    log.warning("%s: simplified path failed the exact motion check; keeping the planner's path", name)
     return _Solved(raw, label, reason, t_solve, t_simp)
+
+
+_SIMPLIFY_STOPPED = "stopped at the time limit: the planner's path is returned, not simplified"
