@@ -180,6 +180,9 @@ def cached_map(
     )
     path = Path(folder or cache_dir()) / ("%s.cspace" % key[:32])
     tables = path.parent / TABLES_FOLDER if use_cache and dense is not None else None
+    if tables is not None and os.path.lexists(tables) and not tables.is_dir():
+        log.warning("%s is not a folder: the self-collision tables are not kept across scenes", tables)
+        tables = None
     if use_cache:
         remove_stale_temporaries(path.parent)
         if tables is not None:

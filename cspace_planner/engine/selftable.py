@@ -32,12 +32,15 @@ kept (docs/design.md, "The level tree").
 
 Sharing. A table depends on the robot, the pairs it checks and the grid of the joints between
 the two bodies — not on the scene, the joints before them, or the grid of the others. So
-:func:`shared_table` hands every tree of a process one table per content hash (kept while a
-tree uses it, and the KEEP_RECENT last made besides), and a table made with a ``folder`` reads
-the rows a file there holds (``<hash>.selftable``) and :func:`save_tables` writes the rows it
-has computed since back to it, merged with what the file holds by then, atomically. A file is
-trusted only after its format, hash, shapes and TABLE_SPOT_CHECKS of its rows recomputed agree;
-else it is ignored, with a warning, and its rows are computed again.
+:func:`shared_table` hands every tree of a process one table per content hash and folder (kept
+while a tree uses it, and the KEEP_RECENT last made besides), and a table made with a ``folder``
+reads the rows a file there holds (``<hash>.selftable``) and :func:`save_tables` writes the rows
+it has computed since back to it, merged with what the file holds by then, atomically. A file is
+trusted only after its size, members, format, hash, shapes and SHA-256 check out, and
+TABLE_SPOT_CHECKS of its rows picked at random, recomputed, and the rows the table already
+holds agree; else it is ignored, with a warning, and its rows are computed again. (The
+checksum protects against damage and against writers that are wrong, as a map file's does, not
+against one that signs what it writes: the cache folder is the user's own.)
 """
 
 from __future__ import annotations
@@ -47,6 +50,7 @@ import io
 import json
 import logging
 import os
+import stat
 import threading
 import weakref
 import zipfile
@@ -262,32 +266,69 @@ class NearSelfTable:
 
     def to_bytes(self, extra: dict | None = None) -> bytes:
         """The file of its rows (and the rows ``extra``, key -> row, it lacks): an uncompressed
-        npz of its format version, content hash, keys (R, k - j - 1) int32 and rows packed
-        to bits (R, ceil(N_k / 8)) uint8."""
+        npz of its format version, content hash, keys (R, k - j - 1) int32, rows packed to bits
+        (R, ceil(N_k / 8)) uint8 and the SHA-256 of those four (:func:`_checksum`)."""
         rows = dict(extra or {})
         rows.update(self._rows)
         keys = np.array(list(rows), dtype=np.int32).reshape(len(rows), len(self.joints) - 1)
         bits = np.packbits(np.array(list(rows.values()), dtype=bool).reshape(len(rows), self.n_k), axis=1)
         buf = io.BytesIO()
-        np.savez(buf, version=np.int64(TABLE_VERSION), digest=np.array(self.digest), keys=keys, bits=bits)
+        np.savez(
+            buf,
+            version=np.int64(TABLE_VERSION),
+            digest=np.array(self.digest),
+            keys=keys,
+            bits=bits,
+            sha256=np.array(_checksum(TABLE_VERSION, self.digest, keys, bits)),
+        )
         return buf.getvalue()
+
+    def _member_limits(self) -> dict:
+        """The largest size each member of its file can have (a table of every key)."""
+        rows = int(np.prod(self._key_cells))
+        head = 4096  # an .npy header and a 0-d array
+        return {
+            "version.npy": head,
+            "digest.npy": head,
+            "sha256.npy": head,
+            "keys.npy": head + rows * 4 * len(self._key_cells),
+            "bits.npy": head + rows * ((self.n_k + 7) // 8),
+        }
 
     def read_file(self) -> dict:
         """The rows of its file, key -> (N_k,) bool, checked: {} when there is none; ValueError
-        naming what is wrong with one that does not hold this table's rows."""
+        naming what is wrong with one that does not hold this table's rows (not a regular
+        file, members compressed or larger than a table of every key, another format, table or
+        shape, keys outside the grid or twice, padding bits set, a checksum that disagrees)."""
         path = self.path
-        if path is None or not path.is_file():
-            return {}
         try:
+            st = os.lstat(path) if path is not None else None
+        except FileNotFoundError:
+            st = None
+        except OSError as exc:
+            raise ValueError("it cannot be read (%s)" % exc) from None
+        if st is None:
+            return {}
+        if not stat.S_ISREG(st.st_mode):
+            raise ValueError("it is not a regular file")
+        limits = self._member_limits()
+        if st.st_size > sum(limits.values()) + 65536:
+            raise ValueError("it is larger (%d bytes) than a table of every key" % st.st_size)
+        try:
+            with zipfile.ZipFile(path) as zf:
+                infos = zf.infolist()
+            if sorted(i.filename for i in infos) != sorted(limits):
+                raise ValueError("its fields are %s" % ", ".join(sorted(i.filename for i in infos)))
+            for i in infos:
+                if i.compress_type != zipfile.ZIP_STORED or i.file_size > limits[i.filename]:
+                    raise ValueError("its member %s is compressed or too large" % i.filename)
             with np.load(path, allow_pickle=False) as z:
-                if sorted(z.files) != ["bits", "digest", "keys", "version"]:
-                    raise ValueError("its fields are %s" % ", ".join(sorted(z.files)))
-                version, digest, keys, bits = z["version"], z["digest"], z["keys"], z["bits"]
+                version, digest, keys, bits, checksum = (z[f] for f in ("version", "digest", "keys", "bits", "sha256"))
         except (OSError, EOFError, KeyError, zipfile.BadZipFile) as exc:
             raise ValueError("it cannot be read (%s)" % exc) from None
         if version.shape != () or version.dtype.kind != "i" or int(version) != TABLE_VERSION:
             raise ValueError("it is of another format (version %s, this build reads %d)" % (version, TABLE_VERSION))
-        if digest.shape != () or str(digest) != self.digest:
+        if digest.shape != () or digest.dtype.kind != "U" or str(digest) != self.digest:
             raise ValueError("it holds another table (content hash %.16s…)" % digest)
         m = len(self.joints) - 1
         width = (self.n_k + 7) // 8
@@ -295,6 +336,12 @@ class NearSelfTable:
             raise ValueError("its keys are %s %s, not (R, %d) int32" % (keys.dtype, keys.shape, m))
         if bits.dtype != np.uint8 or bits.shape != (len(keys), width):
             raise ValueError("its rows are %s %s, not (%d, %d) uint8" % (bits.dtype, bits.shape, len(keys), width))
+        if (
+            checksum.shape != ()
+            or checksum.dtype.kind != "U"
+            or str(checksum) != _checksum(TABLE_VERSION, self.digest, keys, bits)
+        ):
+            raise ValueError("its checksum does not match its rows")
         if len(keys) and ((keys < 0).any() or (keys >= self._key_cells).any()):
             raise ValueError("a key lies outside the grid %s" % self._key_cells.tolist())
         if len(np.unique(keys, axis=0)) != len(keys):
@@ -305,20 +352,22 @@ class NearSelfTable:
         return {tuple(key): row for key, row in zip(keys.tolist(), rows)}
 
     def load(self) -> None:
-        """Adopt the rows of its file after TABLE_SPOT_CHECKS of them, recomputed, agree; a file
-        that is unreadable, of another table or disagrees is ignored with a warning."""
+        """Adopt the rows of its file after its checks (:meth:`read_file`), TABLE_SPOT_CHECKS of
+        its rows picked at random and recomputed, and every row this table already holds, agree;
+        a file that fails is ignored with a warning (and replaced by the next :meth:`save`)."""
         try:
             rows = self.read_file()
         except ValueError as exc:
             log.warning("%s: %s; its rows are computed again", self.path, exc)
+            self._distrusted = True
             return
         if not rows:
             return
         keys = list(rows)
-        rng = np.random.default_rng(len(keys))
-        picks = rng.choice(len(keys), size=min(TABLE_SPOT_CHECKS, len(keys)), replace=False)
+        picks = np.random.default_rng().choice(len(keys), size=min(TABLE_SPOT_CHECKS, len(keys)), replace=False)
         check = np.array([keys[i] for i in picks], dtype=np.int64)
-        for key, row in zip(map(tuple, check.tolist()), self._compute(check)):
+        held = [(key, self._rows[key]) for key in rows if key in self._rows]
+        for key, row in held + list(zip(map(tuple, check.tolist()), self._compute(check))):
             if not np.array_equal(row, rows[key]):
                 log.warning("%s: row %s differs from the row computed now; its rows are computed again", self.path, key)
                 self._distrusted = True
@@ -334,6 +383,14 @@ class NearSelfTable:
         failed the spot checks when read, is replaced), atomically. Returns whether it wrote;
         OSError when it cannot."""
         if self.folder is None or len(self._rows) <= self.stored:
+            return False
+        try:
+            st = os.lstat(self.path)
+        except FileNotFoundError:
+            st = None
+        if st is not None and not stat.S_ISREG(st.st_mode):  # a link, a FIFO, a folder: not its file
+            log.warning("%s: not a regular file; the table is not written there", self.path)
+            self.stored = len(self._rows)
             return False
         try:
             theirs = {} if self._distrusted else self.read_file()
@@ -503,14 +560,23 @@ class NearSelfTable:
         return place
 
 
+def _checksum(version: int, digest: str, keys: np.ndarray, bits: np.ndarray) -> str:
+    """SHA-256 (hex) of a table file's contents: version, content hash, keys and bits."""
+    h = hashlib.sha256(b"cspace-planner self-collision table")
+    h.update(np.int64(version).tobytes() + digest.encode())
+    h.update(np.asarray(keys, dtype="<i4").tobytes() + np.asarray(bits, dtype=np.uint8).tobytes())
+    h.update(repr((keys.shape, bits.shape)).encode())
+    return h.hexdigest()
+
+
 def _transform(fcl, m):
     return fcl.Transform(np.ascontiguousarray(m[:3, :3]), np.ascontiguousarray(m[:3, 3]))
 
 
 # -- one table per content, shared --------------------------------------------------------------
 
-_LIVE: weakref.WeakValueDictionary = weakref.WeakValueDictionary()  # digest -> table some tree uses
-_RECENT: OrderedDict = OrderedDict()  # digest -> table: the KEEP_RECENT last asked for, kept alive
+_LIVE: weakref.WeakValueDictionary = weakref.WeakValueDictionary()  # (digest, folder) -> table some tree uses
+_RECENT: OrderedDict = OrderedDict()  # (digest, folder) -> table: the KEEP_RECENT last asked for, kept alive
 _LOCK = threading.Lock()
 
 
@@ -533,27 +599,31 @@ def table_digest(chain, k: int, j: int, pairs, lower, upper, res) -> str:
 
 
 def shared_table(chain, k: int, j: int, pairs, lower, upper, res, folder=None) -> NearSelfTable:
-    """The :class:`NearSelfTable` of these arguments, one per content hash in this process:
-    the one a tree made earlier when it is still alive, else a new one — which reads the rows
-    of its file in ``folder`` (a str or path; None: no file) when there is one. A table found
-    alive without a folder takes ``folder``."""
+    """The :class:`NearSelfTable` of these arguments and ``folder`` (a str or path of the folder
+    of its file; None: no file), one per content hash and folder in this process: the one a
+    tree made earlier when it is still alive, else a new one, which reads the rows of its file
+    when there is one. (The table is made outside the registry's lock: another thread's tables
+    are not held up by it.)"""
     digest = table_digest(chain, k, j, pairs, lower, upper, res)
+    folder = None if folder is None else os.fspath(folder)
+    key = (digest, folder)
     with _LOCK:
-        table = _LIVE.get(digest)
-        if table is None:
-            table = NearSelfTable(chain, k, j, pairs, lower, upper, res)
-            _LIVE[digest] = table
-            fresh = True
-        else:
-            fresh = False
-        _RECENT[digest] = table
-        _RECENT.move_to_end(digest)
+        table = _LIVE.get(key)
+    fresh = table is None
+    if fresh:
+        made = NearSelfTable(chain, k, j, pairs, lower, upper, res)
+        made.folder = folder
+        with _LOCK:
+            table = _LIVE.get(key)
+            fresh = table is None
+            if fresh:
+                table = _LIVE[key] = made
+    with _LOCK:
+        _RECENT[key] = table
+        _RECENT.move_to_end(key)
         while len(_RECENT) > KEEP_RECENT:
             _RECENT.popitem(last=False)
-        if folder is not None and table.folder is None:
-            table.folder = os.fspath(folder)
-            fresh = True
-    if fresh and table.folder is not None:
+    if fresh and folder is not None:
         table.load()
     return table
 

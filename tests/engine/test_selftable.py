@@ -282,3 +282,55 @@ def test_bad_table_cache(bad, tmp_path):
     chain = load_robot(ROBOTS / "arm6.urdf")
     with pytest.raises(BuildError, match="table_cache"):
         build_cspace(chain, Scene(), resolution=8, tree=True, table_cache=bad)
+
+
+def test_table_files_that_are_not_regular_or_are_compressed_are_not_trusted(fresh_registry, tmp_path, caplog):
+    """A FIFO or a symlink at a table's path is neither read nor written (no hang, nothing
+    written through the link); a compressed file (a zip bomb's way in) is refused before it is
+    expanded; a file whose rows disagree with rows the table already holds is not adopted."""
+    import os
+
+    st = fresh_registry
+    chain, args, keys = _arm6_table_args()
+    a = st.shared_table(*args, folder=tmp_path)
+    truth = a.rows(keys)
+    path = a.path
+    os.mkfifo(path)
+    with caplog.at_level("WARNING", logger="cspace_planner.engine.selftable"):
+        assert st.save_tables() == 0
+    assert "not a regular file" in caplog.text
+    path.unlink()
+    target = tmp_path / "elsewhere"
+    path.symlink_to(target)
+    assert st.save_tables() == 0 and not target.exists()
+    path.unlink()
+    assert a.save() is False  # its rows counted as written: nothing new
+    a.stored = 0
+    assert a.save() and path.is_file()
+    with np.load(path) as z:
+        f = {name: z[name] for name in z.files}
+    with open(path, "wb") as fh:  # (given a name, numpy would add ".npz" to it)
+        np.savez_compressed(fh, **f)
+    st.forget_tables()
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="cspace_planner.engine.selftable"):
+        b = st.shared_table(*args, folder=tmp_path)
+    assert b.row_count == 0 and "compressed or too large" in caplog.text
+    assert np.array_equal(b.rows(keys), truth)
+    # a table of the same content in another folder is another table
+    assert st.shared_table(*args, folder=tmp_path / "other") is not b
+
+
+def test_a_file_in_place_of_the_tables_folder_leaves_the_cache_working(tmp_path, caplog):
+    from cspace_planner.engine import selftable
+    from cspace_planner.engine.cache import TABLES_FOLDER
+
+    selftable.forget_tables()
+    (tmp_path / TABLES_FOLDER).write_text("x")
+    chain = load_robot(ROBOTS / "arm6.urdf")
+    with caplog.at_level("WARNING", logger="cspace_planner.engine.cache"):
+        from cspace_planner.engine.cache import cached_map
+
+        got = cached_map(chain, Scene(), resolution=(24, 16, 16, 16, 12, 16), folder=tmp_path)
+    assert got.path is not None and "not a folder" in caplog.text
+    selftable.forget_tables()
