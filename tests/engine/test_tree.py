@@ -552,10 +552,10 @@ def test_mbm_robot_tree_is_certified_quick(mbm_urdfs, name, mode, capsys):
     "name,mode,scenes,n_uniform,n_boundary",
     [
         # per robot, times CERT_SCALE: the UR5 against the obstacles 51k uniform samples and 21k
-        # boundary pairs in all; the Panda with its SRDF 7.5k and 3k (its exact-distance tables'
-        # first rows cost about 10 ms each: CERT_SCALE=7 gives 52.5k and 21k in about an hour)
+        # boundary pairs in all; the Panda with its SRDF 52.5k and 21k (its three trees share their
+        # exact-distance tables: about 10 minutes on 2 cores)
         ("ur5", "obstacles", ["box_ur5_scene0001.yaml", "random-1", "random-2"], 17_000, 7_000),
-        ("panda", "srdf", ["box_panda_scene0001.yaml", "random-1", "random-2"], 2_500, 1_000),
+        ("panda", "srdf", ["box_panda_scene0001.yaml", "random-1", "random-2"], 17_500, 7_000),
     ],
 )
 def test_mbm_robot_tree_is_certified_exhaustive(mbm_urdfs, name, mode, scenes, n_uniform, n_boundary, capsys):
