@@ -3,13 +3,14 @@
 Owns the planner registry (every geometric planner of the OMPL wheel, by name),
 the start/goal checks, the millisecond infeasibility test (connected components
 of the free cells, dense maps only), the covering-space formulation for planners
-that need a RealVector space, the time limit of the whole call, and the certification
-of the returned path. The state space, validity checker and motion validator come from
-``ompl_adapter``.
+that need a RealVector space, the time limit of the whole call, the OMPL set-up kept
+per dense map between calls, and the certification of the returned path. The state
+space, validity checker and motion validator come from ``ompl_adapter``.
 """
 
 from __future__ import annotations
 
+import atexit
 import logging
 import math
 import numbers
@@ -26,6 +27,7 @@ from ompl import base as ob
 from ompl import geometric as og
 from ompl import util as ou
 
+from .. import backend
 from ..engine.cmap import CSpaceMap
 from ..engine.options import MAX_TIME_LIMIT
 from ..errors import MapError, PlanningError
@@ -536,6 +538,18 @@ def plan(
     cover unrolled ``TREE_COVER_TURNS`` (1) turn each way, towards every lift of the goal
     in it (AORRTC: the one nearest the start).
 
+    Set-up kept per map. On a ``CSpaceMap`` the state space, its space information, the
+    validity checker, the motion validator and OMPL's ``SimpleSetup`` are made once per map,
+    formulation and backend (compiled or Python checkers, :mod:`cspace_planner.backend`) and
+    reused by later calls; :func:`clear_setups` drops them. The planner, the objective and
+    the problem's start and goal are made afresh in every call, and the space information is
+    set up again, so that every call draws the same random seeds in the same order as one on
+    fresh objects: a seeded plan returns the same path either way (a kept planner would not:
+    its own generator is seeded when it is made). A level tree, a map of another type and
+    the KPIECE planners on a map with continuous joints (whose projection keeps what it
+    sampled at its first set-up) get fresh objects in every call. The kept objects are used
+    only under the lock below, so plans from several threads may share a map.
+
     Reproducibility. OMPL draws the seed of every random generator it creates (planner,
     samplers, path simplifier) from one process-wide generator, which ``seed`` resets.
     Every plan() holds a process-wide lock from that reset (or, unseeded, from its first
@@ -1001,7 +1015,7 @@ class _TimedMotionValidator(ob.MotionValidator):
 
 
 class _Setup(NamedTuple):
-    """The OMPL objects of one map and formulation."""
+    """The OMPL objects of one map and formulation (on a dense map, kept from call to call)."""
 
     space: ob.StateSpace
     slots: tuple  # state_slots(space)
@@ -1030,6 +1044,52 @@ def _make_setup(cmap, cover_turns: int | None, projection: bool, deadline: float
     return _Setup(space, slots, ss, si, space.allocState(), space.allocState())
 
 
+# CSpaceMap -> {(cover turns, compiled checkers): _Setup}. Read and filled only under _OMPL_LOCK.
+_SETUPS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def clear_setups() -> None:
+    """Drop the OMPL objects ``plan`` keeps per map (the next call on a map makes them afresh).
+
+    Also run at interpreter exit, so that no OMPL object outlives Python's own clean-up (the
+    bindings would report it as leaked)."""
+    with _OMPL_LOCK:
+        _SETUPS.clear()
+
+
+def _clear_at_exit() -> None:
+    # a thread still planning at exit holds the lock: its objects are left to the bindings
+    if _OMPL_LOCK.acquire(timeout=1.0):
+        try:
+            _SETUPS.clear()
+        finally:
+            _OMPL_LOCK.release()
+
+
+atexit.register(_clear_at_exit)
+
+
+def _setup(cmap, name: str, cover_turns: int | None, deadline: float) -> tuple[_Setup, bool]:
+    """``(setup, kept)``: the kept OMPL objects of a ``CSpaceMap`` and formulation (made on first
+    use; ``kept`` True), or fresh ones for any other map (a level tree's checkers are timed by
+    ``deadline``) and for a KPIECE planner on a compound space (its projection's set-up samples
+    the space once, so a kept one would not draw what a fresh one draws). Keyed by the
+    formulation and by whether the compiled checkers are switched on; a ``CSpaceMap`` never
+    changes, so nothing else can go stale."""
+    _, _, _, wrap = joint_info(cmap)
+    projection = name in _NEEDS_PROJECTION and cover_turns is None and bool(wrap.any())
+    if projection or type(cmap) is not CSpaceMap:
+        return _make_setup(cmap, cover_turns, projection, deadline), False
+    key = (cover_turns, backend.active("gridcheck") is not None)
+    kept = _SETUPS.get(cmap)
+    if kept is None:
+        kept = _SETUPS[cmap] = {}
+    setup = kept.get(key)
+    if setup is None:
+        setup = kept[key] = _make_setup(cmap, cover_turns, False, deadline)
+    return setup, True
+
+
 def _solve(
     cmap, name: str, form: _Formulation, time_limit: float, deadline: float, simplify: bool, improve: bool
 ) -> _Solved:
@@ -1041,10 +1101,12 @@ def _solve(
     if left <= 0.0:
         reason = "%s not run: the time limit of %g s ran out before it started" % (name, time_limit)
         return _Solved(np.zeros((0, n)), "failed", reason, 0.0, 0.0)
-    _, _, _, wrap = joint_info(cmap)
-    projection = name in _NEEDS_PROJECTION and form.cover_turns is None and bool(wrap.any())
-    setup = _make_setup(cmap, form.cover_turns, projection, deadline)
-    return _run(setup, cmap, name, form, time_limit, deadline, simplify, improve)
+    setup, kept = _setup(cmap, name, form.cover_turns, deadline)
+    try:
+        return _run(setup, cmap, name, form, time_limit, deadline, simplify, improve)
+    finally:
+        if kept:
+            setup.ss.clear()  # a kept set-up holds no planner data or solution between calls
 
 
 def _run(setup: _Setup, cmap, name, form, time_limit, deadline, simplify, improve) -> _Solved:
@@ -1071,6 +1133,8 @@ def _run(setup: _Setup, cmap, name, form, time_limit, deadline, simplify, improv
     if hasattr(planner, "setRange"):
         planner.setRange(planner_range(cmap))
     ss.setPlanner(planner)
+    if si.isSetup():  # a kept one: set up again, as setup() does a fresh one (it draws seeds: projections)
+        si.setup()
     ss.setup()
     budget = deadline - time.perf_counter()
     if improve and simplify:

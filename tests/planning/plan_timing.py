@@ -1,6 +1,6 @@
 """Timing of ``plan()`` against the planning code of another commit, in one run (docs/benchmarks.md).
 
-    python tests/planning/plan_timing.py calls [--calls 200] [--baseline REV] [--queries NAME,...]
+    python tests/planning/plan_timing.py calls [--calls 200] [--baseline REV] [--queries NAME,...] [--no-simplify]
     python tests/planning/plan_timing.py limit [--limits 1,3,10] [--baseline REV]
 
 ``calls``: warm ``plan()`` on every bundled query of 3 joints (RRTConnect, seeds 0 … calls - 1,
@@ -77,7 +77,7 @@ def three_joint_queries(names=None):
     return out
 
 
-def breakdown(pl, cmap, start, goal, calls):
+def breakdown(pl, cmap, start, goal, calls, simplify=True):
     """Medians (s) of this checkout's ``plan()``: solve, simplify, conversion, set-up, wall."""
     spent = [0.0]
 
@@ -98,7 +98,7 @@ def breakdown(pl, cmap, start, goal, calls):
         for seed in range(calls):
             spent[0] = 0.0
             t = time.perf_counter()
-            r = pl.plan(cmap, start, goal, seed=seed)
+            r = pl.plan(cmap, start, goal, seed=seed, simplify=simplify)
             wall = time.perf_counter() - t
             rows.append(
                 (r.solve_time_s, r.simplify_time_s, spent[0], wall - r.solve_time_s - r.simplify_time_s - spent[0])
@@ -114,49 +114,59 @@ def run_calls(args) -> None:
     base = None if args.baseline == "none" else load_baseline(args.baseline)
     names = set(args.queries.split(",")) if args.queries else None
     queries = three_joint_queries(names)
+    simplify = not args.no_simplify
     print(
-        "plan() per call, warm map, RRTConnect, seeds 0-%d, medians; baseline %s; this checkout %s"
-        % (args.calls - 1, args.baseline, _head())
+        "plan(simplify=%s) per call, warm map, RRTConnect, seeds 0-%d, medians; baseline %s; this checkout %s"
+        % (simplify, args.calls - 1, args.baseline, _head())
     )
+    # the last row: the median of each column (of the ratios too, not the ratio of the medians)
     print("| query | baseline ms | this ms | ratio | same paths | set-up ms | solve ms | simplify ms | conversion ms |")
     print("|---|---|---|---|---|---|---|---|---|")
     columns = []
     for name, cmap, start, goal in queries:
         for seed in range(10):  # warm: the map's tables, walkers, components and kept set-ups
-            pl.plan(cmap, start, goal, seed=seed)
+            pl.plan(cmap, start, goal, seed=seed, simplify=simplify)
             if base is not None:
-                base.plan(cmap, start, goal, seed=seed)
+                base.plan(cmap, start, goal, seed=seed, simplify=simplify)
         mine, theirs, same = [], [], True
         for seed in range(args.calls):
             if base is not None:
                 t = time.perf_counter()
-                b = base.plan(cmap, start, goal, seed=seed)
+                b = base.plan(cmap, start, goal, seed=seed, simplify=simplify)
                 theirs.append(time.perf_counter() - t)
             t = time.perf_counter()
-            r = pl.plan(cmap, start, goal, seed=seed)
+            r = pl.plan(cmap, start, goal, seed=seed, simplify=simplify)
             mine.append(time.perf_counter() - t)
             if base is not None:
                 same &= b.status == r.status and np.array_equal(b.path, r.path)
-        solve, simp, conv, setup = breakdown(pl, cmap, start, goal, args.calls)
+        solve, simp, conv, setup = breakdown(pl, cmap, start, goal, args.calls, simplify)
         m = statistics.median(mine)
         t_base = statistics.median(theirs) if theirs else float("nan")
         columns.append((t_base, m, t_base / m, setup, solve, simp, conv))
         print(
-            "| %s | %.3f | %.3f | %.2fx | %s | %.3f | %.3f | %.3f | %.3f |"
+            "| %s | %s | %.3f | %s | %s | %.3f | %.3f | %.3f | %.3f |"
             % (
                 name,
-                1e3 * t_base,
+                _ms(t_base),
                 1e3 * m,
-                t_base / m,
-                "yes" if same else "NO",
+                _ratio(t_base, m),
+                "-" if base is None else "yes" if same else "NO",
                 *(1e3 * v for v in (setup, solve, simp, conv)),
             )
         )
     med = [statistics.median(c) for c in zip(*columns)]
     print(
-        "| median over the %d queries | %.3f | %.3f | %.2fx | | %.3f | %.3f | %.3f | %.3f |"
-        % (len(columns), 1e3 * med[0], 1e3 * med[1], med[2], *(1e3 * v for v in med[3:]))
+        "| median over the %d queries | %s | %.3f | %s | | %.3f | %.3f | %.3f | %.3f |"
+        % (len(columns), _ms(med[0]), 1e3 * med[1], _ratio(med[2], 1.0), *(1e3 * v for v in med[3:]))
     )
+
+
+def _ms(seconds: float) -> str:
+    return "-" if seconds != seconds else "%.3f" % (1e3 * seconds)  # NaN: no baseline
+
+
+def _ratio(base: float, mine: float) -> str:
+    return "-" if base != base else "%.2fx" % (base / mine)
 
 
 def run_limit(args) -> None:
@@ -203,6 +213,7 @@ def main(argv=None) -> int:
     calls.add_argument("--calls", type=int, default=200)
     calls.add_argument("--baseline", default=BASELINE, help="a commit, or none")
     calls.add_argument("--queries", default="", help="query names, comma-separated (default: all)")
+    calls.add_argument("--no-simplify", action="store_true", help="plan(simplify=False)")
     limit = sub.add_parser("limit", help="plan()'s time limit on fresh arm6 level trees")
     limit.add_argument("--limits", default="1,3,10")
     limit.add_argument("--baseline", default=BASELINE, help="a commit, or none")
