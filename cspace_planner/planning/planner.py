@@ -1018,7 +1018,6 @@ class _Setup(NamedTuple):
     """The OMPL objects of one map and formulation (on a dense map, kept from call to call)."""
 
     space: ob.StateSpace
-    slots: tuple  # state_slots(space)
     ss: og.SimpleSetup  # with the validity checker and motion validator set
     si: ob.SpaceInformation
     start: object  # a state of ``space``, rewritten by each call
@@ -1041,7 +1040,7 @@ def _make_setup(cmap, cover_turns: int | None, projection: bool, deadline: float
         is_valid, motions = validity_function(si, cmap), CSpaceMotionValidator(si, cmap)
     ss.setStateValidityChecker(is_valid)  # a plain function: no subclass trampoline
     si.setMotionValidator(motions)
-    return _Setup(space, slots, ss, si, space.allocState(), space.allocState())
+    return _Setup(space, ss, si, space.allocState(), space.allocState())
 
 
 # CSpaceMap -> {(cover turns, compiled checkers): _Setup}. Read and filled only under _OMPL_LOCK.
