@@ -194,6 +194,20 @@ static int tree_cell_free(TreeRows *t, const long long *c) {
     return 1;
 }
 
+/* The bytes `table` (one byte per cell, `cells` of them, C order) packed to one bit per cell, bit
+ * (i & 7) of byte i >> 3, in a new bytes object (NULL with an exception set); *bits its buffer. */
+static PyObject *pack_bits(PyObject *table, Py_ssize_t cells, unsigned char **bits) {
+    PyObject *packed = PyBytes_FromStringAndSize(NULL, (cells + 7) / 8);
+    if (packed == NULL) return NULL;
+    unsigned char *dst = (unsigned char *)PyBytes_AS_STRING(packed);
+    const unsigned char *src = (const unsigned char *)PyBytes_AS_STRING(table);
+    memset(dst, 0, (size_t)((cells + 7) / 8));
+    for (Py_ssize_t i = 0; i < cells; i++)
+        if (src[i]) dst[i >> 3] |= (unsigned char)(1u << (i & 7));
+    *bits = dst;
+    return packed;
+}
+
 static int tr_init(TreeRows *t, PyObject *args, PyObject *kwargs) {
     PyObject *shape, *table, *fetch;
     int dense;
@@ -253,13 +267,9 @@ static int tr_init(TreeRows *t, PyObject *args, PyObject *kwargs) {
                      cells);
         return -1;
     }
-    PyObject *packed = PyBytes_FromStringAndSize(NULL, (cells + 7) / 8);
+    unsigned char *dst;
+    PyObject *packed = pack_bits(table, cells, &dst);
     if (packed == NULL) return -1;
-    unsigned char *dst = (unsigned char *)PyBytes_AS_STRING(packed);
-    const unsigned char *src = (const unsigned char *)PyBytes_AS_STRING(table);
-    memset(dst, 0, (size_t)((cells + 7) / 8));
-    for (Py_ssize_t i = 0; i < cells; i++)
-        if (src[i]) dst[i >> 3] |= (unsigned char)(1u << (i & 7));
     t->n = (int)n;
     t->dense = dense;
     for (Py_ssize_t k = 0; k < n; k++) {
@@ -635,13 +645,9 @@ static int grid_init(Grid *g, PyObject *args, PyObject *kwargs) {
         PyErr_Format(PyExc_ValueError, "table has %zd bytes, the grid %zd cells", PyBytes_GET_SIZE(table), total);
         return -1;
     }
-    PyObject *packed = PyBytes_FromStringAndSize(NULL, (total + 7) / 8);
+    unsigned char *dst;
+    PyObject *packed = pack_bits(table, total, &dst);
     if (packed == NULL) return -1;
-    unsigned char *dst = (unsigned char *)PyBytes_AS_STRING(packed);
-    const unsigned char *src = (const unsigned char *)PyBytes_AS_STRING(table);
-    memset(dst, 0, (size_t)((total + 7) / 8));
-    for (Py_ssize_t i = 0; i < total; i++)
-        if (src[i]) dst[i >> 3] |= (unsigned char)(1u << (i & 7));
     Py_XSETREF(g->table, packed);
     g->bits = dst;
     Py_CLEAR(g->tree);
