@@ -144,6 +144,11 @@ class PlanResult:
     formulation: str = ""
     meta: dict = field(default_factory=dict)
 
+    @classmethod
+    def without_path(cls, n: int, status: str, planner: str, reason: str, **kw) -> PlanResult:
+        """A result with no path ((0, n)) and OMPL not run: failed or infeasible before planning."""
+        return cls(np.zeros((0, n)), status, planner, 0.0, False, reason, formulation="none", **kw)
+
 
 def planner_name(name: str) -> str:
     """The canonical OMPL name of planner ``name`` (case-insensitive); PlanningError if unknown."""
@@ -609,16 +614,8 @@ def plan(
             attached.append("start")
         q_goal, att_goal, cell_goal = _endpoint(cmap, q_goal_user, "goal", exact, levers, margin, deadline, time_limit)
     except _TimeUp as out:
-        return PlanResult(
-            np.zeros((0, len(names))),
-            "failed",
-            name,
-            0.0,
-            False,
-            str(out),
-            total_time_s=time.perf_counter() - t_call,
-            formulation="none",
-            meta={"attached": attached},
+        return PlanResult.without_path(
+            len(names), "failed", name, str(out), total_time_s=time.perf_counter() - t_call, meta={"attached": attached}
         )
     result = _plan_cells(
         cmap, name, q_start, q_goal, cell_start, cell_goal, seed, time_limit, deadline, simplify, improve
@@ -646,14 +643,11 @@ def _plan_cells(
         ls = int(comp.labels[cell_start])
         lg = int(comp.labels[cell_goal])
     if comp is not None and comp.merged[ls] != comp.merged[lg]:
-        return PlanResult(
-            np.zeros((0, len(q_start))),
+        return PlanResult.without_path(
+            len(q_start),
             "infeasible",
             name,
-            0.0,
-            False,
             _INFEASIBLE + ": start and goal lie in different face-connected components of the free cells",
-            formulation="none",
         )
     form = _formulate(cmap, comp, ls, lg, name, q_start, q_goal)
     solved = _search(cmap, name, form, seed, time_limit, deadline, simplify, improve)
