@@ -195,9 +195,11 @@ class NearSelfTable:
         (``SelfCollisionRules.obstacle_geometries_for``).
     lower, upper, res : (n,) arrays
         The grid.
+    folder : str, optional
+        The folder of its file (:meth:`load`, :meth:`save`); None: not kept on disk.
     """
 
-    def __init__(self, chain, k: int, j: int, pairs, lower, upper, res):
+    def __init__(self, chain, k: int, j: int, pairs, lower, upper, res, folder: str | None = None):
         if not 0 <= j <= k - 2:
             raise ValueError("body %d is not two or more bodies before body %d" % (j, k))
         self.k, self.j = k, j
@@ -226,7 +228,7 @@ class NearSelfTable:
         self.refined = 0  # cells freed by halving
         self.digest = table_digest(chain, k, j, pairs, lower, upper, res)
         self._key_cells = np.asarray(res, dtype=np.int64)[self.joints[:-1]]
-        self.folder = None  # where its file is (shared_table), None: not kept on disk
+        self.folder = folder
         self.stored = 0  # rows read from or written to its file
         self._distrusted = False  # its file failed the spot checks: the next save replaces it
 
@@ -611,8 +613,7 @@ def shared_table(chain, k: int, j: int, pairs, lower, upper, res, folder=None) -
         table = _LIVE.get(key)
     fresh = table is None
     if fresh:
-        made = NearSelfTable(chain, k, j, pairs, lower, upper, res)
-        made.folder = folder
+        made = NearSelfTable(chain, k, j, pairs, lower, upper, res, folder)
         with _LOCK:
             table = _LIVE.get(key)
             fresh = table is None
