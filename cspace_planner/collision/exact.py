@@ -251,6 +251,7 @@ class ExactChecker:
         self._pair_objs = [(self._objs[i], self._objs[j]) for i, j in zip(self._pa, self._pb)]
         self._tasks, self._task_mgrs = self._self_tasks(fcl, pairs, index)
         self._decide_base()
+        self._gap_index = None  # body_gaps' entries, made on first use
 
     def _add_robot(self, fcl, chain) -> dict:
         """Every robot geometry, flattened: body index, pose in the body frame, link, local box, fcl
@@ -444,6 +445,75 @@ class ExactChecker:
                     break
                 best = min(best, self._pair_distance(*self._pair_objs[p]))
         return float(best)
+
+    @property
+    def gap_pairs(self) -> np.ndarray:
+        """(E, 2) int — the body pairs ``(b, c)`` that :meth:`body_gaps` measures: every moving
+        body with geometry against the obstacles (c = 0; joints 1 … b move body b against them),
+        every pair of bodies with a checked self pair (b > c; joints c + 1 … b move body b
+        against body c, the fixed base being body 0), and (0, 0), the fixed base against the
+        obstacles, the same at every configuration, when there are both. Sorted; fixed per
+        checker."""
+        if self._gap_index is None:
+            self._make_gap_index()
+        return self._gap_index[0]
+
+    def body_gaps(self, q: ArrayLike, caps: ArrayLike | None = None) -> np.ndarray:
+        """(E,) float — for each body pair of :attr:`gap_pairs`, a lower bound on its distance at
+        ``q``, m: the exact distance of its closest checked geometry pair (as :meth:`distance`
+        measures a pair: signed for primitives, 0 for a touching mesh), or, where that exceeds
+        ``caps`` ((E,) float, optional), some bound of at least the cap (the pairs' bounding
+        boxes are not measured further). The minimum over the entries is :meth:`distance`
+        when no cap is given. PlanningError as :meth:`in_collision`."""
+        pairs = self.gap_pairs
+        _, rob, obs, entry_of, base_entry = self._gap_index
+        frames = self._frames(self._config(q)[None])[0]
+        self._place_matrices(frames)
+        best = np.full(len(pairs), np.inf)
+        bound = np.full(len(pairs), np.inf)
+        cap = np.full(len(pairs), np.inf) if caps is None else np.asarray(caps, dtype=float).reshape(len(pairs))
+        c, e = self._boxes(frames)
+        lows, who, objs = [], [], []
+        if len(rob):  # moving geometry against obstacle: their world boxes' distance bounds the pair's
+            gap = np.maximum(np.abs(c[rob] - self._obs_c[obs]) - e[rob] - self._obs_e[obs], 0.0)
+            lows.append(np.linalg.norm(gap, axis=1))
+            who.append(entry_of[: len(rob)])
+            objs.extend((self._objs[i], self._obs_objs[o]) for i, o in zip(rob, obs))
+        if len(self._pa):
+            gap = np.maximum(np.abs(c[self._pa] - c[self._pb]) - e[self._pa] - e[self._pb], 0.0)
+            lows.append(np.linalg.norm(gap, axis=1))
+            who.append(entry_of[len(rob) :])
+            objs.extend(self._pair_objs)
+        if lows:
+            low, ent = np.concatenate(lows), np.concatenate(who)
+            for p in np.argsort(low, kind="stable"):
+                k = ent[p]
+                if low[p] >= best[k]:
+                    continue  # cannot be closer than the pair already measured
+                if low[p] >= cap[k]:
+                    bound[k] = min(bound[k], low[p])
+                    continue
+                best[k] = min(best[k], self._pair_distance(*objs[p]))
+        out = np.minimum(best, bound)
+        if base_entry is not None:  # the fixed base against the obstacles, the same at every q
+            out[base_entry] = min(out[base_entry], self._base_min)
+        return out
+
+    def _make_gap_index(self) -> None:
+        """The entries of :meth:`body_gaps` and, per geometry pair it measures, its entry."""
+        rob = np.repeat(self._moving, len(self._obs_objs)) if self._obs_objs else np.zeros(0, int)
+        obs = np.tile(np.arange(len(self._obs_objs)), len(self._moving)) if self._obs_objs else np.zeros(0, int)
+        world = [(int(self._body[i]), 0) for i in rob]
+        own = [
+            (int(max(self._body[i], self._body[j])), int(min(self._body[i], self._body[j])))
+            for i, j in zip(self._pa, self._pb)
+        ]
+        base = self._obs_objs and len(self._static)
+        keys = sorted(set(world) | set(own) | ({(0, 0)} if base else set()))
+        index = {key: i for i, key in enumerate(keys)}
+        entry_of = np.array([index[key] for key in world + own], dtype=int)
+        base_entry = index[(0, 0)] if base else None
+        self._gap_index = (np.array(keys, dtype=int).reshape(-1, 2), rob, obs, entry_of, base_entry)
 
     def colliding_pairs(self, q: ArrayLike) -> list[tuple[str, str]]:
         """The pairs in collision (or closer than the padding) at one configuration.

@@ -319,11 +319,22 @@ def joint_levers(chain) -> np.ndarray:
     """(n,) float — R_j: the largest distance any point of bodies j+1 … n (the bodies joint
     j moves, 0-based j) can have from joint j's axis at any configuration, m; 1 for a
     prismatic joint (its motion is a translation). A motion dq moves no point of the robot
-    farther than ``sum_j R_j |dq_j|``.
+    farther than ``sum_j R_j |dq_j|``. The largest of :func:`body_levers` over the bodies.
+    """
+    return body_levers(chain).max(axis=1)
+
+
+def body_levers(chain) -> np.ndarray:
+    """(n, n + 1) float — R[j, b]: a bound on the distance of any point of body b from joint
+    j's axis (0-based j) at any configuration, m, for the bodies joint j moves (b > j); 1 for
+    a prismatic joint j; 0 for the bodies it does not move (b <= j). A motion dq moves no
+    point of body b farther than ``sum_j R[j, b] |dq_j|``, and body b relative to an earlier
+    body c by at most ``sum_{c <= j < b} R[j, b] |dq_j|`` (joints before c move both rigidly).
 
     Body b's collision geometry lies within ``reach(b)`` of the origin of the joint that
     carries it (its shapes' bounding spheres at q = 0, fixed in the body); its distance
     from axis j is at most ``axis_to_origin(j, b - 1) + reach(b)`` (:class:`JointOrigins`).
+    A body without geometry counts as a point at its joint's origin.
     """
     frames = chain.fk(np.zeros(chain.n))
     origins = joint_origins(chain)
@@ -336,9 +347,9 @@ def joint_levers(chain) -> np.ndarray:
             best = max(best, float(np.linalg.norm(c - pts[b - 1])) + g.shape.bounding_radius())
         return best
 
-    out = np.ones(chain.n)
-    for j in range(chain.n):
-        if chain.prismatic[j]:
-            continue
-        out[j] = max(origins.axis_to_origin(j, b - 1) + reach(b) for b in range(j + 1, chain.n + 1))
+    out = np.zeros((chain.n, chain.n + 1))
+    for b in range(1, chain.n + 1):
+        r = reach(b)
+        for j in range(b):
+            out[j, b] = 1.0 if chain.prismatic[j] else origins.axis_to_origin(j, b - 1) + r
     return out

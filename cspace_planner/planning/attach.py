@@ -2,11 +2,16 @@
 
 The map is conservative: a collision-free configuration close to an obstacle can
 sit in a cell that is not certified free. Such an endpoint is joined to a nearby
-certified-free cell by a straight motion certified with clearance bubbles: if the
-exact clearance at q is δ, every q' with Σ_j |q'_j - q_j| R_j < δ is collision-free,
-where R_j bounds how far any point of the robot can be from joint j's axis (1 for a
-prismatic joint) — moving the joints one at a time, no point moves further than
-that sum, and no gap of δ can close. The motion is walked bubble by bubble.
+certified-free cell by a straight motion certified with clearance bubbles, one per body
+pair: if the exact distance of body b from the world (or from an earlier body c) at q is
+δ, it stays positive for every q' with Σ_j |q'_j - q_j| R[j, b] < δ, the sum over the joints
+that move b against the world (or against c: joints c+1 … b, those before move both
+rigidly), where R[j, b] bounds how far body b can be from joint j's axis (1 for a prismatic
+joint; ``kinematics.body_levers``) — moving the joints one at a time, no point of b moves
+further than that sum relative to the other side, and no gap of δ can close. The motion is
+walked bubble by bubble, each step as long as every pair allows. A pair that sits close by
+design (a gripper's part beside its wrist) limits only the joints between the two, not the
+whole arm's motion.
 
 The candidate cells are the free cells near q, nearest first. A dense map's are read from its
 grid at once (:func:`_dense_candidates`); a level tree's are visited nearest first and asked one
@@ -24,6 +29,7 @@ import heapq
 import logging
 import math
 import time
+import weakref
 from collections.abc import Iterator
 from dataclasses import dataclass
 from itertools import islice
@@ -32,6 +38,7 @@ import numpy as np
 
 from ..errors import PlanningError
 from ..model.geometry import TWO_PI
+from ..model.kinematics import body_levers
 from .ompl_adapter import cell_is_free, finite_joint_values, is_lazy_map
 
 log = logging.getLogger(__name__)
@@ -60,9 +67,10 @@ def segment_clear(
     exact, levers, q0, q1, *, margin=0.0, min_step=1e-6, max_checks=20000, deadline: float | None = None
 ) -> bool:
     """True when the straight motion q0 → q1 is certified collision-free (with ``margin``)
-    by clearance bubbles of the exact checker.
+    by clearance bubbles of the exact checker's body pairs (``ExactChecker.body_gaps``).
 
-    q0, q1 : (n,) float, joint values of ``exact.chain``; levers : (n,) float >= 0 (joint_levers);
+    q0, q1 : (n,) float, joint values of ``exact.chain``; levers : (n,) float >= 0 (joint_levers),
+    a cap on every body's lever R[j, b] (``body_levers``);
     a non-finite value or a wrong length is a PlanningError naming the joint. ``deadline``: a
     ``time.perf_counter()`` value; past it no further bubble is checked and the motion is not
     certified (False)."""
@@ -73,27 +81,59 @@ def segment_clear(
 
 
 def _segment_clear(exact, levers, q0, q1, margin, min_step, max_checks, deadline=None) -> bool:
+    if deadline is not None and time.perf_counter() >= deadline:
+        return False
     d = q1 - q0
-    cost = float(np.dot(np.abs(d), levers))  # workspace motion bound of the whole segment
-    if cost == 0.0:
-        return exact.distance(q0) > margin
+    rates = _rates(exact, levers) @ np.abs(d)  # (E,) how fast each body pair can close, m per unit of t
+    gaps = exact.body_gaps(q0, _caps(rates, 1.0, margin)) - margin
+    if np.all(rates == 0.0):
+        return bool(np.all(gaps > 0.0))
     t = 0.0
     clock = time.perf_counter
     for _ in range(max_checks):
-        if deadline is not None and clock() >= deadline:
+        if np.any(gaps <= 0.0):
             return False
-        q = q0 + t * d
-        gap = exact.distance(q) - margin
-        if gap <= 0.0:
-            return False
-        step = 0.99 * gap / cost
+        moving = rates > 0.0
+        step = 0.99 * float(np.min(gaps[moving] / rates[moving]))
         if step < min_step:
             return False
         if t + step >= 1.0:
             # the bubble at t covers the rest; check the end itself too
-            return exact.distance(q1) > margin
+            end = exact.body_gaps(q1, _caps(rates, 0.0, margin)) - margin
+            return bool(np.all(end > 0.0))
         t += step
+        if deadline is not None and clock() >= deadline:
+            return False
+        gaps = exact.body_gaps(q0 + t * d, _caps(rates, 1.0 - t, margin)) - margin
     return False
+
+
+def _caps(rates, rest, margin) -> np.ndarray:
+    """Distances past which a body pair cannot bind the bubble walk over the ``rest`` of the
+    segment: it closes by at most ``rates * rest``; twice that is measured, so a pair that is
+    not measured further still allows a step of half the rest."""
+    return margin + 2.0 * rates * rest + 1e-9
+
+
+_RATES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _rates(exact, levers) -> np.ndarray:
+    """(E, n) float — row e bounds how far body pair ``exact.gap_pairs[e]`` = (b, c) can close
+    per unit of each joint's motion: R[j, b] (``body_levers``, capped by ``levers[j]``) for the
+    joints c <= j < b (0-based) that move body b against body c, or against the world (c = 0)."""
+    key = levers.tobytes()
+    held = _RATES.get(exact)
+    if held is None or held[0] != key:
+        pairs = exact.gap_pairs
+        R = np.minimum(body_levers(exact.chain), levers[:, None])
+        j = np.arange(exact.chain.n)
+        rows = np.zeros((len(pairs), exact.chain.n))
+        for e, (b, c) in enumerate(pairs.tolist()):
+            sel = (j >= c) & (j < b)
+            rows[e, sel] = R[sel, b]
+        held = _RATES[exact] = (key, rows)
+    return held[1]
 
 
 @dataclass

@@ -2,6 +2,7 @@
 
     python tests/planning/plan_timing.py calls [--calls 200] [--baseline REV] [--queries NAME,...] [--no-simplify]
     python tests/planning/plan_timing.py limit [--limits 1,3,10] [--baseline REV]
+    python tests/planning/plan_timing.py bubbles [--segments 40] [--baseline REV]
 
 ``calls``: warm ``plan()`` on every bundled query of 3 joints (RRTConnect, seeds 0 … calls - 1,
 the auto-resolution maps of the cache, no exact checker), the baseline's call and this
@@ -14,6 +15,12 @@ separate pass) and the set-up (the rest: checks, formulation, OMPL objects).
 ``limit``: ``plan()`` with each time limit on arm6's three six-joint shelf queries, each call on a
 fresh level tree (auto grid, the SRDF) with the exact checker for attachment; wall time, status
 and reason of each, the baseline's and this checkout's.
+
+``bubbles``: ``segment_clear`` (the bubble walk of endpoint attachment) on straight motions of
+0.1 rad (normal per joint, seeded) from the start and goal of the bundled MotionBenchMaker UR5
+problem (tests/data/mbm, its SRDF), the baseline's and this checkout's on the same segments:
+segments certified, exact queries per segment and wall time per segment (medians), and whether
+the two certify the same segments.
 
 The baseline is this checkout's ``cspace_planner/planning/planner.py`` and ``attach.py`` as of
 commit REV (``git show``), run with everything else of this checkout; ``--baseline none`` runs
@@ -200,6 +207,61 @@ def run_limit(args) -> None:
                 print("| %s | %s | %g | %.3f | %+.3f | %s |" % (label, q.name, limit, wall, wall - limit, outcome))
 
 
+def run_bubbles(args) -> None:
+    import tempfile
+
+    sys.path.insert(0, str(ROOT / "tests"))
+    from engine.tree_checks import MBM, collision_only_urdf
+
+    from cspace_planner import load_request, load_robot, load_scene
+    from cspace_planner.collision.exact import ExactChecker
+    from cspace_planner.model.kinematics import joint_levers
+    from cspace_planner.planning import attach
+
+    versions = [("this checkout", attach)]
+    if args.baseline != "none":
+        load_baseline(args.baseline)
+        versions.insert(0, ("baseline %s" % args.baseline, sys.modules["cspace_planner.planning.baseline_attach"]))
+    with tempfile.TemporaryDirectory() as folder:
+        chain = load_robot(collision_only_urdf(MBM / "ur5.urdf", Path(folder)))
+    request = load_request(MBM / "box_ur5_request0001.yaml")
+    goal_of = {g.name: g.position for g in request.goal}
+    start = np.array([request.start[n] for n in chain.joint_names])
+    goal = np.array([goal_of[n] for n in chain.joint_names])
+    exact = ExactChecker(chain, load_scene(MBM / "box_ur5_scene0001.yaml"), srdf=MBM / "ur5.srdf")
+    levers = joint_levers(chain)
+    rng = np.random.default_rng(1)
+    segments = [
+        (q0, q0 + rng.normal(scale=0.1, size=chain.n)) for q0 in (start, goal) for _ in range(args.segments // 2)
+    ]
+    counted = {"distance": exact.distance, "body_gaps": exact.body_gaps}
+    calls = [0]
+    for name, fn in counted.items():
+        setattr(exact, name, lambda *a, _fn=fn, **k: calls.__setitem__(0, calls[0] + 1) or _fn(*a, **k))
+    print("segment_clear on %d segments of 0.1 rad from the MBM box_ur5 problem 0001's start and goal" % len(segments))
+    print("| code | certified | exact queries per segment (median) | ms per segment (median) |")
+    print("|---|---|---|---|")
+    verdicts, times = {}, {}
+    for label, module in versions:
+        out, queries, wall = [], [], []
+        for q0, q1 in segments:
+            calls[0] = 0
+            t = time.perf_counter()
+            out.append(module.segment_clear(exact, levers, q0, q1))
+            wall.append(time.perf_counter() - t)
+            queries.append(calls[0])
+        verdicts[label], times[label] = out, statistics.median(wall)
+        print(
+            "| %s | %d/%d | %d | %.1f |" % (label, sum(out), len(out), statistics.median(queries), 1e3 * times[label])
+        )
+    if len(versions) == 2:
+        (a, va), (b, vb) = verdicts.items()
+        print(
+            "same segments certified: %s; median time ratio baseline / this checkout: %.1fx"
+            % (va == vb, times[a] / times[b])
+        )
+
+
 def _head() -> str:
     out = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True, text=True)
     dirty = subprocess.run(["git", "-C", str(ROOT), "diff", "--quiet", "--", "cspace_planner/planning"]).returncode
@@ -217,8 +279,11 @@ def main(argv=None) -> int:
     limit = sub.add_parser("limit", help="plan()'s time limit on fresh arm6 level trees")
     limit.add_argument("--limits", default="1,3,10")
     limit.add_argument("--baseline", default=BASELINE, help="a commit, or none")
+    bubbles = sub.add_parser("bubbles", help="segment_clear on MBM UR5 segments")
+    bubbles.add_argument("--segments", type=int, default=40)
+    bubbles.add_argument("--baseline", default="06c2848", help="a commit, or none (default: one global bubble)")
     args = parser.parse_args(argv)
-    (run_calls if args.what == "calls" else run_limit)(args)
+    {"calls": run_calls, "limit": run_limit, "bubbles": run_bubbles}[args.what](args)
     return 0
 
 
