@@ -28,6 +28,7 @@ from ..model.geometry import TWO_PI
 from ..model.kinematics import joint_origins
 from . import rasterise
 from .cmap import CSpaceMap, memory_budget
+from .envelope import Envelopes
 from .levels import Level, Window, WorkBudget, build_profiles, plan_level, profile_work, set_bins
 from .options import MAX_MARGIN, EngineOptions
 from .rows import ClassSamples, LevelRows, estimate_row_points, row_points
@@ -43,7 +44,7 @@ log = logging.getLogger(__name__)
 
 ENGINE_VERSION = "1.1"  # recorded in every map's meta
 NEAR_GAP = 3  # a tree's deeper levels: pairs of bodies at most this many joints apart go to exact-distance tables
-TREE_METHOD = 2  # a level tree's rows: recorded in its meta, part of its cache key (2: exact-distance self tables)
+TREE_METHOD = 3  # a tree's rows: in its meta and cache key (2: exact-distance self tables; 3: envelope bits)
 MAX_JOINTS = 4
 DENSE_RESOLUTION = 64  # cells per joint of a dense map built without a resolution
 MAX_AXIS_CELLS = 1 << 20  # cells on one joint (the memory check bounds the grid as a whole)
@@ -843,4 +844,19 @@ def make_tree(chain, scene, settings: Settings, dense_free, meta, memory_limit: 
     def plan(k):
         return deep_level(chain, scene, k, settings, samples)
 
-    return LevelTree(chain, scene, settings, dense_free, meta, memory_limit, plan, labels)
+    def envelopes():
+        return make_envelopes(chain, scene, settings)
+
+    return LevelTree(chain, scene, settings, dense_free, meta, memory_limit, plan, labels, envelopes)
+
+
+def make_envelopes(chain, scene, settings: Settings) -> Envelopes:
+    """The envelope bits of a tree with these settings (``engine.envelope``): per deeper body m,
+    the earlier bodies its FFT rows check it with are those more than NEAR_GAP joints before it
+    (the nearer ones are the exact-distance tables', :func:`_near_tables`)."""
+    far = {}
+    if settings.rules is not None:
+        for m in range(settings.dense + 1, chain.n + 1):
+            if chain.bodies[m].collisions:
+                far[m] = sorted({j for j, _, _ in settings.rules.obstacle_geometries_for(m) if m - j > NEAR_GAP})
+    return Envelopes(chain, scene, settings.lower, settings.upper, settings.res, settings.margin, far)

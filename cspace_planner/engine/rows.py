@@ -14,6 +14,7 @@ numpy; both give the same map.
 
 from __future__ import annotations
 
+import math
 import threading
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -212,6 +213,7 @@ class LevelRows:
         self.relative_self = False
         self.rowbins = backend.active("rowbins")  # the compiled binning, or None: numpy
         self.grouped = by_owner(samples)
+        self.point_index = PointIndex(self.grouped)
         self.k = level.k
         dh = chain.dh
         # one table (class, motion level, bin) → global group index, -1 where the link never reaches
@@ -466,7 +468,7 @@ class LevelRows:
         Returns (points (m, 3), class id (m,)): class index * motion levels + the level of the
         prefix motion each point needs covered (levels.motion_bound).
         """
-        pts, ci, owner = gather_points(self.grouped, frames, region, owners=True)
+        pts, ci, owner = gather_points(self.grouped, frames, region, owners=True, index=self.point_index)
         cls = ci * self.n_levels
         if self.n_levels > 1 and len(pts):
             first = np.maximum(owner, 0) if self.relative_self else None
@@ -1008,21 +1010,30 @@ def by_owner(samples) -> list:
     return out
 
 
-def gather_points(grouped, frames, region, owners=False):
+def gather_points(grouped, frames, region, owners=False, index=None):
     """Obstacle points of every class in the frame ``frames[-1]`` (F_{k-2}), culled to ``region``.
 
     grouped : per class, a list of (owner, points (m, 3)) (see :func:`by_owner`): world points
         (owner -1) or points in body ``owner``'s frame, placed with ``frames[owner]``
     region : Region about the frame's z axis (:func:`cull_region`), or None
+    index : optional :class:`PointIndex` of ``grouped``: with a region, only the world points
+        within a ball holding the region are moved into the frame (the same points, in the same
+        order, as without it)
     returns (points (p, 3), class index (p,)), and with ``owners`` the owner of each point (p,)
     """
     inv = invert(frames[-1])
     if region is not None:
         rho_lo, rho_hi, z_lo, z_hi = region
+        if index is not None:
+            z_mid = 0.5 * (z_lo + z_hi)
+            centre = (frames[-1] @ np.array([0.0, 0.0, z_mid, 1.0]))[:3]
+            reach = math.hypot(rho_hi, 0.5 * (z_hi - z_lo)) * (1.0 + 1e-9) + 1e-9
     out, cls_ids, own = [], [], []
     for ci, parts in enumerate(grouped):
-        for j, pts in parts:
+        for pi, (j, pts) in enumerate(parts):
             t = inv if j < 0 else inv @ frames[j]
+            if region is not None and index is not None and j < 0:
+                pts = index.near(ci, pi, centre, reach)
             local = pts @ t[:3, :3].T + t[:3, 3]
             if region is not None:
                 rho2 = local[:, 0] ** 2 + local[:, 1] ** 2
@@ -1035,6 +1046,31 @@ def gather_points(grouped, frames, region, owners=False):
         return (np.zeros((0, 3)), np.zeros(0, np.int64)) + ((np.zeros(0, np.int64),) if owners else ())
     found = np.concatenate(out), np.concatenate(cls_ids)
     return found + (np.concatenate(own),) if owners else found
+
+
+class PointIndex:
+    """k-d trees of the world points of :func:`by_owner`'s groups (made on first use), for
+    :func:`gather_points`: ``near(class, part, centre, radius)`` is the part's points within
+    ``radius`` of ``centre``, in their order."""
+
+    MIN_POINTS = 256  # smaller parts are moved whole
+
+    def __init__(self, grouped) -> None:
+        self._grouped = grouped
+        self._trees: dict = {}
+
+    def near(self, ci: int, pi: int, centre, radius: float) -> np.ndarray:
+        pts = self._grouped[ci][pi][1]
+        if len(pts) < self.MIN_POINTS:
+            return pts
+        tree = self._trees.get((ci, pi))
+        if tree is None:
+            from scipy.spatial import cKDTree
+
+            tree = self._trees[(ci, pi)] = cKDTree(pts)
+        idx = np.asarray(tree.query_ball_point(centre, radius), dtype=np.int64)
+        idx.sort()
+        return pts[idx]
 
 
 def reduced_centres(j: int, cells, reps, lower, widths) -> np.ndarray:

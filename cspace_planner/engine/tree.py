@@ -34,8 +34,10 @@ from __future__ import annotations
 
 import math
 import os
+import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from types import MappingProxyType
 
@@ -65,9 +67,14 @@ class LevelTree:
     keeps the chain and scene it was built for, which its lazy rows are computed from.
     """
 
-    def __init__(self, chain, scene, settings, dense_free, meta, memory_limit, plan_level, dense_level=None):
+    def __init__(
+        self, chain, scene, settings, dense_free, meta, memory_limit, plan_level, dense_level=None, envelopes=None
+    ):
         self.chain, self.scene, self._settings = chain, scene, settings
         self._plan_level = plan_level  # k -> DeepLevel (build.deep_level with this tree's settings)
+        self._make_envelopes = envelopes  # () -> envelope.Envelopes, called on first use; None: no envelope bits
+        self._envelopes = None
+        self._until = threading.local()  # .deadline: rows_until's, per thread
         self.joint_names = tuple(chain.joint_names)
         self.lower = settings.lower.copy()
         self.upper = settings.upper.copy()
@@ -97,7 +104,17 @@ class LevelTree:
         self.saved_rows = 0  # the rows of the file last written or read (save, treefile.load_tree)
         self._memory = 0
         self._counts = {
-            k: {"rows": 0, "calls": 0, "hits": 0, "misses": 0, "dropped": 0, "free": 0, "time_s": 0.0}
+            k: {
+                "rows": 0,
+                "calls": 0,
+                "hits": 0,
+                "misses": 0,
+                "dropped": 0,
+                "free": 0,
+                "envelope": 0,
+                "refused": 0,
+                "time_s": 0.0,
+            }
             for k in self._rows
         }
         self._native = None  # the compiled rows (compiled_rows), made on first use
@@ -294,8 +311,26 @@ class LevelTree:
         if row is not None:
             counts["hits"] += 1
             return row
+        deadline = getattr(self._until, "deadline", None)
+        if deadline is not None and time.perf_counter() >= deadline:
+            counts["refused"] += 1  # not computed, not kept: the cells under it count as not free
+            return np.zeros(self._shape[k - 1], dtype=bool)
         counts["misses"] += 1
         return self._compute(k, [prefix])[prefix]
+
+    @contextmanager
+    def rows_until(self, deadline: float | None) -> Iterator[None]:
+        """Within the block, in this thread, a single lookup (``is_free``, ``cell_free``, the OMPL
+        checkers) that needs a missing row past ``deadline`` (a ``time.perf_counter()`` value;
+        None: no deadline) is answered "not free" without computing it (counted in ``stats`` as
+        ``refused``; nothing is kept, so the same lookup later computes the row). ``plan`` runs
+        its planner so: past its time limit a check ends at the next missing row."""
+        before = getattr(self._until, "deadline", None)
+        self._until.deadline = deadline
+        try:
+            yield
+        finally:
+            self._until.deadline = before
 
     def prefix_free(self, k: int, prefix: tuple) -> bool:
         """Whether the prefix cell (i_1 … i_k) (``prefix``, k ints) is free through level k."""
@@ -335,6 +370,7 @@ class LevelTree:
                     out[parent + (i,)] = row
                     counts["rows"] += 1
                     counts["free"] += int(row.sum())
+                    counts["envelope"] += self._has_envelope(k - 1, parent + (i,))
                     if self._memory + self.row_bytes(k) <= self.memory_limit:
                         self._keep(k, parent + (i,), row)
                     else:
@@ -345,22 +381,54 @@ class LevelTree:
     def _evaluate(self, k: int, part: list, mask: np.ndarray) -> np.ndarray:
         """(P, N_{k-1}, N_k) bool — "free through level k" of the rows ``mask`` (P, N_{k-1}) of
         the parents ``part`` (prefix cells free through level k - 1; False elsewhere), evaluated
-        in one call."""
+        in one call. A row whose prefix cell has an envelope bit (``engine.envelope``: body k
+        and every later one reach no obstacle below it) skips the FFT evaluation; its
+        self-collision tables are read as for any row."""
         lv = self._level(k)
         n_k = self._shape[k - 1]
         idx = np.array(part, dtype=np.int64).reshape(len(part), k - 2)
         if lv.rows is None:
             free = np.repeat(mask[:, :, None], n_k, axis=2) & (not lv.constant)
         else:
-            parent_q = self.lower[: k - 2] + (idx + 0.5) * self.cell_size[: k - 2]
-            hit, _ = lv.rows.evaluate_parents(parent_q, mask, self.lower, np.asarray(self._shape))
-            free = mask[:, :, None] & ~hit
+            fft = mask & ~self._enveloped(k, part, mask)
+            free = np.repeat(mask[:, :, None], n_k, axis=2)
+            if fft.any():
+                parent_q = self.lower[: k - 2] + (idx + 0.5) * self.cell_size[: k - 2]
+                hit, _ = lv.rows.evaluate_parents(parent_q, fft, self.lower, np.asarray(self._shape))
+                free &= ~hit
         if lv.near:  # body k against earlier bodies: tables keyed by the joints between
             p_idx, i_idx = np.nonzero(mask)
             for table in lv.near:
                 keys = np.c_[idx[p_idx, table.j :], i_idx]
                 free[p_idx, i_idx] &= ~table.rows(keys)
         return free
+
+    def _enveloped(self, k: int, part: list, mask: np.ndarray) -> np.ndarray:
+        """(P, N_{k-1}) bool — the rows of ``mask`` whose prefix cell (level k - 1) has an
+        envelope bit; counted in ``stats`` (``envelope``) when the rows are computed."""
+        env = np.zeros(mask.shape, dtype=bool)
+        if self._make_envelopes is None:
+            return env
+        if self._envelopes is None:
+            self._envelopes = self._make_envelopes()
+        if k - 1 not in self._envelopes.levels:
+            return env
+        free = self._envelopes.free
+        for r, i in zip(*np.nonzero(mask)):
+            env[r, i] = free(k - 1, part[r] + (int(i),))
+        return env
+
+    def _has_envelope(self, level: int, prefix: tuple) -> bool:
+        env = self._envelopes
+        return env is not None and env.held(level, prefix)
+
+    @property
+    def envelopes(self):
+        """The tree's envelope bits (``engine.envelope.Envelopes``), made on first use; None when
+        the tree has none (a tree made without them)."""
+        if self._envelopes is None and self._make_envelopes is not None:
+            self._envelopes = self._make_envelopes()
+        return self._envelopes
 
     def recompute(self, k: int, prefix: tuple) -> np.ndarray:
         """The row of level k under ``prefix`` computed afresh (not memoised, not counted):
@@ -471,7 +539,10 @@ class LevelTree:
         """Build statistics of the dense levels (as a dense map's, ``levels``) and, per deeper
         level (``tree``): rows computed and evaluation calls, hits and misses of row lookups,
         rows computed but not kept (memory limit), free cells among the rows computed, rows
-        kept, bytes counted and seconds spent."""
+        computed under an envelope bit (``envelope``: no FFT evaluation), lookups that found
+        their row missing past a deadline (``refused``, :meth:`rows_until`), rows kept, bytes
+        counted and seconds spent; ``envelopes``: per level l with envelope bits, the prefix
+        cells tested and those found free."""
         tree = []
         compiled = self._native.hits() if self._native is not None else (0,) * len(self._counts)
         for (k, c), c_hits in zip(self._counts.items(), compiled):
@@ -486,7 +557,18 @@ class LevelTree:
                     bytes=len(store) * self.row_bytes(k),
                 )
             )
-        return dict(self.meta.get("stats", {}), tree=tree, memory=self._memory, memory_limit=self.memory_limit)
+        env = self._envelopes
+        envelopes = [
+            {"level": lev, "tested": env.tested[lev], "free": env.free_count[lev]}
+            for lev in (env.levels if env else ())
+        ]
+        return dict(
+            self.meta.get("stats", {}),
+            tree=tree,
+            envelopes=envelopes,
+            memory=self._memory,
+            memory_limit=self.memory_limit,
+        )
 
     @property
     def free_fraction(self) -> float:

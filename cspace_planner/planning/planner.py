@@ -11,6 +11,7 @@ space, validity checker and motion validator come from ``ompl_adapter``.
 from __future__ import annotations
 
 import atexit
+import contextlib
 import logging
 import math
 import numbers
@@ -532,12 +533,12 @@ def plan(
     its rows the first time a state or a motion reaches them; that is where most of the
     time of a plan on a fresh tree goes. Within ``plan`` they ask the tree until the time
     limit only: past it no row is computed, and a cell is free only when the rows the
-    tree holds already certify it (a conservative answer, never kept). A state check
-    computes at most one row per deeper level. A motion check is the adapter's (compiled
-    when built) until one takes a millisecond, which means it computed rows; after that
-    check, motions are walked cell by cell with the clock read before each cell. So the
-    check in hand at the limit computes at most one cell's rows, unless it is the plan's
-    first motion check to compute rows: that one runs to its end. Attachment,
+    tree holds already certify it (a conservative answer, never kept). The solve runs
+    within ``LevelTree.rows_until(deadline)``, so a check in hand at the limit (the
+    compiled one too) stops at its next missing row, which counts as not free. (A lazy
+    map of another kind, without ``rows_until``, is asked through wrappers that switch to
+    a cell-by-cell walk reading the clock once a motion check has taken a millisecond.)
+    Attachment,
     simplification and the re-check of the returned path keep the certificate exactly as
     on a dense map. A RealVector-only planner on a tree with continuous joints plans in the
     cover unrolled ``TREE_COVER_TURNS`` (1) turn each way, towards every lift of the goal
@@ -650,7 +651,9 @@ def _plan_cells(
             _INFEASIBLE + ": start and goal lie in different face-connected components of the free cells",
         )
     form = _formulate(cmap, comp, ls, lg, name, q_start, q_goal)
-    solved = _search(cmap, name, form, seed, time_limit, deadline, simplify, improve)
+    until = getattr(cmap, "rows_until", None)  # a level tree: past the deadline a check ends at a missing row
+    with until(deadline) if until is not None else contextlib.nullcontext():
+        solved = _search(cmap, name, form, seed, time_limit, deadline, simplify, improve)
     path, certified = _returned_path(cmap, solved.rows, q_start, form, solved.walked)
     reason = solved.reason
     if len(path) and not certified:
@@ -675,7 +678,8 @@ def _search(cmap, name: str, form: _Formulation, seed, time_limit, deadline, sim
     is optimal: no planner is needed), else the seeded OMPL solve, until ``deadline``."""
     if name in _DIRECT_FIRST:
         short_way = form.cover_turns is None
-        seen = _UntilDeadline(cmap, deadline) if is_lazy_map(cmap) else cmap  # walked cell by cell
+        lazy = is_lazy_map(cmap) and not hasattr(cmap, "rows_until")
+        seen = _UntilDeadline(cmap, deadline) if lazy else cmap  # walked cell by cell
         direct = next((g for g in form.goals if segment_is_free(seen, form.start, g, short_way=short_way)), None)
         if direct is not None:
             return _Solved(np.array([form.start, direct]), "exact", "", 0.0, 0.0)
@@ -1020,7 +1024,8 @@ class _Setup(NamedTuple):
 
 def _make_setup(cmap, cover_turns: int | None, projection: bool, deadline: float) -> _Setup:
     """Fresh OMPL objects for ``cmap`` planned as ``cover_turns`` says, with the map's validity
-    checker and motion validator (on a level tree, :func:`_timed_checkers` until ``deadline``);
+    checker and motion validator (on a lazy map without ``rows_until``, :func:`_timed_checkers`
+    until ``deadline``);
     with ``projection``, the KPIECE projection on the first joints registered on the space."""
     space = state_space(cmap, cover_turns=cover_turns)
     slots = state_slots(space)
@@ -1028,9 +1033,9 @@ def _make_setup(cmap, cover_turns: int | None, projection: bool, deadline: float
         space.registerDefaultProjection(_JointProjection(space, slots[: min(2, len(slots))]))
     ss = og.SimpleSetup(space)
     si = ss.getSpaceInformation()
-    if is_lazy_map(cmap):
+    if is_lazy_map(cmap) and not hasattr(cmap, "rows_until"):
         is_valid, motions = _timed_checkers(space, si, cmap, deadline)
-    else:
+    else:  # a LevelTree bounds its own rows by the deadline within the solve (LevelTree.rows_until)
         is_valid, motions = validity_function(si, cmap), CSpaceMotionValidator(si, cmap)
     ss.setStateValidityChecker(is_valid)  # a plain function: no subclass trampoline
     si.setMotionValidator(motions)

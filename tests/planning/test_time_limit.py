@@ -23,6 +23,7 @@ from cspace_planner import load_robot, load_scene
 from cspace_planner.collision.exact import ExactChecker
 from cspace_planner.engine.build import build_cspace
 from cspace_planner.engine.cmap import CSpaceMap
+from cspace_planner.engine.envelope import Envelopes
 from cspace_planner.engine.rows import LevelRows
 from cspace_planner.engine.tree import LevelTree
 from cspace_planner.model.kinematics import joint_levers
@@ -41,8 +42,8 @@ BOX = {  # a box of arm6's joint space (test_tree_planning.BOX)
 BOX_CELLS = [10, 17, 15, 34, 4, 6]
 BOX_START = [3.488, -0.578, 0.047, 0.59, -0.721, 2.045]
 BOX_GOAL = [3.322, -0.254, -0.411, 2.028, -1.068, 2.73]
-# collision-free, in a cell the box tree does not certify: a fresh tree attaches it after 16 rows
-LONELY = [3.405, -0.522, -0.25, 0.886, -1.314, 2.592]
+# collision-free, in a cell the box tree does not certify: a fresh tree attaches it after 45 rows
+LONELY = [3.345, -0.594, -0.214, 0.45, -1.146, 2.519]
 ROW_S = 0.05  # s added to every row computation
 DEEP_LEVELS = 3  # levels below the tree's dense ones: the rows one cell can reach
 SLACK = DEEP_LEVELS * (ROW_S + 0.03) + 0.1  # s: one cell's rows (each ROW_S + its own cost) and the rest
@@ -67,14 +68,22 @@ def rows_computed(tree) -> int:
 
 
 def slow_rows(monkeypatch, seconds: float = ROW_S) -> None:
-    """Every row the tree computes from now on costs ``seconds`` more."""
-    evaluate = LevelRows.evaluate_parents
+    """Every row the tree computes from now on costs ``seconds`` more: its FFT evaluation, or,
+    for a row under an envelope bit (which has none), the bit's lookup (one per row)."""
+    evaluate, envelope = LevelRows.evaluate_parents, Envelopes.free
 
     def slowed(self, parent_q, rows_free, lower, res):
         time.sleep(seconds * int(np.count_nonzero(rows_free)))
         return evaluate(self, parent_q, rows_free, lower, res)
 
+    def slowed_bit(self, level, prefix):
+        free = envelope(self, level, prefix)
+        if free:
+            time.sleep(seconds)
+        return free
+
     monkeypatch.setattr(LevelRows, "evaluate_parents", slowed)
+    monkeypatch.setattr(Envelopes, "free", slowed_bit)
 
 
 def assert_rows_genuine(tree, k_rows: int = 4) -> None:
@@ -91,7 +100,9 @@ def test_a_plan_on_a_fresh_tree_ends_at_its_time_limit(arm, monkeypatch):
     t0 = time.perf_counter()
     result = pl.plan(tree, BOX_START, BOX_GOAL, seed=1, time_limit=limit)
     wall = time.perf_counter() - t0
-    assert result.status == "failed" and "Timeout within 1 s" in result.reason, result.reason
+    # OMPL's own verdict at its limit: no path, or the closest one it has
+    assert result.status in ("failed", "approximate"), result.reason
+    assert result.status == "approximate" or "Timeout within 1 s" in result.reason, result.reason
     assert limit <= wall <= limit + SLACK, wall
     assert result.total_time_s <= wall
     monkeypatch.undo()

@@ -56,7 +56,9 @@ BOX = {
 BOX_CELLS = [10, 17, 15, 34, 4, 6]  # about the cell widths of the full arm's 'auto' tree
 # two free configurations of the box tree whose straight motion is not certified
 BOX_START = [3.488, -0.578, 0.047, 0.59, -0.721, 2.045]
-BOX_GOAL = [3.322, -0.254, -0.411, 2.028, -1.068, 2.73]
+BOX_GOAL = [3.343, -0.752, 0.038, -1.618, -1.374, 2.836]
+# arm6 in the shelf, near the lower_right_to_upper_pitched goal: collision-free, about 2 cm from contact
+PRESSED_GOAL = [0.07, 0.582, -0.08, 0.531, -0.347, 0.841]
 REAL_VECTOR_ONLY = ("InformedRRTstar", "SORRTstar", "AORRTC", "BITstar")  # planned in the cover (plan's Notes)
 FAST_PLANNERS = ("RRTConnect", "AORRTC", "BITstar")  # a few seconds each on the box; the others take 10 to 60 s
 
@@ -495,12 +497,12 @@ def test_simplified_and_raw_paths_keep_the_certificate(box):
 
 
 def test_a_shelf_query_endpoint_is_attached_with_a_certified_motion(full):
-    """A six-joint query's goal (collision-free, not in a certified-free cell) joined to a free cell
-    by a bubble-certified motion; without the exact checker it is an error."""
-    tree, exact, queries = full
-    q = next(q for q in queries if q.name == "lower_right_to_upper_pitched")
-    goal = np.array(q.goal)
-    assert not tree.is_free(goal) and not exact.in_collision(goal)
+    """A goal near the shelf (about 2 cm from it, not in a certified-free cell; the bundled queries'
+    endpoints all lie in certified cells of the auto tree) joined to a free cell by a
+    bubble-certified motion; without the exact checker it is an error."""
+    tree, exact, _ = full
+    goal = np.array(PRESSED_GOAL)
+    assert not tree.is_free(goal) and 0.01 < exact.distance(goal) < 0.03
     with pytest.raises(PlanningError, match="not in a certified-free cell"):
         pl.plan(tree, goal, goal)
     t0 = time.perf_counter()
