@@ -1053,7 +1053,7 @@ class PointIndex:
     :func:`gather_points`: ``near(class, part, centre, radius)`` is the part's points within
     ``radius`` of ``centre``, in their order."""
 
-    MIN_POINTS = 256  # smaller parts are moved whole
+    MIN_POINTS = 4096  # smaller parts are moved whole (the search costs more than moving them)
 
     def __init__(self, grouped) -> None:
         self._grouped = grouped
