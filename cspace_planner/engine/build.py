@@ -851,12 +851,13 @@ def make_tree(chain, scene, settings: Settings, dense_free, meta, memory_limit: 
 
 
 def make_envelopes(chain, scene, settings: Settings) -> Envelopes:
-    """The envelope bits of a tree with these settings (``engine.envelope``): per deeper body m,
-    the earlier bodies its FFT rows check it with are those more than NEAR_GAP joints before it
-    (the nearer ones are the exact-distance tables', :func:`_near_tables`)."""
+    """The envelope bits of a tree with these settings (``engine.envelope``): per body m, the earlier
+    bodies the deeper levels' FFT rows check it with are those more than NEAR_GAP joints before it
+    (the nearer ones are the exact-distance tables', :func:`_near_tables`); every body is listed, so
+    the bits of a level above the dense ones (which no row asks for) hold as well."""
     far = {}
     if settings.rules is not None:
-        for m in range(settings.dense + 1, chain.n + 1):
+        for m in range(1, chain.n + 1):
             if chain.bodies[m].collisions:
                 far[m] = sorted({j for j, _, _ in settings.rules.obstacle_geometries_for(m) if m - j > NEAR_GAP})
     return Envelopes(chain, scene, settings.lower, settings.upper, settings.res, settings.margin, far)

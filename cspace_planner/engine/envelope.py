@@ -20,11 +20,14 @@ bounded by the same sum. A level whose distal bodies have an FFT pair with anoth
 has no envelope bits (none for up to 7 joints: such a pair is at least NEAR_GAP + 2 joints apart
 below level 3).
 
-The bits are computed when a row asks for them and kept per prefix (one FCL ball test each); they
-depend on the chain, scene, grid and rules alone, so lazy and eager rows are the same.
+The bits are computed when a row asks for them and kept per prefix (one FCL ball test each, one at a
+time: the tests move the same FCL objects, so threads sharing a tree wait for each other); they depend
+on the chain, scene, grid and rules alone, so lazy and eager rows are the same.
 """
 
 from __future__ import annotations
+
+import threading
 
 import numpy as np
 
@@ -87,6 +90,8 @@ class Envelopes:
         self._bodies = {}  # body j -> its fcl objects (placed per test)
         self._req = self._fcl.CollisionRequest()
         self._memo = {lv: {} for lv in self._radius}
+        self._lock = threading.Lock()  # the memo: each bit tested once
+        self._test_lock = threading.Lock()  # one test at a time: the tests move the same FCL objects
         self.tested = {lv: 0 for lv in self._radius}
         self.free_count = {lv: 0 for lv in self._radius}
 
@@ -117,10 +122,17 @@ class Envelopes:
             return False
         out = memo.get(prefix)
         if out is None:
-            out = memo[prefix] = self._test(lv, prefix)
-            self.tested[lv] += 1
-            self.free_count[lv] += int(out)
+            with self._lock:
+                out = memo.get(prefix)
+                if out is None:
+                    out = memo[prefix] = self._test(lv, prefix)
+                    self.tested[lv] += 1
+                    self.free_count[lv] += int(out)
         return out
+
+    def _test(self, lv: int, prefix: tuple) -> bool:
+        with self._test_lock:  # free() holds the memo's lock; this one guards the FCL objects
+            return self._ball_test(lv, prefix)
 
     def ball(self, lv: int, prefix: tuple) -> tuple[np.ndarray, float, np.ndarray]:
         """``(centre (3,), radius, frames)``: the ball the bit of ``prefix`` (level ``lv``) is tested
@@ -132,7 +144,7 @@ class Envelopes:
         frames = self.chain.fk(q)
         return (frames[lv] @ self._axis[lv])[:3], self._radius[lv] + self._motion[lv], frames
 
-    def _test(self, lv: int, prefix: tuple) -> bool:
+    def _ball_test(self, lv: int, prefix: tuple) -> bool:
         centre, radius, frames = self.ball(lv, prefix)
         if len(self._obs_c):
             gap = np.maximum(np.abs(self._obs_c - centre) - self._obs_e - radius, 0.0)
