@@ -117,6 +117,17 @@ def local_box(shape) -> tuple[np.ndarray, np.ndarray]:
     return np.zeros(3), np.asarray(shape.half_extents(), dtype=float)
 
 
+def obstacle_boxes(obstacles) -> tuple[np.ndarray, np.ndarray]:
+    """World AABB centres and half extents, each (o, 3), of the obstacles (``Scene.obstacles``)."""
+    if not obstacles:
+        return np.zeros((0, 3)), np.zeros((0, 3))
+    poses = np.array([ob.pose for ob in obstacles])
+    lc, lh = (np.array(v) for v in zip(*(local_box(ob.shape) for ob in obstacles)))
+    return poses[:, :3, 3] + np.einsum("oij,oj->oi", poses[:, :3, :3], lc), np.einsum(
+        "oij,oj->oi", np.abs(poses[:, :3, :3]), lh
+    )
+
+
 def _quaternion_map() -> tuple[np.ndarray, np.ndarray]:
     """The affine map ``vec(R) -> vec(4 q q^T)``: (9, 16) float matrix and (16,) offset."""
     m = np.zeros((4, 4, 3, 3))
@@ -285,12 +296,7 @@ class ExactChecker:
             for ob in scene.obstacles
         ]
         self._obs_names = [ob.name for ob in scene.obstacles]
-        self._obs_c, self._obs_e = np.zeros((0, 3)), np.zeros((0, 3))
-        if scene.obstacles:
-            poses = np.array([ob.pose for ob in scene.obstacles])
-            lc, lh = (np.array(v) for v in zip(*(local_box(ob.shape) for ob in scene.obstacles)))
-            self._obs_c = poses[:, :3, 3] + np.einsum("oij,oj->oi", poses[:, :3, :3], lc)
-            self._obs_e = np.einsum("oij,oj->oi", np.abs(poses[:, :3, :3]), lh)
+        self._obs_c, self._obs_e = obstacle_boxes(scene.obstacles)
         self._scene_mgr = self._robot_mgr = None
         if self._obs_objs and len(self._moving):
             self._scene_mgr = _manager(fcl, self._obs_objs)

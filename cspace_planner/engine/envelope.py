@@ -31,8 +31,8 @@ import threading
 
 import numpy as np
 
-from ..collision.exact import fcl_geometry, import_fcl, local_box
-from ..model.kinematics import joint_origins
+from ..collision.exact import fcl_geometry, import_fcl, obstacle_boxes
+from ..model.kinematics import body_reach, joint_origins
 
 TOLERANCE = 1e-6  # m added to every ball: FCL's narrow phase is exact to about this
 
@@ -54,11 +54,8 @@ class Envelopes:
         origins = joint_origins(chain)
         zero = chain.fk(np.zeros(n))
         self._axis = [np.linalg.solve(zero[lv], np.append(origins.points[lv], 1.0)) for lv in range(n)]
-        reach = [0.0] * (n + 1)
+        reach = body_reach(chain, origins)
         for b in range(1, n + 1):
-            for g in chain.bodies[b].collisions:
-                c = zero[b][:3, :3] @ g.pose[:3, 3] + zero[b][:3, 3]
-                reach[b] = max(reach[b], float(np.linalg.norm(c - origins.points[b - 1])) + g.shape.bounding_radius())
             if chain.prismatic[b - 1]:  # body b slides along joint b's axis, away from P_{b-1}
                 reach[b] += float(max(abs(chain.lower[b - 1]), abs(chain.upper[b - 1])))
         self._radius = {}
@@ -80,13 +77,7 @@ class Envelopes:
         self._obstacles = [
             (self._fcl.CollisionObject(fcl_geometry(ob.shape), self._transform(ob.pose)), ob) for ob in scene.obstacles
         ]
-        boxes = [local_box(ob.shape) for ob in scene.obstacles]
-        self._obs_c = np.array(
-            [ob.pose[:3, 3] + ob.pose[:3, :3] @ c for ob, (c, _) in zip(scene.obstacles, boxes)]
-        ).reshape(-1, 3)
-        self._obs_e = np.array([np.abs(ob.pose[:3, :3]) @ h for ob, (_, h) in zip(scene.obstacles, boxes)]).reshape(
-            -1, 3
-        )
+        self._obs_c, self._obs_e = obstacle_boxes(scene.obstacles)
         self._bodies = {}  # body j -> its fcl objects (placed per test)
         self._req = self._fcl.CollisionRequest()
         self._memo = {lv: {} for lv in self._radius}

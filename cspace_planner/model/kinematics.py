@@ -331,25 +331,31 @@ def body_levers(chain) -> np.ndarray:
     point of body b farther than ``sum_j R[j, b] |dq_j|``, and body b relative to an earlier
     body c by at most ``sum_{c <= j < b} R[j, b] |dq_j|`` (joints before c move both rigidly).
 
-    Body b's collision geometry lies within ``reach(b)`` of the origin of the joint that
-    carries it (its shapes' bounding spheres at q = 0, fixed in the body); its distance
-    from axis j is at most ``axis_to_origin(j, b - 1) + reach(b)`` (:class:`JointOrigins`).
-    A body without geometry counts as a point at its joint's origin.
+    Body b's collision geometry lies within ``reach[b]`` (:func:`body_reach`) of the origin of
+    the joint that carries it; its distance from axis j is at most ``axis_to_origin(j, b - 1) +
+    reach[b]`` (:class:`JointOrigins`).
     """
-    frames = chain.fk(np.zeros(chain.n))
     origins = joint_origins(chain)
-    pts = origins.points
-
-    def reach(b):  # largest distance of body b's geometry from its joint's origin (b >= 1)
-        best = 0.0
-        for g in chain.bodies[b].collisions:
-            c = frames[b][:3, :3] @ g.pose[:3, 3] + frames[b][:3, 3]
-            best = max(best, float(np.linalg.norm(c - pts[b - 1])) + g.shape.bounding_radius())
-        return best
-
+    reach = body_reach(chain, origins)
     out = np.zeros((chain.n, chain.n + 1))
     for b in range(1, chain.n + 1):
-        r = reach(b)
+        r = reach[b]
         for j in range(b):
             out[j, b] = 1.0 if chain.prismatic[j] else origins.axis_to_origin(j, b - 1) + r
     return out
+
+
+def body_reach(chain, origins: JointOrigins | None = None) -> list[float]:
+    """(n + 1) floats — ``reach[b]``: how far body b's collision geometry extends from P_{b-1}, the
+    origin of the joint that carries it (its shapes' bounding spheres at q = 0, fixed in the body),
+    m; 0 for a body without geometry and for the base (``reach[0]``). P_{b-1} lies on the joint's
+    axis, so a revolute joint keeps the bound; a prismatic one slides the body away from it, and
+    its largest |travel| is not included (add it where P_{b-1} is taken fixed in body b - 1)."""
+    origins = joint_origins(chain) if origins is None else origins
+    frames = chain.fk(np.zeros(chain.n))
+    reach = [0.0] * (chain.n + 1)
+    for b in range(1, chain.n + 1):
+        for g in chain.bodies[b].collisions:
+            c = frames[b][:3, :3] @ g.pose[:3, 3] + frames[b][:3, 3]
+            reach[b] = max(reach[b], float(np.linalg.norm(c - origins.points[b - 1])) + g.shape.bounding_radius())
+    return reach

@@ -25,6 +25,15 @@ def _inside(rng, tree, level, prefix, m):
     return Q
 
 
+def _enveloped(tree, per_level: int = 40):
+    """``(level, prefix)`` of up to ``per_level`` cells with a set envelope bit per level at or
+    below the dense ones (those rows ask for), among the bits tested so far."""
+    env = tree.envelopes
+    for level in env.levels:
+        if level >= tree.dense:
+            yield from ((level, p) for p in [p for p, bit in env.known(level).items() if bit][:per_level])
+
+
 @pytest.mark.parametrize("scene_name", ["shelf.yaml", "clutter.yaml"])
 def test_enveloped_cells_touch_no_obstacle_below(scene_name, rng):
     """Against the obstacles alone: every configuration below an enveloped prefix cell (free
@@ -34,16 +43,11 @@ def test_enveloped_cells_touch_no_obstacle_below(scene_name, rng):
     tree = build_cspace(chain, scene, resolution="auto", self_collision=False)
     exact = ExactChecker(chain, scene, self_collision=False)
     tree.is_free_batch(chain.sample(600, rng))
-    env = tree.envelopes
     checked = 0
-    for level in env.levels:
-        if level < tree.dense:
-            continue
-        free = [p for p, bit in env.known(level).items() if bit]
-        for prefix in free[:40]:
-            Q = _inside(rng, tree, level, prefix, 24)
-            assert not exact.in_collision_batch(Q).any(), (level, prefix)
-            checked += len(Q)
+    for level, prefix in _enveloped(tree):
+        Q = _inside(rng, tree, level, prefix, 24)
+        assert not exact.in_collision_batch(Q).any(), (level, prefix)
+        checked += len(Q)
     assert checked >= 1000, checked  # the scenes leave room: many cells are enveloped
     for d in tree.stats["tree"]:
         assert 0 <= d["envelope"] <= d["rows"]
@@ -61,16 +65,12 @@ def test_enveloped_rows_stay_certified_with_self_collision(rng):
     tree = build_cspace(chain, scene, resolution="auto", srdf=srdf)
     exact = ExactChecker(chain, scene, srdf=srdf)
     tree.is_free_batch(chain.sample(600, rng))
-    env = tree.envelopes
     free_seen = 0
-    for level in env.levels:
-        if level < tree.dense:
-            continue
-        for prefix in [p for p, bit in env.known(level).items() if bit][:40]:
-            Q = _inside(rng, tree, level, prefix, 24)
-            said = tree.is_free_batch(Q)
-            assert not exact.in_collision_batch(Q[said]).any(), (level, prefix)
-            free_seen += int(said.sum())
+    for level, prefix in _enveloped(tree):
+        Q = _inside(rng, tree, level, prefix, 24)
+        said = tree.is_free_batch(Q)
+        assert not exact.in_collision_batch(Q[said]).any(), (level, prefix)
+        free_seen += int(said.sum())
     assert free_seen >= 300, free_seen
     assert sum(d["envelope"] for d in tree.stats["tree"]) > 0
 

@@ -17,25 +17,6 @@ from cspace_planner.planning.attach import attach, segment_clear
 from cspace_planner.planning.planner import check_clear
 
 
-def test_levers_bound_the_motion_of_every_robot_point(rng):
-    """Turning joint j by a small angle moves no point of the robot further than R_j times it."""
-    for name, kwargs in (("paper_arm.urdf", {}), ("arm6.urdf", {}), ("scara.urdf", {})):
-        chain = load_robot(ROBOTS / name, **kwargs)
-        levers = joint_levers(chain)
-        for q in chain.sample(200, rng):
-            frames = chain.fk(q)
-            for j in range(chain.n):
-                dq = np.zeros(chain.n)
-                dq[j] = 1e-4
-                moved = chain.fk(q + dq)
-                for b in range(j + 1, chain.n + 1):
-                    for g in chain.bodies[b].collisions:
-                        c0 = (frames[b] @ g.pose)[:3, 3]
-                        c1 = (moved[b] @ g.pose)[:3, 3]
-                        # the geometry origin moves by at most R_j dq
-                        assert np.linalg.norm(c1 - c0) <= levers[j] * 1e-4 * (1 + 1e-6) + 1e-12
-
-
 def test_certified_segments_are_collision_free_densely(rng):
     chain = load_robot(ROBOTS / "paper_arm.urdf")
     scene = load_scene(SCENES / "paper_case.yaml")
@@ -120,7 +101,8 @@ def ur5_box(tmp_path_factory):
 
 def test_body_levers_bound_each_bodys_motion(rng, tmp_path):
     """Turning joint j by a small angle moves no point of body b further than R[j, b] times it,
-    and no body before joint j at all; the joint levers are the largest over the bodies."""
+    and no body before joint j at all; the joint levers are the largest over the bodies (so they
+    bound every point of the robot)."""
     ur5 = collision_only_urdf(MBM / "ur5.urdf", tmp_path)
     for chain in [load_robot(ROBOTS / n) for n in ("paper_arm.urdf", "arm6.urdf", "scara.urdf")] + [load_robot(ur5)]:
         R = body_levers(chain)
